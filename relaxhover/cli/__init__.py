@@ -1,0 +1,66 @@
+"""The ``relaxhover`` console command (composition root).
+
+Each subcommand lives in ``relaxhover/cli/<name>.py`` and provides ``register(subparsers)``;
+the module's ``run(args)`` is a thin layer over a library function that returns a result
+object. Errors: :class:`~relaxhover.errors.InputError` -> one line, exit 2;
+:class:`~relaxhover.errors.SolverError` -> one line, exit 1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import importlib.util
+import sys
+
+from ..errors import InputError, SolverError
+
+__all__ = ["main", "build_parser", "SUBCOMMANDS"]
+
+SUBCOMMANDS = ("equilibrium", "simulate", "ocp", "gains", "stability", "report")
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """ArgumentParser whose usage errors are one line on stderr and exit code 2."""
+
+    def error(self, message):  # noqa: D401 - argparse API
+        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The top-level parser with every installed subcommand."""
+    from .. import __version__
+
+    parser = OneLineParser(
+        prog="relaxhover",
+        description="Relaxed-hover equilibria, passive INDI/CA simulation and optimal benchmarks "
+        "for multirotors that lose rotors (Beyer et al., EuroGNC 2022).",
+    )
+    parser.add_argument("--version", action="version", version=f"relaxhover {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=OneLineParser)
+    for name in SUBCOMMANDS:
+        modname = f"{__name__}.{name}"
+        if importlib.util.find_spec(modname) is None:
+            continue
+        importlib.import_module(modname).register(sub)
+    return parser
+
+
+def main(argv=None) -> int:
+    """Entry point: parse ``argv`` and run the subcommand; returns the exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "command", None):
+        parser.print_help(sys.stderr)
+        return 2
+    try:
+        return int(args.func(args) or 0)
+    except InputError as exc:
+        print(f"relaxhover {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except SolverError as exc:
+        print(f"relaxhover {args.command}: solver failed: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f"relaxhover {args.command}: interrupted", file=sys.stderr)
+        return 130

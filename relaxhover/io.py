@@ -1,0 +1,130 @@
+"""Result files: atomic writes of ``.npz`` + ``meta.json`` and version stamps.
+
+Every writer goes through a temporary file in the destination folder followed by
+``os.replace``, so an interrupted run never leaves a partial or corrupted file.
+CasADi objects are never pickled; npz files are loaded with ``allow_pickle=False``.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import platform
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+__all__ = [
+    "atomic_write_bytes",
+    "atomic_write_text",
+    "save_npz",
+    "load_npz",
+    "write_json",
+    "meta_path",
+    "versions",
+    "to_jsonable",
+]
+
+
+def atomic_write_bytes(path, data: bytes) -> Path:
+    """Write ``data`` to ``path`` atomically (temp file in the same folder, then rename)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def atomic_write_text(path, text: str) -> Path:
+    """Atomic text write (UTF-8)."""
+    return atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def to_jsonable(obj):
+    """Convert NumPy scalars/arrays, tuples and Paths into JSON-serialisable values."""
+    if isinstance(obj, dict):
+        return {str(k): to_jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [to_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return to_jsonable(obj.tolist())
+    if isinstance(obj, np.bool_):
+        return bool(obj)
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, np.floating | float):
+        v = float(obj)
+        return v if np.isfinite(v) else None
+    if isinstance(obj, Path):
+        return str(obj)
+    return obj
+
+
+def write_json(path, data) -> Path:
+    """Atomically write ``data`` as indented JSON (non-finite floats become null)."""
+    return atomic_write_text(path, json.dumps(to_jsonable(data), indent=2) + "\n")
+
+
+def meta_path(npz_path) -> Path:
+    """``run.npz`` -> ``run.meta.json`` (the metadata file that accompanies a result)."""
+    p = Path(npz_path)
+    return p.with_name(p.name[: -len(".npz")] + ".meta.json" if p.name.endswith(".npz") else p.name + ".meta.json")
+
+
+def save_npz(path, arrays: dict, meta: dict | None = None) -> Path:
+    """Atomically write ``arrays`` to ``path`` (.npz) and ``meta`` to the matching ``.meta.json``.
+
+    The metadata is also embedded in the npz under the key ``meta_json`` (a string), so
+    one file is enough to reload a result.
+    """
+    path = Path(path)
+    payload = {k: np.asarray(v) for k, v in arrays.items()}
+    if meta is not None:
+        payload["meta_json"] = np.array(json.dumps(to_jsonable(meta)))
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **payload)
+    if meta is not None:
+        write_json(meta_path(path), meta)
+    atomic_write_bytes(path, buf.getvalue())
+    return path
+
+
+def load_npz(path) -> tuple[dict, dict]:
+    """Load ``(arrays, meta)`` written by :func:`save_npz` (no pickles)."""
+    with np.load(path, allow_pickle=False) as z:
+        arrays = {k: z[k] for k in z.files if k != "meta_json"}
+        meta = json.loads(str(z["meta_json"])) if "meta_json" in z.files else {}
+    return arrays, meta
+
+
+def versions() -> dict:
+    """Versions of relaxhover and its numerical dependencies, for meta.json."""
+    import casadi
+    import scipy
+
+    from . import __version__
+
+    out = {
+        "relaxhover": __version__,
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "scipy": scipy.__version__,
+        "casadi": casadi.__version__,
+    }
+    try:
+        import control
+
+        out["control"] = control.__version__
+    except ImportError:  # pragma: no cover
+        pass
+    return out

@@ -1,0 +1,252 @@
+"""CasADi plant model of a multirotor with duty-cycle inputs (spec section 1, decisions 1-7).
+
+State vector ``x`` (``13 + n`` entries, documented order, see :class:`StateLayout`):
+
+====================  =====  ==========================================================
+block                 size   meaning (frame, unit)
+====================  =====  ==========================================================
+``velocity_body``     3      V_Kb, CG velocity w.r.t. ground in FRD body axes, m/s
+``omega_body``        3      Omega_b = [p, q, r], body rates w.r.t. NED in FRD, rad/s
+``quaternion_bg``     4      q_bg = [q0, q1, q2, q3], scalar first; ``v_b = M_bg v_g``
+``position_ned``      3      s_g = [x, y, z] NED (z positive down), m
+``rotor_speed``       n      w_i >= 0, rotor speed magnitude, rad/s (motor order)
+====================  =====  ==========================================================
+
+Input ``u`` (n): motor duty cycles (dimensionless). The plant does not saturate ``u``.
+
+Equations (paper Eqs. 1-9, spec 1.2-1.6)::
+
+    T_i    = k_i w_i^2                      tau_i = d_i w_i^2
+    w_dot_i = (K_T/(R J_i)) (u_i V_bat - K_T w_i) - tau_i / J_i                (Eq. 7)
+    F_b    = -(sum_i T_i) e_z                                                   (Eq. 8)
+    Q_b    = sum_i r_i x (-T_i e_z) - sum_i s_i tau_i e_z - sum_i s_i J_i w_dot_i e_z
+             + sigma * Omega x h - diag(Gamma) Omega,   h = sum_i J_i s_i w_i e_z   (Eq. 9)
+    Omega_dot = I^-1 (Q_b - Omega x I Omega)
+    V_dot  = F_b/m + M_bg [0, 0, g] - Omega x V
+    q_dot  = 0.5 Omega(Omega) q_hat + (1 - q.q) q_hat
+    s_dot  = M_bg^T V
+
+with ``s_i = spin_i`` and ``sigma = -1`` for ``gyro_sign="physical"`` (the rigid-body law) or
+``sigma = +1`` for ``gyro_sign="paper"`` (the sign of the code behind the published figures,
+spec decision 4 and section 5.2). Air density is constant (rho/1.225 = 1); body aerodynamics
+are not modelled (decision 6, off for ``minnie``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from .errors import InputError
+from .frames import dcm_from_quat, quat_rate_matrix
+from .vehicle import Vehicle
+
+__all__ = [
+    "GYRO_SIGNS",
+    "StateLayout",
+    "Plant",
+    "gyro_factor",
+    "rotor_speed_rate",
+    "body_wrench",
+    "steady_duty",
+]
+
+GYRO_SIGNS = ("physical", "paper")
+E_Z = ca.DM([0.0, 0.0, 1.0])
+
+
+def gyro_factor(gyro_sign: str) -> float:
+    """Sign sigma of the ``Omega x h`` term: -1 for ``"physical"``, +1 for ``"paper"``."""
+    if gyro_sign not in GYRO_SIGNS:
+        raise InputError(f"gyro sign must be one of {', '.join(GYRO_SIGNS)}, got {gyro_sign!r}")
+    return -1.0 if gyro_sign == "physical" else 1.0
+
+
+@dataclass(frozen=True)
+class StateLayout:
+    """Index layout of the plant state for ``n`` rotors."""
+
+    n_rotors: int
+
+    velocity_body = slice(0, 3)
+    omega_body = slice(3, 6)
+    quaternion_bg = slice(6, 10)
+    position_ned = slice(10, 13)
+
+    @property
+    def rotor_speed(self) -> slice:
+        return slice(13, 13 + self.n_rotors)
+
+    @property
+    def nx(self) -> int:
+        return 13 + self.n_rotors
+
+    @property
+    def names(self) -> list[str]:
+        return (
+            ["u_b", "v_b", "w_b", "p", "q", "r", "q0", "q1", "q2", "q3", "x_ned", "y_ned", "z_ned"]
+            + [f"w_rotor{i + 1}" for i in range(self.n_rotors)]
+        )
+
+
+def rotor_speed_rate(vehicle: Vehicle, w, u):
+    """Rotor acceleration ``w_dot`` (rad/s^2) from the DC-motor law, paper Eq. (7).
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+    w : casadi or array, (n,)
+        Rotor speeds, rad/s.
+    u : casadi or array, (n,)
+        Duty cycles.
+    """
+    m, r = vehicle.motor, vehicle.rotors
+    kt, res, vb = m.torque_constant, m.resistance, m.battery_voltage
+    j = ca.DM(r.inertia)
+    d = ca.DM(r.drag_coefficient)
+    tau = d * w**2
+    return (kt / res) * (u * vb - kt * w) / j - tau / j
+
+
+def body_wrench(vehicle: Vehicle, omega, w, w_dot, gyro_sign: str = "physical"):
+    """Rotor force and moment plus rotational damping in the body frame (paper Eqs. 8-9).
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+    omega : (3,) body rates, rad/s (FRD)
+    w : (n,) rotor speeds, rad/s
+    w_dot : (n,) rotor accelerations, rad/s^2 (reaction torque ``-s_i J_i w_dot_i e_z``)
+    gyro_sign : {"physical", "paper"}
+
+    Returns
+    -------
+    force_b : (3,) N, FRD
+    moment_b : (3,) N m, FRD (about the CG)
+    """
+    sigma = gyro_factor(gyro_sign)
+    r = vehicle.rotors
+    pos = ca.DM(r.position)
+    k = ca.DM(r.thrust_coefficient)
+    d = ca.DM(r.drag_coefficient)
+    j = ca.DM(r.inertia)
+    s = ca.DM(r.spin)
+    thrust = k * w**2
+    tau = d * w**2
+    total = ca.sum1(thrust)
+    force = -total * E_Z
+    # sum_i r_i x (-T_i e_z) = (-y_i T_i, x_i T_i, 0)
+    m_thrust = ca.vertcat(-ca.dot(pos[:, 1], thrust), ca.dot(pos[:, 0], thrust), 0)
+    yaw = -ca.dot(s, tau) - ca.dot(s * j, w_dot)
+    h = ca.dot(s * j, w) * E_Z
+    damping = ca.DM(vehicle.rotational_damping) * omega
+    moment = m_thrust + yaw * E_Z + sigma * ca.cross(omega, h) - damping
+    return force, moment
+
+
+def steady_duty(vehicle: Vehicle, w) -> np.ndarray:
+    """Duty cycle that holds rotor speed ``w`` (rad/s) constant (Eq. 7 with w_dot = 0)."""
+    m = vehicle.motor
+    w = np.asarray(w, dtype=float)
+    d = vehicle.rotors.drag_coefficient
+    return (m.torque_constant * w + m.resistance * d * w**2 / m.torque_constant) / m.battery_voltage
+
+
+class Plant:
+    """Continuous-time plant ``x_dot = f(x, u)`` as CasADi SX Functions.
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+    gyro_sign : {"physical", "paper"}, default "physical"
+        Sign of the rotor gyroscopic moment (spec decision 4).
+    damping : float or 3 floats, optional
+        Overrides ``vehicle.rotational_damping`` (N m s/rad) without editing the file.
+
+    Attributes
+    ----------
+    f : casadi.Function
+        ``f(x[13+n], u[n]) -> xdot``.
+    layout : StateLayout
+    """
+
+    def __init__(self, vehicle: Vehicle, gyro_sign: str = "physical", damping=None):
+        gyro_factor(gyro_sign)
+        if damping is not None:
+            vehicle = vehicle.with_damping(damping)
+        self.vehicle = vehicle
+        self.gyro_sign = gyro_sign
+        self.layout = StateLayout(vehicle.n_rotors)
+        x = ca.SX.sym("x", self.layout.nx)
+        u = ca.SX.sym("u", self.n_rotors)
+        self.f = ca.Function("f", [x, u], [self.xdot(x, u)], ["x", "u"], ["xdot"])
+
+    @property
+    def n_rotors(self) -> int:
+        return self.vehicle.n_rotors
+
+    @property
+    def nx(self) -> int:
+        return self.layout.nx
+
+    def xdot(self, x, u):
+        """Symbolic state derivative (works with SX and MX)."""
+        veh, lay = self.vehicle, self.layout
+        v = x[lay.velocity_body]
+        om = x[lay.omega_body]
+        q = x[lay.quaternion_bg]
+        w = x[lay.rotor_speed]
+        w_dot = rotor_speed_rate(veh, w, u)
+        force, moment = body_wrench(veh, om, w, w_dot, self.gyro_sign)
+        inertia = ca.DM(veh.inertia)
+        om_dot = ca.solve(inertia, moment - ca.cross(om, ca.mtimes(inertia, om)))
+        m_bg = dcm_from_quat(q)
+        v_dot = force / veh.mass + ca.mtimes(m_bg, ca.vertcat(0, 0, veh.gravity)) - ca.cross(om, v)
+        qn = q / ca.norm_2(q)
+        q_dot = 0.5 * ca.mtimes(quat_rate_matrix(om), qn) + (1 - ca.dot(q, q)) * qn
+        s_dot = ca.mtimes(m_bg.T, v)
+        return ca.vertcat(v_dot, om_dot, q_dot, s_dot, w_dot)
+
+    def heun(self, h: float, substeps: int = 1) -> ca.Function:
+        """Explicit Heun (ode2) step map ``F(x, u) -> x_next`` over ``h`` seconds.
+
+        Parameters
+        ----------
+        h : float
+            Step length, s (``substeps`` Heun steps of ``h/substeps`` each, input held).
+        """
+        if not h > 0 or substeps < 1:
+            raise InputError("Heun step needs h > 0 and substeps >= 1")
+        x = ca.SX.sym("x", self.nx)
+        u = ca.SX.sym("u", self.n_rotors)
+        dt = h / substeps
+        xk = x
+        for _ in range(substeps):
+            k1 = self.xdot(xk, u)
+            k2 = self.xdot(xk + dt * k1, u)
+            xk = xk + 0.5 * dt * (k1 + k2)
+        return ca.Function("heun", [x, u], [xk], ["x", "u"], ["x_next"])
+
+    def rk4(self, h: float, substeps: int = 1) -> ca.Function:
+        """Classical Runge-Kutta step map ``F(x, u) -> x_next`` (input held), for the OCP."""
+        x = ca.SX.sym("x", self.nx)
+        u = ca.SX.sym("u", self.n_rotors)
+        dt = h / substeps
+        xk = x
+        for _ in range(substeps):
+            k1 = self.xdot(xk, u)
+            k2 = self.xdot(xk + dt / 2 * k1, u)
+            k3 = self.xdot(xk + dt / 2 * k2, u)
+            k4 = self.xdot(xk + dt * k3, u)
+            xk = xk + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        return ca.Function("rk4", [x, u], [xk], ["x", "u"], ["x_next"])
+
+    def thrust_axis_ned(self, x):
+        """Rotor thrust direction (-z_b) in NED for a state ``x`` (NumPy, (nx,) or (N, nx))."""
+        from .frames import dcm_from_quat_np
+
+        q = np.asarray(x)[..., self.layout.quaternion_bg]
+        m = dcm_from_quat_np(q)
+        return -np.swapaxes(m, -1, -2)[..., :, 2]
