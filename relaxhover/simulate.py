@@ -1,0 +1,512 @@
+"""Closed-loop simulation: passive INDI/WLS controller + plant + rotor failures (issue 3, spec 1.10, 2).
+
+Timing (spec 1.10, decision 5)
+------------------------------
+The controller runs at ``Ts = controller.Ts`` (2.5 ms, 400 Hz). At ``t_k = k Ts`` it samples the true plant
+state (noise free) and computes the duty command ``u_cmd,k``, which is held over ``[t_k, t_k+1)`` (zero-order
+hold, no extra delay). The plant is integrated with ``m = plant_rate * Ts`` explicit Heun (ode2) steps of
+``h = 1/plant_rate`` per controller step (default 1200 Hz, m = 3; 800 Hz, m = 2, reproduces the authors'
+code). On plant step ``j`` (start time ``t_j = t_k + j h``) the plant input is ``u_cmd,k * f(t_j)**2`` with
+the failure factors ``f`` of :mod:`relaxhover.failures`, held over that plant step.
+
+One CasADi call per run
+-----------------------
+:func:`build_step_function` builds one SX Function per controller step (controller step, failure factors,
+``m`` Heun steps); :func:`build_run_function` unrolls it with ``mapaccum`` over all controller steps, with
+time, stick inputs and failure parameters as mapped inputs, so a whole run is a single call. ``jit=True``
+compiles the step Function with gcc (:func:`compile_function`; the shared object is cached under
+``~/.cache/relaxhover/jit`` by a hash of the serialized Function) and maps the compiled function; without a
+working compiler it warns and stays in the CasADi virtual machine.
+
+Records are taken at the controller rate: sample k holds the plant state at ``t_k``, the command computed
+from it, the duty actually applied at ``t_k`` and the controller diagnostics of step k.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import logging
+import os
+import shutil
+import subprocess
+import tempfile
+import time
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from .errors import InputError
+from .failures import failure_arrays, failure_factor_expr, validate_failures
+from .frames import dcm_from_quat_np
+from .io import load_npz, save_npz, versions
+from .metrics import LossCriteria, summarize
+from .plant import Plant
+from .scenarios import StickSchedule, get_scenario
+
+__all__ = [
+    "SimulationResult",
+    "simulate",
+    "run_closed_loop",
+    "substeps_for",
+    "build_step_function",
+    "build_run_function",
+    "compile_function",
+    "default_cache_dir",
+    "NPZ_KEYS",
+]
+
+log = logging.getLogger(__name__)
+
+NPZ_KEYS = (
+    "t",
+    "position_ned",
+    "velocity_ned",
+    "velocity_body",
+    "omega_body",
+    "quaternion_bg",
+    "motor_speed",
+    "duty_command",
+    "duty_applied",
+    "failure_factor",
+    "thrust_axis_ned",
+    "delta_w_z",
+    "wls_iterations",
+    "wls_converged",
+    "controller_diag",
+)
+
+
+@dataclass(frozen=True, eq=False)
+class SimulationResult:
+    """Time histories of a closed-loop run, sampled at the controller instants ``t_k``.
+
+    Attributes
+    ----------
+    t : (N,) s
+    position_ned : (N, 3) m, NED (z down)
+    velocity_ned : (N, 3) m/s, NED
+    velocity_body : (N, 3) m/s, FRD
+    omega_body : (N, 3) rad/s, body rates [p, q, r] (FRD)
+    quaternion_bg : (N, 4) q_bg, scalar first
+    motor_speed : (N, n) rad/s
+    duty_command : (N, n) controller output (before the failure factor)
+    duty_applied : (N, n) duty applied to the plant at t_k (command times f(t_k)^2)
+    failure_factor : (N, n) f(t_k)
+    thrust_axis_ned : (N, 3) unit thrust direction -z_b in NED (z < 0: up)
+    delta_w_z : (N,) adaptive vertical weight of paper Eq. (28)
+    wls_iterations : (N,) active-set iterations of the allocation
+    wls_converged : (N,) 1 if the allocation converged within the iteration cap
+    controller_diag : (N, nd) all controller diagnostics (names in ``meta["diag_names"]``)
+    meta : dict
+        Options, vehicle, gyro sign, failures, timings, versions, ``summary`` (see :mod:`relaxhover.metrics`).
+    """
+
+    t: np.ndarray
+    position_ned: np.ndarray
+    velocity_ned: np.ndarray
+    velocity_body: np.ndarray
+    omega_body: np.ndarray
+    quaternion_bg: np.ndarray
+    motor_speed: np.ndarray
+    duty_command: np.ndarray
+    duty_applied: np.ndarray
+    failure_factor: np.ndarray
+    thrust_axis_ned: np.ndarray
+    delta_w_z: np.ndarray
+    wls_iterations: np.ndarray
+    wls_converged: np.ndarray
+    controller_diag: np.ndarray
+    meta: dict = field(default_factory=dict)
+
+    @property
+    def summary(self) -> dict:
+        """Summary metrics stored at creation (``meta["summary"]``), recomputed if absent."""
+        return self.meta.get("summary") or summarize(self)
+
+    def diag(self, name: str) -> np.ndarray:
+        """One controller diagnostic by name."""
+        names = list(self.meta.get("diag_names", []))
+        if name not in names:
+            raise KeyError(f"no controller diagnostic {name!r} (have {names})")
+        return self.controller_diag[:, names.index(name)]
+
+    def to_npz(self, path) -> Path:
+        """Write ``path`` (.npz, keys :data:`NPZ_KEYS`) and ``path.meta.json`` atomically."""
+        arrays = {k: getattr(self, k) for k in NPZ_KEYS}
+        return save_npz(path, arrays, self.meta)
+
+    @classmethod
+    def from_npz(cls, path) -> SimulationResult:
+        arrays, meta = load_npz(path)
+        missing = [k for k in NPZ_KEYS if k not in arrays]
+        if missing:
+            raise InputError(f"{path}: not a relaxhover simulation result (missing {', '.join(missing)})")
+        return cls(**{k: arrays[k] for k in NPZ_KEYS}, meta=meta)
+
+
+# ----------------------------------------------------------------------------------------------- building
+
+
+def substeps_for(plant_rate: float, ts: float) -> int:
+    """Number of plant Heun steps per controller step; ``plant_rate * ts`` must be a positive integer."""
+    try:
+        rate = float(plant_rate)
+    except (TypeError, ValueError):
+        raise InputError(f"plant rate must be a number in Hz, got {plant_rate!r}") from None
+    m = rate * ts
+    if not np.isfinite(m) or m < 0.5 or abs(m - round(m)) > 1e-9 * max(1.0, m):
+        raise InputError(
+            f"plant rate {rate:g} Hz is not a positive integer multiple of the controller rate {1 / ts:g} Hz"
+        )
+    return int(round(m))
+
+
+def build_step_function(plant: Plant, controller, substeps: int) -> ca.Function:
+    """The per-controller-step SX Function of the closed loop.
+
+    ``cl_step(xc[nxc], x[nx], t, sticks[4], fail_time[n], fail_slew[n])
+    -> (xc_next, x_next, x_k, u_cmd, u_applied, factor, diag)``
+
+    ``x_k``, ``u_cmd``, ``u_applied = u_cmd * f(t)^2`` and ``factor = f(t)`` are the records at ``t``.
+
+    Parameters
+    ----------
+    plant : Plant
+    controller : object with ``Ts``, ``nxc`` and ``step``
+        (``ca.Function`` ``(xc, x, sticks) -> (u, xc', diag)``)
+    substeps : int
+        Heun steps per controller step.
+    """
+    n, nx = plant.n_rotors, plant.nx
+    ts = float(controller.Ts)
+    h = ts / substeps
+    xc = ca.SX.sym("xc", int(controller.nxc))
+    x = ca.SX.sym("x", nx)
+    t = ca.SX.sym("t")
+    sticks = ca.SX.sym("sticks", 4)
+    ftime = ca.SX.sym("fail_time", n)
+    fslew = ca.SX.sym("fail_slew", n)
+    u_cmd, xc_next, diag = controller.step(xc, x, sticks)
+    heun = plant.heun(h, 1)
+    xj = x
+    fac0 = None
+    for j in range(substeps):
+        fac = failure_factor_expr(t + j * h, ftime, fslew)
+        if j == 0:
+            fac0 = fac
+        xj = heun(xj, u_cmd * fac**2)
+    return ca.Function(
+        "cl_step",
+        [xc, x, t, sticks, ftime, fslew],
+        [xc_next, xj, x, u_cmd, u_cmd * fac0**2, fac0, diag],
+        ["xc", "x", "t", "sticks", "fail_time", "fail_slew"],
+        ["xc_next", "x_next", "x_k", "u_cmd", "u_applied", "factor", "diag"],
+    )
+
+
+def build_run_function(step: ca.Function, n_steps: int) -> ca.Function:
+    """``mapaccum`` of ``step`` over ``n_steps`` controller steps (xc and x accumulated), one call per run."""
+    return step.mapaccum("cl_run", int(n_steps), 2)
+
+
+def default_cache_dir() -> Path:
+    """``$RELAXHOVER_CACHE`` or ``~/.cache/relaxhover``, subfolder ``jit``."""
+    base = os.environ.get("RELAXHOVER_CACHE") or os.path.join(os.path.expanduser("~"), ".cache", "relaxhover")
+    return Path(base) / "jit"
+
+
+def compile_function(fn: ca.Function, cache_dir=None, cc: str | None = None, flags=("-O2",)):
+    """Compile ``fn`` to C with gcc and load it as a CasADi external, cached by content hash.
+
+    Returns ``(function, info)`` with ``info = {"jit": bool, "cached": bool, "compile_s": float, "path"}``.
+    Without a compiler (or if compilation fails) warns and returns ``fn`` itself (VM fallback).
+    """
+    cc = cc or os.environ.get("CC") or "gcc"
+    exe = shutil.which(cc)
+    if exe is None:
+        msg = f"jit: no C compiler {cc!r} found, running in the CasADi VM"
+        warnings.warn(msg, RuntimeWarning, stacklevel=2)
+        return fn, {"jit": False, "cached": False, "compile_s": 0.0, "path": None}
+    hasher = hashlib.sha256()
+    hasher.update(fn.serialize().encode())
+    hasher.update(f"{ca.__version__}|{exe}|{' '.join(flags)}".encode())
+    key = hasher.hexdigest()[:20]
+    cache = Path(cache_dir) if cache_dir is not None else default_cache_dir()
+    name = f"{fn.name()}_{key}"
+    so = cache / f"{name}.so"
+    t0 = time.perf_counter()
+    cached = so.is_file()
+    if not cached:
+        try:
+            cache.mkdir(parents=True, exist_ok=True)
+            with tempfile.TemporaryDirectory(dir=cache) as tmp:
+                cg = ca.CodeGenerator(f"{name}.c", {"with_header": False})
+                cg.add(fn)
+                cg.generate(tmp + os.sep)
+                tmp_so = Path(tmp) / f"{name}.so"
+                subprocess.run(
+                    [exe, *flags, "-fPIC", "-shared", str(Path(tmp) / f"{name}.c"), "-o", str(tmp_so), "-lm"],
+                    check=True,
+                    capture_output=True,
+                    text=True,
+                )
+                os.replace(tmp_so, so)
+        except (OSError, subprocess.CalledProcessError) as exc:
+            detail = getattr(exc, "stderr", "") or str(exc)
+            warnings.warn(
+                f"jit: compilation failed ({detail.strip().splitlines()[-1] if detail.strip() else exc}); "
+                "running in the CasADi VM",
+                RuntimeWarning,
+                stacklevel=2,
+            )
+            return fn, {"jit": False, "cached": False, "compile_s": time.perf_counter() - t0, "path": None}
+    ext = ca.external(fn.name(), str(so))
+    return ext, {"jit": True, "cached": cached, "compile_s": time.perf_counter() - t0, "path": str(so)}
+
+
+# ------------------------------------------------------------------------------------------------ running
+
+
+def run_closed_loop(
+    plant: Plant,
+    controller,
+    *,
+    duration: float,
+    failures=(),
+    sticks: StickSchedule | None = None,
+    plant_rate: float = 1200.0,
+    x0=None,
+    xc0=None,
+    u_trim=None,
+    jit: bool = False,
+    cache_dir=None,
+    step_function: ca.Function | None = None,
+) -> SimulationResult:
+    """Simulate ``plant`` under ``controller`` for ``duration`` seconds in one CasADi call.
+
+    Parameters
+    ----------
+    plant : Plant
+    controller : object
+        ``Ts``, ``nxc``, ``step``, ``diag_names`` and ``initial_state(x_plant, u_trim)`` (the
+        :class:`relaxhover.control.PassiveController` interface).
+    duration : float
+        s, > 0. Records at ``t_k = k Ts`` for ``k = 0 .. round(duration/Ts)``.
+    failures : iterable of MotorFailure (or ``"M@T[:S]"`` strings)
+    sticks : StickSchedule, optional (zero sticks if None)
+    plant_rate : float
+        Hz, an integer multiple of ``1/Ts``.
+    x0 : (nx,) plant state at t = 0; default the static hover trim of the healthy vehicle.
+    xc0 : (nxc,) controller state; default ``controller.initial_state(x0, u_trim)``.
+    u_trim : (n,) duty for the controller initialisation; default the hover-trim duty.
+    jit : bool
+        Compile the step Function with gcc (cached); VM fallback with a warning.
+    step_function : ca.Function, optional
+        A prebuilt :func:`build_step_function` result (must match ``plant_rate``).
+    """
+    from .trim import hover_trim
+
+    ts = float(controller.Ts)
+    try:
+        duration = float(duration)
+    except (TypeError, ValueError):
+        raise InputError(f"duration must be a number of seconds, got {duration!r}") from None
+    if not np.isfinite(duration) or duration <= 0:
+        raise InputError(f"duration must be a finite number > 0 s, got {duration:g}")
+    m = substeps_for(plant_rate, ts)
+    n, lay = plant.n_rotors, plant.layout
+    fails = validate_failures(failures, n)
+    if x0 is None or u_trim is None:
+        trim = hover_trim(plant.vehicle)
+        x0 = trim.state if x0 is None else x0
+        u_trim = trim.duty if u_trim is None else u_trim
+    x0 = np.asarray(x0, dtype=float).reshape(-1)
+    if x0.shape != (lay.nx,):
+        raise InputError(f"x0 must have {lay.nx} entries, got {x0.shape}")
+    xc0 = controller.initial_state(x0, np.asarray(u_trim, float)) if xc0 is None else xc0
+    xc0 = np.asarray(xc0, dtype=float).reshape(-1)
+
+    n_rec = int(round(duration / ts)) + 1
+    t = np.arange(n_rec) * ts
+    sched = sticks if sticks is not None else StickSchedule.zero()
+    stick_vals = sched.at(t)
+    ftime, fslew = failure_arrays(fails, n)
+
+    t_build = time.perf_counter()
+    step = step_function if step_function is not None else build_step_function(plant, controller, m)
+    info = {"jit": False, "cached": False, "compile_s": 0.0, "path": None}
+    if jit:
+        step, info = compile_function(step, cache_dir=cache_dir)
+    run = build_run_function(step, n_rec)
+    build_s = time.perf_counter() - t_build
+    t_run = time.perf_counter()
+    out = run(xc0, x0, ca.DM(t).T, ca.DM(stick_vals.T), ca.DM(ftime), ca.DM(fslew))
+    run_s = time.perf_counter() - t_run
+
+    xk = np.asarray(out[2]).T
+    u_cmd = np.asarray(out[3]).T
+    u_app = np.asarray(out[4]).T
+    fac = np.asarray(out[5]).T
+    diag = np.asarray(out[6]).T.reshape(n_rec, -1)
+    names = list(getattr(controller, "diag_names", []))
+
+    def dcol(name, default):
+        return diag[:, names.index(name)] if name in names else np.full(n_rec, default)
+
+    q = xk[:, lay.quaternion_bg]
+    m_bg = dcm_from_quat_np(q)
+    v_b = xk[:, lay.velocity_body]
+    res = SimulationResult(
+        t=t,
+        position_ned=xk[:, lay.position_ned],
+        velocity_ned=np.einsum("nji,nj->ni", m_bg, v_b),
+        velocity_body=v_b,
+        omega_body=xk[:, lay.omega_body],
+        quaternion_bg=q,
+        motor_speed=xk[:, lay.rotor_speed],
+        duty_command=u_cmd,
+        duty_applied=u_app,
+        failure_factor=fac,
+        thrust_axis_ned=-m_bg[:, 2, :],
+        delta_w_z=dcol("delta_w_z", np.nan),
+        wls_iterations=dcol("wls_iterations", np.nan),
+        wls_converged=dcol("wls_converged", 1.0),
+        controller_diag=diag,
+        meta={
+            "diag_names": names,
+            "controller_rate_hz": 1.0 / ts,
+            "plant_rate_hz": float(plant_rate),
+            "plant_substeps": m,
+            "integrator": "heun",
+            "failures": [f.to_dict() for f in fails],
+            "sticks": sched.to_dict(),
+            "gyro_sign": plant.gyro_sign,
+            "damping": plant.vehicle.rotational_damping.tolist(),
+            "x0": x0.tolist(),
+            "timing": {"build_s": build_s, "run_s": run_s, **info},
+        },
+    )
+    bad = np.flatnonzero(res.wls_converged < 0.5)
+    if bad.size:
+        log.warning(
+            "WLS allocation did not converge in %d of %d controller steps (first at t = %s s)",
+            bad.size,
+            n_rec,
+            ", ".join(f"{t[i]:.4f}" for i in bad[:5]),
+        )
+    return res
+
+
+def simulate(
+    vehicle="minnie",
+    scenario="hover",
+    failures=None,
+    duration=None,
+    damping=None,
+    gyro_sign: str = "physical",
+    plant_rate: float = 1200.0,
+    jit: bool = False,
+    sticks: StickSchedule | None = None,
+    controller_params=None,
+    x0=None,
+    gyro_range_deg_s: float = 2000.0,
+    loss_criteria: LossCriteria | None = None,
+    cache_dir=None,
+) -> SimulationResult:
+    """Closed-loop run of the passive INDI/WLS controller (spec section 3) on the plant (section 1).
+
+    Parameters
+    ----------
+    vehicle : str, Path or Vehicle
+        Bundled name or vehicle file (default ``minnie``).
+    scenario : str or Scenario
+        ``hover``, ``double``, ``fig7``, ``triple-simultaneous`` or ``square``
+        (:mod:`relaxhover.scenarios`): default failures, damping, duration and sticks.
+    failures : iterable, optional
+        Replaces the scenario's failures (``[]`` = none); MotorFailure, ``"M@T[:SLEW]"`` or tuples.
+    duration : float, optional
+        s; default the scenario's.
+    damping : float or 3 floats, optional
+        Gamma, N m s/rad; default the scenario's, else the vehicle file's.
+    gyro_sign : {"physical", "paper"}
+        Sign of the rotor gyroscopic moment (spec decision 4).
+    plant_rate : float
+        Heun rate, Hz (default 1200; 800 reproduces the authors' code).
+    jit : bool
+        gcc-compile the step Function (cached; VM fallback with a warning).
+    sticks : StickSchedule, optional
+        Replaces the scenario's stick schedule.
+    controller_params : ControllerParams, optional
+    x0 : (13+n,) optional initial plant state (default: healthy hover trim at the origin).
+    gyro_range_deg_s : float
+        Gyro range for ``first_gyro_saturation_time`` (default 2000 deg/s).
+    loss_criteria : LossCriteria, optional
+
+    Returns
+    -------
+    SimulationResult
+        With ``meta`` holding all options, the vehicle, versions and the summary metrics.
+    """
+    from .control import PassiveController
+    from .vehicle import load_vehicle
+
+    sc = get_scenario(scenario)
+    veh = load_vehicle(vehicle)
+    gamma = damping if damping is not None else sc.damping
+    if gamma is not None:
+        veh = veh.with_damping(gamma)
+    fails = sc.failures if failures is None else tuple(failures)
+    fails = validate_failures(fails, veh.n_rotors)
+    dur = sc.duration if duration is None else duration
+    sched = sticks if sticks is not None else sc.sticks
+    plant = Plant(veh, gyro_sign=gyro_sign)
+    ctrl = PassiveController(veh, params=controller_params)
+    res = run_closed_loop(
+        plant,
+        ctrl,
+        duration=dur,
+        failures=fails,
+        sticks=sched,
+        plant_rate=plant_rate,
+        x0=x0,
+        jit=jit,
+        cache_dir=cache_dir,
+    )
+    params = getattr(ctrl, "params", controller_params)
+    meta = dict(res.meta)
+    meta.update(
+        {
+            "kind": "relaxhover.simulate",
+            "scenario": sc.name,
+            "scenario_definition": sc.to_dict(),
+            "options": {
+                "scenario": sc.name,
+                "failures": [str(f) for f in fails],
+                "duration": float(dur),
+                "damping": None if gamma is None else np.atleast_1d(gamma).tolist(),
+                "gyro_sign": gyro_sign,
+                "plant_rate": float(plant_rate),
+                "jit": bool(jit),
+                "gyro_range_deg_s": float(gyro_range_deg_s),
+            },
+            "vehicle": veh.to_dict(),
+            "controller_params": _params_dict(params),
+            "versions": versions(),
+        }
+    )
+    res = dataclasses.replace(res, meta=meta)
+    meta["summary"] = summarize(res, gyro_range_deg_s=gyro_range_deg_s, criteria=loss_criteria)
+    return res
+
+
+def _params_dict(params):
+    if params is None:
+        return None
+    if dataclasses.is_dataclass(params):
+        items = dataclasses.asdict(params).items()
+        return {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in items}
+    return str(params)
