@@ -1,0 +1,144 @@
+"""``relaxhover simulate``: closed-loop run of the passive INDI/WLS controller with rotor failures.
+
+A thin layer over :func:`relaxhover.simulate.simulate`; writes ``--out`` (npz + meta.json, atomic)
+and ``--plot`` (PNG, Fig. 7 panels) only after a successful run.
+"""
+
+from __future__ import annotations
+
+import math
+
+from ..errors import InputError
+from .common import add_vehicle_args, parse_damping, print_json
+
+__all__ = ["register", "run"]
+
+
+def register(subparsers):
+    p = subparsers.add_parser(
+        "simulate",
+        help="closed-loop simulation with rotor failures (passive INDI + WLS)",
+        description="Simulate the passive INDI/WLS controller (Beyer et al. 2022) on the plant with rotor "
+        "failures. Scenarios: hover, double (2,4 @ 1 s), fig7 (2,4 @ 1 s, 3 @ 2 s, Gamma 0.0019), "
+        "triple-simultaneous (2,3,4 @ 1 s), square (2,4 @ 1 s, 5 m square by sticks, Gamma 2.898e-3).",
+    )
+    add_vehicle_args(p)
+    p.add_argument(
+        "--scenario",
+        default="hover",
+        metavar="NAME",
+        help="hover | double | fig7 | triple-simultaneous | square (default: hover)",
+    )
+    p.add_argument(
+        "--fail",
+        action="append",
+        default=None,
+        metavar="M@T[:SLEW]",
+        help="fail motor M (1-based) at T s, abruptly or with the failure factor falling at SLEW 1/s; "
+        "repeatable; replaces the scenario's failures",
+    )
+    p.add_argument("--duration", default=None, metavar="S", help="run length in s (default: the scenario's)")
+    p.add_argument(
+        "--plant-rate",
+        default="1200",
+        metavar="HZ",
+        help="Heun integration rate, an integer multiple of 400 Hz (default 1200; 800 = authors' code)",
+    )
+    p.add_argument("--gyro-range", default="2000", metavar="DEG_S", help="gyro range in deg/s (default 2000)")
+    p.add_argument("--jit", action="store_true", help="compile the closed loop with gcc (cached)")
+    p.add_argument("--out", default=None, metavar="FILE.npz", help="write the time histories (+ .meta.json)")
+    p.add_argument("--plot", default=None, metavar="FILE.png", help="draw the Fig. 7 panels")
+    p.add_argument("--json", action="store_true", help="print the summary metrics and options as JSON")
+    p.set_defaults(func=run)
+    return p
+
+
+def _positive(text, option):
+    try:
+        v = float(text)
+    except (TypeError, ValueError):
+        raise InputError(f"{option}: expected a number, got {text!r}") from None
+    if not math.isfinite(v) or v <= 0:
+        raise InputError(f"{option}: must be a finite number > 0, got {text!r}")
+    return v
+
+
+def run(args) -> int:
+    from ..failures import parse_failure, validate_failures
+    from ..scenarios import get_scenario
+    from ..vehicle import load_vehicle
+
+    scenario = get_scenario(args.scenario)
+    vehicle = load_vehicle(args.vehicle)
+    damping = parse_damping(args.damping)
+    failures = None
+    if args.fail is not None:
+        failures = validate_failures([parse_failure(f) for f in args.fail], vehicle.n_rotors)
+    else:
+        validate_failures(scenario.failures, vehicle.n_rotors)
+    duration = None if args.duration is None else _positive(args.duration, "--duration")
+    plant_rate = _positive(args.plant_rate, "--plant-rate")
+    gyro_range = _positive(args.gyro_range, "--gyro-range")
+    for path, ext, opt in ((args.out, ".npz", "--out"), (args.plot, ".png", "--plot")):
+        if path is not None and not str(path).endswith(ext):
+            raise InputError(f"{opt}: file name must end in {ext}, got {path!r}")
+
+    from ..simulate import simulate
+
+    res = simulate(
+        vehicle,
+        scenario=scenario,
+        failures=failures,
+        duration=duration,
+        damping=None if damping is None else (damping[0] if len(damping) == 1 else damping),
+        gyro_sign=args.gyro_sign,
+        plant_rate=plant_rate,
+        jit=args.jit,
+        gyro_range_deg_s=gyro_range,
+    )
+    if args.out:
+        res.to_npz(args.out)
+    if args.plot:
+        from ..plotting import save_fig7
+
+        save_fig7(res, args.plot)
+    summary, opts = res.summary, res.meta["options"]
+    if args.json:
+        print_json({"options": opts, "vehicle": vehicle.name, "summary": summary, "timing": res.meta["timing"]})
+        return 0
+    print(_human(res, vehicle.name))
+    return 0
+
+
+def _fmt(v, unit, spec=".3f"):
+    return "n/a" if v is None else f"{v:{spec}} {unit}"
+
+
+def _human(res, vname) -> str:
+    s, o = res.summary, res.meta["options"]
+    fails = ", ".join(o["failures"]) or "none"
+    damp = "vehicle file" if o["damping"] is None else ", ".join(f"{g:g}" for g in o["damping"])
+    rates = s["max_abs_rates"]
+    sat = s["first_gyro_saturation_time"]
+    status = f"LOST ({s['lost_reason']})" if s["lost"] else "recovered"
+    lines = [
+        f"relaxhover simulate: {vname}, scenario {o['scenario']}, {o['duration']:g} s, gyro sign {o['gyro_sign']}, "
+        f"Gamma {damp} N m s/rad, plant {o['plant_rate']:g} Hz",
+        f"  failures (motor@time[:slew]): {fails}",
+        f"  outcome: {status}",
+        f"  max altitude loss {_fmt(s['max_altitude_loss'], 'm')}, final altitude offset "
+        f"{_fmt(s['final_altitude_offset'], 'm')}, max horizontal deviation {_fmt(s['max_horizontal_deviation'], 'm')}",
+        "  max |p|, |q|, |r|: "
+        + ("n/a" if rates[0] is None else ", ".join(f"{v:.1f}" for v in rates) + " rad/s")
+        + f"; steady spin rate {_fmt(s['steady_spin_rate'], 'rad/s', '.2f')}",
+        f"  gyro range {s['gyro_range_deg_s']:g} deg/s: "
+        + ("not exceeded" if sat is None else f"exceeded first at t = {sat:.3f} s"),
+    ]
+    if s["wls_not_converged_steps"]:
+        lines.append(f"  warning: WLS allocation not converged in {s['wls_not_converged_steps']} steps")
+    t = res.meta["timing"]
+    lines.append(
+        f"  run time {t['run_s']:.2f} s ({res.t[-1] / max(t['run_s'], 1e-9):.0f}x real time), "
+        f"build {t['build_s']:.2f} s" + (", jit" if t["jit"] else "")
+    )
+    return "\n".join(lines)
