@@ -1,0 +1,256 @@
+"""Weighted-least-squares control allocation, QCAT ``wls_alloc`` semantics (spec 3.10, paper Eq. 20).
+
+Problem (QCAT form; W_v enters squared)::
+
+    min_u  || W_u (u - u_d) ||^2 + gamma || W_v (B u - v) ||^2     s.t.  u_min <= u <= u_max
+    <=>    min_u || A u - b ||^2,  A = [sqrt(gamma) W_v B; W_u],  b = [sqrt(gamma) W_v v; W_u u_d]
+
+Active-set solver of Haerkegaard's QCAT ``wls_alloc``: start at the box centre with an empty working
+set ``W = 0`` (all variables free); each iteration solves the equality-constrained least-squares
+problem for the free variables; if the full step is feasible it is taken and the Lagrange multipliers
+``lambda = W .* (A^T d)`` are checked (optimal if all ``lambda >= -tol``, otherwise the constraint with
+the most negative multiplier leaves the working set); otherwise the largest feasible fraction of the
+step is taken and the blocking variable is fixed at its bound (``W_i = sign(p_i)``). Ties go to the
+lowest index (MATLAB ``min``).
+
+Two implementations with identical iterates:
+
+* :func:`wls_alloc_numpy` -- plain NumPy, Python branching, ``numpy.linalg.lstsq`` on the free columns
+  (the reference for the tests);
+* :func:`wls_alloc_sx` -- branch-free CasADi SX with a fixed number of unrolled iterations
+  (``if_else``), for the compiled controller step. The least-squares sub-problem is solved exactly for
+  the free variables by a Householder QR of a masked, fixed-size matrix: the column of a fixed variable
+  i is replaced by the unit vector of its own W_u row (which has no other non-zero since W_u is
+  diagonal) and that row's residual is set to 0, so the problem decouples exactly into the free-variable
+  least squares and ``p_i = 0``.
+
+Both differ from the literal QCAT code in two places that are exact in exact arithmetic: the residual
+``d = b - A u`` is recomputed after each step instead of updated incrementally, and a variable that
+blocks a step is set exactly to its bound (QCAT lands there up to rounding).
+
+Iteration cap of the SX solver: QCAT allows 100 iterations. For n free variables the solver needs at
+most one iteration per bound it activates or releases plus one; in the reference scenarios (hover,
+double failure 2+4, Fig. 7 successive triple failure, simultaneous triple failure, both gyro signs) the
+largest count met was small (see ``ControllerParams.wls_max_iter`` and the report of issue 3). Steps
+that hit the cap return the current feasible iterate and ``converged = 0``, which the simulator logs.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+__all__ = ["wls_alloc_numpy", "wls_alloc_sx", "wls_function", "stack_problem"]
+
+EPS = float(np.finfo(float).eps)
+
+
+def stack_problem(B, v, Wv, Wu, ud, gamma):
+    """Stacked least-squares data ``A = [sqrt(gamma) W_v B; W_u]``, ``b = [sqrt(gamma) W_v v; W_u u_d]``.
+
+    Works for NumPy arrays (``Wv``, ``Wu`` given as 1-D diagonals).
+    """
+    B = np.asarray(B, dtype=float)
+    sg = np.sqrt(gamma)
+    wv = np.asarray(Wv, dtype=float)
+    wu = np.broadcast_to(np.asarray(Wu, dtype=float), (B.shape[1],))
+    A = np.vstack([sg * wv[:, None] * B, np.diag(wu)])
+    b = np.concatenate([sg * wv * np.asarray(v, dtype=float), wu * np.asarray(ud, dtype=float)])
+    return A, b
+
+
+def wls_alloc_numpy(B, v, umin, umax, Wv, Wu, ud, gamma, imax=100, tol=EPS, u=None, W=None):
+    """QCAT ``wls_alloc`` in NumPy (reference implementation).
+
+    Parameters
+    ----------
+    B : (k, m) control effectiveness
+    v : (k,) pseudo-control demand
+    umin, umax : (m,) bounds (``umin <= umax``; equal bounds pin a variable)
+    Wv : (k,) diagonal of W_v;  Wu : scalar or (m,) diagonal of W_u (positive)
+    ud : (m,) desired input;  gamma : float, weight of the primary objective
+    imax : int, iteration limit (QCAT default 100)
+    tol : float, optimality test ``lambda >= -tol`` (QCAT: eps)
+    u, W : optional start point and working set (default box centre, all free)
+
+    Returns
+    -------
+    u : (m,) solution (or last iterate)
+    W : (m,) working set (-1 lower bound, +1 upper bound, 0 free)
+    iterations : int, iterations used (``imax`` if not converged)
+    converged : bool
+    """
+    A, b = stack_problem(B, v, Wv, Wu, ud, gamma)
+    umin = np.asarray(umin, dtype=float)
+    umax = np.asarray(umax, dtype=float)
+    m = A.shape[1]
+    u = (umin + umax) / 2 if u is None else np.array(u, dtype=float)
+    W = np.zeros(m) if W is None else np.array(W, dtype=float)
+    d = b - A @ u
+    for it in range(1, imax + 1):
+        free = W == 0
+        p = np.zeros(m)
+        if np.any(free):
+            p[free] = np.linalg.lstsq(A[:, free], d, rcond=None)[0]
+        u_opt = u + p
+        infeasible = ((u_opt < umin) | (u_opt > umax)) & free
+        if not np.any(infeasible):
+            u = u_opt
+            d = b - A @ u
+            lam = W * (A.T @ d)
+            if np.all(lam >= -tol):
+                return u, W, it, True
+            W[int(np.argmin(lam))] = 0.0
+        else:
+            dist = np.ones(m)
+            i_lo = free & (p < 0)
+            i_hi = free & (p > 0)
+            dist[i_lo] = (umin[i_lo] - u[i_lo]) / p[i_lo]
+            dist[i_hi] = (umax[i_hi] - u[i_hi]) / p[i_hi]
+            i_a = int(np.argmin(dist))
+            u = u + dist[i_a] * p
+            u[i_a] = umin[i_a] if p[i_a] < 0 else umax[i_a]
+            d = b - A @ u
+            W[i_a] = np.sign(p[i_a])
+    return u, W, imax, False
+
+
+def _householder_lstsq(rows, rhs):
+    """Least-squares solution of a full-column-rank (r x m) system given as lists of SX scalars."""
+    R = [list(row) for row in rows]
+    y = list(rhs)
+    nr, m = len(R), len(R[0])
+    for j in range(m):
+        col = [R[i][j] for i in range(j, nr)]
+        normx = ca.sqrt(sum(c * c for c in col))
+        x0 = col[0]
+        alpha = ca.if_else(x0 >= 0, -normx, normx)
+        v = [x0 - alpha] + col[1:]
+        vtv = 2.0 * normx * (normx + ca.fabs(x0))
+        beta = ca.if_else(vtv > 0, 2.0 / vtv, 0.0)
+        for c in range(j + 1, m):
+            s = beta * sum(v[i - j] * R[i][c] for i in range(j, nr))
+            for i in range(j, nr):
+                R[i][c] = R[i][c] - s * v[i - j]
+        s = beta * sum(v[i - j] * y[i] for i in range(j, nr))
+        for i in range(j, nr):
+            y[i] = y[i] - s * v[i - j]
+        R[j][j] = alpha
+    p = [None] * m
+    for j in reversed(range(m)):
+        acc = y[j] - sum((R[j][c] * p[c] for c in range(j + 1, m)), ca.SX(0))
+        p[j] = acc / R[j][j]
+    return p
+
+
+def _argmin_onehot(vals):
+    """Minimum and one-hot indicator of its first occurrence (branch-free)."""
+    best = vals[0]
+    onehot = [ca.SX(1.0)] + [ca.SX(0.0)] * (len(vals) - 1)
+    for i in range(1, len(vals)):
+        c = vals[i] < best
+        best = ca.if_else(c, vals[i], best)
+        onehot = [ca.if_else(c, 1.0 if j == i else 0.0, onehot[j]) for j in range(len(vals))]
+    return best, onehot
+
+
+def wls_alloc_sx(B, v, umin, umax, Wv, Wu, ud, gamma, n_iter, tol=EPS):
+    """Branch-free QCAT ``wls_alloc`` in CasADi SX with ``n_iter`` unrolled active-set iterations.
+
+    Parameters
+    ----------
+    B : SX/DM (k, m); v : (k,); umin, umax, ud : (m,)
+    Wv : SX/DM (k,) diagonal of W_v; Wu : float or (m,) positive diagonal of W_u
+    gamma : SX/float, weight of the primary objective
+    n_iter : int, number of iterations (the cap)
+    tol : float, optimality test ``lambda >= -tol``
+
+    Returns
+    -------
+    u : SX (m,), solution or the iterate after ``n_iter`` iterations
+    iterations : SX, iterations used (``n_iter`` when not converged)
+    converged : SX, 1.0 if the optimality test passed within the cap, else 0.0
+    """
+    B = ca.SX(B)
+    k, m = B.shape
+    sg = ca.sqrt(gamma)
+    wv = ca.SX(Wv)
+    wu = np.broadcast_to(np.asarray(Wu, dtype=float), (m,)) if not isinstance(Wu, ca.SX) else Wu
+    A_top = [[sg * wv[i] * B[i, j] for j in range(m)] for i in range(k)]
+    A_bot = [[(ca.SX(wu[i]) if i == j else ca.SX(0.0)) for j in range(m)] for i in range(m)]
+    A = A_top + A_bot
+    b = [sg * wv[i] * v[i] for i in range(k)] + [wu[i] * ud[i] for i in range(m)]
+    lo = [umin[i] for i in range(m)]
+    hi = [umax[i] for i in range(m)]
+    u = [(lo[i] + hi[i]) / 2 for i in range(m)]
+    W = [ca.SX(0.0)] * m
+    done = ca.SX(0.0)
+    iters = ca.SX(0.0)
+    nr = k + m
+
+    def residual(uu):
+        return [b[r] - sum(A[r][j] * uu[j] for j in range(m) if not _is_zero(A[r][j])) for r in range(nr)]
+
+    for _ in range(n_iter):
+        free = [ca.if_else(W[i] == 0, 1.0, 0.0) for i in range(m)]
+        d = residual(u)
+        rows = [[A[r][j] * free[j] for j in range(m)] for r in range(k)]
+        rows += [[(A[k + i][i] * free[i] + (1 - free[i])) if i == j else ca.SX(0.0) for j in range(m)]
+                 for i in range(m)]
+        rhs = d[:k] + [d[k + i] * free[i] for i in range(m)]
+        p = [pi * fi for pi, fi in zip(_householder_lstsq(rows, rhs), free, strict=True)]
+        u_opt = [u[i] + p[i] for i in range(m)]
+        n_infeasible = sum(free[i] * ca.if_else(ca.logic_or(u_opt[i] < lo[i], u_opt[i] > hi[i]), 1.0, 0.0)
+                           for i in range(m))
+        infeasible = n_infeasible > 0
+        # feasible branch: accept the step, test the multipliers
+        d1 = residual(u_opt)
+        lam = [W[j] * sum(A[r][j] * d1[r] for r in range(nr) if not _is_zero(A[r][j])) for j in range(m)]
+        optimal = sum(ca.if_else(lam[j] >= -tol, 0.0, 1.0) for j in range(m)) == 0
+        _, neg = _argmin_onehot(lam)
+        W_feas = [ca.if_else(optimal, W[j], W[j] * (1 - neg[j])) for j in range(m)]
+        # infeasible branch: step to the first bound, fix the blocking variable
+        dist = []
+        for i in range(m):
+            dl = (lo[i] - u[i]) / ca.if_else(p[i] < 0, p[i], -1.0)
+            dh = (hi[i] - u[i]) / ca.if_else(p[i] > 0, p[i], 1.0)
+            dist.append(ca.if_else(free[i] * (p[i] < 0), dl, ca.if_else(free[i] * (p[i] > 0), dh, 1.0)))
+        alpha, blk = _argmin_onehot(dist)
+        sgn = [ca.if_else(p[i] < 0, -1.0, 1.0) for i in range(m)]
+        u_inf = [ca.if_else(blk[i], ca.if_else(p[i] < 0, lo[i], hi[i]), u[i] + alpha * p[i]) for i in range(m)]
+        W_inf = [ca.if_else(blk[i], sgn[i], W[i]) for i in range(m)]
+        active = 1 - done
+        u = [ca.if_else(active, ca.if_else(infeasible, u_inf[i], u_opt[i]), u[i]) for i in range(m)]
+        W = [ca.if_else(active, ca.if_else(infeasible, W_inf[i], W_feas[i]), W[i]) for i in range(m)]
+        done = ca.if_else(done, 1.0, ca.if_else(infeasible, 0.0, ca.if_else(optimal, 1.0, 0.0)))
+        iters = iters + active
+    return ca.vertcat(*u), iters, done
+
+
+def _is_zero(e) -> bool:
+    """True for a structural/constant zero SX scalar (skipped in sums)."""
+    return isinstance(e, ca.SX) and e.is_zero()
+
+
+def wls_function(k: int, m: int, n_iter: int, tol=EPS, name="wls_alloc") -> ca.Function:
+    """A stand-alone CasADi Function of :func:`wls_alloc_sx` (for tests and benchmarks).
+
+    Inputs ``(B[k x m], v[k], umin[m], umax[m], Wv[k], Wu[m], ud[m], gamma)``, outputs
+    ``(u[m], iterations, converged)``.
+    """
+    B = ca.SX.sym("B", k, m)
+    v = ca.SX.sym("v", k)
+    umin = ca.SX.sym("umin", m)
+    umax = ca.SX.sym("umax", m)
+    wv = ca.SX.sym("Wv", k)
+    wu = ca.SX.sym("Wu", m)
+    ud = ca.SX.sym("ud", m)
+    gamma = ca.SX.sym("gamma")
+    u, it, conv = wls_alloc_sx(B, v, umin, umax, wv, wu, ud, gamma, n_iter, tol)
+    return ca.Function(
+        name,
+        [B, v, umin, umax, wv, wu, ud, gamma],
+        [u, it, conv],
+        ["B", "v", "umin", "umax", "Wv", "Wu", "ud", "gamma"],
+        ["u", "iterations", "converged"],
+    )
