@@ -288,7 +288,7 @@ class _Problem:
                 f = (self.z[3] / 10.0) ** 2
             f = f + 1e-8 * ca.dot(v, v)  # selects V = 0 when lambda = 0 (V undetermined there)
             opts = {
-                "ipopt": {"print_level": 0, "tol": 1e-12, "constr_viol_tol": 1e-11, "max_iter": 100,
+                "ipopt": {"print_level": 0, "tol": 1e-10, "constr_viol_tol": 1e-11, "max_iter": 100,
                           "sb": "yes"},
                 "print_time": False,
                 "error_on_fail": False,

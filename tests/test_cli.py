@@ -1,0 +1,77 @@
+"""CLI frame and the equilibrium subcommand: JSON schema, exit codes, one-line errors."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from relaxhover.cli import main
+
+KEYS = {
+    "vehicle": str, "failed": list, "gyro_sign": str, "objective": str, "exists": bool, "feasible": bool,
+    "omega_body": list, "spin_rate": float, "thrust_axis_body": list, "tilt_deg": float, "rotor_speed": list,
+    "thrust": list, "duty": list, "power": float, "residual": float,
+}  # fmt: skip
+
+
+def run_cli(capsys, *argv):
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_equilibrium_json_keys_and_types(capsys):
+    code, out, err = run_cli(capsys, "equilibrium", "--failed", "2,3,4", "--json")
+    assert code == 0, err
+    obj = json.loads(out)
+    assert set(obj) == set(KEYS)
+    for k, t in KEYS.items():
+        assert isinstance(obj[k], t), k
+    assert obj["failed"] == [2, 3, 4] and obj["vehicle"] == "minnie" and obj["gyro_sign"] == "physical"
+    assert len(obj["omega_body"]) == 3 and len(obj["rotor_speed"]) == 4 and obj["rotor_speed"][1] == 0.0
+
+
+def test_equilibrium_all_json_and_table(capsys):
+    code, out, _ = run_cli(capsys, "equilibrium", "--all", "--json", "--gyro-sign", "paper", "--damping", "0.0019")
+    assert code == 0
+    objs = json.loads(out)
+    assert len(objs) == 15 and all(set(o) == set(KEYS) for o in objs)
+    assert all(o["gyro_sign"] == "paper" for o in objs)
+    code, out, _ = run_cli(capsys, "equilibrium", "--failed", "2,4", "--thrust-ratio", "1/3=1.05")
+    assert code == 0 and "2,4" in out and "residual" in out
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["equilibrium", "--failed", "5"],
+        ["equilibrium", "--failed", "2,2"],
+        ["equilibrium", "--failed", "1,2,3,4"],
+        ["equilibrium", "--failed", "x"],
+        ["equilibrium", "--vehicle", "does-not-exist.toml"],
+        ["equilibrium", "--damping", "-1"],
+        ["equilibrium", "--failed", "2,4", "--thrust-ratio", "2/1=1"],
+        ["equilibrium", "--failed", "2,4", "--thrust-ratio", "1/3"],
+        ["equilibrium", "--objective", "fastest"],
+        ["equilibrium", "--all", "--failed", "2"],
+    ],
+)
+def test_bad_input_exit_2_one_line(capsys, argv):
+    with pytest.raises(SystemExit) as exc_info:  # argparse errors exit directly
+        code = main(argv)
+        raise SystemExit(code)
+    assert exc_info.value.code == 2
+    _, err = capsys.readouterr()
+    assert len(err.strip().splitlines()) == 1 and "error" in err
+
+
+def test_malformed_toml_through_subprocess_has_no_traceback(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("name = 'x'\nmass = [\n")
+    proc = subprocess.run(
+        [sys.executable, "-m", "relaxhover", "equilibrium", "--vehicle", str(bad)], capture_output=True, text=True
+    )
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+    assert "bad.toml" in proc.stderr
