@@ -232,11 +232,11 @@ def _is_zero(e) -> bool:
     return isinstance(e, ca.SX) and e.is_zero()
 
 
-def wls_function(k: int, m: int, n_iter: int, tol=EPS, name="wls_alloc") -> ca.Function:
+def wls_function(k: int, m: int, n_iter: int, tol=EPS, name="wls_alloc", opts=None) -> ca.Function:
     """A stand-alone CasADi Function of :func:`wls_alloc_sx` (for tests and benchmarks).
 
-    Inputs ``(B[k x m], v[k], umin[m], umax[m], Wv[k], Wu[m], ud[m], gamma)``, outputs
-    ``(u[m], iterations, converged)``.
+    ``opts`` is passed to ``casadi.Function`` (e.g. the jit options). Inputs ``(B[k x m], v[k],
+    umin[m], umax[m], Wv[k], Wu[m], ud[m], gamma)``, outputs ``(u[m], iterations, converged)``.
     """
     B = ca.SX.sym("B", k, m)
     v = ca.SX.sym("v", k)
@@ -253,4 +253,5 @@ def wls_function(k: int, m: int, n_iter: int, tol=EPS, name="wls_alloc") -> ca.F
         [u, it, conv],
         ["B", "v", "umin", "umax", "Wv", "Wu", "ud", "gamma"],
         ["u", "iterations", "converged"],
+        {} if opts is None else opts,
     )
