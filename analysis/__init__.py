@@ -1,0 +1,14 @@
+"""Design and analysis scripts of relaxhover (paper section 3, spec sections 3-4).
+
+Modules
+-------
+gains
+    Feedback-gain design on the ideally inverted chain of integrators with a first-order lag
+    (LQR of spec section 4, pole placement), reference models and their delay filters.
+loops
+    Loop analysis of the discrete inner INDI loop at Ts = 2.5 ms (python-control).
+stability
+    Floquet stability of the passive closed loop at the relaxed hover.
+"""
+
+__all__ = ["gains", "loops", "stability"]
