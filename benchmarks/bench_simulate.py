@@ -24,7 +24,13 @@ from relaxhover.control import PassiveController
 from relaxhover.failures import failure_arrays
 from relaxhover.plant import Plant
 from relaxhover.scenarios import get_scenario
-from relaxhover.simulate import build_step_function, compile_function, run_closed_loop, substeps_for
+from relaxhover.simulate import (
+    JIT_FLAGS,
+    build_step_function,
+    compile_function,
+    run_closed_loop,
+    substeps_for,
+)
 from relaxhover.trim import hover_trim
 from relaxhover.vehicle import load_vehicle
 
@@ -106,7 +112,8 @@ def main():
     print(f"{'jit (gcc), one call':<28}{t_jit:>10.3f}{run_jit:>10.3f}{sim / t_jit:>14.0f}")
     print(f"{'Python loop, VM per step':<28}{t_loop:>10.3f}{t_loop:>10.3f}{sim / t_loop:>14.0f}")
     print()
-    print(f"jit compile (gcc {' '.join(['-O2'])}): {t_compile:.1f} s ({'cached' if info['cached'] else 'fresh build'})")
+    state = "cached" if info["cached"] else "fresh build"
+    print(f"jit compile (gcc {' '.join(JIT_FLAGS)}): {t_compile:.1f} s ({state})")
     print(f"ratios: jit/VM {t_vm / t_jit:.1f}x faster, VM/loop {t_loop / t_vm:.1f}x faster")
     print(f"max |state difference|: jit vs VM {d_jit:.2e}, loop vs VM {d_loop:.2e}")
     print("wall = run_closed_loop incl. mapaccum wrapping and result assembly; call = the CasADi call alone")

@@ -56,6 +56,7 @@ __all__ = [
     "build_run_function",
     "compile_function",
     "default_cache_dir",
+    "JIT_FLAGS",
     "NPZ_KEYS",
 ]
 
@@ -199,18 +200,31 @@ def build_step_function(plant: Plant, controller, substeps: int) -> ca.Function:
         if j == 0:
             fac0 = fac
         xj = heun(xj, u_cmd * fac**2)
+    # cse: merge the expressions that controller and plant build separately (e.g. M_bg), ~10 % fewer ops
     return ca.Function(
         "cl_step",
         [xc, x, t, sticks, ftime, fslew],
         [xc_next, xj, x, u_cmd, u_cmd * fac0**2, fac0, diag],
         ["xc", "x", "t", "sticks", "fail_time", "fail_slew"],
         ["xc_next", "x_next", "x_k", "u_cmd", "u_applied", "factor", "diag"],
+        {"cse": True},
     )
 
 
-def build_run_function(step: ca.Function, n_steps: int) -> ca.Function:
-    """``mapaccum`` of ``step`` over ``n_steps`` controller steps (xc and x accumulated), one call per run."""
-    return step.mapaccum("cl_run", int(n_steps), 2)
+def build_run_function(step: ca.Function, n_steps: int, chunk: int = 64) -> tuple[ca.Function, int]:
+    """Unroll ``step`` over (at least) ``n_steps`` controller steps in one Function (xc and x accumulated).
+
+    Nested ``mapaccum``: an inner ``mapaccum`` over ``chunk`` steps, mapped-accumulated ``ceil(n/chunk)``
+    times (cheaper to build and to evaluate than one flat ``mapaccum`` over thousands of steps). The run
+    is padded to a multiple of ``chunk``; returns ``(function, n_padded)`` and the caller drops the
+    samples beyond ``n_steps``.
+    """
+    n_steps = int(n_steps)
+    k = max(1, min(int(chunk), n_steps))
+    n_chunks = -(-n_steps // k)
+    if n_chunks == 1:
+        return step.mapaccum("cl_run", k, 2), k
+    return step.mapaccum("cl_chunk", k, 2).mapaccum("cl_run", n_chunks, 2), k * n_chunks
 
 
 def default_cache_dir() -> Path:
@@ -219,7 +233,25 @@ def default_cache_dir() -> Path:
     return Path(base) / "jit"
 
 
-def compile_function(fn: ca.Function, cache_dir=None, cc: str | None = None, flags=("-O2",)):
+#: gcc flags of the jit build: no fast-math and no FMA contraction, so the compiled code performs the same
+#: IEEE operations as the CasADi VM; ``-march=native`` ties the cached build to this CPU (part of the key).
+JIT_FLAGS = ("-O3", "-march=native", "-ffp-contract=off")
+
+
+def _cpu_id() -> str:
+    try:
+        with open("/proc/cpuinfo") as fh:
+            for line in fh:
+                if line.startswith(("model name", "flags")):
+                    return line.strip()
+    except OSError:
+        pass
+    import platform
+
+    return platform.machine() + platform.processor()
+
+
+def compile_function(fn: ca.Function, cache_dir=None, cc: str | None = None, flags=JIT_FLAGS):
     """Compile ``fn`` to C with gcc and load it as a CasADi external, cached by content hash.
 
     Returns ``(function, info)`` with ``info = {"jit": bool, "cached": bool, "compile_s": float, "path"}``.
@@ -233,7 +265,7 @@ def compile_function(fn: ca.Function, cache_dir=None, cc: str | None = None, fla
         return fn, {"jit": False, "cached": False, "compile_s": 0.0, "path": None}
     hasher = hashlib.sha256()
     hasher.update(fn.serialize().encode())
-    hasher.update(f"{ca.__version__}|{exe}|{' '.join(flags)}".encode())
+    hasher.update(f"{ca.__version__}|{exe}|{' '.join(flags)}|{_cpu_id()}".encode())
     key = hasher.hexdigest()[:20]
     cache = Path(cache_dir) if cache_dir is not None else default_cache_dir()
     name = f"{fn.name()}_{key}"
@@ -341,17 +373,19 @@ def run_closed_loop(
     info = {"jit": False, "cached": False, "compile_s": 0.0, "path": None}
     if jit:
         step, info = compile_function(step, cache_dir=cache_dir)
-    run = build_run_function(step, n_rec)
+    run, n_pad = build_run_function(step, n_rec)
     build_s = time.perf_counter() - t_build
+    t_pad = np.arange(n_pad) * ts
+    stick_pad = np.vstack([stick_vals, np.repeat(stick_vals[-1:], n_pad - n_rec, axis=0)])
     t_run = time.perf_counter()
-    out = run(xc0, x0, ca.DM(t).T, ca.DM(stick_vals.T), ca.DM(ftime), ca.DM(fslew))
+    out = run(xc0, x0, ca.DM(t_pad).T, ca.DM(stick_pad.T), ca.DM(ftime), ca.DM(fslew))
     run_s = time.perf_counter() - t_run
 
-    xk = np.asarray(out[2]).T
-    u_cmd = np.asarray(out[3]).T
-    u_app = np.asarray(out[4]).T
-    fac = np.asarray(out[5]).T
-    diag = np.asarray(out[6]).T.reshape(n_rec, -1)
+    xk = np.asarray(out[2]).T[:n_rec]
+    u_cmd = np.asarray(out[3]).T[:n_rec]
+    u_app = np.asarray(out[4]).T[:n_rec]
+    fac = np.asarray(out[5]).T[:n_rec]
+    diag = np.asarray(out[6]).T.reshape(n_pad, -1)[:n_rec]
     names = list(getattr(controller, "diag_names", []))
 
     def dcol(name, default):
@@ -387,7 +421,7 @@ def run_closed_loop(
             "gyro_sign": plant.gyro_sign,
             "damping": plant.vehicle.rotational_damping.tolist(),
             "x0": x0.tolist(),
-            "timing": {"build_s": build_s, "run_s": run_s, **info},
+            "timing": {"build_s": build_s, "run_s": run_s, "steps_run": n_pad, **info},
         },
     )
     bad = np.flatnonzero(res.wls_converged < 0.5)
