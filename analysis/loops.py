@@ -441,6 +441,9 @@ class LoopReport:
         Poles of the reference models/delays (independent of the loop).
     spectral_radius : float
         max |feedback pole|; < 1 means the loop is stable.
+    open_loop_unstable : int
+        Poles of the loop transfer outside the unit circle. Non-zero (e.g. the controller's own
+        u0/motor-model loop for omega_sf above ~650 rad/s) makes the classical margins meaningless.
     overshoot_pct, settling_time_s, rise_time_s : float
         ``control.step_info`` of the command step (2 % settling), NaN if unstable.
     """
@@ -453,6 +456,7 @@ class LoopReport:
     poles: np.ndarray
     reference_poles: np.ndarray
     spectral_radius: float
+    open_loop_unstable: int
     overshoot_pct: float
     settling_time_s: float
     rise_time_s: float
@@ -479,6 +483,7 @@ class LoopReport:
             "phase_crossover_rad_s": float(self.margins["phase_crossover_rad_s"]),
             "bandwidth_rad_s": self.bandwidth_rad_s,
             "spectral_radius": self.spectral_radius,
+            "open_loop_unstable_poles": self.open_loop_unstable,
             "overshoot_pct": self.overshoot_pct,
             "settling_time_s": self.settling_time_s,
             "rise_time_s": self.rise_time_s,
@@ -519,6 +524,7 @@ def loop_report(cfg: LoopConfig, gains=None, t_final: float = 2.0) -> LoopReport
         poles=poles,
         reference_poles=ref_poles,
         spectral_radius=rad,
+        open_loop_unstable=int(np.sum(np.abs(np.linalg.eigvals(loop.A)) > 1.0 + 1e-9)),
         overshoot_pct=float(info.get("Overshoot", math.nan)),
         settling_time_s=float(info.get("SettlingTime", math.nan)),
         rise_time_s=float(info.get("RiseTime", math.nan)),
@@ -558,6 +564,7 @@ def _sweep_table(name, values, rows) -> dict:
         "gain_margin_db": np.array([r.gain_margin_db for _, r in rows]),
         "phase_margin_deg": np.array([r.phase_margin_deg for _, r in rows]),
         "spectral_radius": np.array([r.spectral_radius for _, r in rows]),
+        "open_loop_unstable": np.array([r.open_loop_unstable for _, r in rows]),
         "bandwidth_rad_s": np.array([r.bandwidth_rad_s for _, r in rows]),
     }
 
@@ -610,8 +617,13 @@ def plot_margin_sweep(sweep: dict, ax=None):
         _, ax = plt.subplots(figsize=(6, 3.5))
     name = "lag" if "lag" in sweep else "omega_sf"
     x = sweep[name]
-    ax.plot(x, sweep["gain_margin_db"], "o-", label="gain margin [dB]")
-    ax.plot(x, sweep["phase_margin_deg"], "s-", label="phase margin [deg]")
+    ok = (sweep["spectral_radius"] < 1) & (sweep["open_loop_unstable"] == 0)
+    gm = np.where(ok, sweep["gain_margin_db"], np.nan)
+    pm = np.where(ok, sweep["phase_margin_deg"], np.nan)
+    ax.plot(x, gm, "o-", label="gain margin (upper) [dB]")
+    ax.plot(x, pm, "s-", label="phase margin [deg]")
+    if not np.all(ok):
+        ax.plot(x[~ok], np.zeros(np.sum(~ok)), "rx", label="unstable (closed or open loop)")
     ax.set_xlabel("T_h [s]" if name == "lag" else "sensor-filter omega [rad/s]")
     ax.grid(True, alpha=0.3)
     ax.legend()

@@ -139,8 +139,9 @@ def _plots(folder, res, vehicle):
     ax.set_title("lean loop: LQR redesigned for each T_h (Table 2 error limits)")
     figs["margins_vs_lag.png"] = fig
     fig, ax = plt.subplots(figsize=(6.5, 3.5))
-    # forward-Euler PT2 is unstable for omega_sf > 2/Ts = 800 rad/s: sweep below that
-    plot_margin_sweep(margins_vs_sensor_filter(cfgs["lean"], np.linspace(150.0, 780.0, 10), res.lean), ax=ax)
+    # forward Euler: the controller's u0/motor-model loop is unstable above ~650 rad/s, the filter
+    # itself above 2/Ts = 800 rad/s (marked in the plot)
+    plot_margin_sweep(margins_vs_sensor_filter(cfgs["lean"], np.linspace(150.0, 750.0, 13), res.lean), ax=ax)
     ax.set_title("lean loop: sensor-filter frequency (T_att follows)")
     figs["margins_vs_sensor_filter.png"] = fig
     for name, fig in figs.items():
