@@ -1,0 +1,465 @@
+"""``relaxhover report``: how good is the passive controller compared with the best possible response?
+
+Stages (each a set of independent tasks of :mod:`analysis.report_tasks`, run in worker processes):
+
+1. ``equilibria``: relaxed hovers of every failure set with up to three failed rotors, both gyro signs.
+2. ``gamma``: spin rate of the relaxed hover against the rotational damping Gamma (double failure
+   2,4 and triple failure 2,3,4), with the 2000 deg/s gyro range.
+3. ``passive``: closed-loop runs of the passive INDI/WLS controller: double failure (2, 4), the
+   paper's Fig. 7 successive triple failure and the simultaneous triple failure, both gyro signs.
+4. ``delay``: the third failure (motor 3) ``d`` seconds after motors 2 and 4, for a sweep of ``d``:
+   passive max altitude loss after the third failure and lost/recovered.
+5. ``ocp``: the optimal (IPOPT) response from the state the vehicle is in when the third rotor fails
+   (the healthy hover for ``d = 0``: the simultaneous-triple-failure benchmark).
+
+All runs use the Fig. 7 damping Gamma = 0.0019 N m s/rad unless the config says otherwise.
+Metrics are recomputed from the result files when the report is written, so ``summary.json``
+equals what the npz files give. Definitions (also printed in the report):
+
+* altitude loss after the last failure: ``max_t>=t_f (z(t) - z(t_f))`` (NED z is down), m;
+* settle time: time after the last failure from which the spin rate ``|Omega|`` stays within
+  10 % of the relaxed-hover spin rate (same failure set, Gamma, gyro sign) and the vertical speed
+  below 0.5 m/s until the end of the run; ``None`` if that never happens;
+* ratio: passive over optimal altitude loss after the last failure (``None`` if the optimum loses
+  less than 1 mm).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+import time
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from dataclasses import asdict, dataclass, field
+from multiprocessing import get_context
+from pathlib import Path
+
+import numpy as np
+
+from relaxhover.errors import InputError
+
+from .report_tasks import cache_file, run_task, task_key
+
+__all__ = ["ReportConfig", "ReportError", "build_plan", "run_report", "compute_summary", "GAMMA_REPORT"]
+
+GAMMA_REPORT = 0.0019  # N m s/rad: the paper's Fig. 7 damping
+GYRO_RANGE_DEG_S = 2000.0
+
+
+class ReportError(RuntimeError):
+    """A stage of the report failed (one-line message; the previous report is left intact)."""
+
+
+@dataclass(frozen=True)
+class ReportConfig:
+    """Options of the comparison report.
+
+    Attributes
+    ----------
+    vehicle : str
+        Bundled name or vehicle file path.
+    out : str
+        Output folder (default ``relaxhover-report``).
+    quick : bool
+        Coarser sweeps, shorter runs and the OCP's ``quick`` settings (CI-sized).
+    workers : int or None
+        Worker processes (None: the CPU count; 1: run in this process).
+    quiet : bool
+        No progress lines.
+    gyro_signs : tuple of str
+    damping : float
+        Gamma for the closed-loop runs and the OCPs, N m s/rad.
+    first_failure_s : float
+        Time of the double failure (motors 2 and 4), s.
+    delays : tuple of float or None
+        Third-failure delays, s (None: the default sweep for ``quick``).
+    gammas : tuple of float or None
+        Damping values of the spin-rate sweep (None: default).
+    """
+
+    vehicle: str = "minnie"
+    out: str = "relaxhover-report"
+    quick: bool = False
+    workers: int | None = None
+    quiet: bool = False
+    gyro_signs: tuple = ("physical", "paper")
+    damping: float = GAMMA_REPORT
+    first_failure_s: float = 1.0
+    delays: tuple | None = None
+    gammas: tuple | None = None
+    failed_double: tuple = (2, 4)
+    failed_triple: tuple = (2, 3, 4)
+
+    def resolved_delays(self) -> tuple:
+        if self.delays is not None:
+            return tuple(float(d) for d in self.delays)
+        return (0.0, 0.5, 1.0, 2.0) if self.quick else (0.0, 0.1, 0.25, 0.5, 0.75, 1.0, 1.5, 2.0)
+
+    def resolved_gammas(self) -> tuple:
+        if self.gammas is not None:
+            return tuple(float(g) for g in self.gammas)
+        n = 8 if self.quick else 25
+        return tuple(float(g) for g in np.geomspace(3e-4, 6e-3, n))
+
+    @property
+    def after_last_failure_s(self) -> float:
+        """How long the closed-loop runs continue after the last failure, s."""
+        return 3.0 if self.quick else 6.0
+
+    def validate(self, n_rotors: int):
+        for s in self.gyro_signs:
+            if s not in ("physical", "paper"):
+                raise InputError(f"gyro sign {s!r}: choose physical or paper")
+        if self.workers is not None and self.workers < 1:
+            raise InputError(f"--workers must be >= 1, got {self.workers}")
+        if not (self.damping >= 0 and math.isfinite(self.damping)):
+            raise InputError(f"damping must be a finite number >= 0, got {self.damping}")
+        for m in (*self.failed_double, *self.failed_triple):
+            if not 1 <= m <= n_rotors:
+                raise InputError(f"motor {m} does not exist on a vehicle with {n_rotors} rotors")
+        if any(d < 0 for d in self.resolved_delays()):
+            raise InputError("delays must be >= 0 s")
+
+
+@dataclass
+class _Task:
+    name: str
+    stage: str
+    spec: dict
+    deps: tuple = ()
+    key: str = ""
+    path: str = ""
+    seconds: float = 0.0
+    cached: bool = False
+
+
+@dataclass
+class _Plan:
+    tasks: dict = field(default_factory=dict)
+
+    def add(self, name, stage, spec, vehicle_dict, deps=()):
+        t = _Task(name, stage, spec, tuple(deps))
+        t.key = task_key(spec, vehicle_dict)
+        self.tasks[name] = t
+        return t
+
+
+def _fails(motors, t):
+    return [[int(m), float(t)] for m in motors]
+
+
+def build_plan(cfg: ReportConfig, vehicle) -> _Plan:
+    """All tasks of the report and their dependencies (names are stable file stems)."""
+    vd = vehicle.to_dict()
+    plan = _Plan()
+    t1 = cfg.first_failure_s
+    tail = cfg.after_last_failure_s
+    third = [m for m in cfg.failed_triple if m not in cfg.failed_double]
+    for g in cfg.gyro_signs:
+        plan.add(f"equilibria_{g}", "equilibria", {"kind": "equilibria", "args": {"gyro_sign": g}}, vd)
+        for fs in (cfg.failed_double, cfg.failed_triple):
+            label = "".join(map(str, fs))
+            args = {"gyro_sign": g, "failed": list(fs), "gammas": list(cfg.resolved_gammas())}
+            plan.add(f"gamma_{label}_{g}", "gamma", {"kind": "gamma_sweep", "args": args}, vd)
+
+        def sim(name, failures, duration, g=g):
+            args = {"failures": failures, "duration": duration, "damping": cfg.damping, "gyro_sign": g}
+            return plan.add(name, "passive", {"kind": "sim", "args": args}, vd)
+
+        sim(f"sim_double_{g}", _fails(cfg.failed_double, t1), t1 + tail)
+        sim(f"sim_fig7_{g}", _fails(cfg.failed_double, t1) + _fails(third, t1 + 1.0), t1 + 1.0 + tail)
+        sim(f"sim_triple_{g}", _fails(cfg.failed_triple, t1), t1 + tail)
+        for d in cfg.resolved_delays():
+            s = plan.add(
+                f"delay_{d:.2f}_{g}",
+                "delay",
+                {"kind": "sim", "args": {"failures": _fails(cfg.failed_double, t1) + _fails(third, t1 + d),
+                                         "duration": t1 + d + tail, "damping": cfg.damping, "gyro_sign": g}},
+                vd,
+            )  # fmt: skip
+            ocp_args = {"failed": list(cfg.failed_triple), "gyro_sign": g, "damping": cfg.damping, "quick": cfg.quick}
+            if d > 0:
+                ocp_args["x0_from"] = {"key": s.key, "time": t1 + d}
+                plan.add(f"ocp_{d:.2f}_{g}", "ocp", {"kind": "ocp", "args": ocp_args}, vd, deps=[s.name])
+            else:  # d = 0: all three fail in hover, the OCP starts in the hover trim (the benchmark)
+                plan.add(f"ocp_{d:.2f}_{g}", "ocp", {"kind": "ocp", "args": ocp_args}, vd)
+    return plan
+
+
+class _Progress:
+    def __init__(self, quiet: bool):
+        self.quiet = quiet
+        self.t0 = time.perf_counter()
+
+    def __call__(self, msg: str):
+        if not self.quiet:
+            print(f"[{time.perf_counter() - self.t0:7.1f} s] {msg}", file=sys.stderr, flush=True)
+
+
+def _execute(plan: _Plan, cfg: ReportConfig, vehicle, cache_dir: Path, progress: _Progress):
+    """Run every task (cached ones are skipped), dependencies first; raise ReportError on failure."""
+    vd = vehicle.to_dict()
+    todo = {}
+    by_stage: dict = {}
+    for t in plan.tasks.values():
+        by_stage.setdefault(t.stage, []).append(t)
+        t.path = str(cache_file(cache_dir, t.key))
+        if Path(t.path).exists():
+            t.cached = True
+        else:
+            todo[t.name] = t
+    n_cached = len(plan.tasks) - len(todo)
+    progress(f"{len(plan.tasks)} tasks in {len(by_stage)} stages ({n_cached} reused from {cache_dir})")
+    done_count = {s: sum(1 for t in ts if t.cached) for s, ts in by_stage.items()}
+    workers = cfg.workers or os.cpu_count() or 1
+    # long tasks first: OCPs, then simulations
+    order = {"ocp": 0, "delay": 1, "passive": 1, "gamma": 2, "equilibria": 3}
+
+    def ready(t):
+        return all(plan.tasks[d].cached or plan.tasks[d].name not in todo for d in t.deps)
+
+    def finished(t, seconds):
+        t.seconds = seconds
+        todo.pop(t.name, None)
+        done_count[t.stage] += 1
+        progress(f"{t.stage}: {done_count[t.stage]}/{len(by_stage[t.stage])} {t.name} ({seconds:.1f} s)")
+
+    if workers == 1:
+        while todo:
+            t = min((t for t in todo.values() if ready(t)), key=lambda t: order[t.stage])
+            t0 = time.perf_counter()
+            try:
+                run_task(t.spec, vd, vehicle.source, str(cache_dir))
+            except Exception as exc:  # noqa: BLE001 - reported as one line
+                raise ReportError(f"task {t.name} failed: {type(exc).__name__}: {_one_line(exc)}") from exc
+            finished(t, time.perf_counter() - t0)
+        return
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"))
+    running: dict = {}
+    try:
+        while todo:
+            for t in sorted((t for t in todo.values() if ready(t) and t.name not in running.values()),
+                            key=lambda t: order[t.stage]):  # fmt: skip
+                fut = pool.submit(_timed_task, t.spec, vd, vehicle.source, str(cache_dir))
+                running[fut] = t.name
+            done, _ = wait(list(running), return_when=FIRST_COMPLETED)
+            for fut in done:
+                t = plan.tasks[running.pop(fut)]
+                try:
+                    _, seconds = fut.result()
+                except Exception as exc:  # noqa: BLE001 - reported as one line
+                    raise ReportError(f"task {t.name} failed: {type(exc).__name__}: {_one_line(exc)}") from exc
+                finished(t, seconds)
+    except BaseException:
+        pool.shutdown(wait=False, cancel_futures=True)
+        for p in list(getattr(pool, "_processes", {}).values()):
+            p.terminate()
+        raise
+    pool.shutdown(wait=True)
+
+
+def _timed_task(spec, vd, source, cache_dir):
+    t0 = time.perf_counter()
+    path = run_task(spec, vd, source, cache_dir)
+    return path, time.perf_counter() - t0
+
+
+def _one_line(exc) -> str:
+    return " ".join(str(exc).split())[:300]
+
+
+# ------------------------------------------------------------------------------------------------ metrics
+
+
+def altitude_loss_after(t, z, t_fail) -> float:
+    """``max_{t >= t_fail} z(t) - z(t_fail)``, m (NED z down); NaN-safe."""
+    i0 = int(np.searchsorted(t, t_fail - 1e-9))
+    seg = np.asarray(z[i0:], dtype=float)
+    if seg.size == 0 or not np.all(np.isfinite(seg)):
+        return math.inf
+    return float(max(0.0, np.max(seg - seg[0])))
+
+
+def settle_time(t, omega, vz, t_fail, spin_eq, rel_tol=0.1, vz_tol=0.5):
+    """Time after ``t_fail`` from which ``||Omega| - spin_eq| <= rel_tol spin_eq`` and ``|vz| <= vz_tol``
+    hold until the end of the run (s), or None if they do not hold at the end."""
+    if spin_eq is None or not np.isfinite(spin_eq):
+        return None
+    spin = np.linalg.norm(omega, axis=1)
+    ok = (np.abs(spin - spin_eq) <= rel_tol * spin_eq) & (np.abs(vz) <= vz_tol) & np.isfinite(spin)
+    after = t >= t_fail - 1e-9
+    if not ok[-1] or not np.any(after):
+        return None
+    bad = np.flatnonzero(after & ~ok)
+    start = t[bad[-1] + 1] if bad.size else t[np.argmax(after)]
+    return float(start - t_fail)
+
+
+def _peak_deg_s(omega) -> list:
+    return np.degrees(np.max(np.abs(omega), axis=0)).tolist()
+
+
+def compute_summary(cfg: ReportConfig, vehicle, plan: _Plan) -> dict:
+    """Every number of the report, recomputed from the result files of ``plan``."""
+    import ocp
+    from relaxhover.equilibrium import solve_equilibrium
+    from relaxhover.io import load_npz
+    from relaxhover.metrics import summarize
+    from relaxhover.simulate import SimulationResult
+
+    tasks = plan.tasks
+    out = {"equilibria": {}, "gamma_sweep": {}, "passive": {}, "delay_sweep": {}, "ocp": {}, "metrics_table": []}
+    eq_cache = {}
+
+    def spin_eq(failed, g):
+        k = (tuple(failed), g)
+        if k not in eq_cache:
+            e = solve_equilibrium(vehicle, failed=failed, gyro_sign=g, damping=cfg.damping)
+            eq_cache[k] = e.spin_rate if e.exists else None
+        return eq_cache[k]
+
+    third_t = {"double": cfg.first_failure_s, "fig7": cfg.first_failure_s + 1.0, "triple": cfg.first_failure_s}
+    final_set = {"double": cfg.failed_double, "fig7": cfg.failed_triple, "triple": cfg.failed_triple}
+    for g in cfg.gyro_signs:
+        _, meta = load_npz(tasks[f"equilibria_{g}"].path)
+        out["equilibria"][g] = [
+            {k: r[k] for k in ("failed", "exists", "feasible", "spin_rate", "tilt_deg", "duty", "omega_body",
+                               "residual", "reason")}
+            | {"spin_rate_deg_s": None if r["spin_rate"] is None else math.degrees(r["spin_rate"]),
+               "above_gyro_range": bool(r["exists"] and math.degrees(r["spin_rate"]) > GYRO_RANGE_DEG_S)}
+            for r in meta["rows"]
+        ]  # fmt: skip
+        out["gamma_sweep"][g] = {}
+        for fs in (cfg.failed_double, cfg.failed_triple):
+            arr, _ = load_npz(tasks[f"gamma_{''.join(map(str, fs))}_{g}"].path)
+            out["gamma_sweep"][g][",".join(map(str, fs))] = {
+                k: arr[k].tolist() for k in ("gamma", "spin_rate", "feasible")
+            }
+
+        def passive_metrics(name, tf, fset, g=g):
+            res = SimulationResult.from_npz(tasks[name].path)
+            s = summarize(res, gyro_range_deg_s=GYRO_RANGE_DEG_S)
+            return {
+                "max_altitude_loss": s["max_altitude_loss"],
+                "altitude_loss_after_last_failure": altitude_loss_after(res.t, res.position_ned[:, 2], tf),
+                "lost": bool(s["lost"]),
+                "lost_reason": s["lost_reason"],
+                "settle_time": settle_time(res.t, res.omega_body, res.velocity_ned[:, 2], tf, spin_eq(fset, g)),
+                "peak_rates_deg_s": _peak_deg_s(res.omega_body),
+                "first_gyro_saturation_time": s["first_gyro_saturation_time"],
+                "steady_spin_rate": s["steady_spin_rate"],
+                "relaxed_hover_spin_rate": spin_eq(fset, g),
+            }
+
+        def ocp_metrics(name, g=g):
+            res = ocp.OcpResult.from_npz(tasks[name].path)
+            z = res.position_ned[:, 2]
+            return {
+                "max_altitude_loss": float(max(0.0, np.max(z - z[0]))),
+                "settle_time": settle_time(res.t, res.omega_body, res.velocity_ned[:, 2], 0.0,
+                                           spin_eq(cfg.failed_triple, g)),
+                "peak_rates_deg_s": _peak_deg_s(res.omega_body),
+                "horizon": float(res.t[-1] - res.t[0]),
+                "status": res.meta.get("status"),
+                "iterations": res.meta.get("iterations"),
+                "wall_time_s": res.meta.get("wall_time_s", res.meta.get("wall_time")),
+                "initialization": res.meta.get("initialization_strategy", res.meta.get("initialization")),
+            }  # fmt: skip
+
+        out["passive"][g] = {sc: passive_metrics(f"sim_{sc}_{g}", third_t[sc], final_set[sc]) for sc in third_t}
+        delays = cfg.resolved_delays()
+        sweep = {"delay": list(delays), "passive_loss_after_third": [], "passive_lost": [], "optimal_loss": []}
+        out["ocp"][g] = {}
+        for d in delays:
+            pm = passive_metrics(f"delay_{d:.2f}_{g}", cfg.first_failure_s + d, cfg.failed_triple)
+            om = ocp_metrics(f"ocp_{d:.2f}_{g}")
+            out["ocp"][g][f"{d:.2f}"] = om
+            sweep["passive_loss_after_third"].append(pm["altitude_loss_after_last_failure"])
+            sweep["passive_lost"].append(pm["lost"])
+            sweep["optimal_loss"].append(om["max_altitude_loss"])
+        survived = [d for d, lost in zip(delays, sweep["passive_lost"], strict=True) if not lost]
+        sweep["smallest_survived_delay"] = min(survived) if survived else None
+        always = None
+        for d, lost in sorted(zip(delays, sweep["passive_lost"], strict=True), reverse=True):
+            if lost:
+                break
+            always = d
+        sweep["survives_all_delays_from"] = always
+        out["delay_sweep"][g] = sweep
+        dbl, trp = ",".join(map(str, cfg.failed_double)), ",".join(map(str, cfg.failed_triple))
+        rest = ",".join(str(m) for m in cfg.failed_triple if m not in cfg.failed_double)
+        rows = (
+            ("double", f"double failure {dbl}", None),
+            ("fig7", f"Fig. 7: {dbl}, then {rest} after 1 s", "1.00"),
+            ("triple", f"simultaneous {trp}", "0.00"),
+        )
+        for sc, label, okey in rows:
+            pm = out["passive"][g][sc]
+            opt = out["ocp"][g].get(okey) if okey else None
+            oloss = opt["max_altitude_loss"] if opt else None
+            ploss = pm["altitude_loss_after_last_failure"]
+            out["metrics_table"].append({
+                "scenario": sc, "label": label, "gyro_sign": g,
+                "passive_loss_after_last_failure": ploss, "optimal_loss": oloss,
+                "ratio": (ploss / oloss) if (oloss is not None and oloss >= 1e-3 and math.isfinite(ploss)) else None,
+                "passive_lost": pm["lost"], "passive_settle_time": pm["settle_time"],
+                "optimal_settle_time": opt["settle_time"] if opt else None,
+                "passive_peak_rates_deg_s": pm["peak_rates_deg_s"],
+                "optimal_peak_rates_deg_s": opt["peak_rates_deg_s"] if opt else None,
+                "passive_above_gyro_range": bool(max(pm["peak_rates_deg_s"]) > GYRO_RANGE_DEG_S),
+            })  # fmt: skip
+    out["definitions"] = {
+        "altitude_loss_after_last_failure": "max over t >= t_f of z(t) - z(t_f), m (NED z down)",
+        "settle_time": "s after the last failure from which |Omega| stays within 10 % of the relaxed-hover spin rate "
+        "and |v_z| < 0.5 m/s until the end of the run",
+        "ratio": "passive / optimal altitude loss after the last failure (None if the optimum loses < 1 mm)",
+        "gyro_range_deg_s": GYRO_RANGE_DEG_S,
+    }
+    return out
+
+
+def run_report(cfg: ReportConfig) -> dict:
+    """Compute (reusing cached stages) and write the report; return ``summary.json``'s content.
+
+    Raises
+    ------
+    InputError
+        Bad configuration or vehicle.
+    ReportError
+        A task failed; nothing of the previous report in ``cfg.out`` was changed.
+    """
+    from relaxhover.io import versions
+    from relaxhover.vehicle import load_vehicle
+
+    from .report_render import publish
+
+    veh = load_vehicle(cfg.vehicle)
+    cfg.validate(veh.n_rotors)
+    out = Path(cfg.out)
+    cache_dir = out / ".cache"
+    cache_dir.mkdir(parents=True, exist_ok=True)
+    progress = _Progress(cfg.quiet)
+    t0 = time.perf_counter()
+    plan = build_plan(cfg, veh)
+    _execute(plan, cfg, veh, cache_dir, progress)
+    progress("computing metrics from the result files")
+    summary = compute_summary(cfg, veh, plan)
+    stage_times: dict = {}
+    for t in plan.tasks.values():
+        st = stage_times.setdefault(t.stage, {"tasks": 0, "computed": 0, "task_seconds": 0.0})
+        st["tasks"] += 1
+        st["computed"] += 0 if t.cached else 1
+        st["task_seconds"] += t.seconds
+    summary["options"] = asdict(cfg) | {"delays": list(cfg.resolved_delays()), "gammas": list(cfg.resolved_gammas())}
+    summary["options"].pop("out")
+    summary["options"].pop("quiet")
+    summary["options"].pop("workers")
+    summary["vehicle"] = veh.to_dict()
+    summary["versions"] = versions()
+    summary["timing"] = {"stages": stage_times, "total_wall_s": None, "workers": cfg.workers or os.cpu_count()}
+    summary["files"] = {t.name: f"results/{t.name}.npz" for t in plan.tasks.values()}
+    progress("writing report files")
+    publish(out, cfg, veh, plan, summary, t0)
+    progress(f"report written to {out}/ (report.md, report.html, summary.json)")
+    return summary

@@ -1,0 +1,288 @@
+"""Figures, Markdown and HTML of the comparison report (matplotlib Agg; every file written atomically)."""
+
+from __future__ import annotations
+
+import base64
+import html
+import io
+import json
+import math
+import time
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+__all__ = ["publish", "plot_gamma_sweep", "plot_delay_sweep", "plot_ocp_vs_passive", "metrics_table_md"]
+
+GYRO_RAD_S = math.radians(2000.0)
+
+
+def _ax(ax):
+    if ax is None:
+        _, ax = plt.subplots(figsize=(7, 4))
+    return ax
+
+
+def plot_gamma_sweep(summary, ax=None):
+    """Relaxed-hover spin rate against the rotational damping, with the 2000 deg/s gyro range."""
+    ax = _ax(ax)
+    styles = {"physical": "-", "paper": "--"}
+    for g, sets in summary["gamma_sweep"].items():
+        for label, d in sets.items():
+            gam, spin = np.array(d["gamma"]), np.array(d["spin_rate"], dtype=float)
+            ax.plot(gam, spin, styles.get(g, "-"), marker=".", label=f"failed {label}, {g}")
+    gmin = min(min(d["gamma"]) for sets in summary["gamma_sweep"].values() for d in sets.values())
+    ax.axhline(GYRO_RAD_S, color="r", lw=1)
+    ax.text(gmin, GYRO_RAD_S * 1.05, "gyro range 2000 deg/s", color="r", fontsize=8)
+    for gv, name in ((1.0e-3, "Table 1"), (0.0019, "Fig. 7")):
+        ax.axvline(gv, color="0.6", lw=0.8, ls=":")
+        ax.text(gv, GYRO_RAD_S * 3, f" {name}", fontsize=8, rotation=90, va="bottom")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("rotational damping Gamma [N m s/rad]")
+    ax.set_ylabel("relaxed-hover spin rate |Omega| [rad/s]")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    return ax
+
+
+def plot_delay_sweep(summary, ax=None):
+    """Altitude loss after the third failure against its delay: passive (x = lost) and optimal."""
+    ax = _ax(ax)
+    colors = {"physical": "C0", "paper": "C1"}
+    for g, sw in summary["delay_sweep"].items():
+        d = np.array(sw["delay"])
+        p = np.array([v if v is not None and math.isfinite(v) else np.nan for v in sw["passive_loss_after_third"]])
+        lost = np.array(sw["passive_lost"], dtype=bool)
+        c = colors.get(g, "C2")
+        ax.plot(d, p, "-", color=c, alpha=0.5)
+        ax.plot(d[~lost], p[~lost], "o", color=c, label=f"passive, {g} (recovered)")
+        ax.plot(d[lost], np.where(np.isfinite(p[lost]), p[lost], np.nanmax(p) if np.any(np.isfinite(p)) else 1.0), "x",
+                color=c, ms=9, mew=2, label=f"passive, {g} (lost)")  # fmt: skip
+        ax.plot(d, sw["optimal_loss"], "s--", color=c, mfc="none", label=f"optimal (IPOPT), {g}")
+    ax.set_yscale("symlog", linthresh=0.1)
+    ax.set_xlabel("delay of the third failure after the double failure [s]")
+    ax.set_ylabel("max altitude loss after the third failure [m]")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    return ax
+
+
+def plot_ocp_vs_passive(ocp_res, sim_res, t_fail, axes=None):
+    """Optimal vs passive after a simultaneous triple failure: altitude, rates, rotor speeds, duty."""
+    if axes is None:
+        _, axes = plt.subplots(4, 1, figsize=(8, 10), sharex=True)
+    ts = sim_res.t - t_fail
+    keep = ts >= -0.2
+    to = ocp_res.t - ocp_res.t[0]
+    z0s = sim_res.position_ned[np.searchsorted(sim_res.t, t_fail - 1e-9), 2]
+    axes[0].plot(ts[keep], -(sim_res.position_ned[keep, 2] - z0s), label="passive INDI/WLS")
+    axes[0].plot(to, -(ocp_res.position_ned[:, 2] - ocp_res.position_ned[0, 2]), "--", label="optimal (IPOPT)")
+    axes[0].set_ylabel("altitude change [m]")
+    for i, lab in enumerate("pqr"):
+        axes[1].plot(ts[keep], sim_res.omega_body[keep, i], color=f"C{i}", label=f"{lab} passive")
+        axes[1].plot(to, ocp_res.omega_body[:, i], "--", color=f"C{i}", label=f"{lab} optimal")
+    axes[1].axhline(GYRO_RAD_S, color="r", lw=0.8)
+    axes[1].axhline(-GYRO_RAD_S, color="r", lw=0.8)
+    axes[1].set_ylabel("body rates [rad/s]")
+    n = sim_res.motor_speed.shape[1]
+    for i in range(n):
+        axes[2].plot(ts[keep], sim_res.motor_speed[keep, i], color=f"C{i}", label=f"motor {i + 1} passive")
+        axes[2].plot(to, ocp_res.motor_speed[:, i], "--", color=f"C{i}")
+    axes[2].set_ylabel("rotor speed [rad/s]")
+    duty = np.asarray(ocp_res.duty)
+    for i in range(n):
+        if np.any(np.asarray(sim_res.duty_applied)[keep, i] > 0) or np.any(duty[:, i] > 0):
+            axes[3].plot(ts[keep], sim_res.duty_applied[keep, i], color=f"C{i}", label=f"motor {i + 1} passive")
+            axes[3].step(to[: duty.shape[0]], duty[:, i], "--", where="post", color=f"C{i}",
+                         label=f"motor {i + 1} optimal")  # fmt: skip
+    axes[3].set_ylabel("duty (applied)")
+    axes[3].set_xlabel("time after the failure [s]")
+    for a in axes:
+        a.grid(True, alpha=0.3)
+        a.legend(fontsize=7, ncol=3)
+    return axes
+
+
+def _png(fig) -> bytes:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    return buf.getvalue()
+
+
+def _fmt(v, nd=2):
+    if v is None:
+        return "-"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, float):
+        return "inf" if math.isinf(v) else f"{v:.{nd}f}"
+    return str(v)
+
+
+def metrics_table_md(summary) -> str:
+    """The per-scenario metrics table (Markdown)."""
+    rows = [
+        "| scenario | gyro sign | passive loss [m] | optimal loss [m] | ratio | passive | settle passive [s] | "
+        "settle optimal [s] | peak p,q,r passive [deg/s] | > 2000 deg/s |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in summary["metrics_table"]:
+        peak = ", ".join(f"{v:.0f}" for v in r["passive_peak_rates_deg_s"])
+        rows.append(
+            f"| {r['label']} | {r['gyro_sign']} | {_fmt(r['passive_loss_after_last_failure'])} | "
+            f"{_fmt(r['optimal_loss'])} | {_fmt(r['ratio'], 1)} | {'lost' if r['passive_lost'] else 'recovered'} | "
+            f"{_fmt(r['passive_settle_time'])} | {_fmt(r['optimal_settle_time'])} | {peak} | "
+            f"{_fmt(r['passive_above_gyro_range'])} |"
+        )
+    return "\n".join(rows)
+
+
+def _equilibria_md(summary) -> str:
+    rows = [
+        "| failed | gyro sign | exists | feasible | spin rate [rad/s] | [deg/s] | > gyro range | tilt [deg] | duty |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for g, eqs in summary["equilibria"].items():
+        for e in eqs:
+            duty = " ".join(f"{v:.3f}" for v in e["duty"]) if e["exists"] else "-"
+            rows.append(
+                f"| {','.join(map(str, e['failed'])) or '-'} | {g} | {_fmt(e['exists'])} | {_fmt(e['feasible'])} | "
+                f"{_fmt(e['spin_rate'])} | {_fmt(e['spin_rate_deg_s'], 0)} | {_fmt(e['above_gyro_range'])} | "
+                f"{_fmt(e['tilt_deg'], 1)} | {duty} |"
+            )
+    return "\n".join(rows)
+
+
+def _delay_md(summary) -> str:
+    rows = ["| delay [s] | gyro sign | passive loss after 3rd failure [m] | passive | optimal loss [m] |",
+            "|---|---|---|---|---|"]  # fmt: skip
+    for g, sw in summary["delay_sweep"].items():
+        for d, p, lost, o in zip(sw["delay"], sw["passive_loss_after_third"], sw["passive_lost"], sw["optimal_loss"],
+                                 strict=True):  # fmt: skip
+            rows.append(f"| {d:.2f} | {g} | {_fmt(p)} | {'lost' if lost else 'recovered'} | {_fmt(o)} |")
+    return "\n".join(rows)
+
+
+def _markdown(cfg, veh, summary, figures) -> str:
+    lines = [
+        f"# relaxhover report: {veh.name}",
+        "",
+        f"Passive INDI/WLS fault-tolerant controller (Beyer et al., EuroGNC 2022) against the optimal (IPOPT) "
+        f"response, vehicle `{veh.name}`, damping Gamma = {cfg.damping:g} N m s/rad in the closed-loop runs and OCPs, "
+        f"gyro signs: {', '.join(cfg.gyro_signs)}{' (quick settings)' if cfg.quick else ''}.",
+        "",
+        "## Headline",
+        "",
+    ]
+    for g, sw in summary["delay_sweep"].items():
+        o = summary["ocp"][g].get("0.00", {})
+        trip = next(r for r in summary["metrics_table"] if r["scenario"] == "triple" and r["gyro_sign"] == g)
+        lines.append(
+            f"- **{g}** gyro sign: simultaneous triple failure: passive "
+            f"{'lost' if trip['passive_lost'] else 'recovered'} "
+            f"(altitude loss {_fmt(trip['passive_loss_after_last_failure'])} m), "
+            f"optimum {_fmt(o.get('max_altitude_loss'))} m; smallest delay of the third failure the passive "
+            f"controller survives in the sweep: {_fmt(sw['smallest_survived_delay'])} s "
+            f"(survives every delay from {_fmt(sw['survives_all_delays_from'])} s)."
+        )  # fmt: skip
+    lines += ["", "## Metrics per scenario", "", metrics_table_md(summary), "",
+              "Definitions: " + "; ".join(f"*{k}*: {v}" for k, v in summary["definitions"].items()), ""]  # fmt: skip
+    captions = {
+        "gamma": "Relaxed-hover spin rate against the rotational damping; the red line is the 2000 deg/s gyro range "
+        "(the paper's flight test lost the vehicle when the yaw gyro saturated).",
+        "delay": "Altitude loss after the third failure against its delay after the double failure: passive controller "
+        "(x: lost) and the optimal response from the state the vehicle is in at the third failure.",
+    }
+    lines += ["## Figures", ""]
+    for name in figures:
+        cap = captions.get(name.split("_")[0], name.replace("_", " "))
+        lines += [f"![{name}](figures/{name}.png)", "", f"*{cap}*", ""]
+    lines += ["## Relaxed-hover equilibria (vehicle damping)", "", _equilibria_md(summary), "",
+              "## Delay sweep", "", _delay_md(summary), "",
+              "## Optimal benchmark (IPOPT)", ""]  # fmt: skip
+    for g, runs in summary["ocp"].items():
+        for d, o in runs.items():
+            lines.append(f"- {g}, delay {d} s: loss {_fmt(o['max_altitude_loss'])} m, status {o['status']}, "
+                         f"{o['iterations']} iterations, {_fmt(o['wall_time_s'], 1)} s, initialization: "
+                         f"{o['initialization']} (a local optimum)")  # fmt: skip
+    lines += ["", f"Result files: `results/*.npz` (+ `.meta.json`); all numbers: `summary.json`. "
+              f"Total wall time {_fmt(summary['timing']['total_wall_s'], 1)} s.", ""]  # fmt: skip
+    return "\n".join(lines)
+
+
+def _html(md_text: str, pngs: dict) -> str:
+    """A self-contained HTML page: the Markdown as preformatted sections, figures embedded (base64)."""
+    body = []
+    for block in md_text.split("\n\n"):
+        b = block.strip()
+        if b.startswith("!["):
+            name = b[2 : b.index("]")]
+            data = base64.b64encode(pngs[name]).decode()
+            body.append(f'<figure><img alt="{name}" title="figures/{name}.png" src="data:image/png;base64,{data}" '
+                        f'style="max-width:100%"><figcaption><a href="figures/{name}.png">figures/{name}.png</a>'
+                        f"</figcaption></figure>")  # fmt: skip
+        elif b.startswith("#"):
+            level = len(b) - len(b.lstrip("#"))
+            body.append(f"<h{level}>{html.escape(b.lstrip('#').strip())}</h{level}>")
+        elif b.startswith("|"):
+            rows = [r for r in b.splitlines() if not set(r) <= set("|-")]
+            cells = [[html.escape(c.strip()) for c in r.strip("|").split("|")] for r in rows]
+            head = "".join(f"<th>{c}</th>" for c in cells[0])
+            trs = "".join("<tr>" + "".join(f"<td>{c}</td>" for c in r) + "</tr>" for r in cells[1:])
+            body.append(f"<table><thead><tr>{head}</tr></thead><tbody>{trs}</tbody></table>")
+        else:
+            body.append(f"<p>{html.escape(b)}</p>")
+    style = ("body{font-family:sans-serif;max-width:70em;margin:2em auto}table{border-collapse:collapse;"
+             "font-size:0.85em}td,th{border:1px solid #bbb;padding:2px 6px}")  # fmt: skip
+    return (f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>relaxhover report</title>"
+            f"<style>{style}</style></head><body>{''.join(body)}</body></html>\n")  # fmt: skip
+
+
+def publish(out: Path, cfg, veh, plan, summary, t0):
+    """Render everything in memory, then write each file atomically (results, figures, md, html, json)."""
+    import ocp
+    from relaxhover.io import atomic_write_bytes, meta_path, to_jsonable
+    from relaxhover.plotting import plot_fig7
+    from relaxhover.simulate import SimulationResult
+
+    files: dict = {}
+    for t in plan.tasks.values():
+        src = Path(t.path)
+        files[f"results/{t.name}.npz"] = src.read_bytes()
+        if meta_path(src).exists():
+            files[f"results/{t.name}.meta.json"] = meta_path(src).read_bytes()
+    pngs: dict = {}
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    plot_gamma_sweep(summary, ax=ax)
+    pngs["gamma_sweep"] = _png(fig)
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    plot_delay_sweep(summary, ax=ax)
+    pngs["delay_sweep"] = _png(fig)
+    for g in cfg.gyro_signs:
+        sim = SimulationResult.from_npz(plan.tasks[f"sim_triple_{g}"].path)
+        opt = ocp.OcpResult.from_npz(plan.tasks[f"ocp_0.00_{g}"].path)
+        fig, axes = plt.subplots(4, 1, figsize=(8, 10), sharex=True)
+        plot_ocp_vs_passive(opt, sim, cfg.first_failure_s, axes=axes)
+        fig.suptitle(f"simultaneous triple failure {cfg.failed_triple}, {g} gyro sign: optimal vs passive")
+        pngs[f"ocp_vs_passive_{g}"] = _png(fig)
+        for sc in ("double", "fig7", "triple"):
+            res = SimulationResult.from_npz(plan.tasks[f"sim_{sc}_{g}"].path)
+            fig = plot_fig7(res)
+            fig.suptitle(f"passive controller, {sc}, {g} gyro sign")
+            pngs[f"passive_{sc}_{g}"] = _png(fig)
+    for name, data in pngs.items():
+        files[f"figures/{name}.png"] = data
+    summary["timing"]["total_wall_s"] = time.perf_counter() - t0
+    summary["figures"] = [f"figures/{n}.png" for n in pngs]
+    md = _markdown(cfg, veh, summary, list(pngs))
+    files["report.md"] = md.encode()
+    files["report.html"] = _html(md, pngs).encode()
+    files["summary.json"] = (json.dumps(to_jsonable(summary), indent=2) + "\n").encode()
+    for rel, data in files.items():
+        atomic_write_bytes(out / rel, data)

@@ -1,0 +1,151 @@
+"""The independent computations of the comparison report, as picklable task specs.
+
+A task is a plain-JSON dict ``{"kind": ..., "name": ..., "args": {...}}``; :func:`run_task` runs it
+(in a worker process or in-process) and writes its result atomically to ``cache_dir/<key>.npz``
+(+ ``.meta.json``), where ``key`` is the SHA-256 of the task spec, the vehicle parameters and the
+source code of relaxhover, ocp and analysis (:func:`task_key`). A rerun reuses a cached file only
+when that key is identical, i.e. when every input of the computation and the code are unchanged.
+
+Fault injection (for the resilience tests): with ``RELAXHOVER_FAIL_TASK_KIND=<kind>`` in the
+environment every non-cached task of that kind raises.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from functools import cache
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["task_key", "code_fingerprint", "run_task", "cache_file", "TASK_KINDS"]
+
+TASK_KINDS = ("equilibria", "gamma_sweep", "sim", "ocp")
+
+
+@cache
+def code_fingerprint() -> str:
+    """SHA-256 over the source files of the relaxhover, ocp and analysis packages."""
+    import analysis
+    import ocp
+    import relaxhover
+
+    h = hashlib.sha256()
+    for pkg in (relaxhover, ocp, analysis):
+        root = Path(pkg.__file__).parent
+        for p in sorted(root.rglob("*")):
+            if p.suffix in (".py", ".toml") and "__pycache__" not in p.parts:
+                h.update(str(p.relative_to(root.parent)).encode())
+                h.update(p.read_bytes())
+    return h.hexdigest()
+
+
+def task_key(spec: dict, vehicle_dict: dict) -> str:
+    """Cache key of a task: its spec, the vehicle parameters and the code fingerprint."""
+    veh = {k: v for k, v in vehicle_dict.items() if k != "source"}
+    blob = json.dumps({"spec": spec, "vehicle": veh, "code": code_fingerprint()}, sort_keys=True)
+    return hashlib.sha256(blob.encode()).hexdigest()[:24]
+
+
+def cache_file(cache_dir, key: str) -> Path:
+    return Path(cache_dir) / f"{key}.npz"
+
+
+def run_task(spec: dict, vehicle_dict: dict, vehicle_source: str, cache_dir: str) -> str:
+    """Run one task unless cached; return the path of its result file (npz + meta.json)."""
+    from relaxhover.vehicle import load_vehicle
+
+    key = task_key(spec, vehicle_dict)
+    path = cache_file(cache_dir, key)
+    if path.exists():
+        return str(path)
+    if os.environ.get("RELAXHOVER_FAIL_TASK_KIND") == spec["kind"]:  # fault injection, for the resilience tests
+        raise RuntimeError(f"injected failure of a {spec['kind']} task")
+    veh = load_vehicle(vehicle_source)
+    kind, args = spec["kind"], spec["args"]
+    if kind == "equilibria":
+        _equilibria(veh, args, path)
+    elif kind == "gamma_sweep":
+        _gamma_sweep(veh, args, path)
+    elif kind == "sim":
+        _sim(veh, args, path)
+    elif kind == "ocp":
+        _ocp(veh, args, path, cache_dir)
+    else:  # pragma: no cover - specs are built by analysis.report
+        raise ValueError(f"unknown task kind {kind!r}")
+    return str(path)
+
+
+def _equilibria(veh, args, path):
+    from relaxhover.equilibrium import solve_all
+    from relaxhover.io import save_npz
+
+    rows = [e.to_dict() for e in solve_all(veh, gyro_sign=args["gyro_sign"], damping=args.get("damping"))]
+    save_npz(path, {"spin_rate": np.array([np.nan if r["spin_rate"] is None else r["spin_rate"] for r in rows])},
+             {"rows": rows, "spec": args})  # fmt: skip
+
+
+def _gamma_sweep(veh, args, path):
+    from relaxhover.equilibrium import solve_equilibrium
+    from relaxhover.io import save_npz
+
+    gammas = np.asarray(args["gammas"], dtype=float)
+    spin = np.full(gammas.size, np.nan)
+    feasible = np.zeros(gammas.size, dtype=bool)
+    for i, g in enumerate(gammas):
+        e = solve_equilibrium(veh, failed=tuple(args["failed"]), gyro_sign=args["gyro_sign"], damping=float(g))
+        if e.exists:
+            spin[i] = e.spin_rate
+            feasible[i] = e.feasible
+    save_npz(path, {"gamma": gammas, "spin_rate": spin, "feasible": feasible}, {"spec": args})
+
+
+def _sim(veh, args, path):
+    from relaxhover.simulate import simulate
+
+    res = simulate(
+        veh,
+        scenario="hover",
+        failures=[tuple(f) for f in args["failures"]],
+        duration=args["duration"],
+        damping=args["damping"],
+        gyro_sign=args["gyro_sign"],
+        plant_rate=args.get("plant_rate", 1200.0),
+    )
+    res.to_npz(path)
+
+
+def _ocp(veh, args, path, cache_dir):
+    import ocp
+    from relaxhover.simulate import SimulationResult
+
+    x0 = None
+    if args.get("x0_from") is not None:  # state of a (cached) passive run at a given time
+        src = SimulationResult.from_npz(cache_file(cache_dir, args["x0_from"]["key"]))
+        x0 = _state_at(src, float(args["x0_from"]["time"]), veh.n_rotors)
+    res = ocp.solve_triple_failure(
+        veh,
+        failed=tuple(args["failed"]),
+        gyro_sign=args["gyro_sign"],
+        damping=args["damping"],
+        x0=x0,
+        quick=bool(args.get("quick", False)),
+    )
+    res.to_npz(path)
+
+
+def _state_at(sim, time: float, n_rotors: int) -> np.ndarray:
+    """Plant state of a simulation result at the recorded time nearest ``time``."""
+    from relaxhover.plant import StateLayout
+
+    i = int(np.argmin(np.abs(sim.t - time)))
+    lay = StateLayout(n_rotors)
+    x = np.zeros(lay.nx)
+    x[lay.velocity_body] = sim.velocity_body[i]
+    x[lay.omega_body] = sim.omega_body[i]
+    x[lay.quaternion_bg] = sim.quaternion_bg[i]
+    x[lay.position_ned] = sim.position_ned[i]
+    x[lay.rotor_speed] = sim.motor_speed[i]
+    return x

@@ -1,0 +1,51 @@
+"""``relaxhover report``: the optimal-vs-passive comparison report (the main job)."""
+
+from __future__ import annotations
+
+__all__ = ["register", "run"]
+
+_HELP = """Compute and write the comparison report for a vehicle: relaxed-hover equilibria of every
+failure set (both gyro signs), spin rate against the rotational damping, passive closed-loop runs
+(double failure, the paper's Fig. 7, the simultaneous triple failure), a sweep over the delay of
+the third failure with the optimal (IPOPT) response from the state at the third failure, and the
+optimal benchmark for the simultaneous triple failure. Writes DIR/report.md, DIR/report.html,
+DIR/summary.json, DIR/results/*.npz and DIR/figures/*.png. Finished tasks are cached in DIR/.cache
+and reused when their inputs and the code are identical."""
+
+
+def register(sub):
+    p = sub.add_parser("report", help="optimal-vs-passive comparison report (main job)", description=_HELP)
+    p.add_argument(
+        "--vehicle", default="minnie", metavar="V", help="bundled vehicle name or TOML path (default: minnie)"
+    )
+    p.add_argument(
+        "--out", default="relaxhover-report", metavar="DIR", help="output folder (default: ./relaxhover-report)"
+    )
+    p.add_argument("--quick", action="store_true", help="coarser sweeps, shorter runs, quick OCP settings (CI-sized)")
+    p.add_argument("--workers", type=int, default=None, metavar="N", help="worker processes (default: CPU count)")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.set_defaults(func=run)
+    return p
+
+
+def run(args) -> int:
+    import sys
+
+    from analysis.report import ReportConfig, ReportError, run_report
+
+    cfg = ReportConfig(vehicle=args.vehicle, out=args.out, quick=args.quick, workers=args.workers, quiet=args.quiet)
+    try:
+        summary = run_report(cfg)
+    except ReportError as exc:
+        print(f"relaxhover report: error: {exc}", file=sys.stderr)
+        return 1
+    if not args.quiet:
+        for row in summary["metrics_table"]:
+            if row["scenario"] == "triple":
+                print(
+                    f"simultaneous triple failure, {row['gyro_sign']}: passive "
+                    f"{'lost' if row['passive_lost'] else 'recovered'}, "
+                    f"loss {row['passive_loss_after_last_failure']:.2f} m;"
+                    f" optimal loss {row['optimal_loss']:.2f} m"
+                )
+    return 0
