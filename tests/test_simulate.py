@@ -1,6 +1,7 @@
 """Closed-loop simulator: integration accuracy against cvodes, failure timing, results I/O, jit, CLI,
 and (with the real passive controller) hover and relaxed-hover agreement with the equilibrium solver."""
 
+import json
 import subprocess
 import sys
 
@@ -214,3 +215,126 @@ def test_cli_bad_input_subprocess_no_traceback(tmp_path):
     assert p.returncode == 2
     assert "Traceback" not in p.stderr and len(p.stderr.strip().splitlines()) == 1
     assert not out.exists()
+
+
+# ---------------------------------------------------------------------- closed loop with the real controller
+
+
+def _window_mean(r, t0):
+    sel = r.t >= t0
+    return sel, r.omega_body[sel].mean(axis=0), r.motor_speed[sel].mean(axis=0)
+
+
+def _up_axis_body(r, sel):
+    """Mean body-frame direction of NED 'up' = M_bg [0, 0, -1] (the axis that a relaxed hover keeps vertical)."""
+    from relaxhover.frames import dcm_from_quat_np
+
+    m = dcm_from_quat_np(r.quaternion_bg[sel])
+    up = -m[:, :, 2].mean(axis=0)
+    return up / np.linalg.norm(up)
+
+
+def test_healthy_hover_stays_put(minnie):
+    from relaxhover.simulate import simulate
+
+    r = simulate(minnie, scenario="hover", duration=3.0)
+    s = r.summary
+    # exact trim start: the controller holds it to rounding-level drift (~1e-7 m in 3 s)
+    assert s["max_altitude_loss"] < 1e-5 and s["max_horizontal_deviation"] < 1e-5
+    assert max(s["max_abs_rates"]) < 1e-8 and not s["lost"]
+    # rotor speeds stay at the trim speed up to the WLS regularisation bias: the secondary objective pulls
+    # the duty toward idle (weight 1 against gamma * W_v^2 ~ 2.7e3 on the vertical channel), so the
+    # controller's fixed point sits ~2e-7 (relative) below the exact trim
+    w_trim = hover_trim(minnie).rotor_speed
+    np.testing.assert_allclose(r.motor_speed, np.broadcast_to(w_trim, r.motor_speed.shape), rtol=1e-6)
+    # a 0.5 rad/s roll-rate kick and 0.3 m/s sideways velocity at t = 0: back to hover, position held
+    x0 = hover_trim(minnie).state.copy()
+    x0[3], x0[1] = 0.5, 0.3
+    r = simulate(minnie, scenario="hover", duration=6.0, x0=x0)
+    # the position loop (slowest poles -1.38 +- 0.88j 1/s, spec 4) has decayed by ~e^-7 after 5 s:
+    # measured |Omega| 2e-5 rad/s, |position| 1.4e-4 m at 6 s, peak drift 0.107 m East, 1.4e-4 m altitude
+    assert np.max(np.abs(r.omega_body[-40:])) < 1e-4
+    assert r.summary["max_horizontal_deviation"] < 0.2 and r.summary["max_altitude_loss"] < 1e-3
+    assert np.linalg.norm(r.position_ned[-1]) < 1e-3
+
+
+@pytest.mark.parametrize("gyro_sign", ["paper", "physical"])
+def test_double_failure_settles_on_relaxed_hover(minnie, gyro_sign):
+    """Motors 2 and 4 fail at 1 s (Gamma = 0.0019): the spinning vehicle settles on a relaxed hover of the
+    equilibrium solver. The two-rotor family has one free parameter; the controller picks its own member
+    (thrust ratio T1/T3 ~ 1.015-1.018, not the min-power member's 1.024), so the comparison is with the
+    family member of the same thrust ratio; spin rate, body rates and rotor speeds are then determined."""
+    from relaxhover.equilibrium import solve_equilibrium
+    from relaxhover.simulate import simulate
+
+    r = simulate(minnie, scenario="double", duration=14.0, gyro_sign=gyro_sign)
+    assert not r.summary["lost"]
+    sel, om, w = _window_mean(r, 12.0)
+    k = minnie.rotors.thrust_coefficient
+    ratio = np.mean(k[0] * r.motor_speed[sel, 0] ** 2) / np.mean(k[2] * r.motor_speed[sel, 2] ** 2)
+    eq = solve_equilibrium(minnie, failed=(2, 4), gyro_sign=gyro_sign, damping=0.0019, thrust_ratios=((1, 3, ratio),))
+    assert eq.exists and eq.feasible
+    spin = np.mean(np.linalg.norm(r.omega_body[sel], axis=1))
+    np.testing.assert_allclose(w[[1, 3]], 0.0, atol=1e-6)  # failed rotors stopped
+    if gyro_sign == "paper":
+        # a clean steady state: the yaw transient (time constant I_zz/Gamma = 0.92 s) has decayed to ~1e-5 rad/s
+        # 11 s after the failure; measured agreement 3e-8 (speeds), 6e-5 rad/s (r)
+        np.testing.assert_allclose(w[[0, 2]], eq.rotor_speed[[0, 2]], rtol=1e-6)
+        np.testing.assert_allclose(om, eq.omega_body, atol=5e-4)
+        np.testing.assert_allclose(spin, eq.spin_rate, rtol=2e-5)
+        np.testing.assert_allclose(_up_axis_body(r, sel), eq.thrust_axis_body, atol=1e-4)
+    else:
+        # with the physical gyro sign a slowly decaying wobble of p, q (std ~0.2 rad/s at 12-14 s) remains; its
+        # window mean and the wobble's second-order effect on |Omega| (~(0.2^2+0.16^2)/(2*20.6) = 1.6e-3 rad/s)
+        # bound the agreement: measured 7.5e-5 (speeds), 0.03 rad/s (p), 2e-4 relative (spin)
+        np.testing.assert_allclose(w[[0, 2]], eq.rotor_speed[[0, 2]], rtol=5e-4)
+        np.testing.assert_allclose(om[2], eq.omega_body[2], atol=0.01)
+        np.testing.assert_allclose(om[:2], eq.omega_body[:2], atol=0.1)
+        np.testing.assert_allclose(spin, eq.spin_rate, rtol=1e-3)
+        np.testing.assert_allclose(_up_axis_body(r, sel), eq.thrust_axis_body, atol=5e-3)
+
+
+def test_successive_triple_failure_paper_sign_settles_on_unique_relaxed_hover(minnie):
+    """fig7 (2, 4 @ 1 s, 3 @ 2 s, Gamma 0.0019) with the paper's gyro sign recovers; with one rotor left the
+    relaxed hover is unique (square system), so spin rate, body rates and rotor speed are all determined."""
+    from relaxhover.equilibrium import solve_equilibrium
+    from relaxhover.simulate import simulate
+
+    r = simulate(minnie, scenario="fig7", duration=16.0, gyro_sign="paper")
+    assert not r.summary["lost"]
+    eq = solve_equilibrium(minnie, failed=(2, 3, 4), gyro_sign="paper", damping=0.0019)
+    assert eq.exists and eq.feasible
+    sel, om, w = _window_mean(r, 14.0)
+    spin = np.mean(np.linalg.norm(r.omega_body[sel], axis=1))
+    # a decaying nutation (amplitude ~0.5 rad/s, period ~0.15 s) remains at 14-16 s; the 2 s window mean of it
+    # is good to ~0.5*0.15/(2*pi) ~ 0.012 rad/s; measured |mean - eq| <= 0.006 rad/s, rotor 0.04 rad/s (2e-5)
+    np.testing.assert_allclose(om, eq.omega_body, atol=0.03)
+    np.testing.assert_allclose(spin, eq.spin_rate, atol=0.03)
+    np.testing.assert_allclose(w[0], eq.rotor_speed[0], rtol=2e-4)
+    np.testing.assert_allclose(_up_axis_body(r, sel), eq.thrust_axis_body, atol=5e-3)
+    # the steady altitude error that the paper's Fig. 7 shows: the vehicle hovers ~1.4 m below the start
+    assert 0.5 < -r.summary["final_altitude_offset"] < 3.0
+
+
+def test_simulate_meta_and_cli_json(minnie, tmp_path, capsys):
+    code = main(
+        ["simulate", "--scenario", "double", "--fail", "3@0.5:0.2", "--duration", "1.0", "--json",
+         "--out", str(tmp_path / "a.npz"), "--plot", str(tmp_path / "a.png"), "--damping", "0.002"]
+    )  # fmt: skip
+    out = capsys.readouterr().out
+    assert code == 0
+    doc = json.loads(out)
+    assert doc["options"]["failures"] == ["3@0.5:0.2"] and doc["options"]["damping"] == [0.002]
+    assert doc["options"]["scenario"] == "double" and doc["options"]["gyro_sign"] == "physical"
+    for key in ("max_altitude_loss", "final_altitude_offset", "max_horizontal_deviation", "max_abs_rates",
+                "first_gyro_saturation_time", "steady_spin_rate", "lost", "lost_reason"):  # fmt: skip
+        assert key in doc["summary"]
+    assert (tmp_path / "a.png").stat().st_size > 10_000
+    back = SimulationResult.from_npz(tmp_path / "a.npz")
+    meta = json.loads((tmp_path / "a.meta.json").read_text())
+    assert meta["vehicle"]["name"] == "minnie" and meta["gyro_sign"] == "physical" and "casadi" in meta["versions"]
+    assert meta["damping"] == [0.002] * 3 and back.meta["summary"] == meta["summary"]
+    np.testing.assert_allclose(back.failure_factor[:, 2], np.clip(1 - 0.2 * (back.t - 0.5), 0, 1), atol=1e-8)
+    assert main(["simulate", "--duration", "0.5"]) == 0
+    human = capsys.readouterr().out
+    assert "outcome: recovered" in human and "max altitude loss" in human
