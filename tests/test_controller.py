@@ -280,3 +280,25 @@ def test_closed_loop_double_failure_spins_up(minnie, gyro_sign):
     assert np.max(np.abs(x[12, last])) < 0.1
     assert np.all(d[c.diag_names.index("wls_converged")] == 1)
     assert np.all(d[c.diag_names.index("delta_w_z"), last] > 299)  # spinning: vertical priority on
+
+
+def test_stick_shaping_and_tilt_limit():
+    from relaxhover.control.lean import tilt_limit
+    from relaxhover.control.position import velocity_command
+
+    p = ControllerParams()
+    s = ca.SX.sym("s", 4)
+    f = ca.Function("v", [s], [velocity_command(p, s)])
+    # spec 2.2: stick 0.365 -> 0.365 * 15 * 0.365 = 1.998 m/s (quadratic shaping); ch2 < 0 is North
+    np.testing.assert_allclose(np.array(f([0, -0.365, 0, 0])).ravel(), [0.365**2 * 15, 0, 0], rtol=1e-15)
+    np.testing.assert_allclose(np.array(f([0.365, 0, 0, 0])).ravel(), [0, 0.365**2 * 15, 0], rtol=1e-15)
+    np.testing.assert_allclose(np.array(f([0, 0, 0, 1])).ravel(), [0, 0, -10], rtol=1e-15)  # climb
+    np.testing.assert_allclose(np.array(f([0, 0, 0, -0.5])).ravel(), [0, 0, 2], rtol=1e-15)  # descend
+    n = ca.SX.sym("n", 3)
+    g = ca.Function("t", [n], [tilt_limit(p, n)])
+    tilt = np.deg2rad(80)
+    out = np.array(g([np.sin(tilt) * np.cos(0.4), np.sin(tilt) * np.sin(0.4), -np.cos(tilt)])).ravel()
+    np.testing.assert_allclose(out, [np.sin(p.leanmax) * np.cos(0.4), np.sin(p.leanmax) * np.sin(0.4),
+                                     -np.cos(p.leanmax)], rtol=1e-14)
+    with pytest.raises(InputError, match="4 rotors"):
+        PassiveController("minnie", ControllerParams(w_u=(1.0, 1.0)))

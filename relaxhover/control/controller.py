@@ -18,6 +18,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from ..errors import InputError
 from ..frames import dcm_from_quat
 from ..plant import StateLayout
 from ..vehicle import Vehicle, load_vehicle
@@ -107,6 +108,12 @@ class PassiveController:
         self.vehicle = load_vehicle(vehicle)
         self.params = ControllerParams() if params is None else params
         self.n = self.vehicle.n_rotors
+        for name in ("w_u", "u_trim"):
+            val = getattr(self.params, name)
+            if isinstance(val, tuple) and len(val) != self.n:
+                raise InputError(
+                    f"controller parameter {name}: {len(val)} entries for a vehicle with {self.n} rotors"
+                )
         self.plant_layout = StateLayout(self.n)
         self.effectiveness = control_effectiveness(self.vehicle, self.params.u_trim)
         self.u_trim = np.array(self.effectiveness.u_trim)
