@@ -165,3 +165,65 @@ def test_jit_equals_vm(problems):
     np.testing.assert_allclose(u_jit, u_vm, rtol=0, atol=1e-13)
     np.testing.assert_array_equal(it_jit, it_vm)
     np.testing.assert_array_equal(c_jit, c_vm)
+
+
+def _scenario_allocations(gyro_sign, failures, duration, damping=0.0019):
+    """Closed loop (controller + Heun plant at 1200 Hz, one mapaccum call); per-step WLS data."""
+    import casadi as ca
+
+    from relaxhover import Plant, hover_trim
+    from relaxhover.control import PassiveController
+    from relaxhover.control.effectiveness import g1_g2
+
+    veh = load_vehicle("minnie").with_damping(damping)
+    c = PassiveController(veh)
+    plant = Plant(veh, gyro_sign=gyro_sign)
+    heun = plant.heun(c.Ts, 3)
+    xc = ca.SX.sym("xc", c.nxc)
+    xp = ca.SX.sym("xp", plant.nx)
+    mask = ca.SX.sym("mask", 4)
+    u, xcn, d = c.step(xc, xp, ca.DM.zeros(4))
+    f = ca.Function("cl", [ca.vertcat(xc, xp), mask], [ca.vertcat(xcn, heun(xp, u * mask)), ca.vertcat(d, xc)])
+    n = int(round(duration / c.Ts))
+    t = np.arange(n) * c.Ts
+    masks = np.ones((4, n))
+    for motor, t_fail in failures:
+        masks[motor - 1, t >= t_fail] = 0.0
+    trim = hover_trim(veh)
+    _, y = f.mapaccum("F", n)(np.concatenate([c.initial_state(trim.state, trim.duty), trim.state]), masks)
+    y = np.array(y)
+    nd = len(c.diag_names)
+    diag, xcs = y[:nd], y[nd:]
+    p, names = c.params, c.diag_names
+    g1 = ca.Function("g1", [xc], [g1_g2(c.effectiveness, xc[c.layout["x_ref"]], p.ts, p.u_min)[0]])
+    out = []
+    for k in range(n):
+        x_ref = xcs[c.layout["x_ref"], k]
+        wv = np.array(p.w_v)
+        wv[3] += diag[names.index("delta_w_z"), k]
+        v = np.array([diag[names.index(f"dnu_tot_{i}"), k] for i in (1, 2, 3, 4)])
+        out.append(dict(
+            problem=dict(B=np.array(g1(xcs[:, k])), v=v, umin=p.u_min - x_ref, umax=p.u_max - x_ref, Wv=wv,
+                         Wu=np.ones(4), ud=p.u_d - x_ref, gamma=diag[names.index("gamma"), k]),
+            du=np.array([diag[names.index(f"du_{i}"), k] for i in (1, 2, 3, 4)]),
+            iterations=diag[names.index("wls_iterations"), k],
+            converged=diag[names.index("wls_converged"), k],
+        ))
+    return out, p.wls_max_iter
+
+
+@pytest.mark.parametrize(
+    ("gyro_sign", "failures"),
+    [("paper", ((2, 0.5), (4, 0.5), (3, 1.5))), ("physical", ((2, 0.5), (3, 0.5), (4, 0.5)))],
+    ids=["fig7-paper", "triple-simultaneous-physical"],
+)
+def test_allocations_along_reference_scenarios(gyro_sign, failures):
+    """Every allocation met along a closed-loop run: the capped SX solve equals QCAT with i_max = 100."""
+    steps, cap = _scenario_allocations(gyro_sign, failures, 3.0)
+    worst = 0
+    for s in steps:
+        u_np, _, it_np, conv_np = wls_alloc_numpy(**s["problem"], imax=100)
+        assert conv_np and s["converged"] == 1.0 and s["iterations"] == it_np <= cap
+        np.testing.assert_allclose(s["du"], u_np, atol=1e-11)  # same iterates, exact LS: rounding only
+        worst = max(worst, it_np)
+    assert worst >= 5  # the runs do exercise the active set (saturated failed rotors, spinning)
