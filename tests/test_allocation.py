@@ -159,8 +159,8 @@ def test_cap_reached_reports_not_converged(problems):
 @pytest.mark.skipif(shutil.which("gcc") is None, reason="no C compiler for CasADi jit")
 def test_jit_equals_vm(problems):
     sub = problems[::8]
-    u_vm, it_vm, c_vm = _sx_batch(sub, cap=P.wls_max_iter)
-    u_jit, it_jit, c_jit = _sx_batch(sub, cap=P.wls_max_iter, jit=True)
+    u_vm, it_vm, c_vm = _sx_batch(sub, cap=P.wls_iterations_for(M))
+    u_jit, it_jit, c_jit = _sx_batch(sub, cap=P.wls_iterations_for(M), jit=True)
     # same arithmetic compiled at -O1 (no fast-math): identical up to a few ulp of the O(1) duties
     np.testing.assert_allclose(u_jit, u_vm, rtol=0, atol=1e-13)
     np.testing.assert_array_equal(it_jit, it_vm)
@@ -209,7 +209,7 @@ def _scenario_allocations(gyro_sign, failures, duration, damping=0.0019):
             iterations=diag[names.index("wls_iterations"), k],
             converged=diag[names.index("wls_converged"), k],
         ))
-    return out, p.wls_max_iter
+    return out, c.wls_max_iter
 
 
 @pytest.mark.parametrize(

@@ -28,11 +28,18 @@ Both differ from the literal QCAT code in two places that are exact in exact ari
 ``d = b - A u`` is recomputed after each step instead of updated incrementally, and a variable that
 blocks a step is set exactly to its bound (QCAT lands there up to rounding).
 
-Iteration cap of the SX solver: QCAT allows 100 iterations. For n free variables the solver needs at
-most one iteration per bound it activates or releases plus one; in the reference scenarios (hover,
-double failure 2+4, Fig. 7 successive triple failure, simultaneous triple failure, both gyro signs) the
-largest count met was small (see ``ControllerParams.wls_max_iter`` and the report of issue 3). Steps
-that hit the cap return the current feasible iterate and ``converged = 0``, which the simulator logs.
+Iteration cap of the SX solver (``ControllerParams.wls_max_iter``, default 4 per rotor = 16 for a
+quadrotor; QCAT allows 100). How it was chosen: every reference scenario (hover, double failure 2+4,
+Fig. 7 successive triple failure abrupt and with a 0.2/s slew, simultaneous triple failure, the 5 m
+square; both gyro signs; plant at 1200 and 800 Hz; 15 s each, about 2e5 allocations) was run with a
+cap of 40; every allocation converged. Along the hover, double, Fig. 7 and simultaneous-triple runs every
+allocation was also re-solved with :func:`wls_alloc_numpy` at i_max = 100: the SX result equalled the
+uncapped QCAT result to < 2e-13 with the same iteration count. The largest count was 11 (in the lost,
+tumbling simultaneous-triple runs; 6 in the recovered Fig. 7 run, 4 after a double failure, 1 in
+hover). 16 leaves a margin of 5 over the worst case, at about 15 % more run time than the minimum. Each
+unrolled iteration costs ~900 SX instructions because an ``if_else`` evaluates both branches. A step
+that hits the cap returns the current feasible iterate with ``converged = 0`` (QCAT's behaviour after
+i_max), which the simulator logs.
 """
 
 from __future__ import annotations

@@ -102,6 +102,8 @@ class PassiveController:
     effectiveness : ControlEffectiveness
     u_trim : (n,) ndarray
         Scaling duty of G1 (default: steady duty of the hover trim).
+    wls_max_iter : int
+        Active-set iterations unrolled in the allocation (default 4 per rotor).
     """
 
     def __init__(self, vehicle: Vehicle | str, params: ControllerParams | None = None):
@@ -118,6 +120,7 @@ class PassiveController:
         self.effectiveness = control_effectiveness(self.vehicle, self.params.u_trim)
         self.u_trim = np.array(self.effectiveness.u_trim)
         self.Ts = self.params.ts
+        self.wls_max_iter = self.params.wls_iterations_for(self.n)
         self.layout = {}
         self.state_names = []
         offset = 0
@@ -206,7 +209,7 @@ class PassiveController:
         ones = ca.DM.ones(n)
         du, n_it, conv = wls_alloc_sx(
             g1, dnu_tot, p.u_min - x_ref, p.u_max - x_ref, w_v, p.w_u, p.u_d * ones - x_ref, gamma,
-            p.wls_max_iter, p.wls_lambda_tol,
+            self.wls_max_iter, p.wls_lambda_tol,
         )
 
         # 3.8 command, motor model, u0 synchronisation

@@ -78,9 +78,10 @@ class ControllerParams:
     dwz_max, r_mid, r_range, dwz_slope : float
         Adaptive vertical weight of paper Eq. (28): Delta W_z,max (s^2/m), r_mid (rad/s),
         r_range (rad/s) and the constant 2.297 (~ atanh 0.98).
-    wls_max_iter : int
-        Number of active-set iterations unrolled in the SX allocation (QCAT uses i_max = 100; the
-        reduced default is justified in ``relaxhover.control.allocation``).
+    wls_max_iter : int or None
+        Number of active-set iterations unrolled in the SX allocation. QCAT uses i_max = 100; the
+        default ``None`` means 4 per rotor (16 for a quadrotor), justified in
+        ``relaxhover.control.allocation`` (at most 11 were needed in all reference scenarios).
     wls_lambda_tol : float
         Optimality test lambda >= -tol of the active-set solver (QCAT: MATLAB eps).
     u_trim : None, float or tuple
@@ -130,7 +131,7 @@ class ControllerParams:
     r_mid: float = 8.0
     r_range: float = 6.0
     dwz_slope: float = 2.297
-    wls_max_iter: int = 12
+    wls_max_iter: int | None = None
     wls_lambda_tol: float = _EPS
     u_trim: float | tuple | None = None
     eps: float = _EPS
@@ -151,6 +152,10 @@ class ControllerParams:
         """Position-error limit |0.7 k_v velxymax / k_s|, m (12.2174 m)."""
         return abs(0.7 * self.k_v * self.velxymax / self.k_s)
 
+    def wls_iterations_for(self, n_rotors: int) -> int:
+        """Iteration cap of the SX allocation for ``n_rotors`` (``wls_max_iter`` or 4 per rotor)."""
+        return 4 * n_rotors if self.wls_max_iter is None else self.wls_max_iter
+
     @property
     def acccntrlmax(self) -> float:
         """Feedback acceleration limit, m/s^2 (9 m/s^2)."""
@@ -170,8 +175,8 @@ class ControllerParams:
             if val < 0 or (val == 0 and name not in ("dwz_max", "gamma_cut", "wls_lambda_tol", "u_d")):
                 fail(name, f"must be positive, got {val!r}")
         it = self.wls_max_iter
-        if isinstance(it, bool) or not isinstance(it, int) or it < 1:
-            fail("wls_max_iter", f"must be an integer >= 1, got {it!r}")
+        if it is not None and (isinstance(it, bool) or not isinstance(it, int) or it < 1):
+            fail("wls_max_iter", f"must be an integer >= 1 or None, got {it!r}")
         if not 0 <= self.u_min < self.u_max <= 1:
             fail("u_min/u_max", f"need 0 <= u_min < u_max <= 1, got {self.u_min}, {self.u_max}")
         if not self.u_min <= self.u_d <= self.u_max:
