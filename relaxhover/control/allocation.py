@@ -31,8 +31,8 @@ blocks a step is set exactly to its bound (QCAT lands there up to rounding).
 Iteration cap of the SX solver (``ControllerParams.wls_max_iter``, default 4 per rotor = 16 for a
 quadrotor; QCAT allows 100). How it was chosen: every reference scenario (hover, double failure 2+4,
 Fig. 7 successive triple failure abrupt and with a 0.2/s slew, simultaneous triple failure, the 5 m
-square; both gyro signs; plant at 1200 and 800 Hz; 15 s each, about 2e5 allocations) was run with a
-cap of 40; every allocation converged. Along the hover, double, Fig. 7 and simultaneous-triple runs every
+square; both gyro signs; plant at 1200 and 800 Hz; 15 s each, square 30 s; about 2e5 allocations) was
+run with a cap of 40; every allocation converged. Along the hover, double, Fig. 7 and simultaneous-triple runs every
 allocation was also re-solved with :func:`wls_alloc_numpy` at i_max = 100: the SX result equalled the
 uncapped QCAT result to < 2e-13 with the same iteration count. The largest count was 11 (in the lost,
 tumbling simultaneous-triple runs; 6 in the recovered Fig. 7 run, 4 after a double failure, 1 in

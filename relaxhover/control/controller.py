@@ -11,6 +11,13 @@ Measurements taken from the plant state (true, noise-free, spec 1.10): body rate
 rad/s), NED velocity ``V_Kg = M_bg^T V_Kb`` (m/s), NED position (m) and ``M_bg``. Never rotor speeds
 and never the failure state (passive FTC). Sticks ``[ch1 lateral, ch2 pitch, ch3 yaw rate, ch4
 throttle]`` in [-1, 1] (clipped inside); the forward command is ``-ch2``.
+
+Diagnostics (``diag_names``): ``delta_w_z`` (Eq. 28, s^2/m), ``wls_iterations``, ``wls_converged``
+(1/0), ``gamma`` (effective WLS gamma), ``upset`` (1 if the Eq. 11 upset branch is active),
+``psi_meas`` (yaw about the thrust axis, rad, [0, 2 pi)), ``e_psi`` (wrapped yaw error, rad),
+``dnu_1..4`` (pseudo-control increments, 1/s^2 and m/s^2), ``dnu_tot_1..4`` (the same plus
+``G2 Delta u_{k-1}``, the WLS demand), ``du_1..n`` (allocation output), ``nu_s_n/e/d`` (commanded NED
+acceleration, m/s^2) and ``n_cmd_n/e/d`` (lean command, NED unit vector).
 """
 
 from __future__ import annotations
