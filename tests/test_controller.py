@@ -302,3 +302,44 @@ def test_stick_shaping_and_tilt_limit():
                                      -np.cos(p.leanmax)], rtol=1e-14)
     with pytest.raises(InputError, match="4 rotors"):
         PassiveController("minnie", ControllerParams(w_u=(1.0, 1.0)))
+
+
+def test_delta_w_z_closed_form_and_upset_logic():
+    from relaxhover.control.reference import upset_modification
+    from relaxhover.control.weighting import delta_w_z
+
+    p = ControllerParams()
+    om = ca.SX.sym("om", 3)
+    m = ca.SX.sym("m", 3, 3)
+    f = ca.Function("w", [om, m], [delta_w_z(p, om, m)])
+    for r in (0.0, 2.0, 8.0, 14.0, -30.0):
+        # spinning about the (vertical) thrust axis: f = 1, Eq. (28) in closed form
+        expected = 150 * (1 + math.tanh(2.297 / 6 * (abs(r) - 8)))
+        np.testing.assert_allclose(float(f([0, 0, r], np.eye(3))), expected, rtol=1e-14, atol=1e-14)
+    np.testing.assert_allclose(float(f([0, 0, 8.0], np.eye(3))), 150.0, rtol=1e-15)  # r = r_mid
+    np.testing.assert_allclose(float(f([0, 0, 14.0], np.eye(3))), 0.99 * 300, rtol=2e-4)  # 2.297 ~ atanh .98
+    # rate perpendicular to the thrust axis: f = 0 -> 1 % level only; upside down (n_g,z > 0): 0
+    assert float(f([20.0, 0, 0], np.eye(3))) < 0.7
+    assert float(f([0, 0, 30.0], np.diag([1.0, -1.0, -1.0]))) == 0.0
+    # paper Eq. (11): desired direction more than 90 deg away -> xy mirrored about the unit circle
+    n = ca.SX.sym("n", 9)
+    g = ca.Function("u", [n], list(upset_modification(n[0:3], n[3:6], n[6:9], 1e-16)))
+    a, b, c, up = (np.array(v).ravel() for v in g([0.3, -0.4, 0.2, 1, 2, 3, 4, 5, 6]))
+    np.testing.assert_allclose(a, [2 * 0.6 - 0.3, -2 * 0.8 + 0.4, 0.2], rtol=1e-15)
+    np.testing.assert_allclose(b, [-1, -2, 3])
+    np.testing.assert_allclose(c, [-4, -5, 6])
+    assert up == 1.0
+    a, _, _, up = (np.array(v).ravel() for v in g([0.3, -0.4, -0.2, 1, 2, 3, 4, 5, 6]))
+    np.testing.assert_allclose(a, [0.3, -0.4, -0.2])
+    assert up == 0.0
+
+
+def test_low_throttle_gamma_cut(ctrl, minnie):
+    """Spec 3.10: gamma + interp(thr01; [0, .1, .2, 1] -> [-c g, -c g, 0, 0]) with thr01 = (thr + 1)/2."""
+    trim = hover_trim(minnie)
+    xc = ctrl.initial_state(trim.state, trim.duty)
+    i = ctrl.diag_names.index("gamma")
+    for thr, expected in ((-1.0, 1000 * (1 - 0.99999999)),  # 1e-5 (cancellation: computed alike)
+                           (-0.7, 1000 * (1 - 0.99999999 * 0.5)), (-0.6, 1000.0), (0.5, 1000.0)):
+        d = np.array(ctrl.step(xc, trim.state, [0, 0, 0, thr])[2]).ravel()
+        np.testing.assert_allclose(d[i], expected, rtol=1e-9)
