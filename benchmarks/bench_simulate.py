@@ -36,13 +36,15 @@ from relaxhover.vehicle import load_vehicle
 
 
 def best_of(fn, repeats):
-    times = []
-    out = None
-    for _ in range(repeats):
+    """(best wall time, output of that run)."""
+    best, out = float("inf"), None
+    for _ in range(max(1, repeats)):
         t0 = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - t0)
-    return min(times), out
+        res = fn()
+        dt = time.perf_counter() - t0
+        if dt < best:
+            best, out = dt, res
+    return best, out
 
 
 def main():
@@ -70,13 +72,20 @@ def main():
           f"{step.n_instructions()} SX instructions per controller step")
 
     kw = dict(duration=args.duration, failures=sc.failures, plant_rate=args.plant_rate, step_function=step)
+    t0 = time.perf_counter()
+    run_closed_loop(plant, ctrl, **kw)  # cold: also unrolls the mapaccum (cached for the warm runs)
+    cold_vm = time.perf_counter() - t0
     t_vm, r_vm = best_of(lambda: run_closed_loop(plant, ctrl, **kw), args.repeats)
     run_vm = r_vm.meta["timing"]["run_s"]
 
     cache = None if args.keep_cache else tempfile.mkdtemp(prefix="relaxhover-bench-")
     t0 = time.perf_counter()
-    compiled, info = compile_function(step, cache_dir=cache)
+    _, info = compile_function(step, cache_dir=cache)
     t_compile = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    r_cold = run_closed_loop(plant, ctrl, jit=True, cache_dir=cache, **kw)  # loads the .so, unrolls
+    cold_jit = time.perf_counter() - t0
+    assert r_cold.meta["timing"]["jit"], "jit fell back to the VM"
     t_jit, r_jit = best_of(lambda: run_closed_loop(plant, ctrl, jit=True, cache_dir=cache, **kw), args.repeats)
     run_jit = r_jit.meta["timing"]["run_s"]
 
@@ -107,18 +116,29 @@ def main():
 
     sim = args.duration
     print()
-    print(f"{'variant':<28}{'wall [s]':>10}{'call [s]':>10}{'x real time':>14}")
-    print(f"{'VM, one mapaccum call':<28}{t_vm:>10.3f}{run_vm:>10.3f}{sim / t_vm:>14.0f}")
-    print(f"{'jit (gcc), one call':<28}{t_jit:>10.3f}{run_jit:>10.3f}{sim / t_jit:>14.0f}")
-    print(f"{'Python loop, VM per step':<28}{t_loop:>10.3f}{t_loop:>10.3f}{sim / t_loop:>14.0f}")
+    print(f"{'variant':<28}{'cold [s]':>10}{'warm [s]':>10}{'call [s]':>10}{'x RT warm':>11}{'x RT call':>11}")
+    rows = [
+        ("VM, one mapaccum call", cold_vm, t_vm, run_vm),
+        ("jit (gcc), one call", cold_jit, t_jit, run_jit),
+        ("Python loop, VM per step", t_loop, t_loop, t_loop),
+    ]
+    for name, cold, warm, call in rows:
+        print(f"{name:<28}{cold:>10.3f}{warm:>10.3f}{call:>10.3f}{sim / warm:>11.0f}{sim / call:>11.0f}")
     print()
     state = "cached" if info["cached"] else "fresh build"
     print(f"jit compile (gcc {' '.join(JIT_FLAGS)}): {t_compile:.1f} s ({state})")
-    print(f"ratios: jit/VM {t_vm / t_jit:.1f}x faster, VM/loop {t_loop / t_vm:.1f}x faster")
+    print(f"ratios (warm): jit/VM {t_vm / t_jit:.1f}x faster, VM/loop {t_loop / t_vm:.1f}x faster")
     print(f"max |state difference|: jit vs VM {d_jit:.2e}, loop vs VM {d_loop:.2e}")
-    print("wall = run_closed_loop incl. mapaccum wrapping and result assembly; call = the CasADi call alone")
-    print(f"targets: jit >= 500x ({'met' if sim / t_jit >= 500 else 'NOT met'}), "
-          f"VM >= 30x ({'met' if sim / t_vm >= 30 else 'NOT met'})")
+    print("cold = first run_closed_loop (unrolls the mapaccum; jit: loads the .so), warm = best of repeats")
+    print("(reuses the unrolled Function), call = the CasADi call alone; all include building the records")
+    try:
+        import os
+
+        print(f"load average during the run: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
+    except OSError:
+        pass
+    print(f"targets: jit >= 500x ({'met' if sim / t_jit >= 500 else 'NOT met'} warm), "
+          f"VM >= 30x ({'met' if sim / t_vm >= 30 else 'NOT met'} warm)")
 
 
 if __name__ == "__main__":

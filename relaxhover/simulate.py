@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import json
 import logging
 import os
 import shutil
@@ -33,6 +34,7 @@ import subprocess
 import tempfile
 import time
 import warnings
+from collections import OrderedDict
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -42,9 +44,9 @@ import numpy as np
 from .errors import InputError
 from .failures import failure_arrays, failure_factor_expr, validate_failures
 from .frames import dcm_from_quat_np
-from .io import load_npz, save_npz, versions
+from .io import load_npz, save_npz, to_jsonable, versions
 from .metrics import LossCriteria, summarize
-from .plant import Plant
+from .plant import Plant, gyro_factor
 from .scenarios import StickSchedule, get_scenario
 
 __all__ = [
@@ -61,6 +63,24 @@ __all__ = [
 ]
 
 log = logging.getLogger(__name__)
+
+# In-process caches (strong references keep the ids valid): compiled externals per step Function, unrolled
+# run Functions per (step, steps), and controller/step builds per configuration in simulate().
+_CACHE_SIZE = 8
+_COMPILED: OrderedDict = OrderedDict()
+_RUNS: OrderedDict = OrderedDict()
+_BUILDS: OrderedDict = OrderedDict()
+
+
+def _cache_get(cache: OrderedDict, key, make):
+    if key in cache:
+        cache.move_to_end(key)
+        return cache[key]
+    value = make()
+    cache[key] = value
+    while len(cache) > _CACHE_SIZE:
+        cache.popitem(last=False)
+    return value
 
 NPZ_KEYS = (
     "t",
@@ -372,8 +392,9 @@ def run_closed_loop(
     step = step_function if step_function is not None else build_step_function(plant, controller, m)
     info = {"jit": False, "cached": False, "compile_s": 0.0, "path": None}
     if jit:
-        step, info = compile_function(step, cache_dir=cache_dir)
-    run, n_pad = build_run_function(step, n_rec)
+        key = (id(step), str(cache_dir))
+        _, step, info = _cache_get(_COMPILED, key, lambda: (step, *compile_function(step, cache_dir=cache_dir)))
+    _, run, n_pad = _cache_get(_RUNS, (id(step), n_rec), lambda: (step, *build_run_function(step, n_rec)))
     build_s = time.perf_counter() - t_build
     t_pad = np.arange(n_pad) * ts
     stick_pad = np.vstack([stick_vals, np.repeat(stick_vals[-1:], n_pad - n_rec, axis=0)])
@@ -497,8 +518,16 @@ def simulate(
     fails = validate_failures(fails, veh.n_rotors)
     dur = sc.duration if duration is None else duration
     sched = sticks if sticks is not None else sc.sticks
-    plant = Plant(veh, gyro_sign=gyro_sign)
-    ctrl = PassiveController(veh, params=controller_params)
+    rate = float(plant_rate) if isinstance(plant_rate, int | float) else plant_rate
+
+    def build():
+        plant = Plant(veh, gyro_sign=gyro_sign)
+        ctrl = PassiveController(veh, params=controller_params)
+        return plant, ctrl, build_step_function(plant, ctrl, substeps_for(rate, ctrl.Ts))
+
+    key = (json.dumps(to_jsonable(veh.to_dict()), sort_keys=True), gyro_sign, repr(rate), repr(controller_params))
+    gyro_factor(gyro_sign)
+    plant, ctrl, step = _cache_get(_BUILDS, key, build)
     res = run_closed_loop(
         plant,
         ctrl,
@@ -509,6 +538,7 @@ def simulate(
         x0=x0,
         jit=jit,
         cache_dir=cache_dir,
+        step_function=step,
     )
     params = getattr(ctrl, "params", controller_params)
     meta = dict(res.meta)
