@@ -20,6 +20,7 @@ __all__ = [
     "plot_rates",
     "plot_motor_speeds",
     "plot_duty",
+    "plot_ground_track",
     "mark_failures",
     "plot_fig7",
     "save_fig7",
@@ -89,6 +90,18 @@ def plot_duty(result, ax=None):
     ax.set_ylim(-0.02, 1.05)
     ax.legend(fontsize=7, loc="best")
     return mark_failures(ax, result)
+
+
+def plot_ground_track(result, ax=None):
+    """North versus East (m) of the measured position, equal axes (the square of the paper's Fig. 9)."""
+    ax = _ax(ax)
+    ax.plot(result.position_ned[:, 1], result.position_ned[:, 0], label="measured")
+    ax.plot(result.position_ned[0, 1], result.position_ned[0, 0], "ko", ms=4, label="start")
+    ax.set_xlabel("East [m]")
+    ax.set_ylabel("North [m]")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.legend(fontsize=7, loc="best")
+    return ax
 
 
 def plot_fig7(result, fig=None):

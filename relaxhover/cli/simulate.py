@@ -107,6 +107,9 @@ def run(args) -> int:
         print_json({"options": opts, "vehicle": vehicle.name, "summary": summary, "timing": res.meta["timing"]})
         return 0
     print(_human(res, vehicle.name))
+    for path in (args.out, args.plot):
+        if path:
+            print(f"  wrote {path}")
     return 0
 
 
