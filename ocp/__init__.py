@@ -1,0 +1,231 @@
+"""Optimal benchmark trajectory for a simultaneous multiple rotor failure (IPOPT, multiple shooting).
+
+The headline use: the optimal control of the one remaining rotor of a quadrotor that loses three
+rotors at once in hover, taking it into the relaxed hover with the least loss of altitude
+(Beyer et al., EuroGNC 2022, section 5: "the transition could be calculated for three rotor failures
+with nonlinear optimal control as a benchmark").
+
+Public API: :func:`solve_triple_failure` -> :class:`OcpResult`. The relaxhover library never imports
+this package; only the ``relaxhover ocp`` CLI subcommand does.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from relaxhover.errors import InputError, SolverError
+
+from .initialization import STRATEGIES, continue_delay, continue_state
+from .nlp import OcpNlp
+from .problem import OBJECTIVES, TerminalTolerances, TripleFailureProblem, make_problem
+from .result import OcpResult
+from .validate import validate
+
+__all__ = [
+    "OBJECTIVES",
+    "STRATEGIES",
+    "QUICK",
+    "DEFAULTS",
+    "OcpResult",
+    "TerminalTolerances",
+    "TripleFailureProblem",
+    "make_problem",
+    "solve_triple_failure",
+]
+
+#: Default settings: 4 s horizon, 10 intervals per terminal revolution, 2 RK4 sub-steps.
+DEFAULTS = {"horizon": 4.0, "intervals_per_rev": 10.0, "substeps": 2}
+#: ``quick``: the same problem at the coarsest resolution the rule allows (8 intervals per revolution).
+QUICK = {"horizon": 4.0, "intervals_per_rev": 8.0, "substeps": 2}
+#: Two starts agree if their max altitude losses differ by less than this (m) ...
+AGREE_ABS = 0.01
+#: ... plus this fraction of the loss.
+AGREE_REL = 0.01
+
+
+class OcpSolverError(SolverError):
+    """A non-converged solve; ``result`` holds the last iterate (for ``--keep-failed``) or None."""
+
+    def __init__(self, msg, result=None):
+        super().__init__(msg)
+        self.result = result
+
+
+def _run_strategy(nlp, strategy, progress, time_budget):
+    if strategy == "delay":
+        return continue_delay(nlp, progress=progress, time_budget=time_budget)
+    return continue_state(nlp, progress=progress, time_budget=time_budget)
+
+
+def solve_triple_failure(
+    vehicle,
+    failed=(2, 3, 4),
+    horizon: float | None = None,
+    intervals: int | None = None,
+    objective: str = "max-altitude-loss",
+    gyro_sign: str = "physical",
+    damping=None,
+    x0=None,
+    quick: bool = False,
+    strategy: str = "delay",
+    starts: int = 1,
+    progress=None,
+    jit: bool = True,
+    time_budget: float | None = None,
+    validate_fine: int = 32,
+) -> OcpResult:
+    """Optimal response to rotors ``failed`` failing at t = 0 (see :mod:`ocp.problem` for the OCP).
+
+    Parameters
+    ----------
+    vehicle : Vehicle or str
+        Vehicle or bundled vehicle name.
+    failed : tuple of int
+        1-based motor numbers that fail at t = 0 (duty 0, they spin down through Eq. 7).
+    horizon : float, optional
+        Fixed horizon T, s (default 4 s).
+    intervals : int, optional
+        Control intervals (default: 10 per revolution at the terminal spin rate, 8 with ``quick``);
+        fewer than 8 per revolution raise :class:`InputError`.
+    objective : {"max-altitude-loss", "altitude-integral", "position-integral"}
+    gyro_sign : {"physical", "paper"}
+    damping : float or 3 floats, optional
+        Rotational damping override, N m s/rad.
+    x0 : array, optional
+        Initial plant state (default: healthy hover trim), e.g. the state at a delayed failure.
+    quick : bool
+        Coarsest admissible resolution (CI).
+    strategy : {"delay", "state"}
+        Initialization (continuation) strategy of the first start; see :mod:`ocp.initialization`.
+    starts : int
+        Number of independent starts (strategies tried in turn: the given one, then the other);
+        ``meta["starts_agreeing"]`` counts those whose max altitude loss agrees with the best
+        to ``AGREE_ABS + AGREE_REL * loss``. The reported optimum is the best converged start.
+    progress : callable, optional
+        Receives one-line progress messages (one per IPOPT iteration and per stage).
+    jit : bool
+        Compile the interval functions with gcc (cached), VM fallback.
+    time_budget : float, optional
+        Wall-time budget per start, s (exceeded -> the start fails).
+    validate_fine : int
+        RK4 sub-steps per interval of the validating re-simulation.
+
+    Returns
+    -------
+    OcpResult
+
+    Raises
+    ------
+    InputError
+        Bad input (no remaining rotor, horizon <= 0, too few intervals, ...).
+    OcpSolverError
+        No start converged (``.result`` holds the last iterate if any).
+    """
+    from relaxhover.vehicle import load_vehicle
+
+    t_all = time.perf_counter()
+    veh = load_vehicle(vehicle)
+    if strategy not in STRATEGIES:
+        raise InputError(f"strategy must be one of {', '.join(STRATEGIES)}, got {strategy!r}")
+    if int(starts) < 1:
+        raise InputError("starts must be >= 1")
+    cfg = QUICK if quick else DEFAULTS
+    horizon = cfg["horizon"] if horizon is None else horizon
+    pb = make_problem(
+        veh, failed=failed, horizon=horizon, intervals=intervals, substeps=cfg["substeps"], objective=objective,
+        gyro_sign=gyro_sign, damping=damping, x0=x0, intervals_per_rev=cfg["intervals_per_rev"],
+    )
+    t0 = time.perf_counter()
+    nlp = OcpNlp(pb, jit=jit)
+    build_s = time.perf_counter() - t0
+    order = [strategy] + [s for s in STRATEGIES if s != strategy]
+    runs = []
+    for i in range(int(starts)):
+        strat = order[i % len(order)]
+        t1 = time.perf_counter()
+        try:
+            sol, stages = _run_strategy(nlp, strat, progress, time_budget)
+            runs.append({"strategy": strat, "sol": sol, "stages": stages, "wall_s": time.perf_counter() - t1})
+        except SolverError as exc:
+            runs.append({"strategy": strat, "sol": None, "error": str(exc), "wall_s": time.perf_counter() - t1})
+            if progress is not None:
+                progress(f"start {i + 1} ({strat}) failed: {exc}")
+    ok = [r for r in runs if r["sol"] is not None and r["sol"].success]
+    if not ok:
+        raise OcpSolverError("no start converged: " + "; ".join(r.get("error", r["strategy"]) for r in runs))
+    best = min(ok, key=lambda r: r["sol"].objective)
+    sol = best["sol"]
+    loss = nlp.max_altitude_loss(sol.x)
+    agree = [
+        r for r in ok if abs(nlp.max_altitude_loss(r["sol"].x) - loss) <= AGREE_ABS + AGREE_REL * abs(loss)
+    ]
+    check = validate(pb, sol.x, sol.u, fine=validate_fine)
+    resim = check.pop("states")
+    r_end = pb.terminal_residual_np(sol.x[:, -1])
+    final_stage = best["stages"][-1]
+    lay = pb.plant.layout
+    reg = pb.regularization * float(np.sum(np.diff(sol.u[list(pb.working)], axis=1) ** 2))
+    meta = {
+        "problem": "simultaneous rotor failure, optimal transition to the relaxed hover",
+        "vehicle": veh.name,
+        "vehicle_source": veh.source,
+        "failed": list(pb.failed),
+        "gyro_sign": gyro_sign,
+        "damping": pb.vehicle.rotational_damping.tolist(),
+        "objective": objective,
+        "horizon": pb.horizon,
+        "intervals": pb.intervals,
+        "rk4_substeps": pb.substeps,
+        "intervals_per_revolution": pb.intervals * 2 * np.pi / (pb.horizon * pb.equilibrium.spin_rate),
+        "quick": bool(quick),
+        "status": sol.status,
+        "success": bool(sol.success),
+        "iterations": int(final_stage["iterations"]),
+        "iterations_total": int(sum(s["iterations"] for s in best["stages"])),
+        "wall_time_s": time.perf_counter() - t_all,
+        "build_time_s": build_s,
+        "solve_time_s": best["wall_s"],
+        "jit": nlp.tr.jit_info,
+        "objective_value": sol.objective,
+        "regularization": pb.regularization,
+        "regularization_value": reg,
+        "max_altitude_loss": loss,
+        "final_altitude_loss": float(sol.x[lay.position_ned.start + 2, -1] - sol.x[lay.position_ned.start + 2, 0]),
+        "terminal_residual": r_end.tolist(),
+        "terminal_residual_names": _residual_names(pb),
+        "terminal_tolerance": pb.tolerance_vector().tolist(),
+        "terminal_ratio": float(np.max(np.abs(r_end) / pb.tolerance_vector())),
+        "max_shooting_defect": float(np.max(np.abs(nlp.tr.defects(sol.w)[: nlp.nx * nlp.N]))),
+        **check,
+        "relaxed_hover": pb.equilibrium.to_json(),
+        "initial_state": pb.x0.tolist(),
+        "initialization": {
+            "strategy": best["strategy"],
+            "stages": best["stages"],
+            "starts": [
+                {"strategy": r["strategy"], "converged": r["sol"] is not None and r["sol"].success,
+                 "max_altitude_loss": None if r["sol"] is None else nlp.max_altitude_loss(r["sol"].x),
+                 "objective": None if r["sol"] is None else r["sol"].objective, "wall_s": r["wall_s"],
+                 "error": r.get("error")}
+                for r in runs
+            ],
+        },
+        "starts": len(runs),
+        "starts_converged": len(ok),
+        "starts_agreeing": len(agree),
+        "optimality": "local optimum (IPOPT first-order KKT point of a non-convex NLP)",
+    }
+    from relaxhover.io import versions
+
+    meta["versions"] = versions()
+    return OcpResult(t=nlp.t, state=sol.x.T.copy(), duty=sol.u.T.copy(), meta=meta, resim_state=resim.T.copy())
+
+
+def _residual_names(pb: TripleFailureProblem) -> list:
+    return (
+        ["p", "q", "r"]
+        + [f"w_rotor{j + 1}" for j in pb.working]
+        + ["axis_n", "axis_e", "axis_d", "v_down"]
+    )

@@ -1,0 +1,245 @@
+"""Initialization strategies for the non-convex failure OCP (continuation with warm starts).
+
+``delay`` (default): continuation in the failure time. Stage ``t_f`` solves the same OCP except that
+the failed rotors keep working (duty in ``[0, duty_max]``, optimised) until ``t_f`` and fail there;
+``t_f`` is lowered towards 0 (the real problem), each stage warm-started from the previous optimum.
+Early stages are easy: the vehicle uses all rotors to spin up before the failure. Every stage is a
+physically meaningful problem (a failure delayed by ``t_f``), so a stage that fails is retried from
+the last converged one with half the step (down to ``min_step``).
+
+``state``: continuation in the initial state (the probe's strategy): ``x0(alpha)`` blends the
+relaxed hover (alpha = 1, trivially optimal with zero loss) and the given initial state (alpha = 0)
+(rates, rotor speeds, velocity linearly; attitude by quaternion slerp), alpha lowered to 0.
+
+Both use a soft terminal penalty for the very first stage only, then the hard terminal constraints of
+:mod:`ocp.problem`. Every IPOPT return status is checked; a strategy that cannot reach its final
+stage raises :class:`~relaxhover.errors.SolverError`.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from relaxhover.errors import SolverError
+
+from .nlp import OcpNlp
+from .transcription import NlpSolution
+
+__all__ = ["STRATEGIES", "Stage", "continue_delay", "continue_state", "slerp"]
+
+STRATEGIES = ("delay", "state")
+#: IPOPT settings of the final stage (the reported optimum).
+FINAL_IPOPT = {
+    "max_iter": 2000,
+    "tol": 1e-6,
+    "acceptable_tol": 1e-5,
+    "acceptable_constr_viol_tol": 1e-8,
+    "acceptable_iter": 10,
+}
+#: Intermediate continuation stages only need a good warm start: looser optimality, tight feasibility.
+STAGE_IPOPT = {
+    "max_iter": 500,
+    "tol": 1e-4,
+    "acceptable_tol": 1e-3,
+    "acceptable_constr_viol_tol": 1e-7,
+    "acceptable_iter": 5,
+}
+WARM = {"warm_start_init_point": "yes", "mu_init": 1e-4, "warm_start_bound_push": 1e-6,
+        "warm_start_mult_bound_push": 1e-6}
+
+
+class Stage(dict):
+    """Record of one continuation stage (JSON-able)."""
+
+
+def slerp(q0, q1, a: float) -> np.ndarray:
+    """Quaternion spherical interpolation from ``q0`` (a=0) to ``q1`` (a=1), shortest arc."""
+    q0, q1 = np.asarray(q0, float), np.asarray(q1, float)
+    d = float(np.dot(q0, q1))
+    if d < 0:
+        q1, d = -q1, -d
+    d = min(d, 1.0)
+    th = np.arccos(d)
+    if th < 1e-9:
+        return q0.copy()
+    return (np.sin((1 - a) * th) * q0 + np.sin(a * th) * q1) / np.sin(th)
+
+
+def _log(progress, msg):
+    if progress is not None:
+        progress(msg)
+
+
+def _record(stages, kind, value, sol: NlpSolution, nlp: OcpNlp, hard):
+    stages.append(
+        Stage(
+            kind=kind, value=float(value), hard=bool(hard), status=sol.status, success=bool(sol.success),
+            iterations=sol.iterations, wall_s=round(sol.wall_s, 3), objective=sol.objective,
+            max_altitude_loss=nlp.max_altitude_loss(sol.x),
+        )
+    )
+
+
+def _first_guess(nlp: OcpNlp, u_ub, x0=None):
+    """Rollout from ``x0`` under the relaxed-hover duty of the working rotors (others at their bound)."""
+    pb = nlp.problem
+    u = np.zeros((nlp.nu, nlp.N))
+    for j in range(nlp.nu):
+        u[j] = pb.equilibrium.duty[j] if j in pb.working else 0.0
+    u = np.minimum(u, u_ub)
+    x0v = pb.x0 if x0 is None else x0
+    return nlp.rollout(u, x0v), u
+
+
+def spinup_guess(nlp: OcpNlp, t_ramp: float):
+    """Smooth, kinematically plausible (not dynamically consistent) guess from ``problem.x0`` to the relaxed hover.
+
+    A smoothstep ``a(t)`` rises from 0 to 1 over ``[0, t_ramp]``; the body rates are ``a Omega_eq``,
+    the phase of the spin advances by ``|Omega_eq| * int a dt``, the attitude is the slerp from the
+    level attitude (same heading) to the relaxed-hover attitude at that phase, rotor speeds blend from
+    their initial values to the relaxed hover (failed rotors to 0), position stays at the origin.
+    Duties are the steady duties of the guessed rotor speeds.
+    """
+    from relaxhover.frames import quat_from_dcm_np
+    from relaxhover.plant import steady_duty
+
+    pb, lay = nlp.problem, nlp.lay
+    eq = pb.equilibrium
+    t = nlp.t
+    a = np.clip(t / t_ramp, 0.0, 1.0)
+    a = a * a * (3 - 2 * a)
+    phase = np.concatenate([[0.0], np.cumsum(0.5 * (a[1:] + a[:-1]) * np.diff(t))]) * eq.spin_rate
+    x = np.zeros((nlp.nx, nlp.N + 1))
+    w0 = pb.x0[lay.rotor_speed]
+    for k in range(nlp.N + 1):
+        xe = eq.plant_state(yaw=-phase[k])
+        c, s_ = np.cos(-phase[k]), np.sin(-phase[k])
+        q_level = quat_from_dcm_np(np.array([[c, -s_, 0.0], [s_, c, 0.0], [0.0, 0.0, 1.0]]).T)
+        x[lay.velocity_body, k] = a[k] * xe[lay.velocity_body]
+        x[lay.omega_body, k] = a[k] * xe[lay.omega_body]
+        x[lay.quaternion_bg, k] = slerp(q_level, xe[lay.quaternion_bg], a[k])
+        x[lay.position_ned, k] = pb.x0[lay.position_ned]
+        x[lay.rotor_speed, k] = (1 - a[k]) * w0 + a[k] * xe[lay.rotor_speed]
+    u = steady_duty(pb.vehicle, x[lay.rotor_speed, :-1].T).T
+    return x, np.clip(u, pb.vehicle.motor.duty_min, pb.vehicle.motor.duty_max)
+
+
+def _solve_pair(nlp, gx, gu, u_ub, x0, ipopt, progress, label, penalty, stages, kind, value, soft_first,
+                lam=None):
+    """Soft stage (optional) then hard stage from its result; returns the hard solution."""
+    if lam is not None:
+        ipopt = dict(ipopt, **WARM)
+    if soft_first:
+        s = nlp.solve(gx, gu, penalty=penalty, hard=False, u_ub=u_ub, x0=x0, ipopt=ipopt, progress=progress,
+                      label=label + " soft")
+        _record(stages, kind, value, s, nlp, False)
+        _log(progress, f"{label} soft: {s.status}, {s.iterations} it, loss {nlp.max_altitude_loss(s.x):.3f} m")
+        if s.success:
+            gx, gu = s.x, s.u
+    s = nlp.solve(gx, gu, penalty=0.0, hard=True, u_ub=u_ub, x0=x0, ipopt=ipopt, progress=progress,
+                  label=label, lam=lam)
+    _record(stages, kind, value, s, nlp, True)
+    _log(progress, f"{label}: {s.status}, {s.iterations} it, {s.wall_s:.1f} s, loss "
+                   f"{nlp.max_altitude_loss(s.x):.3f} m")
+    return s
+
+
+DELAY_SCHEDULE = (3.0, 2.5, 2.0, 1.6, 1.2, 0.9, 0.65, 0.45, 0.3, 0.2, 0.12, 0.06, 0.02, 0.0)
+
+
+def continue_delay(nlp: OcpNlp, schedule=None, min_step=0.005, ipopt=None, progress=None, penalty=10.0,
+                   time_budget=None, on_stage=None):
+    """Continuation in the failure time (see module docstring).
+
+    Returns
+    -------
+    sol : NlpSolution
+        Converged optimum of the real problem (failure at t = 0).
+    stages : list of Stage
+    """
+    stages: list = []
+    t_start = time.perf_counter()
+    T = nlp.problem.horizon
+    schedule = DELAY_SCHEDULE if schedule is None else schedule
+    sched = [T] + [float(t) for t in schedule if t < T]
+    if sched[-1] != 0.0:
+        sched.append(0.0)
+    t_prev = None
+    cur = None
+    i = 0
+    while i < len(sched):
+        tf = sched[i]
+        ub = nlp.failed_duty_bound(t_fail=tf) if tf > 0 else nlp.failed_duty_bound()
+        label = f"[delay t_f={tf:.3f} s]"
+        opts = dict(FINAL_IPOPT if tf == 0.0 else STAGE_IPOPT, **(ipopt or {}))
+        if cur is None:
+            gx, gu = spinup_guess(nlp, 0.75 * T)
+            s = _solve_pair(nlp, gx, gu, ub, None, opts, progress, label, penalty, stages, "delay", tf, True)
+        else:
+            s = _solve_pair(nlp, cur.x, cur.u, ub, None, opts, progress, label, penalty, stages, "delay", tf,
+                            False, lam=(cur.lam_g, cur.lam_x))
+        if s.success:
+            cur, t_prev = s, tf
+            i += 1
+            if on_stage is not None:
+                on_stage(tf, s)
+        else:
+            if t_prev is None or (t_prev - tf) / 2 < min_step:
+                raise SolverError(f"delay continuation stopped at t_f = {tf:.3f} s ({s.status}); last converged "
+                                  f"t_f = {t_prev}")
+            sched.insert(i, 0.5 * (t_prev + tf))
+        if time_budget is not None and time.perf_counter() - t_start > time_budget:
+            raise SolverError(f"delay continuation exceeded its time budget of {time_budget:.0f} s at t_f = {tf:.3f}")
+    return cur, stages
+
+
+def _blend_state(x_eq, x_target, a, lay):
+    x = (1 - a) * x_target + a * x_eq
+    x[lay.quaternion_bg] = slerp(x_target[lay.quaternion_bg], x_eq[lay.quaternion_bg], a)
+    x[lay.position_ned] = x_target[lay.position_ned]
+    return x
+
+
+def continue_state(nlp: OcpNlp, schedule=(1.0, 0.8, 0.6, 0.45, 0.35, 0.25, 0.18, 0.12, 0.07, 0.03, 0.0),
+                   min_step=0.005, ipopt=None, progress=None, penalty=10.0, time_budget=None, on_stage=None):
+    """Continuation in the initial state from the relaxed hover (alpha = 1) to ``problem.x0`` (alpha = 0)."""
+    pb = nlp.problem
+    lay = nlp.lay
+    x_eq = pb.equilibrium.plant_state()
+    stages: list = []
+    t_start = time.perf_counter()
+    sched = list(schedule)
+    if sched[-1] != 0.0:
+        sched.append(0.0)
+    a_prev = None
+    cur = None
+    i = 0
+    ub = nlp.failed_duty_bound()
+    while i < len(sched):
+        a = sched[i]
+        x0 = _blend_state(x_eq, pb.x0, a, lay)
+        label = f"[state alpha={a:.3f}]"
+        opts = dict(FINAL_IPOPT if a == 0.0 else STAGE_IPOPT, **(ipopt or {}))
+        if cur is None:
+            gx, gu = _first_guess(nlp, ub, x0)
+            s = _solve_pair(nlp, gx, gu, ub, x0, opts, progress, label, penalty, stages, "state", a, True)
+        else:
+            gx = cur.x.copy()
+            gx[:, 0] = x0
+            s = _solve_pair(nlp, gx, cur.u, ub, x0, opts, progress, label, penalty, stages, "state", a, False,
+                            lam=(cur.lam_g, cur.lam_x))
+        if s.success:
+            cur, a_prev = s, a
+            i += 1
+            if on_stage is not None:
+                on_stage(a, s)
+        else:
+            if a_prev is None or (a_prev - a) / 2 < min_step:
+                raise SolverError(f"state continuation stopped at alpha = {a:.3f} ({s.status}); last converged "
+                                  f"alpha = {a_prev}")
+            sched.insert(i, 0.5 * (a_prev + a))
+        if time_budget is not None and time.perf_counter() - t_start > time_budget:
+            raise SolverError(f"state continuation exceeded its time budget of {time_budget:.0f} s at alpha = {a}")
+    return cur, stages

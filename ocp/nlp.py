@@ -1,0 +1,147 @@
+"""The failure OCP as a :class:`~ocp.transcription.Transcription`, with stage settings for continuation.
+
+One NLP is built per problem and re-solved with different *bounds and parameters* only (no
+rebuild between continuation stages):
+
+* ``P[0] = W`` (m): weight of the soft terminal penalty ``W * sum((r_i / c_i)^2)`` (``c`` the
+  natural scales of :mod:`ocp.problem`); ``W = 0`` in the final, hard-constrained stage.
+* terminal constraints ``|r_i / tol_i| <= 1`` (hard) or unbounded (soft stage);
+* per-interval upper bounds on the *failed* rotors' duty (zero in the real problem; positive
+  before an assumed failure time in the delay continuation of :mod:`ocp.initialization`).
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from .problem import TripleFailureProblem, state_scale
+from .transcription import NlpSolution, Transcription
+
+__all__ = ["OcpNlp"]
+
+
+class OcpNlp:
+    """NLP of a :class:`TripleFailureProblem` (see module docstring).
+
+    Parameters
+    ----------
+    problem : TripleFailureProblem
+    jit : bool
+        Compile the interval functions with gcc (cached by hash), VM fallback.
+    """
+
+    def __init__(self, problem: TripleFailureProblem, jit: bool = True, cache_dir=None):
+        self.problem = pb = problem
+        plant = pb.plant
+        self.lay = lay = plant.layout
+        self.nx, self.nu, self.N = plant.nx, plant.n_rotors, pb.intervals
+        iz = lay.position_ned.start + 2
+        working = list(pb.working)
+        pen_scale = ca.DM(pb.penalty_scale())
+        maxloss = pb.objective == "max-altitude-loss"
+        pos = lay.position_ned
+
+        def cost(X, U, E, P, h):
+            T = h * len(U)
+            if maxloss:
+                j = E[0]
+            elif pb.objective == "altitude-integral":
+                j = sum(h * (X[k][iz] - X[0][iz]) ** 2 for k in range(1, len(X))) / T
+            else:
+                j = sum(h * ca.sumsqr(X[k][pos] - X[0][pos]) for k in range(1, len(X))) / T
+            reg = sum(ca.sumsqr(U[k + 1][working] - U[k][working]) for k in range(len(U) - 1))
+            r = pb.terminal_residual(X[-1], scaled=False) / pen_scale
+            return j + pb.regularization * reg + P[0] * ca.sumsqr(r)
+
+        def constraints(X, U, E, P, h):
+            g = []
+            if maxloss:
+                g = [X[k][iz] - X[0][iz] - E[0] for k in range(1, len(X))]
+            return ca.vertcat(*g, pb.terminal_residual(X[-1], scaled=True))
+
+        xdot = plant.f
+        self.tr = Transcription(
+            xdot, pb.horizon, pb.intervals, pb.substeps, state_scale(self.nu), cost, constraints,
+            n_extra=1, n_params=1, jit=jit, cache_dir=cache_dir,
+        )
+        self.n_alt = self.N if maxloss else 0
+        self._roll = self.tr._fdyn.mapaccum("roll", self.N)
+
+    # ------------------------------------------------------------------ helpers
+    @property
+    def t(self) -> np.ndarray:
+        return np.linspace(0.0, self.problem.horizon, self.N + 1)
+
+    def rollout(self, u: np.ndarray, x0=None) -> np.ndarray:
+        """Open-loop states ``(nx, N+1)`` of the transcription's integrator under controls ``u (nu, N)``."""
+        x0 = self.problem.x0 if x0 is None else np.asarray(x0, float)
+        sc = state_scale(self.nu)[:, None]
+        xs = np.array(self._roll(x0 / sc[:, 0], u, self.tr.h))
+        return np.hstack([x0[:, None], xs * sc])
+
+    def failed_duty_bound(self, t_fail: float | None = None, level: float | None = None) -> np.ndarray:
+        """Upper duty bound ``(nu, N)`` of every rotor; failed rotors 0 after ``t_fail`` (None: always)."""
+        veh = self.problem.vehicle
+        ub = np.full((self.nu, self.N), veh.motor.duty_max)
+        tk = self.t[:-1]
+        for j in range(self.nu):
+            if j not in self.problem.working:
+                if t_fail is None:
+                    ub[j] = 0.0
+                else:
+                    ub[j] = np.where(tk < t_fail - 1e-12, veh.motor.duty_max if level is None else level, 0.0)
+        return ub
+
+    def solve(self, guess_x, guess_u, *, loss=None, penalty=0.0, hard=True, u_ub=None, x0=None, lam=None,
+              ipopt=None, progress=None, label="ocp") -> NlpSolution:
+        """Solve one stage.
+
+        Parameters
+        ----------
+        guess_x, guess_u : ndarray
+            Initial guess (unscaled), ``(nx, N+1)`` and ``(nu, N)``.
+        loss : float, optional
+            Initial guess of the epigraph variable (default: from ``guess_x``).
+        penalty : float
+            Soft terminal weight W (m).
+        hard : bool
+            Enforce ``|r_i| <= tol_i`` as constraints.
+        u_ub : (nu, N) ndarray, optional
+            Duty upper bounds (default: failed rotors at 0 over the whole horizon).
+        x0 : ndarray, optional
+            Initial state (default: the problem's).
+        lam : (lam_g, lam_x), optional
+            Multipliers for a warm start.
+        """
+        pb, veh = self.problem, self.problem.vehicle
+        x0 = pb.x0 if x0 is None else np.asarray(x0, float)
+        x_lb = np.full((self.nx, self.N + 1), -np.inf)
+        x_ub = np.full((self.nx, self.N + 1), np.inf)
+        x_lb[self.lay.rotor_speed, :] = 0.0
+        x_lb[self.lay.quaternion_bg, :] = -1.5
+        x_ub[self.lay.quaternion_bg, :] = 1.5
+        x_lb[:, 0] = x_ub[:, 0] = x0
+        u_lb = np.full((self.nu, self.N), veh.motor.duty_min)
+        u_ub = self.failed_duty_bound() if u_ub is None else u_ub
+        for j in range(self.nu):
+            if j not in pb.working:
+                u_lb[j] = 0.0
+        u_lb = np.minimum(u_lb, u_ub)
+        lbw, ubw = self.tr.bounds(x_lb, x_ub, u_lb, u_ub, [0.0], [np.inf])
+        gx = np.array(guess_x, float).copy()
+        gx[:, 0] = x0
+        iz = self.lay.position_ned.start + 2
+        s0 = max(0.0, float(np.max(gx[iz] - gx[iz, 0]))) if loss is None else loss
+        w0 = np.clip(self.tr.pack(gx, np.clip(guess_u, u_lb, u_ub), [s0]), lbw, ubw)
+        nt = pb.n_terminal
+        tb = 1.0 if hard else np.inf
+        lbg = np.concatenate([np.full(self.n_alt, -np.inf), np.full(nt, -tb)])
+        ubg = np.concatenate([np.zeros(self.n_alt), np.full(nt, tb)])
+        lg, lx = (None, None) if lam is None else lam
+        return self.tr.solve(w0, lbw, ubw, lbg, ubg, p=[penalty], lam_g0=lg, lam_x0=lx, ipopt_options=ipopt,
+                             progress=progress, label=label)
+
+    def max_altitude_loss(self, x) -> float:
+        iz = self.lay.position_ned.start + 2
+        return float(np.max(x[iz] - x[iz, 0]))

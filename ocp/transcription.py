@@ -1,0 +1,369 @@
+"""Multiple-shooting transcription with an exact, block-assembled Hessian (IPOPT + MUMPS).
+
+The horizon ``[0, T]`` is split into ``N`` equal intervals of length ``h = T/N``. The control is
+piecewise constant; each interval is integrated with ``M`` classical RK4 sub-steps of ``h/M``
+(input held). Decision variables are *scaled* and interleaved per interval::
+
+    w = [xs_0, u_0, xs_1, u_1, ..., xs_{N-1}, u_{N-1}, xs_N, e]      x = diag(x_scale) xs
+
+with ``e`` a few extra scalar variables (for instance the epigraph variable of a min-max
+objective). The shooting defects are ``F(x_k, u_k)/x_scale - xs_{k+1} = 0``.
+
+Derivatives are exact. The per-interval value, Jacobian and Hessian of ``lambda^T F`` are SX
+functions of one interval (optionally compiled with gcc through
+:func:`relaxhover.simulate.compile_function`, cached by content hash, VM fallback), evaluated for
+all intervals with ``Function.map`` and assembled into the block-diagonal sparse KKT blocks that
+IPOPT receives through the ``jac_g`` / ``hess_lag`` options. Everything else (objective,
+path/terminal constraints, which touch few variables) is one SX function of ``w`` differentiated by
+CasADi. This keeps one exact-Hessian evaluation of a 300-interval quadrotor problem at a few
+milliseconds (see ``benchmarks/bench_ocp.py``) instead of the ~150 ms of a fully expanded NLP.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from relaxhover.errors import InputError, SolverError
+
+__all__ = ["Transcription", "NlpSolution", "rk4_interval", "IPOPT_SUCCESS"]
+
+IPOPT_SUCCESS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+
+
+def rk4_interval(xdot, x, u, h, substeps: int):
+    """``substeps`` classical RK4 steps of ``h/substeps`` with ``u`` held (symbolic ``h`` allowed)."""
+    dt = h / substeps
+    for _ in range(substeps):
+        k1 = xdot(x, u)
+        k2 = xdot(x + dt / 2 * k1, u)
+        k3 = xdot(x + dt / 2 * k2, u)
+        k4 = xdot(x + dt * k3, u)
+        x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return x
+
+
+@dataclass(frozen=True, eq=False)
+class NlpSolution:
+    """Raw result of one IPOPT call on a :class:`Transcription`.
+
+    Attributes
+    ----------
+    x : (nx, N+1) ndarray
+        States on the grid (unscaled).
+    u : (nu, N) ndarray
+        Piecewise-constant controls.
+    extra : (n_extra,) ndarray
+    w, lam_g, lam_x : ndarray
+        Scaled primal vector and multipliers (for warm starts).
+    objective : float
+    status : str
+        IPOPT return status.
+    success : bool
+    iterations : int
+    wall_s : float
+    """
+
+    x: np.ndarray
+    u: np.ndarray
+    extra: np.ndarray
+    w: np.ndarray
+    lam_g: np.ndarray
+    lam_x: np.ndarray
+    objective: float
+    status: str
+    success: bool
+    iterations: int
+    wall_s: float
+
+
+class _Progress(ca.Callback):
+    """IPOPT iteration callback forwarding one compact line per iteration to ``sink``."""
+
+    def __init__(self, nw, ng, np_, sink, label_ref):
+        ca.Callback.__init__(self)
+        self.nw, self.ng, self.np_ = nw, ng, np_
+        self.sink, self.label_ref = sink, label_ref
+        self.it = 0
+        self.construct("ocp_progress", {})
+
+    def get_n_in(self):
+        return ca.nlpsol_n_out()
+
+    def get_n_out(self):
+        return 1
+
+    def get_name_in(self, i):
+        return ca.nlpsol_out(i)
+
+    def get_name_out(self, i):
+        return "ret"
+
+    def get_sparsity_in(self, i):
+        n = ca.nlpsol_out(i)
+        if n in ("f",):
+            return ca.Sparsity.scalar()
+        if n in ("x", "lam_x"):
+            return ca.Sparsity.dense(self.nw)
+        if n in ("g", "lam_g"):
+            return ca.Sparsity.dense(self.ng)
+        return ca.Sparsity.dense(self.np_)
+
+    def eval(self, arg):
+        self.it += 1
+        if self.sink is not None:
+            self.sink(f"{self.label_ref[0]} iter {self.it:4d}  objective {float(arg[1]):+.6e}")
+        return [0]
+
+
+class Transcription:
+    """Scaled multiple-shooting NLP of ``x_dot = ode(x, u)`` on a fixed horizon.
+
+    Parameters
+    ----------
+    ode : casadi.Function
+        ``ode(x[nx], u[nu]) -> x_dot`` (SX-expandable).
+    horizon : float
+        T, s.
+    intervals : int
+        N, number of control intervals.
+    substeps : int
+        RK4 sub-steps per interval, M.
+    x_scale : (nx,) array
+        Typical magnitude of each state (scaled variable ``xs = x / x_scale``).
+    cost : callable
+        ``cost(X, U, E, P, h) -> SX scalar`` with ``X`` a list of N+1 unscaled state SX vectors,
+        ``U`` a list of N control SX vectors, ``E`` the extra variables (SX) and ``P`` parameters.
+    constraints : callable, optional
+        ``constraints(X, U, E, P, h) -> SX column`` of further constraints; their bounds are
+        passed to :meth:`solve`.
+    n_extra : int
+        Number of extra scalar decision variables.
+    n_params : int
+        Number of NLP parameters ``P``.
+    jit : bool
+        Compile the per-interval functions with gcc (cached); falls back to the VM.
+    """
+
+    def __init__(
+        self,
+        ode: ca.Function,
+        horizon: float,
+        intervals: int,
+        substeps: int,
+        x_scale,
+        cost,
+        constraints=None,
+        n_extra: int = 0,
+        n_params: int = 0,
+        jit: bool = True,
+        cache_dir=None,
+    ):
+        t0 = time.perf_counter()
+        if not horizon > 0:
+            raise InputError(f"horizon must be > 0 s, got {horizon}")
+        if intervals < 1 or substeps < 1:
+            raise InputError("intervals and substeps must be >= 1")
+        self.nx, self.nu = ode.size1_in(0), ode.size1_in(1)
+        self.N, self.T, self.M = int(intervals), float(horizon), int(substeps)
+        self.h = self.T / self.N
+        self.n_extra, self.n_params = int(n_extra), int(n_params)
+        self.x_scale = np.asarray(x_scale, dtype=float).reshape(self.nx)
+        nx, nu, N = self.nx, self.nu, self.N
+        nb = nx + nu
+        self.nw = N * nb + nx + self.n_extra
+        self.jit_info = self._interval_functions(ode, jit, cache_dir)
+
+        # ---- symbolic NLP in MX, dynamics through the mapped interval functions
+        w = ca.MX.sym("w", self.nw)
+        p = ca.MX.sym("p", self.n_params)
+        xu = ca.reshape(w[: N * nb], nb, N)
+        xs = xu[:nx, :]
+        us = xu[nx:, :]
+        xs_last = w[N * nb : N * nb + nx]
+        xs_next = ca.horzcat(xs[:, 1:], xs_last)
+        hcol = ca.DM.ones(1, N) * self.h
+        # the NLP graph uses the (differentiable) SX interval map; IPOPT's derivative callbacks
+        # below use the compiled versions
+        g_dyn = ca.vec(self._fdyn_sx.map(N)(xs, us, hcol) - xs_next)
+
+        # ---- the rest (objective + other constraints) as one SX function of w
+        ws = ca.SX.sym("w", self.nw)
+        ps = ca.SX.sym("p", self.n_params)
+        sc = ca.DM(self.x_scale)
+        X = [ws[k * nb : k * nb + nx] * sc for k in range(N)] + [ws[N * nb : N * nb + nx] * sc]
+        U = [ws[k * nb + nx : (k + 1) * nb] for k in range(N)]
+        E = ws[N * nb + nx :]
+        f_sx = cost(X, U, E, ps, self.h)
+        g_sx = constraints(X, U, E, ps, self.h) if constraints is not None else ca.SX(0, 1)
+        self.ng_rest = int(g_sx.shape[0])
+        lam_f = ca.SX.sym("lam_f")
+        lam_r = ca.SX.sym("lam_r", self.ng_rest)
+        h_rest = ca.triu(ca.hessian(lam_f * f_sx + ca.dot(lam_r, g_sx), ws)[0])
+        self._rest = ca.Function("rest", [ws, ps], [f_sx, g_sx])
+        self._rest_jac = ca.Function("rest_jac", [ws, ps], [ca.jacobian(g_sx, ws)])
+        self._rest_hes = ca.Function("rest_hes", [ws, ps, lam_f, lam_r], [h_rest])
+        f_mx, g_rest = self._rest(w, p)
+        g = ca.vertcat(g_dyn, g_rest)
+        self.ng = int(g.shape[0])
+
+        # ---- Jacobian of g: block-diagonal interval Jacobians, -I for xs_{k+1}, rest Jacobian
+        _, jb = self._fjac.map(N)(xs, us, hcol)
+        jblocks = ca.diagcat(*ca.horzsplit(jb, nb))
+        j_dyn = ca.horzcat(jblocks, ca.MX(nx * N, nx + self.n_extra)) + ca.DM(self._shift_pattern())
+        jac = ca.vertcat(j_dyn, self._rest_jac(w, p))
+        jac_fun = ca.Function("jac_g", [w, p], [g, jac], ["x", "p"], ["g", "jac_g_x"])
+
+        # ---- Hessian of the Lagrangian (upper triangle)
+        lf = ca.MX.sym("lam_f")
+        lg = ca.MX.sym("lam_g", self.ng)
+        lam_dyn = ca.reshape(lg[: nx * N], nx, N)
+        hb = self._fhes.map(N)(xs, us, hcol, lam_dyn)
+        h_dyn = ca.diagcat(*ca.horzsplit(hb, nb), ca.MX(nx + self.n_extra, nx + self.n_extra))
+        hess = h_dyn + self._rest_hes(w, p, lf, lg[nx * N :])
+        hess_fun = ca.Function(
+            "hess_lag", [w, p, lf, lg], [hess], ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"]
+        )
+        self._nlp = {"x": w, "p": p, "f": f_mx, "g": g}
+        self._derivs = {"jac_g": jac_fun, "hess_lag": hess_fun}
+        self._solvers = {}
+        self.label = ["ocp"]
+        self.build_s = time.perf_counter() - t0
+
+    # ------------------------------------------------------------------ construction helpers
+    def _interval_functions(self, ode, jit, cache_dir):
+        nx, nu = self.nx, self.nu
+        xs = ca.SX.sym("xs", nx)
+        u = ca.SX.sym("u", nu)
+        h = ca.SX.sym("h")
+        lam = ca.SX.sym("lam", nx)
+        sc = ca.DM(self.x_scale)
+
+        def xdot(x, uu):
+            return ode(x, uu)
+
+        xn = rk4_interval(xdot, xs * sc, u, h, self.M) / sc
+        z = ca.vertcat(xs, u)
+        jac = ca.jacobian(xn, z)
+        hes = ca.triu(ca.hessian(ca.dot(lam, xn), z)[0])
+        fdyn = ca.Function("ocp_dyn", [xs, u, h], [xn])
+        fjac = ca.Function("ocp_jac", [xs, u, h], [xn, jac])
+        fhes = ca.Function("ocp_hes", [xs, u, h, lam], [hes])
+        self._fdyn_sx = fdyn
+        info = {"jit": False, "compile_s": 0.0, "cached": True}
+        if jit:
+            from relaxhover.simulate import compile_function
+
+            out = []
+            for fn in (fdyn, fjac, fhes):
+                cf, inf = compile_function(fn, cache_dir=cache_dir, flags=("-O1",))
+                out.append(cf)
+                info["jit"] = bool(inf["jit"])
+                info["compile_s"] += inf["compile_s"]
+                info["cached"] = info["cached"] and bool(inf["cached"])
+            fdyn, fjac, fhes = out
+        self._fdyn, self._fjac, self._fhes = fdyn, fjac, fhes
+        return info
+
+    def _shift_pattern(self) -> ca.DM:
+        """Constant part of the defect Jacobian: -1 at (k*nx+i, column of xs_{k+1, i})."""
+        nx, nb, N = self.nx, self.nx + self.nu, self.N
+        rows = np.arange(nx * N)
+        k = rows // nx
+        i = rows % nx
+        cols = np.where(k < N - 1, (k + 1) * nb + i, N * nb + i)
+        sp = ca.Sparsity.triplet(nx * N, self.nw, rows.tolist(), cols.tolist())
+        return ca.DM(sp, -1.0)
+
+    # ------------------------------------------------------------------ vector packing
+    def pack(self, x, u, extra=None) -> np.ndarray:
+        """Scaled decision vector from unscaled ``x (nx, N+1)``, ``u (nu, N)``, ``extra``."""
+        x = np.asarray(x, dtype=float).reshape(self.nx, self.N + 1)
+        u = np.asarray(u, dtype=float).reshape(self.nu, self.N)
+        xs = x / self.x_scale[:, None]
+        body = np.vstack([xs[:, :-1], u]).T.ravel()
+        e = np.zeros(self.n_extra) if extra is None else np.asarray(extra, dtype=float).ravel()
+        return np.concatenate([body, xs[:, -1], e])
+
+    def unpack(self, w):
+        """Inverse of :meth:`pack`: ``(x, u, extra)`` unscaled."""
+        w = np.asarray(w, dtype=float).ravel()
+        nx, nb, N = self.nx, self.nx + self.nu, self.N
+        blk = w[: N * nb].reshape(N, nb).T
+        xs = np.hstack([blk[:nx, :], w[N * nb : N * nb + nx, None]])
+        return xs * self.x_scale[:, None], blk[nx:, :].copy(), w[N * nb + nx :].copy()
+
+    def bounds(self, x_lb, x_ub, u_lb, u_ub, e_lb=(), e_ub=()):
+        """Scaled variable bounds from unscaled ``(nx, N+1)`` state and ``(nu, N)`` control bounds."""
+        lb = self.pack(np.broadcast_to(np.asarray(x_lb, float), (self.N + 1, self.nx)).T
+                       if np.ndim(x_lb) == 1 else x_lb,
+                       np.broadcast_to(np.asarray(u_lb, float), (self.N, self.nu)).T
+                       if np.ndim(u_lb) == 1 else u_lb, e_lb if self.n_extra else None)
+        ub = self.pack(np.broadcast_to(np.asarray(x_ub, float), (self.N + 1, self.nx)).T
+                       if np.ndim(x_ub) == 1 else x_ub,
+                       np.broadcast_to(np.asarray(u_ub, float), (self.N, self.nu)).T
+                       if np.ndim(u_ub) == 1 else u_ub, e_ub if self.n_extra else None)
+        return lb, ub
+
+    # ------------------------------------------------------------------ solving
+    def solver(self, ipopt_options: dict | None = None, progress=None):
+        """The IPOPT nlpsol (cached per option set)."""
+        opts = {
+            "ipopt.linear_solver": "mumps",
+            "ipopt.print_level": 0,
+            "ipopt.sb": "yes",
+            "ipopt.tol": 1e-6,
+            "ipopt.mu_strategy": "adaptive",
+            "ipopt.max_iter": 1000,
+            "print_time": False,
+            "calc_lam_p": False,  # would need derivatives of the compiled interval functions
+        }
+        opts.update({"ipopt." + k if "." not in k else k: v for k, v in (ipopt_options or {}).items()})
+        key = repr(sorted(opts.items())) + repr(progress is not None)
+        if key not in self._solvers:
+            o = dict(opts)
+            o.update(self._derivs)
+            if progress is not None:
+                cb = _Progress(self.nw, self.ng, self.n_params, progress, self.label)
+                o["iteration_callback"] = cb
+                self._cb = cb
+            self._solvers[key] = ca.nlpsol("ocp", "ipopt", self._nlp, o)
+        return self._solvers[key]
+
+    def solve(self, w0, lbw, ubw, lbg_rest, ubg_rest, p=(), lam_g0=None, lam_x0=None,
+              ipopt_options=None, progress=None, label="ocp") -> NlpSolution:
+        """One IPOPT solve; the return status is always checked (``success``), never raised here."""
+        solver = self.solver(ipopt_options, progress)
+        self.label[0] = label
+        if progress is not None:
+            self._cb.it = 0
+        lbg = np.concatenate([np.zeros(self.nx * self.N), np.asarray(lbg_rest, float).ravel()])
+        ubg = np.concatenate([np.zeros(self.nx * self.N), np.asarray(ubg_rest, float).ravel()])
+        args = {"x0": w0, "lbx": lbw, "ubx": ubw, "lbg": lbg, "ubg": ubg, "p": np.asarray(p, float)}
+        if lam_g0 is not None:
+            args["lam_g0"] = lam_g0
+        if lam_x0 is not None:
+            args["lam_x0"] = lam_x0
+        t0 = time.perf_counter()
+        try:
+            sol = solver(**args)
+        except RuntimeError as exc:  # evaluation errors (NaN) inside IPOPT
+            raise SolverError(f"{label}: IPOPT aborted: {exc}") from None
+        wall = time.perf_counter() - t0
+        st = solver.stats()
+        status = str(st.get("return_status", "unknown"))
+        wv = np.array(sol["x"]).ravel()
+        x, u, e = self.unpack(wv)
+        return NlpSolution(
+            x=x, u=u, extra=e, w=wv, lam_g=np.array(sol["lam_g"]).ravel(), lam_x=np.array(sol["lam_x"]).ravel(),
+            objective=float(sol["f"]), status=status, success=status in IPOPT_SUCCESS,
+            iterations=int(st.get("iter_count", -1)), wall_s=wall,
+        )
+
+    def defects(self, w) -> np.ndarray:
+        """Max |shooting defect| (scaled) at ``w``, plus the rest constraint values."""
+        g = np.array(self._derivs["jac_g"](w, np.zeros(self.n_params))[0]).ravel()
+        return g

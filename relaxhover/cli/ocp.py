@@ -1,0 +1,114 @@
+"""``relaxhover ocp``: optimal benchmark trajectory for a simultaneous rotor failure (IPOPT).
+
+Thin layer over :func:`ocp.solve_triple_failure` (the ``ocp`` package is imported lazily here; the
+relaxhover library itself never imports it).
+"""
+
+from __future__ import annotations
+
+import sys
+
+from ..errors import InputError
+from .common import add_vehicle_args, parse_damping, parse_motor_list, print_json
+
+__all__ = ["register", "run"]
+
+
+def register(subparsers):
+    p = subparsers.add_parser(
+        "ocp",
+        help="optimal (IPOPT) transition from hover to the relaxed hover after a simultaneous rotor failure",
+        description="Optimal control of the remaining rotor(s) after the failed motors stop at t = 0: from the "
+        "hover trim into the relaxed hover with the least altitude loss (multiple shooting, RK4, exact Hessian, "
+        "IPOPT/MUMPS, continuation initialization, built-in fine re-simulation).",
+    )
+    add_vehicle_args(p)
+    p.add_argument("--failed", default="2,3,4", metavar="M,M,..", help="1-based failed motors (default 2,3,4)")
+    p.add_argument("--horizon", type=float, default=None, metavar="S", help="horizon in s (default 4)")
+    p.add_argument("--intervals", type=int, default=None, metavar="N",
+                   help="control intervals (default: 10 per revolution at the terminal spin rate; >= 8 required)")
+    p.add_argument("--objective", default="max-altitude-loss",
+                   choices=("max-altitude-loss", "altitude-integral", "position-integral"))
+    p.add_argument("--strategy", default="delay", choices=("delay", "state"),
+                   help="initialization: continuation in the failure time (delay, default) or initial state")
+    p.add_argument("--starts", type=int, default=1, metavar="K",
+                   help="independent starts (strategies in turn) to compare local optima (default 1)")
+    p.add_argument("--quick", action="store_true", help="coarsest admissible resolution (fast, for CI)")
+    p.add_argument("--no-jit", action="store_true", help="run the CasADi VM instead of gcc-compiled code")
+    p.add_argument("--time-budget", type=float, default=None, metavar="S", help="wall-time budget per start")
+    p.add_argument("--out", default=None, metavar="FILE.npz", help="write the result (+ FILE.meta.json)")
+    p.add_argument("--plot", default=None, metavar="FILE.png", help="altitude, rates, rotor speeds, duty")
+    p.add_argument("--json", action="store_true", help="print meta.json to stdout (no progress output)")
+    p.add_argument("--keep-failed", action="store_true",
+                   help="write --out even if the solver did not converge (meta.success = false)")
+    p.set_defaults(func=run)
+
+
+def _check_args(args, n_rotors):
+    failed = parse_motor_list(args.failed, n_rotors)
+    if not failed:
+        raise InputError("--failed: give at least one motor")
+    if len(failed) >= n_rotors:
+        raise InputError(f"--failed {args.failed}: no remaining rotor")
+    if args.horizon is not None and not args.horizon > 0:
+        raise InputError(f"--horizon must be > 0 s, got {args.horizon:g}")
+    if args.intervals is not None and args.intervals < 1:
+        raise InputError(f"--intervals must be >= 1, got {args.intervals}")
+    if args.starts < 1:
+        raise InputError("--starts must be >= 1")
+    for opt in ("out",):
+        val = getattr(args, opt)
+        if val is not None and not str(val).endswith(".npz"):
+            raise InputError(f"--{opt} must end in .npz, got {val!r}")
+    if args.plot is not None and not str(args.plot).endswith(".png"):
+        raise InputError(f"--plot must end in .png, got {args.plot!r}")
+    return failed
+
+
+def run(args) -> int:
+    from .common import vehicle_from_args
+
+    veh = vehicle_from_args(args)
+    failed = _check_args(args, veh.n_rotors)
+    parse_damping(args.damping)
+    import ocp
+
+    progress = None
+    if not args.json:
+        tty = sys.stderr.isatty()
+
+        def progress(msg):
+            if tty and " iter " in msg:
+                sys.stderr.write("\r" + msg[:110].ljust(110))
+            elif " iter " not in msg:
+                sys.stderr.write(("\r" if tty else "") + msg + "\n")
+            sys.stderr.flush()
+
+    try:
+        res = ocp.solve_triple_failure(
+            veh, failed=failed, horizon=args.horizon, intervals=args.intervals, objective=args.objective,
+            gyro_sign=args.gyro_sign, quick=args.quick, strategy=args.strategy, starts=args.starts,
+            progress=progress, jit=not args.no_jit, time_budget=args.time_budget,
+        )
+    except ocp.OcpSolverError as exc:
+        if args.keep_failed and args.out and exc.result is not None:
+            exc.result.to_npz(args.out)
+        raise
+    if args.out:
+        res.to_npz(args.out)
+    if args.plot:
+        from ocp.plot import plot_result
+
+        plot_result(res, args.plot)
+    m = res.meta
+    if args.json:
+        print_json(m)
+    else:
+        print(
+            f"{m['vehicle']} motors {','.join(map(str, m['failed']))} fail at t=0 ({m['gyro_sign']} gyro): "
+            f"max altitude loss {m['max_altitude_loss']:.3f} m over {m['horizon']:g} s, {m['intervals']} intervals; "
+            f"{m['status']} in {m['iterations']} it ({m['iterations_total']} incl. continuation), "
+            f"{m['wall_time_s']:.1f} s; strategy {m['initialization']['strategy']}; re-simulation "
+            f"{'passed' if m['passed'] else 'FAILED'} (terminal ratio {m['resim_terminal_ratio']:.2f})"
+        )
+    return 0
