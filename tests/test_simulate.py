@@ -33,11 +33,13 @@ class OpenLoop:
     nxc = 1
     diag_names = DIAG
 
-    def __init__(self, u, nx=17):
+    def __init__(self, u, nx=17, converged=None):
         xc = ca.SX.sym("xc", 1)
         x = ca.SX.sym("x", nx)
         s = ca.SX.sym("s", 4)
-        self.step = ca.Function("ctrl_step", [xc, x, s], [ca.DM(u), xc + 1, ca.vertcat(s[0], 7, 1)])
+        # diag: delta_w_z = stick 1, 7 "iterations", converged flag (optionally 0 from controller step 3 on)
+        conv = 1 if converged is None else ca.if_else(xc >= converged, 0, 1)
+        self.step = ca.Function("ctrl_step", [xc, x, s], [ca.DM(u), xc + 1, ca.vertcat(s[0], 7, conv)])
 
     def initial_state(self, x, u):
         return np.zeros(1)
@@ -364,3 +366,42 @@ def test_hexarotor_opposite_pair_failure_settles_on_static_trim(minnie):
     # the altitude loop has recovered the 2 cm sag by 10 s; measured speed error 3e-8 (relative), WLS bias ~1e-7
     np.testing.assert_allclose(r.motor_speed[-1], trim.rotor_speed, rtol=1e-6, atol=1e-9)
     assert np.max(np.abs(r.omega_body[-1])) < 1e-9 and r.summary["max_altitude_loss"] < 0.05
+
+
+def test_non_converged_allocation_is_logged(openloop_case, caplog):
+    plant, trim, u = openloop_case
+    with caplog.at_level("WARNING", logger="relaxhover.simulate"):
+        r = run_closed_loop(plant, OpenLoop(u, converged=3), duration=0.05)
+    np.testing.assert_array_equal(r.wls_converged, [1, 1, 1] + [0] * 18)
+    assert "did not converge in 18 of 21 controller steps (first at t = 0.0075" in caplog.text
+    from relaxhover.metrics import summarize
+
+    assert summarize(r)["wls_not_converged_steps"] == 18
+
+
+def test_sticks_are_fed_per_controller_step(openloop_case):
+    from relaxhover.scenarios import StickSchedule
+
+    plant, trim, u = openloop_case
+    sched = StickSchedule([0.0, 0.01, 0.03], [[0, 0, 0, 0], [0.5, 0, 0, 0], [-0.25, 0, 0, 0]])
+    r = run_closed_loop(plant, OpenLoop(u), duration=0.05, sticks=sched)
+    # the stand-in reports stick channel 1 as delta_w_z: the zero-order hold at t_k (ZOH breakpoints)
+    np.testing.assert_array_equal(r.delta_w_z, sched.at(r.t)[:, 0])
+    assert r.delta_w_z[4] == 0.5 and r.delta_w_z[3] == 0.0 and r.delta_w_z[12] == -0.25
+
+
+def test_plot_functions_take_and_return_ax(openloop_case):
+    import matplotlib.pyplot as plt
+
+    from relaxhover import plotting
+
+    plant, trim, u = openloop_case
+    r = run_closed_loop(plant, OpenLoop(u), duration=0.1, failures=["2@0.05"])
+    for fn in (plotting.plot_position, plotting.plot_rates, plotting.plot_motor_speeds, plotting.plot_duty,
+               plotting.plot_ground_track):  # fmt: skip
+        fig, ax = plt.subplots()
+        assert fn(r, ax=ax) is ax
+        plt.close(fig)
+    fig = plotting.plot_fig7(r)
+    assert len(fig.axes) == 4 and any("fail 2" in t.get_text() for t in fig.axes[0].texts)
+    plt.close(fig)
