@@ -393,7 +393,9 @@ def run_closed_loop(
     info = {"jit": False, "cached": False, "compile_s": 0.0, "path": None}
     if jit:
         key = (id(step), str(cache_dir))
+        reused = key in _COMPILED
         _, step, info = _cache_get(_COMPILED, key, lambda: (step, *compile_function(step, cache_dir=cache_dir)))
+        info = dict(info, reused_in_process=reused, compile_s=0.0 if reused else info["compile_s"])
     _, run, n_pad = _cache_get(_RUNS, (id(step), n_rec), lambda: (step, *build_run_function(step, n_rec)))
     build_s = time.perf_counter() - t_build
     t_pad = np.arange(n_pad) * ts
