@@ -34,16 +34,21 @@ from relaxhover.simulate import (
 from relaxhover.trim import hover_trim
 from relaxhover.vehicle import load_vehicle
 
+CPU = {}
 
-def best_of(fn, repeats):
-    """(best wall time, output of that run)."""
+
+def best_of(fn, repeats, tag=None):
+    """(best wall time, output of that run); the CPU time of the best run goes to ``CPU[tag]``."""
     best, out = float("inf"), None
     for _ in range(max(1, repeats)):
+        c0 = time.process_time()
         t0 = time.perf_counter()
         res = fn()
         dt = time.perf_counter() - t0
+        dc = time.process_time() - c0
         if dt < best:
             best, out = dt, res
+            CPU[tag] = dc
     return best, out
 
 
@@ -75,7 +80,7 @@ def main():
     t0 = time.perf_counter()
     run_closed_loop(plant, ctrl, **kw)  # cold: also unrolls the mapaccum (cached for the warm runs)
     cold_vm = time.perf_counter() - t0
-    t_vm, r_vm = best_of(lambda: run_closed_loop(plant, ctrl, **kw), args.repeats)
+    t_vm, r_vm = best_of(lambda: run_closed_loop(plant, ctrl, **kw), args.repeats, "vm")
     run_vm = r_vm.meta["timing"]["run_s"]
 
     cache = None if args.keep_cache else tempfile.mkdtemp(prefix="relaxhover-bench-")
@@ -86,7 +91,9 @@ def main():
     r_cold = run_closed_loop(plant, ctrl, jit=True, cache_dir=cache, **kw)  # loads the .so, unrolls
     cold_jit = time.perf_counter() - t0
     assert r_cold.meta["timing"]["jit"], "jit fell back to the VM"
-    t_jit, r_jit = best_of(lambda: run_closed_loop(plant, ctrl, jit=True, cache_dir=cache, **kw), args.repeats)
+    t_jit, r_jit = best_of(
+        lambda: run_closed_loop(plant, ctrl, jit=True, cache_dir=cache, **kw), args.repeats, "jit"
+    )
     run_jit = r_jit.meta["timing"]["run_s"]
 
     # the same step Function called once per controller step from Python (what the toolkit never does)
@@ -106,7 +113,7 @@ def main():
             xc_, x_ = out[0], out[1]
         return xs
 
-    t_loop, xs_loop = best_of(loop, 1)
+    t_loop, xs_loop = best_of(loop, 1, "loop")
     st_vm = np.hstack([r_vm.velocity_body, r_vm.omega_body, r_vm.quaternion_bg, r_vm.position_ned, r_vm.motor_speed])
     st_jit = np.hstack(
         [r_jit.velocity_body, r_jit.omega_body, r_jit.quaternion_bg, r_jit.position_ned, r_jit.motor_speed]
@@ -116,21 +123,26 @@ def main():
 
     sim = args.duration
     print()
-    print(f"{'variant':<28}{'cold [s]':>10}{'warm [s]':>10}{'call [s]':>10}{'x RT warm':>11}{'x RT call':>11}")
+    hdr = ["cold [s]", "warm [s]", "call [s]", "cpu [s]", "x RT warm", "x RT call", "x RT cpu"]
+    print(f"{'variant':<27}" + "".join(f"{h:>10}" for h in hdr))
     rows = [
-        ("VM, one mapaccum call", cold_vm, t_vm, run_vm),
-        ("jit (gcc), one call", cold_jit, t_jit, run_jit),
-        ("Python loop, VM per step", t_loop, t_loop, t_loop),
+        ("VM, one mapaccum call", cold_vm, t_vm, run_vm, CPU["vm"]),
+        ("jit (gcc), one call", cold_jit, t_jit, run_jit, CPU["jit"]),
+        ("Python loop, VM per step", t_loop, t_loop, t_loop, CPU["loop"]),
     ]
-    for name, cold, warm, call in rows:
-        print(f"{name:<28}{cold:>10.3f}{warm:>10.3f}{call:>10.3f}{sim / warm:>11.0f}{sim / call:>11.0f}")
+    for name, cold, warm, call, cpu in rows:
+        print(
+            f"{name:<27}{cold:>10.3f}{warm:>10.3f}{call:>10.3f}{cpu:>10.3f}"
+            f"{sim / warm:>10.0f}{sim / call:>10.0f}{sim / cpu:>10.0f}"
+        )
     print()
     state = "cached" if info["cached"] else "fresh build"
     print(f"jit compile (gcc {' '.join(JIT_FLAGS)}): {t_compile:.1f} s ({state})")
     print(f"ratios (warm): jit/VM {t_vm / t_jit:.1f}x faster, VM/loop {t_loop / t_vm:.1f}x faster")
     print(f"max |state difference|: jit vs VM {d_jit:.2e}, loop vs VM {d_loop:.2e}")
     print("cold = first run_closed_loop (unrolls the mapaccum; jit: loads the .so), warm = best of repeats")
-    print("(reuses the unrolled Function), call = the CasADi call alone; all include building the records")
+    print("(reuses the unrolled Function), call = the CasADi call alone; cpu = process CPU time of the warm run")
+    print("(all single-threaded; on a loaded machine cpu is the better estimate of the unloaded wall time)")
     try:
         import os
 

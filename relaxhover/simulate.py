@@ -205,12 +205,16 @@ def build_step_function(plant: Plant, controller, substeps: int) -> ca.Function:
     n, nx = plant.n_rotors, plant.nx
     ts = float(controller.Ts)
     h = ts / substeps
-    xc = ca.SX.sym("xc", int(controller.nxc))
-    x = ca.SX.sym("x", nx)
-    t = ca.SX.sym("t")
-    sticks = ca.SX.sym("sticks", 4)
-    ftime = ca.SX.sym("fail_time", n)
-    fslew = ca.SX.sym("fail_slew", n)
+    # SX (inlined, one flat instruction list) for an SX controller; MX for an MX controller (e.g. one that
+    # short-circuits work with MX if_else / conditional Functions), which SX cannot call
+    is_sx = controller.step.is_a("SXFunction")
+    sym = ca.SX.sym if is_sx else ca.MX.sym
+    xc = sym("xc", int(controller.nxc))
+    x = sym("x", nx)
+    t = sym("t")
+    sticks = sym("sticks", 4)
+    ftime = sym("fail_time", n)
+    fslew = sym("fail_slew", n)
     u_cmd, xc_next, diag = controller.step(xc, x, sticks)
     heun = plant.heun(h, 1)
     xj = x
@@ -227,7 +231,7 @@ def build_step_function(plant: Plant, controller, substeps: int) -> ca.Function:
         [xc_next, xj, x, u_cmd, u_cmd * fac0**2, fac0, diag],
         ["xc", "x", "t", "sticks", "fail_time", "fail_slew"],
         ["xc_next", "x_next", "x_k", "u_cmd", "u_applied", "factor", "diag"],
-        {"cse": True},
+        {"cse": True} if is_sx else {},
     )
 
 

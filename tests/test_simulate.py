@@ -160,6 +160,19 @@ def test_jit_matches_vm_and_falls_back(openloop_case, tmp_path, monkeypatch):
     assert not fb.meta["timing"]["jit"]
 
 
+def test_mx_controller_gives_same_run(openloop_case):
+    """A controller whose step is an MX Function (cannot be inlined into SX) is wrapped in MX: same numbers."""
+    plant, trim, u = openloop_case
+    sx = OpenLoop(u)
+    mx = OpenLoop(u)
+    args = [ca.MX.sym(nm, sx.step.size1_in(i)) for i, nm in enumerate(["xc", "x", "s"])]
+    mx.step = ca.Function("ctrl_step", args, sx.step.call(args))
+    assert mx.step.is_a("MXFunction")
+    a = run_closed_loop(plant, sx, duration=0.1, failures=["1@0.05:5"])
+    b = run_closed_loop(plant, mx, duration=0.1, failures=["1@0.05:5"])
+    np.testing.assert_allclose(_states(b), _states(a), rtol=1e-13, atol=1e-13)  # same operations, rounding only
+
+
 def test_plant_rate_and_duration_validation(openloop_case):
     plant, trim, u = openloop_case
     assert substeps_for(800.0, 0.0025) == 2 and substeps_for(1200, 0.0025) == 3
