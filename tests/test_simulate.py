@@ -418,3 +418,16 @@ def test_plot_functions_take_and_return_ax(openloop_case):
     fig = plotting.plot_fig7(r)
     assert len(fig.axes) == 4 and any("fail 2" in t.get_text() for t in fig.axes[0].texts)
     plt.close(fig)
+
+
+def test_closed_loop_converges_in_the_plant_rate(minnie):
+    """Double failure with the real controller at 800 (the authors' code), 1200 (default) and 2400 Hz: the
+    controller samples at the same instants, so the runs differ only by the Heun error, O(h^2). Against the
+    2400 Hz run the errors scale as (1/800^2 - 1/2400^2) : (1/1200^2 - 1/2400^2) = 2.67."""
+    from relaxhover.simulate import simulate
+
+    runs = {rate: simulate(minnie, scenario="double", duration=4.0, plant_rate=rate) for rate in (800, 1200, 2400)}
+    assert [runs[r].meta["plant_substeps"] for r in (800, 1200, 2400)] == [2, 3, 6]
+    err = {r: np.max(np.abs(runs[r].position_ned - runs[2400].position_ned)) for r in (800, 1200)}
+    assert err[1200] < 1e-5  # m: 1200 Hz is converged far below any quantity reported
+    np.testing.assert_allclose(err[800] / err[1200], 2.67, rtol=0.1)
