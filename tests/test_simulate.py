@@ -309,13 +309,15 @@ def test_double_failure_settles_on_relaxed_hover(minnie, gyro_sign):
         np.testing.assert_allclose(_up_axis_body(r, sel), eq.thrust_axis_body, atol=5e-3)
 
 
-def test_successive_triple_failure_paper_sign_settles_on_unique_relaxed_hover(minnie):
-    """fig7 (2, 4 @ 1 s, 3 @ 2 s, Gamma 0.0019) with the paper's gyro sign recovers; with one rotor left the
-    relaxed hover is unique (square system), so spin rate, body rates and rotor speed are all determined."""
+@pytest.mark.parametrize("third", ["3@2", "3@2:0.2"])
+def test_successive_triple_failure_paper_sign_settles_on_unique_relaxed_hover(minnie, third):
+    """fig7 (2, 4 @ 1 s, 3 @ 2 s abrupt, Gamma 0.0019) and its "slow" variant (motor 3 ramped out at 0.2/s)
+    with the paper's gyro sign recover; with one rotor left the relaxed hover is unique (square system), so
+    spin rate, body rates and rotor speed are all determined. (With the physical sign both end in a tumble.)"""
     from relaxhover.equilibrium import solve_equilibrium
     from relaxhover.simulate import simulate
 
-    r = simulate(minnie, scenario="fig7", duration=16.0, gyro_sign="paper")
+    r = simulate(minnie, scenario="fig7", failures=["2@1", "4@1", third], duration=16.0, gyro_sign="paper")
     assert not r.summary["lost"]
     eq = solve_equilibrium(minnie, failed=(2, 3, 4), gyro_sign="paper", damping=0.0019)
     assert eq.exists and eq.feasible
