@@ -354,18 +354,24 @@ def compute_summary(cfg: ReportConfig, vehicle, plan: _Plan) -> dict:
 
         def ocp_metrics(name, g=g):
             res = ocp.OcpResult.from_npz(tasks[name].path)
-            z = res.position_ned[:, 2]
+            arr = res.arrays()
+            z = arr["position_ned"][:, 2]
+            init = res.meta.get("initialization") or {}
             return {
                 "max_altitude_loss": float(max(0.0, np.max(z - z[0]))),
-                "settle_time": settle_time(res.t, res.omega_body, res.velocity_ned[:, 2], 0.0,
-                                           spin_eq(cfg.failed_triple, g)),
-                "peak_rates_deg_s": _peak_deg_s(res.omega_body),
-                "horizon": float(res.t[-1] - res.t[0]),
+                "settle_time": settle_time(
+                    arr["t"], arr["omega_body"], arr["velocity_ned"][:, 2], 0.0, spin_eq(cfg.failed_triple, g)
+                ),
+                "peak_rates_deg_s": _peak_deg_s(arr["omega_body"]),
+                "horizon": float(arr["t"][-1] - arr["t"][0]),
+                "intervals": res.meta.get("intervals"),
                 "status": res.meta.get("status"),
-                "iterations": res.meta.get("iterations"),
-                "wall_time_s": res.meta.get("wall_time_s", res.meta.get("wall_time")),
-                "initialization": res.meta.get("initialization_strategy", res.meta.get("initialization")),
-            }  # fmt: skip
+                "iterations": res.meta.get("iterations_total", res.meta.get("iterations")),
+                "wall_time_s": res.meta.get("wall_time_s"),
+                "initialization": init.get("strategy") if isinstance(init, dict) else init,
+                "starts_agreeing": res.meta.get("starts_agreeing"),
+                "starts": res.meta.get("starts"),
+            }
 
         out["passive"][g] = {sc: passive_metrics(f"sim_{sc}_{g}", third_t[sc], final_set[sc]) for sc in third_t}
         delays = cfg.resolved_delays()

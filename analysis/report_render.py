@@ -11,6 +11,7 @@ import time
 from pathlib import Path
 
 import matplotlib
+import matplotlib.ticker
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -43,6 +44,8 @@ def plot_gamma_sweep(summary, ax=None):
         ax.text(gv, GYRO_RAD_S * 3, f" {name}", fontsize=8, rotation=90, va="bottom")
     ax.set_xscale("log")
     ax.set_yscale("log")
+    ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+    ax.yaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
     ax.set_xlabel("rotational damping Gamma [N m s/rad]")
     ax.set_ylabel("relaxed-hover spin rate |Omega| [rad/s]")
     ax.grid(True, which="both", alpha=0.3)
@@ -76,25 +79,26 @@ def plot_ocp_vs_passive(ocp_res, sim_res, t_fail, axes=None):
     """Optimal vs passive after a simultaneous triple failure: altitude, rates, rotor speeds, duty."""
     if axes is None:
         _, axes = plt.subplots(4, 1, figsize=(8, 10), sharex=True)
+    ocp_res = ocp_res.arrays() if hasattr(ocp_res, "arrays") else ocp_res
     ts = sim_res.t - t_fail
     keep = ts >= -0.2
-    to = ocp_res.t - ocp_res.t[0]
+    to = ocp_res["t"] - ocp_res["t"][0]
     z0s = sim_res.position_ned[np.searchsorted(sim_res.t, t_fail - 1e-9), 2]
     axes[0].plot(ts[keep], -(sim_res.position_ned[keep, 2] - z0s), label="passive INDI/WLS")
-    axes[0].plot(to, -(ocp_res.position_ned[:, 2] - ocp_res.position_ned[0, 2]), "--", label="optimal (IPOPT)")
+    axes[0].plot(to, -(ocp_res["position_ned"][:, 2] - ocp_res["position_ned"][0, 2]), "--", label="optimal (IPOPT)")
     axes[0].set_ylabel("altitude change [m]")
     for i, lab in enumerate("pqr"):
         axes[1].plot(ts[keep], sim_res.omega_body[keep, i], color=f"C{i}", label=f"{lab} passive")
-        axes[1].plot(to, ocp_res.omega_body[:, i], "--", color=f"C{i}", label=f"{lab} optimal")
+        axes[1].plot(to, ocp_res["omega_body"][:, i], "--", color=f"C{i}", label=f"{lab} optimal")
     axes[1].axhline(GYRO_RAD_S, color="r", lw=0.8)
     axes[1].axhline(-GYRO_RAD_S, color="r", lw=0.8)
     axes[1].set_ylabel("body rates [rad/s]")
     n = sim_res.motor_speed.shape[1]
     for i in range(n):
         axes[2].plot(ts[keep], sim_res.motor_speed[keep, i], color=f"C{i}", label=f"motor {i + 1} passive")
-        axes[2].plot(to, ocp_res.motor_speed[:, i], "--", color=f"C{i}")
+        axes[2].plot(to, ocp_res["motor_speed"][:, i], "--", color=f"C{i}")
     axes[2].set_ylabel("rotor speed [rad/s]")
-    duty = np.asarray(ocp_res.duty)
+    duty = np.asarray(ocp_res["duty"])
     for i in range(n):
         if np.any(np.asarray(sim_res.duty_applied)[keep, i] > 0) or np.any(duty[:, i] > 0):
             axes[3].plot(ts[keep], sim_res.duty_applied[keep, i], color=f"C{i}", label=f"motor {i + 1} passive")

@@ -34,7 +34,7 @@ def code_fingerprint() -> str:
 
     h = hashlib.sha256()
     for pkg in (relaxhover, ocp, analysis):
-        root = Path(pkg.__file__).parent
+        root = Path(next(iter(pkg.__path__)))
         for p in sorted(root.rglob("*")):
             if p.suffix in (".py", ".toml") and "__pycache__" not in p.parts:
                 h.update(str(p.relative_to(root.parent)).encode())
