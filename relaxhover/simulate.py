@@ -29,6 +29,7 @@ import hashlib
 import json
 import logging
 import os
+import re
 import shutil
 import subprocess
 import tempfile
@@ -228,7 +229,7 @@ def build_step_function(plant: Plant, controller, substeps: int) -> ca.Function:
     return ca.Function(
         "cl_step",
         [xc, x, t, sticks, ftime, fslew],
-        [xc_next, xj, x, u_cmd, u_cmd * fac0**2, fac0, diag],
+        [ca.densify(e) for e in (xc_next, xj, x, u_cmd, u_cmd * fac0**2, fac0, diag)],
         ["xc", "x", "t", "sticks", "fail_time", "fail_slew"],
         ["xc_next", "x_next", "x_k", "u_cmd", "u_applied", "factor", "diag"],
         {"cse": True} if is_sx else {},
@@ -259,7 +260,29 @@ def default_cache_dir() -> Path:
 
 #: gcc flags of the jit build: no fast-math and no FMA contraction, so the compiled code performs the same
 #: IEEE operations as the CasADi VM; ``-march=native`` ties the cached build to this CPU (part of the key).
-JIT_FLAGS = ("-O3", "-march=native", "-ffp-contract=off")
+JIT_FLAGS = ("-O3", "-march=native", "-ffp-contract=off", "-fno-math-errno")
+
+# CasADi emits every SX if_else as ``a = (c ? x : 0)`` on doubles, which gcc compiles to data-dependent
+# branches (the WLS alone has thousands per step). This rewrite turns them into a bit-mask select with the
+# same semantics (c != 0, NaN counts as true; x passed bit for bit): no branches, identical results.
+_SELECT_RE = re.compile(r"\((a\d+|w\[\d+\])\?(a\d+|w\[\d+\]):0\)")
+_SELECT_HELPER = """#include <stdint.h>
+#include <string.h>
+static inline double casadi_ifz(double c, double x) {
+  uint64_t m = -(uint64_t)(c != 0), b;
+  memcpy(&b, &x, sizeof b);
+  b &= m;
+  memcpy(&x, &b, sizeof b);
+  return x;
+}
+"""
+_CODEGEN_TAG = "branchless-select-1"
+
+
+def _branchless(src: str) -> str:
+    out = _SELECT_RE.sub(r"casadi_ifz(\1,\2)", src)
+    i = out.find("#define casadi_real")
+    return out if i < 0 or out == src else out[:i] + _SELECT_HELPER + out[i:]
 
 
 def _cpu_id() -> str:
@@ -289,7 +312,7 @@ def compile_function(fn: ca.Function, cache_dir=None, cc: str | None = None, fla
         return fn, {"jit": False, "cached": False, "compile_s": 0.0, "path": None}
     hasher = hashlib.sha256()
     hasher.update(fn.serialize().encode())
-    hasher.update(f"{ca.__version__}|{exe}|{' '.join(flags)}|{_cpu_id()}".encode())
+    hasher.update(f"{ca.__version__}|{exe}|{' '.join(flags)}|{_cpu_id()}|{_CODEGEN_TAG}".encode())
     key = hasher.hexdigest()[:20]
     cache = Path(cache_dir) if cache_dir is not None else default_cache_dir()
     name = f"{fn.name()}_{key}"
@@ -303,6 +326,8 @@ def compile_function(fn: ca.Function, cache_dir=None, cc: str | None = None, fla
                 cg = ca.CodeGenerator(f"{name}.c", {"with_header": False})
                 cg.add(fn)
                 cg.generate(tmp + os.sep)
+                c_file = Path(tmp) / f"{name}.c"
+                c_file.write_text(_branchless(c_file.read_text()))
                 tmp_so = Path(tmp) / f"{name}.so"
                 subprocess.run(
                     [exe, *flags, "-fPIC", "-shared", str(Path(tmp) / f"{name}.c"), "-o", str(tmp_so), "-lm"],
@@ -325,6 +350,34 @@ def compile_function(fn: ca.Function, cache_dir=None, cc: str | None = None, fla
 
 
 # ------------------------------------------------------------------------------------------------ running
+
+
+def _call_buffered(fn: ca.Function, args) -> list[np.ndarray]:
+    """Evaluate ``fn`` on NumPy arrays without DM conversions (CasADi's zero-copy ``Function.buffer``).
+
+    CasADi matrices are column-major, so an (rows, N) argument or result is a C-ordered (N, rows) array:
+    exactly the (time, channel) layout of the records. Every argument must have the full input size.
+    """
+    args = [np.ascontiguousarray(a, dtype=float) for a in args]
+    outs = [np.empty((fn.size2_out(i), fn.size1_out(i))) for i in range(fn.n_out())]
+    dense = all(fn.sparsity_in(i).is_dense() for i in range(fn.n_in())) and all(
+        fn.sparsity_out(i).is_dense() for i in range(fn.n_out())
+    )
+    try:
+        if not dense:
+            raise AttributeError("sparse input/output: no buffer")
+        buf, trigger = fn.buffer()
+    except (AttributeError, RuntimeError):  # older CasADi or a sparse signature: plain call
+        res = fn(*[ca.DM(a.reshape(fn.size2_in(i), fn.size1_in(i)).T) for i, a in enumerate(args)])
+        return [np.asarray(ca.densify(r)).T for r in res]
+    for i, a in enumerate(args):
+        if a.size != fn.nnz_in(i):
+            raise ValueError(f"argument {i} of {fn.name()} has {a.size} entries, expected {fn.nnz_in(i)}")
+        buf.set_arg(i, memoryview(a))
+    for i, o in enumerate(outs):
+        buf.set_res(i, memoryview(o))
+    trigger()
+    return outs
 
 
 def run_closed_loop(
@@ -404,15 +457,16 @@ def run_closed_loop(
     build_s = time.perf_counter() - t_build
     t_pad = np.arange(n_pad) * ts
     stick_pad = np.vstack([stick_vals, np.repeat(stick_vals[-1:], n_pad - n_rec, axis=0)])
+    args = [xc0, x0, t_pad, stick_pad, np.tile(ftime, (n_pad, 1)), np.tile(fslew, (n_pad, 1))]
     t_run = time.perf_counter()
-    out = run(xc0, x0, ca.DM(t_pad).T, ca.DM(stick_pad.T), ca.DM(ftime), ca.DM(fslew))
+    out = _call_buffered(run, args)
     run_s = time.perf_counter() - t_run
 
-    xk = np.asarray(out[2]).T[:n_rec]
-    u_cmd = np.asarray(out[3]).T[:n_rec]
-    u_app = np.asarray(out[4]).T[:n_rec]
-    fac = np.asarray(out[5]).T[:n_rec]
-    diag = np.asarray(out[6]).T.reshape(n_pad, -1)[:n_rec]
+    xk = out[2][:n_rec]
+    u_cmd = out[3][:n_rec]
+    u_app = out[4][:n_rec]
+    fac = out[5][:n_rec]
+    diag = out[6].reshape(n_pad, -1)[:n_rec]
     names = list(getattr(controller, "diag_names", []))
 
     def dcol(name, default):

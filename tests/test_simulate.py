@@ -173,6 +173,29 @@ def test_mx_controller_gives_same_run(openloop_case):
     np.testing.assert_allclose(_states(b), _states(a), rtol=1e-13, atol=1e-13)  # same operations, rounding only
 
 
+def test_jit_branchless_select_keeps_if_else_semantics(tmp_path):
+    """The jit rewrites CasADi's ``(c ? x : 0)`` selects into bit-mask selects: same results bit for bit,
+    including NaN/inf conditions and operands and signed zeros."""
+    from relaxhover.simulate import compile_function
+
+    c, x, y = ca.SX.sym("c"), ca.SX.sym("x"), ca.SX.sym("y")
+    outs = [ca.if_else(c, x, y), ca.if_else(c > 0, x, y), ca.if_else(c, x * y, -x), ca.if_else(c == 0, x, 0)]
+    f = ca.Function("sel", [c, x, y], [ca.vertcat(*outs)])
+    from relaxhover.simulate import _branchless
+
+    cg = ca.CodeGenerator("sel.c", {"with_header": False})
+    cg.add(f)
+    assert _branchless(cg.dump()).count("casadi_ifz(") >= 8  # the rewrite applies to these selects
+    ext, info = compile_function(f, cache_dir=tmp_path)
+    assert info["jit"]
+    vals = [0.0, -0.0, 1.0, -2.5, np.nan, np.inf, -np.inf]
+    grid = np.array(np.meshgrid(vals, vals, vals)).reshape(3, -1)
+    ref = np.asarray(f.map(grid.shape[1])(*grid))
+    got = np.asarray(ext.map(grid.shape[1])(*grid))
+    np.testing.assert_array_equal(got, ref)  # NaN == NaN here
+    np.testing.assert_array_equal(np.signbit(got), np.signbit(ref))
+
+
 def test_plant_rate_and_duration_validation(openloop_case):
     plant, trim, u = openloop_case
     assert substeps_for(800.0, 0.0025) == 2 and substeps_for(1200, 0.0025) == 3
@@ -433,3 +456,23 @@ def test_closed_loop_converges_in_the_plant_rate(minnie):
     err = {r: np.max(np.abs(runs[r].position_ned - runs[2400].position_ned)) for r in (800, 1200)}
     assert err[1200] < 1e-5  # m: 1200 Hz is converged far below any quantity reported
     np.testing.assert_allclose(err[800] / err[1200], 2.67, rtol=0.1)
+
+
+def test_buffered_call_matches_plain_call():
+    from relaxhover.simulate import _call_buffered
+
+    x = ca.SX.sym("x", 3)
+    t = ca.SX.sym("t")
+    f = ca.Function("f", [x, t], [x * t + 1, ca.vertcat(t, x[0] ** 2)])
+    run = f.mapaccum("run", 5, 1)
+    ts = np.arange(5.0)
+    ref = [np.asarray(r).T for r in run(np.array([1.0, 2.0, 3.0]), ca.DM(ts).T)]
+    got = _call_buffered(run, [np.array([1.0, 2.0, 3.0]), ts])
+    for a, b in zip(got, ref, strict=True):
+        np.testing.assert_array_equal(a, b)
+    # a structurally sparse output falls back to the plain call and is densified
+    g = ca.Function("g", [x, t], [x * t, ca.vertcat(t, 0)])
+    got = _call_buffered(g.mapaccum("r", 5, 1), [np.ones(3), ts])
+    np.testing.assert_array_equal(got[1], np.column_stack([ts, np.zeros(5)]))
+    with pytest.raises(ValueError, match="expected"):
+        _call_buffered(run, [np.ones(3), np.arange(4.0)])
