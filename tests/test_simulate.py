@@ -471,7 +471,7 @@ def test_buffered_call_matches_plain_call():
     for a, b in zip(got, ref, strict=True):
         np.testing.assert_array_equal(a, b)
     # a structurally sparse output falls back to the plain call and is densified
-    g = ca.Function("g", [x, t], [x * t, ca.vertcat(t, 0)])
+    g = ca.Function("g", [x, t], [x * t, ca.vertcat(t, ca.SX(1, 1))])  # structural zero
     got = _call_buffered(g.mapaccum("r", 5, 1), [np.ones(3), ts])
     np.testing.assert_array_equal(got[1], np.column_stack([ts, np.zeros(5)]))
     with pytest.raises(ValueError, match="expected"):
