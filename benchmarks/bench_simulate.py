@@ -83,7 +83,8 @@ def main():
     t_vm, r_vm = best_of(lambda: run_closed_loop(plant, ctrl, **kw), args.repeats, "vm")
     run_vm = r_vm.meta["timing"]["run_s"]
 
-    cache = None if args.keep_cache else tempfile.mkdtemp(prefix="relaxhover-bench-")
+    tmp = None if args.keep_cache else tempfile.TemporaryDirectory(prefix="relaxhover-bench-")
+    cache = None if tmp is None else tmp.name
     t0 = time.perf_counter()
     _, info = compile_function(step, cache_dir=cache)
     t_compile = time.perf_counter() - t0
@@ -149,6 +150,8 @@ def main():
         print(f"load average during the run: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
     except OSError:
         pass
+    if tmp is not None:
+        tmp.cleanup()
     print(f"targets: jit >= 500x ({'met' if sim / t_jit >= 500 else 'NOT met'} warm), "
           f"VM >= 30x ({'met' if sim / t_vm >= 30 else 'NOT met'} warm)")
 

@@ -260,7 +260,7 @@ def default_cache_dir() -> Path:
 
 #: gcc flags of the jit build: no fast-math and no FMA contraction, so the compiled code performs the same
 #: IEEE operations as the CasADi VM; ``-march=native`` ties the cached build to this CPU (part of the key).
-JIT_FLAGS = ("-O3", "-march=native", "-ffp-contract=off", "-fno-math-errno")
+JIT_FLAGS = ("-O3", "-march=native", "-ffp-contract=off", "-fno-math-errno", "-fno-semantic-interposition")
 
 # CasADi emits every SX if_else as ``a = (c ? x : 0)`` on doubles, which gcc compiles to data-dependent
 # branches (the WLS alone has thousands per step). This rewrite turns them into a bit-mask select with the
