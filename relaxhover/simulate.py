@@ -15,8 +15,9 @@ One CasADi call per run
 ``m`` Heun steps); :func:`build_run_function` unrolls it with ``mapaccum`` over all controller steps, with
 time, stick inputs and failure parameters as mapped inputs, so a whole run is a single call. ``jit=True``
 compiles the step Function with gcc (:func:`compile_function`; the shared object is cached under
-``~/.cache/relaxhover/jit`` by a hash of the serialized Function) and maps the compiled function; without a
-working compiler it warns and stays in the CasADi virtual machine.
+``~/.cache/relaxhover/jit`` by a hash of the serialized Function, flags, CasADi version and CPU) and maps the
+compiled function; without a working compiler it warns and stays in the CasADi virtual machine. The run is
+evaluated through CasADi's zero-copy ``Function.buffer`` on NumPy arrays.
 
 Records are taken at the controller rate: sample k holds the plant state at ``t_k``, the command computed
 from it, the duty actually applied at ``t_k`` and the controller diagnostics of step k.
@@ -259,7 +260,9 @@ def default_cache_dir() -> Path:
 
 
 #: gcc flags of the jit build: no fast-math and no FMA contraction, so the compiled code performs the same
-#: IEEE operations as the CasADi VM; ``-march=native`` ties the cached build to this CPU (part of the key).
+#: IEEE operations as the CasADi VM (the tests and the benchmark find bit-identical runs); -fno-math-errno
+#: only drops errno updates; -fno-semantic-interposition lets gcc inline CasADi's exported helpers (sq,
+#: fabs) instead of calling them through the PLT. ``-march=native`` ties the build to this CPU (in the key).
 JIT_FLAGS = ("-O3", "-march=native", "-ffp-contract=off", "-fno-math-errno", "-fno-semantic-interposition")
 
 # CasADi emits every SX if_else as ``a = (c ? x : 0)`` on doubles, which gcc compiles to data-dependent
