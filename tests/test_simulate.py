@@ -176,12 +176,12 @@ def test_mx_controller_gives_same_run(openloop_case):
 def test_jit_branchless_select_keeps_if_else_semantics(tmp_path):
     """The jit rewrites CasADi's ``(c ? x : 0)`` selects into bit-mask selects: same results bit for bit,
     including NaN/inf conditions and operands and signed zeros."""
-    from relaxhover.simulate import compile_function
+    from relaxhover.jit import compile_function
 
     c, x, y = ca.SX.sym("c"), ca.SX.sym("x"), ca.SX.sym("y")
     outs = [ca.if_else(c, x, y), ca.if_else(c > 0, x, y), ca.if_else(c, x * y, -x), ca.if_else(c == 0, x, 0)]
     f = ca.Function("sel", [c, x, y], [ca.vertcat(*outs)])
-    from relaxhover.simulate import _branchless
+    from relaxhover.jit import _branchless
 
     cg = ca.CodeGenerator("sel.c", {"with_header": False})
     cg.add(f)

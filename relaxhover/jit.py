@@ -1,0 +1,123 @@
+"""gcc "jit" for CasADi Functions: C code generation, compilation, content-hash cache, VM fallback.
+
+:func:`compile_function` generates C for a Function, compiles it to a shared object with gcc and loads it
+with ``casadi.external``. Builds are cached under ``~/.cache/relaxhover/jit`` (or ``$RELAXHOVER_CACHE/jit``)
+by a hash of the serialized Function, the compiler, the flags, the CasADi version and the CPU; writes go
+through a temporary folder and ``os.replace`` so concurrent or interrupted builds never leave a partial
+file. Without a compiler (or if gcc fails) it warns and returns the Function unchanged (CasADi VM).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import re
+import shutil
+import subprocess
+import tempfile
+import time
+import warnings
+from pathlib import Path
+
+import casadi as ca
+
+__all__ = ["JIT_FLAGS", "compile_function", "default_cache_dir"]
+
+
+def default_cache_dir() -> Path:
+    """``$RELAXHOVER_CACHE`` or ``~/.cache/relaxhover``, subfolder ``jit``."""
+    base = os.environ.get("RELAXHOVER_CACHE") or os.path.join(os.path.expanduser("~"), ".cache", "relaxhover")
+    return Path(base) / "jit"
+
+
+#: gcc flags of the jit build: no fast-math and no FMA contraction, so the compiled code performs the same
+#: IEEE operations as the CasADi VM (the tests and the benchmark find bit-identical runs); -fno-math-errno
+#: only drops errno updates; -fno-semantic-interposition lets gcc inline CasADi's exported helpers (sq,
+#: fabs) instead of calling them through the PLT. ``-march=native`` ties the build to this CPU (in the key).
+JIT_FLAGS = ("-O3", "-march=native", "-ffp-contract=off", "-fno-math-errno", "-fno-semantic-interposition")
+
+# CasADi emits every SX if_else as ``a = (c ? x : 0)`` on doubles, which gcc compiles to data-dependent
+# branches (the WLS alone has thousands per step). This rewrite turns them into a bit-mask select with the
+# same semantics (c != 0, NaN counts as true; x passed bit for bit): no branches, identical results.
+_SELECT_RE = re.compile(r"\((a\d+|w\[\d+\])\?(a\d+|w\[\d+\]):0\)")
+_SELECT_HELPER = """#include <stdint.h>
+#include <string.h>
+static inline double casadi_ifz(double c, double x) {
+  uint64_t m = -(uint64_t)(c != 0), b;
+  memcpy(&b, &x, sizeof b);
+  b &= m;
+  memcpy(&x, &b, sizeof b);
+  return x;
+}
+"""
+_CODEGEN_TAG = "branchless-select-1"
+
+
+def _branchless(src: str) -> str:
+    out = _SELECT_RE.sub(r"casadi_ifz(\1,\2)", src)
+    i = out.find("#define casadi_real")
+    return out if i < 0 or out == src else out[:i] + _SELECT_HELPER + out[i:]
+
+
+def _cpu_id() -> str:
+    try:
+        with open("/proc/cpuinfo") as fh:
+            for line in fh:
+                if line.startswith(("model name", "flags")):
+                    return line.strip()
+    except OSError:
+        pass
+    import platform
+
+    return platform.machine() + platform.processor()
+
+
+def compile_function(fn: ca.Function, cache_dir=None, cc: str | None = None, flags=JIT_FLAGS):
+    """Compile ``fn`` to C with gcc and load it as a CasADi external, cached by content hash.
+
+    Returns ``(function, info)`` with ``info = {"jit": bool, "cached": bool, "compile_s": float, "path"}``.
+    Without a compiler (or if compilation fails) warns and returns ``fn`` itself (VM fallback).
+    """
+    cc = cc or os.environ.get("CC") or "gcc"
+    exe = shutil.which(cc)
+    if exe is None:
+        msg = f"jit: no C compiler {cc!r} found, running in the CasADi VM"
+        warnings.warn(msg, RuntimeWarning, stacklevel=2)
+        return fn, {"jit": False, "cached": False, "compile_s": 0.0, "path": None}
+    hasher = hashlib.sha256()
+    hasher.update(fn.serialize().encode())
+    hasher.update(f"{ca.__version__}|{exe}|{' '.join(flags)}|{_cpu_id()}|{_CODEGEN_TAG}".encode())
+    key = hasher.hexdigest()[:20]
+    cache = Path(cache_dir) if cache_dir is not None else default_cache_dir()
+    name = f"{fn.name()}_{key}"
+    so = cache / f"{name}.so"
+    t0 = time.perf_counter()
+    cached = so.is_file()
+    if not cached:
+        try:
+            cache.mkdir(parents=True, exist_ok=True)
+            with tempfile.TemporaryDirectory(dir=cache) as tmp:
+                cg = ca.CodeGenerator(f"{name}.c", {"with_header": False})
+                cg.add(fn)
+                cg.generate(tmp + os.sep)
+                c_file = Path(tmp) / f"{name}.c"
+                c_file.write_text(_branchless(c_file.read_text()))
+                tmp_so = Path(tmp) / f"{name}.so"
+                subprocess.run(
+                    [exe, *flags, "-fPIC", "-shared", str(Path(tmp) / f"{name}.c"), "-o", str(tmp_so), "-lm"],
+                    check=True,
+                    capture_output=True,
+                    text=True,
+                )
+                os.replace(tmp_so, so)
+        except (OSError, subprocess.CalledProcessError) as exc:
+            detail = getattr(exc, "stderr", "") or str(exc)
+            warnings.warn(
+                f"jit: compilation failed ({detail.strip().splitlines()[-1] if detail.strip() else exc}); "
+                "running in the CasADi VM",
+                RuntimeWarning,
+                stacklevel=2,
+            )
+            return fn, {"jit": False, "cached": False, "compile_s": time.perf_counter() - t0, "path": None}
+    ext = ca.external(fn.name(), str(so))
+    return ext, {"jit": True, "cached": cached, "compile_s": time.perf_counter() - t0, "path": str(so)}
