@@ -33,6 +33,7 @@ SUMMARY_KEYS = (
     "max_horizontal_deviation",
     "max_abs_rates",
     "first_gyro_saturation_time",
+    "gyro_saturated_time",
     "gyro_range_deg_s",
     "steady_spin_rate",
     "lost",
@@ -94,7 +95,8 @@ def summarize(result, gyro_range_deg_s: float = 2000.0, criteria: LossCriteria |
         ``max_altitude_loss`` (m, positive = below the start altitude), ``final_altitude_offset`` (m, final
         altitude minus start altitude, positive = above the start), ``max_horizontal_deviation`` (m, from the
         start position), ``max_abs_rates`` ([p, q, r] rad/s), ``first_gyro_saturation_time`` (s, first time
-        |p|, |q| or |r| exceeds the gyro range; None if never), ``gyro_range_deg_s``, ``steady_spin_rate``
+        |p|, |q| or |r| exceeds the gyro range; None if never), ``gyro_saturated_time`` (s, total time with
+        some rate beyond the range, samples times Ts), ``gyro_range_deg_s``, ``steady_spin_rate``
         (rad/s, mean of ||Omega|| over the last second), ``lost`` (bool), ``lost_reason`` (str or None),
         ``wls_not_converged_steps`` (int). Metrics are computed over the finite part of the run.
     """
@@ -116,6 +118,7 @@ def summarize(result, gyro_range_deg_s: float = 2000.0, criteria: LossCriteria |
             max_horizontal_deviation=None,
             max_abs_rates=[None, None, None],
             first_gyro_saturation_time=None,
+            gyro_saturated_time=None,
             steady_spin_rate=None,
         )
     else:
@@ -127,6 +130,7 @@ def summarize(result, gyro_range_deg_s: float = 2000.0, criteria: LossCriteria |
         out["max_abs_rates"] = np.max(np.abs(om), axis=0).tolist()
         sat = np.max(np.abs(om), axis=1) > np.deg2rad(gyro_range_deg_s)
         out["first_gyro_saturation_time"] = float(tt[np.argmax(sat)]) if np.any(sat) else None
+        out["gyro_saturated_time"] = float(np.sum(sat) * (tt[1] - tt[0])) if len(tt) > 1 else 0.0
         last = tt >= tt[-1] - 1.0
         out["steady_spin_rate"] = float(np.mean(np.linalg.norm(om[last], axis=1)))
     conv = np.asarray(getattr(result, "wls_converged", np.ones(len(t))))

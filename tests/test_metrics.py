@@ -40,6 +40,7 @@ def test_altitude_horizontal_spin_and_gyro():
     np.testing.assert_allclose(s["max_horizontal_deviation"], 3.0, rtol=1e-12)
     np.testing.assert_allclose(s["max_abs_rates"], [3.0, np.deg2rad(2100.0), 30.0])
     np.testing.assert_allclose(s["first_gyro_saturation_time"], 2.0, atol=1e-9)
+    np.testing.assert_allclose(s["gyro_saturated_time"], 0.0025, rtol=1e-9)  # one sample of Ts
     np.testing.assert_allclose(s["steady_spin_rate"], np.hypot(30.0, 3.0), rtol=1e-12)  # last second: |(3, 0, -30)|
     assert not s["lost"] and s["lost_reason"] is None
     assert summarize(_hist(t, rates=rates), gyro_range_deg_s=2200.0)["first_gyro_saturation_time"] is None

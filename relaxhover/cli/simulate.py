@@ -135,7 +135,11 @@ def _human(res, vname) -> str:
         + ("n/a" if rates[0] is None else ", ".join(f"{v:.1f}" for v in rates) + " rad/s")
         + f"; steady spin rate {_fmt(s['steady_spin_rate'], 'rad/s', '.2f')}",
         f"  gyro range {s['gyro_range_deg_s']:g} deg/s: "
-        + ("not exceeded" if sat is None else f"exceeded first at t = {sat:.3f} s"),
+        + (
+            "not exceeded"
+            if sat is None
+            else f"exceeded first at t = {sat:.3f} s, {s['gyro_saturated_time']:.2f} s in total"
+        ),
     ]
     if s["wls_not_converged_steps"]:
         lines.append(f"  warning: WLS allocation not converged in {s['wls_not_converged_steps']} steps")
