@@ -235,9 +235,10 @@ def build_run_function(step: ca.Function, n_steps: int, chunk: int = 64) -> tupl
     """Unroll ``step`` over (at least) ``n_steps`` controller steps in one Function (xc and x accumulated).
 
     Nested ``mapaccum``: an inner ``mapaccum`` over ``chunk`` steps, mapped-accumulated ``ceil(n/chunk)``
-    times (cheaper to build and to evaluate than one flat ``mapaccum`` over thousands of steps). The run
-    is padded to a multiple of ``chunk``; returns ``(function, n_padded)`` and the caller drops the
-    samples beyond ``n_steps``.
+    times (for 4000 steps this builds in ~0.06 s against ~0.1 s for one flat ``mapaccum``; evaluation costs
+    the same, ~2 us per step of CasADi overhead). The run is padded to a multiple of ``chunk``; returns
+    ``(function, n_padded)`` and the caller drops the samples beyond ``n_steps``. Building is the "cold"
+    cost of a run; :func:`run_closed_loop` caches the result per (step Function, steps).
     """
     n_steps = int(n_steps)
     k = max(1, min(int(chunk), n_steps))
