@@ -391,6 +391,9 @@ def run_closed_loop(
         wls_converged=dcol("wls_converged", 1.0),
         controller_diag=diag,
         meta={
+            "kind": "relaxhover.simulate",
+            "vehicle": plant.vehicle.to_dict(),
+            "versions": versions(),
             "diag_names": names,
             "controller_rate_hz": 1.0 / ts,
             "plant_rate_hz": float(plant_rate),
@@ -503,7 +506,6 @@ def simulate(
     meta = dict(res.meta)
     meta.update(
         {
-            "kind": "relaxhover.simulate",
             "scenario": sc.name,
             "scenario_definition": sc.to_dict(),
             "options": {
@@ -516,9 +518,7 @@ def simulate(
                 "jit": bool(jit),
                 "gyro_range_deg_s": float(gyro_range_deg_s),
             },
-            "vehicle": veh.to_dict(),
             "controller_params": _params_dict(params),
-            "versions": versions(),
         }
     )
     res = dataclasses.replace(res, meta=meta)
