@@ -289,7 +289,15 @@ class PassiveController:
         ----------
         x_plant : (13+n,) array, plant state (see :class:`relaxhover.plant.StateLayout`)
         u_trim : float or (n,) array, optional
-            Duty cycles in steady state; default the hover-trim duty of the vehicle.
+            Duty cycles in steady state; default ``self.u_trim``, the G1 scaling duty (the vehicle's
+            hover-trim duty unless ``params.u_trim`` is set).
+
+        Notes
+        -----
+        The initialisation assumes a steady start: the lean reference is the lean command for
+        ``nu_s = 0`` and the vertical reference is 0, which equal the spec's ``n_cmd(t0)`` and
+        ``nu_s,z(t0)`` in trim. Started away from trim (e.g. with a velocity, where the position
+        loop's ``nu_s(t0) = -k_v V``), the loop goes through a short start-up transient.
 
         Returns
         -------
