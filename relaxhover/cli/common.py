@@ -30,7 +30,7 @@ def add_vehicle_args(p, *, damping=True, gyro=True):
             default=None,
             metavar="G",
             help="rotational damping Gamma in N m s/rad: one value for all axes or Gx,Gy,Gz "
-            "(default: the vehicle file's)",
+            "(default: the scenario's where it sets one, else the vehicle file's)",
         )
     if gyro:
         p.add_argument(
