@@ -17,13 +17,17 @@ import numpy as np
 
 from relaxhover.errors import InputError, SolverError
 
-from .initialization import STRATEGIES, continue_delay, continue_state
+from .initialization import continue_delay, continue_state, refine
 from .nlp import OcpNlp
 from .problem import OBJECTIVES, TerminalTolerances, TripleFailureProblem, make_problem
 from .result import OcpResult
 from .validate import validate
 
+#: Initialization strategies: ``auto`` = ``stored`` if a stored guess exists for the problem, else ``state``.
+STRATEGIES = ("auto", "stored", "state", "delay")
+
 __all__ = [
+    "OcpSolverError",
     "OBJECTIVES",
     "STRATEGIES",
     "QUICK",
@@ -56,7 +60,21 @@ class OcpSolverError(SolverError):
 def _run_strategy(nlp, strategy, progress, time_budget):
     if strategy == "delay":
         return continue_delay(nlp, progress=progress, time_budget=time_budget)
-    return continue_state(nlp, progress=progress, time_budget=time_budget)
+    if strategy == "state":
+        return continue_state(nlp, progress=progress, time_budget=time_budget)
+    from .store import find_guess
+
+    g = find_guess(nlp.problem)
+    if g is None:
+        raise SolverError("no stored guess for this problem")
+    stages: list = []
+    sol = refine(nlp, g[0], g[1], g[2], progress=progress, stages=stages)
+    stages[-1]["found_by"] = g[3].get("found_by")
+    if not sol.success:
+        exc = SolverError(f"final stage from the stored guess did not converge ({sol.status})")
+        exc.last, exc.stages = sol, stages
+        raise exc
+    return sol, stages
 
 
 def solve_triple_failure(
@@ -69,7 +87,7 @@ def solve_triple_failure(
     damping=None,
     x0=None,
     quick: bool = False,
-    strategy: str = "delay",
+    strategy: str = "auto",
     starts: int = 1,
     progress=None,
     jit: bool = True,
@@ -97,10 +115,12 @@ def solve_triple_failure(
         Initial plant state (default: healthy hover trim), e.g. the state at a delayed failure.
     quick : bool
         Coarsest admissible resolution (CI).
-    strategy : {"delay", "state"}
-        Initialization (continuation) strategy of the first start; see :mod:`ocp.initialization`.
+    strategy : {"auto", "stored", "state", "delay"}
+        Initialization of the first start: ``state`` / ``delay`` continuation
+        (:mod:`ocp.initialization`), ``stored`` warm start from an earlier optimum of the same problem
+        (:mod:`ocp.store`), ``auto`` = ``stored`` if available else ``state``.
     starts : int
-        Number of independent starts (strategies tried in turn: the given one, then the other);
+        Number of independent starts (strategies tried in turn: the given one, then the others);
         ``meta["starts_agreeing"]`` counts those whose max altitude loss agrees with the best
         to ``AGREE_ABS + AGREE_REL * loss``. The reported optimum is the best converged start.
     progress : callable, optional
@@ -140,21 +160,36 @@ def solve_triple_failure(
     t0 = time.perf_counter()
     nlp = OcpNlp(pb, jit=jit)
     build_s = time.perf_counter() - t0
-    order = [strategy] + [s for s in STRATEGIES if s != strategy]
+    from .store import find_guess
+
+    if strategy == "auto":
+        strategy = "stored" if find_guess(pb) is not None else "state"
+    order = [strategy] + [s for s in ("stored", "state", "delay") if s != strategy]
     runs = []
-    for i in range(int(starts)):
-        strat = order[i % len(order)]
+    for i in range(min(int(starts), len(order))):
+        strat = order[i]
         t1 = time.perf_counter()
         try:
             sol, stages = _run_strategy(nlp, strat, progress, time_budget)
             runs.append({"strategy": strat, "sol": sol, "stages": stages, "wall_s": time.perf_counter() - t1})
         except SolverError as exc:
-            runs.append({"strategy": strat, "sol": None, "error": str(exc), "wall_s": time.perf_counter() - t1})
+            runs.append({"strategy": strat, "sol": None, "error": str(exc), "wall_s": time.perf_counter() - t1,
+                         "last": getattr(exc, "last", None), "stages": getattr(exc, "stages", [])})
             if progress is not None:
                 progress(f"start {i + 1} ({strat}) failed: {exc}")
     ok = [r for r in runs if r["sol"] is not None and r["sol"].success]
     if not ok:
-        raise OcpSolverError("no start converged: " + "; ".join(r.get("error", r["strategy"]) for r in runs))
+        msg = "no start converged: " + "; ".join(r.get("error", r["strategy"]) for r in runs)
+        last = next((r["last"] for r in runs if r.get("last") is not None), None)
+        partial = None
+        if last is not None:
+            partial = OcpResult(t=nlp.t, state=last.x.T.copy(), duty=last.u.T.copy(), meta={
+                "vehicle": veh.name, "failed": list(pb.failed), "gyro_sign": gyro_sign, "success": False,
+                "status": last.status, "error": msg, "horizon": pb.horizon, "intervals": pb.intervals,
+                "max_altitude_loss": nlp.max_altitude_loss(last.x),
+                "initialization": {"strategy": runs[0]["strategy"], "stages": runs[0].get("stages", [])},
+            })
+        raise OcpSolverError(msg, partial)
     best = min(ok, key=lambda r: r["sol"].objective)
     sol = best["sol"]
     loss = nlp.max_altitude_loss(sol.x)

@@ -27,7 +27,7 @@ from relaxhover.errors import SolverError
 from .nlp import OcpNlp
 from .transcription import NlpSolution
 
-__all__ = ["STRATEGIES", "Stage", "continue_delay", "continue_state", "slerp"]
+__all__ = ["STRATEGIES", "Stage", "continue_delay", "continue_state", "slerp", "spinup_guess", "regrid", "refine"]
 
 STRATEGIES = ("delay", "state")
 #: IPOPT settings of the final stage (the reported optimum).
@@ -65,6 +65,14 @@ def slerp(q0, q1, a: float) -> np.ndarray:
     if th < 1e-9:
         return q0.copy()
     return (np.sin((1 - a) * th) * q0 + np.sin(a * th) * q1) / np.sin(th)
+
+
+def _fail(msg, sol, stages) -> SolverError:
+    """SolverError carrying the last iterate (``.last``) and the stage records (``.stages``)."""
+    exc = SolverError(msg)
+    exc.last = sol
+    exc.stages = stages
+    return exc
 
 
 def _log(progress, msg):
@@ -150,7 +158,7 @@ DELAY_SCHEDULE = (3.0, 2.5, 2.0, 1.6, 1.2, 0.9, 0.65, 0.45, 0.3, 0.2, 0.12, 0.06
 
 
 def continue_delay(nlp: OcpNlp, schedule=None, min_step=0.005, ipopt=None, progress=None, penalty=10.0,
-                   time_budget=None, on_stage=None):
+                   time_budget=None, on_stage=None, ramp=False):
     """Continuation in the failure time (see module docstring).
 
     Returns
@@ -171,7 +179,7 @@ def continue_delay(nlp: OcpNlp, schedule=None, min_step=0.005, ipopt=None, progr
     i = 0
     while i < len(sched):
         tf = sched[i]
-        ub = nlp.failed_duty_bound(t_fail=tf) if tf > 0 else nlp.failed_duty_bound()
+        ub = nlp.failed_duty_bound(t_fail=tf, ramp=ramp)
         label = f"[delay t_f={tf:.3f} s]"
         opts = dict(FINAL_IPOPT if tf == 0.0 else STAGE_IPOPT, **(ipopt or {}))
         if cur is None:
@@ -187,11 +195,12 @@ def continue_delay(nlp: OcpNlp, schedule=None, min_step=0.005, ipopt=None, progr
                 on_stage(tf, s)
         else:
             if t_prev is None or (t_prev - tf) / 2 < min_step:
-                raise SolverError(f"delay continuation stopped at t_f = {tf:.3f} s ({s.status}); last converged "
-                                  f"t_f = {t_prev}")
+                raise _fail(f"delay continuation stopped at t_f = {tf:.3f} s ({s.status}); last converged "
+                            f"t_f = {t_prev}", s, stages)
             sched.insert(i, 0.5 * (t_prev + tf))
         if time_budget is not None and time.perf_counter() - t_start > time_budget:
-            raise SolverError(f"delay continuation exceeded its time budget of {time_budget:.0f} s at t_f = {tf:.3f}")
+            raise _fail(f"delay continuation exceeded its time budget of {time_budget:.0f} s at t_f = {tf:.3f}",
+                        s, stages)
     return cur, stages
 
 
@@ -202,7 +211,10 @@ def _blend_state(x_eq, x_target, a, lay):
     return x
 
 
-def continue_state(nlp: OcpNlp, schedule=(1.0, 0.8, 0.6, 0.45, 0.35, 0.25, 0.18, 0.12, 0.07, 0.03, 0.0),
+STATE_SCHEDULE = (1.0, 0.8, 0.6, 0.45, 0.35, 0.27, 0.22, 0.18, 0.15, 0.12, 0.09, 0.06, 0.04, 0.02, 0.0)
+
+
+def continue_state(nlp: OcpNlp, schedule=STATE_SCHEDULE,
                    min_step=0.005, ipopt=None, progress=None, penalty=10.0, time_budget=None, on_stage=None):
     """Continuation in the initial state from the relaxed hover (alpha = 1) to ``problem.x0`` (alpha = 0)."""
     pb = nlp.problem
@@ -237,9 +249,33 @@ def continue_state(nlp: OcpNlp, schedule=(1.0, 0.8, 0.6, 0.45, 0.35, 0.25, 0.18,
                 on_stage(a, s)
         else:
             if a_prev is None or (a_prev - a) / 2 < min_step:
-                raise SolverError(f"state continuation stopped at alpha = {a:.3f} ({s.status}); last converged "
-                                  f"alpha = {a_prev}")
+                raise _fail(f"state continuation stopped at alpha = {a:.3f} ({s.status}); last converged "
+                            f"alpha = {a_prev}", s, stages)
             sched.insert(i, 0.5 * (a_prev + a))
         if time_budget is not None and time.perf_counter() - t_start > time_budget:
-            raise SolverError(f"state continuation exceeded its time budget of {time_budget:.0f} s at alpha = {a}")
+            raise _fail(f"state continuation exceeded its time budget of {time_budget:.0f} s at alpha = {a}", s,
+                        stages)
     return cur, stages
+
+
+def regrid(t_old, x_old, u_old, t_new):
+    """Guess on a new grid from a solution on another: states linearly interpolated (quaternion
+    renormalised), controls sampled zero-order hold at the new interval midpoints."""
+    x = np.vstack([np.interp(t_new, t_old, row) for row in x_old])
+    lay_q = slice(6, 10)
+    x[lay_q] /= np.linalg.norm(x[lay_q], axis=0, keepdims=True)
+    mid = 0.5 * (t_new[1:] + t_new[:-1])
+    idx = np.clip(np.searchsorted(t_old, mid, side="right") - 1, 0, u_old.shape[1] - 1)
+    return x, u_old[:, idx]
+
+
+def refine(nlp_fine: OcpNlp, t_old, x_old, u_old, ipopt=None, progress=None, stages=None):
+    """Solve the (final, hard) problem of ``nlp_fine`` from a solution on a coarser grid."""
+    gx, gu = regrid(t_old, x_old, u_old, nlp_fine.t)
+    opts = dict(FINAL_IPOPT, **(ipopt or {}))
+    s = nlp_fine.solve(gx, gu, hard=True, ipopt=opts, progress=progress, label=f"[refine N={nlp_fine.N}]")
+    if stages is not None:
+        _record(stages, "refine", nlp_fine.N, s, nlp_fine, True)
+    _log(progress, f"[refine N={nlp_fine.N}]: {s.status}, {s.iterations} it, {s.wall_s:.1f} s, loss "
+                   f"{nlp_fine.max_altitude_loss(s.x):.3f} m")
+    return s

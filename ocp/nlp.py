@@ -80,17 +80,27 @@ class OcpNlp:
         xs = np.array(self._roll(x0 / sc[:, 0], u, self.tr.h))
         return np.hstack([x0[:, None], xs * sc])
 
-    def failed_duty_bound(self, t_fail: float | None = None, level: float | None = None) -> np.ndarray:
-        """Upper duty bound ``(nu, N)`` of every rotor; failed rotors 0 after ``t_fail`` (None: always)."""
+    def failed_duty_bound(self, t_fail: float | None = None, ramp: bool = False) -> np.ndarray:
+        """Upper duty bounds ``(nu, N)``; failed rotors 0 from ``t_fail`` on (None: from t = 0).
+
+        Before ``t_fail`` a failed rotor may use ``[0, duty_max]`` (``ramp=False``) or, with
+        ``ramp=True``, at most its initial steady duty times ``1 - t/t_fail`` (a ramped failure).
+        """
+        from relaxhover.plant import steady_duty
+
         veh = self.problem.vehicle
         ub = np.full((self.nu, self.N), veh.motor.duty_max)
         tk = self.t[:-1]
+        hold = steady_duty(veh, self.problem.x0[self.lay.rotor_speed])
         for j in range(self.nu):
-            if j not in self.problem.working:
-                if t_fail is None:
-                    ub[j] = 0.0
-                else:
-                    ub[j] = np.where(tk < t_fail - 1e-12, veh.motor.duty_max if level is None else level, 0.0)
+            if j in self.problem.working:
+                continue
+            if t_fail is None or t_fail <= 0:
+                ub[j] = 0.0
+            elif ramp:
+                ub[j] = hold[j] * np.clip(1.0 - tk / t_fail, 0.0, 1.0)
+            else:
+                ub[j] = np.where(tk < t_fail - 1e-12, veh.motor.duty_max, 0.0)
         return ub
 
     def solve(self, guess_x, guess_u, *, loss=None, penalty=0.0, hard=True, u_ub=None, x0=None, lam=None,
@@ -118,7 +128,9 @@ class OcpNlp:
         x0 = pb.x0 if x0 is None else np.asarray(x0, float)
         x_lb = np.full((self.nx, self.N + 1), -np.inf)
         x_ub = np.full((self.nx, self.N + 1), np.inf)
-        x_lb[self.lay.rotor_speed, :] = 0.0
+        # no bound on rotor speeds: u >= 0 keeps w >= 0 through Eq. 7 already, and a bound w >= 0 on the
+        # failed rotors (which decay to 0 and stay there) would be weakly active on most of the grid,
+        # a degenerate constraint set on which IPOPT's steps collapse
         x_lb[self.lay.quaternion_bg, :] = -1.5
         x_ub[self.lay.quaternion_bg, :] = 1.5
         x_lb[:, 0] = x_ub[:, 0] = x0

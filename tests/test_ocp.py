@@ -3,6 +3,8 @@ benchmark (quick), convergence in N, bad input."""
 
 from __future__ import annotations
 
+import json
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -101,3 +103,81 @@ def test_cli_bad_input_exit_2(argv, needle, capsys, tmp_path):
     assert needle in err
     assert len(err.strip().splitlines()) == 1
     assert not out.exists()
+
+
+# ------------------------------------------------------------------------------ triple failure, quick
+_QUICK = {}
+
+
+def _quick_cli(tmp_path_factory, gyro="physical"):
+    """One ``relaxhover ocp --quick`` run per gyro sign, shared by the tests below."""
+    if gyro not in _QUICK:
+        d = tmp_path_factory.mktemp(f"ocp_{gyro}")
+        out, png = d / "quick.npz", d / "quick.png"
+        import contextlib
+        import io
+
+        buf = io.StringIO()
+        with contextlib.redirect_stdout(buf):
+            code = main(["ocp", "--quick", "--gyro-sign", gyro, "--json", "--out", str(out), "--plot", str(png)])
+        _QUICK[gyro] = (code, json.loads(buf.getvalue()) if code == 0 else None, out, png)
+    return _QUICK[gyro]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("gyro", ["physical", "paper"])
+def test_quick_triple_failure_converges_and_validates(gyro, tmp_path_factory):
+    """--quick converges, meets its terminal conditions, and its open-loop fine re-simulation agrees."""
+    from ocp import OcpResult
+    from ocp.validate import RESIM_FACTOR
+
+    code, meta, out, png = _quick_cli(tmp_path_factory, gyro)
+    assert code == 0
+    assert meta["success"] and meta["status"] in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+    assert meta["gyro_sign"] == gyro and meta["failed"] == [2, 3, 4]
+    # terminal relaxed hover on the optimiser's own trajectory: within the stated tolerances (IPOPT
+    # constraint tolerance 1e-8 on the scaled residual adds nothing visible)
+    assert meta["terminal_ratio"] <= 1.0 + 1e-6
+    # shooting defects closed (scaled units; IPOPT constr_viol_tol is 1e-4 by default, ours 1e-8)
+    assert meta["max_shooting_defect"] < 1e-6
+    # re-simulation at 16x finer RK4 steps: terminal conditions within RESIM_FACTOR x tolerance and the
+    # same altitude loss (1 cm + 1 %), see ocp.validate
+    assert meta["passed"], (meta["resim_terminal_ratio"], meta["resim_max_altitude_loss"])
+    assert meta["resim_terminal_ratio"] <= RESIM_FACTOR
+    assert 0.0 < meta["max_altitude_loss"] < 50.0
+    res = OcpResult.from_npz(out)
+    for key in ("t", "position_ned", "velocity_ned", "omega_body", "quaternion_bg", "motor_speed", "duty"):
+        assert key in res.arrays()
+    n = res.duty.shape[0]
+    assert res.t.shape == (n + 1,) and res.state.shape[0] == n + 1
+    np.testing.assert_array_equal(res.duty[:, 1:], 0.0)  # failed motors 2, 3, 4 get duty 0 from t = 0
+    veh = load_vehicle("minnie")
+    assert res.duty[:, 0].min() >= veh.motor.duty_min - 1e-9 and res.duty[:, 0].max() <= veh.motor.duty_max + 1e-9
+    assert res.max_altitude_loss == pytest.approx(meta["max_altitude_loss"], abs=1e-12)
+    assert png.stat().st_size > 10_000
+
+
+@pytest.mark.slow
+def test_triple_failure_converged_in_intervals(tmp_path_factory):
+    """Doubling the intervals of the quick optimum changes the max altitude loss by < 5 cm + 2 %.
+
+    The quick grid has 8 intervals per terminal revolution; RK4 error at that step is ~1e-4 of the
+    state over the horizon (see the re-simulation error in meta.json), and the control resolution adds
+    the rest. 5 cm + 2 % is the accuracy claimed for the benchmark value.
+    """
+    from ocp.initialization import refine
+    from ocp.nlp import OcpNlp
+    from ocp.problem import make_problem
+
+    code, meta, out, _ = _quick_cli(tmp_path_factory, "physical")
+    assert code == 0
+    from ocp import OcpResult
+
+    res = OcpResult.from_npz(out)
+    pb = make_problem(load_vehicle("minnie"), failed=(2, 3, 4), horizon=meta["horizon"],
+                      intervals=2 * meta["intervals"])
+    nlp = OcpNlp(pb)
+    sol = refine(nlp, res.t, res.state.T, res.duty.T)
+    assert sol.success, sol.status
+    fine = nlp.max_altitude_loss(sol.x)
+    assert abs(fine - meta["max_altitude_loss"]) < 0.05 + 0.02 * fine

@@ -29,8 +29,9 @@ def register(subparsers):
                    help="control intervals (default: 10 per revolution at the terminal spin rate; >= 8 required)")
     p.add_argument("--objective", default="max-altitude-loss",
                    choices=("max-altitude-loss", "altitude-integral", "position-integral"))
-    p.add_argument("--strategy", default="delay", choices=("delay", "state"),
-                   help="initialization: continuation in the failure time (delay, default) or initial state")
+    p.add_argument("--strategy", default="auto", choices=("auto", "stored", "state", "delay"),
+                   help="initialization: stored warm start of an earlier optimum, continuation in the initial "
+                   "state or in the failure time (auto: stored if available, else state)")
     p.add_argument("--starts", type=int, default=1, metavar="K",
                    help="independent starts (strategies in turn) to compare local optima (default 1)")
     p.add_argument("--quick", action="store_true", help="coarsest admissible resolution (fast, for CI)")
