@@ -1,0 +1,583 @@
+"""Stability of the passive closed loop (controller + plant) at the relaxed hover (issue 4, part 4).
+
+Method: Floquet multipliers of one revolution, by AD through the compiled closed-loop step
+------------------------------------------------------------------------------------------
+After a double or triple failure the closed loop settles into a relaxed hover: constant in the body
+frame, periodic in NED (the body spins about the vertical, period ``T = 2 pi/|Omega|``). The sampled
+closed loop is the map ``z_k+1 = F(z_k)``, ``z = [controller state; plant state]``, one controller step
+Ts = 2.5 ms with the plant's Heun sub-steps -- the very SX Function the simulator maps and compiles
+(:func:`relaxhover.simulate.build_step_function`). Its Jacobian ``J = dF/dz`` is obtained by CasADi
+automatic differentiation (one MX Jacobian Function, mapped over all steps of the orbit in one call).
+
+1. The steady motion is reached by simulation (from the hover through the failures, or from the orbit
+   of a neighbouring design in a sweep) and ``N = round(T/Ts)`` steps of it are taken as one revolution.
+2. Every block of the closed loop is equivariant under a rotation of the NED frame about the vertical
+   (NED vectors rotate, ``M_bg -> M_bg A^T``, positions rotate, body quantities are invariant; spec
+   3.1-3.11; the only exception, the yaw error ``e_psi``, is weighted 0.01 in the allocation and changes
+   the duty by ~1e-6). Perturbations at the start and at the end of the revolution are therefore
+   compared in the co-rotating frame: the monodromy is ``Phi = G(-Theta) J_N-1 ... J_0`` with ``Theta`` the
+   measured yaw advance over the N steps and ``G`` the (linear, orthogonal) action of the rotation
+   (:meth:`ClosedLoopModel.group`). Moduli are normalised to exactly one revolution.
+3. Five multipliers are neutral by symmetry and removed by taking the quotient by their subspace:
+   translation of the whole loop (3: position and position references, the horizontal pair appears as
+   ``e^-+j Theta``), the yaw phase of the spin, and the yaw reference psi_ref (an integrator).
+4. Modes that live on the controller's states of the *failed* motors (its motor model, u0 path and last
+   increment of a dead motor: the passive controller does not know the motor failed, and the estimated
+   duty of a dead motor may drift slowly until it saturates) do not act on the plant except through the
+   allocation box and are reported separately (``bound_multipliers``), not in the verdict.
+5. The loop is (locally) stable if the spectral radius of the remaining multipliers is < 1.
+   :func:`confirm_by_simulation` perturbs the orbit along the dominant mode in the true simulation and
+   measures the growth of that mode per revolution.
+
+Caveats: the motion is only approximately periodic after a finite settling time (``residual`` reports
+``max |G(-Theta) z_N - z_0|`` in scaled units); the WLS active set and the clips are piecewise smooth, the
+Jacobian is the one of the active pieces; ``0 * inf`` derivatives of saturated guards are set to 0
+(:meth:`ClosedLoopModel.clean_jacobian`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from relaxhover.control import ControllerParams, PassiveController
+from relaxhover.errors import InputError, SolverError
+from relaxhover.failures import failure_arrays, validate_failures
+from relaxhover.frames import dcm_from_quat_np
+from relaxhover.io import load_npz, save_npz
+from relaxhover.plant import Plant, gyro_factor
+from relaxhover.simulate import build_run_function, build_step_function, substeps_for
+from relaxhover.trim import hover_trim
+
+__all__ = [
+    "GAMMA_DEFAULT",
+    "SWEEP_PARAMETERS",
+    "ClosedLoopModel",
+    "FloquetResult",
+    "analyse",
+    "floquet",
+    "monodromy",
+    "confirm_by_simulation",
+    "sweep",
+]
+
+#: Rotational damping of the paper's Fig. 7 scenario (spec decision 9), N m s/rad, default here.
+GAMMA_DEFAULT = 0.0019
+_PARAM_FIELDS = ("leanfreq", "leandamp", "dwz_max", "r_mid", "r_range", "k_n", "k_nd", "k_ndd", "k_psi", "k_r",
+                 "k_rd", "t_mot", "omega_sens", "vertfreq", "gamma", "k_s", "k_v", "k_a")  # fmt: skip
+#: Parameters accepted by :func:`sweep`: scales, the damping Gamma and ControllerParams fields.
+SWEEP_PARAMETERS = ("k_n_scale", "lean_gain_scale", "damping", *_PARAM_FIELDS)
+_T_AFTER = 10.0  # evaluation time of the step map: all failures (at t = 0) have happened
+
+
+def _apply_parameter(params: ControllerParams, damping: float, name: str, value: float):
+    """(params, damping) with one sweep parameter set (validated by ControllerParams)."""
+    if name == "damping":
+        if not value >= 0:
+            raise InputError(f"damping must be >= 0, got {value:g}")
+        return params, float(value)
+    if name == "k_n_scale":
+        return dataclasses.replace(params, k_n=ControllerParams().k_n * value), damping
+    if name == "lean_gain_scale":
+        base = ControllerParams()
+        return dataclasses.replace(params, k_n=base.k_n * value, k_nd=base.k_nd * value,
+                                   k_ndd=base.k_ndd * value), damping  # fmt: skip
+    if name in _PARAM_FIELDS:
+        return dataclasses.replace(params, **{name: float(value)}), damping
+    raise InputError(f"unknown parameter {name!r} (choose from {', '.join(SWEEP_PARAMETERS)})")
+
+
+def _rot(theta):
+    c, s = math.cos(theta), math.sin(theta)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+class ClosedLoopModel:
+    """One-step closed-loop map, its AD Jacobian and the rotation/translation symmetries.
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+    failed : tuple of int
+        1-based failed motors (failed at t = 0, abrupt; their duty is zero).
+    gyro_sign : {"physical", "paper"}
+    damping : float
+        Gamma, N m s/rad (all axes).
+    params : ControllerParams, optional
+    plant_rate : float
+        Heun rate of the plant, Hz.
+    """
+
+    def __init__(self, vehicle, failed, gyro_sign="physical", damping=GAMMA_DEFAULT, params=None,
+                 plant_rate=1200.0):  # fmt: skip
+        gyro_factor(gyro_sign)
+        self.vehicle = vehicle.with_damping(damping)
+        self.failed = tuple(sorted(int(f) for f in failed))
+        self.gyro_sign, self.damping = gyro_sign, float(damping)
+        self.params = params or ControllerParams()
+        self.plant = Plant(self.vehicle, gyro_sign=gyro_sign)
+        self.controller = PassiveController(self.vehicle, self.params)
+        self.ts = float(self.controller.Ts)
+        self.substeps = substeps_for(plant_rate, self.ts)
+        self.plant_rate = float(plant_rate)
+        self.step = build_step_function(self.plant, self.controller, self.substeps)
+        n = self.vehicle.n_rotors
+        self.nxc, self.nx = self.controller.nxc, self.plant.nx
+        self.nz = self.nxc + self.nx
+        self.names = list(self.controller.state_names) + ["plant." + s for s in self.plant.layout.names]
+        fails = validate_failures([f"{m}@0" for m in self.failed], n)
+        self.fail_time, self.fail_slew = failure_arrays(fails, n)
+        z = ca.MX.sym("z", self.nz)
+        out = self.step(z[: self.nxc], z[self.nxc :], _T_AFTER, ca.DM.zeros(4), ca.DM(self.fail_time),
+                        ca.DM(self.fail_slew))  # fmt: skip
+        f = ca.vertcat(out[0], out[1])
+        self._f = ca.Function("cl_map", [z], [f])
+        self._jac = ca.Function("cl_map_jacobian", [z], [ca.jacobian(f, z), f])
+        self._build_symmetries()
+
+    # ------------------------------------------------------------------ symmetries
+    def _build_symmetries(self):
+        idx = {nm: i for i, nm in enumerate(self.names)}
+        triples, trans = [], {c: [] for c in "xyz"}
+        pairs = [("sf_y", "vn ve vd"), ("sf_yd", "vn ve vd"), ("sf_y", "sn se sd"), ("sf_yd", "sn se sd"),
+                 ("v_prev", "vn ve vd"), ("v_ref", "x y z"), ("s_ref", "x y z"), ("lean_y", "x y z"),
+                 ("lean_yd", "x y z"), ("plant", "x_ned y_ned z_ned")]  # fmt: skip
+        for blk in ("sf_y", "sf_yd"):
+            pairs += [(blk, f"m{i}1 m{i}2 m{i}3") for i in (1, 2, 3)]  # rows of M_f -> row A^T
+        for blk in ("pos_delay_y", "pos_delay_yd"):
+            pairs += [(blk, f"{a}_x {a}_y {a}_z") for a in ("s", "v", "a")]
+        for blk in ("att_delay_y", "att_delay_yd"):
+            pairs += [(blk, f"{a}_x {a}_y {a}_z") for a in ("n", "nd", "ndd")]
+        for blk, comp in pairs:
+            triples.append([idx[f"{blk}.{c}"] for c in comp.split()])
+        for blk, comp in (("sf_y", "sn se sd"), ("s_ref", "x y z"), ("pos_delay_y", "s_x s_y s_z"),
+                          ("plant", "x_ned y_ned z_ned")):  # fmt: skip
+            for c, nm in zip("xyz", comp.split(), strict=True):
+                trans[c].append(idx[f"{blk}.{nm}"])
+        self._triples = triples
+        self._quat = [idx[f"plant.q{i}"] for i in range(4)]
+        self.psi_index = idx["psi_ref"]
+        self.translations = np.zeros((3, self.nz))
+        for r, c in enumerate("xyz"):
+            self.translations[r, trans[c]] = 1.0
+        covered = set(sum(triples, [])) | set(self._quat) | {self.psi_index}
+        self._invariant = [i for i in range(self.nz) if i not in covered]
+
+    def group(self, theta: float) -> np.ndarray:
+        """Linear part of the action of a rotation by ``theta`` about the NED down axis (nz x nz)."""
+        g = np.eye(self.nz)
+        a = _rot(theta)
+        for tr in self._triples:
+            g[np.ix_(tr, tr)] = a
+        c, s = math.cos(theta / 2), math.sin(theta / 2)
+        # q' = q_a (x) q with M(q_a) = A^T (passive yaw theta): q_a = [c, 0, 0, s]; Hamilton left product
+        g[np.ix_(self._quat, self._quat)] = np.array([[c, 0, 0, -s], [0, c, -s, 0], [0, s, c, 0], [s, 0, 0, c]])
+        return g
+
+    def act(self, theta: float, z) -> np.ndarray:
+        """Rotate a closed-loop state by ``theta``; psi_ref is left unchanged (see module docstring)."""
+        return self.group(theta) @ np.asarray(z, dtype=float)
+
+    def generator(self, z) -> np.ndarray:
+        """d/dtheta of :meth:`act` at theta = 0 (the rotation direction at ``z``)."""
+        h = 1e-6  # act is trigonometric in theta: central difference error ~1e-13
+        return (self.act(h, z) - self.act(-h, z)) / (2 * h)
+
+    # ------------------------------------------------------------------ evaluation
+    def f(self, z) -> np.ndarray:
+        return np.array(self._f(z)).ravel()
+
+    def jacobian(self, z) -> tuple[np.ndarray, np.ndarray]:
+        """``(dF/dz, F(z))`` by CasADi AD (non-finite guard entries handled by :meth:`clean_jacobian`)."""
+        j, f = self._jac(z)
+        return self.clean_jacobian(np.array(j)), np.array(f).ravel()
+
+    def clean_jacobian(self, j: np.ndarray) -> np.ndarray:
+        """Replace the ``0 * inf`` entries of saturated guards by their one-sided derivative 0.
+
+        ``acos(clip(M_f,33, -1, 1))`` (spec 3.5, 3.7) and ``sqrt(max(0, sin^2 phi - M_f,31^2))`` (yaw about
+        the thrust axis) are evaluated at the clip/max bound when the filtered M_bg is near upright
+        (|M_f,33| can exceed 1, it is not re-orthonormalised); AD then multiplies the zero derivative of the
+        saturated guard by the infinite derivative of acos/sqrt. Only the columns of the filtered
+        third-row elements may be affected; anything else raises.
+        """
+        bad = ~np.isfinite(j)
+        if np.any(bad):
+            cols = {self.names[c] for c in np.nonzero(bad.any(axis=0))[0]}
+            if not cols <= {"sf_y.m31", "sf_y.m32", "sf_y.m33"}:
+                raise SolverError(f"non-finite closed-loop Jacobian in columns {sorted(cols)}")
+            j = np.where(bad, 0.0, j)
+            self.nonfinite_entries = getattr(self, "nonfinite_entries", 0) + int(bad.sum())
+        return j
+
+    def simulate(self, z0, n_steps: int, failures=None, t0: float = _T_AFTER) -> np.ndarray:
+        """States z_0..z_n (rows) of the closed loop from ``z0`` (one mapaccum call, CasADi VM)."""
+        n_steps = int(n_steps)
+        run, n_pad = build_run_function(self.step, n_steps)
+        if failures is None:
+            ftime, fslew = self.fail_time, self.fail_slew
+        else:
+            ftime, fslew = failure_arrays(validate_failures(failures, self.vehicle.n_rotors), self.vehicle.n_rotors)
+        t = t0 + np.arange(n_pad) * self.ts
+        out = run(z0[: self.nxc], z0[self.nxc :], ca.DM(t).T, ca.DM.zeros(4, n_pad), ca.DM(ftime), ca.DM(fslew))
+        zs = np.vstack([np.array(out[0]), np.array(out[1])]).T[:n_steps]
+        return np.vstack([np.asarray(z0, dtype=float)[None], zs])
+
+    def failure_sequence(self, sequence: str = "staggered") -> tuple[list, float]:
+        """Failures (``"M@T"``) used to reach the steady motion from hover, and the last failure time.
+
+        ``staggered``: an opposing pair of the failed motors (rotor positions symmetric about the CG)
+        fails at 1 s and the others 1 s later, as in the paper's Fig. 7 (2, 4 then 3); without such a
+        pair, or with ``simultaneous``, all fail at 1 s.
+        """
+        pos = self.vehicle.rotors.position
+        pair = None
+        if sequence == "staggered" and len(self.failed) > 2:
+            for a in self.failed:
+                for b in self.failed:
+                    if a < b and np.allclose(pos[a - 1, :2], -pos[b - 1, :2], atol=1e-6):
+                        pair = (a, b)
+                        break
+                if pair:
+                    break
+        elif sequence not in ("staggered", "simultaneous"):
+            raise InputError(f"sequence must be 'staggered' or 'simultaneous', got {sequence!r}")
+        if pair is None:
+            return [f"{m}@1" for m in self.failed], 1.0
+        return [f"{m}@1" for m in pair] + [f"{m}@2" for m in self.failed if m not in pair], 2.0
+
+    def from_hover(self, sequence: str = "staggered", settle: float = 6.0) -> np.ndarray:
+        """Final state z of a run from the healthy hover trim through :meth:`failure_sequence` plus ``settle`` s."""
+        tr = hover_trim(self.vehicle)
+        x0 = tr.state
+        z0 = np.concatenate([self.controller.initial_state(x0, tr.duty), x0])
+        fails, t_last = self.failure_sequence(sequence)
+        return self.simulate(z0, int(round((t_last + settle) / self.ts)), failures=fails, t0=0.0)[-1]
+
+    def yaw_advance(self, z, z_next) -> float:
+        """Rotation angle about NED down between the attitudes of two plant states (rad)."""
+        m0 = dcm_from_quat_np(z[self.nxc + 6 : self.nxc + 10])
+        m1 = dcm_from_quat_np(z_next[self.nxc + 6 : self.nxc + 10])
+        at = m0.T @ m1  # = A^T for M1 = M0 A^T
+        return float(math.atan2(at[0, 1], at[0, 0]))
+
+
+def _scale(model: ClosedLoopModel, zs) -> np.ndarray:
+    """Typical magnitude of each state over the samples ``zs`` (rows), for scaled norms.
+
+    ``max_k |z_i|``, floored at 1e-3 of the largest magnitude in the same block (e.g. all sensor-filter
+    derivative states), so that states that happen to be ~0 do not dominate scaled residuals.
+    """
+    zs = np.atleast_2d(zs)
+    mag = np.max(np.abs(zs), axis=0)
+    blocks = [nm.split(".")[0] for nm in model.names]
+    s = mag.copy()
+    for b in set(blocks):
+        idx = [i for i, bb in enumerate(blocks) if bb == b]
+        s[idx] = np.maximum(mag[idx], 1e-3 * max(float(np.max(mag[idx])), 1e-3))
+    return s
+
+
+def _failed_motor_states(model: ClosedLoopModel) -> list[int]:
+    """Controller states of the failed motors (motor model, u0 path, previous increment)."""
+    return [model.names.index(f"{blk}.{m}") for m in model.failed
+            for blk in ("x_ref", "u0_delay", "u0_y", "u0_yd", "du_prev")]  # fmt: skip
+
+
+def _neutral_basis(model: ClosedLoopModel, z, s):
+    e_psi = np.zeros(model.nz)
+    e_psi[model.psi_index] = 1.0
+    vecs = [model.translations[0], model.translations[1], model.translations[2], model.generator(z), e_psi]
+    q, _ = np.linalg.qr(np.array([v / s for v in vecs]).T)
+    return q
+
+
+@dataclass(frozen=True, eq=False)
+class FloquetResult:
+    """Floquet analysis of the relaxed hover of the passive closed loop (module docstring).
+
+    Attributes
+    ----------
+    failed : tuple of int
+    gyro_sign : str
+    damping : float
+        Gamma, N m s/rad.
+    parameter : dict
+        The swept/changed parameter (empty for the nominal design).
+    theta : float
+        Yaw advance per controller step, rad (about NED down).
+    spin_rate : float
+        |Omega_b| on the orbit, rad/s.
+    steps_per_revolution : float
+        2 pi / |theta|.
+    multipliers : ndarray
+        Non-neutral Floquet multipliers per revolution, sorted by decreasing modulus.
+    neutral : ndarray
+        The five symmetry multipliers per revolution (modulus 1 up to round-off).
+    spectral_radius : float
+        max |multiplier| (non-neutral), per revolution.
+    stable : bool
+        ``spectral_radius < 1``.
+    dominant : list of dict
+        Leading modes: multiplier, modulus, frequency (rad/s, from the per-step angle), largest states.
+    z : ndarray
+        Closed-loop state on the orbit (controller then plant), ``names`` its state names.
+    residual : float
+        Periodicity of the analysed revolution: max scaled ``|G(-Theta) z_N - z_0|`` (0 on an exact orbit).
+    bound_multipliers : ndarray
+        Multipliers of the "dead-motor" modes, which live (> 90 % of their scaled norm) on the controller's
+        states of the failed motors (not in the verdict, module docstring).
+    """
+
+    failed: tuple
+    gyro_sign: str
+    damping: float
+    parameter: dict
+    theta: float
+    spin_rate: float
+    steps_per_revolution: float
+    multipliers: np.ndarray
+    neutral: np.ndarray
+    spectral_radius: float
+    stable: bool
+    dominant: list
+    z: np.ndarray
+    names: list
+    residual: float
+    bound_multipliers: np.ndarray = field(default=None)
+    step_multipliers: np.ndarray = field(repr=False, default=None)
+    modes: np.ndarray = field(repr=False, default=None)
+    left_modes: np.ndarray = field(repr=False, default=None)
+    scale: np.ndarray = field(repr=False, default=None)
+    confirmation: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        def cplx(v):
+            return [[float(np.real(x)), float(np.imag(x))] for x in np.atleast_1d(v)]
+
+        return {
+            "failed": list(self.failed), "gyro_sign": self.gyro_sign, "damping": self.damping,
+            "parameter": self.parameter, "theta_per_step": self.theta, "spin_rate": self.spin_rate,
+            "steps_per_revolution": self.steps_per_revolution, "spectral_radius": self.spectral_radius,
+            "stable": self.stable, "multipliers": cplx(self.multipliers[:12]), "neutral": cplx(self.neutral),
+            "dominant": self.dominant, "periodicity_residual": self.residual,
+            "bound_multipliers": cplx(self.bound_multipliers if self.bound_multipliers is not None else []),
+            "confirmation": self.confirmation,
+        }  # fmt: skip
+
+    def to_npz(self, path) -> None:
+        arrays = {"multipliers": self.multipliers, "neutral": self.neutral, "z": self.z,
+                  "bound_multipliers": np.asarray(self.bound_multipliers, dtype=complex)}
+        save_npz(path, arrays, {**self.to_dict(), "names": self.names})
+
+    @classmethod
+    def from_npz(cls, path) -> FloquetResult:
+        arr, meta = load_npz(path)
+        return cls(failed=tuple(meta["failed"]), gyro_sign=meta["gyro_sign"], damping=meta["damping"],
+                   parameter=meta["parameter"], theta=meta["theta_per_step"], spin_rate=meta["spin_rate"],
+                   steps_per_revolution=meta["steps_per_revolution"], multipliers=arr["multipliers"],
+                   neutral=arr["neutral"], spectral_radius=meta["spectral_radius"], stable=meta["stable"],
+                   dominant=meta["dominant"], z=arr["z"], names=meta["names"], residual=meta["periodicity_residual"],
+                   bound_multipliers=arr["bound_multipliers"], confirmation=meta.get("confirmation", {}))  # fmt: skip
+
+
+def monodromy(model: ClosedLoopModel, z0, n_steps: int) -> tuple[np.ndarray, np.ndarray, float]:
+    """Product of the AD step Jacobians along ``n_steps`` steps of the closed loop from ``z0``.
+
+    Returns ``(Phi, zs, Theta)``: ``Phi = G(-Theta) dF^n/dz`` in the frame co-rotating with the
+    measured total yaw advance ``Theta`` of the n steps (so that perturbations at the start and at the
+    end are compared in the same frame), the states ``z_0..z_n`` and ``Theta`` (rad). One mapped CasADi
+    call evaluates all step Jacobians.
+    """
+    zs = model.simulate(z0, n_steps)
+    jm = model._jac.map(n_steps)
+    js = np.array(jm(zs[:-1].T)[0]).reshape(model.nz, n_steps, model.nz).transpose(1, 0, 2)
+    prod = np.eye(model.nz)
+    for jk in js:
+        prod = model.clean_jacobian(jk) @ prod
+    theta_tot = float(sum(model.yaw_advance(zs[k], zs[k + 1]) for k in range(n_steps)))
+    return model.group(-theta_tot) @ prod, zs, theta_tot
+
+
+def floquet(model: ClosedLoopModel, z0, parameter=None, n_dominant: int = 3) -> FloquetResult:
+    """Floquet multipliers of the steady relaxed hover through ``z0`` (module docstring).
+
+    The revolution has ``N = round(2 pi/|theta|)`` controller steps (theta: yaw advance per step at
+    ``z0``); moduli are normalised to exactly one revolution, ``|mu|^(N_rev/N)``.
+    """
+    theta = model.yaw_advance(z0, model.f(z0))
+    if not abs(theta) > 1e-4:
+        raise SolverError("the state does not spin about the vertical: no relaxed hover to analyse")
+    n_rev = 2 * math.pi / abs(theta)
+    n = int(round(n_rev))
+    phi, zs, theta_tot = monodromy(model, z0, n)
+    s = _scale(model, zs)
+    ms = phi * s[None, :] / s[:, None]  # scaled coordinates zeta = z / s
+    q = _neutral_basis(model, z0, s)
+    u, _, _ = np.linalg.svd(q, full_matrices=True)
+    comp = u[:, q.shape[1] :]  # quotient by the (nearly) invariant neutral subspace
+    mq = comp.T @ ms @ comp
+    ev, vec = np.linalg.eig(mq)
+    evl, vecl = np.linalg.eig(mq.T)
+    order = np.argsort(-np.abs(ev))
+    ev, vec = ev[order], comp @ vec[:, order]
+    left = comp @ vecl[:, [int(np.argmin(np.abs(evl - e))) for e in ev]]
+    norm = n_rev / n
+    mods = np.abs(ev) ** norm
+    rev = mods * np.exp(1j * np.angle(ev))
+    ev_all = np.linalg.eigvals(ms)
+    dist = np.abs(ev_all[:, None] - ev[None, :]).min(axis=1)
+    neutral = ev_all[np.argsort(dist)[-q.shape[1] :]]
+    # modes living on the controller's states of the failed motors (its estimate of a dead motor's duty):
+    # reported, not used for the verdict on the flight dynamics (module docstring)
+    dead = _failed_motor_states(model)
+    frac = np.sum(np.abs(vec[dead]) ** 2, axis=0) / np.sum(np.abs(vec) ** 2, axis=0) if dead else np.zeros(ev.size)
+    at_bound = frac > 0.9
+    keep = np.nonzero(~at_bound)[0]
+    dominant = []
+    for i in keep[:n_dominant]:
+        v = np.abs(vec[:, i])
+        top = np.argsort(-v)[:4]
+        dominant.append({
+            "multiplier": [float(rev[i].real), float(rev[i].imag)],
+            "modulus": float(mods[i]),
+            "angle_per_revolution_rad": float(np.angle(ev[i])),
+            "states": [model.names[k] for k in top],
+        })  # fmt: skip
+    x = z0[model.nxc :]
+    rho = float(np.max(mods[keep]))
+    per = float(np.max(np.abs((model.act(-theta_tot, zs[-1]) - z0) / s)))
+    return FloquetResult(
+        failed=model.failed, gyro_sign=model.gyro_sign, damping=model.damping, parameter=parameter or {},
+        theta=float(theta), spin_rate=float(np.linalg.norm(x[3:6])), steps_per_revolution=float(n_rev),
+        multipliers=rev[keep], neutral=neutral, spectral_radius=rho, stable=rho < 1.0, dominant=dominant, z=z0,
+        names=model.names, residual=per, bound_multipliers=rev[at_bound], step_multipliers=ev[keep],
+        modes=vec[:, keep], left_modes=left[:, keep], scale=s,
+    )  # fmt: skip
+
+
+def confirm_by_simulation(model: ClosedLoopModel, res: FloquetResult, revolutions: int = 3, eps: float = 1e-5):
+    """Perturb the steady motion along the dominant mode and measure its growth in the simulation.
+
+    Perturbed and unperturbed runs are compared in the co-rotating frame after whole multiples of the
+    ``N`` steps used for the monodromy; the modal amplitude (left eigenvector of the monodromy) gives
+    the measured multiplier modulus per revolution. ``eps`` is the scaled perturbation size.
+    """
+    s = res.scale
+    mode = res.modes[:, 0]
+    v = np.real(mode) if np.max(np.abs(np.real(mode))) >= 0.1 * np.max(np.abs(mode)) else np.imag(mode)
+    v = v / np.max(np.abs(v))
+    w = res.left_modes[:, 0]  # left eigenvector (transpose sense): w @ M = mu w
+    w = w / (w @ mode)
+    n = int(round(res.steps_per_revolution))
+    zp = model.simulate(res.z + eps * v * s, revolutions * n)
+    zn = model.simulate(res.z, revolutions * n)
+    amps, theta = [], 0.0
+    for r in range(revolutions + 1):
+        k = r * n
+        if r:
+            theta += sum(model.yaw_advance(zn[j], zn[j + 1]) for j in range(k - n, k))
+        d = model.group(-theta) @ (zp[k] - zn[k]) / s
+        amps.append(abs(w @ d))
+    amps = np.array(amps)
+    measured = float((amps[-1] / amps[0]) ** (res.steps_per_revolution / (revolutions * n)))
+    dev = np.linalg.norm((zp - zn) / s, axis=1)
+    return {
+        "predicted_modulus": float(abs(res.multipliers[0])),
+        "measured_modulus": measured,
+        "modal_amplitude": amps.tolist(),
+        "revolutions": revolutions,
+        "eps": eps,
+        "deviation_start": float(dev[0]),
+        "deviation_end": float(dev[-1]),
+        "agrees": bool((measured < 1.0) == res.stable),
+    }
+
+
+def _spinning(model, z) -> bool:
+    x = z[model.nxc :]
+    if not np.all(np.isfinite(z)):
+        return False
+    m = dcm_from_quat_np(x[6:10])
+    return bool(m[2, 2] > 0.5 and np.linalg.norm(x[3:6]) > 1.0 and abs(x[0:3] @ m[:, 2]) < 5.0)
+
+
+def analyse(vehicle, failed=(2, 4), gyro_sign="physical", damping=None, params=None, plant_rate=1200.0,
+            z_start=None, settle=20.0, confirm=True, parameter=None):  # fmt: skip
+    """Steady motion by simulation, Floquet multipliers of one revolution, confirmation by simulation.
+
+    Returns ``(FloquetResult, ClosedLoopModel)``.
+
+    The steady motion is reached from the healthy hover through the failures (:meth:`ClosedLoopModel.from_hover`)
+    or, with ``z_start`` (e.g. the orbit of a neighbouring design), by ``settle`` seconds from there. If the
+    requested gyro sign does not reach a relaxed hover from the hover (the physical sign in the staggered
+    triple failure of Fig. 7 tumbles), the steady motion of the other sign is continued with the requested one.
+
+    Raises
+    ------
+    SolverError
+        No spinning relaxed hover at the end of the settling run (diverged, tumbling or falling).
+    """
+    damping = GAMMA_DEFAULT if damping is None else float(damping)
+    model = ClosedLoopModel(vehicle, failed, gyro_sign, damping, params, plant_rate)
+    if z_start is None:
+        z0 = model.from_hover(settle=settle)
+        if not _spinning(model, z0):
+            other = "paper" if gyro_sign == "physical" else "physical"
+            z_other = ClosedLoopModel(vehicle, failed, other, damping, params, plant_rate).from_hover(settle=settle)
+            if _spinning(model, z_other):
+                z0 = model.simulate(z_other, int(round(settle / model.ts)))[-1]
+    else:
+        z0 = model.simulate(np.asarray(z_start, dtype=float), int(round(settle / model.ts)))[-1]
+    if not _spinning(model, z0):
+        raise SolverError(f"no steady relaxed hover reached by simulation (failed motors {model.failed}, "
+                          f"{gyro_sign} gyro sign): the motion diverged")  # fmt: skip
+    res = floquet(model, z0, parameter=parameter)
+    if confirm:
+        res = dataclasses.replace(res, confirmation=confirm_by_simulation(model, res))
+    return res, model
+
+
+def sweep(vehicle, param: str, values, failed=(2, 4), gyro_sign="physical", damping=None, params=None,
+          plant_rate=1200.0, settle=3.0) -> dict:  # fmt: skip
+    """Spectral radius of the relaxed hover over one parameter (continuation from the nominal design).
+
+    The nominal steady motion is computed first; the values are visited outward from the nominal value,
+    each run started from the nearest computed steady motion and settled for ``settle`` s. A point whose
+    run diverges (no relaxed hover at its end) is marked unstable with NaN spectral radius.
+    """
+    base_params = params or ControllerParams()
+    damping = GAMMA_DEFAULT if damping is None else float(damping)
+    values = np.asarray(values, dtype=float)
+    for v in values:  # validate every value before the long computation
+        _apply_parameter(base_params, damping, param, float(v))
+    nominal, _ = analyse(vehicle, failed, gyro_sign, damping, base_params, plant_rate, confirm=False)
+    nom_value = {"k_n_scale": 1.0, "lean_gain_scale": 1.0, "damping": damping}.get(param)
+    if nom_value is None:
+        nom_value = float(getattr(base_params, param))
+    rho = np.full(values.size, np.nan)
+    spin = np.full(values.size, np.nan)
+    diverged = np.zeros(values.size, dtype=bool)
+    order = np.argsort(np.abs(values - nom_value), kind="stable")
+    starts = [(nom_value, nominal.z)]
+    for i in order:
+        v = float(values[i])
+        p, g = _apply_parameter(base_params, damping, param, v)
+        z_start = min(starts, key=lambda item: abs(item[0] - v))[1]
+        try:
+            res, _ = analyse(vehicle, failed, gyro_sign, g, p, plant_rate, z_start=z_start, settle=settle,
+                             confirm=False, parameter={param: v})  # fmt: skip
+        except SolverError:
+            diverged[i] = True
+            continue
+        rho[i], spin[i] = res.spectral_radius, res.spin_rate
+        if res.stable:
+            starts.append((v, res.z))
+    return {"parameter": param, "values": values, "spectral_radius": rho, "stable": rho < 1.0,
+            "diverged": diverged, "spin_rate": spin, "nominal_value": nom_value,
+            "nominal_spectral_radius": nominal.spectral_radius, "failed": list(nominal.failed),
+            "gyro_sign": gyro_sign, "damping": damping}  # fmt: skip
