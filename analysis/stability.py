@@ -1,38 +1,32 @@
 """Stability of the passive closed loop (controller + plant) at the relaxed hover (issue 4, part 4).
 
-Method: Floquet multipliers of one revolution, by AD through the compiled closed-loop step
-------------------------------------------------------------------------------------------
+Method: Floquet multipliers of one revolution, by AD through the compiled closed-loop step.
 After a double or triple failure the closed loop settles into a relaxed hover: constant in the body
-frame, periodic in NED (the body spins about the vertical, period ``T = 2 pi/|Omega|``). The sampled
-closed loop is the map ``z_k+1 = F(z_k)``, ``z = [controller state; plant state]``, one controller step
-Ts = 2.5 ms with the plant's Heun sub-steps -- the very SX Function the simulator maps and compiles
-(:func:`relaxhover.simulate.build_step_function`). Its Jacobian ``J = dF/dz`` is obtained by CasADi
-automatic differentiation (one MX Jacobian Function, mapped over all steps of the orbit in one call).
+frame, periodic in NED (spin about the vertical, period ``T = 2 pi/|Omega|``). The sampled closed loop is
+``z_k+1 = F(z_k)``, ``z = [controller state; plant state]``: one controller step (Ts = 2.5 ms) with the
+plant's Heun sub-steps, the SX Function the simulator maps and compiles
+(:func:`relaxhover.simulate.build_step_function`); ``J = dF/dz`` by CasADi AD (one MX Jacobian Function,
+mapped over the orbit in one call).
 
-1. The steady motion is reached by simulation (from the hover through the failures, or from the orbit
-   of a neighbouring design in a sweep) and ``N = round(T/Ts)`` steps of it are taken as one revolution.
-2. Every block of the closed loop is equivariant under a rotation of the NED frame about the vertical
-   (NED vectors rotate, ``M_bg -> M_bg A^T``, positions rotate, body quantities are invariant; spec
-   3.1-3.11; the only exception, the yaw error ``e_psi``, is weighted 0.01 in the allocation and changes
-   the duty by ~1e-6). Perturbations at the start and at the end of the revolution are therefore
-   compared in the co-rotating frame: the monodromy is ``Phi = G(-Theta) J_N-1 ... J_0`` with ``Theta`` the
-   measured yaw advance over the N steps and ``G`` the (linear, orthogonal) action of the rotation
-   (:meth:`ClosedLoopModel.group`). Moduli are normalised to exactly one revolution.
-3. Five multipliers are neutral by symmetry and removed by taking the quotient by their subspace:
-   translation of the whole loop (3: position and position references, the horizontal pair appears as
-   ``e^-+j Theta``), the yaw phase of the spin, and the yaw reference psi_ref (an integrator).
-4. Modes that live on the controller's states of the *failed* motors (its motor model, u0 path and last
-   increment of a dead motor: the passive controller does not know the motor failed, and the estimated
-   duty of a dead motor may drift slowly until it saturates) do not act on the plant except through the
-   allocation box and are reported separately (``bound_multipliers``), not in the verdict.
-5. The loop is (locally) stable if the spectral radius of the remaining multipliers is < 1.
-   :func:`confirm_by_simulation` perturbs the orbit along the dominant mode in the true simulation and
-   measures the growth of that mode per revolution.
+1. The steady motion is reached by simulation (from the hover through the failures, or from the orbit of
+   a neighbouring design) and, if possible, moved exactly onto the periodic orbit (:func:`refine_orbit`).
+2. Every block of the loop is equivariant under a rotation of the NED frame about the vertical (NED
+   vectors rotate, ``M_bg -> M_bg A^T``, body quantities are invariant; spec 3.1-3.11; the yaw error
+   ``e_psi``, weighted 0.01 in the allocation, changes the duty by ~1e-6 only). So the monodromy of one
+   revolution of ``N = round(T/Ts)`` steps is ``Phi = G(-Theta) J_N-1 ... J_0`` with ``Theta`` the measured
+   yaw advance and ``G`` the linear action of the rotation (:meth:`ClosedLoopModel.group`): start and end
+   perturbations are compared in the co-rotating frame. Moduli are normalised to exactly one revolution.
+3. Five multipliers are neutral by symmetry and removed (quotient by their subspace): translation of the
+   whole loop (3; the horizontal pair appears as ``e^-+j Theta``), the yaw phase and the yaw reference.
+4. Modes living on the controller's states of the *failed* motors (motor model, u0 path, last increment of
+   a dead motor, which the passive controller still commands; they act on the plant only through the
+   allocation box) are reported separately (``bound_multipliers``), not in the verdict.
+5. Stable if the spectral radius of the remaining multipliers is < 1; :func:`confirm_by_simulation`
+   perturbs the orbit along the dominant mode and measures that mode's growth in the true simulation.
 
-Caveats: the motion is only approximately periodic after a finite settling time (``residual`` reports
-``max |G(-Theta) z_N - z_0|`` in scaled units); the WLS active set and the clips are piecewise smooth, the
-Jacobian is the one of the active pieces; ``0 * inf`` derivatives of saturated guards are set to 0
-(:meth:`ClosedLoopModel.clean_jacobian`).
+Caveats: without a refined orbit the settled motion is only approximately periodic (``residual`` =
+max scaled ``|G(-Theta) z_N - z_0|``); the WLS active set and the clips are piecewise smooth (Jacobian of
+the active pieces); ``0 * inf`` derivatives of saturated guards are set to 0 (:meth:`ClosedLoopModel.clean_jacobian`).
 """
 
 from __future__ import annotations
@@ -60,6 +54,7 @@ __all__ = [
     "FloquetResult",
     "analyse",
     "floquet",
+    "refine_orbit",
     "monodromy",
     "confirm_by_simulation",
     "sweep",
@@ -99,17 +94,8 @@ def _rot(theta):
 class ClosedLoopModel:
     """One-step closed-loop map, its AD Jacobian and the rotation/translation symmetries.
 
-    Parameters
-    ----------
-    vehicle : Vehicle
-    failed : tuple of int
-        1-based failed motors (failed at t = 0, abrupt; their duty is zero).
-    gyro_sign : {"physical", "paper"}
-    damping : float
-        Gamma, N m s/rad (all axes).
-    params : ControllerParams, optional
-    plant_rate : float
-        Heun rate of the plant, Hz.
+    Parameters: ``vehicle``; ``failed`` (1-based, failed at t = 0, abrupt: duty 0); ``gyro_sign``;
+    ``damping`` Gamma (N m s/rad, all axes); ``params`` (ControllerParams); ``plant_rate`` (Heun, Hz).
     """
 
     def __init__(self, vehicle, failed, gyro_sign="physical", damping=GAMMA_DEFAULT, params=None,
@@ -164,8 +150,6 @@ class ClosedLoopModel:
         self.translations = np.zeros((3, self.nz))
         for r, c in enumerate("xyz"):
             self.translations[r, trans[c]] = 1.0
-        covered = set(sum(triples, [])) | set(self._quat) | {self.psi_index}
-        self._invariant = [i for i in range(self.nz) if i not in covered]
 
     def group(self, theta: float) -> np.ndarray:
         """Linear part of the action of a rotation by ``theta`` about the NED down axis (nz x nz)."""
@@ -197,13 +181,10 @@ class ClosedLoopModel:
         return self.clean_jacobian(np.array(j)), np.array(f).ravel()
 
     def clean_jacobian(self, j: np.ndarray) -> np.ndarray:
-        """Replace the ``0 * inf`` entries of saturated guards by their one-sided derivative 0.
+        """Set the ``0 * inf`` entries of saturated guards to their one-sided derivative 0.
 
-        ``acos(clip(M_f,33, -1, 1))`` (spec 3.5, 3.7) and ``sqrt(max(0, sin^2 phi - M_f,31^2))`` (yaw about
-        the thrust axis) are evaluated at the clip/max bound when the filtered M_bg is near upright
-        (|M_f,33| can exceed 1, it is not re-orthonormalised); AD then multiplies the zero derivative of the
-        saturated guard by the infinite derivative of acos/sqrt. Only the columns of the filtered
-        third-row elements may be affected; anything else raises.
+        ``acos(clip(M_f,33))`` and ``sqrt(max(0, .))`` (yaw about the thrust axis) sit at the bound when the
+        filtered, not re-orthonormalised M_bg is near upright; only those columns may be affected.
         """
         bad = ~np.isfinite(j)
         if np.any(bad):
@@ -234,21 +215,14 @@ class ClosedLoopModel:
         fails at 1 s and the others 1 s later, as in the paper's Fig. 7 (2, 4 then 3); without such a
         pair, or with ``simultaneous``, all fail at 1 s.
         """
-        pos = self.vehicle.rotors.position
-        pair = None
-        if sequence == "staggered" and len(self.failed) > 2:
-            for a in self.failed:
-                for b in self.failed:
-                    if a < b and np.allclose(pos[a - 1, :2], -pos[b - 1, :2], atol=1e-6):
-                        pair = (a, b)
-                        break
-                if pair:
-                    break
-        elif sequence not in ("staggered", "simultaneous"):
+        if sequence not in ("staggered", "simultaneous"):
             raise InputError(f"sequence must be 'staggered' or 'simultaneous', got {sequence!r}")
-        if pair is None:
+        pos = self.vehicle.rotors.position
+        pairs = [(a, b) for a in self.failed for b in self.failed
+                 if a < b and np.allclose(pos[a - 1, :2], -pos[b - 1, :2], atol=1e-6)]  # fmt: skip
+        if sequence == "simultaneous" or len(self.failed) < 3 or not pairs:
             return [f"{m}@1" for m in self.failed], 1.0
-        return [f"{m}@1" for m in pair] + [f"{m}@2" for m in self.failed if m not in pair], 2.0
+        return [f"{m}@1" for m in pairs[0]] + [f"{m}@2" for m in self.failed if m not in pairs[0]], 2.0
 
     def from_hover(self, sequence: str = "staggered", settle: float = 6.0) -> np.ndarray:
         """Final state z of a run from the healthy hover trim through :meth:`failure_sequence` plus ``settle`` s."""
@@ -289,10 +263,8 @@ def _failed_motor_states(model: ClosedLoopModel) -> list[int]:
 
 
 def _neutral_basis(model: ClosedLoopModel, z, s):
-    e_psi = np.zeros(model.nz)
-    e_psi[model.psi_index] = 1.0
-    vecs = [model.translations[0], model.translations[1], model.translations[2], model.generator(z), e_psi]
-    q, _ = np.linalg.qr(np.array([v / s for v in vecs]).T)
+    e_psi = np.eye(model.nz)[model.psi_index]
+    q, _ = np.linalg.qr(np.array([v / s for v in (*model.translations, model.generator(z), e_psi)]).T)
     return q
 
 
@@ -302,10 +274,8 @@ class FloquetResult:
 
     Attributes
     ----------
-    failed : tuple of int
-    gyro_sign : str
-    damping : float
-        Gamma, N m s/rad.
+    failed, gyro_sign, damping : tuple of int, str, float
+        Failure set (1-based), gyroscopic sign, Gamma (N m s/rad).
     parameter : dict
         The swept/changed parameter (empty for the nominal design).
     theta : float
@@ -327,10 +297,9 @@ class FloquetResult:
     z : ndarray
         Closed-loop state on the orbit (controller then plant), ``names`` its state names.
     residual : float
-        Periodicity of the analysed revolution: max scaled ``|G(-Theta) z_N - z_0|`` (0 on an exact orbit).
+        Periodicity of the analysed revolution, max scaled ``|G(-Theta) z_N - z_0|``; ``method``: orbit used.
     bound_multipliers : ndarray
-        Multipliers of the "dead-motor" modes, which live (> 90 % of their scaled norm) on the controller's
-        states of the failed motors (not in the verdict, module docstring).
+        Multipliers of the "dead-motor" modes (> 90 % of their scaled norm on failed-motor controller states).
     """
 
     failed: tuple
@@ -348,8 +317,8 @@ class FloquetResult:
     z: np.ndarray
     names: list
     residual: float
+    method: str = ""
     bound_multipliers: np.ndarray = field(default=None)
-    step_multipliers: np.ndarray = field(repr=False, default=None)
     modes: np.ndarray = field(repr=False, default=None)
     left_modes: np.ndarray = field(repr=False, default=None)
     scale: np.ndarray = field(repr=False, default=None)
@@ -364,7 +333,7 @@ class FloquetResult:
             "parameter": self.parameter, "theta_per_step": self.theta, "spin_rate": self.spin_rate,
             "steps_per_revolution": self.steps_per_revolution, "spectral_radius": self.spectral_radius,
             "stable": self.stable, "multipliers": cplx(self.multipliers[:12]), "neutral": cplx(self.neutral),
-            "dominant": self.dominant, "periodicity_residual": self.residual,
+            "dominant": self.dominant, "periodicity_residual": self.residual, "method": self.method,
             "bound_multipliers": cplx(self.bound_multipliers if self.bound_multipliers is not None else []),
             "confirmation": self.confirmation,
         }  # fmt: skip
@@ -376,22 +345,19 @@ class FloquetResult:
 
     @classmethod
     def from_npz(cls, path) -> FloquetResult:
-        arr, meta = load_npz(path)
-        return cls(failed=tuple(meta["failed"]), gyro_sign=meta["gyro_sign"], damping=meta["damping"],
-                   parameter=meta["parameter"], theta=meta["theta_per_step"], spin_rate=meta["spin_rate"],
-                   steps_per_revolution=meta["steps_per_revolution"], multipliers=arr["multipliers"],
-                   neutral=arr["neutral"], spectral_radius=meta["spectral_radius"], stable=meta["stable"],
-                   dominant=meta["dominant"], z=arr["z"], names=meta["names"], residual=meta["periodicity_residual"],
-                   bound_multipliers=arr["bound_multipliers"], confirmation=meta.get("confirmation", {}))  # fmt: skip
+        arr, m = load_npz(path)
+        keys = ("gyro_sign", "damping", "parameter", "spin_rate", "steps_per_revolution", "spectral_radius",
+                "stable", "dominant", "names", "method", "confirmation")  # fmt: skip
+        arrs = {k: arr[k] for k in ("multipliers", "neutral", "z", "bound_multipliers")}
+        return cls(failed=tuple(m["failed"]), theta=m["theta_per_step"], residual=m["periodicity_residual"],
+                   **{k: m[k] for k in keys}, **arrs)
 
 
 def monodromy(model: ClosedLoopModel, z0, n_steps: int) -> tuple[np.ndarray, np.ndarray, float]:
     """Product of the AD step Jacobians along ``n_steps`` steps of the closed loop from ``z0``.
 
-    Returns ``(Phi, zs, Theta)``: ``Phi = G(-Theta) dF^n/dz`` in the frame co-rotating with the
-    measured total yaw advance ``Theta`` of the n steps (so that perturbations at the start and at the
-    end are compared in the same frame), the states ``z_0..z_n`` and ``Theta`` (rad). One mapped CasADi
-    call evaluates all step Jacobians.
+    Returns ``(Phi, zs, Theta)``: ``Phi = G(-Theta) dF^n/dz`` (co-rotating with the measured yaw advance
+    ``Theta`` of the n steps), the states ``z_0..z_n`` and ``Theta`` (rad); one mapped CasADi call.
     """
     zs = model.simulate(z0, n_steps)
     jm = model._jac.map(n_steps)
@@ -403,12 +369,71 @@ def monodromy(model: ClosedLoopModel, z0, n_steps: int) -> tuple[np.ndarray, np.
     return model.group(-theta_tot) @ prod, zs, theta_tot
 
 
-def floquet(model: ClosedLoopModel, z0, parameter=None, n_dominant: int = 3) -> FloquetResult:
+def refine_orbit(model: ClosedLoopModel, z0, tol: float = 1e-6, max_iter: int = 40, max_move: float = 1.0):
+    """Relative equilibrium ``G(-theta) F(z) = z`` near ``z0`` by Levenberg-Marquardt, or None.
+
+    Phase conditions fix the vertical position, the yaw phase and psi_ref; the horizontal position is
+    first centred on the rotation axis. Because of the e_psi term the equation holds only to ~1e-8
+    (scaled). Accepted if the scaled residual is below ``tol`` and the point moved less than ``max_move``
+    (scaled) from ``z0``; returns ``(z, theta, residual)``.
+    """
+    z = np.asarray(z0, dtype=float).copy()
+    f = model.f(z)
+    th = model.yaw_advance(z, f)
+    if not abs(th) > 1e-4 or not np.all(np.isfinite(f)):
+        return None
+    p, p1 = z[model.nxc + 10 : model.nxc + 12], f[model.nxc + 10 : model.nxc + 12]
+    a = _rot(th)[:2, :2]
+    c = np.linalg.solve(np.eye(2) - a, p1 - a @ p)
+    z = z - model.translations[0] * c[0] - model.translations[1] * c[1]
+    s = _scale(model, model.simulate(z, int(round(2 * math.pi / abs(th)))))
+    z_ref = z.copy()
+    gen = model.generator(z) / s
+    e_psi = np.zeros(model.nz)
+    e_psi[model.psi_index] = 1.0
+    phase = np.vstack([model.translations[2] * s, gen / np.linalg.norm(gen), e_psi * s])
+
+    def resid(zz, t):
+        return np.concatenate([(model.group(-t) @ model.f(zz) - zz) / s, phase @ ((zz - z_ref) / s)])
+
+    r, mu = resid(z, th), 1e-3
+    for _ in range(max_iter):
+        if np.max(np.abs(r)) < 0.05 * tol:
+            break
+        j, f = model.jacobian(z)
+        dg = model.generator(model.group(-th) @ f)
+        jz = (model.group(-th) @ j - np.eye(model.nz)) * s[None, :] / s[:, None]
+        jac = np.block([[jz, (-dg / s)[:, None]], [phase, np.zeros((3, 1))]])
+        jtj, g = jac.T @ jac, jac.T @ r
+        while mu < 1e8:
+            step = -np.linalg.solve(jtj + mu * np.diag(np.diag(jtj) + 1e-12), g)
+            zn, tn = z + step[:-1] * s, th + step[-1]
+            rn = resid(zn, tn)
+            if np.all(np.isfinite(rn)) and np.linalg.norm(rn) < np.linalg.norm(r):
+                z, th, r, mu = zn, tn, rn, max(mu / 3.0, 1e-9)
+                break
+            mu *= 4.0
+        else:
+            break
+    res = float(np.max(np.abs(r)))
+    moved = float(np.max(np.abs((z - z_ref) / s)))
+    if res < tol and moved < max_move and _spinning(model, z):
+        return z, float(th), res
+    return None
+
+
+def floquet(model: ClosedLoopModel, z0, parameter=None, n_dominant: int = 3, refine: bool = True) -> FloquetResult:
     """Floquet multipliers of the steady relaxed hover through ``z0`` (module docstring).
 
-    The revolution has ``N = round(2 pi/|theta|)`` controller steps (theta: yaw advance per step at
-    ``z0``); moduli are normalised to exactly one revolution, ``|mu|^(N_rev/N)``.
+    With ``refine`` the start point is first moved onto the relative equilibrium (:func:`refine_orbit`,
+    exact periodic orbit up to ~1e-8); if that fails the settled simulation state is used as it is. The
+    revolution has ``N = round(2 pi/|theta|)`` controller steps (theta: yaw advance per step); moduli are
+    normalised to exactly one revolution, ``|mu|^(N_rev/N)``.
     """
+    ref = refine_orbit(model, z0) if refine else None
+    method = "relative equilibrium (Levenberg-Marquardt), monodromy along it" if ref else "settled trajectory"
+    if ref is not None:
+        z0 = ref[0]
     theta = model.yaw_advance(z0, model.f(z0))
     if not abs(theta) > 1e-4:
         raise SolverError("the state does not spin about the vertical: no relaxed hover to analyse")
@@ -455,7 +480,7 @@ def floquet(model: ClosedLoopModel, z0, parameter=None, n_dominant: int = 3) -> 
         failed=model.failed, gyro_sign=model.gyro_sign, damping=model.damping, parameter=parameter or {},
         theta=float(theta), spin_rate=float(np.linalg.norm(x[3:6])), steps_per_revolution=float(n_rev),
         multipliers=rev[keep], neutral=neutral, spectral_radius=rho, stable=rho < 1.0, dominant=dominant, z=z0,
-        names=model.names, residual=per, bound_multipliers=rev[at_bound], step_multipliers=ev[keep],
+        names=model.names, residual=per, method=method, bound_multipliers=rev[at_bound],
         modes=vec[:, keep], left_modes=left[:, keep], scale=s,
     )  # fmt: skip
 
@@ -463,9 +488,8 @@ def floquet(model: ClosedLoopModel, z0, parameter=None, n_dominant: int = 3) -> 
 def confirm_by_simulation(model: ClosedLoopModel, res: FloquetResult, revolutions: int = 3, eps: float = 1e-5):
     """Perturb the steady motion along the dominant mode and measure its growth in the simulation.
 
-    Perturbed and unperturbed runs are compared in the co-rotating frame after whole multiples of the
-    ``N`` steps used for the monodromy; the modal amplitude (left eigenvector of the monodromy) gives
-    the measured multiplier modulus per revolution. ``eps`` is the scaled perturbation size.
+    Perturbed and unperturbed runs are compared in the co-rotating frame after multiples of the N steps of
+    the monodromy; the modal amplitude (left eigenvector) gives the measured modulus per revolution.
     """
     s = res.scale
     mode = res.modes[:, 0]
@@ -486,16 +510,10 @@ def confirm_by_simulation(model: ClosedLoopModel, res: FloquetResult, revolution
     amps = np.array(amps)
     measured = float((amps[-1] / amps[0]) ** (res.steps_per_revolution / (revolutions * n)))
     dev = np.linalg.norm((zp - zn) / s, axis=1)
-    return {
-        "predicted_modulus": float(abs(res.multipliers[0])),
-        "measured_modulus": measured,
-        "modal_amplitude": amps.tolist(),
-        "revolutions": revolutions,
-        "eps": eps,
-        "deviation_start": float(dev[0]),
-        "deviation_end": float(dev[-1]),
-        "agrees": bool((measured < 1.0) == res.stable),
-    }
+    return {"predicted_modulus": float(abs(res.multipliers[0])), "measured_modulus": measured,
+            "modal_amplitude": amps.tolist(), "revolutions": revolutions, "eps": eps,
+            "deviation_start": float(dev[0]), "deviation_end": float(dev[-1]),
+            "agrees": bool((measured < 1.0) == res.stable)}  # fmt: skip
 
 
 def _spinning(model, z) -> bool:
@@ -503,19 +521,18 @@ def _spinning(model, z) -> bool:
     if not np.all(np.isfinite(z)):
         return False
     m = dcm_from_quat_np(x[6:10])
-    return bool(m[2, 2] > 0.5 and np.linalg.norm(x[3:6]) > 1.0 and abs(x[0:3] @ m[:, 2]) < 5.0)
+    # thrust axis up, spinning, and not climbing/falling (a clipped position error would leave a neutral mode)
+    return bool(m[2, 2] > 0.5 and np.linalg.norm(x[3:6]) > 1.0 and abs(x[0:3] @ m[:, 2]) < 0.5)
 
 
 def analyse(vehicle, failed=(2, 4), gyro_sign="physical", damping=None, params=None, plant_rate=1200.0,
             z_start=None, settle=20.0, confirm=True, parameter=None):  # fmt: skip
     """Steady motion by simulation, Floquet multipliers of one revolution, confirmation by simulation.
 
-    Returns ``(FloquetResult, ClosedLoopModel)``.
-
-    The steady motion is reached from the healthy hover through the failures (:meth:`ClosedLoopModel.from_hover`)
-    or, with ``z_start`` (e.g. the orbit of a neighbouring design), by ``settle`` seconds from there. If the
-    requested gyro sign does not reach a relaxed hover from the hover (the physical sign in the staggered
-    triple failure of Fig. 7 tumbles), the steady motion of the other sign is continued with the requested one.
+    Returns ``(FloquetResult, ClosedLoopModel)``. The steady motion comes from the hover through the failures
+    (:meth:`ClosedLoopModel.from_hover`) or from ``z_start`` (a neighbouring design's orbit: refined directly,
+    else after ``settle`` s). If the requested gyro sign does not reach a relaxed hover from the hover (the
+    physical sign tumbles in the Fig. 7 sequence), the other sign's steady motion is continued with it.
 
     Raises
     ------
@@ -532,7 +549,8 @@ def analyse(vehicle, failed=(2, 4), gyro_sign="physical", damping=None, params=N
             if _spinning(model, z_other):
                 z0 = model.simulate(z_other, int(round(settle / model.ts)))[-1]
     else:
-        z0 = model.simulate(np.asarray(z_start, dtype=float), int(round(settle / model.ts)))[-1]
+        ref = refine_orbit(model, z_start)
+        z0 = ref[0] if ref else model.simulate(np.asarray(z_start, dtype=float), int(round(settle / model.ts)))[-1]
     if not _spinning(model, z0):
         raise SolverError(f"no steady relaxed hover reached by simulation (failed motors {model.failed}, "
                           f"{gyro_sign} gyro sign): the motion diverged")  # fmt: skip
@@ -546,9 +564,8 @@ def sweep(vehicle, param: str, values, failed=(2, 4), gyro_sign="physical", damp
           plant_rate=1200.0, settle=3.0) -> dict:  # fmt: skip
     """Spectral radius of the relaxed hover over one parameter (continuation from the nominal design).
 
-    The nominal steady motion is computed first; the values are visited outward from the nominal value,
-    each run started from the nearest computed steady motion and settled for ``settle`` s. A point whose
-    run diverges (no relaxed hover at its end) is marked unstable with NaN spectral radius.
+    Values are visited outward from the nominal one, each started from the nearest stable steady motion
+    (refined orbit, else ``settle`` s of simulation). A diverged run is marked with NaN spectral radius.
     """
     base_params = params or ControllerParams()
     damping = GAMMA_DEFAULT if damping is None else float(damping)
@@ -559,8 +576,7 @@ def sweep(vehicle, param: str, values, failed=(2, 4), gyro_sign="physical", damp
     nom_value = {"k_n_scale": 1.0, "lean_gain_scale": 1.0, "damping": damping}.get(param)
     if nom_value is None:
         nom_value = float(getattr(base_params, param))
-    rho = np.full(values.size, np.nan)
-    spin = np.full(values.size, np.nan)
+    rho, spin = np.full(values.size, np.nan), np.full(values.size, np.nan)
     diverged = np.zeros(values.size, dtype=bool)
     order = np.argsort(np.abs(values - nom_value), kind="stable")
     starts = [(nom_value, nominal.z)]
@@ -575,7 +591,7 @@ def sweep(vehicle, param: str, values, failed=(2, 4), gyro_sign="physical", damp
             diverged[i] = True
             continue
         rho[i], spin[i] = res.spectral_radius, res.spin_rate
-        if res.stable:
+        if res.stable or res.method.startswith("relative"):  # exact orbits continue also when unstable
             starts.append((v, res.z))
     return {"parameter": param, "values": values, "spectral_radius": rho, "stable": rho < 1.0,
             "diverged": diverged, "spin_rate": spin, "nominal_value": nom_value,
