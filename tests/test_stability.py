@@ -61,7 +61,7 @@ def test_ad_jacobian_matches_finite_differences_of_the_step(paper_triple):
 def test_stable_setting_agrees_with_simulation(minnie):
     # physical gyro sign, motors 2, 3, 4 failed: the relaxed hover itself is stable (the Fig. 7 transition
     # tumbles with this sign, so the orbit is reached by continuing the paper-sign steady motion)
-    res, _ = analyse(minnie, (2, 3, 4), "physical")
+    res, _ = analyse(minnie, (2, 3, 4), "physical", settle=10.0)
     assert res.stable and res.spectral_radius < 0.95
     c = res.confirmation
     assert c["agrees"] and c["measured_modulus"] < 1
