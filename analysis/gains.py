@@ -45,6 +45,7 @@ import control
 import numpy as np
 import scipy.linalg
 
+from relaxhover.control.params import ControllerParams
 from relaxhover.errors import InputError
 
 __all__ = [
@@ -69,10 +70,11 @@ __all__ = [
     "design_gains",
 ]
 
+_CP = ControllerParams()
 #: Controller motor-model time constant T_mot, s (spec 3.8; the code's value, not R J / K_T^2).
-CONTROLLER_T_MOT = 0.028
+CONTROLLER_T_MOT = _CP.t_mot
 #: Controller sensor-filter natural frequency omega_sf = 80 * 2 pi rad/s (spec 3.1).
-CONTROLLER_OMEGA_SF = 80.0 * 2.0 * math.pi
+CONTROLLER_OMEGA_SF = _CP.omega_sens
 #: Paper Table 2 / spec 3.6 and 3.2 gains [k, k_dot, k_ddot] as printed.
 TABLE2_GAINS = {
     "lean": (200.0, 39.9604, 0.9513),
@@ -141,14 +143,21 @@ class ReferenceModelDesign:
         Sensor filter PT2, rad/s and -.
     """
 
-    lean_omega: float = 15.0
-    lean_zeta: float = 1.0
-    vertical_omega: float = 15.0
-    vertical_zeta: float = 1.0
-    yaw_rate_tc: float = 0.1
+    lean_omega: float = _CP.leanfreq
+    lean_zeta: float = _CP.leandamp
+    vertical_omega: float = _CP.vertfreq
+    vertical_zeta: float = _CP.vertdamp
+    yaw_rate_tc: float = _CP.yawratetc
     t_mot: float = CONTROLLER_T_MOT
     omega_sf: float = CONTROLLER_OMEGA_SF
-    zeta_sf: float = 1.0
+    zeta_sf: float = _CP.zeta_sens
+
+    def controller_params(self, base: ControllerParams | None = None) -> ControllerParams:
+        """ControllerParams with these reference-model, motor-model and sensor-filter values."""
+        return dataclasses.replace(base or ControllerParams(), leanfreq=self.lean_omega, leandamp=self.lean_zeta,
+                                   vertfreq=self.vertical_omega, vertdamp=self.vertical_zeta,
+                                   yawratetc=self.yaw_rate_tc, t_mot=self.t_mot, omega_sens=self.omega_sf,
+                                   zeta_sens=self.zeta_sf)  # fmt: skip
 
     @property
     def t_att(self) -> float:
@@ -435,9 +444,16 @@ def design_gains(
     if discrete_margins:
         from .loops import LoopConfig, loop_report
 
+        params = rm.controller_params()
         for ch in gains:
-            cfg = LoopConfig.from_vehicle(vehicle, channel=ch, refmodel=rm) if vehicle else LoopConfig(channel=ch)
+            if vehicle is not None:
+                cfg = LoopConfig.from_vehicle(vehicle, channel=ch, params=params)
+            else:
+                cfg = LoopConfig(channel=ch, params=params)
             margins[ch]["discrete"] = loop_report(cfg, gains[ch]).summary()
+    if vehicle is not None:
+        inputs["lag_sources"] = {"table_s": LEAN_TABLE2.lag, "derived_T_mot_plus_2_over_omega_sf_s": rm.t_att,
+                                 "motor_time_constants_s": motor_time_constants(vehicle)}  # fmt: skip
     return GainDesign(
         method=method,
         lean=gains["lean"],

@@ -79,6 +79,13 @@ def run(args) -> int:
         print(f"{ch:<9} {g[0]:10.4f} {g[1]:10.4f} {g[2]:10.4f}   {res.lags[ch]:.6f}  {list(t2)}")
     g = res.position
     print(f"{'position':<9} {g[0]:10.4f} {g[1]:10.4f} {g[2]:10.4f}   ({res.position_source})")
+    src = res.design_inputs.get("lag_sources")
+    if src:
+        mt = src["motor_time_constants_s"]
+        print(f"T_h: table {src['table_s']:g} s (default, reproduces Table 2); derived T_mot + 2/omega_sf = "
+              f"{src['derived_T_mot_plus_2_over_omega_sf_s']:.7f} s (--lag derived); vehicle motor time constants: "
+              f"R J/K_T^2 = {mt['paper']:.5f} s, linearised at hover {mt['linearized']:.5f} s, controller "
+              f"{mt['controller']:g} s")  # fmt: skip
     print("closed-loop poles of the ideally inverted loop [1/s]:")
     for ch, poles in res.poles.items():
         print(f"  {ch:<5} " + ", ".join(f"{p.real:.3f}{p.imag:+.3f}j" for p in np.asarray(poles)))
