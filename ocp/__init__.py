@@ -39,10 +39,10 @@ __all__ = [
     "solve_triple_failure",
 ]
 
-#: Default settings: 4 s horizon, 10 intervals per terminal revolution, 2 RK4 sub-steps.
-DEFAULTS = {"horizon": 4.0, "intervals_per_rev": 10.0, "substeps": 2}
+#: Default settings: 6 s horizon, 10 intervals per terminal revolution, 2 RK4 sub-steps.
+DEFAULTS = {"horizon": 6.0, "intervals_per_rev": 10.0, "substeps": 2}
 #: ``quick``: the same problem at the coarsest resolution the rule allows (8 intervals per revolution).
-QUICK = {"horizon": 4.0, "intervals_per_rev": 8.0, "substeps": 2}
+QUICK = {"horizon": 6.0, "intervals_per_rev": 8.0, "substeps": 2}
 #: Two starts agree if their max altitude losses differ by less than this (m) ...
 AGREE_ABS = 0.01
 #: ... plus this fraction of the loss.
@@ -103,7 +103,7 @@ def solve_triple_failure(
     failed : tuple of int
         1-based motor numbers that fail at t = 0 (duty 0, they spin down through Eq. 7).
     horizon : float, optional
-        Fixed horizon T, s (default 4 s).
+        Fixed horizon T, s (default 6 s).
     intervals : int, optional
         Control intervals (default: 10 per revolution at the terminal spin rate, 8 with ``quick``);
         fewer than 8 per revolution raise :class:`InputError`.
@@ -226,6 +226,10 @@ def solve_triple_failure(
         "objective_value": sol.objective,
         "regularization": pb.regularization,
         "regularization_value": reg,
+        "altitude_weight": pb.altitude_weight,
+        "altitude_term_value": pb.altitude_weight * float(
+            np.sum(pb.h * (sol.x[lay.position_ned.start + 2, 1:] - sol.x[lay.position_ned.start + 2, 0]) ** 2)
+            / pb.horizon),
         "max_altitude_loss": loss,
         "final_altitude_loss": float(sol.x[lay.position_ned.start + 2, -1] - sol.x[lay.position_ned.start + 2, 0]),
         "terminal_residual": r_end.tolist(),

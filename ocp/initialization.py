@@ -215,8 +215,12 @@ STATE_SCHEDULE = (1.0, 0.8, 0.6, 0.45, 0.35, 0.27, 0.22, 0.18, 0.15, 0.12, 0.09,
 
 
 def continue_state(nlp: OcpNlp, schedule=STATE_SCHEDULE,
-                   min_step=0.005, ipopt=None, progress=None, penalty=10.0, time_budget=None, on_stage=None):
-    """Continuation in the initial state from the relaxed hover (alpha = 1) to ``problem.x0`` (alpha = 0)."""
+                   min_step=0.005, ipopt=None, progress=None, penalty=10.0, time_budget=None, on_stage=None,
+                   initial=None):
+    """Continuation in the initial state from the relaxed hover (alpha = 1) to ``problem.x0`` (alpha = 0).
+
+    ``initial = (alpha, NlpSolution)`` resumes from a converged stage (the schedule is cut below alpha).
+    """
     pb = nlp.problem
     lay = nlp.lay
     x_eq = pb.equilibrium.plant_state()
@@ -227,6 +231,9 @@ def continue_state(nlp: OcpNlp, schedule=STATE_SCHEDULE,
         sched.append(0.0)
     a_prev = None
     cur = None
+    if initial is not None:
+        a_prev, cur = initial
+        sched = [a for a in sched if a < a_prev]
     i = 0
     ub = nlp.failed_duty_bound()
     while i < len(sched):

@@ -3,6 +3,7 @@
 One NLP is built per problem and re-solved with different *bounds and parameters* only (no
 rebuild between continuation stages):
 
+* ``P[1]``: weight of the objective (1 in the real problem, small in a feasibility stage);
 * ``P[0] = W`` (m): weight of the soft terminal penalty ``W * sum((r_i / c_i)^2)`` (``c`` the
   natural scales of :mod:`ocp.problem`); ``W = 0`` in the final, hard-constrained stage.
 * terminal constraints ``|r_i / tol_i| <= 1`` (hard) or unbounded (soft stage);
@@ -51,8 +52,10 @@ class OcpNlp:
             else:
                 j = sum(h * ca.sumsqr(X[k][pos] - X[0][pos]) for k in range(1, len(X))) / T
             reg = sum(ca.sumsqr(U[k + 1][working] - U[k][working]) for k in range(len(U) - 1))
+            if maxloss and pb.altitude_weight > 0:
+                j = j + pb.altitude_weight * sum(h * (X[k][iz] - X[0][iz]) ** 2 for k in range(1, len(X))) / T
             r = pb.terminal_residual(X[-1], scaled=False) / pen_scale
-            return j + pb.regularization * reg + P[0] * ca.sumsqr(r)
+            return P[1] * j + pb.regularization * reg + P[0] * ca.sumsqr(r)
 
         def constraints(X, U, E, P, h):
             g = []
@@ -63,7 +66,7 @@ class OcpNlp:
         xdot = plant.f
         self.tr = Transcription(
             xdot, pb.horizon, pb.intervals, pb.substeps, state_scale(self.nu), cost, constraints,
-            n_extra=1, n_params=1, jit=jit, cache_dir=cache_dir,
+            n_extra=1, n_params=2, jit=jit, cache_dir=cache_dir,
         )
         self.n_alt = self.N if maxloss else 0
         self._roll = self.tr._fdyn.mapaccum("roll", self.N)
@@ -104,7 +107,7 @@ class OcpNlp:
         return ub
 
     def solve(self, guess_x, guess_u, *, loss=None, penalty=0.0, hard=True, u_ub=None, x0=None, lam=None,
-              ipopt=None, progress=None, label="ocp") -> NlpSolution:
+              ipopt=None, progress=None, label="ocp", weight=1.0) -> NlpSolution:
         """Solve one stage.
 
         Parameters
@@ -117,6 +120,9 @@ class OcpNlp:
             Soft terminal weight W (m).
         hard : bool
             Enforce ``|r_i| <= tol_i`` as constraints.
+        weight : float
+            Weight of the objective (1 in the real problem; small in a feasibility stage, where the
+            control-rate regularisation then dominates).
         u_ub : (nu, N) ndarray, optional
             Duty upper bounds (default: failed rotors at 0 over the whole horizon).
         x0 : ndarray, optional
@@ -151,7 +157,7 @@ class OcpNlp:
         lbg = np.concatenate([np.full(self.n_alt, -np.inf), np.full(nt, -tb)])
         ubg = np.concatenate([np.zeros(self.n_alt), np.full(nt, tb)])
         lg, lx = (None, None) if lam is None else lam
-        return self.tr.solve(w0, lbw, ubw, lbg, ubg, p=[penalty], lam_g0=lg, lam_x0=lx, ipopt_options=ipopt,
+        return self.tr.solve(w0, lbw, ubw, lbg, ubg, p=[penalty, weight], lam_g0=lg, lam_x0=lx, ipopt_options=ipopt,
                              progress=progress, label=label)
 
     def max_altitude_loss(self, x) -> float:

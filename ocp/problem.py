@@ -26,7 +26,11 @@ Objectives (``z`` is NED down, so ``z_k - z_0`` is the altitude lost at grid poi
 
 The regularisation weight ``rho`` (default 1e-4, objective units per unit duty squared) only
 removes the non-uniqueness of the control where the altitude bound is inactive; with typical
-duty steps it contributes well under 1 cm to the objective (reported in meta.json).
+duty steps it contributes well under 1 cm to the objective (reported in meta.json). For
+``max-altitude-loss`` a secondary term ``mu * (1/T) sum_k h (z_k - z_0)^2`` (``altitude_weight``
+mu = 0.01 1/m) picks one trajectory out of the otherwise degenerate family after the lowest point
+(without it the tail wanders, e.g. climbs metres above the start, and IPOPT stalls on the flat
+directions); both terms are reported separately in meta.json.
 
 Resolution rule: at least :data:`MIN_INTERVALS_PER_REV` = 8 control intervals per revolution at the
 terminal spin rate ``|Omega_eq|`` over the whole horizon (and 2 RK4 sub-steps per interval by
@@ -118,6 +122,7 @@ class TripleFailureProblem:
     equilibrium: object
     regularization: float = 1e-4
     tolerances: TerminalTolerances = field(default_factory=TerminalTolerances)
+    altitude_weight: float = 0.0
 
     @property
     def vehicle(self) -> Vehicle:
@@ -169,7 +174,7 @@ class TripleFailureProblem:
 def make_problem(
     vehicle: Vehicle,
     failed=(2, 3, 4),
-    horizon: float = 4.0,
+    horizon: float = 6.0,
     intervals: int | None = None,
     substeps: int = 2,
     objective: str = "max-altitude-loss",
@@ -179,6 +184,7 @@ def make_problem(
     regularization: float = 1e-4,
     tolerances: TerminalTolerances | None = None,
     intervals_per_rev: float = 10.0,
+    altitude_weight: float = 0.01,
 ) -> TripleFailureProblem:
     """Validate the inputs and assemble a :class:`TripleFailureProblem`.
 
@@ -208,6 +214,8 @@ def make_problem(
         raise InputError(f"objective must be one of {', '.join(OBJECTIVES)}, got {objective!r}")
     if substeps < 1:
         raise InputError(f"substeps must be >= 1, got {substeps}")
+    if not altitude_weight >= 0:
+        raise InputError(f"altitude_weight must be >= 0, got {altitude_weight}")
     if not regularization >= 0:
         raise InputError(f"regularization must be >= 0, got {regularization}")
     plant = Plant(vehicle, gyro_sign=gyro_sign, damping=damping)
@@ -233,4 +241,5 @@ def make_problem(
         plant=plant, failed=failed, working=working, horizon=float(horizon), intervals=int(intervals),
         substeps=int(substeps), objective=objective, x0=x0, equilibrium=eq,
         regularization=float(regularization), tolerances=tolerances or TerminalTolerances(),
+        altitude_weight=float(altitude_weight) if objective == "max-altitude-loss" else 0.0,
     )

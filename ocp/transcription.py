@@ -365,5 +365,5 @@ class Transcription:
 
     def defects(self, w) -> np.ndarray:
         """Max |shooting defect| (scaled) at ``w``, plus the rest constraint values."""
-        g = np.array(self._derivs["jac_g"](w, np.zeros(self.n_params))[0]).ravel()
+        g = np.array(self._derivs["jac_g"](w, np.ones(self.n_params))[0]).ravel()
         return g
