@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from analysis.stability import ClosedLoopModel, analyse
+from analysis.stability import ClosedLoopModel, FloquetResult, analyse
 from relaxhover.cli import main
 from relaxhover.control import ControllerParams
 from relaxhover.vehicle import load_vehicle
@@ -58,7 +58,7 @@ def test_ad_jacobian_matches_finite_differences_of_the_step(paper_triple):
         np.testing.assert_allclose(fd, j[:, c], rtol=1e-5, atol=1e-6 * max(1.0, np.max(np.abs(j[:, c]))))
 
 
-def test_stable_setting_agrees_with_simulation(minnie):
+def test_stable_setting_agrees_with_simulation(minnie, tmp_path):
     # physical gyro sign, motors 2, 3, 4 failed: the relaxed hover itself is stable (the Fig. 7 transition
     # tumbles with this sign, so the orbit is reached by continuing the paper-sign steady motion)
     res, _ = analyse(minnie, (2, 3, 4), "physical", settle=10.0)
@@ -71,6 +71,10 @@ def test_stable_setting_agrees_with_simulation(minnie):
     assert len(res.neutral) == 5
     np.testing.assert_allclose(np.abs(res.neutral), 1.0, atol=5e-3)
     np.testing.assert_allclose(res.steps_per_revolution, 2 * math.pi / (res.spin_rate * 0.0025), rtol=1e-3)
+    res.to_npz(tmp_path / "floquet.npz")
+    back = FloquetResult.from_npz(tmp_path / "floquet.npz")
+    np.testing.assert_array_equal(back.multipliers, res.multipliers)
+    assert back.stable and back.failed == (2, 3, 4) and back.confirmation["agrees"]
 
 
 def test_unstable_setting_agrees_with_simulation(minnie, paper_triple):
