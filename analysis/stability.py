@@ -290,8 +290,7 @@ class FloquetResult:
         The five symmetry multipliers per revolution (modulus 1 up to round-off).
     spectral_radius : float
         max |multiplier| (non-neutral), per revolution.
-    stable : bool
-        ``spectral_radius < 1``.
+    stable : bool (``spectral_radius < 1``)
     dominant : list of dict
         Leading modes: multiplier, modulus, frequency (rad/s, from the per-step angle), largest states.
     z : ndarray
@@ -574,10 +573,10 @@ def sweep(vehicle, param: str, values, failed=(2, 4), gyro_sign="physical", damp
         _apply_parameter(base_params, damping, param, float(v))
     nominal, _ = analyse(vehicle, failed, gyro_sign, damping, base_params, plant_rate, confirm=False)
     nom_value = {"k_n_scale": 1.0, "lean_gain_scale": 1.0, "damping": damping}.get(param)
-    if nom_value is None:
-        nom_value = float(getattr(base_params, param))
-    rho, spin = np.full(values.size, np.nan), np.full(values.size, np.nan)
-    diverged = np.zeros(values.size, dtype=bool)
+    nom_value = float(getattr(base_params, param)) if nom_value is None else nom_value
+    rho, spin, resid = (np.full(values.size, np.nan) for _ in range(3))
+    refined = np.zeros(values.size, dtype=bool)
+    diverged = refined.copy()
     order = np.argsort(np.abs(values - nom_value), kind="stable")
     starts = [(nom_value, nominal.z)]
     for i in order:
@@ -590,10 +589,11 @@ def sweep(vehicle, param: str, values, failed=(2, 4), gyro_sign="physical", damp
         except SolverError:
             diverged[i] = True
             continue
-        rho[i], spin[i] = res.spectral_radius, res.spin_rate
+        rho[i], spin[i], resid[i], refined[i] = res.spectral_radius, res.spin_rate, res.residual, res.method[0] == "r"
         if res.stable or res.method.startswith("relative"):  # exact orbits continue also when unstable
             starts.append((v, res.z))
     return {"parameter": param, "values": values, "spectral_radius": rho, "stable": rho < 1.0,
-            "diverged": diverged, "spin_rate": spin, "nominal_value": nom_value,
+            "diverged": diverged, "spin_rate": spin, "periodicity_residual": resid, "refined": refined,
+            "nominal_value": nom_value,
             "nominal_spectral_radius": nominal.spectral_radius, "failed": list(nominal.failed),
             "gyro_sign": gyro_sign, "damping": damping}  # fmt: skip

@@ -164,10 +164,13 @@ def run(args) -> int:
         print(f"sweep of {name}: failed {','.join(map(str, failed))}, {args.gyro_sign} gyro, "
               f"Gamma = {res['damping']:g} (nominal {name} = {res['nominal_value']:g}, rho = "
               f"{res['nominal_spectral_radius']:.4f})")  # fmt: skip
-        print(f"{name:>16} {'spectral radius':>16} {'spin [rad/s]':>13}  verdict")
-        for v, r, s, d in zip(values, res["spectral_radius"], res["spin_rate"], res["diverged"], strict=True):
+        print(f"{name:>16} {'spectral radius':>16} {'spin [rad/s]':>13} {'periodicity':>12}  orbit       verdict")
+        rows = zip(values, res["spectral_radius"], res["spin_rate"], res["periodicity_residual"], res["refined"],
+                   res["diverged"], strict=True)  # fmt: skip
+        for v, r, s, p, ref, d in rows:
             verdict = "diverged" if d else ("stable" if r < 1 else "unstable")
-            print(f"{v:16.6g} {r:16.4f} {s:13.2f}  {verdict}")
+            orbit = "-" if d else ("refined" if ref else "settled")
+            print(f"{v:16.6g} {r:16.4f} {s:13.2f} {p:12.2e}  {orbit:<10}  {verdict}")
         return 0
     res, _ = analyse(veh, failed, args.gyro_sign, damping, settle=args.settle)
     if args.plot:
