@@ -83,7 +83,7 @@ class LoopConfig:
         Controller constants (Ts, T_mot, sensor filter, reference models); the feedback gains are
         passed separately to the functions so that they can be redesigned.
     tau : float
-        Plant motor time constant, s (default: ``minnie`` at hover, 21.6 ms).
+        Plant motor time constant, s (default: ``minnie`` at hover, 22.0 ms, see :meth:`from_vehicle`).
     rho : float
         Rotor-inertia reaction relative to drag-torque effectiveness, s (0 for lean).
     damping_rate : float
@@ -96,7 +96,7 @@ class LoopConfig:
 
     channel: str = "lean"
     params: ControllerParams = field(default_factory=ControllerParams)
-    tau: float = 0.02157
+    tau: float = 0.02197
     rho: float = 0.0
     damping_rate: float = 0.0
     mu: float = 1.0
@@ -142,7 +142,6 @@ class LoopConfig:
 
         if channel not in CHANNELS:
             raise InputError(f"channel must be one of {', '.join(CHANNELS)}, got {channel!r}")
-        kw.pop("refmodel", None)
         m, r = vehicle.motor, vehicle.rotors
         w_h = hover_trim(vehicle).rotor_speed
         kt2r = m.torque_constant**2 / m.resistance
