@@ -120,6 +120,8 @@ class ReportConfig:
                 raise InputError(f"motor {m} does not exist on a vehicle with {n_rotors} rotors")
         if any(d < 0 for d in self.resolved_delays()):
             raise InputError("delays must be >= 0 s")
+        if 0.0 not in self.resolved_delays():
+            raise InputError("delays must include 0 (the simultaneous triple failure, the benchmark)")
 
 
 @dataclass
@@ -353,11 +355,18 @@ def compute_summary(cfg: ReportConfig, vehicle, plan: _Plan) -> dict:
             }
 
         def ocp_metrics(name, g=g):
+            arr0, meta0 = load_npz(tasks[name].path)
+            if meta0.get("converged") is False:
+                return {"converged": False, "error": meta0.get("error"), "max_altitude_loss": None,
+                        "settle_time": None, "peak_rates_deg_s": None, "status": "not converged",
+                        "iterations": None, "wall_time_s": None, "initialization": None, "horizon": None,
+                        "intervals": None, "starts_agreeing": None, "starts": None}  # fmt: skip
             res = ocp.OcpResult.from_npz(tasks[name].path)
             arr = res.arrays()
             z = arr["position_ned"][:, 2]
             init = res.meta.get("initialization") or {}
             return {
+                "converged": True,
                 "max_altitude_loss": float(max(0.0, np.max(z - z[0]))),
                 "settle_time": settle_time(
                     arr["t"], arr["omega_body"], arr["velocity_ned"][:, 2], 0.0, spin_eq(cfg.failed_triple, g)
@@ -384,6 +393,13 @@ def compute_summary(cfg: ReportConfig, vehicle, plan: _Plan) -> dict:
             sweep["passive_loss_after_third"].append(pm["altitude_loss_after_last_failure"])
             sweep["passive_lost"].append(pm["lost"])
             sweep["optimal_loss"].append(om["max_altitude_loss"])
+        # sanity of optimality: the optimum from the passive state at the third failure loses no more altitude
+        # than the passive controller does from there (checked where the passive controller recovers)
+        sweep["optimum_not_worse_than_passive"] = [
+            None if (lost or o is None) else bool(o <= p + 1e-6)
+            for p, lost, o in zip(sweep["passive_loss_after_third"], sweep["passive_lost"], sweep["optimal_loss"],
+                                  strict=True)
+        ]  # fmt: skip
         survived = [d for d, lost in zip(delays, sweep["passive_lost"], strict=True) if not lost]
         sweep["smallest_survived_delay"] = min(survived) if survived else None
         always = None

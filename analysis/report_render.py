@@ -66,7 +66,8 @@ def plot_delay_sweep(summary, ax=None):
         ax.plot(d[~lost], p[~lost], "o", color=c, label=f"passive, {g} (recovered)")
         ax.plot(d[lost], np.where(np.isfinite(p[lost]), p[lost], np.nanmax(p) if np.any(np.isfinite(p)) else 1.0), "x",
                 color=c, ms=9, mew=2, label=f"passive, {g} (lost)")  # fmt: skip
-        ax.plot(d, sw["optimal_loss"], "s--", color=c, mfc="none", label=f"optimal (IPOPT), {g}")
+        opt = np.array([np.nan if v is None else v for v in sw["optimal_loss"]], dtype=float)
+        ax.plot(d, opt, "s--", color=c, mfc="none", label=f"optimal (IPOPT), {g}")
     ax.set_yscale("symlog", linthresh=0.1)
     ax.set_xlabel("delay of the third failure after the double failure [s]")
     ax.set_ylabel("max altitude loss after the third failure [m]")
@@ -191,7 +192,8 @@ def _markdown(cfg, veh, summary, figures) -> str:
             f"- **{g}** gyro sign: simultaneous triple failure: passive "
             f"{'lost' if trip['passive_lost'] else 'recovered'} "
             f"(altitude loss {_fmt(trip['passive_loss_after_last_failure'])} m), "
-            f"optimum {_fmt(o.get('max_altitude_loss'))} m; smallest delay of the third failure the passive "
+            + (f"optimum {_fmt(o.get('max_altitude_loss'))} m; " if o.get("converged") else "no optimum found; ")
+            + f"smallest delay of the third failure the passive "
             f"controller survives in the sweep: {_fmt(sw['smallest_survived_delay'])} s "
             f"(survives every delay from {_fmt(sw['survives_all_delays_from'])} s)."
         )  # fmt: skip
@@ -212,6 +214,9 @@ def _markdown(cfg, veh, summary, figures) -> str:
               "## Optimal benchmark (IPOPT)", ""]  # fmt: skip
     for g, runs in summary["ocp"].items():
         for d, o in runs.items():
+            if not o["converged"]:
+                lines.append(f"- {g}, delay {d} s: **no optimum found** ({o['error']})")
+                continue
             lines.append(f"- {g}, delay {d} s: loss {_fmt(o['max_altitude_loss'])} m, status {o['status']}, "
                          f"{o['iterations']} iterations, {_fmt(o['wall_time_s'], 1)} s, initialization: "
                          f"{o['initialization']} (a local optimum)")  # fmt: skip
@@ -269,12 +274,13 @@ def publish(out: Path, cfg, veh, plan, summary, t0):
     plot_delay_sweep(summary, ax=ax)
     pngs["delay_sweep"] = _png(fig)
     for g in cfg.gyro_signs:
-        sim = SimulationResult.from_npz(plan.tasks[f"sim_triple_{g}"].path)
-        opt = ocp.OcpResult.from_npz(plan.tasks[f"ocp_0.00_{g}"].path)
-        fig, axes = plt.subplots(4, 1, figsize=(8, 10), sharex=True)
-        plot_ocp_vs_passive(opt, sim, cfg.first_failure_s, axes=axes)
-        fig.suptitle(f"simultaneous triple failure {cfg.failed_triple}, {g} gyro sign: optimal vs passive")
-        pngs[f"ocp_vs_passive_{g}"] = _png(fig)
+        if summary["ocp"][g]["0.00"]["converged"]:
+            sim = SimulationResult.from_npz(plan.tasks[f"sim_triple_{g}"].path)
+            opt = ocp.OcpResult.from_npz(plan.tasks[f"ocp_0.00_{g}"].path)
+            fig, axes = plt.subplots(4, 1, figsize=(8, 10), sharex=True)
+            plot_ocp_vs_passive(opt, sim, cfg.first_failure_s, axes=axes)
+            fig.suptitle(f"simultaneous triple failure {cfg.failed_triple}, {g} gyro sign: optimal vs passive")
+            pngs[f"ocp_vs_passive_{g}"] = _png(fig)
         for sc in ("double", "fig7", "triple"):
             res = SimulationResult.from_npz(plan.tasks[f"sim_{sc}_{g}"].path)
             fig = plot_fig7(res)

@@ -125,14 +125,21 @@ def _ocp(veh, args, path, cache_dir):
     if args.get("x0_from") is not None:  # state of a (cached) passive run at a given time
         src = SimulationResult.from_npz(cache_file(cache_dir, args["x0_from"]["key"]))
         x0 = _state_at(src, float(args["x0_from"]["time"]), veh.n_rotors)
-    res = ocp.solve_triple_failure(
-        veh,
-        failed=tuple(args["failed"]),
-        gyro_sign=args["gyro_sign"],
-        damping=args["damping"],
-        x0=x0,
-        quick=bool(args.get("quick", False)),
-    )
+    from relaxhover.errors import SolverError
+    from relaxhover.io import save_npz
+
+    try:
+        res = ocp.solve_triple_failure(
+            veh,
+            failed=tuple(args["failed"]),
+            gyro_sign=args["gyro_sign"],
+            damping=args["damping"],
+            x0=x0,
+            quick=bool(args.get("quick", False)),
+        )
+    except SolverError as exc:  # an honest "no optimum found" result, shown as such in the report
+        save_npz(path, {"converged": np.array(False)}, {"converged": False, "error": " ".join(str(exc).split())})
+        return
     res.to_npz(path)
 
 

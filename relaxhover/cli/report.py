@@ -46,6 +46,10 @@ def run(args) -> int:
                     f"simultaneous triple failure, {row['gyro_sign']}: passive "
                     f"{'lost' if row['passive_lost'] else 'recovered'}, "
                     f"loss {row['passive_loss_after_last_failure']:.2f} m;"
-                    f" optimal loss {row['optimal_loss']:.2f} m"
+                    + (
+                        f" optimal loss {row['optimal_loss']:.2f} m"
+                        if row["optimal_loss"] is not None
+                        else " no optimum"
+                    )
                 )
     return 0
