@@ -78,9 +78,8 @@ def _apply_parameter(params: ControllerParams, damping: float, name: str, value:
     if name == "k_n_scale":
         return dataclasses.replace(params, k_n=ControllerParams().k_n * value), damping
     if name == "lean_gain_scale":
-        base = ControllerParams()
-        return dataclasses.replace(params, k_n=base.k_n * value, k_nd=base.k_nd * value,
-                                   k_ndd=base.k_ndd * value), damping  # fmt: skip
+        b = ControllerParams()
+        return dataclasses.replace(params, k_n=b.k_n * value, k_nd=b.k_nd * value, k_ndd=b.k_ndd * value), damping
     if name in _PARAM_FIELDS:
         return dataclasses.replace(params, **{name: float(value)}), damping
     raise InputError(f"unknown parameter {name!r} (choose from {', '.join(SWEEP_PARAMETERS)})")
@@ -162,14 +161,10 @@ class ClosedLoopModel:
         g[np.ix_(self._quat, self._quat)] = np.array([[c, 0, 0, -s], [0, c, -s, 0], [0, s, c, 0], [s, 0, 0, c]])
         return g
 
-    def act(self, theta: float, z) -> np.ndarray:
-        """Rotate a closed-loop state by ``theta``; psi_ref is left unchanged (see module docstring)."""
-        return self.group(theta) @ np.asarray(z, dtype=float)
-
     def generator(self, z) -> np.ndarray:
-        """d/dtheta of :meth:`act` at theta = 0 (the rotation direction at ``z``)."""
+        """d/dtheta of ``group(theta) @ z`` at theta = 0 (the rotation direction at ``z``; psi_ref fixed)."""
         h = 1e-6  # act is trigonometric in theta: central difference error ~1e-13
-        return (self.act(h, z) - self.act(-h, z)) / (2 * h)
+        return (self.group(h) @ z - self.group(-h) @ z) / (2 * h)
 
     # ------------------------------------------------------------------ evaluation
     def f(self, z) -> np.ndarray:
@@ -297,6 +292,9 @@ class FloquetResult:
         Closed-loop state on the orbit (controller then plant), ``names`` its state names.
     residual : float
         Periodicity of the analysed revolution, max scaled ``|G(-Theta) z_N - z_0|``; ``method``: orbit used.
+    limit_cycle_ptp : float
+        > 0: the settled motion keeps oscillating (spin-rate peak-to-peak over 1 s, rad/s, not decaying over
+        4 s): the relaxed hover does not attract, ``stable`` is False whatever the multipliers.
     bound_multipliers : ndarray
         Multipliers of the "dead-motor" modes (> 90 % of their scaled norm on failed-motor controller states).
     """
@@ -317,6 +315,7 @@ class FloquetResult:
     names: list
     residual: float
     method: str = ""
+    limit_cycle_ptp: float = 0.0
     bound_multipliers: np.ndarray = field(default=None)
     modes: np.ndarray = field(repr=False, default=None)
     left_modes: np.ndarray = field(repr=False, default=None)
@@ -333,6 +332,7 @@ class FloquetResult:
             "steps_per_revolution": self.steps_per_revolution, "spectral_radius": self.spectral_radius,
             "stable": self.stable, "multipliers": cplx(self.multipliers[:12]), "neutral": cplx(self.neutral),
             "dominant": self.dominant, "periodicity_residual": self.residual, "method": self.method,
+            "limit_cycle_ptp": self.limit_cycle_ptp,
             "bound_multipliers": cplx(self.bound_multipliers if self.bound_multipliers is not None else []),
             "confirmation": self.confirmation,
         }  # fmt: skip
@@ -346,7 +346,7 @@ class FloquetResult:
     def from_npz(cls, path) -> FloquetResult:
         arr, m = load_npz(path)
         keys = ("gyro_sign", "damping", "parameter", "spin_rate", "steps_per_revolution", "spectral_radius",
-                "stable", "dominant", "names", "method", "confirmation")  # fmt: skip
+                "stable", "dominant", "names", "method", "confirmation", "limit_cycle_ptp")  # fmt: skip
         arrs = {k: arr[k] for k in ("multipliers", "neutral", "z", "bound_multipliers")}
         return cls(failed=tuple(m["failed"]), theta=m["theta_per_step"], residual=m["periodicity_residual"],
                    **{k: m[k] for k in keys}, **arrs)
@@ -388,16 +388,15 @@ def refine_orbit(model: ClosedLoopModel, z0, tol: float = 1e-6, max_iter: int = 
     s = _scale(model, model.simulate(z, int(round(2 * math.pi / abs(th)))))
     z_ref = z.copy()
     gen = model.generator(z) / s
-    e_psi = np.zeros(model.nz)
-    e_psi[model.psi_index] = 1.0
-    phase = np.vstack([model.translations[2] * s, gen / np.linalg.norm(gen), e_psi * s])
+    phase = np.vstack([model.translations[2] * s, gen / np.linalg.norm(gen), np.eye(model.nz)[model.psi_index] * s])
 
     def resid(zz, t):
         return np.concatenate([(model.group(-t) @ model.f(zz) - zz) / s, phase @ ((zz - z_ref) / s)])
 
-    r, mu = resid(z, th), 1e-3
-    for _ in range(max_iter):
-        if np.max(np.abs(r)) < 0.05 * tol:
+    r, mu, hist = resid(z, th), 1e-3, []
+    for it in range(max_iter):
+        hist.append(float(np.linalg.norm(r)))
+        if np.max(np.abs(r)) < 0.05 * tol or (it >= 10 and hist[-1] > 0.3 * hist[-10]):  # converged / too slow
             break
         j, f = model.jacobian(z)
         dg = model.generator(model.group(-th) @ f)
@@ -474,7 +473,7 @@ def floquet(model: ClosedLoopModel, z0, parameter=None, n_dominant: int = 3, ref
         })  # fmt: skip
     x = z0[model.nxc :]
     rho = float(np.max(mods[keep]))
-    per = float(np.max(np.abs((model.act(-theta_tot, zs[-1]) - z0) / s)))
+    per = float(np.max(np.abs((model.group(-theta_tot) @ zs[-1] - z0) / s)))
     return FloquetResult(
         failed=model.failed, gyro_sign=model.gyro_sign, damping=model.damping, parameter=parameter or {},
         theta=float(theta), spin_rate=float(np.linalg.norm(x[3:6])), steps_per_revolution=float(n_rev),
@@ -532,11 +531,7 @@ def analyse(vehicle, failed=(2, 4), gyro_sign="physical", damping=None, params=N
     (:meth:`ClosedLoopModel.from_hover`) or from ``z_start`` (a neighbouring design's orbit: refined directly,
     else after ``settle`` s). If the requested gyro sign does not reach a relaxed hover from the hover (the
     physical sign tumbles in the Fig. 7 sequence), the other sign's steady motion is continued with it.
-
-    Raises
-    ------
-    SolverError
-        No spinning relaxed hover at the end of the settling run (diverged, tumbling or falling).
+    Raises SolverError if no spinning relaxed hover is left at the end of the settling run.
     """
     damping = GAMMA_DEFAULT if damping is None else float(damping)
     model = ClosedLoopModel(vehicle, failed, gyro_sign, damping, params, plant_rate)
@@ -554,6 +549,11 @@ def analyse(vehicle, failed=(2, 4), gyro_sign="physical", damping=None, params=N
         raise SolverError(f"no steady relaxed hover reached by simulation (failed motors {model.failed}, "
                           f"{gyro_sign} gyro sign): the motion diverged")  # fmt: skip
     res = floquet(model, z0, parameter=parameter)
+    if not res.method.startswith("relative"):  # a persistent oscillation means the orbit does not attract
+        spin = np.linalg.norm(model.simulate(z0, int(round(4.0 / model.ts)))[:, model.nxc + 3 : model.nxc + 6], axis=1)
+        early, late = np.ptp(spin[: spin.size // 4]), np.ptp(spin[-(spin.size // 4) :])
+        if late > 0.02 and late > 0.9 * early:
+            res = dataclasses.replace(res, stable=False, limit_cycle_ptp=float(late))
     if confirm:
         res = dataclasses.replace(res, confirmation=confirm_by_simulation(model, res))
     return res, model
@@ -574,12 +574,11 @@ def sweep(vehicle, param: str, values, failed=(2, 4), gyro_sign="physical", damp
     nominal, _ = analyse(vehicle, failed, gyro_sign, damping, base_params, plant_rate, confirm=False)
     nom_value = {"k_n_scale": 1.0, "lean_gain_scale": 1.0, "damping": damping}.get(param)
     nom_value = float(getattr(base_params, param)) if nom_value is None else nom_value
-    rho, spin, resid = (np.full(values.size, np.nan) for _ in range(3))
-    refined = np.zeros(values.size, dtype=bool)
-    diverged = refined.copy()
-    order = np.argsort(np.abs(values - nom_value), kind="stable")
+    keys = ("spectral_radius", "spin_rate", "periodicity_residual", "refined", "stable", "limit_cycle_ptp")
+    out = {k: np.full(values.size, np.nan) for k in keys}
+    out["diverged"] = np.zeros(values.size, dtype=bool)
     starts = [(nom_value, nominal.z)]
-    for i in order:
+    for i in np.argsort(np.abs(values - nom_value), kind="stable"):
         v = float(values[i])
         p, g = _apply_parameter(base_params, damping, param, v)
         z_start = min(starts, key=lambda item: abs(item[0] - v))[1]
@@ -587,13 +586,13 @@ def sweep(vehicle, param: str, values, failed=(2, 4), gyro_sign="physical", damp
             res, _ = analyse(vehicle, failed, gyro_sign, g, p, plant_rate, z_start=z_start, settle=settle,
                              confirm=False, parameter={param: v})  # fmt: skip
         except SolverError:
-            diverged[i] = True
+            out["diverged"][i] = True
             continue
-        rho[i], spin[i], resid[i], refined[i] = res.spectral_radius, res.spin_rate, res.residual, res.method[0] == "r"
+        for k, val in zip(keys, (res.spectral_radius, res.spin_rate, res.residual, res.method[0] == "r", res.stable,
+                                 res.limit_cycle_ptp), strict=True):  # fmt: skip
+            out[k][i] = val
         if res.stable or res.method.startswith("relative"):  # exact orbits continue also when unstable
             starts.append((v, res.z))
-    return {"parameter": param, "values": values, "spectral_radius": rho, "stable": rho < 1.0,
-            "diverged": diverged, "spin_rate": spin, "periodicity_residual": resid, "refined": refined,
-            "nominal_value": nom_value,
-            "nominal_spectral_radius": nominal.spectral_radius, "failed": list(nominal.failed),
-            "gyro_sign": gyro_sign, "damping": damping}  # fmt: skip
+    out["refined"], out["stable"] = out["refined"] == 1, out["stable"] == 1
+    return {"parameter": param, "values": values, **out, "nominal_value": nom_value, "failed": list(nominal.failed),
+            "nominal_spectral_radius": nominal.spectral_radius, "gyro_sign": gyro_sign, "damping": damping}

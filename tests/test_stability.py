@@ -36,7 +36,8 @@ def test_group_action_and_symmetries_of_the_closed_loop(paper_triple):
         tau = 0.7 * model.translations[c]
         np.testing.assert_allclose(model.f(z + tau), f + tau, rtol=0, atol=1e-9)
     # rotation about the vertical: equivariant up to the yaw-error term (weight 0.01 in the allocation)
-    rel = np.abs(model.f(model.act(0.4, z)) - model.act(0.4, f)) / np.maximum(np.abs(f), 1e-3)
+    g = model.group(0.4)
+    rel = np.abs(model.f(g @ z) - g @ f) / np.maximum(np.abs(f), 1e-3)
     assert np.max(rel) < 1e-4
     # the measured yaw advance per step is the spin about the vertical times Ts
     theta = model.yaw_advance(z, f)

@@ -38,7 +38,8 @@ def register(sub):
         metavar="PARAM=START:STOP:N",
         help=f"sweep one parameter over N values; PARAM in {', '.join(SWEEP_PARAMETERS)}",
     )
-    p.add_argument("--settle", type=float, default=20.0, metavar="S", help="settling time of the simulation, s")
+    p.add_argument("--settle", type=float, default=20.0, metavar="S",
+                   help="settling time of the simulations (from hover, and per sweep point), s (default 20)")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.add_argument("--plot", default=None, metavar="F", help="write a PNG (multipliers, or the sweep)")
     p.set_defaults(func=run)
@@ -99,7 +100,10 @@ def plot_sweep(result: dict, ax=None):
     x, rho = np.asarray(result["values"]), np.asarray(result["spectral_radius"])
     ax.plot(x, rho, "o-", label="spectral radius per revolution")
     ax.axhline(1.0, color="k", lw=0.8)
-    stable = np.isfinite(rho) & (rho < 1)
+    stable = np.asarray(result["stable"], dtype=bool)
+    lc = np.asarray(result["limit_cycle_ptp"]) > 0
+    if np.any(lc):
+        ax.plot(x[lc], rho[lc], "s", mfc="none", color="tab:red", label="limit cycle (orbit not attracting)")
     if np.any(stable):
         lo = np.nanmin(rho) if np.any(np.isfinite(rho)) else 0.0
         ax.fill_between(x, min(lo, 0.9), 1, where=stable, color="tab:green", alpha=0.15, step="mid", label="stable")
@@ -152,7 +156,7 @@ def run(args) -> int:
         name, values = sweep_spec
         for v in values:  # all values valid before the long computation (one-line error otherwise)
             _apply_parameter(ControllerParams(), damping or 0.0019, name, float(v))
-        res = sweep(veh, name, values, failed, args.gyro_sign, damping)
+        res = sweep(veh, name, values, failed, args.gyro_sign, damping, settle=args.settle)
         if args.plot:
             fig, ax = plt.subplots(figsize=(6.5, 3.8))
             plot_sweep(res, ax=ax)
@@ -166,9 +170,10 @@ def run(args) -> int:
               f"{res['nominal_spectral_radius']:.4f})")  # fmt: skip
         print(f"{name:>16} {'spectral radius':>16} {'spin [rad/s]':>13} {'periodicity':>12}  orbit       verdict")
         rows = zip(values, res["spectral_radius"], res["spin_rate"], res["periodicity_residual"], res["refined"],
-                   res["diverged"], strict=True)  # fmt: skip
-        for v, r, s, p, ref, d in rows:
-            verdict = "diverged" if d else ("stable" if r < 1 else "unstable")
+                   res["diverged"], res["stable"], res["limit_cycle_ptp"], strict=True)  # fmt: skip
+        for v, r, s, p, ref, d, st, lc in rows:
+            verdict = "diverged" if d else ("stable" if st else "unstable")
+            verdict += f" (limit cycle, spin ptp {lc:.2f} rad/s)" if lc > 0 else ""
             orbit = "-" if d else ("refined" if ref else "settled")
             print(f"{v:16.6g} {r:16.4f} {s:13.2f} {p:12.2e}  {orbit:<10}  {verdict}")
         return 0
@@ -187,6 +192,9 @@ def run(args) -> int:
     print(f"  spin rate {res.spin_rate:.3f} rad/s, {res.steps_per_revolution:.2f} controller steps per revolution, "
           f"periodicity residual {res.residual:.2e}")  # fmt: skip
     print(f"  spectral radius per revolution {res.spectral_radius:.5f} -> {'STABLE' if res.stable else 'UNSTABLE'}")
+    if res.limit_cycle_ptp > 0:
+        print(f"  the settled motion keeps oscillating (spin-rate peak-to-peak {res.limit_cycle_ptp:.3f} rad/s): "
+              "the relaxed hover does not attract")  # fmt: skip
     for d in res.dominant:
         mu = complex(*d["multiplier"])
         print(f"  mode |mu| = {d['modulus']:.5f} (mu = {mu.real:+.4f}{mu.imag:+.4f}j): {', '.join(d['states'])}")
