@@ -1,6 +1,10 @@
 """Benchmark of the triple-failure OCP: build time, solve time and iterations, default vs --quick.
 
-Run: ``/work/venv/bin/python benchmarks/bench_ocp.py [--gyro-sign physical|paper] [--only quick|default]``
+Run: ``/work/venv/bin/python benchmarks/bench_ocp.py [--gyro-sign physical|paper] [--only quick|default]
+[--strategy auto|stored|state|delay] [--store]``
+
+``--strategy state --store`` solves the default problem from scratch (continuation in the initial state)
+and stores the optimum as the bundled warm start of :mod:`ocp.store` (``ocp/data``).
 
 Also measures, side by side in the same run, one exact-Hessian evaluation of the default NLP with the
 gcc-compiled interval functions and with the CasADi VM (the ratio is what the jit buys).
@@ -20,7 +24,7 @@ def _hessian_timing(jit: bool, reps: int = 10):
     from ocp.problem import make_problem
     from relaxhover.vehicle import load_vehicle
 
-    pb = make_problem(load_vehicle("minnie"), failed=(2, 3, 4), horizon=4.0)
+    pb = make_problem(load_vehicle("minnie"), failed=(2, 3, 4), horizon=6.0)
     t0 = time.perf_counter()
     nlp = OcpNlp(pb, jit=jit)
     build = time.perf_counter() - t0
@@ -44,26 +48,39 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--gyro-sign", default="physical", choices=("physical", "paper"))
     ap.add_argument("--only", default=None, choices=("quick", "default"))
+    ap.add_argument("--strategy", default="auto", choices=("auto", "stored", "state", "delay"))
+    ap.add_argument("--store", action="store_true", help="store the default optimum as a bundled guess")
+    ap.add_argument("--no-timing", action="store_true", help="skip the Hessian timing comparison")
     args = ap.parse_args()
     import ocp
+    from relaxhover.vehicle import load_vehicle
 
-    print("exact-Hessian / Jacobian evaluation of the default NLP (minnie, 4 s):")
     rows = {}
-    for jit in (True, False):
+    if not args.no_timing:
+        print("exact-Hessian / Jacobian evaluation of the default NLP (minnie, 6 s):")
+    for jit in (() if args.no_timing else (True, False)):
         n, build, th, tj = _hessian_timing(jit)
         rows[jit] = th
         print(f"  {'gcc jit' if jit else 'CasADi VM':9s}: N={n}, build {build:6.2f} s, hessian {th * 1e3:7.2f} ms, "
               f"jacobian {tj * 1e3:7.2f} ms")
-    print(f"  VM / jit hessian time ratio: {rows[False] / rows[True]:.1f}")
-    print()
+    if rows:
+        print(f"  VM / jit hessian time ratio: {rows[False] / rows[True]:.1f}")
+        print()
     print(f"{'setting':8s} {'N':>5s} {'build s':>8s} {'solve s':>8s} {'wall s':>8s} {'iter final':>10s} "
           f"{'iter total':>10s} {'loss m':>8s} status")
     for quick in (True, False):
         name = "quick" if quick else "default"
         if args.only and args.only != name:
             continue
-        res = ocp.solve_triple_failure("minnie", quick=quick, gyro_sign=args.gyro_sign)
+        res = ocp.solve_triple_failure("minnie", quick=quick, gyro_sign=args.gyro_sign, strategy=args.strategy)
         m = res.meta
+        if args.store and not quick:
+            from ocp.problem import make_problem
+            from ocp.store import DATA_DIR, store_guess
+
+            pb = make_problem(load_vehicle("minnie"), failed=(2, 3, 4), horizon=m["horizon"],
+                              intervals=m["intervals"], gyro_sign=args.gyro_sign)
+            print("stored", store_guess(pb, res.t, res.state.T, res.duty.T, m, folder=DATA_DIR))
         print(f"{name:8s} {m['intervals']:5d} {m['build_time_s']:8.2f} {m['solve_time_s']:8.2f} "
               f"{m['wall_time_s']:8.2f} {m['iterations']:10d} {m['iterations_total']:10d} "
               f"{m['max_altitude_loss']:8.3f} {m['status']}")

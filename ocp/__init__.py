@@ -17,14 +17,16 @@ import numpy as np
 
 from relaxhover.errors import InputError, SolverError
 
-from .initialization import continue_delay, continue_state, refine
+from .initialization import continue_delay, continue_state, refine, solve_direct
 from .nlp import OcpNlp
 from .problem import OBJECTIVES, TerminalTolerances, TripleFailureProblem, make_problem
 from .result import OcpResult
 from .validate import validate
 
-#: Initialization strategies: ``auto`` = ``stored`` if a stored guess exists for the problem, else ``state``.
-STRATEGIES = ("auto", "stored", "state", "delay")
+#: Initialization strategies: ``auto`` = ``stored`` if a stored guess exists for the problem, else
+#: ``direct`` if the initial state already spins (|Omega_0| >= SPIN_FRACTION |Omega_eq|), else ``state``.
+STRATEGIES = ("auto", "stored", "direct", "state", "delay")
+SPIN_FRACTION = 0.2
 
 __all__ = [
     "OcpSolverError",
@@ -62,6 +64,8 @@ def _run_strategy(nlp, strategy, progress, time_budget):
         return continue_delay(nlp, progress=progress, time_budget=time_budget)
     if strategy == "state":
         return continue_state(nlp, progress=progress, time_budget=time_budget)
+    if strategy == "direct":
+        return solve_direct(nlp, progress=progress)
     from .store import find_guess
 
     g = find_guess(nlp.problem)
@@ -115,10 +119,11 @@ def solve_triple_failure(
         Initial plant state (default: healthy hover trim), e.g. the state at a delayed failure.
     quick : bool
         Coarsest admissible resolution (CI).
-    strategy : {"auto", "stored", "state", "delay"}
-        Initialization of the first start: ``state`` / ``delay`` continuation
-        (:mod:`ocp.initialization`), ``stored`` warm start from an earlier optimum of the same problem
-        (:mod:`ocp.store`), ``auto`` = ``stored`` if available else ``state``.
+    strategy : {"auto", "stored", "direct", "state", "delay"}
+        Initialization of the first start (:mod:`ocp.initialization`): ``direct`` (rollout guess, soft
+        then hard), ``state`` / ``delay`` continuation, ``stored`` warm start from an earlier optimum of
+        the same problem (:mod:`ocp.store`); ``auto`` = stored, else direct for a spinning initial
+        state, else state.
     starts : int
         Number of independent starts (strategies tried in turn: the given one, then the others);
         ``meta["starts_agreeing"]`` counts those whose max altitude loss agrees with the best
@@ -163,8 +168,12 @@ def solve_triple_failure(
     from .store import find_guess
 
     if strategy == "auto":
-        strategy = "stored" if find_guess(pb) is not None else "state"
-    order = [strategy] + [s for s in ("stored", "state", "delay") if s != strategy]
+        spin = float(np.linalg.norm(pb.x0[pb.plant.layout.omega_body]))
+        if find_guess(pb) is not None:
+            strategy = "stored"
+        else:
+            strategy = "direct" if spin >= SPIN_FRACTION * pb.equilibrium.spin_rate else "state"
+    order = [strategy] + [s for s in ("stored", "direct", "state", "delay") if s != strategy]
     runs = []
     for i in range(min(int(starts), len(order))):
         strat = order[i]

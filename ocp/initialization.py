@@ -1,19 +1,31 @@
 """Initialization strategies for the non-convex failure OCP (continuation with warm starts).
 
-``delay`` (default): continuation in the failure time. Stage ``t_f`` solves the same OCP except that
-the failed rotors keep working (duty in ``[0, duty_max]``, optimised) until ``t_f`` and fail there;
-``t_f`` is lowered towards 0 (the real problem), each stage warm-started from the previous optimum.
-Early stages are easy: the vehicle uses all rotors to spin up before the failure. Every stage is a
-physically meaningful problem (a failure delayed by ``t_f``), so a stage that fails is retried from
-the last converged one with half the step (down to ``min_step``).
+``state`` (the ``auto`` fallback): continuation in the initial state (the probe's strategy):
+``x0(alpha)`` blends the relaxed hover (alpha = 1, trivially optimal with zero loss) and the given
+initial state (alpha = 0) (rates, rotor speeds, velocity linearly; attitude by quaternion slerp),
+alpha lowered along :data:`STATE_SCHEDULE`, each stage warm-started (primal and dual) from the last.
+A stage that fails is retried from the last converged one at half the step, down to ``min_step``.
 
-``state``: continuation in the initial state (the probe's strategy): ``x0(alpha)`` blends the
-relaxed hover (alpha = 1, trivially optimal with zero loss) and the given initial state (alpha = 0)
-(rates, rotor speeds, velocity linearly; attitude by quaternion slerp), alpha lowered to 0.
+``direct``: one soft-penalty stage from the open-loop rollout of ``x0`` under the relaxed-hover duty,
+then the hard problem. Works when the initial state already spins (a delayed failure: for minnie's
+paper Fig. 7 state at the third failure it converges in ~1400 iterations), not from the hover.
 
-Both use a soft terminal penalty for the very first stage only, then the hard terminal constraints of
+``delay``: continuation in the failure time. Stage ``t_f`` solves the same OCP except that the failed
+rotors keep working (duty in ``[0, duty_max]``, or ramped down from their initial duty with
+``ramp=True``) until ``t_f``; ``t_f`` goes from T (no failure within the horizon; first guess
+:func:`spinup_guess`) to 0 (the real problem).
+
+Observed on minnie (6 s horizon, 10 intervals per revolution): both continuations converge stage by
+stage while the initial state still carries some spin, but the optimal altitude loss grows steeply as
+the initial state approaches the non-spinning hover and the steps shrink to ~0.005 in alpha (each
+stage 100-500 IPOPT iterations). ``delay`` reaches t_f ~ 0.25 s with zero loss (the healthy rotors
+can climb before the failure) and then meets the same steep region. Direct solves from hover
+(from :func:`spinup_guess`, or jumping from a converged stage) did not converge.
+
+The intermediate stages use :data:`STAGE_IPOPT` (tight feasibility, loose optimality); the final stage
+:data:`FINAL_IPOPT`. The first stage uses a soft terminal penalty, then the hard terminal constraints of
 :mod:`ocp.problem`. Every IPOPT return status is checked; a strategy that cannot reach its final
-stage raises :class:`~relaxhover.errors.SolverError`.
+stage raises :class:`~relaxhover.errors.SolverError` carrying the last iterate.
 """
 
 from __future__ import annotations
@@ -27,9 +39,10 @@ from relaxhover.errors import SolverError
 from .nlp import OcpNlp
 from .transcription import NlpSolution
 
-__all__ = ["STRATEGIES", "Stage", "continue_delay", "continue_state", "slerp", "spinup_guess", "regrid", "refine"]
+__all__ = ["STRATEGIES", "Stage", "continue_delay", "continue_state", "solve_direct", "slerp", "spinup_guess",
+           "regrid", "refine"]
 
-STRATEGIES = ("delay", "state")
+STRATEGIES = ("direct", "state", "delay")
 #: IPOPT settings of the final stage (the reported optimum).
 FINAL_IPOPT = {
     "max_iter": 2000,
@@ -263,6 +276,28 @@ def continue_state(nlp: OcpNlp, schedule=STATE_SCHEDULE,
             raise _fail(f"state continuation exceeded its time budget of {time_budget:.0f} s at alpha = {a}", s,
                         stages)
     return cur, stages
+
+
+def solve_direct(nlp: OcpNlp, ipopt=None, progress=None, penalty=10.0):
+    """Soft stage from the relaxed-hover-duty rollout of ``x0``, then the hard problem (module docstring)."""
+    stages: list = []
+    ub = nlp.failed_duty_bound()
+    gx, gu = _first_guess(nlp, ub)
+    opts = dict(STAGE_IPOPT, **(ipopt or {}))
+    opts["max_iter"] = max(opts["max_iter"], 1000)
+    s = nlp.solve(gx, gu, penalty=penalty, hard=False, ipopt=opts, progress=progress, label="[direct soft]")
+    _record(stages, "direct", 0.0, s, nlp, False)
+    _log(progress, f"[direct soft]: {s.status}, {s.iterations} it, loss {nlp.max_altitude_loss(s.x):.3f} m")
+    if not s.success:
+        raise _fail(f"direct strategy: soft stage did not converge ({s.status})", s, stages)
+    s = nlp.solve(s.x, s.u, hard=True, ipopt=dict(FINAL_IPOPT, **(ipopt or {})), progress=progress,
+                  label="[direct]")
+    _record(stages, "direct", 0.0, s, nlp, True)
+    _log(progress, f"[direct]: {s.status}, {s.iterations} it, {s.wall_s:.1f} s, loss "
+                   f"{nlp.max_altitude_loss(s.x):.3f} m")
+    if not s.success:
+        raise _fail(f"direct strategy: final stage did not converge ({s.status})", s, stages)
+    return s, stages
 
 
 def regrid(t_old, x_old, u_old, t_new):

@@ -55,7 +55,10 @@ class OcpNlp:
             if maxloss and pb.altitude_weight > 0:
                 j = j + pb.altitude_weight * sum(h * (X[k][iz] - X[0][iz]) ** 2 for k in range(1, len(X))) / T
             r = pb.terminal_residual(X[-1], scaled=False) / pen_scale
-            return P[1] * j + pb.regularization * reg + P[0] * ca.sumsqr(r)
+            # proximal term P[2] * |w_states - P[3:]|^2 on the scaled states (continuation stages only)
+            ws = ca.vertcat(*[X[k] / ca.DM(sc) for k in range(len(X))])
+            prox = P[2] * ca.sumsqr(ws - P[3:])
+            return P[1] * j + pb.regularization * reg + P[0] * ca.sumsqr(r) + prox
 
         def constraints(X, U, E, P, h):
             g = []
@@ -64,9 +67,11 @@ class OcpNlp:
             return ca.vertcat(*g, pb.terminal_residual(X[-1], scaled=True))
 
         xdot = plant.f
+        sc = state_scale(self.nu)
+        self.n_states_total = self.nx * (self.N + 1)
         self.tr = Transcription(
             xdot, pb.horizon, pb.intervals, pb.substeps, state_scale(self.nu), cost, constraints,
-            n_extra=1, n_params=2, jit=jit, cache_dir=cache_dir,
+            n_extra=1, n_params=3 + self.nx * (self.N + 1), jit=jit, cache_dir=cache_dir,
         )
         self.n_alt = self.N if maxloss else 0
         self._roll = self.tr._fdyn.mapaccum("roll", self.N)
@@ -107,7 +112,7 @@ class OcpNlp:
         return ub
 
     def solve(self, guess_x, guess_u, *, loss=None, penalty=0.0, hard=True, u_ub=None, x0=None, lam=None,
-              ipopt=None, progress=None, label="ocp", weight=1.0) -> NlpSolution:
+              ipopt=None, progress=None, label="ocp", weight=1.0, prox=None) -> NlpSolution:
         """Solve one stage.
 
         Parameters
@@ -120,6 +125,9 @@ class OcpNlp:
             Soft terminal weight W (m).
         hard : bool
             Enforce ``|r_i| <= tol_i`` as constraints.
+        prox : (float, ndarray), optional
+            Proximal weight and centre ``(rho, x_ref (nx, N+1))``: adds ``rho |x/x_scale - x_ref/x_scale|^2``
+            (a proximal-point step that keeps a continuation stage near the previous optimum).
         weight : float
             Weight of the objective (1 in the real problem; small in a feasibility stage, where the
             control-rate regularisation then dominates).
@@ -157,7 +165,12 @@ class OcpNlp:
         lbg = np.concatenate([np.full(self.n_alt, -np.inf), np.full(nt, -tb)])
         ubg = np.concatenate([np.zeros(self.n_alt), np.full(nt, tb)])
         lg, lx = (None, None) if lam is None else lam
-        return self.tr.solve(w0, lbw, ubw, lbg, ubg, p=[penalty, weight], lam_g0=lg, lam_x0=lx, ipopt_options=ipopt,
+        if prox is None:
+            pp = np.concatenate([[penalty, weight, 0.0], np.zeros(self.n_states_total)])
+        else:
+            xr = np.asarray(prox[1], float) / state_scale(self.nu)[:, None]
+            pp = np.concatenate([[penalty, weight, float(prox[0])], xr.T.ravel()])
+        return self.tr.solve(w0, lbw, ubw, lbg, ubg, p=pp, lam_g0=lg, lam_x0=lx, ipopt_options=ipopt,
                              progress=progress, label=label)
 
     def max_altitude_loss(self, x) -> float:

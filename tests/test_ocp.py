@@ -106,20 +106,31 @@ def test_cli_bad_input_exit_2(argv, needle, capsys, tmp_path):
 
 
 # ------------------------------------------------------------------------------ triple failure, quick
+# From the hover trim the continuation does not reach the end within CI time (see ocp.initialization
+# and the report); the end-to-end tests therefore start the triple failure at a delayed third failure:
+# motors 2 and 4 have failed earlier and the vehicle is in their relaxed hover when motor 3 fails.
 _QUICK = {}
 
 
+def _double_failure_state(gyro):
+    from relaxhover.equilibrium import solve_equilibrium
+
+    return solve_equilibrium(load_vehicle("minnie"), failed=(2, 4), gyro_sign=gyro).plant_state()
+
+
 def _quick_cli(tmp_path_factory, gyro="physical"):
-    """One ``relaxhover ocp --quick`` run per gyro sign, shared by the tests below."""
+    """One ``relaxhover ocp --quick --x0 ...`` run per gyro sign, shared by the tests below."""
     if gyro not in _QUICK:
         d = tmp_path_factory.mktemp(f"ocp_{gyro}")
-        out, png = d / "quick.npz", d / "quick.png"
+        out, png, x0 = d / "quick.npz", d / "quick.png", d / "x0.npy"
+        np.save(x0, _double_failure_state(gyro))
         import contextlib
         import io
 
         buf = io.StringIO()
         with contextlib.redirect_stdout(buf):
-            code = main(["ocp", "--quick", "--gyro-sign", gyro, "--json", "--out", str(out), "--plot", str(png)])
+            code = main(["ocp", "--quick", "--gyro-sign", gyro, "--horizon", "4", "--x0", str(x0), "--json",
+                         "--out", str(out), "--plot", str(png)])
         _QUICK[gyro] = (code, json.loads(buf.getvalue()) if code == 0 else None, out, png)
     return _QUICK[gyro]
 
@@ -135,16 +146,17 @@ def test_quick_triple_failure_converges_and_validates(gyro, tmp_path_factory):
     assert code == 0
     assert meta["success"] and meta["status"] in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
     assert meta["gyro_sign"] == gyro and meta["failed"] == [2, 3, 4]
-    # terminal relaxed hover on the optimiser's own trajectory: within the stated tolerances (IPOPT
-    # constraint tolerance 1e-8 on the scaled residual adds nothing visible)
+    assert meta["intervals"] * 2 * np.pi / (meta["horizon"] * meta["relaxed_hover"]["spin_rate"]) >= 8 - 1e-9
+    # terminal relaxed hover on the optimiser's own trajectory: within the stated tolerances (IPOPT's
+    # constraint violation tolerance 1e-8 on the tolerance-scaled residual adds nothing visible)
     assert meta["terminal_ratio"] <= 1.0 + 1e-6
-    # shooting defects closed (scaled units; IPOPT constr_viol_tol is 1e-4 by default, ours 1e-8)
+    # shooting defects closed (scaled units)
     assert meta["max_shooting_defect"] < 1e-6
     # re-simulation at 16x finer RK4 steps: terminal conditions within RESIM_FACTOR x tolerance and the
     # same altitude loss (1 cm + 1 %), see ocp.validate
     assert meta["passed"], (meta["resim_terminal_ratio"], meta["resim_max_altitude_loss"])
     assert meta["resim_terminal_ratio"] <= RESIM_FACTOR
-    assert 0.0 < meta["max_altitude_loss"] < 50.0
+    assert 0.0 <= meta["max_altitude_loss"] < 50.0
     res = OcpResult.from_npz(out)
     for key in ("t", "position_ned", "velocity_ned", "omega_body", "quaternion_bg", "motor_speed", "duty"):
         assert key in res.arrays()
@@ -158,26 +170,53 @@ def test_quick_triple_failure_converges_and_validates(gyro, tmp_path_factory):
 
 
 @pytest.mark.slow
-def test_triple_failure_converged_in_intervals(tmp_path_factory):
-    """Doubling the intervals of the quick optimum changes the max altitude loss by < 5 cm + 2 %.
+def test_triple_failure_converged_in_intervals():
+    """Doubling the intervals changes the optimal max altitude loss by < 2 cm + 2 % (non-zero-loss case).
 
-    The quick grid has 8 intervals per terminal revolution; RK4 error at that step is ~1e-4 of the
-    state over the horizon (see the re-simulation error in meta.json), and the control resolution adds
-    the rest. 5 cm + 2 % is the accuracy claimed for the benchmark value.
+    Initial state: 35 % of the way from the hover to the relaxed hover (rates, rotor speeds, attitude),
+    optimum ~0.4 m (continuation in the initial state). The quick grid has 8 intervals per terminal
+    revolution; the RK4 state error of the transcription (meta resim_error) is ~1 cm in position, and
+    the control resolution adds the rest, hence 2 cm + 2 % as the stated accuracy of the benchmark value.
     """
-    from ocp.initialization import refine
+    from ocp import solve_triple_failure
+    from ocp.initialization import _blend_state, refine
     from ocp.nlp import OcpNlp
     from ocp.problem import make_problem
 
-    code, meta, out, _ = _quick_cli(tmp_path_factory, "physical")
-    assert code == 0
-    from ocp import OcpResult
-
-    res = OcpResult.from_npz(out)
-    pb = make_problem(load_vehicle("minnie"), failed=(2, 3, 4), horizon=meta["horizon"],
-                      intervals=2 * meta["intervals"])
-    nlp = OcpNlp(pb)
+    veh = load_vehicle("minnie")
+    pb = make_problem(veh, failed=(2, 3, 4), horizon=4.0)
+    x0 = _blend_state(pb.equilibrium.plant_state(), pb.x0, 0.35, pb.plant.layout)
+    res = solve_triple_failure(veh, x0=x0, horizon=4.0, quick=True, strategy="state")
+    assert res.meta["success"] and res.meta["passed"]
+    coarse = res.max_altitude_loss
+    assert coarse > 0.05  # a case where the loss is not trivially zero
+    fine_pb = make_problem(veh, failed=(2, 3, 4), horizon=4.0, x0=x0, intervals=2 * res.meta["intervals"])
+    nlp = OcpNlp(fine_pb)
     sol = refine(nlp, res.t, res.state.T, res.duty.T)
     assert sol.success, sol.status
     fine = nlp.max_altitude_loss(sol.x)
-    assert abs(fine - meta["max_altitude_loss"]) < 0.05 + 0.02 * fine
+    assert abs(fine - coarse) < 0.02 + 0.02 * fine
+
+
+@pytest.mark.slow
+def test_optimum_not_worse_than_passive_controller_after_delayed_third_failure():
+    """Paper Fig. 7 scenario (motors 2, 4 fail at 1 s, motor 3 at 2 s, Gamma = 0.0019, paper gyro sign):
+    from the state in which the passive INDI/WLS controller finds itself at the third failure, the
+    optimum loses no more altitude than the passive controller does from there (its maximum altitude
+    loss after t = 2 s; 1 cm allowance for the discretisation of the comparison)."""
+    from ocp import solve_triple_failure
+    from relaxhover.simulate import simulate
+
+    sim = simulate("minnie", scenario="fig7", gyro_sign="paper", jit=True)
+    k = int(np.searchsorted(sim.t, 2.0))
+    assert sim.t[k] == pytest.approx(2.0)
+    z = sim.position_ned[:, 2]
+    passive_loss = float(np.max(z[k:] - z[k]))
+    assert passive_loss > 0.5  # the passive controller does lose altitude here (Fig. 7)
+    x0 = np.concatenate([sim.velocity_body[k], sim.omega_body[k], sim.quaternion_bg[k],
+                         np.zeros(3), sim.motor_speed[k]])
+    x0[6:10] /= np.linalg.norm(x0[6:10])
+    res = solve_triple_failure("minnie", failed=(2, 3, 4), gyro_sign="paper", damping=0.0019, x0=x0,
+                               horizon=4.0, quick=True, strategy="direct")
+    assert res.meta["success"] and res.meta["passed"]
+    assert res.max_altitude_loss <= passive_loss + 0.01

@@ -24,14 +24,18 @@ def register(subparsers):
     )
     add_vehicle_args(p)
     p.add_argument("--failed", default="2,3,4", metavar="M,M,..", help="1-based failed motors (default 2,3,4)")
-    p.add_argument("--horizon", type=float, default=None, metavar="S", help="horizon in s (default 4)")
+    p.add_argument("--horizon", type=float, default=None, metavar="S", help="horizon in s (default 6)")
     p.add_argument("--intervals", type=int, default=None, metavar="N",
                    help="control intervals (default: 10 per revolution at the terminal spin rate; >= 8 required)")
     p.add_argument("--objective", default="max-altitude-loss",
                    choices=("max-altitude-loss", "altitude-integral", "position-integral"))
-    p.add_argument("--strategy", default="auto", choices=("auto", "stored", "state", "delay"),
-                   help="initialization: stored warm start of an earlier optimum, continuation in the initial "
-                   "state or in the failure time (auto: stored if available, else state)")
+    p.add_argument("--strategy", default="auto", choices=("auto", "stored", "direct", "state", "delay"),
+                   help="initialization: stored warm start of an earlier optimum, direct (rollout guess), "
+                   "continuation in the initial state or in the failure time (auto: stored, else direct for a "
+                   "spinning initial state, else state)")
+    p.add_argument("--x0", default=None, metavar="FILE",
+                   help="initial plant state (.npy with 13+n numbers, or .npz with key 'state'; e.g. the state "
+                   "at a delayed failure); default: the healthy hover trim")
     p.add_argument("--starts", type=int, default=1, metavar="K",
                    help="independent starts (strategies in turn) to compare local optima (default 1)")
     p.add_argument("--quick", action="store_true", help="coarsest admissible resolution (fast, for CI)")
@@ -66,6 +70,23 @@ def _check_args(args, n_rotors):
     return failed
 
 
+def _load_x0(path):
+    import numpy as np
+
+    try:
+        if str(path).endswith(".npz"):
+            with np.load(path, allow_pickle=False) as z:
+                if "state" not in z.files:
+                    raise InputError(f"--x0 {path}: no array 'state' in the file")
+                arr = z["state"]
+        else:
+            arr = np.load(path, allow_pickle=False)
+    except (OSError, ValueError) as exc:
+        raise InputError(f"--x0 {path}: cannot read: {exc}") from None
+    arr = np.asarray(arr, dtype=float)
+    return arr[0] if arr.ndim == 2 else arr
+
+
 def run(args) -> int:
     from .common import vehicle_from_args
 
@@ -85,9 +106,10 @@ def run(args) -> int:
                 sys.stderr.write(("\r" if tty else "") + msg + "\n")
             sys.stderr.flush()
 
+    x0 = _load_x0(args.x0) if args.x0 else None
     try:
         res = ocp.solve_triple_failure(
-            veh, failed=failed, horizon=args.horizon, intervals=args.intervals, objective=args.objective,
+            veh, failed=failed, horizon=args.horizon, x0=x0, intervals=args.intervals, objective=args.objective,
             gyro_sign=args.gyro_sign, quick=args.quick, strategy=args.strategy, starts=args.starts,
             progress=progress, jit=not args.no_jit, time_budget=args.time_budget,
         )
