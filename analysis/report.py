@@ -254,8 +254,9 @@ def _execute(plan: _Plan, cfg: ReportConfig, vehicle, cache_dir: Path, progress:
                     raise ReportError(f"task {t.name} failed: {type(exc).__name__}: {_one_line(exc)}") from exc
                 finished(t, seconds)
     except BaseException:
+        procs = list((getattr(pool, "_processes", None) or {}).values())
         pool.shutdown(wait=False, cancel_futures=True)
-        for p in list(getattr(pool, "_processes", {}).values()):
+        for p in procs:
             p.terminate()
         raise
     pool.shutdown(wait=True)
@@ -481,6 +482,7 @@ def run_report(cfg: ReportConfig) -> dict:
     summary["versions"] = versions()
     summary["timing"] = {"stages": stage_times, "total_wall_s": None, "workers": cfg.workers or os.cpu_count()}
     summary["files"] = {t.name: f"results/{t.name}.npz" for t in plan.tasks.values()}
+    summary["cache_keys"] = {t.name: t.key for t in plan.tasks.values()}
     progress("writing report files")
     publish(out, cfg, veh, plan, summary, t0)
     progress(f"report written to {out}/ (report.md, report.html, summary.json)")
