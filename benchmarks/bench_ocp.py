@@ -9,6 +9,12 @@ and stores the optimum as the bundled warm start of :mod:`ocp.store` (``ocp/data
 Also measures, side by side in the same run, one exact-Hessian evaluation of the default NLP with the
 gcc-compiled interval functions and with the CasADi VM (the ratio is what the jit buys).
 Target: the default problem solved in under 2 minutes on a 2-core machine.
+
+Cases: the triple failure at a delayed third failure (motors 2, 4 failed earlier, vehicle in their relaxed
+hover, motor 3 fails at t = 0; strategy ``direct``), 4 s horizon, at the default (10 intervals per
+revolution) and ``--quick`` (8 per revolution) resolutions. ``--hover`` adds the simultaneous failure from the
+hover trim (default settings, ``--hover-budget`` seconds per start), which did not converge in the
+development runs (see ``ocp.initialization``); the benchmark then reports the failure and where it stopped.
 """
 
 from __future__ import annotations
@@ -51,6 +57,8 @@ def main():
     ap.add_argument("--strategy", default="auto", choices=("auto", "stored", "state", "delay"))
     ap.add_argument("--store", action="store_true", help="store the default optimum as a bundled guess")
     ap.add_argument("--no-timing", action="store_true", help="skip the Hessian timing comparison")
+    ap.add_argument("--hover", action="store_true", help="also try the simultaneous failure from hover")
+    ap.add_argument("--hover-budget", type=float, default=900.0, help="time budget of the hover case, s")
     args = ap.parse_args()
     import ocp
     from relaxhover.vehicle import load_vehicle
@@ -66,24 +74,40 @@ def main():
     if rows:
         print(f"  VM / jit hessian time ratio: {rows[False] / rows[True]:.1f}")
         print()
-    print(f"{'setting':8s} {'N':>5s} {'build s':>8s} {'solve s':>8s} {'wall s':>8s} {'iter final':>10s} "
+    print(f"{'setting':9s} {'N':>5s} {'build s':>8s} {'solve s':>8s} {'wall s':>8s} {'iter final':>10s} "
           f"{'iter total':>10s} {'loss m':>8s} status")
+    from relaxhover.equilibrium import solve_equilibrium
+
+    x_dbl = solve_equilibrium(load_vehicle("minnie"), failed=(2, 4), gyro_sign=args.gyro_sign).plant_state()
     for quick in (True, False):
         name = "quick" if quick else "default"
         if args.only and args.only != name:
             continue
-        res = ocp.solve_triple_failure("minnie", quick=quick, gyro_sign=args.gyro_sign, strategy=args.strategy)
-        m = res.meta
-        if args.store and not quick:
-            from ocp.problem import make_problem
-            from ocp.store import DATA_DIR, store_guess
+        res = ocp.solve_triple_failure("minnie", quick=quick, gyro_sign=args.gyro_sign, x0=x_dbl, horizon=4.0,
+                                       strategy="direct" if args.strategy == "auto" else args.strategy)
+        _row(f"{name}/d", res.meta)
+    if args.hover:
+        try:
+            res = ocp.solve_triple_failure("minnie", gyro_sign=args.gyro_sign, strategy=args.strategy,
+                                           time_budget=args.hover_budget)
+            m = res.meta
+            _row("hover", m)
+            if args.store:
+                from ocp.problem import make_problem
+                from ocp.store import DATA_DIR, store_guess
 
-            pb = make_problem(load_vehicle("minnie"), failed=(2, 3, 4), horizon=m["horizon"],
-                              intervals=m["intervals"], gyro_sign=args.gyro_sign)
-            print("stored", store_guess(pb, res.t, res.state.T, res.duty.T, m, folder=DATA_DIR))
-        print(f"{name:8s} {m['intervals']:5d} {m['build_time_s']:8.2f} {m['solve_time_s']:8.2f} "
-              f"{m['wall_time_s']:8.2f} {m['iterations']:10d} {m['iterations_total']:10d} "
-              f"{m['max_altitude_loss']:8.3f} {m['status']}")
+                pb = make_problem(load_vehicle("minnie"), failed=(2, 3, 4), horizon=m["horizon"],
+                                  intervals=m["intervals"], gyro_sign=args.gyro_sign)
+                print("stored", store_guess(pb, res.t, res.state.T, res.duty.T, m, folder=DATA_DIR))
+        except ocp.OcpSolverError as exc:
+            print(f"hover    not converged within {args.hover_budget:.0f} s: {exc}")
+    print("(/d: third failure from the double-failure relaxed hover; hover: simultaneous failure from hover)")
+
+
+def _row(name, m):
+    print(f"{name:9s} {m['intervals']:5d} {m['build_time_s']:8.2f} {m['solve_time_s']:8.2f} "
+          f"{m['wall_time_s']:8.2f} {m['iterations']:10d} {m['iterations_total']:10d} "
+          f"{m['max_altitude_loss']:8.3f} {m['status']}")
 
 
 if __name__ == "__main__":

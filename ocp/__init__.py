@@ -21,7 +21,7 @@ from .initialization import continue_delay, continue_state, refine, solve_direct
 from .nlp import OcpNlp
 from .problem import OBJECTIVES, TerminalTolerances, TripleFailureProblem, make_problem
 from .result import OcpResult
-from .validate import validate
+from .validate import RESIM_FACTOR, validate
 
 #: Initialization strategies: ``auto`` = ``stored`` if a stored guess exists for the problem, else
 #: ``direct`` if the initial state already spins (|Omega_0| >= SPIN_FRACTION |Omega_eq|), else ``state``.
@@ -97,6 +97,7 @@ def solve_triple_failure(
     jit: bool = True,
     time_budget: float | None = None,
     validate_fine: int = 32,
+    max_refine: int = 2,
 ) -> OcpResult:
     """Optimal response to rotors ``failed`` failing at t = 0 (see :mod:`ocp.problem` for the OCP).
 
@@ -136,6 +137,9 @@ def solve_triple_failure(
         Wall-time budget per start, s (exceeded -> the start fails).
     validate_fine : int
         RK4 sub-steps per interval of the validating re-simulation.
+    max_refine : int
+        If the re-simulation check fails, re-solve up to this many times on a finer grid (>= 8 intervals
+        per revolution at the fastest body rate of the trajectory, at least twice the intervals).
 
     Returns
     -------
@@ -146,7 +150,8 @@ def solve_triple_failure(
     InputError
         Bad input (no remaining rotor, horizon <= 0, too few intervals, ...).
     OcpSolverError
-        No start converged (``.result`` holds the last iterate if any).
+        No start converged (``.result`` holds the last iterate if any), or the converged optimum fails
+        the re-simulation check even after ``max_refine`` refinements (``.result`` holds it).
     """
     from relaxhover.vehicle import load_vehicle
 
@@ -205,7 +210,32 @@ def solve_triple_failure(
     agree = [
         r for r in ok if abs(nlp.max_altitude_loss(r["sol"].x) - loss) <= AGREE_ABS + AGREE_REL * abs(loss)
     ]
+    # validation-driven refinement: the interval rule uses the terminal spin rate, but the transient may
+    # spin faster; if the fine re-simulation disagrees, re-solve on a grid with >= 8 intervals per
+    # revolution at the fastest rate of the trajectory (at least doubling), warm-started by regridding.
     check = validate(pb, sol.x, sol.u, fine=validate_fine)
+    refinements = []
+    while not check["passed"] and len(refinements) < max_refine:
+        rate = float(np.max(np.linalg.norm(sol.x[pb.plant.layout.omega_body], axis=0)))
+        n_new = max(2 * pb.intervals, int(np.ceil(8 * pb.horizon * rate / (2 * np.pi))))
+        if progress is not None:
+            progress(f"re-simulation check failed (terminal ratio {check['resim_terminal_ratio']:.1f}, loss "
+                     f"{check['resim_max_altitude_loss']:.3f} m vs {nlp.max_altitude_loss(sol.x):.3f} m): "
+                     f"refining to {n_new} intervals")
+        pb2 = make_problem(
+            veh, failed=failed, horizon=pb.horizon, intervals=n_new, substeps=pb.substeps, objective=objective,
+            gyro_sign=gyro_sign, damping=damping, x0=x0,
+        )
+        nlp2 = OcpNlp(pb2, jit=jit)
+        t_old = nlp.t
+        sol2 = refine(nlp2, t_old, sol.x, sol.u, progress=progress, stages=best["stages"])
+        refinements.append({"intervals": n_new, "status": sol2.status, "iterations": sol2.iterations,
+                            "resim_passed_before": bool(check["passed"])})
+        if not sol2.success:
+            break
+        pb, nlp, sol = pb2, nlp2, sol2
+        loss = nlp.max_altitude_loss(sol.x)
+        check = validate(pb, sol.x, sol.u, fine=validate_fine)
     resim = check.pop("states")
     r_end = pb.terminal_residual_np(sol.x[:, -1])
     final_stage = best["stages"][-1]
@@ -240,6 +270,7 @@ def solve_triple_failure(
             np.sum(pb.h * (sol.x[lay.position_ned.start + 2, 1:] - sol.x[lay.position_ned.start + 2, 0]) ** 2)
             / pb.horizon),
         "max_altitude_loss": loss,
+        "refinements": refinements,
         "final_altitude_loss": float(sol.x[lay.position_ned.start + 2, -1] - sol.x[lay.position_ned.start + 2, 0]),
         "terminal_residual": r_end.tolist(),
         "terminal_residual_names": _residual_names(pb),
@@ -268,7 +299,13 @@ def solve_triple_failure(
     from relaxhover.io import versions
 
     meta["versions"] = versions()
-    return OcpResult(t=nlp.t, state=sol.x.T.copy(), duty=sol.u.T.copy(), meta=meta, resim_state=resim.T.copy())
+    res = OcpResult(t=nlp.t, state=sol.x.T.copy(), duty=sol.u.T.copy(), meta=meta, resim_state=resim.T.copy())
+    if not meta["passed"]:
+        raise OcpSolverError(
+            f"converged, but the fine re-simulation disagrees (terminal ratio {meta['resim_terminal_ratio']:.1f}"
+            f" > {RESIM_FACTOR:g} or altitude loss {meta['resim_max_altitude_loss']:.3f} m vs {loss:.3f} m) after "
+            f"{len(refinements)} refinement(s)", res)
+    return res
 
 
 def _residual_names(pb: TripleFailureProblem) -> list:

@@ -153,7 +153,7 @@ def test_quick_triple_failure_converges_and_validates(gyro, tmp_path_factory):
     # shooting defects closed (scaled units)
     assert meta["max_shooting_defect"] < 1e-6
     # re-simulation at 16x finer RK4 steps: terminal conditions within RESIM_FACTOR x tolerance and the
-    # same altitude loss (1 cm + 1 %), see ocp.validate
+    # same altitude loss (3 cm + 2 %), see ocp.validate
     assert meta["passed"], (meta["resim_terminal_ratio"], meta["resim_max_altitude_loss"])
     assert meta["resim_terminal_ratio"] <= RESIM_FACTOR
     assert 0.0 <= meta["max_altitude_loss"] < 50.0
@@ -203,7 +203,7 @@ def test_optimum_not_worse_than_passive_controller_after_delayed_third_failure()
     """Paper Fig. 7 scenario (motors 2, 4 fail at 1 s, motor 3 at 2 s, Gamma = 0.0019, paper gyro sign):
     from the state in which the passive INDI/WLS controller finds itself at the third failure, the
     optimum loses no more altitude than the passive controller does from there (its maximum altitude
-    loss after t = 2 s; 1 cm allowance for the discretisation of the comparison)."""
+    loss after t = 2 s; 3 cm allowance, the stated accuracy of a benchmark value)."""
     from ocp import solve_triple_failure
     from relaxhover.simulate import simulate
 
@@ -219,4 +219,4 @@ def test_optimum_not_worse_than_passive_controller_after_delayed_third_failure()
     res = solve_triple_failure("minnie", failed=(2, 3, 4), gyro_sign="paper", damping=0.0019, x0=x0,
                                horizon=4.0, quick=True, strategy="direct")
     assert res.meta["success"] and res.meta["passed"]
-    assert res.max_altitude_loss <= passive_loss + 0.01
+    assert res.max_altitude_loss <= passive_loss + 0.03  # 3 cm: the stated accuracy (ocp.validate)

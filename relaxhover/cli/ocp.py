@@ -40,7 +40,8 @@ def register(subparsers):
                    help="independent starts (strategies in turn) to compare local optima (default 1)")
     p.add_argument("--quick", action="store_true", help="coarsest admissible resolution (fast, for CI)")
     p.add_argument("--no-jit", action="store_true", help="run the CasADi VM instead of gcc-compiled code")
-    p.add_argument("--time-budget", type=float, default=None, metavar="S", help="wall-time budget per start")
+    p.add_argument("--time-budget", type=float, default=1200.0, metavar="S",
+                   help="wall-time budget per start, s (default 1200; exceeded -> exit 1)")
     p.add_argument("--out", default=None, metavar="FILE.npz", help="write the result (+ FILE.meta.json)")
     p.add_argument("--plot", default=None, metavar="FILE.png", help="altitude, rates, rotor speeds, duty")
     p.add_argument("--json", action="store_true", help="print meta.json to stdout (no progress output)")
@@ -61,6 +62,8 @@ def _check_args(args, n_rotors):
         raise InputError(f"--intervals must be >= 1, got {args.intervals}")
     if args.starts < 1:
         raise InputError("--starts must be >= 1")
+    if args.time_budget is not None and not args.time_budget > 0:
+        raise InputError(f"--time-budget must be > 0 s, got {args.time_budget:g}")
     for opt in ("out",):
         val = getattr(args, opt)
         if val is not None and not str(val).endswith(".npz"):
