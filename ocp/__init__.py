@@ -46,9 +46,9 @@ DEFAULTS = {"horizon": 6.0, "intervals_per_rev": 10.0, "substeps": 2}
 #: ``quick``: the same problem at the coarsest resolution the rule allows (8 intervals per revolution).
 QUICK = {"horizon": 6.0, "intervals_per_rev": 8.0, "substeps": 2}
 #: Two starts agree if their max altitude losses differ by less than this (m) ...
-AGREE_ABS = 0.01
-#: ... plus this fraction of the loss.
-AGREE_REL = 0.01
+AGREE_ABS = 0.03
+#: ... plus this fraction of the loss (the stated accuracy of a benchmark value, see ocp.validate).
+AGREE_REL = 0.02
 
 
 class OcpSolverError(SolverError):
@@ -178,7 +178,9 @@ def solve_triple_failure(
             strategy = "stored"
         else:
             strategy = "direct" if spin >= SPIN_FRACTION * pb.equilibrium.spin_rate else "state"
-    order = [strategy] + [s for s in ("stored", "direct", "state", "delay") if s != strategy]
+    has_guess = find_guess(pb) is not None
+    order = [strategy] + [s for s in ("stored", "direct", "state", "delay") if s != strategy
+                          and (s != "stored" or has_guess)]
     runs = []
     for i in range(min(int(starts), len(order))):
         strat = order[i]
