@@ -103,6 +103,11 @@ class ReportConfig:
         return tuple(float(g) for g in np.geomspace(3e-4, 6e-3, n))
 
     @property
+    def ocp_time_budget_s(self) -> float:
+        """Wall-time budget per OCP start, s (a solve that needs more is reported as not converged)."""
+        return 90.0 if self.quick else 300.0
+
+    @property
     def after_last_failure_s(self) -> float:
         """How long the closed-loop runs continue after the last failure, s."""
         return 3.0 if self.quick else 6.0
@@ -180,7 +185,8 @@ def build_plan(cfg: ReportConfig, vehicle) -> _Plan:
                                          "duration": t1 + d + tail, "damping": cfg.damping, "gyro_sign": g}},
                 vd,
             )  # fmt: skip
-            ocp_args = {"failed": list(cfg.failed_triple), "gyro_sign": g, "damping": cfg.damping, "quick": cfg.quick}
+            ocp_args = {"failed": list(cfg.failed_triple), "gyro_sign": g, "damping": cfg.damping, "quick": cfg.quick,
+                        "time_budget": cfg.ocp_time_budget_s}  # fmt: skip
             if d > 0:
                 ocp_args["x0_from"] = {"key": s.key, "time": t1 + d}
                 plan.add(f"ocp_{d:.2f}_{g}", "ocp", {"kind": "ocp", "args": ocp_args}, vd, deps=[s.name])

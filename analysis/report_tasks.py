@@ -136,6 +136,7 @@ def _ocp(veh, args, path, cache_dir):
             damping=args["damping"],
             x0=x0,
             quick=bool(args.get("quick", False)),
+            time_budget=args.get("time_budget"),
         )
     except SolverError as exc:  # an honest "no optimum found" result, shown as such in the report
         save_npz(path, {"converged": np.array(False)}, {"converged": False, "error": " ".join(str(exc).split())})
