@@ -153,7 +153,8 @@ def _state_at(sim, time: float, n_rotors: int) -> np.ndarray:
     x = np.zeros(lay.nx)
     x[lay.velocity_body] = sim.velocity_body[i]
     x[lay.omega_body] = sim.omega_body[i]
-    x[lay.quaternion_bg] = sim.quaternion_bg[i]
+    q = np.asarray(sim.quaternion_bg[i], dtype=float)
+    x[lay.quaternion_bg] = q / np.linalg.norm(q)  # the plant keeps |q| = 1 only up to integration error
     x[lay.position_ned] = sim.position_ned[i]
     x[lay.rotor_speed] = sim.motor_speed[i]
     return x
