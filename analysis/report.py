@@ -94,7 +94,7 @@ class ReportConfig:
     def resolved_delays(self) -> tuple:
         if self.delays is not None:
             return tuple(float(d) for d in self.delays)
-        return (0.0, 0.5, 1.0, 2.0) if self.quick else (0.0, 0.1, 0.25, 0.5, 0.75, 1.0, 1.5, 2.0)
+        return (0.0, 1.0) if self.quick else (0.0, 0.25, 0.5, 1.0, 1.5, 2.0)
 
     def resolved_gammas(self) -> tuple:
         if self.gammas is not None:
@@ -105,7 +105,7 @@ class ReportConfig:
     @property
     def ocp_time_budget_s(self) -> float:
         """Wall-time budget per OCP start, s (a solve that needs more is reported as not converged)."""
-        return 90.0 if self.quick else 300.0
+        return 60.0 if self.quick else 300.0
 
     @property
     def after_last_failure_s(self) -> float:
