@@ -1,3 +1,26 @@
 import matplotlib
 
 matplotlib.use("Agg")
+
+import dataclasses  # noqa: E402
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+from relaxhover import load_vehicle  # noqa: E402
+
+
+@pytest.fixture(scope="session")
+def hexarotor():
+    """A symmetric hexarotor built from minnie's rotors and motors (any-number-of-rotors tests)."""
+    minnie = load_vehicle("minnie")
+    ang = np.deg2rad(30 + 60 * np.arange(6))
+    rot = dataclasses.replace(
+        minnie.rotors,
+        position=np.column_stack([0.15 * np.cos(ang), 0.15 * np.sin(ang), np.full(6, 0.01)]),
+        spin=np.array([1.0, -1, 1, -1, 1, -1]),
+        thrust_coefficient=np.full(6, 1.06e-6),
+        drag_coefficient=np.full(6, 9.9e-9),
+        inertia=np.full(6, 2.6e-6),
+    )
+    return dataclasses.replace(minnie, name="hex", rotors=rot, mass=0.8)

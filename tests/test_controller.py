@@ -194,18 +194,9 @@ def test_params_validation_and_toml(tmp_path):
         ControllerParams.from_toml(tmp_path / "missing.toml")
 
 
-def test_hexarotor_controller_hover(minnie):
+def test_hexarotor_controller_hover(hexarotor):
     """Any number of rotors: a hexarotor's controller holds its trim (tiny WLS residual only)."""
-    ang = np.deg2rad(30 + 60 * np.arange(6))
-    rot = dataclasses.replace(
-        minnie.rotors,
-        position=np.column_stack([0.15 * np.cos(ang), 0.15 * np.sin(ang), np.full(6, 0.01)]),
-        spin=np.array([1.0, -1, 1, -1, 1, -1]),
-        thrust_coefficient=np.full(6, 1.06e-6),
-        drag_coefficient=np.full(6, 9.9e-9),
-        inertia=np.full(6, 2.6e-6),
-    )
-    hexa = dataclasses.replace(minnie, name="hex", rotors=rot, mass=0.8)
+    hexa = hexarotor
     c = PassiveController(hexa)
     trim = hover_trim(hexa)
     xc = c.initial_state(trim.state, trim.duty)

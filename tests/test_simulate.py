@@ -380,24 +380,14 @@ def test_simulate_meta_and_cli_json(minnie, tmp_path, capsys):
     assert "outcome: recovered" in human and "max altitude loss" in human
 
 
-def test_hexarotor_opposite_pair_failure_settles_on_static_trim(minnie):
+def test_hexarotor_opposite_pair_failure_settles_on_static_trim(hexarotor):
     """Any number of rotors: a hexarotor losing the opposite pair 1, 4 (opposite spins, so yaw stays balanced
     without rotating) settles on the static hover trim of the four remaining rotors (closed-form least-norm
     thrusts of relaxhover.trim), with the failed rotors stopped and no rotation."""
-    import dataclasses
 
     from relaxhover.simulate import simulate
 
-    ang = np.deg2rad(30 + 60 * np.arange(6))
-    rot = dataclasses.replace(
-        minnie.rotors,
-        position=np.column_stack([0.15 * np.cos(ang), 0.15 * np.sin(ang), np.full(6, 0.01)]),
-        spin=np.array([1.0, -1, 1, -1, 1, -1]),
-        thrust_coefficient=np.full(6, 1.06e-6),
-        drag_coefficient=np.full(6, 9.9e-9),
-        inertia=np.full(6, 2.6e-6),
-    )
-    hexa = dataclasses.replace(minnie, name="hex", rotors=rot, mass=0.8)
+    hexa = hexarotor
     r = simulate(hexa, scenario="hover", failures=["1@0.5", "4@0.5"], duration=10.0)
     assert r.motor_speed.shape == (4001, 6) and not r.summary["lost"]
     trim = hover_trim(hexa, failed=(1, 4))
