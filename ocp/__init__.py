@@ -74,7 +74,7 @@ def _run_strategy(nlp, strategy, progress, time_budget):
     if strategy == "state":
         return continue_state(nlp, progress=progress, time_budget=time_budget)
     if strategy == "direct":
-        return solve_direct(nlp, progress=progress)
+        return solve_direct(nlp, progress=progress, time_budget=time_budget)
     from .store import find_guess
 
     g = find_guess(nlp.problem)

@@ -39,7 +39,8 @@ from relaxhover.errors import SolverError
 from .nlp import OcpNlp
 from .transcription import NlpSolution
 
-__all__ = ["STRATEGIES", "Stage", "continue_delay", "continue_state", "solve_direct", "slerp", "spinup_guess",
+__all__ = ["STRATEGIES", "Stage", "bisecting_continuation", "wall_time_option", "continue_delay", "continue_state",
+           "solve_direct", "slerp", "spinup_guess",
            "regrid", "refine"]
 
 STRATEGIES = ("direct", "state", "delay")
@@ -168,6 +169,61 @@ def _solve_pair(nlp, gx, gu, u_ub, x0, ipopt, progress, label, penalty, stages, 
 
 
 DELAY_SCHEDULE = (3.0, 2.5, 2.0, 1.6, 1.2, 0.9, 0.65, 0.45, 0.3, 0.2, 0.12, 0.06, 0.02, 0.0)
+STATE_SCHEDULE = (1.0, 0.8, 0.6, 0.45, 0.35, 0.27, 0.22, 0.18, 0.15, 0.12, 0.09, 0.06, 0.04, 0.02, 0.0)
+
+
+def wall_time_option(t_start: float, time_budget: float | None, granularity: float = 15.0) -> dict:
+    """IPOPT ``max_wall_time`` for the budget left (rounded up to ``granularity`` s so that few solver
+    instances are built); ``{}`` without a budget."""
+    if time_budget is None:
+        return {}
+    left = max(time_budget - (time.perf_counter() - t_start), 1.0)
+    return {"max_wall_time": float(granularity * np.ceil(left / granularity))}
+
+
+def bisecting_continuation(schedule, solve_stage, *, name, min_step, time_budget=None, on_stage=None,
+                           initial=None):
+    """Drive a continuation over the decreasing parameter values ``schedule`` (ending at the real problem).
+
+    ``solve_stage(value, current, ipopt_extra) -> NlpSolution`` solves one stage warm-started from the
+    last converged ``current`` (None for the first). A failed stage is retried halfway between the last
+    converged value and the failed one, down to steps of ``min_step``; each IPOPT call gets the wall time
+    left in ``time_budget`` (s) as ``max_wall_time``. ``initial = (value, NlpSolution)`` resumes from a
+    converged stage. Returns the converged solution of the last value; raises SolverError (carrying
+    ``.last``) when the step gets too small or the budget is spent.
+    """
+    t_start = time.perf_counter()
+    sched = [float(v) for v in schedule]
+    if sched[-1] != 0.0:
+        sched.append(0.0)
+    prev, cur = (None, None) if initial is None else (float(initial[0]), initial[1])
+    if prev is not None:
+        sched = [v for v in sched if v < prev]
+    i = 0
+    s = None
+    while i < len(sched):
+        value = sched[i]
+        s = solve_stage(value, cur, wall_time_option(t_start, time_budget))
+        if s.success:
+            cur, prev = s, value
+            i += 1
+            if on_stage is not None:
+                on_stage(value, s)
+        else:
+            if prev is None or (prev - value) / 2 < min_step:
+                raise _fail(f"{name} continuation stopped at {value:.4g} ({s.status}); last converged {prev}", s, [])
+            sched.insert(i, 0.5 * (prev + value))
+        if time_budget is not None and time.perf_counter() - t_start > time_budget and i < len(sched):
+            raise _fail(f"{name} continuation exceeded its time budget of {time_budget:.0f} s at {value:.4g}", s, [])
+    return cur
+
+
+def _with_stages(fn, stages):
+    try:
+        return fn()
+    except SolverError as exc:
+        exc.stages = stages
+        raise
 
 
 def continue_delay(nlp: OcpNlp, schedule=None, min_step=0.005, ipopt=None, progress=None, penalty=10.0,
@@ -181,40 +237,22 @@ def continue_delay(nlp: OcpNlp, schedule=None, min_step=0.005, ipopt=None, progr
     stages : list of Stage
     """
     stages: list = []
-    t_start = time.perf_counter()
     T = nlp.problem.horizon
-    schedule = DELAY_SCHEDULE if schedule is None else schedule
-    sched = [T] + [float(t) for t in schedule if t < T]
-    if sched[-1] != 0.0:
-        sched.append(0.0)
-    t_prev = None
-    cur = None
-    i = 0
-    while i < len(sched):
-        tf = sched[i]
+    sched = [T] + [float(t) for t in (DELAY_SCHEDULE if schedule is None else schedule) if t < T]
+
+    def stage(tf, cur, extra):
         ub = nlp.failed_duty_bound(t_fail=tf, ramp=ramp)
         label = f"[delay t_f={tf:.3f} s]"
-        opts = dict(FINAL_IPOPT if tf == 0.0 else STAGE_IPOPT, **(ipopt or {}))
+        opts = dict(FINAL_IPOPT if tf == 0.0 else STAGE_IPOPT, **(ipopt or {}), **extra)
         if cur is None:
             gx, gu = spinup_guess(nlp, 0.75 * T)
-            s = _solve_pair(nlp, gx, gu, ub, None, opts, progress, label, penalty, stages, "delay", tf, True)
-        else:
-            s = _solve_pair(nlp, cur.x, cur.u, ub, None, opts, progress, label, penalty, stages, "delay", tf,
-                            False, lam=(cur.lam_g, cur.lam_x))
-        if s.success:
-            cur, t_prev = s, tf
-            i += 1
-            if on_stage is not None:
-                on_stage(tf, s)
-        else:
-            if t_prev is None or (t_prev - tf) / 2 < min_step:
-                raise _fail(f"delay continuation stopped at t_f = {tf:.3f} s ({s.status}); last converged "
-                            f"t_f = {t_prev}", s, stages)
-            sched.insert(i, 0.5 * (t_prev + tf))
-        if time_budget is not None and time.perf_counter() - t_start > time_budget:
-            raise _fail(f"delay continuation exceeded its time budget of {time_budget:.0f} s at t_f = {tf:.3f}",
-                        s, stages)
-    return cur, stages
+            return _solve_pair(nlp, gx, gu, ub, None, opts, progress, label, penalty, stages, "delay", tf, True)
+        return _solve_pair(nlp, cur.x, cur.u, ub, None, opts, progress, label, penalty, stages, "delay", tf,
+                           False, lam=(cur.lam_g, cur.lam_x))
+
+    sol = _with_stages(lambda: bisecting_continuation(sched, stage, name="delay (t_f, s)", min_step=min_step,
+                                                      time_budget=time_budget, on_stage=on_stage), stages)
+    return sol, stages
 
 
 def _blend_state(x_eq, x_target, a, lay):
@@ -222,9 +260,6 @@ def _blend_state(x_eq, x_target, a, lay):
     x[lay.quaternion_bg] = slerp(x_target[lay.quaternion_bg], x_eq[lay.quaternion_bg], a)
     x[lay.position_ned] = x_target[lay.position_ned]
     return x
-
-
-STATE_SCHEDULE = (1.0, 0.8, 0.6, 0.45, 0.35, 0.27, 0.22, 0.18, 0.15, 0.12, 0.09, 0.06, 0.04, 0.02, 0.0)
 
 
 def continue_state(nlp: OcpNlp, schedule=STATE_SCHEDULE,
@@ -238,60 +273,43 @@ def continue_state(nlp: OcpNlp, schedule=STATE_SCHEDULE,
     lay = nlp.lay
     x_eq = pb.equilibrium.plant_state()
     stages: list = []
-    t_start = time.perf_counter()
-    sched = list(schedule)
-    if sched[-1] != 0.0:
-        sched.append(0.0)
-    a_prev = None
-    cur = None
-    if initial is not None:
-        a_prev, cur = initial
-        sched = [a for a in sched if a < a_prev]
-    i = 0
     ub = nlp.failed_duty_bound()
-    while i < len(sched):
-        a = sched[i]
+
+    def stage(a, cur, extra):
         x0 = _blend_state(x_eq, pb.x0, a, lay)
         label = f"[state alpha={a:.3f}]"
-        opts = dict(FINAL_IPOPT if a == 0.0 else STAGE_IPOPT, **(ipopt or {}))
+        opts = dict(FINAL_IPOPT if a == 0.0 else STAGE_IPOPT, **(ipopt or {}), **extra)
         if cur is None:
             gx, gu = _first_guess(nlp, ub, x0)
-            s = _solve_pair(nlp, gx, gu, ub, x0, opts, progress, label, penalty, stages, "state", a, True)
-        else:
-            gx = cur.x.copy()
-            gx[:, 0] = x0
-            s = _solve_pair(nlp, gx, cur.u, ub, x0, opts, progress, label, penalty, stages, "state", a, False,
-                            lam=(cur.lam_g, cur.lam_x))
-        if s.success:
-            cur, a_prev = s, a
-            i += 1
-            if on_stage is not None:
-                on_stage(a, s)
-        else:
-            if a_prev is None or (a_prev - a) / 2 < min_step:
-                raise _fail(f"state continuation stopped at alpha = {a:.3f} ({s.status}); last converged "
-                            f"alpha = {a_prev}", s, stages)
-            sched.insert(i, 0.5 * (a_prev + a))
-        if time_budget is not None and time.perf_counter() - t_start > time_budget:
-            raise _fail(f"state continuation exceeded its time budget of {time_budget:.0f} s at alpha = {a}", s,
-                        stages)
-    return cur, stages
+            return _solve_pair(nlp, gx, gu, ub, x0, opts, progress, label, penalty, stages, "state", a, True)
+        gx = cur.x.copy()
+        gx[:, 0] = x0
+        return _solve_pair(nlp, gx, cur.u, ub, x0, opts, progress, label, penalty, stages, "state", a, False,
+                           lam=(cur.lam_g, cur.lam_x))
+
+    sol = _with_stages(lambda: bisecting_continuation(schedule, stage, name="state (alpha)", min_step=min_step,
+                                                      time_budget=time_budget, on_stage=on_stage,
+                                                      initial=initial), stages)
+    return sol, stages
 
 
-def solve_direct(nlp: OcpNlp, ipopt=None, progress=None, penalty=10.0):
-    """Soft stage from the relaxed-hover-duty rollout of ``x0``, then the hard problem (module docstring)."""
+def solve_direct(nlp: OcpNlp, ipopt=None, progress=None, penalty=10.0, time_budget=None):
+    """Soft stage from the relaxed-hover-duty rollout of ``x0``, then the hard problem (module docstring).
+
+    ``time_budget`` (s) caps the wall time of both IPOPT calls together (``max_wall_time``)."""
     stages: list = []
+    t_start = time.perf_counter()
     ub = nlp.failed_duty_bound()
     gx, gu = _first_guess(nlp, ub)
-    opts = dict(STAGE_IPOPT, **(ipopt or {}))
+    opts = dict(STAGE_IPOPT, **(ipopt or {}), **wall_time_option(t_start, time_budget))
     opts["max_iter"] = max(opts["max_iter"], 1000)
     s = nlp.solve(gx, gu, penalty=penalty, hard=False, ipopt=opts, progress=progress, label="[direct soft]")
     _record(stages, "direct", 0.0, s, nlp, False)
     _log(progress, f"[direct soft]: {s.status}, {s.iterations} it, loss {nlp.max_altitude_loss(s.x):.3f} m")
     if not s.success:
         raise _fail(f"direct strategy: soft stage did not converge ({s.status})", s, stages)
-    s = nlp.solve(s.x, s.u, hard=True, ipopt=dict(FINAL_IPOPT, **(ipopt or {})), progress=progress,
-                  label="[direct]")
+    opts = dict(FINAL_IPOPT, **(ipopt or {}), **wall_time_option(t_start, time_budget))
+    s = nlp.solve(s.x, s.u, hard=True, ipopt=opts, progress=progress, label="[direct]")
     _record(stages, "direct", 0.0, s, nlp, True)
     _log(progress, f"[direct]: {s.status}, {s.iterations} it, {s.wall_s:.1f} s, loss "
                    f"{nlp.max_altitude_loss(s.x):.3f} m")
