@@ -143,7 +143,8 @@ def solve_triple_failure(
     jit : bool
         Compile the interval functions with gcc (cached), VM fallback.
     time_budget : float, optional
-        Wall-time budget per start, s (exceeded -> the start fails).
+        Wall-time budget per start, s (exceeded -> the start fails); each refinement solve (below) gets
+        the same budget as IPOPT ``max_wall_time``.
     validate_fine : int
         RK4 sub-steps per interval of the validating re-simulation.
     max_refine : int
@@ -239,7 +240,8 @@ def solve_triple_failure(
         )
         nlp2 = OcpNlp(pb2, jit=jit)
         t_old = nlp.t
-        sol2 = refine(nlp2, t_old, sol.x, sol.u, progress=progress, stages=best["stages"])
+        budget = None if time_budget is None else {"max_wall_time": float(time_budget)}
+        sol2 = refine(nlp2, t_old, sol.x, sol.u, ipopt=budget, progress=progress, stages=best["stages"])
         refinements.append({"intervals": n_new, "status": sol2.status, "iterations": sol2.iterations,
                             "resim_passed_before": bool(check["passed"])})
         if not sol2.success:
