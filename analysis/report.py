@@ -105,7 +105,7 @@ class ReportConfig:
     @property
     def ocp_time_budget_s(self) -> float:
         """Wall-time budget per OCP start, s (a solve that needs more is reported as not converged)."""
-        return 60.0 if self.quick else 300.0
+        return 45.0 if self.quick else 300.0
 
     @property
     def after_last_failure_s(self) -> float:
@@ -221,8 +221,13 @@ def _execute(plan: _Plan, cfg: ReportConfig, vehicle, cache_dir: Path, progress:
     progress(f"{len(plan.tasks)} tasks in {len(by_stage)} stages ({n_cached} reused from {cache_dir})")
     done_count = {s: sum(1 for t in ts if t.cached) for s, ts in by_stage.items()}
     workers = cfg.workers or os.cpu_count() or 1
-    # long tasks first: OCPs, then simulations
-    order = {"ocp": 0, "delay": 1, "passive": 1, "gamma": 2, "equilibria": 3}
+    # long tasks first: the delay runs the OCPs start from (fractions of a second), then the OCPs (those from
+    # a delayed failure first: they converge and may refine, the from-hover ones end at their budget), then
+    # the other simulations
+    order = {"delay": 0, "ocp": 1, "passive": 2, "gamma": 3, "equilibria": 4}
+
+    def priority(t):
+        return (order[t.stage], "x0_from" not in t.spec.get("args", {}), t.name)
 
     def ready(t):
         return all(plan.tasks[d].cached or plan.tasks[d].name not in todo for d in t.deps)
@@ -235,7 +240,7 @@ def _execute(plan: _Plan, cfg: ReportConfig, vehicle, cache_dir: Path, progress:
 
     if workers == 1:
         while todo:
-            t = min((t for t in todo.values() if ready(t)), key=lambda t: order[t.stage])
+            t = min((t for t in todo.values() if ready(t)), key=priority)
             t0 = time.perf_counter()
             try:
                 run_task(t.spec, vd, vehicle.source, str(cache_dir))
@@ -248,7 +253,7 @@ def _execute(plan: _Plan, cfg: ReportConfig, vehicle, cache_dir: Path, progress:
     try:
         while todo:
             for t in sorted((t for t in todo.values() if ready(t) and t.name not in running.values()),
-                            key=lambda t: order[t.stage]):  # fmt: skip
+                            key=priority):  # fmt: skip
                 fut = pool.submit(_timed_task, t.spec, vd, vehicle.source, str(cache_dir))
                 running[fut] = t.name
             done, _ = wait(list(running), return_when=FIRST_COMPLETED)

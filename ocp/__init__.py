@@ -26,16 +26,20 @@ import numpy as np
 
 from relaxhover.errors import InputError, SolverError
 
-from .initialization import continue_delay, continue_state, refine, solve_direct
+from .initialization import continue_delay, continue_state, refine, solve_direct, solve_pulse
 from .nlp import OcpNlp
 from .problem import OBJECTIVES, TerminalTolerances, TripleFailureProblem, make_problem
 from .result import OcpResult
 from .validate import RESIM_FACTOR, validate
 
 #: Initialization strategies: ``auto`` = ``stored`` if a stored guess exists for the problem, else
-#: ``direct`` if the initial state already spins (|Omega_0| >= SPIN_FRACTION |Omega_eq|), else ``state``.
-STRATEGIES = ("auto", "stored", "direct", "state", "delay")
+#: ``direct`` if the initial state already spins (|Omega_0| >= SPIN_FRACTION |Omega_eq|), else ``pulse``.
+STRATEGIES = ("auto", "stored", "direct", "pulse", "state", "delay")
 SPIN_FRACTION = 0.2
+#: Pulse search (:mod:`ocp.pulse`): profiles drawn, seed, and candidates tried per pulse start.
+PULSE_SAMPLES = 8000
+PULSE_SEED = 0
+PULSE_TRIES = 3
 
 __all__ = [
     "OcpSolverError",
@@ -52,6 +56,11 @@ __all__ = [
 
 #: Default settings: 6 s horizon, 10 intervals per terminal revolution, 2 RK4 sub-steps.
 DEFAULTS = {"horizon": 6.0, "intervals_per_rev": 10.0, "substeps": 2}
+#: RK4 sub-steps per interval when the initial state does not spin: the spin-up tumble of a triple failure
+#: from hover reaches ~150 rad/s for ~0.5 s (minnie), where 2 sub-steps of a 16 ms interval turn the body by
+#: 1.1 rad per step and the attitude (hence the altitude) is wrong by tens of metres; 8 sub-steps (0.28 rad)
+#: agree with 64 to 0.3 % in the altitude loss.
+FROM_REST_SUBSTEPS = 8
 #: ``quick``: the same problem at the coarsest resolution the rule allows (8 intervals per revolution).
 QUICK = {"horizon": 6.0, "intervals_per_rev": 8.0, "substeps": 2}
 #: Two starts agree if their max altitude losses differ by less than this (m) ...
@@ -68,7 +77,40 @@ class OcpSolverError(SolverError):
         self.result = result
 
 
-def _run_strategy(nlp, strategy, progress, time_budget):
+def _pulse_start(nlp, index, n_starts, progress, time_budget, cache):
+    """Pulse start ``index``: tries candidates index, index + n_starts, ... (PULSE_TRIES of them)."""
+    import time as _time
+
+    from .pulse import pulse_candidates
+
+    if "candidates" not in cache:
+        cache["candidates"] = pulse_candidates(nlp.problem, samples=PULSE_SAMPLES, seed=PULSE_SEED,
+                                               max_keep=PULSE_TRIES * n_starts, progress=progress)
+    cands = cache["candidates"][index::n_starts][:PULSE_TRIES]
+    if not cands:
+        raise SolverError(f"pulse search: none of {PULSE_SAMPLES} duty profiles reaches the relaxed-hover rates")
+    t0 = _time.perf_counter()
+    errors, stages = [], []
+    for k, cand in enumerate(cands):
+        left = None if time_budget is None else time_budget - (_time.perf_counter() - t0)
+        if left is not None and left <= 1.0:
+            break
+        try:
+            sol, st = solve_pulse(nlp, cand, progress=progress, time_budget=left,
+                                  label=f"[pulse {index + 1}.{k + 1}]")
+            return sol, stages + st
+        except SolverError as exc:
+            errors.append(str(exc))
+            stages += getattr(exc, "stages", [])
+            last = getattr(exc, "last", None)
+    exc = SolverError("; ".join(errors) or "pulse strategy: time budget spent")
+    exc.last, exc.stages = (last if errors else None), stages
+    raise exc
+
+
+def _run_strategy(nlp, strategy, progress, time_budget, index=0, n_starts=1, cache=None):
+    if strategy == "pulse":
+        return _pulse_start(nlp, index, n_starts, progress, time_budget, {} if cache is None else cache)
     if strategy == "delay":
         return continue_delay(nlp, progress=progress, time_budget=time_budget)
     if strategy == "state":
@@ -81,7 +123,8 @@ def _run_strategy(nlp, strategy, progress, time_budget):
     if g is None:
         raise SolverError("no stored guess for this problem")
     stages: list = []
-    sol = refine(nlp, g[0], g[1], g[2], progress=progress, stages=stages)
+    budget = None if time_budget is None else {"max_wall_time": float(time_budget)}
+    sol = refine(nlp, g[0], g[1], g[2], ipopt=budget, progress=progress, stages=stages)
     stages[-1]["found_by"] = g[3].get("found_by")
     if not sol.success:
         exc = SolverError(f"final stage from the stored guess did not converge ({sol.status})")
@@ -107,6 +150,7 @@ def solve_triple_failure(
     time_budget: float | None = None,
     validate_fine: int = 32,
     max_refine: int = 2,
+    substeps: int | None = None,
 ) -> OcpResult:
     """Optimal response to rotors ``failed`` failing at t = 0 (see :mod:`ocp.problem` for the OCP).
 
@@ -129,13 +173,15 @@ def solve_triple_failure(
         Initial plant state (default: healthy hover trim), e.g. the state at a delayed failure.
     quick : bool
         Coarsest admissible resolution (CI).
-    strategy : {"auto", "stored", "direct", "state", "delay"}
+    strategy : {"auto", "stored", "direct", "pulse", "state", "delay"}
         Initialization of the first start (:mod:`ocp.initialization`): ``direct`` (rollout guess, soft
-        then hard), ``state`` / ``delay`` continuation, ``stored`` warm start from an earlier optimum of
-        the same problem (:mod:`ocp.store`); ``auto`` = stored, else direct for a spinning initial
-        state, else state.
+        then hard), ``pulse`` (a searched spin-up duty profile, :mod:`ocp.pulse`, soft then hard),
+        ``state`` / ``delay`` continuation, ``stored`` warm start from an earlier optimum of the same
+        problem (:mod:`ocp.store`); ``auto`` = stored, else direct for a spinning initial state, else
+        pulse.
     starts : int
-        Number of independent starts (strategies tried in turn: the given one, then the others);
+        Number of independent starts (with ``pulse``: that many different spin-up profiles, then the
+        other strategies; otherwise the given strategy, then the others);
         ``meta["starts_agreeing"]`` counts those whose max altitude loss agrees with the best
         to ``AGREE_ABS + AGREE_REL * loss``. The reported optimum is the best converged start.
     progress : callable, optional
@@ -147,6 +193,9 @@ def solve_triple_failure(
         the same budget as IPOPT ``max_wall_time``.
     validate_fine : int
         RK4 sub-steps per interval of the validating re-simulation.
+    substeps : int, optional
+        RK4 sub-steps per control interval (default 2, :data:`FROM_REST_SUBSTEPS` when the initial state
+        does not spin).
     max_refine : int
         If the re-simulation check fails, re-solve up to this many times on a finer grid (>= 8 intervals
         per revolution at the fastest body rate of the trajectory, at least twice the intervals).
@@ -173,30 +222,39 @@ def solve_triple_failure(
         raise InputError("starts must be >= 1")
     cfg = QUICK if quick else DEFAULTS
     horizon = cfg["horizon"] if horizon is None else horizon
-    pb = make_problem(
-        veh, failed=failed, horizon=horizon, intervals=intervals, substeps=cfg["substeps"], objective=objective,
-        gyro_sign=gyro_sign, damping=damping, x0=x0, intervals_per_rev=cfg["intervals_per_rev"],
-    )
+    def build(substeps):
+        return make_problem(
+            veh, failed=failed, horizon=horizon, intervals=intervals, substeps=substeps, objective=objective,
+            gyro_sign=gyro_sign, damping=damping, x0=x0, intervals_per_rev=cfg["intervals_per_rev"],
+        )
+
+    pb = build(cfg["substeps"] if substeps is None else int(substeps))
+    spinning = float(np.linalg.norm(pb.x0[pb.plant.layout.omega_body])) >= SPIN_FRACTION * pb.equilibrium.spin_rate
+    if substeps is None and not spinning:
+        pb = build(FROM_REST_SUBSTEPS)
     t0 = time.perf_counter()
     nlp = OcpNlp(pb, jit=jit)
     build_s = time.perf_counter() - t0
     from .store import find_guess
 
     if strategy == "auto":
-        spin = float(np.linalg.norm(pb.x0[pb.plant.layout.omega_body]))
         if find_guess(pb) is not None:
             strategy = "stored"
         else:
-            strategy = "direct" if spin >= SPIN_FRACTION * pb.equilibrium.spin_rate else "state"
+            strategy = "direct" if spinning else "pulse"
     has_guess = find_guess(pb) is not None
-    order = [strategy] + [s for s in ("stored", "direct", "state", "delay") if s != strategy
-                          and (s != "stored" or has_guess)]
+    # starts: the chosen strategy first; pulse starts use different spin-up profiles; then the others
+    n_pulse = int(starts) if strategy == "pulse" else 1
+    order = [strategy] * n_pulse + [s for s in ("stored", "direct", "pulse", "state", "delay") if s != strategy
+                                    and (s != "stored" or has_guess)]
     runs = []
+    pulse_cache: dict = {}
     for i in range(min(int(starts), len(order))):
         strat = order[i]
         t1 = time.perf_counter()
         try:
-            sol, stages = _run_strategy(nlp, strat, progress, time_budget)
+            sol, stages = _run_strategy(nlp, strat, progress, time_budget, index=order[:i].count("pulse"),
+                                        n_starts=n_pulse, cache=pulse_cache)
             runs.append({"strategy": strat, "sol": sol, "stages": stages, "wall_s": time.perf_counter() - t1})
         except SolverError as exc:
             runs.append({"strategy": strat, "sol": None, "error": str(exc), "wall_s": time.perf_counter() - t1,

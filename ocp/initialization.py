@@ -10,17 +10,24 @@ A stage that fails is retried from the last converged one at half the step, down
 then the hard problem. Works when the initial state already spins (a delayed failure: for minnie's
 paper Fig. 7 state at the third failure it converges in ~1400 iterations), not from the hover.
 
+``pulse`` (the ``auto`` choice from a non-spinning state): a spin-up duty profile found by the batched
+search of :mod:`ocp.pulse` (a pulse, a coast, full duty, then the relaxed-hover duty; its rollout ends at
+the relaxed-hover rates but falls 50-150 m with a tilted axis) is the first guess; soft stages with
+terminal weights :data:`PULSE_PENALTIES`, each warm-started from the last, then the hard problem
+(:func:`solve_pulse`). For minnie with the paper gyro sign this converges from the hover; with the
+physical sign the search finds no profile (see ``docs/ocp-from-hover.md``).
+
 ``delay``: continuation in the failure time. Stage ``t_f`` solves the same OCP except that the failed
 rotors keep working (duty in ``[0, duty_max]``, or ramped down from their initial duty with
 ``ramp=True``) until ``t_f``; ``t_f`` goes from T (no failure within the horizon; first guess
 :func:`spinup_guess`) to 0 (the real problem).
 
-Observed on minnie (6 s horizon, 10 intervals per revolution): both continuations converge stage by
-stage while the initial state still carries some spin, but the optimal altitude loss grows steeply as
-the initial state approaches the non-spinning hover and the steps shrink to ~0.005 in alpha (each
-stage 100-500 IPOPT iterations). ``delay`` reaches t_f ~ 0.25 s with zero loss (the healthy rotors
-can climb before the failure) and then meets the same steep region. Direct solves from hover
-(from :func:`spinup_guess`, or jumping from a converged stage) did not converge.
+Observed on minnie (6 s horizon, 8-10 intervals per revolution): both continuations converge stage by
+stage while the initial state still carries some spin, but the optimal altitude loss grows steeply and
+non-monotonically (several local optima) as the initial state approaches the non-spinning hover: the
+state continuation (paper sign) reaches alpha = 0.025 in 50 min with steps of 0.0025, the physical sign
+stalls near alpha = 0.2-0.27. ``delay`` reaches t_f ~ 0.25 s with zero loss (the healthy rotors can climb
+before the failure) and then meets the same steep region.
 
 The intermediate stages use :data:`STAGE_IPOPT` (tight feasibility, loose optimality); the final stage
 :data:`FINAL_IPOPT`. The first stage uses a soft terminal penalty, then the hard terminal constraints of
@@ -40,10 +47,10 @@ from .nlp import OcpNlp
 from .transcription import NlpSolution
 
 __all__ = ["STRATEGIES", "Stage", "bisecting_continuation", "wall_time_option", "continue_delay", "continue_state",
-           "solve_direct", "slerp", "spinup_guess",
+           "solve_direct", "solve_pulse", "slerp", "spinup_guess",
            "regrid", "refine"]
 
-STRATEGIES = ("direct", "state", "delay")
+STRATEGIES = ("direct", "pulse", "state", "delay")
 #: IPOPT settings of the final stage (the reported optimum).
 FINAL_IPOPT = {
     "max_iter": 2000,
@@ -263,7 +270,7 @@ def _blend_state(x_eq, x_target, a, lay):
 
 
 def continue_state(nlp: OcpNlp, schedule=STATE_SCHEDULE,
-                   min_step=0.005, ipopt=None, progress=None, penalty=10.0, time_budget=None, on_stage=None,
+                   min_step=1e-3, ipopt=None, progress=None, penalty=10.0, time_budget=None, on_stage=None,
                    initial=None):
     """Continuation in the initial state from the relaxed hover (alpha = 1) to ``problem.x0`` (alpha = 0).
 
@@ -315,6 +322,43 @@ def solve_direct(nlp: OcpNlp, ipopt=None, progress=None, penalty=10.0, time_budg
                    f"{nlp.max_altitude_loss(s.x):.3f} m")
     if not s.success:
         raise _fail(f"direct strategy: final stage did not converge ({s.status})", s, stages)
+    return s, stages
+
+
+PULSE_PENALTIES = (10.0, 100.0)
+
+
+def solve_pulse(nlp: OcpNlp, candidate, ipopt=None, progress=None, time_budget=None, label="[pulse]"):
+    """From a spin-up profile of :func:`ocp.pulse.pulse_candidates`: its rollout as the first guess, soft
+    stages with terminal weights :data:`PULSE_PENALTIES` (each warm-started from the last), then the hard
+    problem. The soft stages walk the typically 50-150 m fall of the rollout down to a few metres with the
+    terminal conditions met, so the hard stage starts almost feasible."""
+    from .pulse import sample_on_grid
+
+    stages: list = []
+    t_start = time.perf_counter()
+    gu = sample_on_grid(candidate, nlp.problem, nlp.nu)
+    gx = nlp.rollout(gu)
+    s, lam = None, None
+    for pen in PULSE_PENALTIES:
+        opts = dict(STAGE_IPOPT, **(ipopt or {}), **wall_time_option(t_start, time_budget))
+        opts["max_iter"] = max(opts["max_iter"], 3000 if lam is None else 1000)
+        s = nlp.solve(gx, gu, penalty=pen, hard=False, ipopt=opts, progress=progress, label=f"{label} soft {pen:g}",
+                      lam=lam)
+        _record(stages, "pulse", pen, s, nlp, False)
+        _log(progress, f"{label} soft {pen:g}: {s.status}, {s.iterations} it, {s.wall_s:.1f} s, loss "
+                       f"{nlp.max_altitude_loss(s.x):.3f} m")
+        if not s.success:
+            raise _fail(f"pulse strategy: soft stage (weight {pen:g}) did not converge ({s.status})", s, stages)
+        gx, gu, lam = s.x, s.u, (s.lam_g, s.lam_x)
+    opts = dict(FINAL_IPOPT, **(ipopt or {}), **wall_time_option(t_start, time_budget))
+    s = nlp.solve(gx, gu, hard=True, ipopt=opts, progress=progress, label=label)
+    _record(stages, "pulse", 0.0, s, nlp, True)
+    _log(progress, f"{label}: {s.status}, {s.iterations} it, {s.wall_s:.1f} s, loss {nlp.max_altitude_loss(s.x):.3f} m")
+    if not s.success:
+        raise _fail(f"pulse strategy: final stage did not converge ({s.status})", s, stages)
+    stages[-1]["pulse"] = {"family": candidate["family"], "rate_error": candidate["rate_error"],
+                           "params": candidate["params"]}
     return s, stages
 
 

@@ -29,15 +29,16 @@ def register(subparsers):
                    help="control intervals (default: 10 per revolution at the terminal spin rate; >= 8 required)")
     p.add_argument("--objective", default="max-altitude-loss",
                    choices=("max-altitude-loss", "altitude-integral", "position-integral"))
-    p.add_argument("--strategy", default="auto", choices=("auto", "stored", "direct", "state", "delay"),
-                   help="initialization: stored warm start of an earlier optimum, direct (rollout guess), "
-                   "continuation in the initial state or in the failure time (auto: stored, else direct for a "
-                   "spinning initial state, else state)")
+    p.add_argument("--strategy", default="auto", choices=("auto", "stored", "direct", "pulse", "state", "delay"),
+                   help="initialization: stored warm start of an earlier optimum, direct (rollout guess), pulse "
+                   "(searched spin-up duty profile), continuation in the initial state or in the failure time "
+                   "(auto: stored, else direct for a spinning initial state, else pulse)")
     p.add_argument("--x0", default=None, metavar="FILE",
                    help="initial plant state (.npy with 13+n numbers, or .npz with key 'state'; e.g. the state "
                    "at a delayed failure); default: the healthy hover trim")
     p.add_argument("--starts", type=int, default=1, metavar="K",
-                   help="independent starts (strategies in turn) to compare local optima (default 1)")
+                   help="independent starts to compare local optima: different spin-up profiles with pulse, then "
+                   "the other strategies (default 1)")
     p.add_argument("--quick", action="store_true", help="coarsest admissible resolution (fast, for CI)")
     p.add_argument("--no-jit", action="store_true", help="run the CasADi VM instead of gcc-compiled code")
     p.add_argument("--time-budget", type=float, default=1200.0, metavar="S",
