@@ -40,6 +40,8 @@ SPIN_FRACTION = 0.2
 PULSE_SAMPLES = 8000
 PULSE_SEED = 0
 PULSE_TRIES = 3
+NO_PULSE_MSG = ("pulse search: none of {n} spin-up duty profiles from this state reaches the relaxed-hover rates "
+                "(see docs/ocp-from-hover.md)")
 
 __all__ = [
     "OcpSolverError",
@@ -88,7 +90,7 @@ def _pulse_start(nlp, index, n_starts, progress, time_budget, cache):
                                                max_keep=PULSE_TRIES * n_starts, progress=progress)
     cands = cache["candidates"][index::n_starts][:PULSE_TRIES]
     if not cands:
-        raise SolverError(f"pulse search: none of {PULSE_SAMPLES} duty profiles reaches the relaxed-hover rates")
+        raise SolverError(NO_PULSE_MSG.format(n=PULSE_SAMPLES))
     t0 = _time.perf_counter()
     errors, stages = [], []
     for k, cand in enumerate(cands):
@@ -232,9 +234,6 @@ def solve_triple_failure(
     spinning = float(np.linalg.norm(pb.x0[pb.plant.layout.omega_body])) >= SPIN_FRACTION * pb.equilibrium.spin_rate
     if substeps is None and not spinning:
         pb = build(FROM_REST_SUBSTEPS)
-    t0 = time.perf_counter()
-    nlp = OcpNlp(pb, jit=jit)
-    build_s = time.perf_counter() - t0
     from .store import find_guess
 
     if strategy == "auto":
@@ -247,8 +246,18 @@ def solve_triple_failure(
     n_pulse = int(starts) if strategy == "pulse" else 1
     order = [strategy] * n_pulse + [s for s in ("stored", "direct", "pulse", "state", "delay") if s != strategy
                                     and (s != "stored" or has_guess)]
-    runs = []
     pulse_cache: dict = {}
+    if all(s == "pulse" for s in order[: int(starts)]):  # search first: no NLP build if nothing is found
+        from .pulse import pulse_candidates
+
+        pulse_cache["candidates"] = pulse_candidates(pb, samples=PULSE_SAMPLES, seed=PULSE_SEED,
+                                                     max_keep=PULSE_TRIES * n_pulse, progress=progress)
+        if not pulse_cache["candidates"]:
+            raise OcpSolverError(f"no start converged: {NO_PULSE_MSG.format(n=PULSE_SAMPLES)}")
+    t0 = time.perf_counter()
+    nlp = OcpNlp(pb, jit=jit)
+    build_s = time.perf_counter() - t0
+    runs = []
     for i in range(min(int(starts), len(order))):
         strat = order[i]
         t1 = time.perf_counter()

@@ -220,3 +220,42 @@ def test_optimum_not_worse_than_passive_controller_after_delayed_third_failure()
                                horizon=4.0, quick=True, strategy="direct")
     assert res.meta["success"] and res.meta["passed"]
     assert res.max_altitude_loss <= passive_loss + 0.03  # 3 cm: the stated accuracy (ocp.validate)
+
+
+# ------------------------------------------------------------------------------ from hover (simultaneous)
+@pytest.mark.slow
+def test_simultaneous_triple_failure_from_hover_paper_sign(tmp_path):
+    """Motors 2, 3, 4 fail in hover (paper gyro sign, Gamma = 0.0019): the benchmark converges, validates
+    (16x finer RK4 re-simulation within 3 cm + 2 % and RESIM_FACTOR x the terminal tolerances) and loses a
+    few metres. The solve starts from the bundled warm start (found by the pulse strategy, recorded), so
+    this checks that the stored optimum is still a converged optimum of today's model; the pulse strategy
+    from scratch (~4 min) is exercised by benchmarks/bench_ocp.py --hover and tests/test_pulse.py."""
+    from ocp import solve_triple_failure
+
+    res = solve_triple_failure("minnie", gyro_sign="paper", damping=0.0019, quick=True, time_budget=300)
+    m = res.meta
+    assert m["success"] and m["passed"], (m["status"], m["resim_terminal_ratio"])
+    assert m["terminal_ratio"] <= 1.0 + 1e-6 and m["max_shooting_defect"] < 1e-6
+    assert m["initialization"]["strategy"] == "stored"
+    assert m["initialization"]["stages"][-1]["found_by"] == "pulse"
+    assert m["rk4_substeps"] == 8  # from a non-spinning state (the spin-up tumble reaches ~150 rad/s)
+    assert 1.0 < m["max_altitude_loss"] < 10.0
+    # it ends in the relaxed hover: spin rate and thrust axis (vertical) from the re-simulated state
+    # it ends in the relaxed hover: the re-simulated final spin rate within 1 % of the equilibrium's
+    om = res.resim_state[-1, res.layout.omega_body]
+    np.testing.assert_allclose(np.linalg.norm(om), m["relaxed_hover"]["spin_rate"], rtol=0.01)
+
+
+def test_simultaneous_triple_failure_physical_sign_reports_no_optimum(tmp_path):
+    """Physical gyro sign from hover: no spin-up profile is found, so the CLI exits 1 with one line and
+    writes no result file (see docs/ocp-from-hover.md for why this case is still open)."""
+    import subprocess
+    import sys
+
+    out = tmp_path / "phys.npz"
+    p = subprocess.run([sys.executable, "-m", "relaxhover", "ocp", "--quick", "--json", "--out", str(out)],
+                       capture_output=True, text=True, timeout=600)
+    assert p.returncode == 1
+    lines = [ln for ln in p.stderr.strip().splitlines() if ln.strip()]
+    assert len(lines) == 1 and "pulse search" in lines[0] and "Traceback" not in p.stderr
+    assert not out.exists()
