@@ -193,9 +193,11 @@ def _markdown(cfg, veh, summary, figures) -> str:
             f"{'lost' if trip['passive_lost'] else 'recovered'} "
             f"(altitude loss {_fmt(trip['passive_loss_after_last_failure'])} m), "
             + (f"optimum {_fmt(o.get('max_altitude_loss'))} m; " if o.get("converged") else "no optimum found; ")
-            + f"smallest delay of the third failure the passive "
-            f"controller survives in the sweep: {_fmt(sw['smallest_survived_delay'])} s "
-            f"(survives every delay from {_fmt(sw['survives_all_delays_from'])} s)."
+            + (f"smallest delay of the third failure the passive controller survives in the sweep: "
+               f"{_fmt(sw['smallest_survived_delay'])} s (survives every delay from "
+               f"{_fmt(sw['survives_all_delays_from'])} s)." if sw["smallest_survived_delay"] is not None else
+               f"the passive controller survives none of the delays of the sweep "
+               f"({', '.join(_fmt(d) for d in sw['delay'])} s).")
         )  # fmt: skip
     lines += ["", "## Metrics per scenario", "", metrics_table_md(summary), "",
               "Definitions: " + "; ".join(f"*{k}*: {v}" for k, v in summary["definitions"].items()), ""]  # fmt: skip

@@ -1,20 +1,18 @@
 """Benchmark of the triple-failure OCP: build time, solve time and iterations, default vs --quick.
 
 Run: ``/work/venv/bin/python benchmarks/bench_ocp.py [--gyro-sign physical|paper] [--only quick|default]
-[--strategy auto|stored|state|delay] [--store]``
-
-``--strategy state --store`` solves the default problem from scratch (continuation in the initial state)
-and stores the optimum as the bundled warm start of :mod:`ocp.store` (``ocp/data``).
+[--strategy auto|stored|pulse|state|delay] [--hover] [--no-timing]``
 
 Also measures, side by side in the same run, one exact-Hessian evaluation of the default NLP with the
 gcc-compiled interval functions and with the CasADi VM (the ratio is what the jit buys).
 Target: the default problem solved in under 2 minutes on a 2-core machine.
 
-Cases: the triple failure at a delayed third failure (motors 2, 4 failed earlier, vehicle in their relaxed
-hover, motor 3 fails at t = 0; strategy ``direct``), 4 s horizon, at the default (10 intervals per
-revolution) and ``--quick`` (8 per revolution) resolutions. ``--hover`` adds the simultaneous failure from the
-hover trim (default settings, ``--hover-budget`` seconds per start), which did not converge in the
-development runs (see ``ocp.initialization``); the benchmark then reports the failure and where it stopped.
+Cases: ``/d``, the triple failure at a delayed third failure (motors 2, 4 failed earlier, vehicle in their
+relaxed hover, motor 3 fails at t = 0; strategy ``direct``), 4 s horizon; ``/h`` (with ``--hover``), the
+simultaneous failure from the hover trim, 6 s horizon (``auto``: the bundled warm start if there is one,
+else the pulse search; ``--strategy pulse`` solves from scratch). Both at the default (10 intervals per
+revolution) and ``--quick`` (8 per revolution) resolutions. To bundle a new from-hover optimum as a warm
+start, solve it with ``relaxhover ocp ... --out R.npz`` and run ``benchmarks/store_guess.py R.npz``.
 """
 
 from __future__ import annotations
@@ -54,8 +52,7 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--gyro-sign", default="physical", choices=("physical", "paper"))
     ap.add_argument("--only", default=None, choices=("quick", "default"))
-    ap.add_argument("--strategy", default="auto", choices=("auto", "stored", "state", "delay"))
-    ap.add_argument("--store", action="store_true", help="store the default optimum as a bundled guess")
+    ap.add_argument("--strategy", default="auto", choices=("auto", "stored", "pulse", "state", "delay"))
     ap.add_argument("--no-timing", action="store_true", help="skip the Hessian timing comparison")
     ap.add_argument("--hover", action="store_true", help="also try the simultaneous failure from hover")
     ap.add_argument("--hover-budget", type=float, default=900.0, help="time budget of the hover case, s")
@@ -87,21 +84,19 @@ def main():
                                        strategy="direct" if args.strategy == "auto" else args.strategy)
         _row(f"{name}/d", res.meta)
     if args.hover:
-        try:
-            res = ocp.solve_triple_failure("minnie", gyro_sign=args.gyro_sign, strategy=args.strategy,
-                                           time_budget=args.hover_budget)
-            m = res.meta
-            _row("hover", m)
-            if args.store:
-                from ocp.problem import make_problem
-                from ocp.store import DATA_DIR, store_guess
-
-                pb = make_problem(load_vehicle("minnie"), failed=(2, 3, 4), horizon=m["horizon"],
-                                  intervals=m["intervals"], gyro_sign=args.gyro_sign)
-                print("stored", store_guess(pb, res.t, res.state.T, res.duty.T, m, folder=DATA_DIR))
-        except ocp.OcpSolverError as exc:
-            print(f"hover    not converged within {args.hover_budget:.0f} s: {exc}")
-    print("(/d: third failure from the double-failure relaxed hover; hover: simultaneous failure from hover)")
+        for quick in (True, False):
+            name = "quick" if quick else "default"
+            if args.only and args.only != name:
+                continue
+            try:
+                res = ocp.solve_triple_failure("minnie", gyro_sign=args.gyro_sign, strategy=args.strategy,
+                                               quick=quick, time_budget=args.hover_budget)
+                _row(f"{name}/h", res.meta)
+                print(f"          (strategy {res.meta['initialization']['strategy']}, RK4 sub-steps "
+                      f"{res.meta['rk4_substeps']}, re-simulation passed: {res.meta['passed']})")
+            except ocp.OcpSolverError as exc:
+                print(f"{name}/h   not converged within {args.hover_budget:.0f} s: {exc}")
+    print("(/d: third failure from the double-failure relaxed hover; /h: simultaneous failure from hover)")
 
 
 def _row(name, m):

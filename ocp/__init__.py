@@ -11,11 +11,11 @@ this package; only the ``relaxhover ocp`` CLI subcommand does.
 Status (minnie, development runs): from a state that already spins (a delayed third failure, e.g. in
 the relaxed hover of the double failure 2+4, or the paper Fig. 7 state at the third failure) the
 optimum converges in 10-30 s and loses no altitude (the passive controller loses 2.0 m from the Fig. 7
-state). From the non-spinning hover trim (the simultaneous failure) the continuations converge down to
-initial states with 19 % (physical gyro sign) / 3.75 % (paper sign) of the relaxed-hover spin, with
-optimal losses 3.4 m / 4.0 m rising steeply, and then stall; no converged optimum from the hover itself
-has been found yet (see :mod:`ocp.initialization`). A non-converged solve raises
-:class:`OcpSolverError`, never a result.
+state). From the non-spinning hover trim (the simultaneous failure) the ``pulse`` strategy converges for
+the paper gyro sign (5.24 m at Gamma = 1e-3, 3.94 m at Gamma = 0.0019, a few minutes from scratch,
+~15 s from the bundled warm start); for the physical sign its search finds no spin-up profile and no
+optimum is known (``docs/ocp-from-hover.md``). A non-converged solve raises :class:`OcpSolverError`,
+never a result.
 """
 
 from __future__ import annotations

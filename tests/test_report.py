@@ -114,3 +114,18 @@ def test_metric_helpers_closed_form():
     assert settle_time(t, omega, np.zeros(t.size), 1.0, 50.0) == pytest.approx(0.5)
     assert settle_time(t, omega, np.zeros(t.size), 1.0, 20.0) is None
     assert math.isinf(altitude_loss_after(t, np.full(t.size, np.nan), 1.0))
+
+
+def test_simultaneous_benchmark_overlay_for_the_paper_sign(serial_report):
+    """The simultaneous triple failure (delay 0) has a converged optimum for the paper sign (the bundled
+    warm start, found by the pulse strategy); the report overlays it with the passive run and the metrics
+    row carries both losses and their ratio."""
+    out, summary = serial_report
+    entry = summary["ocp"]["paper"]["0.00"]
+    assert entry["converged"], entry.get("error")
+    assert "figures/ocp_vs_passive_paper.png" in summary["figures"]
+    row = next(r for r in summary["metrics_table"] if r["gyro_sign"] == "paper" and r["scenario"] == "triple")
+    assert row["optimal_loss"] == pytest.approx(entry["max_altitude_loss"])
+    passive = row["passive_loss_after_last_failure"]
+    assert 0 < row["optimal_loss"] < passive
+    assert row["ratio"] == pytest.approx(passive / row["optimal_loss"])
