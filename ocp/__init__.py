@@ -126,7 +126,9 @@ def _run_strategy(nlp, strategy, progress, time_budget, index=0, n_starts=1, cac
         raise SolverError("no stored guess for this problem")
     stages: list = []
     budget = None if time_budget is None else {"max_wall_time": float(time_budget)}
-    sol = refine(nlp, g[0], g[1], g[2], ipopt=budget, progress=progress, stages=stages)
+    same_grid = len(g[0]) == nlp.N + 1 and np.allclose(g[0], nlp.t)
+    sol = refine(nlp, g[0], g[1], g[2], ipopt=budget, progress=progress, stages=stages,
+                 soft_first=None if same_grid else 100.0)
     stages[-1]["found_by"] = g[3].get("found_by")
     if not sol.success:
         exc = SolverError(f"final stage from the stored guess did not converge ({sol.status})")
@@ -179,8 +181,9 @@ def solve_triple_failure(
         Initialization of the first start (:mod:`ocp.initialization`): ``direct`` (rollout guess, soft
         then hard), ``pulse`` (a searched spin-up duty profile, :mod:`ocp.pulse`, soft then hard),
         ``state`` / ``delay`` continuation, ``stored`` warm start from an earlier optimum of the same
-        problem (:mod:`ocp.store`); ``auto`` = stored, else direct for a spinning initial state, else
-        pulse.
+        problem (:mod:`ocp.store`, soft then hard stage when its grid differs); ``auto`` = stored
+        (falling back to the from-scratch choice if it does not converge), else direct for a spinning
+        initial state, else pulse.
     starts : int
         Number of independent starts (with ``pulse``: that many different spin-up profiles, then the
         other strategies; otherwise the given strategy, then the others);
@@ -236,16 +239,16 @@ def solve_triple_failure(
         pb = build(FROM_REST_SUBSTEPS)
     from .store import find_guess
 
+    scratch = "direct" if spinning else "pulse"  # the from-scratch choice of auto
+    auto_stored = False
     if strategy == "auto":
-        if find_guess(pb) is not None:
-            strategy = "stored"
-        else:
-            strategy = "direct" if spinning else "pulse"
+        auto_stored = find_guess(pb) is not None
+        strategy = "stored" if auto_stored else scratch
     has_guess = find_guess(pb) is not None
     # starts: the chosen strategy first; pulse starts use different spin-up profiles; then the others
     n_pulse = int(starts) if strategy == "pulse" else 1
-    order = [strategy] * n_pulse + [s for s in ("stored", "direct", "pulse", "state", "delay") if s != strategy
-                                    and (s != "stored" or has_guess)]
+    rest = ("stored", scratch) + tuple(s for s in ("direct", "pulse", "state", "delay") if s != scratch)
+    order = [strategy] * n_pulse + [s for s in rest if s != strategy and (s != "stored" or has_guess)]
     pulse_cache: dict = {}
     if all(s == "pulse" for s in order[: int(starts)]):  # search first: no NLP build if nothing is found
         from .pulse import pulse_candidates
@@ -258,7 +261,10 @@ def solve_triple_failure(
     nlp = OcpNlp(pb, jit=jit)
     build_s = time.perf_counter() - t0
     runs = []
-    for i in range(min(int(starts), len(order))):
+    n_run = min(int(starts), len(order))
+    i = -1
+    while i + 1 < n_run:
+        i += 1
         strat = order[i]
         t1 = time.perf_counter()
         try:
@@ -270,6 +276,8 @@ def solve_triple_failure(
                          "last": getattr(exc, "last", None), "stages": getattr(exc, "stages", [])})
             if progress is not None:
                 progress(f"start {i + 1} ({strat}) failed: {exc}")
+            if i == 0 and auto_stored and n_run == 1 and len(order) > 1:
+                n_run = 2  # auto: a stored guess that does not converge here falls back to the from-scratch strategy
     ok = [r for r in runs if r["sol"] is not None and r["sol"].success]
     if not ok:
         msg = "no start converged: " + "; ".join(r.get("error", r["strategy"]) for r in runs)

@@ -373,9 +373,21 @@ def regrid(t_old, x_old, u_old, t_new):
     return x, u_old[:, idx]
 
 
-def refine(nlp_fine: OcpNlp, t_old, x_old, u_old, ipopt=None, progress=None, stages=None):
-    """Solve the (final, hard) problem of ``nlp_fine`` from a solution on a coarser grid."""
+def refine(nlp_fine: OcpNlp, t_old, x_old, u_old, ipopt=None, progress=None, stages=None, soft_first=None):
+    """Solve the (final, hard) problem of ``nlp_fine`` from a solution on another grid.
+
+    ``soft_first`` (a terminal weight): first a soft stage from the regridded guess (which is not
+    dynamically consistent on the new grid), then the hard stage from its result."""
     gx, gu = regrid(t_old, x_old, u_old, nlp_fine.t)
+    if soft_first is not None:
+        so = dict(STAGE_IPOPT, **(ipopt or {}))
+        s = nlp_fine.solve(gx, gu, penalty=float(soft_first), hard=False, ipopt=so, progress=progress,
+                           label=f"[refine N={nlp_fine.N} soft]")
+        if stages is not None:
+            _record(stages, "refine", nlp_fine.N, s, nlp_fine, False)
+        _log(progress, f"[refine N={nlp_fine.N} soft]: {s.status}, {s.iterations} it, {s.wall_s:.1f} s")
+        if s.success:
+            gx, gu = s.x, s.u
     opts = dict(FINAL_IPOPT, **(ipopt or {}))
     s = nlp_fine.solve(gx, gu, hard=True, ipopt=opts, progress=progress, label=f"[refine N={nlp_fine.N}]")
     if stages is not None:
