@@ -106,9 +106,10 @@ def test_cli_bad_input_exit_2(argv, needle, capsys, tmp_path):
 
 
 # ------------------------------------------------------------------------------ triple failure, quick
-# From the hover trim the continuation does not reach the end within CI time (see ocp.initialization
-# and the report); the end-to-end tests therefore start the triple failure at a delayed third failure:
-# motors 2 and 4 have failed earlier and the vehicle is in their relaxed hover when motor 3 fails.
+# From the hover trim a from-scratch solve takes minutes (pulse strategy, paper sign only; the physical
+# sign has no known optimum from hover, docs/ocp-from-hover.md); these end-to-end tests therefore start
+# the triple failure at a delayed third failure, for both signs: motors 2 and 4 have failed earlier and
+# the vehicle is in their relaxed hover when motor 3 fails. The from-hover tests are at the end.
 _QUICK = {}
 
 
