@@ -79,22 +79,25 @@ class OcpSolverError(SolverError):
         self.result = result
 
 
+def _pulse_search(problem, n_starts, progress, cache) -> list:
+    """The pulse candidates of ``problem`` (searched once, kept in ``cache``)."""
+    if "candidates" not in cache:
+        from .pulse import pulse_candidates
+
+        cache["candidates"] = pulse_candidates(problem, samples=PULSE_SAMPLES, seed=PULSE_SEED,
+                                               max_keep=PULSE_TRIES * n_starts, progress=progress)
+    return cache["candidates"]
+
+
 def _pulse_start(nlp, index, n_starts, progress, time_budget, cache):
     """Pulse start ``index``: tries candidates index, index + n_starts, ... (PULSE_TRIES of them)."""
-    import time as _time
-
-    from .pulse import pulse_candidates
-
-    if "candidates" not in cache:
-        cache["candidates"] = pulse_candidates(nlp.problem, samples=PULSE_SAMPLES, seed=PULSE_SEED,
-                                               max_keep=PULSE_TRIES * n_starts, progress=progress)
-    cands = cache["candidates"][index::n_starts][:PULSE_TRIES]
+    cands = _pulse_search(nlp.problem, n_starts, progress, cache)[index::n_starts][:PULSE_TRIES]
     if not cands:
         raise SolverError(NO_PULSE_MSG.format(n=PULSE_SAMPLES))
-    t0 = _time.perf_counter()
-    errors, stages = [], []
+    t0 = time.perf_counter()
+    errors, stages, last = [], [], None
     for k, cand in enumerate(cands):
-        left = None if time_budget is None else time_budget - (_time.perf_counter() - t0)
+        left = None if time_budget is None else time_budget - (time.perf_counter() - t0)
         if left is not None and left <= 1.0:
             break
         try:
@@ -106,7 +109,7 @@ def _pulse_start(nlp, index, n_starts, progress, time_budget, cache):
             stages += getattr(exc, "stages", [])
             last = getattr(exc, "last", None)
     exc = SolverError("; ".join(errors) or "pulse strategy: time budget spent")
-    exc.last, exc.stages = (last if errors else None), stages
+    exc.last, exc.stages = last, stages
     raise exc
 
 
@@ -227,9 +230,9 @@ def solve_triple_failure(
         raise InputError("starts must be >= 1")
     cfg = QUICK if quick else DEFAULTS
     horizon = cfg["horizon"] if horizon is None else horizon
-    def build(substeps):
+    def build(substeps, n_intervals=intervals):
         return make_problem(
-            veh, failed=failed, horizon=horizon, intervals=intervals, substeps=substeps, objective=objective,
+            veh, failed=failed, horizon=horizon, intervals=n_intervals, substeps=substeps, objective=objective,
             gyro_sign=gyro_sign, damping=damping, x0=x0, intervals_per_rev=cfg["intervals_per_rev"],
         )
 
@@ -240,31 +243,25 @@ def solve_triple_failure(
     from .store import find_guess
 
     scratch = "direct" if spinning else "pulse"  # the from-scratch choice of auto
-    auto_stored = False
-    if strategy == "auto":
-        auto_stored = find_guess(pb) is not None
-        strategy = "stored" if auto_stored else scratch
     has_guess = find_guess(pb) is not None
+    auto_stored = strategy == "auto" and has_guess
+    if strategy == "auto":
+        strategy = "stored" if has_guess else scratch
     # starts: the chosen strategy first; pulse starts use different spin-up profiles; then the others
     n_pulse = int(starts) if strategy == "pulse" else 1
     rest = ("stored", scratch) + tuple(s for s in ("direct", "pulse", "state", "delay") if s != scratch)
     order = [strategy] * n_pulse + [s for s in rest if s != strategy and (s != "stored" or has_guess)]
     pulse_cache: dict = {}
-    if all(s == "pulse" for s in order[: int(starts)]):  # search first: no NLP build if nothing is found
-        from .pulse import pulse_candidates
-
-        pulse_cache["candidates"] = pulse_candidates(pb, samples=PULSE_SAMPLES, seed=PULSE_SEED,
-                                                     max_keep=PULSE_TRIES * n_pulse, progress=progress)
-        if not pulse_cache["candidates"]:
-            raise OcpSolverError(f"no start converged: {NO_PULSE_MSG.format(n=PULSE_SAMPLES)}")
+    # only pulse starts: search first, so that nothing found costs no NLP build (a compile)
+    if all(s == "pulse" for s in order[: int(starts)]) and not _pulse_search(pb, n_pulse, progress, pulse_cache):
+        raise OcpSolverError(f"no start converged: {NO_PULSE_MSG.format(n=PULSE_SAMPLES)}")
     t0 = time.perf_counter()
     nlp = OcpNlp(pb, jit=jit)
     build_s = time.perf_counter() - t0
     runs = []
     n_run = min(int(starts), len(order))
-    i = -1
-    while i + 1 < n_run:
-        i += 1
+    i = 0
+    while i < n_run:
         strat = order[i]
         t1 = time.perf_counter()
         try:
@@ -278,6 +275,7 @@ def solve_triple_failure(
                 progress(f"start {i + 1} ({strat}) failed: {exc}")
             if i == 0 and auto_stored and n_run == 1 and len(order) > 1:
                 n_run = 2  # auto: a stored guess that does not converge here falls back to the from-scratch strategy
+        i += 1
     ok = [r for r in runs if r["sol"] is not None and r["sol"].success]
     if not ok:
         msg = "no start converged: " + "; ".join(r.get("error", r["strategy"]) for r in runs)
@@ -309,10 +307,7 @@ def solve_triple_failure(
             progress(f"re-simulation check failed (terminal ratio {check['resim_terminal_ratio']:.1f}, loss "
                      f"{check['resim_max_altitude_loss']:.3f} m vs {nlp.max_altitude_loss(sol.x):.3f} m): "
                      f"refining to {n_new} intervals")
-        pb2 = make_problem(
-            veh, failed=failed, horizon=pb.horizon, intervals=n_new, substeps=pb.substeps, objective=objective,
-            gyro_sign=gyro_sign, damping=damping, x0=x0,
-        )
+        pb2 = build(pb.substeps, n_new)
         nlp2 = OcpNlp(pb2, jit=jit)
         t_old = nlp.t
         budget = None if time_budget is None else {"max_wall_time": float(time_budget)}

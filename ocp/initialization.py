@@ -1,6 +1,6 @@
 """Initialization strategies for the non-convex failure OCP (continuation with warm starts).
 
-``state`` (the ``auto`` fallback): continuation in the initial state (the probe's strategy):
+``state``: continuation in the initial state (the probe's strategy):
 ``x0(alpha)`` blends the relaxed hover (alpha = 1, trivially optimal with zero loss) and the given
 initial state (alpha = 0) (rates, rotor speeds, velocity linearly; attitude by quaternion slerp),
 alpha lowered along :data:`STATE_SCHEDULE`, each stage warm-started (primal and dual) from the last.
@@ -189,7 +189,7 @@ def wall_time_option(t_start: float, time_budget: float | None, granularity: flo
 
 
 def bisecting_continuation(schedule, solve_stage, *, name, min_step, time_budget=None, on_stage=None,
-                           initial=None):
+                           initial=None, stages=None):
     """Drive a continuation over the decreasing parameter values ``schedule`` (ending at the real problem).
 
     ``solve_stage(value, current, ipopt_extra) -> NlpSolution`` solves one stage warm-started from the
@@ -197,8 +197,9 @@ def bisecting_continuation(schedule, solve_stage, *, name, min_step, time_budget
     converged value and the failed one, down to steps of ``min_step``; each IPOPT call gets the wall time
     left in ``time_budget`` (s) as ``max_wall_time``. ``initial = (value, NlpSolution)`` resumes from a
     converged stage. Returns the converged solution of the last value; raises SolverError (carrying
-    ``.last``) when the step gets too small or the budget is spent.
+    ``.last`` and the caller's stage records ``stages``) when the step gets too small or the budget is spent.
     """
+    stages = [] if stages is None else stages
     t_start = time.perf_counter()
     sched = [float(v) for v in schedule]
     if sched[-1] != 0.0:
@@ -218,19 +219,13 @@ def bisecting_continuation(schedule, solve_stage, *, name, min_step, time_budget
                 on_stage(value, s)
         else:
             if prev is None or (prev - value) / 2 < min_step:
-                raise _fail(f"{name} continuation stopped at {value:.4g} ({s.status}); last converged {prev}", s, [])
+                raise _fail(f"{name} continuation stopped at {value:.4g} ({s.status}); last converged {prev}", s,
+                            stages)
             sched.insert(i, 0.5 * (prev + value))
         if time_budget is not None and time.perf_counter() - t_start > time_budget and i < len(sched):
-            raise _fail(f"{name} continuation exceeded its time budget of {time_budget:.0f} s at {value:.4g}", s, [])
+            raise _fail(f"{name} continuation exceeded its time budget of {time_budget:.0f} s at {value:.4g}", s,
+                        stages)
     return cur
-
-
-def _with_stages(fn, stages):
-    try:
-        return fn()
-    except SolverError as exc:
-        exc.stages = stages
-        raise
 
 
 def continue_delay(nlp: OcpNlp, schedule=None, min_step=0.005, ipopt=None, progress=None, penalty=10.0,
@@ -257,8 +252,8 @@ def continue_delay(nlp: OcpNlp, schedule=None, min_step=0.005, ipopt=None, progr
         return _solve_pair(nlp, cur.x, cur.u, ub, None, opts, progress, label, penalty, stages, "delay", tf,
                            False, lam=(cur.lam_g, cur.lam_x))
 
-    sol = _with_stages(lambda: bisecting_continuation(sched, stage, name="delay (t_f, s)", min_step=min_step,
-                                                      time_budget=time_budget, on_stage=on_stage), stages)
+    sol = bisecting_continuation(sched, stage, name="delay (t_f, s)", min_step=min_step, time_budget=time_budget,
+                                 on_stage=on_stage, stages=stages)
     return sol, stages
 
 
@@ -294,35 +289,45 @@ def continue_state(nlp: OcpNlp, schedule=STATE_SCHEDULE,
         return _solve_pair(nlp, gx, cur.u, ub, x0, opts, progress, label, penalty, stages, "state", a, False,
                            lam=(cur.lam_g, cur.lam_x))
 
-    sol = _with_stages(lambda: bisecting_continuation(schedule, stage, name="state (alpha)", min_step=min_step,
-                                                      time_budget=time_budget, on_stage=on_stage,
-                                                      initial=initial), stages)
+    sol = bisecting_continuation(schedule, stage, name="state (alpha)", min_step=min_step, time_budget=time_budget,
+                                 on_stage=on_stage, initial=initial, stages=stages)
     return sol, stages
+
+
+def _soft_then_hard(nlp: OcpNlp, gx, gu, penalties, max_iters, *, name, label, ipopt, progress, time_budget):
+    """Soft stages with terminal weights ``penalties`` (at least ``max_iters`` iterations each; each stage
+    after the first warm-started from the last), then the hard problem; ``time_budget`` (s) caps all of them
+    together (``max_wall_time``). Raises SolverError (``.last``, ``.stages``) at the first failed stage."""
+    stages: list = []
+    t_start = time.perf_counter()
+    lam = None
+    for pen, n_it in zip(penalties, max_iters, strict=True):
+        opts = dict(STAGE_IPOPT, **(ipopt or {}), **wall_time_option(t_start, time_budget))
+        opts["max_iter"] = max(opts["max_iter"], n_it)
+        s = nlp.solve(gx, gu, penalty=pen, hard=False, ipopt=opts, progress=progress, label=f"{label} soft {pen:g}",
+                      lam=lam)
+        _record(stages, name, pen, s, nlp, False)
+        _log(progress, f"{label} soft {pen:g}: {s.status}, {s.iterations} it, {s.wall_s:.1f} s, loss "
+                       f"{nlp.max_altitude_loss(s.x):.3f} m")
+        if not s.success:
+            raise _fail(f"{name} strategy: soft stage (weight {pen:g}) did not converge ({s.status})", s, stages)
+        gx, gu, lam = s.x, s.u, (s.lam_g, s.lam_x)
+    opts = dict(FINAL_IPOPT, **(ipopt or {}), **wall_time_option(t_start, time_budget))
+    s = nlp.solve(gx, gu, hard=True, ipopt=opts, progress=progress, label=label)
+    _record(stages, name, 0.0, s, nlp, True)
+    _log(progress, f"{label}: {s.status}, {s.iterations} it, {s.wall_s:.1f} s, loss {nlp.max_altitude_loss(s.x):.3f} m")
+    if not s.success:
+        raise _fail(f"{name} strategy: final stage did not converge ({s.status})", s, stages)
+    return s, stages
 
 
 def solve_direct(nlp: OcpNlp, ipopt=None, progress=None, penalty=10.0, time_budget=None):
     """Soft stage from the relaxed-hover-duty rollout of ``x0``, then the hard problem (module docstring).
 
     ``time_budget`` (s) caps the wall time of both IPOPT calls together (``max_wall_time``)."""
-    stages: list = []
-    t_start = time.perf_counter()
-    ub = nlp.failed_duty_bound()
-    gx, gu = _first_guess(nlp, ub)
-    opts = dict(STAGE_IPOPT, **(ipopt or {}), **wall_time_option(t_start, time_budget))
-    opts["max_iter"] = max(opts["max_iter"], 1000)
-    s = nlp.solve(gx, gu, penalty=penalty, hard=False, ipopt=opts, progress=progress, label="[direct soft]")
-    _record(stages, "direct", 0.0, s, nlp, False)
-    _log(progress, f"[direct soft]: {s.status}, {s.iterations} it, loss {nlp.max_altitude_loss(s.x):.3f} m")
-    if not s.success:
-        raise _fail(f"direct strategy: soft stage did not converge ({s.status})", s, stages)
-    opts = dict(FINAL_IPOPT, **(ipopt or {}), **wall_time_option(t_start, time_budget))
-    s = nlp.solve(s.x, s.u, hard=True, ipopt=opts, progress=progress, label="[direct]")
-    _record(stages, "direct", 0.0, s, nlp, True)
-    _log(progress, f"[direct]: {s.status}, {s.iterations} it, {s.wall_s:.1f} s, loss "
-                   f"{nlp.max_altitude_loss(s.x):.3f} m")
-    if not s.success:
-        raise _fail(f"direct strategy: final stage did not converge ({s.status})", s, stages)
-    return s, stages
+    gx, gu = _first_guess(nlp, nlp.failed_duty_bound())
+    return _soft_then_hard(nlp, gx, gu, (penalty,), (1000,), name="direct", label="[direct]", ipopt=ipopt,
+                           progress=progress, time_budget=time_budget)
 
 
 PULSE_PENALTIES = (10.0, 100.0)
@@ -335,28 +340,9 @@ def solve_pulse(nlp: OcpNlp, candidate, ipopt=None, progress=None, time_budget=N
     terminal conditions met, so the hard stage starts almost feasible."""
     from .pulse import sample_on_grid
 
-    stages: list = []
-    t_start = time.perf_counter()
     gu = sample_on_grid(candidate, nlp.problem, nlp.nu)
-    gx = nlp.rollout(gu)
-    s, lam = None, None
-    for pen in PULSE_PENALTIES:
-        opts = dict(STAGE_IPOPT, **(ipopt or {}), **wall_time_option(t_start, time_budget))
-        opts["max_iter"] = max(opts["max_iter"], 3000 if lam is None else 1000)
-        s = nlp.solve(gx, gu, penalty=pen, hard=False, ipopt=opts, progress=progress, label=f"{label} soft {pen:g}",
-                      lam=lam)
-        _record(stages, "pulse", pen, s, nlp, False)
-        _log(progress, f"{label} soft {pen:g}: {s.status}, {s.iterations} it, {s.wall_s:.1f} s, loss "
-                       f"{nlp.max_altitude_loss(s.x):.3f} m")
-        if not s.success:
-            raise _fail(f"pulse strategy: soft stage (weight {pen:g}) did not converge ({s.status})", s, stages)
-        gx, gu, lam = s.x, s.u, (s.lam_g, s.lam_x)
-    opts = dict(FINAL_IPOPT, **(ipopt or {}), **wall_time_option(t_start, time_budget))
-    s = nlp.solve(gx, gu, hard=True, ipopt=opts, progress=progress, label=label)
-    _record(stages, "pulse", 0.0, s, nlp, True)
-    _log(progress, f"{label}: {s.status}, {s.iterations} it, {s.wall_s:.1f} s, loss {nlp.max_altitude_loss(s.x):.3f} m")
-    if not s.success:
-        raise _fail(f"pulse strategy: final stage did not converge ({s.status})", s, stages)
+    s, stages = _soft_then_hard(nlp, nlp.rollout(gu), gu, PULSE_PENALTIES, (3000, 1000), name="pulse", label=label,
+                                ipopt=ipopt, progress=progress, time_budget=time_budget)
     stages[-1]["pulse"] = {"family": candidate["family"], "rate_error": candidate["rate_error"],
                            "params": candidate["params"]}
     return s, stages
