@@ -34,14 +34,14 @@ from .validate import RESIM_FACTOR, validate
 
 #: Initialization strategies: ``auto`` = ``stored`` if a stored guess exists for the problem, else
 #: ``direct`` if the initial state already spins (|Omega_0| >= SPIN_FRACTION |Omega_eq|), else ``pulse``.
-STRATEGIES = ("auto", "stored", "direct", "pulse", "state", "delay")
+STRATEGIES = ("auto", "stored", "direct", "pulse", "homotopy", "state", "delay")
 SPIN_FRACTION = 0.2
 #: Pulse search (:mod:`ocp.pulse`): profiles drawn, seed, and candidates tried per pulse start.
 PULSE_SAMPLES = 8000
 PULSE_SEED = 0
 PULSE_TRIES = 3
 NO_PULSE_MSG = ("pulse search: none of {n} spin-up duty profiles from this state reaches the relaxed-hover rates "
-                "(see docs/ocp-from-hover.md)")
+                "(try --strategy homotopy with a longer --horizon; see docs/ocp-from-hover.md)")
 
 __all__ = [
     "OcpSolverError",
@@ -113,7 +113,31 @@ def _pulse_start(nlp, index, n_starts, progress, time_budget, cache):
     raise exc
 
 
+def _homotopy_start(nlp, progress, time_budget):
+    """Spin-up duty by the gyro-factor homotopy of the rates-only subsystem (:mod:`ocp.spinup`), then the
+    soft and hard stages of :func:`solve_pulse` from it; one time budget for both."""
+    from .spinup import gyro_homotopy
+
+    t0 = time.perf_counter()
+    stages: list = []
+    try:
+        cand = gyro_homotopy(nlp.problem, samples=PULSE_SAMPLES, seed=PULSE_SEED, progress=progress,
+                             time_budget=time_budget, stages=stages)
+    except SolverError as exc:
+        exc.stages = stages
+        raise
+    left = None if time_budget is None else max(time_budget - (time.perf_counter() - t0), 1.0)
+    try:
+        sol, st = solve_pulse(nlp, cand, progress=progress, time_budget=left, label="[homotopy]")
+    except SolverError as exc:
+        exc.stages = stages + getattr(exc, "stages", [])
+        raise
+    return sol, stages + st
+
+
 def _run_strategy(nlp, strategy, progress, time_budget, index=0, n_starts=1, cache=None):
+    if strategy == "homotopy":
+        return _homotopy_start(nlp, progress, time_budget)
     if strategy == "pulse":
         return _pulse_start(nlp, index, n_starts, progress, time_budget, {} if cache is None else cache)
     if strategy == "delay":
@@ -180,9 +204,11 @@ def solve_triple_failure(
         Initial plant state (default: healthy hover trim), e.g. the state at a delayed failure.
     quick : bool
         Coarsest admissible resolution (CI).
-    strategy : {"auto", "stored", "direct", "pulse", "state", "delay"}
+    strategy : {"auto", "stored", "direct", "pulse", "homotopy", "state", "delay"}
         Initialization of the first start (:mod:`ocp.initialization`): ``direct`` (rollout guess, soft
         then hard), ``pulse`` (a searched spin-up duty profile, :mod:`ocp.pulse`, soft then hard),
+        ``homotopy`` (the spin-up of the rates-only subsystem continued in the gyro factor from the paper
+        sign, :mod:`ocp.spinup`, then soft and hard stages like ``pulse``),
         ``state`` / ``delay`` continuation, ``stored`` warm start from an earlier optimum of the same
         problem (:mod:`ocp.store`, soft then hard stage when its grid differs); ``auto`` = stored
         (falling back to the from-scratch choice if it does not converge), else direct for a spinning
@@ -249,7 +275,7 @@ def solve_triple_failure(
         strategy = "stored" if has_guess else scratch
     # starts: the chosen strategy first; pulse starts use different spin-up profiles; then the others
     n_pulse = int(starts) if strategy == "pulse" else 1
-    rest = ("stored", scratch) + tuple(s for s in ("direct", "pulse", "state", "delay") if s != scratch)
+    rest = ("stored", scratch) + tuple(s for s in ("direct", "pulse", "homotopy", "state", "delay") if s != scratch)
     order = [strategy] * n_pulse + [s for s in rest if s != strategy and (s != "stored" or has_guess)]
     pulse_cache: dict = {}
     # only pulse starts: search first, so that nothing found costs no NLP build (a compile)

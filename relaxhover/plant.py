@@ -110,7 +110,7 @@ def rotor_speed_rate(vehicle: Vehicle, w, u):
     return (kt / res) * (u * vb - kt * w) / j - tau / j
 
 
-def body_wrench(vehicle: Vehicle, omega, w, w_dot, gyro_sign: str = "physical"):
+def body_wrench(vehicle: Vehicle, omega, w, w_dot, gyro_sign: str = "physical", sigma=None):
     """Rotor force and moment plus rotational damping in the body frame (paper Eqs. 8-9).
 
     Parameters
@@ -120,13 +120,16 @@ def body_wrench(vehicle: Vehicle, omega, w, w_dot, gyro_sign: str = "physical"):
     w : (n,) rotor speeds, rad/s
     w_dot : (n,) rotor accelerations, rad/s^2 (reaction torque ``-s_i J_i w_dot_i e_z``)
     gyro_sign : {"physical", "paper"}
+    sigma : float or casadi symbol, optional
+        Overrides the gyro factor of ``gyro_sign`` (-1 physical, +1 paper); intermediate or symbolic
+        values serve the gyro-factor homotopy of :mod:`ocp.spinup`.
 
     Returns
     -------
     force_b : (3,) N, FRD
     moment_b : (3,) N m, FRD (about the CG)
     """
-    sigma = gyro_factor(gyro_sign)
+    sigma = gyro_factor(gyro_sign) if sigma is None else sigma
     r = vehicle.rotors
     pos = ca.DM(r.position)
     k = ca.DM(r.thrust_coefficient)

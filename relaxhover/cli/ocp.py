@@ -29,10 +29,12 @@ def register(subparsers):
                    help="control intervals (default: 10 per revolution at the terminal spin rate; >= 8 required)")
     p.add_argument("--objective", default="max-altitude-loss",
                    choices=("max-altitude-loss", "altitude-integral", "position-integral"))
-    p.add_argument("--strategy", default="auto", choices=("auto", "stored", "direct", "pulse", "state", "delay"),
+    p.add_argument("--strategy", default="auto",
+                   choices=("auto", "stored", "direct", "pulse", "homotopy", "state", "delay"),
                    help="initialization: stored warm start of an earlier optimum, direct (rollout guess), pulse "
-                   "(searched spin-up duty profile), continuation in the initial state or in the failure time "
-                   "(auto: stored, else direct for a spinning initial state, else pulse)")
+                   "(searched spin-up duty profile), homotopy (rates-only spin-up continued in the gyro factor "
+                   "from the paper sign; slow, try with a long --horizon), continuation in the initial state or "
+                   "in the failure time (auto: stored, else direct for a spinning initial state, else pulse)")
     p.add_argument("--x0", default=None, metavar="FILE",
                    help="initial plant state (.npy with 13+n numbers, or .npz with key 'state'; e.g. the state "
                    "at a delayed failure); default: the healthy hover trim")

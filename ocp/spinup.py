@@ -1,0 +1,329 @@
+"""Rates-first spin-up, continued in the rotor gyro factor (the ``homotopy`` initialization strategy).
+
+The body-rate dynamics of the plant (Euler's equations with the rotor wrench, paper Eqs. 7-9) do not
+depend on the attitude, velocity or position: the body rates ``Omega_b`` (FRD, rad/s) and the rotor speeds
+(rad/s) form a closed subsystem with the duties as inputs. Integrated with the OCP's own RK4 step on the
+OCP's own grid, its trajectory *is* the rate part of the full plant's rollout under the same duty, so a
+duty that spins this subsystem up to the relaxed-hover rates is a dynamically consistent first guess for
+the full OCP (it typically falls tens of metres with a tilted spin axis; the soft stages of
+:func:`ocp.initialization.solve_pulse` fix that).
+
+From the hover the spin-up is hard for the **physical** gyro sign (``docs/ocp-from-hover.md``: the rotor's
+gyroscopic moment cancels the body precession at a yaw rate the spin-up must cross) and the pulse search
+of :mod:`ocp.pulse` finds no profile, while for the **paper** sign it does. :func:`gyro_homotopy` connects
+the two:
+
+1. a pulse profile of the same problem with the paper sign (gyro factor ``sigma = +1``);
+2. the rates-only least-squares problem on the OCP grid (multiple shooting, exact Hessian, IPOPT):
+   ``min  mean_{t_k >= t_tail} |(Omega_k, w_work,k) - target(sigma)|^2_scaled + mu sum |u_{k+1} - u_k|^2``
+   with the duty in ``[duty_min, duty_max]`` and the failed rotors off from ``t = 0``; ``t_tail =
+   tail_fraction * T``; the target is the blend of the paper and the problem's relaxed hovers;
+3. ``sigma`` walked from +1 to the problem's gyro factor (-1 physical), each stage warm-started
+   (primal and dual) from the last; a stage is accepted when the open-loop rollout of its duty holds the
+   body rates within ``rate_tol`` (rms) of the target over the tail, else it is retried at half the step,
+   down to ``min_step``; then the horizon grows (see :func:`gyro_homotopy`);
+4. the final duty becomes a :class:`~ocp.pulse.PulseCandidate` for ``solve_pulse``.
+
+Measured on minnie (physical sign, hover, rotor 1 left, step 10 ms, 4 RK4 sub-steps): the continuation
+passes ``sigma = -0.1`` with a 4 s horizon (tail from 2 s) and fails at -0.2; with 8 s (tail from 4.8 s)
+it reaches -0.45, with 10 s (tail from 7 s) -0.55: the spin-up takes longer and longer as the rotor's
+gyroscopic moment approaches its physical sign (a tumble, then a slow phase spinning about body x with the
+rotor almost off, then a full-duty burst). See ``docs/ocp-from-hover.md``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import casadi as ca
+import numpy as np
+
+from relaxhover.errors import SolverError
+from relaxhover.plant import Plant, body_wrench, gyro_factor, rotor_speed_rate
+
+from .problem import TripleFailureProblem, state_scale
+from .pulse import PulseCandidate
+
+__all__ = ["RateSpinup", "gyro_homotopy", "rate_ode"]
+
+#: IPOPT options of the rates-only stages.
+RATE_IPOPT = {"max_iter": 600, "tol": 1e-8, "acceptable_tol": 1e-6, "acceptable_iter": 10}
+RATE_WARM = {"warm_start_init_point": "yes", "mu_init": 1e-4, "warm_start_bound_push": 1e-6,
+             "warm_start_mult_bound_push": 1e-6}
+
+
+def rate_ode(problem: TripleFailureProblem) -> ca.Function:
+    """Rate subsystem with the gyro factor as a constant state: ``f(xr[4+n], u_work[m]) -> xr_dot``.
+
+    ``xr = (p, q, r, w_1..w_n, sigma)``: body rates (FRD, rad/s), rotor speeds (rad/s) and the gyro factor
+    ``sigma`` (``-1`` physical, ``+1`` paper; ``sigma_dot = 0``); the failed rotors get duty 0. The right
+    side is the plant's (:class:`relaxhover.plant.Plant`) restricted to these states.
+    """
+    veh = problem.vehicle
+    n = veh.n_rotors
+    xr = ca.SX.sym("xr", 4 + n)
+    uw = ca.SX.sym("u", len(problem.working))
+    om, w, sig = xr[0:3], xr[3:3 + n], xr[3 + n]
+    u = ca.SX.zeros(n)
+    for i, j in enumerate(problem.working):
+        u[j] = uw[i]
+    w_dot = rotor_speed_rate(veh, w, u)
+    _, moment = body_wrench(veh, om, w, w_dot, sigma=sig)
+    inertia = ca.DM(veh.inertia)
+    om_dot = ca.solve(inertia, moment - ca.cross(om, ca.mtimes(inertia, om)))
+    return ca.Function("rate_ode", [xr, uw], [ca.vertcat(om_dot, w_dot, 0)], ["x", "u"], ["xdot"])
+
+
+class RateSpinup:
+    """The rates-only least-squares spin-up NLP of ``problem`` (module docstring, item 2), built once.
+
+    A :class:`~ocp.transcription.Transcription` of :func:`rate_ode` on the OCP's grid and integrator
+    (same ``h``, same RK4 sub-steps; exact block Hessian, interval functions compiled with gcc), the gyro
+    factor fixed through the bound of its constant state at node 0, the target as NLP parameters.
+
+    Parameters
+    ----------
+    problem : TripleFailureProblem
+        Grid, integrator, initial state and working rotors are taken from it.
+    tail_fraction : float
+        The rates are fitted to the target over ``t >= tail_fraction * horizon``.
+    smoothing : float
+        Weight ``mu`` of the duty-rate term.
+    """
+
+    def __init__(self, problem: TripleFailureProblem, tail_fraction: float = 0.6, smoothing: float = 1e-3,
+                 jit: bool = True):
+        from .transcription import Transcription
+
+        if not 0.0 < tail_fraction < 1.0:
+            raise ValueError("tail_fraction must be in (0, 1)")
+        self.problem = pb = problem
+        lay = pb.plant.layout
+        n, m, N = pb.vehicle.n_rotors, len(pb.working), pb.intervals
+        self.n, self.m, self.N = n, m, N
+        sc_full = state_scale(n)
+        self.scale = np.concatenate([sc_full[lay.omega_body], sc_full[lay.rotor_speed], [1.0]])
+        self.x0 = np.concatenate([pb.x0[lay.omega_body], pb.x0[lay.rotor_speed]])
+        self.k_tail = k_tail = min(int(round(tail_fraction * N)), N)
+        rows = [0, 1, 2] + [3 + j for j in pb.working]
+        tsc = ca.DM(self.scale[rows])
+
+        def cost(X, U, E, P, h):
+            err = sum(ca.sumsqr((X[k][rows] - P) / tsc) for k in range(k_tail, N + 1))
+            reg = sum(ca.sumsqr(U[k + 1] - U[k]) for k in range(N - 1))
+            return 100.0 * err / (N + 1 - k_tail) + smoothing * reg
+
+        self.tr = Transcription(rate_ode(pb), pb.horizon, N, pb.substeps, self.scale, cost, n_params=len(rows),
+                                jit=jit)
+        self.duty_bounds = (pb.vehicle.motor.duty_min, pb.vehicle.motor.duty_max)
+        self._roll = self.tr._fdyn.mapaccum(N)
+
+    def rollout(self, u, sigma: float) -> np.ndarray:
+        """Rate-subsystem trajectory ``(4+n, N+1)`` (last row sigma) under the working duties ``u`` (m, N)."""
+        x0 = np.concatenate([self.x0, [sigma]]) / self.scale
+        xs = np.array(self._roll(x0, u, self.tr.h))
+        return np.hstack([x0[:, None], xs]) * self.scale[:, None]
+
+    def tail_rms(self, xr, target) -> float:
+        """RMS of the body-rate error (rad/s) over the fitted tail."""
+        e = xr[0:3, self.k_tail:] - np.asarray(target)[0:3, None]
+        return float(np.sqrt(np.mean(e**2)))
+
+    def solve(self, sigma: float, target, xr, u, lam=None, ipopt=None) -> dict:
+        """One stage: fit the tail to ``target`` (Omega and working rotor speeds) at gyro factor ``sigma``.
+
+        Returns a dict with ``success`` (IPOPT converged), ``status``, ``iterations``, ``wall_s``, ``xr``,
+        ``u``, ``tail_rms`` (rad/s) and ``lam`` (for the next warm start)."""
+        tr, N, nr = self.tr, self.N, 4 + self.n
+        xr = np.array(xr, float)
+        xr[-1] = sigma
+        lbx = np.full((nr, N + 1), -np.inf)
+        ubx = np.full((nr, N + 1), np.inf)
+        # the initial state and the gyro factor fixed at node 0; the constant-state dynamics carry sigma on
+        # (fixing it at every node would leave defect rows without free variables)
+        lbx[:, 0] = ubx[:, 0] = np.concatenate([self.x0, [sigma]])
+        lbw, ubw = tr.bounds(lbx, ubx, np.full(self.m, self.duty_bounds[0]), np.full(self.m, self.duty_bounds[1]))
+        opts = dict(RATE_IPOPT, **(ipopt or {}))
+        kw = {}
+        if lam is not None:
+            opts.update(RATE_WARM)
+            kw = {"lam_g0": lam[0], "lam_x0": lam[1]}
+        s = tr.solve(tr.pack(xr, u), lbw, ubw, [], [], p=np.asarray(target, float), ipopt_options=opts,
+                     label="[homotopy]", **kw)
+        return {"success": s.success, "status": s.status, "iterations": s.iterations, "wall_s": s.wall_s,
+                "xr": s.x, "u": s.u, "tail_rms": self.tail_rms(s.x, target), "lam": (s.lam_g, s.lam_x)}
+
+
+def _paper_problem(problem: TripleFailureProblem) -> TripleFailureProblem:
+    from relaxhover.equilibrium import solve_equilibrium
+
+    eq = solve_equilibrium(problem.vehicle, failed=problem.failed, gyro_sign="paper")
+    if not eq.exists or not eq.feasible:
+        raise SolverError("homotopy strategy: no relaxed hover with the paper gyro sign to start from")
+    return dataclasses.replace(problem, plant=Plant(problem.vehicle, gyro_sign="paper"), equilibrium=eq)
+
+
+def _target(eq, working) -> np.ndarray:
+    return np.concatenate([np.asarray(eq.omega_body, float), np.asarray(eq.rotor_speed, float)[list(working)]])
+
+
+def _truncated(problem: TripleFailureProblem, n: int) -> TripleFailureProblem:
+    """The first ``n`` intervals of ``problem`` (same step ``h``) as a problem of its own."""
+    if n == problem.intervals:
+        return problem
+    return dataclasses.replace(problem, horizon=n * problem.h, intervals=int(n))
+
+
+def gyro_homotopy(problem: TripleFailureProblem, tail_fraction: float = 0.7, rate_tol: float = 1.0,
+                  first_step: float = 0.1, min_step: float = 1.0 / 64, first_horizon: float = 6.0,
+                  horizon_step: float = 2.0, samples: int = 8000, seed: int = 0, progress=None,
+                  time_budget: float | None = None, stages: list | None = None) -> PulseCandidate:
+    """Spin-up duty of ``problem`` by the rates-first gyro-factor homotopy (module docstring).
+
+    The continuation starts on the first ``first_horizon`` seconds of the problem's grid (a short
+    horizon keeps the chaotic tumble of the first stages tractable). When it stalls, the horizon grows by
+    ``horizon_step`` (up to the problem's): the last converged duty is extended with the relaxed-hover
+    duty (so it still holds the rates over the later tail) and the walk in ``sigma`` resumes.
+
+    Parameters
+    ----------
+    problem : TripleFailureProblem
+    tail_fraction : float
+        The body rates must sit at the relaxed hover's from ``tail_fraction * horizon`` on.
+    rate_tol : float
+        A stage is accepted when the body-rate rms over the tail is at most this (rad/s).
+    first_step, min_step : float
+        Initial and smallest step in the gyro factor.
+    first_horizon, horizon_step : float
+        Horizon ladder, s.
+    samples, seed : int
+        Pulse search of the paper-sign start (:func:`ocp.pulse.pulse_candidates`).
+    time_budget : float, optional
+        Wall-time cap (s) of the whole continuation (IPOPT ``max_wall_time`` per stage).
+    stages : list, optional
+        Receives one record per stage (``kind="gyro"``, ``value=sigma``, ``horizon``).
+
+    Returns
+    -------
+    PulseCandidate
+        ``duty`` (working rotors, on the OCP grid), ``family="gyro-homotopy"``, ``rate_error`` (rad/s,
+        |Omega(T) - Omega_eq|), ``params`` (the sigma path and the horizons used).
+
+    Raises
+    ------
+    SolverError
+        No paper-sign pulse profile, or the continuation stalls at the full horizon (the message says at
+        which sigma).
+    """
+    from .pulse import pulse_candidates
+
+    stages = [] if stages is None else stages
+    t_start = time.perf_counter()
+    sigma_end = gyro_factor(problem.plant.gyro_sign)
+    h, n_full = problem.h, problem.intervals
+    ladder = [min(n_full, int(round(first_horizon / h)))]
+    while ladder[-1] < n_full:
+        ladder.append(min(n_full, ladder[-1] + max(1, int(round(horizon_step / h)))))
+    level = 0
+    pb = _truncated(problem, ladder[0])
+    paper = _paper_problem(pb)
+    cands = pulse_candidates(paper, samples=samples, seed=seed, max_keep=3, progress=progress)
+    if not cands:
+        raise SolverError(f"homotopy strategy: no paper-sign spin-up profile among {samples} pulse profiles")
+    rs = RateSpinup(pb, tail_fraction=tail_fraction)
+    t_paper, t_end = _target(paper.equilibrium, problem.working), _target(problem.equilibrium, problem.working)
+    u_eq = np.asarray(problem.equilibrium.duty, float)[list(problem.working)]
+
+    def target(sig):
+        a = 0.0 if sigma_end == 1.0 else (1.0 - sig) / (1.0 - sigma_end)
+        return (1 - a) * t_paper + a * t_end
+
+    def budget():
+        if time_budget is None:
+            return {}
+        left = time_budget - (time.perf_counter() - t_start)
+        if left <= 1.0:
+            raise SolverError(f"homotopy strategy: time budget of {time_budget:.0f} s spent at sigma {cur_sig:+.3f}")
+        return {"max_wall_time": float(15.0 * np.ceil(left / 15.0))}
+
+    def record(sig, status, ok, it, wall, rms):
+        stages.append({"kind": "gyro", "value": float(sig), "hard": False, "status": status, "success": bool(ok),
+                       "iterations": int(it), "wall_s": round(wall, 3), "tail_rate_rms": float(rms),
+                       "horizon": round(pb.horizon, 4)})
+        if progress is not None:
+            progress(f"[homotopy sigma={sig:+.3f} T={pb.horizon:.2f} s] {status}, {it} it, {wall:.1f} s, "
+                     f"tail rate rms {rms:.3f} rad/s")
+
+    def run(sig, xr, u, lam):
+        # a stage is judged by the open-loop rollout of its duty (dynamically consistent by construction),
+        # so an iterate that holds the rates although IPOPT stopped early still serves as a guess
+        r = rs.solve(sig, target(sig), xr, u, lam=lam, ipopt=budget())
+        roll = rs.rollout(r["u"], sig)
+        rms = rs.tail_rms(roll, target(sig))
+        ok = bool(np.isfinite(rms) and rms <= rate_tol)
+        record(sig, r["status"], ok, r["iterations"], r["wall_s"], rms)
+        r.update(xr=roll, tail_rms=rms, lam=r["lam"] if r["success"] else None)
+        return ok, r
+
+    cur_sig = 1.0
+    cur = None
+    for cand in cands:  # the first paper-sign profile whose rates reach the relaxed hover's over the tail
+        u0 = np.asarray(cand["duty"], float)
+        xr0 = rs.rollout(u0, 1.0)
+        rms0 = rs.tail_rms(xr0, t_paper)
+        if rms0 <= rate_tol:
+            cur = {"xr": xr0, "u": u0, "lam": None}
+            record(1.0, "pulse profile", True, 0, 0.0, rms0)
+            break
+        ok, r = run(1.0, xr0, u0, None)
+        if ok:
+            cur = r
+            break
+    if cur is None:
+        raise SolverError(f"homotopy strategy: no paper-sign spin-up profile of {samples} holds the relaxed-hover "
+                          f"rates over the tail (t >= {tail_fraction * pb.horizon:.2f} s)")
+    path = [1.0]
+    step = first_step
+    while True:
+        if cur_sig > sigma_end:
+            sig = max(sigma_end, cur_sig - step)
+            ok, r = run(sig, cur["xr"], cur["u"], cur["lam"])
+            if ok:
+                cur, cur_sig = r, sig
+                path.append(sig)
+                step = min(first_step, 1.5 * step)
+                continue
+            step /= 2
+            if step >= min_step:
+                continue
+            if level == len(ladder) - 1:
+                raise SolverError(
+                    f"homotopy strategy: the rates-only spin-up stalls at gyro factor {sig:+.3f} (last converged "
+                    f"{cur_sig:+.3f}, tail rate rms {r['tail_rms']:.2f} rad/s) with the rates held from "
+                    f"t = {tail_fraction * problem.horizon:.2f} s; a longer --horizon may help")
+        elif level == len(ladder) - 1:
+            break
+        # extend the horizon: the converged duty, then the relaxed-hover duty
+        level += 1
+        pb = _truncated(problem, ladder[level])
+        rs = RateSpinup(pb, tail_fraction=tail_fraction)
+        u = np.hstack([cur["u"], np.tile(u_eq[:, None], (1, ladder[level] - cur["u"].shape[1]))])
+        xr = rs.rollout(u, cur_sig)
+        rms = rs.tail_rms(xr, target(cur_sig))
+        cur = {"xr": xr, "u": u, "lam": None}
+        record(cur_sig, "horizon extended", rms <= rate_tol, 0, 0.0, rms)
+        # re-solve at the same sigma on the longer horizon: a converged point with multipliers to warm-start from
+        ok, r = run(cur_sig, xr, u, None)
+        if ok:
+            cur = r
+        elif rms > rate_tol:
+            raise SolverError(f"homotopy strategy: extending the horizon to {pb.horizon:.2f} s lost the "
+                              f"spin-up at gyro factor {cur_sig:+.3f}")
+        step = first_step / 2
+    om_T = cur["xr"][0:3, -1]
+    err = float(np.linalg.norm(om_T - np.asarray(problem.equilibrium.omega_body)))
+    return PulseCandidate(duty=cur["u"], dt=problem.h, rate_error=err, family="gyro-homotopy",
+                          params={"sigma_path": [round(s_, 4) for s_ in path], "tail_fraction": tail_fraction,
+                                  "horizons_s": [round(n * h, 3) for n in ladder[: level + 1]],
+                                  "paper_profile": cand["params"]})
