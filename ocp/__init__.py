@@ -14,7 +14,8 @@ optimum converges in 10-30 s and loses no altitude (the passive controller loses
 state). From the non-spinning hover trim (the simultaneous failure) the ``pulse`` strategy converges for
 the paper gyro sign (5.24 m at Gamma = 1e-3, 3.94 m at Gamma = 0.0019, a few minutes from scratch,
 ~15 s from the bundled warm start); for the physical sign its search finds no spin-up profile and no
-optimum is known (``docs/ocp-from-hover.md``). A non-converged solve raises :class:`OcpSolverError`,
+optimum is known; the ``homotopy`` strategy (:mod:`ocp.spinup`) stalls near gyro factor -0.3 with the 6 s
+horizon (``docs/ocp-from-hover.md``). A non-converged solve raises :class:`OcpSolverError`,
 never a result.
 """
 

@@ -17,6 +17,9 @@ terminal weights :data:`PULSE_PENALTIES`, each warm-started from the last, then 
 (:func:`solve_pulse`). For minnie with the paper gyro sign this converges from the hover; with the
 physical sign the search finds no profile (see ``docs/ocp-from-hover.md``).
 
+``homotopy`` (:mod:`ocp.spinup`, driven from :mod:`ocp`): the spin-up duty of the rates-only
+subsystem continued in the gyro factor from the paper sign, then :func:`solve_pulse` from it.
+
 ``delay``: continuation in the failure time. Stage ``t_f`` solves the same OCP except that the failed
 rotors keep working (duty in ``[0, duty_max]``, or ramped down from their initial duty with
 ``ramp=True``) until ``t_f``; ``t_f`` goes from T (no failure within the horizon; first guess

@@ -213,8 +213,8 @@ def gyro_homotopy(problem: TripleFailureProblem, tail_fraction: float = 0.7, rat
     Raises
     ------
     SolverError
-        No paper-sign pulse profile, or the continuation stalls at the full horizon (the message says at
-        which sigma).
+        No paper-sign pulse profile, or the continuation from every profile (up to 3) stalls at the full
+        horizon (the message says at which sigma).
     """
     from .pulse import pulse_candidates
 
@@ -225,13 +225,12 @@ def gyro_homotopy(problem: TripleFailureProblem, tail_fraction: float = 0.7, rat
     ladder = [min(n_full, int(round(first_horizon / h)))]
     while ladder[-1] < n_full:
         ladder.append(min(n_full, ladder[-1] + max(1, int(round(horizon_step / h)))))
-    level = 0
     pb = _truncated(problem, ladder[0])
     paper = _paper_problem(pb)
     cands = pulse_candidates(paper, samples=samples, seed=seed, max_keep=3, progress=progress)
     if not cands:
         raise SolverError(f"homotopy strategy: no paper-sign spin-up profile among {samples} pulse profiles")
-    rs = RateSpinup(pb, tail_fraction=tail_fraction)
+    rs = RateSpinup(pb, tail_fraction=tail_fraction)  # level-0 NLP, shared by the profiles
     t_paper, t_end = _target(paper.equilibrium, problem.working), _target(problem.equilibrium, problem.working)
     u_eq = np.asarray(problem.equilibrium.duty, float)[list(problem.working)]
 
@@ -266,64 +265,74 @@ def gyro_homotopy(problem: TripleFailureProblem, tail_fraction: float = 0.7, rat
         r.update(xr=roll, tail_rms=rms, lam=r["lam"] if r["success"] else None)
         return ok, r
 
-    cur_sig = 1.0
-    cur = None
-    for cand in cands:  # the first paper-sign profile whose rates reach the relaxed hover's over the tail
+    rs0 = rs
+    stalls = []
+    for k, cand in enumerate(cands):  # each paper-sign profile in turn until one walk reaches sigma_end
+        level, pb, rs = 0, _truncated(problem, ladder[0]), rs0
+        cur_sig = 1.0
         u0 = np.asarray(cand["duty"], float)
         xr0 = rs.rollout(u0, 1.0)
         rms0 = rs.tail_rms(xr0, t_paper)
+        cur = None
         if rms0 <= rate_tol:
             cur = {"xr": xr0, "u": u0, "lam": None}
             record(1.0, "pulse profile", True, 0, 0.0, rms0)
-            break
-        ok, r = run(1.0, xr0, u0, None)
-        if ok:
-            cur = r
-            break
-    if cur is None:
-        raise SolverError(f"homotopy strategy: no paper-sign spin-up profile of {samples} holds the relaxed-hover "
-                          f"rates over the tail (t >= {tail_fraction * pb.horizon:.2f} s)")
-    path = [1.0]
-    step = first_step
-    while True:
-        if cur_sig > sigma_end:
-            sig = max(sigma_end, cur_sig - step)
-            ok, r = run(sig, cur["xr"], cur["u"], cur["lam"])
-            if ok:
-                cur, cur_sig = r, sig
-                path.append(sig)
-                step = min(first_step, 1.5 * step)
-                continue
-            step /= 2
-            if step >= min_step:
-                continue
-            if level == len(ladder) - 1:
-                raise SolverError(
-                    f"homotopy strategy: the rates-only spin-up stalls at gyro factor {sig:+.3f} (last converged "
-                    f"{cur_sig:+.3f}, tail rate rms {r['tail_rms']:.2f} rad/s) with the rates held from "
-                    f"t = {tail_fraction * problem.horizon:.2f} s; a longer --horizon may help")
-        elif level == len(ladder) - 1:
-            break
-        # extend the horizon: the converged duty, then the relaxed-hover duty
-        level += 1
-        pb = _truncated(problem, ladder[level])
-        rs = RateSpinup(pb, tail_fraction=tail_fraction)
-        u = np.hstack([cur["u"], np.tile(u_eq[:, None], (1, ladder[level] - cur["u"].shape[1]))])
-        xr = rs.rollout(u, cur_sig)
-        rms = rs.tail_rms(xr, target(cur_sig))
-        cur = {"xr": xr, "u": u, "lam": None}
-        record(cur_sig, "horizon extended", rms <= rate_tol, 0, 0.0, rms)
-        # re-solve at the same sigma on the longer horizon: a converged point with multipliers to warm-start from
-        ok, r = run(cur_sig, xr, u, None)
-        if ok:
-            cur = r
-        elif rms > rate_tol:
-            raise SolverError(f"homotopy strategy: extending the horizon to {pb.horizon:.2f} s lost the "
-                              f"spin-up at gyro factor {cur_sig:+.3f}")
-        step = first_step / 2
-    om_T = cur["xr"][0:3, -1]
-    err = float(np.linalg.norm(om_T - np.asarray(problem.equilibrium.omega_body)))
-    return PulseCandidate(duty=cur["u"], dt=problem.h, rate_error=err, family="gyro-homotopy",
-                          params={"sigma_path": [round(s_, 4) for s_ in path], "tail_fraction": tail_fraction,
-                                  "horizons_s": [round(n * h, 3) for n in ladder[: level + 1]],
-                                  "paper_profile": cand["params"]})
+        else:
+            ok, r = run(1.0, xr0, u0, None)
+            cur = r if ok else None
+        if cur is None:
+            stalls.append(f"profile {k + 1}: its rates do not hold the relaxed hover's over the tail")
+            continue
+        path = [1.0]
+        step = first_step
+        try:
+            while True:
+                if cur_sig > sigma_end:
+                    sig = max(sigma_end, cur_sig - step)
+                    ok, r = run(sig, cur["xr"], cur["u"], cur["lam"])
+                    if ok:
+                        cur, cur_sig = r, sig
+                        path.append(sig)
+                        step = min(first_step, 1.5 * step)
+                        continue
+                    step /= 2
+                    if step >= min_step:
+                        continue
+                    if level == len(ladder) - 1:
+                        raise _Stall(f"profile {k + 1} stalls at gyro factor {sig:+.3f} (last converged "
+                                     f"{cur_sig:+.3f}, tail rate rms {r['tail_rms']:.2f} rad/s)")
+                elif level == len(ladder) - 1:
+                    break
+                # extend the horizon: the converged duty, then the relaxed-hover duty
+                level += 1
+                pb = _truncated(problem, ladder[level])
+                rs = RateSpinup(pb, tail_fraction=tail_fraction)
+                u = np.hstack([cur["u"], np.tile(u_eq[:, None], (1, ladder[level] - cur["u"].shape[1]))])
+                xr = rs.rollout(u, cur_sig)
+                rms = rs.tail_rms(xr, target(cur_sig))
+                cur = {"xr": xr, "u": u, "lam": None}
+                record(cur_sig, "horizon extended", rms <= rate_tol, 0, 0.0, rms)
+                # re-solve at the same sigma on the longer horizon: a converged point with multipliers
+                ok, r = run(cur_sig, xr, u, None)
+                if ok:
+                    cur = r
+                elif rms > rate_tol:
+                    raise _Stall(f"profile {k + 1}: extending the horizon to {pb.horizon:.2f} s lost the spin-up "
+                                 f"at gyro factor {cur_sig:+.3f}")
+                step = first_step / 2
+        except _Stall as exc:
+            stalls.append(str(exc))
+            continue
+        om_T = cur["xr"][0:3, -1]
+        err = float(np.linalg.norm(om_T - np.asarray(problem.equilibrium.omega_body)))
+        return PulseCandidate(duty=cur["u"], dt=problem.h, rate_error=err, family="gyro-homotopy",
+                              params={"sigma_path": [round(s_, 4) for s_ in path], "tail_fraction": tail_fraction,
+                                      "horizons_s": [round(n * h, 3) for n in ladder[: level + 1]],
+                                      "paper_profile": cand["params"]})
+    raise SolverError(f"homotopy strategy: the rates-only spin-up stalls with the rates held from "
+                      f"t = {tail_fraction * problem.horizon:.2f} s ({'; '.join(stalls)}); a longer --horizon "
+                      f"may help")
+
+
+class _Stall(Exception):
+    """One profile's walk in the gyro factor stopped (message: where)."""

@@ -98,7 +98,7 @@ def test_homotopy_reports_where_it_stalls():
 
     pb = make_problem(VEH, horizon=6.0, substeps=2, gyro_sign="physical", intervals_per_rev=8)
     stages = []
-    with pytest.raises(SolverError, match="stalls at gyro factor"):
-        gyro_homotopy(pb, tail_fraction=0.7, stages=stages, min_step=1.0 / 16)
+    with pytest.raises(SolverError, match="spin-up stalls .*profile 1"):
+        gyro_homotopy(pb, tail_fraction=0.7, stages=stages, min_step=1.0 / 8)
     ok = [s["value"] for s in stages if s["success"]]
     assert ok[0] == 1.0 and min(ok) < 1.0
