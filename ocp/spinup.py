@@ -26,9 +26,10 @@ the two:
 
 Measured on minnie (physical sign, hover, rotor 1 left, step 10 ms, 4 RK4 sub-steps): the continuation
 passes ``sigma = -0.1`` with a 4 s horizon (tail from 2 s) and fails at -0.2; with 8 s (tail from 4.8 s)
-it reaches -0.45, with 10 s (tail from 7 s) -0.55: the spin-up takes longer and longer as the rotor's
-gyroscopic moment approaches its physical sign (a tumble, then a slow phase spinning about body x with the
-rotor almost off, then a full-duty burst). See ``docs/ocp-from-hover.md``.
+it reaches -0.45, with 10 s (tail from 7 s) -0.55: the spin-up takes longer as the rotor's gyroscopic
+moment approaches its physical sign (a tumble, then a slow phase spinning about body x with the rotor
+almost off, then a full-duty burst). This module on the quick OCP grid (14 ms, 8 sub-steps): -0.3 with
+6 s, -0.4 with 10-16 s; no physical-sign spin-up found. See ``docs/ocp-from-hover.md``.
 """
 
 from __future__ import annotations
