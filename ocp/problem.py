@@ -132,6 +132,13 @@ class TripleFailureProblem:
     def h(self) -> float:
         return self.horizon / self.intervals
 
+    def full_duty(self, u_working):
+        """Symbolic duty of all rotors from the working rotors' (failed rotors at 0)."""
+        u = ca.SX.zeros(self.vehicle.n_rotors) if isinstance(u_working, ca.SX) else ca.MX.zeros(self.vehicle.n_rotors)
+        for i, j in enumerate(self.working):
+            u[j] = u_working[i]
+        return u
+
     @property
     def n_terminal(self) -> int:
         return 3 + len(self.working) + 3 + 1

@@ -82,10 +82,7 @@ def pulse_candidates(problem: TripleFailureProblem, samples: int = 4000, seed: i
     n_steps, dt = problem.intervals, problem.h
     x = ca.SX.sym("x", pl.nx)
     uw = ca.SX.sym("u", n_work)
-    u_full = ca.SX.zeros(pl.n_rotors)
-    for i, j in enumerate(working):
-        u_full[j] = uw[i]
-    step = ca.Function("pulse_step", [x, uw], [pl.rk4(dt, problem.substeps)(x, u_full)])
+    step = ca.Function("pulse_step", [x, uw], [pl.rk4(dt, problem.substeps)(x, problem.full_duty(uw))])
     if jit:
         from relaxhover.simulate import compile_function
 

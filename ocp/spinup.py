@@ -41,8 +41,9 @@ import casadi as ca
 import numpy as np
 
 from relaxhover.errors import SolverError
-from relaxhover.plant import Plant, body_wrench, gyro_factor, rotor_speed_rate
+from relaxhover.plant import Plant, gyro_factor, rotational_dynamics
 
+from .initialization import wall_time_option
 from .problem import TripleFailureProblem, state_scale
 from .pulse import PulseCandidate
 
@@ -65,14 +66,7 @@ def rate_ode(problem: TripleFailureProblem) -> ca.Function:
     n = veh.n_rotors
     xr = ca.SX.sym("xr", 4 + n)
     uw = ca.SX.sym("u", len(problem.working))
-    om, w, sig = xr[0:3], xr[3:3 + n], xr[3 + n]
-    u = ca.SX.zeros(n)
-    for i, j in enumerate(problem.working):
-        u[j] = uw[i]
-    w_dot = rotor_speed_rate(veh, w, u)
-    _, moment = body_wrench(veh, om, w, w_dot, sigma=sig)
-    inertia = ca.DM(veh.inertia)
-    om_dot = ca.solve(inertia, moment - ca.cross(om, ca.mtimes(inertia, om)))
+    om_dot, w_dot, _ = rotational_dynamics(veh, xr[0:3], xr[3:3 + n], problem.full_duty(uw), sigma=xr[3 + n])
     return ca.Function("rate_ode", [xr, uw], [ca.vertcat(om_dot, w_dot, 0)], ["x", "u"], ["xdot"])
 
 
@@ -135,7 +129,7 @@ class RateSpinup:
         """One stage: fit the tail to ``target`` (Omega and working rotor speeds) at gyro factor ``sigma``.
 
         Returns a dict with ``success`` (IPOPT converged), ``status``, ``iterations``, ``wall_s``, ``xr``,
-        ``u``, ``tail_rms`` (rad/s) and ``lam`` (for the next warm start)."""
+        ``u`` and ``lam`` (for the next warm start)."""
         tr, N, nr = self.tr, self.N, 4 + self.n
         xr = np.array(xr, float)
         xr[-1] = sigma
@@ -153,7 +147,7 @@ class RateSpinup:
         s = tr.solve(tr.pack(xr, u), lbw, ubw, [], [], p=np.asarray(target, float), ipopt_options=opts,
                      label="[homotopy]", **kw)
         return {"success": s.success, "status": s.status, "iterations": s.iterations, "wall_s": s.wall_s,
-                "xr": s.x, "u": s.u, "tail_rms": self.tail_rms(s.x, target), "lam": (s.lam_g, s.lam_x)}
+                "xr": s.x, "u": s.u, "lam": (s.lam_g, s.lam_x)}
 
 
 def _paper_problem(problem: TripleFailureProblem) -> TripleFailureProblem:
@@ -231,7 +225,7 @@ def gyro_homotopy(problem: TripleFailureProblem, tail_fraction: float = 0.7, rat
     cands = pulse_candidates(paper, samples=samples, seed=seed, max_keep=3, progress=progress)
     if not cands:
         raise SolverError(f"homotopy strategy: no paper-sign spin-up profile among {samples} pulse profiles")
-    rs = RateSpinup(pb, tail_fraction=tail_fraction)  # level-0 NLP, shared by the profiles
+    rs0 = RateSpinup(pb, tail_fraction=tail_fraction)  # level-0 NLP, shared by the profiles
     t_paper, t_end = _target(paper.equilibrium, problem.working), _target(problem.equilibrium, problem.working)
     u_eq = np.asarray(problem.equilibrium.duty, float)[list(problem.working)]
 
@@ -240,12 +234,9 @@ def gyro_homotopy(problem: TripleFailureProblem, tail_fraction: float = 0.7, rat
         return (1 - a) * t_paper + a * t_end
 
     def budget():
-        if time_budget is None:
-            return {}
-        left = time_budget - (time.perf_counter() - t_start)
-        if left <= 1.0:
+        if time_budget is not None and time_budget - (time.perf_counter() - t_start) <= 1.0:
             raise SolverError(f"homotopy strategy: time budget of {time_budget:.0f} s spent at sigma {cur_sig:+.3f}")
-        return {"max_wall_time": float(15.0 * np.ceil(left / 15.0))}
+        return wall_time_option(t_start, time_budget)
 
     def record(sig, status, ok, it, wall, rms):
         stages.append({"kind": "gyro", "value": float(sig), "hard": False, "status": status, "success": bool(ok),
@@ -266,7 +257,6 @@ def gyro_homotopy(problem: TripleFailureProblem, tail_fraction: float = 0.7, rat
         r.update(xr=roll, tail_rms=rms, lam=r["lam"] if r["success"] else None)
         return ok, r
 
-    rs0 = rs
     stalls = []
     for k, cand in enumerate(cands):  # each paper-sign profile in turn until one walk reaches sigma_end
         level, pb, rs = 0, _truncated(problem, ladder[0]), rs0

@@ -50,6 +50,7 @@ __all__ = [
     "gyro_factor",
     "rotor_speed_rate",
     "body_wrench",
+    "rotational_dynamics",
     "steady_duty",
 ]
 
@@ -149,6 +150,35 @@ def body_wrench(vehicle: Vehicle, omega, w, w_dot, gyro_sign: str = "physical", 
     return force, moment
 
 
+def rotational_dynamics(vehicle: Vehicle, omega, w, u, gyro_sign: str = "physical", sigma=None):
+    """Euler's equations with the rotor wrench, and the motor law (paper Eqs. 7-9).
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+    omega : (3,) body rates, rad/s (FRD)
+    w : (n,) rotor speeds, rad/s
+    u : (n,) duty cycles
+    gyro_sign, sigma : see :func:`body_wrench`
+
+    Returns
+    -------
+    omega_dot : (3,) rad/s^2, FRD
+    w_dot : (n,) rad/s^2
+    force_b : (3,) N, FRD (rotor force, for the translational equations)
+
+    Notes
+    -----
+    None of these depend on the attitude, velocity or position: body rates and rotor speeds form a
+    closed subsystem (used by :mod:`ocp.spinup`).
+    """
+    w_dot = rotor_speed_rate(vehicle, w, u)
+    force, moment = body_wrench(vehicle, omega, w, w_dot, gyro_sign, sigma=sigma)
+    inertia = ca.DM(vehicle.inertia)
+    omega_dot = ca.solve(inertia, moment - ca.cross(omega, ca.mtimes(inertia, omega)))
+    return omega_dot, w_dot, force
+
+
 def steady_duty(vehicle: Vehicle, w) -> np.ndarray:
     """Duty cycle that holds rotor speed ``w`` (rad/s) constant (Eq. 7 with w_dot = 0)."""
     m = vehicle.motor
@@ -201,10 +231,7 @@ class Plant:
         om = x[lay.omega_body]
         q = x[lay.quaternion_bg]
         w = x[lay.rotor_speed]
-        w_dot = rotor_speed_rate(veh, w, u)
-        force, moment = body_wrench(veh, om, w, w_dot, self.gyro_sign)
-        inertia = ca.DM(veh.inertia)
-        om_dot = ca.solve(inertia, moment - ca.cross(om, ca.mtimes(inertia, om)))
+        om_dot, w_dot, force = rotational_dynamics(veh, om, w, u, self.gyro_sign)
         m_bg = dcm_from_quat(q)
         v_dot = force / veh.mass + ca.mtimes(m_bg, ca.vertcat(0, 0, veh.gravity)) - ca.cross(om, v)
         qn = q / ca.norm_2(q)
