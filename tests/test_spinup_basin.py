@@ -1,0 +1,109 @@
+"""Tests of analysis.spinup_basin: closed forms against the plant, an invariant, the measured basin."""
+
+import dataclasses
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from analysis.spinup_basin import (
+    SpinupBasin,
+    polhode_ratio,
+    precession_frequency,
+    quasi_static_speed,
+    spinup_basin,
+)
+from relaxhover.errors import InputError
+from relaxhover.plant import rotational_dynamics
+from relaxhover.vehicle import load_vehicle
+
+
+@pytest.fixture(scope="module")
+def symmetric():
+    """minnie with a diagonal inertia, I_xx = I_yy, and no damping: the closed forms are then exact."""
+    v = load_vehicle("minnie")
+    return dataclasses.replace(v, inertia=np.diag([1.05e-3, 1.05e-3, 1.75e-3]), rotational_damping=np.zeros(3))
+
+
+def _rates_jacobian(veh, omega, w, sigma):
+    om = ca.SX.sym("om", 3)
+    od, _, _ = rotational_dynamics(veh, om, ca.DM(w), ca.DM.zeros(len(w)), sigma=sigma)
+    f = ca.Function("f", [om], [od, ca.jacobian(od, om)])
+    val, jac = f(np.asarray(omega, float))
+    return np.array(val).ravel(), np.array(jac)
+
+
+@pytest.mark.parametrize("sigma", [-1.0, 1.0])
+def test_precession_frequency_is_the_plant_jacobian(symmetric, sigma):
+    # with diagonal inertia and no damping, dp_dot/dq = -nu_x and dq_dot/dp = nu_y exactly
+    w = np.array([1500.0, 300.0, 0.0, 800.0])
+    omega = [3.0, -2.0, -7.0]
+    _, jac = _rates_jacobian(symmetric, omega, w, sigma)
+    nu_x, nu_y = precession_frequency(symmetric, omega, w, sigma)
+    np.testing.assert_allclose([jac[0, 1], jac[1, 0]], [-nu_x, nu_y], rtol=1e-12)
+
+
+@pytest.mark.parametrize("sigma", [-1.0, 1.0])
+@pytest.mark.parametrize("r", [-2.0, -10.0, -40.0])
+def test_quasi_static_speed_gives_the_forced_amplitude(symmetric, sigma, r):
+    # oracle: the (p, q) at which the plant's p_dot = q_dot = 0 (linear in p, q for fixed r and w)
+    amp = 25.0
+    w1 = float(quasi_static_speed(symmetric, 0, r, amp, sigma))
+    assert w1 > 0
+    w = np.array([w1, 0.0, 0.0, 0.0])
+    val, jac = _rates_jacobian(symmetric, [0.0, 0.0, r], w, sigma)
+    pq = np.linalg.solve(jac[:2, :2], -val[:2])
+    np.testing.assert_allclose(np.hypot(*pq), amp, rtol=1e-9)
+    # and the CasADi path gives the same number
+    rs = ca.SX.sym("r")
+    fq = ca.Function("fq", [rs], [quasi_static_speed(symmetric, 0, rs, amp, sigma)])
+    np.testing.assert_allclose(float(fq(r)), w1, rtol=1e-14)
+
+
+def test_quasi_static_speed_is_zero_on_the_wrong_side(symmetric):
+    assert quasi_static_speed(symmetric, 0, 3.0, 25.0, -1.0) == 0.0
+
+
+def test_polhode_ratio_closed_forms_and_invariance(symmetric):
+    v = load_vehicle("minnie")
+    iv = np.diag(v.inertia)  # minnie: I_yy < I_xx < I_zz (products ~1 % are neglected below)
+    i_mid = np.sort(np.linalg.eigvalsh(v.inertia))[1]
+    diag = dataclasses.replace(v, inertia=np.diag(iv), rotational_damping=np.zeros(3))
+    np.testing.assert_allclose(polhode_ratio(diag, [0, 0, -5.0]), iv[0] / iv[2], rtol=1e-12)  # major axis
+    np.testing.assert_allclose(polhode_ratio(diag, [0, 5.0, 0]), iv[0] / iv[1], rtol=1e-12)  # minor axis
+    np.testing.assert_allclose(polhode_ratio(v, [0, 0, -5.0]) * v.inertia[2, 2] / i_mid, 1.0, rtol=1e-3)
+    # torque-free (rotors stopped, no damping): E and |L| are conserved, so is the ratio, along a tumble
+    om, w = ca.SX.sym("om", 3), ca.DM.zeros(4)
+    od, _, _ = rotational_dynamics(diag, om, w, w, sigma=-1.0)
+    f = ca.Function("f", [om], [od])
+    dt, x = 1e-4, np.array([20.0, 15.0, -3.0])
+    start, r0 = x.copy(), polhode_ratio(diag, x)
+    ratios = []
+    for _ in range(2000):
+        k1 = np.array(f(x)).ravel()
+        k2 = np.array(f(x + dt / 2 * k1)).ravel()
+        k3 = np.array(f(x + dt / 2 * k2)).ravel()
+        k4 = np.array(f(x + dt * k3)).ravel()
+        x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        ratios.append(polhode_ratio(diag, x))
+    assert np.abs(x - start).max() > 1.0  # the body does tumble
+    np.testing.assert_allclose(ratios, r0, rtol=1e-9)  # RK4 at 0.1 ms: energy error ~1e-12
+
+
+def test_basin_measured_on_minnie(tmp_path):
+    b = spinup_basin(r0=(-3.0, -16.0), pq=(0.0,), phases=1)
+    # from p = q = 0 and the rotor stopped: r0 = -16 rad/s spins up (to the relaxed hover), -3 does not
+    assert not b.spun_up[0, 0, 0] and b.spun_up[1, 0, 0]
+    np.testing.assert_allclose(b.final_omega[1, 0, 0], [11.99, -12.38, -52.82], atol=2.0)  # eq: 2 rad/s
+    assert abs(b.final_omega[0, 0, 0, 2]) < 1.0  # fell back to r ~ 0 with the rotor off
+    b.to_npz(tmp_path / "basin.npz")
+    c = SpinupBasin.from_npz(tmp_path / "basin.npz")
+    np.testing.assert_array_equal(c.spun_up, b.spun_up)
+    assert c.meta["gyro_sign"] == "physical" and "r0 [rad/s]" in c.table()
+
+
+def test_basin_bad_input():
+    with pytest.raises(InputError, match="exactly one working rotor"):
+        spinup_basin(failed=(2, 3))
+    with pytest.raises(InputError, match="positive"):
+        spinup_basin(duration=0.0)
