@@ -366,7 +366,11 @@ def refine(nlp_fine: OcpNlp, t_old, x_old, u_old, ipopt=None, progress=None, sta
     """Solve the (final, hard) problem of ``nlp_fine`` from a solution on another grid.
 
     ``soft_first`` (a terminal weight): first a soft stage from the regridded guess (which is not
-    dynamically consistent on the new grid), then the hard stage from its result."""
+    dynamically consistent on the new grid), then the hard stage from its result. An IPOPT
+    ``max_wall_time`` in ``ipopt`` is the budget of both stages together: the hard stage gets what the soft
+    stage left (:func:`wall_time_option`)."""
+    t_start = time.perf_counter()
+    budget = (ipopt or {}).get("max_wall_time")
     gx, gu = regrid(t_old, x_old, u_old, nlp_fine.t)
     if soft_first is not None:
         so = dict(STAGE_IPOPT, **(ipopt or {}))
@@ -378,6 +382,8 @@ def refine(nlp_fine: OcpNlp, t_old, x_old, u_old, ipopt=None, progress=None, sta
         if s.success:
             gx, gu = s.x, s.u
     opts = dict(FINAL_IPOPT, **(ipopt or {}))
+    if budget is not None:
+        opts.update(wall_time_option(t_start, float(budget)))
     s = nlp_fine.solve(gx, gu, hard=True, ipopt=opts, progress=progress, label=f"[refine N={nlp_fine.N}]")
     if stages is not None:
         _record(stages, "refine", nlp_fine.N, s, nlp_fine, True)

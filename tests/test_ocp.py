@@ -70,6 +70,40 @@ def test_pack_unpack_roundtrip():
     assert e2[0] == 0.5
 
 
+def test_refine_soft_and_hard_share_the_wall_time_budget(monkeypatch):
+    """The hard stage of a refine gets what the soft stage left of ``max_wall_time``, not the whole."""
+    import types
+
+    import ocp.initialization as ini
+
+    clock = {"t": 1000.0}
+    monkeypatch.setattr(ini.time, "perf_counter", lambda: clock["t"])
+    calls = []
+
+    class FakeNlp:
+        N, t = 2, np.array([0.0, 0.5, 1.0])
+
+        def solve(self, gx, gu, penalty=None, hard=True, ipopt=None, progress=None, label=""):
+            calls.append((hard, dict(ipopt)))
+            clock["t"] += 100.0  # each stage takes 100 s
+            return types.SimpleNamespace(success=True, x=gx, u=gu, status="Solve_Succeeded", iterations=1,
+                                         wall_s=100.0)
+
+        def max_altitude_loss(self, x):
+            return 0.0
+
+    x_old = np.zeros((17, 3))
+    x_old[6] = 1.0  # unit quaternions
+    ini.refine(FakeNlp(), FakeNlp.t, x_old, np.zeros((4, 2)), ipopt={"max_wall_time": 120.0}, soft_first=100.0)
+    assert [c[0] for c in calls] == [False, True]
+    assert calls[0][1]["max_wall_time"] == 120.0
+    # 20 s left, rounded up to the 15 s granularity of wall_time_option
+    assert calls[1][1]["max_wall_time"] == 30.0
+    calls.clear()
+    ini.refine(FakeNlp(), FakeNlp.t, x_old, np.zeros((4, 2)))  # no budget: no wall-time option at all
+    assert len(calls) == 1 and "max_wall_time" not in calls[0][1]
+
+
 # ------------------------------------------------------------------------------------- bad input
 def test_make_problem_bad_input():
     from ocp.problem import make_problem
