@@ -44,19 +44,23 @@ def test_precession_frequency_is_the_plant_jacobian(symmetric, sigma):
 
 
 @pytest.mark.parametrize("sigma", [-1.0, 1.0])
-@pytest.mark.parametrize("r", [-2.0, -10.0, -40.0])
-def test_quasi_static_speed_gives_the_forced_amplitude(symmetric, sigma, r):
+@pytest.mark.parametrize("r_abs", [2.0, 10.0, 40.0])
+@pytest.mark.parametrize("working", [0, 3])  # rotor 1 (spin +1, yaws the body to r < 0) and rotor 4 (spin -1)
+def test_quasi_static_speed_gives_the_forced_amplitude(symmetric, sigma, r_abs, working):
     # oracle: the (p, q) at which the plant's p_dot = q_dot = 0 (linear in p, q for fixed r and w)
     amp = 25.0
-    w1 = float(quasi_static_speed(symmetric, 0, r, amp, sigma))
+    r_sign = -float(symmetric.rotors.spin[working])
+    r = r_sign * r_abs
+    w1 = float(quasi_static_speed(symmetric, working, r, amp, sigma, r_sign=r_sign))
     assert w1 > 0
-    w = np.array([w1, 0.0, 0.0, 0.0])
+    w = np.zeros(4)
+    w[working] = w1
     val, jac = _rates_jacobian(symmetric, [0.0, 0.0, r], w, sigma)
     pq = np.linalg.solve(jac[:2, :2], -val[:2])
     np.testing.assert_allclose(np.hypot(*pq), amp, rtol=1e-9)
     # and the CasADi path gives the same number
     rs = ca.SX.sym("r")
-    fq = ca.Function("fq", [rs], [quasi_static_speed(symmetric, 0, rs, amp, sigma)])
+    fq = ca.Function("fq", [rs], [quasi_static_speed(symmetric, working, rs, amp, sigma, r_sign=r_sign)])
     np.testing.assert_allclose(float(fq(r)), w1, rtol=1e-14)
 
 
@@ -100,6 +104,9 @@ def test_basin_measured_on_minnie(tmp_path):
     c = SpinupBasin.from_npz(tmp_path / "basin.npz")
     np.testing.assert_array_equal(c.spun_up, b.spun_up)
     assert c.meta["gyro_sign"] == "physical" and "r0 [rad/s]" in c.table()
+    # rotor 4 left (spin -1): the relaxed hover yaws the other way, and so does the basin
+    m = spinup_basin(failed=(1, 2, 3), r0=(3.0, 16.0), pq=(0.0,), phases=1)
+    assert m.meta["r_eq"] > 0 and not m.spun_up[0, 0, 0] and m.spun_up[1, 0, 0]
 
 
 def test_basin_bad_input():
