@@ -90,8 +90,8 @@ def quasi_static_speed(vehicle: Vehicle, working: int, r, amplitude: float, sigm
 
     Solves ``a w^2 + A beta J w - A c |r| = 0`` for ``w >= 0`` with ``a = arm k`` (the working rotor's
     moment arm about the CG times its thrust coefficient), ``c = |I_z - I|`` and ``beta = sigma s r_sign``;
-    ``r`` on the wrong side of zero (sign opposite to ``r_sign``) gives 0. Works on numbers and CasADi
-    expressions.
+    ``|r|`` is taken as 0 on the wrong side of zero (sign opposite to ``r_sign``), which gives ``w = 0`` for
+    ``beta = +1`` (physical sign) and ``A J / a`` for ``beta = -1``. Works on numbers and CasADi expressions.
 
     Parameters
     ----------
