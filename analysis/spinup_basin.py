@@ -20,7 +20,7 @@ in closed loop on that subsystem for a grid of initial rates:
   sign).
 * :func:`spinup_basin`: the law ``w_ref = quasi_static_speed(r)`` (the relaxed-hover speed once
   ``|r| >= |r_eq|``), low-passed with time constant ``tau``, duty = steady duty of ``w_ref`` plus a
-  proportional term; RK4 at ``dt`` compiled into one CasADi ``mapaccum`` over time and ``map`` over the
+  proportional term; RK4 at ``dt`` compiled into one CasADi ``fold`` over time and ``map`` over the
   initial states. An initial state counts as spun up when ``|r(T)| >= fraction * |r_eq|`` with the sign of
   ``r_eq``.
 
@@ -39,10 +39,11 @@ import dataclasses
 import casadi as ca
 import numpy as np
 
+from ocp.transcription import rk4_interval
 from relaxhover.equilibrium import solve_equilibrium
 from relaxhover.errors import InputError
 from relaxhover.io import load_npz, save_npz
-from relaxhover.plant import gyro_factor, rotational_dynamics
+from relaxhover.plant import gyro_factor, rotational_dynamics, steady_duty
 from relaxhover.vehicle import Vehicle, load_vehicle
 
 __all__ = ["SpinupBasin", "polhode_ratio", "precession_frequency", "quasi_static_speed", "spinup_basin"]
@@ -195,16 +196,13 @@ def spinup_basin(vehicle="minnie", failed=(2, 3, 4), gyro_sign: str = "physical"
         om, w, wf = x[:3], x[3:3 + n], x[3 + n]
         wq = quasi_static_speed(veh, j, om[2], amplitude, sigma, r_sign)
         wq = ca.if_else(r_sign * om[2] < abs(r_eq), ca.fmin(wq, w_eq), w_eq)
-        duty = ca.fmin(ca.fmax(_steady_duty(veh, j, wf) + gain * (wf - w[j]), m.duty_min), m.duty_max)
+        duty = ca.fmin(ca.fmax(steady_duty(veh, ca.repmat(wf, n, 1))[j] + gain * (wf - w[j]), m.duty_min),
+                       m.duty_max)
         u = ca.vertcat(*[duty if i == j else 0.0 for i in range(n)])
         om_dot, w_dot, _ = rotational_dynamics(veh, om, w, u, sigma=sigma)
         return ca.vertcat(om_dot, w_dot, (wq - wf) / tau)
 
-    k1 = f(x)
-    k2 = f(x + dt / 2 * k1)
-    k3 = f(x + dt / 2 * k2)
-    k4 = f(x + dt * k3)
-    step = ca.Function("basin_step", [x], [x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)])
+    step = ca.Function("basin_step", [x], [rk4_interval(lambda xk, _u: f(xk), x, None, dt, 1)])
     n_steps = int(round(duration / dt))
     xs = ca.MX.sym("x0", 4 + n)
     final = ca.Function("basin_final", [xs], [step.fold(n_steps)(xs)])
@@ -223,13 +221,6 @@ def spinup_basin(vehicle="minnie", failed=(2, 3, 4), gyro_sign: str = "physical"
             "tau": tau, "gain": gain, "duration": duration, "dt": dt, "fraction": fraction, "w0": w0,
             "r_eq": r_eq, "w_eq": w_eq}
     return SpinupBasin(r0, pq, phase, ok, om_f, meta)
-
-
-def _steady_duty(veh: Vehicle, j: int, w):
-    """Duty holding rotor ``j`` at speed ``w`` (rad/s; CasADi or number): Eq. 7 with w_dot = 0."""
-    m = veh.motor
-    d = float(veh.rotors.drag_coefficient[j])
-    return (m.torque_constant * w + m.resistance * d * w**2 / m.torque_constant) / m.battery_voltage
 
 
 if __name__ == "__main__":  # pragma: no cover

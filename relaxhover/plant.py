@@ -179,11 +179,16 @@ def rotational_dynamics(vehicle: Vehicle, omega, w, u, gyro_sign: str = "physica
     return omega_dot, w_dot, force
 
 
-def steady_duty(vehicle: Vehicle, w) -> np.ndarray:
-    """Duty cycle that holds rotor speed ``w`` (rad/s) constant (Eq. 7 with w_dot = 0)."""
+def steady_duty(vehicle: Vehicle, w):
+    """Duty cycle that holds rotor speed ``w`` (rad/s) constant (Eq. 7 with w_dot = 0).
+
+    ``w``: numbers (array, rotors along the first axis; returns an ndarray) or an (n,) CasADi expression."""
     m = vehicle.motor
-    w = np.asarray(w, dtype=float)
     d = vehicle.rotors.drag_coefficient
+    if isinstance(w, ca.SX | ca.MX):
+        d = ca.DM(d)
+    else:
+        w = np.asarray(w, dtype=float)
     return (m.torque_constant * w + m.resistance * d * w**2 / m.torque_constant) / m.battery_voltage
 
 
