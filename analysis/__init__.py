@@ -1,10 +1,10 @@
-"""Design and analysis scripts of relaxhover (paper section 3, spec sections 3-4).
+"""Design and analysis scripts of relaxhover (paper section 3, docs/model.md §M14-§M25).
 
 Modules
 -------
 gains
     Feedback-gain design on the ideally inverted chain of integrators with a first-order lag
-    (LQR of spec section 4, pole placement), reference models and their delay filters.
+    (LQR of docs/model.md §M25, pole placement), reference models and their delay filters.
 loops
     Loop analysis of the discrete inner INDI loop at Ts = 2.5 ms (python-control).
 spinup_basin

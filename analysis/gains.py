@@ -1,4 +1,4 @@
-"""Feedback-gain and reference-model design of the passive INDI controller (paper section 3.2, spec section 4).
+"""Feedback-gain and reference-model design of the passive INDI controller (paper section 3.2, docs/model.md §M25).
 
 The design plant is the *ideally inverted* loop of one channel (paper Fig. 4): after INDI the
 controlled variable ``y`` (a lean-vector component, the yaw angle or a NED position) is a chain of
@@ -12,7 +12,7 @@ so the closed-loop characteristic polynomial is::
 
     s^3 + (1 + k_ddot)/T_h s^2 + k_dot/T_h s + k/T_h.
 
-LQR (LADAC ``ndiFeedbackGainLqr``, spec section 4): ``Q = diag(1/e_max^2)``, ``R = 1/nu_max^2``,
+LQR (LADAC ``ndiFeedbackGainLqr``, docs/model.md §M25): ``Q = diag(1/e_max^2)``, ``R = 1/nu_max^2``,
 ``K = R^-1 B^T P`` from the continuous algebraic Riccati equation. Only the ratios
 ``e_max/nu_max`` matter; with ``nu_max = 1`` the error limits are in units of the channel
 (rad or m) per unit pseudo-control (rad/s^2 or m/s^2). Defaults reproduce paper Table 2:
@@ -25,10 +25,10 @@ the sensor filter rounded to 500 rad/s. :func:`derived_lag` computes the same qu
 controller parameters actually used (0.031979 s for ``minnie``); a design on the derived lag is
 offered (``lag="derived"``) but the default keeps 0.032 s so that Table 2 is reproduced.
 
-Position gains (paper Table 2, spec 3.2) are **tabulated, not designed**: no round set of LQR
-design inputs reproduces them (spec section 4); they are returned as given and labelled so.
+Position gains (paper Table 2, docs/model.md §M16) are **tabulated, not designed**: no round set of LQR
+design inputs reproduces them (docs/model.md §M25); they are returned as given and labelled so.
 
-Reference models (spec 3.4-3.5): lean PT2(omega_n = 15 rad/s, zeta = 1), vertical PT2(15, 1),
+Reference models (docs/model.md §M18): lean PT2(omega_n = 15 rad/s, zeta = 1), vertical PT2(15, 1),
 yaw-rate PT1(0.1 s); the lean reference and its two derivatives are delayed by PT2 filters
 with ``omega = 2/T_att``, ``zeta = 1`` (group delay ``T_att = T_mot + 2/omega_sf``, the lag the
 feedback signals suffer), and the position reference by PT2(``2/T_inner``, 1) with
@@ -71,11 +71,11 @@ __all__ = [
 ]
 
 _CP = ControllerParams()
-#: Controller motor-model time constant T_mot, s (spec 3.8; the code's value, not R J / K_T^2).
+#: Controller motor-model time constant T_mot, s (docs/model.md §M20; the code's value, not R J / K_T^2).
 CONTROLLER_T_MOT = _CP.t_mot
-#: Controller sensor-filter natural frequency omega_sf = 80 * 2 pi rad/s (spec 3.1).
+#: Controller sensor-filter natural frequency omega_sf = 80 * 2 pi rad/s (docs/model.md §M15).
 CONTROLLER_OMEGA_SF = _CP.omega_sens
-#: Paper Table 2 / spec 3.6 and 3.2 gains [k, k_dot, k_ddot] as printed.
+#: Paper Table 2 / docs/model.md §M19, §M16 gains [k, k_dot, k_ddot] as printed.
 TABLE2_GAINS = {
     "lean": (200.0, 39.9604, 0.9513),
     "yaw": (50.0, 15.6068, 0.4357),
@@ -86,7 +86,7 @@ POSITION_TABLE2 = TABLE2_GAINS["position"]
 
 @dataclass(frozen=True)
 class ChainDesign:
-    """LQR design inputs of one channel (spec section 4).
+    """LQR design inputs of one channel (docs/model.md §M25).
 
     Attributes
     ----------
@@ -119,15 +119,15 @@ class ChainDesign:
         return dataclasses.replace(self, lag=lag)
 
 
-#: Table 2 lean (reduced-attitude) design inputs (spec section 4).
+#: Table 2 lean (reduced-attitude) design inputs (docs/model.md §M25).
 LEAN_TABLE2 = ChainDesign(lag=0.032, e_max=(0.005, 0.035, 2.0), nu_max=1.0)
-#: Table 2 yaw design inputs (spec section 4).
+#: Table 2 yaw design inputs (docs/model.md §M25).
 YAW_TABLE2 = ChainDesign(lag=0.032, e_max=(0.02, 0.1, 4.0), nu_max=1.0)
 
 
 @dataclass(frozen=True)
 class ReferenceModelDesign:
-    """Reference models and delay filters of the inner/outer loop (spec 3.2, 3.4, 3.5).
+    """Reference models and delay filters of the inner/outer loop (docs/model.md §M16, §M18).
 
     Attributes
     ----------
@@ -161,7 +161,7 @@ class ReferenceModelDesign:
 
     @property
     def t_att(self) -> float:
-        """Attitude reference delay T_att = T_mot + 2/omega_sf, s (spec 3.5)."""
+        """Attitude reference delay T_att = T_mot + 2/omega_sf, s (docs/model.md §M18)."""
         return derived_lag(self.t_mot, self.omega_sf)
 
     @property
@@ -171,7 +171,7 @@ class ReferenceModelDesign:
 
     @property
     def t_inner(self) -> float:
-        """Position reference delay T_inner = 2/omega_n + T_att, s (spec 3.2)."""
+        """Position reference delay T_inner = 2/omega_n + T_att, s (docs/model.md §M16)."""
         return 2.0 / self.lean_omega + self.t_att
 
     def to_dict(self) -> dict:
@@ -205,7 +205,7 @@ def motor_time_constants(vehicle) -> dict:
         ``paper``: ``R J / K_T^2`` (paper Eq. 21, drag torque neglected);
         ``linearized``: ``J / (K_T^2/R + 2 d w_h)``, the rotor-speed time constant of Eq. 7
         linearised at the hover speed ``w_h`` (mean over the rotors);
-        ``controller``: the controller's value (spec 3.8).
+        ``controller``: the controller's value (docs/model.md §M20).
     """
     from relaxhover.trim import hover_trim
 
@@ -233,7 +233,7 @@ def chain_plant(lag: float) -> control.StateSpace:
 
 
 def lqr_gains(design: ChainDesign, solver: str = "control") -> np.ndarray:
-    """LQR gains ``[k, k_dot, k_ddot]`` of spec section 4.
+    """LQR gains ``[k, k_dot, k_ddot]`` of docs/model.md §M25.
 
     Parameters
     ----------
@@ -312,7 +312,7 @@ def chain_margins(lag: float, gains) -> dict:
 
 
 def default_place_poles(channel: str, refmodel: ReferenceModelDesign | None = None) -> np.ndarray:
-    """Default pole-placement poles (LADAC ``ndiFeedbackGainPlace`` convention, spec section 7).
+    """Default pole-placement poles (LADAC ``ndiFeedbackGainPlace`` convention, docs/model.md §M25).
 
     Lean: triple pole at ``-omega_n`` of the lean reference model; yaw: triple pole at
     ``-1/T_yaw`` of the yaw-rate reference model. (1/s)
@@ -414,7 +414,7 @@ def design_gains(
     ----------
     method : {"lqr", "place"}
     lean, yaw : ChainDesign
-        LQR design inputs (default: Table 2 inputs, spec section 4).
+        LQR design inputs (default: Table 2 inputs, docs/model.md §M25).
     lag : None, "table", "derived" or float
         Overrides T_h of both channels: ``"derived"`` = ``T_mot + 2/omega_sf`` of ``refmodel``.
     lean_poles, yaw_poles : 3 complex, optional
@@ -459,7 +459,9 @@ def design_gains(
         lean=gains["lean"],
         yaw=gains["yaw"],
         position=np.array(POSITION_TABLE2),
-        position_source="tabulated (paper Table 2), not designed: no round LQR inputs reproduce them (spec 4)",
+        position_source=(
+            "tabulated (paper Table 2), not designed: no round LQR inputs reproduce them (docs/model.md §M25)"
+        ),
         lags=lags,
         design_inputs=inputs,
         poles={ch: closed_loop_poles(lags[ch], g) for ch, g in gains.items()},

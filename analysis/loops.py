@@ -1,7 +1,7 @@
-"""Loop analysis of the discrete inner INDI loop at Ts = 2.5 ms (spec section 3, paper Figs. 3-5).
+"""Loop analysis of the discrete inner INDI loop at Ts = 2.5 ms (docs/model.md §M14-§M24, paper Figs. 3-5).
 
 One channel at a time, linearised about the healthy hover (where the WLS allocation is an exact
-inverse: its regularisation is ~1e-6 of the primary weight, spec 3.10), in *normalised* units: the
+inverse: its regularisation is ~1e-6 of the primary weight, docs/model.md §M22), in *normalised* units: the
 true control effectiveness of the channel is 1, so ``u`` is the duty increment along the channel's
 allocation direction and the plant's pseudo-control is ``nu = x_p + rho * x_p_dot``.
 
@@ -13,9 +13,9 @@ the simulator integrates, :attr:`LoopConfig.plant_substeps`)::
 ``y`` is a body lean-vector component (``lean``, rad; ``y_ddot`` ~ -q_dot or +p_dot) or the yaw angle
 (``yaw``, rad). ``tau`` is the motor's rotor-speed time constant linearised at hover (paper Eq. 7),
 ``rho = G_dt/G_red`` (s) is the rotor-inertia reaction torque relative to the drag torque (yaw only;
-spec 3.9 ``ny_du_dt``), ``c = Gamma/I`` the rotational damping (1/s).
+docs/model.md §M21 ``ny_du_dt``), ``c = Gamma/I`` the rotational damping (1/s).
 
-Controller, step k, exactly the structure of spec 3.0-3.9 and ``relaxhover.control`` (the filter
+Controller, step k, exactly the structure of docs/model.md §M14-§M21 and ``relaxhover.control`` (the filter
 functions are the controller's own :func:`relaxhover.control.filters.pt2_step`/``pt1_step``):
 
 1. sensor filters PT2(omega_sf, zeta_sf), forward Euler, on ``y`` (from M_bg) and ``y_dot`` (from

@@ -11,7 +11,7 @@ mapped over the orbit in one call).
 1. The steady motion is reached by simulation (from the hover through the failures, or from the orbit of
    a neighbouring design) and, if possible, moved exactly onto the periodic orbit (:func:`refine_orbit`).
 2. Every block of the loop is equivariant under a rotation of the NED frame about the vertical (NED
-   vectors rotate, ``M_bg -> M_bg A^T``, body quantities are invariant; spec 3.1-3.11; the yaw error
+   vectors rotate, ``M_bg -> M_bg A^T``, body quantities are invariant; docs/model.md §M15-§M23; the yaw error
    ``e_psi``, weighted 0.01 in the allocation, changes the duty by ~1e-6 only). So the monodromy of one
    revolution of ``N = round(T/Ts)`` steps is ``Phi = G(-Theta) J_N-1 ... J_0`` with ``Theta`` the measured
    yaw advance and ``G`` the linear action of the rotation (:meth:`ClosedLoopModel.group`): start and end
@@ -60,7 +60,7 @@ __all__ = [
     "sweep",
 ]
 
-#: Rotational damping of the paper's Fig. 7 scenario (spec decision 9), N m s/rad, default here.
+#: Rotational damping of the paper's Fig. 7 scenario (docs/model.md §M13), N m s/rad, default here.
 GAMMA_DEFAULT = 0.0019
 _PARAM_FIELDS = ("leanfreq", "leandamp", "dwz_max", "r_mid", "r_range", "k_n", "k_nd", "k_ndd", "k_psi", "k_r",
                  "k_rd", "t_mot", "omega_sens", "vertfreq", "gamma", "k_s", "k_v", "k_a")  # fmt: skip

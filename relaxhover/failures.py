@@ -1,4 +1,4 @@
-"""Rotor failure injection (spec section 2.1, decision 7).
+"""Rotor failure injection (docs/model.md §M11).
 
 A failure does not zero a rotor's thrust: it scales the motor *duty cycle* (the motor voltage) by the
 square of a failure factor, and the rotor spins down through its own motor dynamics (paper Eq. 7)::

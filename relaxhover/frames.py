@@ -1,4 +1,4 @@
-"""Attitude conventions (spec section 1.1), usable with CasADi SX/MX and with NumPy.
+"""Attitude conventions (docs/model.md §M1), usable with CasADi SX/MX and with NumPy.
 
 ``q_bg = [q0, q1, q2, q3]`` (scalar first, Hamilton product) and ``M_bg`` maps NED
 g-frame coordinates to FRD body coordinates: ``v_b = M_bg @ v_g``.

@@ -6,7 +6,7 @@ body-frame dynamics of the reduced state (all FRD body axes, SI units)::
     x = [p, q, r,  xi_1, xi_2,  w_1 .. w_n,  v_down]        u = duty cycles of the working rotors
 
 * ``Omega_b = [p, q, r]`` (rad/s) obeys Euler's equation with the rotor wrench (paper Eqs. 1, 8, 9); it
-  does not depend on attitude or velocity (no body aerodynamics, spec decision 6).
+  does not depend on attitude or velocity (no body aerodynamics, docs/model.md §M10).
 * ``n_b = M_bg [0, 0, -1]`` is the inertial up-vector in body axes (unit norm), ``n_b_dot = -Omega x n_b``.
   It is parametrised by two coordinates ``xi`` of a chart, so the constraint ``|n_b| = 1`` adds no
   spurious zero eigenvalue (the 3-vector linearisation has one, see :func:`naive_up_vector_jacobian`):
@@ -17,7 +17,7 @@ body-frame dynamics of the reduced state (all FRD body axes, SI units)::
   - ``chart="xy"``: ``xi = (n_x, n_y)``, ``n_z = -sqrt(1 - n_x^2 - n_y^2)`` (needs ``n_z < 0``), the
     coordinates of the classic reduced-attitude model (Mueller & D'Andrea 2014).
 * ``w_i`` rotor speeds (rad/s) follow the DC-motor law (paper Eq. 7); failed rotors have duty 0
-  (the failure block multiplies their duty by zero, spec 2.1) and no input column.
+  (the failure block multiplies their duty by zero, docs/model.md §M11) and no input column.
 * ``v_down`` (m/s) is the NED vertical velocity, ``v_down_dot = g - n_b . F_b / m``.
 
 Eigenvalue structure: the (Omega, w) block does not depend on ``xi`` or ``v_down``, so the spectrum is
@@ -27,7 +27,7 @@ zero at the static hover) plus one physical zero of ``v_down`` (no aerodynamic d
 
 All derivatives are exact (CasADi automatic differentiation of the plant's own expressions,
 :meth:`relaxhover.plant.Plant.xdot`). The gyroscopic sign follows the ``gyro_sign`` argument
-(spec decision 4).
+(docs/model.md §M4).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Named simulation scenarios (spec section 2.2 and decision 9) and stick-input schedules.
+"""Named simulation scenarios (docs/model.md §M13) and stick-input schedules.
 
 All scenarios start in the healthy static hover trim at t = 0 (position = NED origin, level, rotors at the
 trim speed; the controller initialised on that state), with the stick inputs zero unless stated.
@@ -13,9 +13,9 @@ name                     failures (motor @ time, abrupt)                    Gamm
 ``square``               2 @ 1 s, 4 @ 1 s; 5 m square by sticks (Fig. 9)    2.898e-3     30 s
 =======================  =================================================  ===========  ==========
 
-Gamma (N m s/rad, all three axes) is the paper's Fig. 7 value 0.0019 (spec decision 9); ``double`` uses the
-same value so that it is the first phase of ``fig7``. ``square`` uses rate_damp 1.2, Gamma = 2.898e-3 (spec
-1.6, "like in cardboard flight test"). The failing motor numbers are those of the paper (minnie numbering);
+Gamma (N m s/rad, all three axes) is the paper's Fig. 7 value 0.0019 (docs/model.md §M13); ``double`` uses the
+same value so that it is the first phase of ``fig7``. ``square`` uses rate_damp 1.2, Gamma = 2.898e-3 (docs/model.md
+§M8, "like in cardboard flight test"). The failing motor numbers are those of the paper (minnie numbering);
 a vehicle with fewer rotors rejects them with an InputError.
 """
 
@@ -33,7 +33,7 @@ __all__ = ["StickSchedule", "Scenario", "SCENARIOS", "get_scenario", "square_sti
 
 @dataclass(frozen=True, eq=False)
 class StickSchedule:
-    """Zero-order-hold stick inputs (spec 2.2, ``interpHold``).
+    """Zero-order-hold stick inputs (docs/model.md §M13, ``interpHold``).
 
     The value at time t is the row of the last breakpoint ``<= t`` (the first row before the first
     breakpoint). Channels (dimensionless, in [-1, 1]): 1 lateral (East), 2 pitch (the controller uses
@@ -77,7 +77,7 @@ class StickSchedule:
 
 
 def square_sticks() -> StickSchedule:
-    """The 5 m square of the paper's Fig. 9 (spec 2.2): 2 m/s East, North, West, South for 2.5 s each."""
+    """The 5 m square of the paper's Fig. 9 (docs/model.md §M13): 2 m/s East, North, West, South for 2.5 s each."""
     t = np.array([0.0, 5.0, 7.5, 10.0, 12.5, 15.0, 17.5, 20.0, 22.5, 25.0])
     v = np.zeros((t.size, 4))
     v[:, 0] = 0.365 * np.array([0, 1, 0, 0, 0, -1, 0, 0, 0, 0])

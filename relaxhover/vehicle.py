@@ -41,7 +41,7 @@ def _frozen(a) -> np.ndarray:
 
 @dataclass(frozen=True, eq=False)
 class Rotors:
-    """Rotor geometry and aerodynamics (simple model, spec decision 1).
+    """Rotor geometry and aerodynamics (simple model, docs/model.md §M5).
 
     Attributes
     ----------
@@ -94,7 +94,7 @@ class Motor:
 
 @dataclass(frozen=True, eq=False)
 class Vehicle:
-    """A multirotor: rigid body, rotors and motors (spec section 1).
+    """A multirotor: rigid body, rotors and motors (docs/model.md §M1-§M12).
 
     Attributes
     ----------

@@ -1,4 +1,4 @@
-"""Control effectiveness G1/G2 from the vehicle parameters (spec 3.9, decision 8)."""
+"""Control effectiveness G1/G2 from the vehicle parameters (docs/model.md §M21)."""
 
 import dataclasses
 
@@ -10,7 +10,7 @@ from relaxhover import Plant, hover_trim, load_vehicle
 from relaxhover.control import ControllerParams, control_effectiveness
 from relaxhover.control.effectiveness import PSEUDO_CONTROL_SELECTOR, g1_g2
 
-# spec 3.9: the authors' constant matrices (4 decimals), columns = motors 1..4, rows = nu_1..nu_4
+# docs/model.md §M21: the authors' constant matrices (4 decimals), columns = motors 1..4, rows = nu_1..nu_4
 NY_DU_RED = np.array(
     [
         [-552.8582, -552.8600, 552.8598, 552.8585],
@@ -77,16 +77,16 @@ def _plant_jacobian_oracle(vehicle):
     return red, np.vstack([dt, np.zeros(n)]), trim
 
 
-def test_spec_matrices_reproduced_with_code_kd():
-    """With k = 1.0446e-6, d = 9.91e-9 (the values the code's linearisation implies, spec 1.4.3)."""
+def test_authors_matrices_reproduced_with_code_kd():
+    """With k = 1.0446e-6, d = 9.91e-9 (the values the code's linearisation implies, docs/model.md §M5)."""
     veh = _with_kd(load_vehicle("minnie"), 1.0446e-6, 9.91e-9)
     eff = control_effectiveness(veh)
-    # Tolerance: the table has 4 decimals (atol 5e-5) and the spec quotes k to 5 and d to 4 significant
+    # Tolerance: the table has 4 decimals (atol 5e-5) and docs/model.md quotes k to 5 and d to 4 significant
     # digits; entries scale with dT/du = sqrt(k m g) D (|dk/k| <= 4.8e-5 -> 2.4e-5) and the yaw parts with
     # d (<= 5e-5), hence rtol 5e-5. Measured worst case: 1.6e-5 relative (0.0095 on 600).
     np.testing.assert_allclose(eff.ny_du_red, NY_DU_RED, rtol=5e-5, atol=5e-5)
     np.testing.assert_allclose(eff.ny_du_dt, NY_DU_DT, rtol=5e-5, atol=5e-5)
-    # intermediate values quoted in spec 1.4.2/1.4.3 (quoted digits)
+    # intermediate values quoted in docs/model.md §M5 (quoted digits)
     np.testing.assert_allclose(eff.rotor_speed, 1004.8, atol=0.05)
     np.testing.assert_allclose(eff.u_trim, 0.2799, atol=5e-5)
     np.testing.assert_allclose(eff.dthrust_du, 16.0513 * veh.mass, rtol=5e-5)
@@ -94,7 +94,7 @@ def test_spec_matrices_reproduced_with_code_kd():
     np.testing.assert_allclose(eff.domega_du, 3288.0, atol=0.1)
 
 
-def test_minnie_deviation_from_spec_matrices():
+def test_minnie_deviation_from_authors_matrices():
     """minnie (paper Table 1: k = 1.06e-6, d = 9.9e-9) differs from the code's numbers by < 1 %."""
     eff = control_effectiveness(load_vehicle("minnie"))
     rel_red = np.abs(eff.ny_du_red / NY_DU_RED - 1)

@@ -65,7 +65,7 @@ def test_healthy_vehicle_gives_static_hover():
 
 
 def oracle_residual(y, veh, work, gamma, gyro_sign):
-    """Independent relaxed-hover equations (written from the spec, not from relaxhover.plant)."""
+    """Independent relaxed-hover equations (written from docs/model.md, not from relaxhover.plant)."""
     nb, lam, w_work, v = y[0:3], y[3], y[4 : 4 + len(work)], y[4 + len(work) :]
     w = np.zeros(veh.n_rotors)
     w[work] = w_work * 1000.0

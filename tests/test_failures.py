@@ -1,4 +1,4 @@
-"""Failure-factor model (spec 2.1) and scenario/stick definitions."""
+"""Failure-factor model (docs/model.md §M11) and scenario/stick definitions."""
 
 import numpy as np
 import pytest
@@ -48,7 +48,7 @@ def test_failure_factor_closed_form():
     np.testing.assert_allclose(f[:, 2], expect, atol=1e-9)
 
 
-def test_scenarios_match_spec():
+def test_scenarios_match_the_model():
     fig7 = get_scenario("fig7")
     assert {(f.motor, f.time, f.slew) for f in fig7.failures} == {(2, 1.0, None), (4, 1.0, None), (3, 2.0, None)}
     assert fig7.damping == 0.0019
@@ -65,7 +65,7 @@ def test_square_sticks_zero_order_hold():
     np.testing.assert_allclose(v[:, 0], 0.365 * np.array([0, 0, 1, 1, 0, 0, 0, -1, 0, 0]))
     np.testing.assert_allclose(v[:, 1], 0.365 * np.array([0, 0, 0, 0, 0, -1, 0, 0, 1, 0]))
     np.testing.assert_array_equal(v[:, 2:], 0.0)
-    # the commanded speed of the position loop: |stick| * velxymax * |stick| = 0.365^2 * 15 = 2.0 m/s (spec 2.2)
+    # the commanded speed of the position loop: |stick| * velxymax * |stick| = 2.0 m/s (docs/model.md §M13)
     assert abs(0.365**2 * 15 - 2.0) < 2e-3
     with pytest.raises(InputError):
         StickSchedule([0.0, 0.0], np.zeros((2, 4)))

@@ -1,4 +1,4 @@
-"""Discrete filters of the controller against their closed-form discrete responses (spec 3.0-3.1)."""
+"""Discrete filters of the controller against their closed-form discrete responses (docs/model.md §M14-§M15)."""
 
 import math
 
@@ -43,7 +43,7 @@ def _closed_form_step(omega, zeta, n, amplitude=1.0):
 def test_sensor_filter_double_pole():
     p = ControllerParams()
     poles = pt2_poles(p.omega_sens, p.zeta_sens, p.ts)
-    # spec 3.1: double pole at 1 - omega Ts = -0.2566 (4 digits quoted); eigvals of a defective 2x2
+    # docs/model.md §M15: double pole at 1 - omega Ts = -0.2566 (4 digits quoted); eigvals of a defective 2x2
     # matrix are only accurate to sqrt(machine eps) ~ 1e-8, hence the tolerance
     np.testing.assert_allclose(poles, [1 - p.omega_sens * p.ts] * 2, atol=1e-7)
     assert abs(1 - p.omega_sens * p.ts + 0.2566) < 5e-5
@@ -92,8 +92,8 @@ def test_reference_delay_ramp_lag_is_t_att():
         y, _, _ = _pt2_run(2 / t_delay, 1.0, ramp)
         # steady-state error of the forward-Euler PT2 for a unit-slope ramp: 2 zeta/omega = t_delay
         np.testing.assert_allclose(ramp[-1] - y[-1], t_delay, rtol=1e-9)
-    np.testing.assert_allclose(p.t_att, 0.0319789, atol=1e-7)  # spec 3.5 (7 digits quoted)
-    np.testing.assert_allclose(p.t_inner, 0.165312, atol=1e-6)  # spec 3.2
+    np.testing.assert_allclose(p.t_att, 0.0319789, atol=1e-7)  # docs/model.md §M18 (7 digits quoted)
+    np.testing.assert_allclose(p.t_inner, 0.165312, atol=1e-6)  # docs/model.md §M16
     np.testing.assert_allclose(2 / p.t_att, 62.5413, atol=1e-4)
     np.testing.assert_allclose(2 / p.t_inner, 12.0983, atol=1e-4)
 

@@ -1,4 +1,4 @@
-"""Tests of analysis.gains: LQR of spec section 4 reproduces Table 2, pole placement, reference models."""
+"""Tests of analysis.gains: LQR of docs/model.md §M25 reproduces Table 2, pole placement, reference models."""
 
 import json
 
@@ -25,11 +25,11 @@ from relaxhover.cli import main
 from relaxhover.control.params import ControllerParams
 from relaxhover.errors import InputError
 
-# Paper Table 2 as printed (the yaw k_ddot = 0.4357 is not printed in the paper; spec 3.6 has it).
+# Paper Table 2 as printed (the yaw k_ddot = 0.4357 is not printed in the paper; docs/model.md §M19 has it).
 PAPER_LEAN = (200.0, 39.96, 0.9513)
 PAPER_YAW = (50.0, 15.61)
-SPEC_LEAN = (200.0, 39.9604, 0.9513)
-SPEC_YAW = (50.0, 15.6068, 0.4357)
+TABLE2_LEAN = (200.0, 39.9604, 0.9513)
+TABLE2_YAW = (50.0, 15.6068, 0.4357)
 
 
 def _rounded(values, decimals):
@@ -39,8 +39,8 @@ def _rounded(values, decimals):
 def test_lqr_reproduces_table2_to_printed_digits():
     lean, yaw = lqr_gains(LEAN_TABLE2), lqr_gains(YAW_TABLE2)
     # rounded to the printed digits, the designed gains are the printed numbers
-    assert _rounded(lean, (4, 4, 4)) == list(SPEC_LEAN)
-    assert _rounded(yaw, (4, 4, 4)) == list(SPEC_YAW)
+    assert _rounded(lean, (4, 4, 4)) == list(TABLE2_LEAN)
+    assert _rounded(yaw, (4, 4, 4)) == list(TABLE2_YAW)
     assert _rounded(lean, (0, 2, 4)) == list(PAPER_LEAN)
     assert _rounded(yaw, (0, 2)) == list(PAPER_YAW)
 
@@ -62,7 +62,7 @@ def test_control_and_scipy_riccati_agree(design):
 
 
 def test_lqr_first_gain_is_input_over_error_limit_and_only_ratios_matter():
-    # return-difference argument (spec 4): k1 = nu_max / e1_max exactly
+    # return-difference argument (docs/model.md §M25): k1 = nu_max / e1_max exactly
     d = ChainDesign(0.04, (0.03, 0.2, 5.0), 3.0)
     np.testing.assert_allclose(lqr_gains(d)[0], 3.0 / 0.03, rtol=1e-10)
     scaled = ChainDesign(0.032, (0.05, 0.35, 20.0), 10.0)
@@ -106,10 +106,10 @@ def test_place_rejects_bad_poles():
         place_gains(0.032, (-1.0, -2.0))
 
 
-def test_reference_model_and_delays_match_the_spec_and_the_controller():
+def test_reference_model_and_delays_match_the_model_and_the_controller():
     rm = ReferenceModelDesign()
     p = ControllerParams()
-    # spec 3.5/3.2 values and the controller's own derived properties
+    # docs/model.md §M18, §M16 values and the controller's own derived properties
     np.testing.assert_allclose(rm.t_att, 0.0319789, atol=5e-8)
     np.testing.assert_allclose(rm.delay_omega, 62.5413, atol=5e-5)
     np.testing.assert_allclose(rm.t_inner, 0.165312, atol=5e-7)
@@ -127,7 +127,7 @@ def test_design_gains_result_and_derived_lag():
     # T_h from the controller (0.031979 s) moves the gains only slightly from Table 2
     der = design_gains("lqr", lag="derived")
     assert der.lags["lean"] == pytest.approx(derived_lag())
-    np.testing.assert_allclose(der.lean, SPEC_LEAN, rtol=2e-3)
+    np.testing.assert_allclose(der.lean, TABLE2_LEAN, rtol=2e-3)
     with pytest.raises(InputError):
         design_gains("foo")
 
@@ -135,8 +135,8 @@ def test_design_gains_result_and_derived_lag():
 def test_cli_gains_json_and_errors(capsys):
     assert main(["gains", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
-    np.testing.assert_allclose(out["lean"], SPEC_LEAN, atol=5e-5)
-    np.testing.assert_allclose(out["yaw"], SPEC_YAW, atol=5e-5)
+    np.testing.assert_allclose(out["lean"], TABLE2_LEAN, atol=5e-5)
+    np.testing.assert_allclose(out["yaw"], TABLE2_YAW, atol=5e-5)
     assert out["position"] == list(POSITION_TABLE2)
     assert {"lean", "vertical", "attitude_delay"} <= set(out["reference_model"])
     m = out["margins"]["lean"]["discrete"]

@@ -180,7 +180,7 @@ def test_two_opposing_rotors_structure_by_hand(minnie, gyro_sign):
     gx, gy, gz = veh.rotational_damping
     sigma = gyro_factor(gyro_sign)
     # Rotors 1 and 3 (spin +1, opposite through the CG) share the weight; upright, spinning about z:
-    # T = m g / 2 each, yaw balance -2 d w^2 - Gamma_z r = 0 -> r = -(d/k) m g / Gamma_z (spec 5.3)
+    # T = m g / 2 each, yaw balance -2 d w^2 - Gamma_z r = 0 -> r = -(d/k) m g / Gamma_z (docs/model.md §M26)
     w = np.sqrt(m * g / (2 * k))
     rbar = -(d / k) * m * g / gz
     eq = dict(omega_body=np.array([0.0, 0.0, rbar]), thrust_axis_body=np.array([0.0, 0.0, -1.0]),

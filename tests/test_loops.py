@@ -38,7 +38,7 @@ def _block_poly(sys, names):
 def test_forward_euler_filters_have_the_closed_form_poles():
     p = ControllerParams()
     co = controller_model(LoopConfig("lean"))
-    # sensor PT2 (zeta = 1), forward Euler: (z - (1 - omega Ts))^2, -0.2566 for 80*2*pi rad/s (spec 3.1);
+    # sensor PT2 (zeta = 1), forward Euler: (z - (1 - omega Ts))^2, -0.2566 for 80*2*pi rad/s (docs/model.md §M15);
     # the characteristic polynomial is compared (eigenvalues of a double pole are ill-conditioned)
     z_sf = 1 - p.omega_sens * TS
     np.testing.assert_allclose(z_sf, -0.25664, atol=5e-6)

@@ -27,12 +27,12 @@ duty_max = 1.0
 """
 
 
-def test_minnie_matches_paper_table1_and_spec():
+def test_minnie_matches_paper_table1_and_the_model():
     v = load_vehicle("minnie")
     assert "minnie" in bundled_vehicles()
     assert v.mass == 0.43 and v.n_rotors == 4
     np.testing.assert_array_equal(v.rotors.spin, [1, -1, 1, -1])
-    # spec decision 2: tensor entry +1.6094e-5 (Table 1 lists the product of inertia -1.6e-5)
+    # docs/model.md §M9: tensor entry +1.6094e-5 (Table 1 lists the product of inertia -1.6e-5)
     assert v.inertia[0, 2] == 1.6094e-5
     assert v.rotors.thrust_coefficient[0] == 1.06e-6 and v.rotors.drag_coefficient[0] == 9.9e-9
     np.testing.assert_array_equal(v.rotational_damping, [1e-3] * 3)

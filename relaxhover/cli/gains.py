@@ -1,6 +1,6 @@
 """``relaxhover gains``: design the inner-loop feedback gains and analyse the discrete loop.
 
-Prints the lean and yaw gains (LQR of spec section 4 or pole placement), the tabulated position
+Prints the lean and yaw gains (LQR of docs/model.md §M25 or pole placement), the tabulated position
 gains, the reference models with their delay filters, and the margins of the ideally inverted
 continuous loop and of the discrete loop at Ts = 2.5 ms (``analysis.gains``, ``analysis.loops``).
 """
@@ -21,7 +21,7 @@ def register(subparsers):
         "gains",
         help="design the feedback gains (LQR / pole placement) and analyse the discrete inner loop",
         description="Design the lean and yaw feedback gains on the ideally inverted chain of integrators "
-        "with a first-order lag (spec section 4; LQR reproduces paper Table 2), list the tabulated "
+        "with a first-order lag (docs/model.md §M25; LQR reproduces paper Table 2), list the tabulated "
         "position gains and the reference models, and report the margins of the discrete inner loop.",
     )
     add_vehicle_args(p, damping=True, gyro=False)

@@ -1,4 +1,4 @@
-"""Passive INDI + WLS fault-tolerant controller of Beyer et al. (EuroGNC 2022), spec section 3.
+"""Passive INDI + WLS fault-tolerant controller of Beyer et al. (EuroGNC 2022), docs/model.md §M14-§M24.
 
 One module per block of the paper's Figs. 3-5: :mod:`.filters` (3.0-3.1), :mod:`.position` (3.2),
 :mod:`.lean` (3.3), :mod:`.reference` (3.4-3.5), :mod:`.attitude` (3.6-3.7), :mod:`.actuator` (3.8),

@@ -1,4 +1,4 @@
-"""Motor model inside the controller and the synchronised u0 (spec 3.8, paper Eq. 21, Fig. 3).
+"""Motor model inside the controller and the synchronised u0 (docs/model.md §M20, paper Eq. 21, Fig. 3).
 
 The model is a PT1 on the dimensionless duty command, ``x_ref,k+1 = x_ref,k + (Ts/T_mot)(u_k -
 x_ref,k)``: the "estimated actuator state" used (undelayed) for G1 and the allocation box. u0 (``u_bar``)

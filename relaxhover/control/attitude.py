@@ -1,6 +1,6 @@
 """Inner-loop INDI pseudo-control increments: reduced attitude, yaw and vertical channel.
 
-Spec sections 3.6-3.7, paper Eqs. (10), (13), (22)-(23). The pseudo-control vector is
+docs/model.md §M19, paper Eqs. (10), (13), (22)-(23). The pseudo-control vector is
 ``nu = [nu_1, nu_2, nu_3, nu_4]`` = [body-x component of the lean-vector second derivative (~ -q_dot),
 body-y component (~ +p_dot), r_dot, body-z acceleration (FRD, positive down)], units 1/s^2 (nu_1..3)
 and m/s^2 (nu_4).
@@ -19,7 +19,7 @@ __all__ = ["attitude_increment", "vertical_increment"]
 
 def attitude_increment(p: ControllerParams, ndd_ff, n_fl, nd_fl, ndd_fl, psi_ref, psi_meas, r_ref, rd_ref,
                        r_f, rd_f):
-    """Attitude pseudo-control increment Delta nu_att (3), spec 3.6, paper Eqs. (22)-(23).
+    """Attitude pseudo-control increment Delta nu_att (3), docs/model.md §M19, paper Eqs. (22)-(23).
 
     ``nu_xy = n''_b,xy(undelayed reference, feed-forward) + k_n e_n + k_nd e_n' + k_ndd e_n''`` with
     ``e_n = n_fl,xy`` etc. (the measured body lean vector is [0, 0, -1], so its xy-part is zero; the
@@ -48,7 +48,7 @@ def attitude_increment(p: ControllerParams, ndd_ff, n_fl, nd_fl, ndd_fl, psi_ref
 
 
 def vertical_increment(nu_z_ref, sdd_fz, n_fl_z, m33):
-    """Vertical pseudo-control increment Delta nu_4 along body z (spec 3.7), m/s^2.
+    """Vertical pseudo-control increment Delta nu_4 along body z (docs/model.md §M19), m/s^2.
 
     ``Delta nu_z,g = nu_z,ref - s''_f,z`` (NED, positive down), zero in the upset case
     ``n_fl,z >= 0``; mapped to the body axis by ``/cos(phi_m)`` with ``phi_m = acos(clip(M_f,33))``

@@ -1,4 +1,4 @@
-"""Control effectiveness G1, G2 of the inner INDI loop from the vehicle parameters (spec 3.9, decision 8).
+"""Control effectiveness G1, G2 of the inner INDI loop from the vehicle parameters (docs/model.md §M21).
 
 Paper Eqs. (17)-(18). The authors' code uses two constant trim Jacobians (``ny_du_red``, ``ny_du_dt``)
 and scales the first by the motor-model state::
@@ -7,7 +7,7 @@ and scales the first by the motor-model state::
     G1 = ny_du_red @ diag(max(x_ref, u_min) / u_trim) + G2
 
 relaxhover computes the two matrices from the vehicle (any vehicle file, any number of rotors) with
-the analytic reconstruction of spec 3.9, linearised at the healthy hover trim
+the analytic reconstruction of docs/model.md §M21, linearised at the healthy hover trim
 (:func:`relaxhover.trim.hover_trim`: rotor speeds w_h, duties u_h):
 
 * steady-state motor gain ``D_i = dw/du = (K_T V_bat / R) / (K_T^2/R + 2 d_i w_h,i)`` (rad/s), from
@@ -15,15 +15,15 @@ the analytic reconstruction of spec 3.9, linearised at the healthy hover trim
 * ``dT/du = 2 k_i w_h,i D_i`` (N), ``dtau/du = 2 d_i w_h,i D_i`` (N m);
 * ``ny_du_red[0:3, i] = P I^-1 [-y_i dT/du, x_i dT/du, a_i dtau/du]``, ``ny_du_red[3, i] = -dT/du / m``,
   with ``P = [[0, -1, 0], [1, 0, 0], [0, 0, 1]]`` mapping [p', q', r'] to the pseudo-controls
-  [-q', p', r'] and ``a_i = -spin_i`` (the spec's propDir: +1 = counter-clockwise seen from above);
+  [-q', p', r'] and ``a_i = -spin_i`` (the authors' propDir: +1 = counter-clockwise seen from above);
 * ``ny_du_dt[0:3, i] = I^-1 (a_i J_i D_i e_z)`` in **[p', q', r'] row order, not P-mapped** -- the
-  row-order quirk of the authors' file, replicated as coded (spec 3.9 and 6.7; G2 has ~27.6 in row
+  row-order quirk of the authors' file, replicated as coded (docs/model.md §M21; G2 has ~27.6 in row
   nu_1 where a consistent ordering would put it in nu_2; both are tiny next to G1 ~ 1e3); row 4 = 0.
 
 ``u_trim`` (the scaling reference) is the steady duty of the same hover trim, so that G1 at
 x_ref = u_trim equals ``ny_du_red + G2`` exactly and the ``u/u_trim`` scaling models dT/du ~ u
 (T ~ w^2, w ~ u). The authors' file uses 0.2830 (their map-based propeller needs a little more torque
-than d w_h^2, spec 1.4.2); pass ``u_trim=0.2830`` to use that value. Units: rows nu_1..nu_3 in
+than d w_h^2, docs/model.md §M5); pass ``u_trim=0.2830`` to use that value. Units: rows nu_1..nu_3 in
 1/s^2 per unit duty, row nu_4 in m/s^2 per unit duty; ny_du_dt in the same units times s.
 """
 
@@ -70,7 +70,7 @@ class ControlEffectiveness:
 
 
 def control_effectiveness(vehicle: Vehicle, u_trim=None) -> ControlEffectiveness:
-    """Compute ``ny_du_red``, ``ny_du_dt`` and ``u_trim`` from the vehicle parameters (spec 3.9).
+    """Compute ``ny_du_red``, ``ny_du_dt`` and ``u_trim`` from the vehicle parameters (docs/model.md §M21).
 
     Parameters
     ----------
@@ -107,7 +107,7 @@ def control_effectiveness(vehicle: Vehicle, u_trim=None) -> ControlEffectiveness
 
 
 def g1_g2(eff: ControlEffectiveness, x_ref, ts: float, u_min: float):
-    """G1 and G2 of the allocation at the motor-model state x_ref (spec 3.9, paper Eqs. 16-18).
+    """G1 and G2 of the allocation at the motor-model state x_ref (docs/model.md §M21, paper Eqs. 16-18).
 
     Parameters
     ----------

@@ -1,4 +1,4 @@
-"""Discrete filters of the controller: forward-Euler PT2/PT1 and the discrete derivative (spec 3.0-3.1).
+"""Discrete filters of the controller: forward-Euler PT2/PT1 and the discrete derivative (docs/model.md §M14-§M15).
 
 All discrete integrators are forward Euler (Simulink Discrete-Time Integrator default): the output at
 step k is the state x_k, then ``x_{k+1} = x_k + Ts * input_k``. Hence the ``y`` (and ``y_dot``)
@@ -25,7 +25,7 @@ def pt2_step(y, yd, u, omega: float, zeta: float, ts: float):
     """One step of the forward-Euler PT2 ("PT2 discrete with saturation", no limits active).
 
     ``y_ddot_k = omega^2 (u_k - y_k - (2 zeta/omega) y_dot_k)``,
-    ``y_{k+1} = y_k + Ts y_dot_k``, ``y_dot_{k+1} = y_dot_k + Ts y_ddot_k`` (spec 3.0). The
+    ``y_{k+1} = y_k + Ts y_dot_k``, ``y_dot_{k+1} = y_dot_k + Ts y_ddot_k`` (docs/model.md §M14). The
     continuous counterpart is paper Eq. (15), H(s) = omega^2 / (s^2 + 2 zeta omega s + omega^2).
 
     Parameters
@@ -98,6 +98,6 @@ def pt2_poles(omega: float, zeta: float, ts: float) -> np.ndarray:
     """Eigenvalues of the forward-Euler PT2 transition matrix.
 
     For zeta = 1 there is a double pole at ``1 - omega Ts`` (sensor filter: 1 - 502.65*0.0025 =
-    -0.2566, spec 3.1: stable, DC gain 1, alternating impulse response).
+    -0.2566, docs/model.md §M15: stable, DC gain 1, alternating impulse response).
     """
     return np.linalg.eigvals(pt2_transition(omega, zeta, ts)[0])

@@ -1,7 +1,7 @@
-"""Outer-loop INDI: commanded acceleration -> desired thrust (lean) direction (paper Eqs. 24-25, spec 3.3).
+"""Outer-loop INDI: commanded acceleration -> desired thrust (lean) direction (paper Eqs. 24-25, docs/model.md §M17).
 
 The lean vector ``n`` is the thrust direction (``-z_b``) expressed in NED. ``M_f`` is the element-wise
-filtered M_bg (not re-orthonormalised, spec 3.1/6.13), so ``n_meas = M_f^T [0, 0, -1]``.
+filtered M_bg (not re-orthonormalised, docs/model.md §M15), so ``n_meas = M_f^T [0, 0, -1]``.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ def measured_lean(m_f):
 
 
 def tilt_limit(p: ControllerParams, n_des):
-    """Clip the tilt of a unit NED lean vector to ``leanmax`` (spec 3.3).
+    """Clip the tilt of a unit NED lean vector to ``leanmax`` (docs/model.md §M17).
 
     ``phi = acos(clip(-n_z, -1, 1))``, ``delta = atan2(n_y, n_x)``, ``phi <- clip(phi, 0, leanmax)``,
     returns ``[sin(phi) cos(delta), sin(phi) sin(delta), -cos(phi)]``.

@@ -1,6 +1,6 @@
-"""Parameters of the passive INDI + WLS controller (paper Table 2, spec section 3).
+"""Parameters of the passive INDI + WLS controller (paper Table 2, docs/model.md §M14-§M24).
 
-All defaults are the values of the paper's Table 2 and of the spec (sections 3.0-3.12). Derived
+All defaults are the values of the paper's Table 2 and of docs/model.md (§M14-§M24). Derived
 quantities (reference-delay time constants, position-error limit, acceleration limit) are
 properties, so that overriding a primary value keeps them consistent, as in the authors' code.
 
@@ -31,14 +31,14 @@ class ControllerParams:
     Attributes
     ----------
     ts : float
-        Controller sample time Ts, s (spec 3.0: 2.5 ms).
+        Controller sample time Ts, s (docs/model.md §M14: 2.5 ms).
     omega_sens, zeta_sens : float
-        Sensor-filter PT2 natural frequency (rad/s) and damping, paper Eq. (15), spec 3.1
+        Sensor-filter PT2 natural frequency (rad/s) and damping, paper Eq. (15), docs/model.md §M15
         (80*2*pi = 502.65 rad/s, 1).
     gravity : float
         g used in the specific-force magnitude of paper Eq. (24), m/s^2.
     velxymax, velumax, veldmax : float
-        Horizontal, climb and descent velocity command at full stick, m/s (spec 3.2).
+        Horizontal, climb and descent velocity command at full stick, m/s (docs/model.md §M16).
     veltc : float
         Velocity-reference PT1 time constant, s.
     accxymax, accumax, accdmax : float
@@ -48,11 +48,11 @@ class ControllerParams:
     k_s, k_v, k_a : float
         Position-loop gains, paper Eq. (27), Table 2 (1/s^2, 1/s, -).
     leanfreq, leandamp : float
-        Lean-vector reference model PT2 (rad/s, -), spec 3.4.
+        Lean-vector reference model PT2 (rad/s, -), docs/model.md §M18.
     leanmax : float
         Tilt-command limit, rad (60 deg).
     vertfreq, vertdamp : float
-        Vertical-acceleration reference model PT2 (rad/s, -), spec 3.4.
+        Vertical-acceleration reference model PT2 (rad/s, -), docs/model.md §M18.
     yawratemax : float
         Yaw-rate command at full stick, rad/s (300 deg/s).
     yawratetc : float
@@ -62,9 +62,9 @@ class ControllerParams:
     k_psi, k_r, k_rd : float
         Yaw gains, paper Eq. (23).
     t_mot : float
-        Motor-model PT1 time constant, s (paper Eq. 21, spec 3.8: 0.028 s).
+        Motor-model PT1 time constant, s (paper Eq. 21, docs/model.md §M20: 0.028 s).
     u_min, u_max : float
-        Duty-cycle limits of the allocation box and of the final saturation (spec 3.10, 3.12).
+        Duty-cycle limits of the allocation box and of the final saturation (docs/model.md §M22, §M24).
     u_d : float
         Desired duty of the secondary WLS objective (idle, 0.1).
     w_v : tuple of 4 floats
@@ -74,7 +74,7 @@ class ControllerParams:
     gamma : float
         Primary/secondary scale factor of paper Eq. (20).
     gamma_cut : float
-        Fraction of gamma removed at low throttle (spec 3.10: 0.99999999).
+        Fraction of gamma removed at low throttle (docs/model.md §M22: 0.99999999).
     dwz_max, r_mid, r_range, dwz_slope : float
         Adaptive vertical weight of paper Eq. (28): Delta W_z,max (s^2/m), r_mid (rad/s),
         r_range (rad/s) and the constant 2.297 (~ atanh 0.98).
@@ -85,7 +85,7 @@ class ControllerParams:
     wls_lambda_tol : float
         Optimality test lambda >= -tol of the active-set solver (QCAT: MATLAB eps).
     u_trim : None, float or tuple
-        Duty cycle used to scale G1 (spec 3.9). ``None``: the steady duty of the vehicle's hover
+        Duty cycle used to scale G1 (docs/model.md §M21). ``None``: the steady duty of the vehicle's hover
         trim (see ``relaxhover.control.effectiveness``); the authors' file uses 0.2830.
     eps : float
         Guard of divisions and normalisations.
@@ -139,7 +139,7 @@ class ControllerParams:
     # ------------------------------------------------------------------ derived values
     @property
     def t_att(self) -> float:
-        """Attitude reference delay T_att = T_mot + 2/omega_sens, s (spec 3.5: 0.0319789 s)."""
+        """Attitude reference delay T_att = T_mot + 2/omega_sens, s (docs/model.md §M18: 0.0319789 s)."""
         return self.t_mot + 2.0 / self.omega_sens
 
     @property

@@ -1,4 +1,4 @@
-"""Outer loop: NDI position control with stick inputs (spec 3.2, paper Eqs. 26-27).
+"""Outer loop: NDI position control with stick inputs (docs/model.md §M16, paper Eqs. 26-27).
 
 Frames: all vectors NED (x North, y East, z Down), SI units. Sticks in [-1, 1]:
 ``[ch1 lateral, ch2 pitch, ch3 yaw rate, ch4 throttle]``; the forward command is ``-ch2``.
@@ -15,7 +15,7 @@ __all__ = ["velocity_command", "position_loop"]
 
 
 def velocity_command(p: ControllerParams, sticks):
-    """NED velocity command from the sticks (spec 3.2), m/s.
+    """NED velocity command from the sticks (docs/model.md §M16), m/s.
 
     ``V_xy = [fwd, lat] * velxymax * sqrt(fwd^2 + lat^2)`` (quadratic stick shaping, fwd = -ch2,
     lat = ch1); ``V_z = interp(thr; [-1, 0, 1] -> [+veldmax, 0, -velumax])`` (NED: up is negative).
@@ -33,7 +33,7 @@ def velocity_command(p: ControllerParams, sticks):
 
 
 def position_loop(p: ControllerParams, sticks, s_f, v_f, sdd_f, st: dict):
-    """Commanded NED acceleration nu_s of the position loop, paper Eqs. (26)-(27), spec 3.2.
+    """Commanded NED acceleration nu_s of the position loop, paper Eqs. (26)-(27), docs/model.md §M16.
 
     Velocity reference (PT1, T = veltc, slope limits), position reference (forward-Euler integral of
     V_ref), inner-loop reference delay (PT2, omega = 2/T_inner, zeta = 1) on [s_ref; V_ref; a_ref],

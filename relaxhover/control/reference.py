@@ -1,6 +1,6 @@
 """Inner-loop reference models, reference delays, body transformation, upset logic, yaw about n.
 
-Spec sections 3.4-3.5 (paper Eqs. 10-11, 14, Fig. 5). Frames: ``n_g`` NED lean vector (unit thrust
+docs/model.md §M18 (paper Eqs. 10-11, 14, Fig. 5). Frames: ``n_g`` NED lean vector (unit thrust
 direction), ``n_b = M_f n_g`` the same vector in the filtered body frame (FRD); body rates rad/s.
 """
 
@@ -31,7 +31,7 @@ TWO_PI = 2.0 * math.pi
 
 
 def lean_reference(p: ControllerParams, n_cmd, st: dict):
-    """Lean-vector reference model: PT2(leanfreq, leandamp) on n_cmd (NED), spec 3.4.
+    """Lean-vector reference model: PT2(leanfreq, leandamp) on n_cmd (NED), docs/model.md §M18.
 
     Returns ``(n_ref, n_ref_dot, n_ref_ddot, next_states)`` with ``n_ref = y/||y||`` (the derivatives
     are not re-projected). States: ``lean_y``, ``lean_yd`` (3 each).
@@ -43,7 +43,7 @@ def lean_reference(p: ControllerParams, n_cmd, st: dict):
 
 
 def yaw_reference(p: ControllerParams, yaw_stick, st: dict):
-    """Yaw reference (spec 3.4): r_cmd = yawratemax*stick, PT1(yawratetc) -> r_ref, psi_ref = sum Ts r_ref.
+    """Yaw reference (docs/model.md §M18): r_cmd = yawratemax*stick, PT1(yawratetc) -> r_ref, psi_ref = sum Ts r_ref.
 
     Returns ``(r_ref, r_ref_dot, psi_ref, next_states)`` (rad/s, rad/s^2, rad). States ``r_ref``,
     ``psi_ref``.
@@ -54,7 +54,7 @@ def yaw_reference(p: ControllerParams, yaw_stick, st: dict):
 
 
 def vertical_reference(p: ControllerParams, nu_sz, st: dict):
-    """Vertical-acceleration reference model PT2(vertfreq, vertdamp) on nu_s,z (NED, m/s^2), spec 3.4.
+    """Vertical-acceleration reference model PT2(vertfreq, vertdamp) on nu_s,z (NED, m/s^2), docs/model.md §M18.
 
     Returns ``(nu_z_ref, next_states)``; states ``vert_y``, ``vert_yd``.
     """
@@ -63,7 +63,7 @@ def vertical_reference(p: ControllerParams, nu_sz, st: dict):
 
 
 def attitude_delay(p: ControllerParams, n_ref, nd_ref, ndd_ref, st: dict):
-    """Reference delay: three PT2(2/T_att, 1) on n_ref, its first and second derivative (spec 3.5).
+    """Reference delay: three PT2(2/T_att, 1) on n_ref, its first and second derivative (docs/model.md §M18).
 
     The group delay 2/omega = T_att = T_mot + 2/omega_sens matches the motor lag plus the sensor-filter
     lag. Returns ``(n_d, nd_d, ndd_d, next_states)``; states ``att_delay_y``, ``att_delay_yd`` (9 each,
@@ -76,7 +76,7 @@ def attitude_delay(p: ControllerParams, n_ref, nd_ref, ndd_ref, st: dict):
 
 
 def lean_to_body(n_g, nd_g, ndd_g, m_f, om_f, omd_f):
-    """Lean vector and derivatives in the rotating body frame (paper Eq. 14, spec 3.5).
+    """Lean vector and derivatives in the rotating body frame (paper Eq. 14, docs/model.md §M18).
 
     With ``M_dot = -[om x] M``: ``n_b = M n_g``, ``n_b' = -om x n_b + M n_g'``,
     ``n_b'' = -om' x n_b - om x n_b' + M_dot n_g' + M n_g''``.
@@ -95,7 +95,7 @@ def lean_to_body(n_g, nd_g, ndd_g, m_f, om_f, omd_f):
 
 
 def upset_modification(n_b, nd_b, ndd_b, eps: float):
-    """Upset case of paper Eq. (11) (spec 3.5): if ``n_b,z > 0`` mirror the xy-parts.
+    """Upset case of paper Eq. (11) (docs/model.md §M18): if ``n_b,z > 0`` mirror the xy-parts.
 
     ``n_xy <- 2 n_xy/||n_xy|| - n_xy``, ``n'_xy <- -n'_xy``, ``n''_xy <- -n''_xy``; z unchanged.
     Returns ``(n_fl, nd_fl, ndd_fl, upset)`` with ``upset`` 1/0.
@@ -142,14 +142,14 @@ def quat_from_dcm(m, eps: float):
 
 
 def quat_multiply(q, r):
-    """Hamilton product ``q (x) r`` (scalar first); ``M_bg(q (x) r) = M_bg(r) M_bg(q)`` (spec 1.1)."""
+    """Hamilton product ``q (x) r`` (scalar first); ``M_bg(q (x) r) = M_bg(r) M_bg(q)`` (docs/model.md §M1)."""
     q0, qv = q[0], q[1:4]
     r0, rv = r[0], r[1:4]
     return ca.vertcat(q0 * r0 - ca.dot(qv, rv), q0 * rv + r0 * qv + ca.cross(qv, rv))
 
 
 def yaw_about_thrust_axis(m_f, eps: float):
-    """Yaw angle psi_meas in [0, 2 pi) about the thrust axis (``quatReduced``, spec 3.5).
+    """Yaw angle psi_meas in [0, 2 pi) about the thrust axis (``quatReduced``, docs/model.md §M18).
 
     Tilt ``phi = acos(clip(M33))``, direction ``delta = atan2(s sqrt(max(0, sin^2 phi - M31^2)), -M31)``
     with ``s = -1`` if ``M32 >= 0`` else ``+1``; ``q_red = [cos(phi/2), sin(delta) sin(phi/2),
