@@ -347,7 +347,8 @@ class GainDesign:
     reference_model : ReferenceModelDesign
     margins : dict
         Per channel: margins of the ideal continuous loop (``ideal``) and, if computed, of the
-        discrete loop with motor, sensor filter and delays (``discrete``, see analysis.loops).
+        discrete loop with motor, sensor filter and delays (``discrete``, added by
+        ``analysis.loops.with_discrete_margins``).
     table2 : dict
         Paper Table 2 gains for comparison.
     """
@@ -406,7 +407,6 @@ def design_gains(
     yaw_poles=None,
     refmodel: ReferenceModelDesign | None = None,
     vehicle=None,
-    discrete_margins: bool = False,
 ) -> GainDesign:
     """Design lean and yaw gains; position gains are the tabulated ones.
 
@@ -421,9 +421,13 @@ def design_gains(
         Poles for ``method="place"`` (default :func:`default_place_poles`).
     refmodel : ReferenceModelDesign, optional
     vehicle : Vehicle, optional
-        Used only for the discrete margins (motor model of the plant).
-    discrete_margins : bool
-        Also compute the margins of the discrete loop (``analysis.loops``).
+        Records the vehicle's motor time constants in ``design_inputs["lag_sources"]``.
+
+    Returns
+    -------
+    GainDesign
+        ``margins[channel]["ideal"]`` holds the margins of the continuous chain; the margins of the
+        discrete loop are added by :func:`analysis.loops.with_discrete_margins`.
     """
     rm = refmodel or ReferenceModelDesign()
     lags = {"lean": _resolve_lag(lag, rm, lean.lag), "yaw": _resolve_lag(lag, rm, yaw.lag)}
@@ -441,16 +445,6 @@ def design_gains(
     else:
         raise InputError(f"design method must be 'lqr' or 'place', got {method!r}")
     margins = {ch: {"ideal": chain_margins(lags[ch], gains[ch])} for ch in gains}
-    if discrete_margins:
-        from .loops import LoopConfig, loop_report
-
-        params = rm.controller_params()
-        for ch in gains:
-            if vehicle is not None:
-                cfg = LoopConfig.from_vehicle(vehicle, channel=ch, params=params)
-            else:
-                cfg = LoopConfig(channel=ch, params=params)
-            margins[ch]["discrete"] = loop_report(cfg, gains[ch]).summary()
     if vehicle is not None:
         inputs["lag_sources"] = {"table_s": LEAN_TABLE2.lag, "derived_T_mot_plus_2_over_omega_sf_s": rm.t_att,
                                  "motor_time_constants_s": motor_time_constants(vehicle)}  # fmt: skip

@@ -49,6 +49,8 @@ from relaxhover.control.filters import pt1_step, pt2_step
 from relaxhover.control.params import ControllerParams
 from relaxhover.errors import InputError
 
+from .gains import LEAN_TABLE2, YAW_TABLE2, GainDesign, lqr_gains
+
 __all__ = [
     "CHANNELS",
     "LoopConfig",
@@ -64,6 +66,7 @@ __all__ = [
     "feedback_poles",
     "margins_vs_lag",
     "margins_vs_sensor_filter",
+    "with_discrete_margins",
     "plot_bode",
     "plot_step",
     "plot_margin_sweep",
@@ -536,14 +539,40 @@ def margins_vs_lag(cfg: LoopConfig, lags, design=None) -> dict:
     Returns arrays ``lag``, ``gains`` (N, 3), ``gain_margin_db``, ``phase_margin_deg``, ``spectral_radius``,
     ``bandwidth_rad_s``.
     """
-    from .gains import LEAN_TABLE2, YAW_TABLE2, lqr_gains
-
     base = design or (LEAN_TABLE2 if cfg.channel == "lean" else YAW_TABLE2)
     rows = []
     for lag in np.asarray(lags, dtype=float):
         g = lqr_gains(base.with_lag(float(lag)))
         rows.append((g, loop_report(cfg, g)))
     return _sweep_table("lag", lags, rows)
+
+
+def with_discrete_margins(design: GainDesign, vehicle=None) -> GainDesign:
+    """Add the margins of the discrete loop to a gain design.
+
+    Parameters
+    ----------
+    design : GainDesign
+        Result of :func:`analysis.gains.design_gains`.
+    vehicle : Vehicle, optional
+        Plant constants of the loop model (:meth:`LoopConfig.from_vehicle`); default: the
+        :class:`LoopConfig` defaults (``minnie`` at hover).
+
+    Returns
+    -------
+    GainDesign
+        A copy whose ``margins[channel]["discrete"]`` is the :meth:`LoopReport.summary` of the
+        discrete loop at Ts with the design's gains and its reference model's controller constants.
+    """
+    params = design.reference_model.controller_params()
+    margins = {ch: dict(m) for ch, m in design.margins.items()}
+    for ch in margins:
+        if vehicle is not None:
+            cfg = LoopConfig.from_vehicle(vehicle, channel=ch, params=params)
+        else:
+            cfg = LoopConfig(channel=ch, params=params)
+        margins[ch]["discrete"] = loop_report(cfg, getattr(design, ch)).summary()
+    return dataclasses.replace(design, margins=margins)
 
 
 def margins_vs_sensor_filter(cfg: LoopConfig, omegas, gains=None) -> dict:

@@ -58,6 +58,7 @@ __all__ = [
     "monodromy",
     "confirm_by_simulation",
     "sweep",
+    "apply_parameter",
 ]
 
 #: Rotational damping of the paper's Fig. 7 scenario (docs/model.md §M13), N m s/rad, default here.
@@ -69,8 +70,32 @@ SWEEP_PARAMETERS = ("k_n_scale", "lean_gain_scale", "damping", *_PARAM_FIELDS)
 _T_AFTER = 10.0  # evaluation time of the step map: all failures (at t = 0) have happened
 
 
-def _apply_parameter(params: ControllerParams, damping: float, name: str, value: float):
-    """(params, damping) with one sweep parameter set (validated by ControllerParams)."""
+def apply_parameter(params: ControllerParams, damping: float, name: str, value: float):
+    """Set one sweep parameter.
+
+    Parameters
+    ----------
+    params : ControllerParams
+        Controller parameters to start from.
+    damping : float
+        Rotational damping Gamma to start from, N m s/rad (all three axes).
+    name : str
+        One of :data:`SWEEP_PARAMETERS`: ``"damping"``, ``"k_n_scale"`` (k_n relative to Table 2),
+        ``"lean_gain_scale"`` (all three lean gains relative to Table 2) or a ControllerParams field.
+    value : float
+        New value (SI units of the field; scales are dimensionless).
+
+    Returns
+    -------
+    params : ControllerParams
+        Validated again by ControllerParams.
+    damping : float
+
+    Raises
+    ------
+    InputError
+        Unknown parameter, negative damping or an invalid ControllerParams value.
+    """
     if name == "damping":
         if not value >= 0:
             raise InputError(f"damping must be >= 0, got {value:g}")
@@ -570,7 +595,7 @@ def sweep(vehicle, param: str, values, failed=(2, 4), gyro_sign="physical", damp
     damping = GAMMA_DEFAULT if damping is None else float(damping)
     values = np.asarray(values, dtype=float)
     for v in values:  # validate every value before the long computation
-        _apply_parameter(base_params, damping, param, float(v))
+        apply_parameter(base_params, damping, param, float(v))
     nominal, _ = analyse(vehicle, failed, gyro_sign, damping, base_params, plant_rate, confirm=False)
     nom_value = {"k_n_scale": 1.0, "lean_gain_scale": 1.0, "damping": damping}.get(param)
     nom_value = float(getattr(base_params, param)) if nom_value is None else nom_value
@@ -580,7 +605,7 @@ def sweep(vehicle, param: str, values, failed=(2, 4), gyro_sign="physical", damp
     starts = [(nom_value, nominal.z)]
     for i in np.argsort(np.abs(values - nom_value), kind="stable"):
         v = float(values[i])
-        p, g = _apply_parameter(base_params, damping, param, v)
+        p, g = apply_parameter(base_params, damping, param, v)
         z_start = min(starts, key=lambda item: abs(item[0] - v))[1]
         try:
             res, _ = analyse(vehicle, failed, gyro_sign, g, p, plant_rate, z_start=z_start, settle=settle,

@@ -40,7 +40,15 @@ from .io import load_npz, save_npz, to_jsonable
 from .plant import StateLayout, body_wrench, gyro_factor, steady_duty
 from .vehicle import Vehicle
 
-__all__ = ["OBJECTIVES", "Equilibrium", "solve_equilibrium", "solve_all", "failure_sets", "parse_thrust_ratio"]
+__all__ = [
+    "OBJECTIVES",
+    "Equilibrium",
+    "solve_equilibrium",
+    "solve_all",
+    "failure_sets",
+    "parse_thrust_ratio",
+    "clear_problem_cache",
+]
 
 OBJECTIVES = ("min-power", "min-spin")
 _RESIDUAL_TOL = 1e-7  # accepted max |equation| (SI units) of a returned solution
@@ -333,6 +341,11 @@ class _Problem:
 
 
 _CACHE: dict = {}
+
+
+def clear_problem_cache() -> None:
+    """Forget the compiled equilibrium problems (they are cached per vehicle, failure set and gyro sign)."""
+    _CACHE.clear()
 
 
 def _problem(vehicle, failed, gyro_sign, ratio_pairs) -> _Problem:

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import casadi as ca
 
-__all__ = ["JIT_FLAGS", "compile_function", "default_cache_dir"]
+__all__ = ["JIT_FLAGS", "compile_function", "default_cache_dir", "branchless_select"]
 
 
 def default_cache_dir() -> Path:
@@ -53,10 +53,26 @@ static inline double casadi_ifz(double c, double x) {
 _CODEGEN_TAG = "branchless-select-1"
 
 
-def _branchless(src: str) -> str:
+def branchless_select(src: str) -> str:
+    """Rewrite the ``(c?x:0)`` selects of CasADi-generated C into the branch-free ``casadi_ifz(c,x)``.
+
+    Parameters
+    ----------
+    src : str
+        C source from ``casadi.CodeGenerator``.
+
+    Returns
+    -------
+    str
+        The source with every select replaced and the helper inserted before ``#define casadi_real``;
+        ``src`` unchanged when it has no select.
+    """
     out = _SELECT_RE.sub(r"casadi_ifz(\1,\2)", src)
     i = out.find("#define casadi_real")
     return out if i < 0 or out == src else out[:i] + _SELECT_HELPER + out[i:]
+
+
+_branchless = branchless_select  # former private name, still imported by existing tests
 
 
 def _cpu_id() -> str:
@@ -101,7 +117,7 @@ def compile_function(fn: ca.Function, cache_dir=None, cc: str | None = None, fla
                 cg.add(fn)
                 cg.generate(tmp + os.sep)
                 c_file = Path(tmp) / f"{name}.c"
-                c_file.write_text(_branchless(c_file.read_text()))
+                c_file.write_text(branchless_select(c_file.read_text()))
                 tmp_so = Path(tmp) / f"{name}.so"
                 subprocess.run(
                     [exe, *flags, "-fPIC", "-shared", str(Path(tmp) / f"{name}.c"), "-o", str(tmp_so), "-lm"],

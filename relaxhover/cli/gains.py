@@ -54,6 +54,7 @@ def run(args) -> int:
     import numpy as np
 
     from analysis.gains import design_gains
+    from analysis.loops import with_discrete_margins
 
     vehicle = vehicle_from_args(args)
     lag = args.lag
@@ -64,7 +65,7 @@ def run(args) -> int:
             raise InputError(f"--lag: expected 'table', 'derived' or seconds, got {args.lag!r}") from None
         if not (math.isfinite(lag) and lag > 0):
             raise InputError(f"--lag: must be a positive number of seconds, got {args.lag!r}")
-    res = design_gains(args.design, lag=lag, vehicle=vehicle, discrete_margins=True)
+    res = with_discrete_margins(design_gains(args.design, lag=lag, vehicle=vehicle), vehicle)
     if args.plot:
         _plots(args.plot, res, vehicle)
     if args.json:

@@ -150,12 +150,12 @@ def run(args) -> int:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from analysis.stability import _apply_parameter, analyse, sweep
+    from analysis.stability import GAMMA_DEFAULT, analyse, apply_parameter, sweep
 
     if sweep_spec is not None:
         name, values = sweep_spec
         for v in values:  # all values valid before the long computation (one-line error otherwise)
-            _apply_parameter(ControllerParams(), damping or 0.0019, name, float(v))
+            apply_parameter(ControllerParams(), GAMMA_DEFAULT if damping is None else damping, name, float(v))
         res = sweep(veh, name, values, failed, args.gyro_sign, damping, settle=args.settle)
         if args.plot:
             fig, ax = plt.subplots(figsize=(6.5, 3.8))
