@@ -1,8 +1,11 @@
 """Failure-factor model (docs/model.md §M11) and scenario/stick definitions."""
 
+import casadi as ca
 import numpy as np
 import pytest
 
+from relaxhover.control import ControllerParams
+from relaxhover.control.position import velocity_command
 from relaxhover.errors import InputError
 from relaxhover.failures import (
     ABRUPT_SLEW,
@@ -65,8 +68,16 @@ def test_square_sticks_zero_order_hold():
     np.testing.assert_allclose(v[:, 0], 0.365 * np.array([0, 0, 1, 1, 0, 0, 0, -1, 0, 0]))
     np.testing.assert_allclose(v[:, 1], 0.365 * np.array([0, 0, 0, 0, 0, -1, 0, 0, 1, 0]))
     np.testing.assert_array_equal(v[:, 2:], 0.0)
-    # the commanded speed of the position loop: |stick| * velxymax * |stick| = 2.0 m/s (docs/model.md §M13)
-    assert abs(0.365**2 * 15 - 2.0) < 2e-3
+    # the velocity the position loop commands from these sticks (docs/model.md §M13, §M16): quadratic
+    # shaping, |V| = velxymax * |stick|^2 = 15 * 0.365^2 = 1.998 m/s, East, North, West, South in turn
+    p = ControllerParams()
+    st = ca.SX.sym("st", 4)
+    vcmd = ca.Function("vcmd", [st], [velocity_command(p, st)])
+    legs = s.at([6.0, 11.0, 16.0, 21.0])
+    v_ned = np.array([np.array(vcmd(row)).ravel() for row in legs])
+    speed = p.velxymax * 0.365**2
+    np.testing.assert_allclose(v_ned, speed * np.array([[0, 1, 0], [1, 0, 0], [0, -1, 0], [-1, 0, 0]]), atol=1e-12)
+    np.testing.assert_allclose(speed, 2.0, atol=2e-3)  # the paper's 2 m/s square (Fig. 9), 3 digits
     with pytest.raises(InputError):
         StickSchedule([0.0, 0.0], np.zeros((2, 4)))
     with pytest.raises(InputError):

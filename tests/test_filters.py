@@ -115,7 +115,11 @@ def test_pt1_with_rate_limit_closed_form():
     a = 1 - TS / t_const
     ref[k_sat + 1 :] = target - (target - ref[k_sat]) * a ** (ks[k_sat + 1 :] - k_sat)
     np.testing.assert_allclose(y, ref, atol=1e-12)  # rounding over 400 steps of O(10) values
-    assert k_sat == 94
+    # the filter's own output leaves the slope limit exactly at the closed-form step, and the run
+    # covers both regimes (rate-limited ramp, then the linear recursion)
+    rate_limited = np.isclose(np.diff(y), lim * TS, rtol=1e-9, atol=0.0)
+    assert 0 < k_sat < n - 1
+    assert rate_limited[:k_sat].all() and not rate_limited[k_sat:].any()
 
 
 def test_discrete_derivative_of_filtered_ramp():

@@ -5,6 +5,7 @@ import dataclasses
 import casadi as ca
 import numpy as np
 import pytest
+from scipy.optimize import root
 
 from analysis.spinup_basin import (
     SpinupBasin,
@@ -94,12 +95,49 @@ def test_polhode_ratio_closed_forms_and_invariance(symmetric):
     np.testing.assert_allclose(ratios, r0, rtol=1e-9)  # RK4 at 0.1 ms: energy error ~1e-12
 
 
+def _steady_rates_oracle(veh, w, guess):
+    """Body rates at which Omega_dot = 0 for fixed rotor speeds ``w``: scipy root on paper Eqs. 1, 9.
+
+    Written from docs/model.md §M3, §M7 (physical gyro sign, w_dot = 0) in NumPy, independently of
+    relaxhover.plant.
+    """
+    rot, n = veh.rotors, len(w)
+    k, d = np.broadcast_to(rot.thrust_coefficient, n), np.broadcast_to(rot.drag_coefficient, n)
+    h = np.array([0.0, 0.0, np.sum(np.broadcast_to(rot.inertia, n) * rot.spin * w)])
+    ez = np.array([0.0, 0.0, 1.0])
+    q_rotor = sum(np.cross(rot.position[i], -k[i] * w[i] ** 2 * ez) for i in range(n))
+    q_rotor = q_rotor - np.sum(rot.spin * d * w**2) * ez
+
+    def omega_dot(om):
+        q_b = q_rotor - np.cross(om, h) - veh.rotational_damping * om
+        return np.linalg.solve(veh.inertia, q_b - np.cross(om, veh.inertia @ om))
+
+    sol = root(omega_dot, guess, tol=1e-14)
+    assert sol.success, sol.message
+    return sol.x
+
+
 def test_basin_measured_on_minnie(tmp_path):
     b = spinup_basin(r0=(-3.0, -16.0), pq=(0.0,), phases=1)
     # from p = q = 0 and the rotor stopped: r0 = -16 rad/s spins up (to the relaxed hover), -3 does not
     assert not b.spun_up[0, 0, 0] and b.spun_up[1, 0, 0]
-    np.testing.assert_allclose(b.final_omega[1, 0, 0], [11.99, -12.38, -52.82], atol=2.0)  # eq: 2 rad/s
     assert abs(b.final_omega[0, 0, 0, 2]) < 1.0  # fell back to r ~ 0 with the rotor off
+    # where the spun-up run ends: the rotor is held at w_eq, so the rates go to the fixed point of the
+    # rate equations at that speed, found here by an independent solver (scipy root)
+    veh = load_vehicle("minnie")
+    w = np.zeros(4)
+    w[0] = b.meta["w_eq"]
+    om_star = _steady_rates_oracle(veh, w, guess=[5.0, -5.0, -40.0])
+    # that fixed point is a relaxed hover: Omega parallel to the thrust axis n (up), k w^2 (n . -z_b) = m g
+    n_up = -np.sign(om_star[2]) * om_star / np.linalg.norm(om_star)
+    np.testing.assert_allclose(veh.rotors.thrust_coefficient * w[0] ** 2 * -n_up[2], veh.mass * veh.gravity,
+                               rtol=1e-9)  # w_eq comes from the equilibrium solver (residual tolerance 1e-7)
+    np.testing.assert_allclose(b.meta["r_eq"], om_star[2], rtol=1e-9)
+    # the 8 s run is still in its decaying transient (measured 0.18 rad/s off); 30 s brings it to the
+    # fixed point: the transient decays like exp(-0.66 t), measured 1.6e-7 rad/s at 30 s
+    np.testing.assert_allclose(b.final_omega[1, 0, 0], om_star, atol=0.5)
+    long = spinup_basin(r0=(-16.0,), pq=(0.0,), phases=1, duration=30.0)
+    np.testing.assert_allclose(long.final_omega[0, 0, 0], om_star, atol=1e-5)
     b.to_npz(tmp_path / "basin.npz")
     c = SpinupBasin.from_npz(tmp_path / "basin.npz")
     np.testing.assert_array_equal(c.spun_up, b.spun_up)
