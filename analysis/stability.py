@@ -1,4 +1,4 @@
-"""Stability of the passive closed loop (controller + plant) at the relaxed hover (issue 4, part 4).
+"""Stability of the passive closed loop (controller + plant) at the relaxed hover.
 
 Method: Floquet multipliers of one revolution, by AD through the compiled closed-loop step.
 After a double or triple failure the closed loop settles into a relaxed hover: constant in the body

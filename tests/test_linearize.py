@@ -117,7 +117,7 @@ def test_jacobian_matches_finite_differences_of_the_full_plant(minnie, equilibri
     # of ~1e5 rad/s^2 -> ~1e-5 absolute; 1e-6 relative to each matrix's largest entry covers both
     np.testing.assert_allclose(a_fd, lin.A, rtol=1e-6, atol=1e-6 * np.max(np.abs(lin.A)))
     np.testing.assert_allclose(b_fd, lin.B, rtol=1e-6, atol=1e-6 * np.max(np.abs(lin.B)))
-    # maximum relative FD error, reported in the issue
+    # the largest relative FD error of A as one number: an order of magnitude inside the tolerance above
     err = np.max(np.abs(a_fd - lin.A)) / np.max(np.abs(lin.A))
     assert err < 1e-7
 

@@ -80,8 +80,8 @@ class ControllerParams:
         r_range (rad/s) and the constant 2.297 (~ atanh 0.98).
     wls_max_iter : int or None
         Number of active-set iterations unrolled in the SX allocation. QCAT uses i_max = 100; the
-        default ``None`` means 4 per rotor (16 for a quadrotor), justified in
-        ``relaxhover.control.allocation`` (at most 11 were needed in all reference scenarios).
+        default ``None`` means 4 per rotor (16 for a quadrotor); the iteration counts behind this
+        choice are in docs/model.md §M22.
     wls_lambda_tol : float
         Optimality test lambda >= -tol of the active-set solver (QCAT: MATLAB eps).
     u_trim : None, float or tuple
