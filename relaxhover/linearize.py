@@ -33,15 +33,18 @@ All derivatives are exact (CasADi automatic differentiation of the plant's own e
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import casadi as ca
-import control
 import numpy as np
 
 from .errors import InputError, SolverError
 from .io import load_npz, save_npz
 from .plant import Plant, gyro_factor
 from .vehicle import Vehicle
+
+if TYPE_CHECKING:  # python-control is imported where it is used: it takes seconds to import
+    import control
 
 __all__ = [
     "CHARTS",
@@ -141,6 +144,8 @@ class Linearization:
 
     @classmethod
     def from_npz(cls, path) -> Linearization:
+        import control
+
         arr, meta = load_npz(path)
         names, inputs = meta["state_names"], meta["input_names"]
         sys = control.ss(arr["A"], arr["B"], np.eye(len(names)), 0.0, states=names, inputs=inputs, outputs=names)
@@ -154,6 +159,8 @@ class Linearization:
 
 
 def _subsystem(sys, names, keep):
+    import control
+
     idx = [list(names).index(n) for n in keep]
     a = np.asarray(sys.A)[np.ix_(idx, idx)]
     b = np.asarray(sys.B)[idx]
@@ -250,6 +257,8 @@ def linearize(vehicle: Vehicle, equilibrium, gyro_sign: str | None = None, dampi
     InputError
         No equilibrium, wrong sizes, or the point is not an equilibrium of the model (max |x_dot| > 1e-6).
     """
+    import control
+
     if not getattr(equilibrium, "exists", True):
         raise InputError("no equilibrium to linearise about: " + getattr(equilibrium, "reason", ""))
     gyro_sign = gyro_sign or getattr(equilibrium, "gyro_sign", "physical")
@@ -354,6 +363,8 @@ def reduced_attitude_model(vehicle: Vehicle, equilibrium, gyro_sign: str | None 
     Mueller & D'Andrea's form ``p_dot = -(Gamma/I_T) p + a q + ...``, ``q_dot = -a p - (Gamma/I_T) q + ...``,
     ``a = ((I_T - I_z) r + sigma h_z)/I_T``, ``n_x_dot = r n_y - n_z q``, ``n_y_dot = -r n_x + n_z p``.
     """
+    import control
+
     gyro_sign = gyro_sign or getattr(equilibrium, "gyro_sign", "physical")
     sigma = gyro_factor(gyro_sign)
     if damping is not None:
