@@ -154,10 +154,17 @@ class ReferenceModelDesign:
 
     def controller_params(self, base: ControllerParams | None = None) -> ControllerParams:
         """ControllerParams with these reference-model, motor-model and sensor-filter values."""
-        return dataclasses.replace(base or ControllerParams(), leanfreq=self.lean_omega, leandamp=self.lean_zeta,
-                                   vertfreq=self.vertical_omega, vertdamp=self.vertical_zeta,
-                                   yawratetc=self.yaw_rate_tc, t_mot=self.t_mot, omega_sens=self.omega_sf,
-                                   zeta_sens=self.zeta_sf)  # fmt: skip
+        return dataclasses.replace(
+            base or ControllerParams(),
+            leanfreq=self.lean_omega,
+            leandamp=self.lean_zeta,
+            vertfreq=self.vertical_omega,
+            vertdamp=self.vertical_zeta,
+            yawratetc=self.yaw_rate_tc,
+            t_mot=self.t_mot,
+            omega_sens=self.omega_sf,
+            zeta_sens=self.zeta_sf,
+        )
 
     @property
     def t_att(self) -> float:
@@ -227,9 +234,15 @@ def chain_plant(lag: float) -> control.StateSpace:
     a = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.0, 0.0, -1.0 / lag]])
     b = np.array([[0.0], [0.0], [1.0 / lag]])
     return control.ss(
-        a, b, np.eye(3), np.zeros((3, 1)), states=["e", "e_dot", "e_ddot"], inputs=["w"],
-        outputs=["e", "e_dot", "e_ddot"], name="ideal_chain",
-    )  # fmt: skip
+        a,
+        b,
+        np.eye(3),
+        np.zeros((3, 1)),
+        states=["e", "e_dot", "e_ddot"],
+        inputs=["w"],
+        outputs=["e", "e_dot", "e_ddot"],
+        name="ideal_chain",
+    )
 
 
 def lqr_gains(design: ChainDesign, solver: str = "control") -> np.ndarray:
@@ -446,8 +459,11 @@ def design_gains(
         raise InputError(f"design method must be 'lqr' or 'place', got {method!r}")
     margins = {ch: {"ideal": chain_margins(lags[ch], gains[ch])} for ch in gains}
     if vehicle is not None:
-        inputs["lag_sources"] = {"table_s": LEAN_TABLE2.lag, "derived_T_mot_plus_2_over_omega_sf_s": rm.t_att,
-                                 "motor_time_constants_s": motor_time_constants(vehicle)}  # fmt: skip
+        inputs["lag_sources"] = {
+            "table_s": LEAN_TABLE2.lag,
+            "derived_T_mot_plus_2_over_omega_sf_s": rm.t_att,
+            "motor_time_constants_s": motor_time_constants(vehicle),
+        }
     return GainDesign(
         method=method,
         lean=gains["lean"],

@@ -157,8 +157,9 @@ class LoopConfig:
             ax = 1 if axis == "pitch" else 0
             rho = 0.0
         damping_rate = float(vehicle.rotational_damping[ax] * ii[ax, ax])
-        return cls(channel=channel, params=params or ControllerParams(), tau=tau, rho=rho,
-                   damping_rate=damping_rate, **kw)  # fmt: skip
+        return cls(
+            channel=channel, params=params or ControllerParams(), tau=tau, rho=rho, damping_rate=damping_rate, **kw
+        )
 
 
 # ---------------------------------------------------------------------------------------------- models
@@ -182,8 +183,12 @@ def _linear_map(fun, nx, nu):
         xn, y = fun(x0, e)
         cols_b.append(xn)
         cols_d.append(y)
-    return (np.array(cols_a).T, np.array(cols_b).T.reshape(nx, nu), np.array(cols_c).T.reshape(-1, nx),
-            np.array(cols_d).T.reshape(-1, nu))  # fmt: skip
+    return (
+        np.array(cols_a).T,
+        np.array(cols_b).T.reshape(nx, nu),
+        np.array(cols_c).T.reshape(-1, nx),
+        np.array(cols_d).T.reshape(-1, nu),
+    )
 
 
 def plant_model(cfg: LoopConfig) -> control.StateSpace:
@@ -204,14 +209,53 @@ def plant_model(cfg: LoopConfig) -> control.StateSpace:
             ad, bd = step @ ad, step @ bd + gam
     cc = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0 - rho / tau]])
     dc = np.array([[0.0, 0.0], [0.0, 0.0], [rho / tau, 0.0]])
-    return control.ss(ad, bd, cc, dc, dt=ts, states=["y", "y_dot", "x_p"], inputs=["u", "d"],
-                      outputs=["y", "y_dot", "nu"], name="plant")  # fmt: skip
+    return control.ss(
+        ad,
+        bd,
+        cc,
+        dc,
+        dt=ts,
+        states=["y", "y_dot", "x_p"],
+        inputs=["u", "d"],
+        outputs=["y", "y_dot", "nu"],
+        name="plant",
+    )
 
 
-_LEAN_STATES = ["fy", "fyd", "gy", "gyd", "rate_prev", "ref_y", "ref_yd", "d0", "d0d", "d1", "d1d", "d2", "d2d",
-                "x_ref", "u0_delay", "u0_y", "u0_yd", "du_prev"]  # fmt: skip
-_YAW_STATES = ["fy", "fyd", "gy", "gyd", "rate_prev", "r_ref", "psi_ref", "x_ref", "u0_delay", "u0_y", "u0_yd",
-               "du_prev"]  # fmt: skip
+_LEAN_STATES = [
+    "fy",
+    "fyd",
+    "gy",
+    "gyd",
+    "rate_prev",
+    "ref_y",
+    "ref_yd",
+    "d0",
+    "d0d",
+    "d1",
+    "d1d",
+    "d2",
+    "d2d",
+    "x_ref",
+    "u0_delay",
+    "u0_y",
+    "u0_yd",
+    "du_prev",
+]
+_YAW_STATES = [
+    "fy",
+    "fyd",
+    "gy",
+    "gyd",
+    "rate_prev",
+    "r_ref",
+    "psi_ref",
+    "x_ref",
+    "u0_delay",
+    "u0_y",
+    "u0_yd",
+    "du_prev",
+]
 
 
 def controller_model(cfg: LoopConfig, gains=None) -> control.StateSpace:
@@ -261,8 +305,9 @@ def controller_model(cfg: LoopConfig, gains=None) -> control.StateSpace:
         return np.array([nxt[n] for n in names]), np.array([u])
 
     a, b, c, d = _linear_map(step, len(names), 3)
-    return control.ss(a, b, c, d, dt=ts, states=list(names), inputs=["r", "y", "y_dot"], outputs=["u"],
-                      name="controller")  # fmt: skip
+    return control.ss(
+        a, b, c, d, dt=ts, states=list(names), inputs=["r", "y", "y_dot"], outputs=["u"], name="controller"
+    )
 
 
 def closed_loop(cfg: LoopConfig, gains=None, loop_gain: float = 1.0) -> control.StateSpace:
@@ -283,14 +328,24 @@ def closed_loop(cfg: LoopConfig, gains=None, loop_gain: float = 1.0) -> control.
     a = np.block([[ap + k * bu @ dcy @ cy, k * bu @ cc], [bcy @ cy, ac]])
     b = np.block([[k * bu @ dcr, bd], [bcr, np.zeros((nco, 1))]])
     u_row = np.hstack([dcy @ cy, cc])
-    c = np.vstack([np.hstack([cy, np.zeros((2, nco))]), u_row,
-                   np.hstack([cp[2:3], np.zeros((1, nco))]) + k * dp[2:3, :1] @ u_row])
+    c = np.vstack(
+        [np.hstack([cy, np.zeros((2, nco))]), u_row, np.hstack([cp[2:3], np.zeros((1, nco))]) + k * dp[2:3, :1] @ u_row]
+    )
     d = np.zeros((4, 2))
     d[2, 0] = dcr[0, 0]
     d[3, 0] = k * dp[2, 0] * dcr[0, 0]
     d[3, 1] = dp[2, 1]
-    return control.ss(a, b, c, d, dt=cfg.ts, states=list(pl.state_labels) + list(co.state_labels),
-                      inputs=["r", "d"], outputs=["y", "y_dot", "u", "nu"], name="closed_loop")  # fmt: skip
+    return control.ss(
+        a,
+        b,
+        c,
+        d,
+        dt=cfg.ts,
+        states=list(pl.state_labels) + list(co.state_labels),
+        inputs=["r", "d"],
+        outputs=["y", "y_dot", "u", "nu"],
+        name="closed_loop",
+    )
 
 
 def loop_transfer(cfg: LoopConfig, gains=None) -> control.StateSpace:
@@ -360,8 +415,13 @@ def margins_bisect(loop: control.StateSpace, n_grid: int = 1500) -> dict:
     gm_up, gm_lo, pm = _classify([g for g, _ in pcs], [p for p, _ in gcs])
     wpc = next((x for g, x in pcs if g == gm_up), math.nan)
     wgc = next((x for p, x in gcs if p == pm), math.nan)
-    return {"gain_margin": gm_up, "gain_margin_lower": gm_lo, "phase_margin_deg": pm,
-            "phase_crossover_rad_s": wpc, "crossover_rad_s": wgc}  # fmt: skip
+    return {
+        "gain_margin": gm_up,
+        "gain_margin_lower": gm_lo,
+        "phase_margin_deg": pm,
+        "phase_crossover_rad_s": wpc,
+        "crossover_rad_s": wgc,
+    }
 
 
 def margins_control(loop: control.StateSpace, n_grid: int = 1500) -> dict:
@@ -380,9 +440,13 @@ def margins_control(loop: control.StateSpace, n_grid: int = 1500) -> dict:
         wpc.append(math.pi / loop.dt)
     pm = [((p + 180.0) % 360.0) - 180.0 for p in pm]  # python-control reports 180 + arg L unwrapped
     gm_up, gm_lo, pmin = _classify(gm, pm)
-    return {"gain_margin": gm_up, "gain_margin_lower": gm_lo, "phase_margin_deg": pmin,
-            "phase_crossover_rad_s": float(wpc[gm.index(gm_up)]) if np.isfinite(gm_up) else math.nan,
-            "crossover_rad_s": float(wgc[pm.index(pmin)]) if pm else math.nan}  # fmt: skip
+    return {
+        "gain_margin": gm_up,
+        "gain_margin_lower": gm_lo,
+        "phase_margin_deg": pmin,
+        "phase_crossover_rad_s": float(wpc[gm.index(gm_up)]) if np.isfinite(gm_up) else math.nan,
+        "crossover_rad_s": float(wgc[pm.index(pmin)]) if pm else math.nan,
+    }
 
 
 def bandwidth(sys: control.StateSpace, dbdrop: float = -3.0) -> float:

@@ -63,8 +63,26 @@ __all__ = [
 
 #: Rotational damping of the paper's Fig. 7 scenario (docs/model.md §M13), N m s/rad, default here.
 GAMMA_DEFAULT = 0.0019
-_PARAM_FIELDS = ("leanfreq", "leandamp", "dwz_max", "r_mid", "r_range", "k_n", "k_nd", "k_ndd", "k_psi", "k_r",
-                 "k_rd", "t_mot", "omega_sens", "vertfreq", "gamma", "k_s", "k_v", "k_a")  # fmt: skip
+_PARAM_FIELDS = (
+    "leanfreq",
+    "leandamp",
+    "dwz_max",
+    "r_mid",
+    "r_range",
+    "k_n",
+    "k_nd",
+    "k_ndd",
+    "k_psi",
+    "k_r",
+    "k_rd",
+    "t_mot",
+    "omega_sens",
+    "vertfreq",
+    "gamma",
+    "k_s",
+    "k_v",
+    "k_a",
+)
 #: Parameters accepted by :func:`sweep`: scales, the damping Gamma and ControllerParams fields.
 SWEEP_PARAMETERS = ("k_n_scale", "lean_gain_scale", "damping", *_PARAM_FIELDS)
 _T_AFTER = 10.0  # evaluation time of the step map: all failures (at t = 0) have happened
@@ -122,8 +140,7 @@ class ClosedLoopModel:
     ``damping`` Gamma (N m s/rad, all axes); ``params`` (ControllerParams); ``plant_rate`` (Heun, Hz).
     """
 
-    def __init__(self, vehicle, failed, gyro_sign="physical", damping=GAMMA_DEFAULT, params=None,
-                 plant_rate=1200.0):  # fmt: skip
+    def __init__(self, vehicle, failed, gyro_sign="physical", damping=GAMMA_DEFAULT, params=None, plant_rate=1200.0):
         gyro_factor(gyro_sign)
         self.vehicle = vehicle.with_damping(damping)
         self.failed = tuple(sorted(int(f) for f in failed))
@@ -142,8 +159,9 @@ class ClosedLoopModel:
         fails = validate_failures([f"{m}@0" for m in self.failed], n)
         self.fail_time, self.fail_slew = failure_arrays(fails, n)
         z = ca.MX.sym("z", self.nz)
-        out = self.step(z[: self.nxc], z[self.nxc :], _T_AFTER, ca.DM.zeros(4), ca.DM(self.fail_time),
-                        ca.DM(self.fail_slew))  # fmt: skip
+        out = self.step(
+            z[: self.nxc], z[self.nxc :], _T_AFTER, ca.DM.zeros(4), ca.DM(self.fail_time), ca.DM(self.fail_slew)
+        )
         f = ca.vertcat(out[0], out[1])
         self._f = ca.Function("cl_map", [z], [f])
         self._jac = ca.Function("cl_map_jacobian", [z], [ca.jacobian(f, z), f])
@@ -153,9 +171,18 @@ class ClosedLoopModel:
     def _build_symmetries(self):
         idx = {nm: i for i, nm in enumerate(self.names)}
         triples, trans = [], {c: [] for c in "xyz"}
-        pairs = [("sf_y", "vn ve vd"), ("sf_yd", "vn ve vd"), ("sf_y", "sn se sd"), ("sf_yd", "sn se sd"),
-                 ("v_prev", "vn ve vd"), ("v_ref", "x y z"), ("s_ref", "x y z"), ("lean_y", "x y z"),
-                 ("lean_yd", "x y z"), ("plant", "x_ned y_ned z_ned")]  # fmt: skip
+        pairs = [
+            ("sf_y", "vn ve vd"),
+            ("sf_yd", "vn ve vd"),
+            ("sf_y", "sn se sd"),
+            ("sf_yd", "sn se sd"),
+            ("v_prev", "vn ve vd"),
+            ("v_ref", "x y z"),
+            ("s_ref", "x y z"),
+            ("lean_y", "x y z"),
+            ("lean_yd", "x y z"),
+            ("plant", "x_ned y_ned z_ned"),
+        ]
         for blk in ("sf_y", "sf_yd"):
             pairs += [(blk, f"m{i}1 m{i}2 m{i}3") for i in (1, 2, 3)]  # rows of M_f -> row A^T
         for blk in ("pos_delay_y", "pos_delay_yd"):
@@ -164,8 +191,12 @@ class ClosedLoopModel:
             pairs += [(blk, f"{a}_x {a}_y {a}_z") for a in ("n", "nd", "ndd")]
         for blk, comp in pairs:
             triples.append([idx[f"{blk}.{c}"] for c in comp.split()])
-        for blk, comp in (("sf_y", "sn se sd"), ("s_ref", "x y z"), ("pos_delay_y", "s_x s_y s_z"),
-                          ("plant", "x_ned y_ned z_ned")):  # fmt: skip
+        for blk, comp in (
+            ("sf_y", "sn se sd"),
+            ("s_ref", "x y z"),
+            ("pos_delay_y", "s_x s_y s_z"),
+            ("plant", "x_ned y_ned z_ned"),
+        ):
             for c, nm in zip("xyz", comp.split(), strict=True):
                 trans[c].append(idx[f"{blk}.{nm}"])
         self._triples = triples
@@ -238,8 +269,12 @@ class ClosedLoopModel:
         if sequence not in ("staggered", "simultaneous"):
             raise InputError(f"sequence must be 'staggered' or 'simultaneous', got {sequence!r}")
         pos = self.vehicle.rotors.position
-        pairs = [(a, b) for a in self.failed for b in self.failed
-                 if a < b and np.allclose(pos[a - 1, :2], -pos[b - 1, :2], atol=1e-6)]  # fmt: skip
+        pairs = [
+            (a, b)
+            for a in self.failed
+            for b in self.failed
+            if a < b and np.allclose(pos[a - 1, :2], -pos[b - 1, :2], atol=1e-6)
+        ]
         if sequence == "simultaneous" or len(self.failed) < 3 or not pairs:
             return [f"{m}@1" for m in self.failed], 1.0
         return [f"{m}@1" for m in pairs[0]] + [f"{m}@2" for m in self.failed if m not in pairs[0]], 2.0
@@ -278,8 +313,11 @@ def _scale(model: ClosedLoopModel, zs) -> np.ndarray:
 
 def _failed_motor_states(model: ClosedLoopModel) -> list[int]:
     """Controller states of the failed motors (motor model, u0 path, previous increment)."""
-    return [model.names.index(f"{blk}.{m}") for m in model.failed
-            for blk in ("x_ref", "u0_delay", "u0_y", "u0_yd", "du_prev")]  # fmt: skip
+    return [
+        model.names.index(f"{blk}.{m}")
+        for m in model.failed
+        for blk in ("x_ref", "u0_delay", "u0_y", "u0_yd", "du_prev")
+    ]
 
 
 def _neutral_basis(model: ClosedLoopModel, z, s):
@@ -352,29 +390,59 @@ class FloquetResult:
             return [[float(np.real(x)), float(np.imag(x))] for x in np.atleast_1d(v)]
 
         return {
-            "failed": list(self.failed), "gyro_sign": self.gyro_sign, "damping": self.damping,
-            "parameter": self.parameter, "theta_per_step": self.theta, "spin_rate": self.spin_rate,
-            "steps_per_revolution": self.steps_per_revolution, "spectral_radius": self.spectral_radius,
-            "stable": self.stable, "multipliers": cplx(self.multipliers[:12]), "neutral": cplx(self.neutral),
-            "dominant": self.dominant, "periodicity_residual": self.residual, "method": self.method,
+            "failed": list(self.failed),
+            "gyro_sign": self.gyro_sign,
+            "damping": self.damping,
+            "parameter": self.parameter,
+            "theta_per_step": self.theta,
+            "spin_rate": self.spin_rate,
+            "steps_per_revolution": self.steps_per_revolution,
+            "spectral_radius": self.spectral_radius,
+            "stable": self.stable,
+            "multipliers": cplx(self.multipliers[:12]),
+            "neutral": cplx(self.neutral),
+            "dominant": self.dominant,
+            "periodicity_residual": self.residual,
+            "method": self.method,
             "limit_cycle_ptp": self.limit_cycle_ptp,
             "bound_multipliers": cplx(self.bound_multipliers if self.bound_multipliers is not None else []),
             "confirmation": self.confirmation,
-        }  # fmt: skip
+        }
 
     def to_npz(self, path) -> None:
-        arrays = {"multipliers": self.multipliers, "neutral": self.neutral, "z": self.z,
-                  "bound_multipliers": np.asarray(self.bound_multipliers, dtype=complex)}
+        arrays = {
+            "multipliers": self.multipliers,
+            "neutral": self.neutral,
+            "z": self.z,
+            "bound_multipliers": np.asarray(self.bound_multipliers, dtype=complex),
+        }
         save_npz(path, arrays, {**self.to_dict(), "names": self.names})
 
     @classmethod
     def from_npz(cls, path) -> FloquetResult:
         arr, m = load_npz(path)
-        keys = ("gyro_sign", "damping", "parameter", "spin_rate", "steps_per_revolution", "spectral_radius",
-                "stable", "dominant", "names", "method", "confirmation", "limit_cycle_ptp")  # fmt: skip
+        keys = (
+            "gyro_sign",
+            "damping",
+            "parameter",
+            "spin_rate",
+            "steps_per_revolution",
+            "spectral_radius",
+            "stable",
+            "dominant",
+            "names",
+            "method",
+            "confirmation",
+            "limit_cycle_ptp",
+        )
         arrs = {k: arr[k] for k in ("multipliers", "neutral", "z", "bound_multipliers")}
-        return cls(failed=tuple(m["failed"]), theta=m["theta_per_step"], residual=m["periodicity_residual"],
-                   **{k: m[k] for k in keys}, **arrs)
+        return cls(
+            failed=tuple(m["failed"]),
+            theta=m["theta_per_step"],
+            residual=m["periodicity_residual"],
+            **{k: m[k] for k in keys},
+            **arrs,
+        )
 
 
 def monodromy(model: ClosedLoopModel, z0, n_steps: int) -> tuple[np.ndarray, np.ndarray, float]:
@@ -490,22 +558,39 @@ def floquet(model: ClosedLoopModel, z0, parameter=None, n_dominant: int = 3, ref
     for i in keep[:n_dominant]:
         v = np.abs(vec[:, i])
         top = np.argsort(-v)[:4]
-        dominant.append({
-            "multiplier": [float(rev[i].real), float(rev[i].imag)],
-            "modulus": float(mods[i]),
-            "angle_per_revolution_rad": float(np.angle(ev[i])),
-            "states": [model.names[k] for k in top],
-        })  # fmt: skip
+        dominant.append(
+            {
+                "multiplier": [float(rev[i].real), float(rev[i].imag)],
+                "modulus": float(mods[i]),
+                "angle_per_revolution_rad": float(np.angle(ev[i])),
+                "states": [model.names[k] for k in top],
+            }
+        )
     x = z0[model.nxc :]
     rho = float(np.max(mods[keep]))
     per = float(np.max(np.abs((model.group(-theta_tot) @ zs[-1] - z0) / s)))
     return FloquetResult(
-        failed=model.failed, gyro_sign=model.gyro_sign, damping=model.damping, parameter=parameter or {},
-        theta=float(theta), spin_rate=float(np.linalg.norm(x[3:6])), steps_per_revolution=float(n_rev),
-        multipliers=rev[keep], neutral=neutral, spectral_radius=rho, stable=rho < 1.0, dominant=dominant, z=z0,
-        names=model.names, residual=per, method=method, bound_multipliers=rev[at_bound],
-        modes=vec[:, keep], left_modes=left[:, keep], scale=s,
-    )  # fmt: skip
+        failed=model.failed,
+        gyro_sign=model.gyro_sign,
+        damping=model.damping,
+        parameter=parameter or {},
+        theta=float(theta),
+        spin_rate=float(np.linalg.norm(x[3:6])),
+        steps_per_revolution=float(n_rev),
+        multipliers=rev[keep],
+        neutral=neutral,
+        spectral_radius=rho,
+        stable=rho < 1.0,
+        dominant=dominant,
+        z=z0,
+        names=model.names,
+        residual=per,
+        method=method,
+        bound_multipliers=rev[at_bound],
+        modes=vec[:, keep],
+        left_modes=left[:, keep],
+        scale=s,
+    )
 
 
 def confirm_by_simulation(model: ClosedLoopModel, res: FloquetResult, revolutions: int = 3, eps: float = 1e-5):
@@ -533,10 +618,16 @@ def confirm_by_simulation(model: ClosedLoopModel, res: FloquetResult, revolution
     amps = np.array(amps)
     measured = float((amps[-1] / amps[0]) ** (res.steps_per_revolution / (revolutions * n)))
     dev = np.linalg.norm((zp - zn) / s, axis=1)
-    return {"predicted_modulus": float(abs(res.multipliers[0])), "measured_modulus": measured,
-            "modal_amplitude": amps.tolist(), "revolutions": revolutions, "eps": eps,
-            "deviation_start": float(dev[0]), "deviation_end": float(dev[-1]),
-            "agrees": bool((measured < 1.0) == res.stable)}  # fmt: skip
+    return {
+        "predicted_modulus": float(abs(res.multipliers[0])),
+        "measured_modulus": measured,
+        "modal_amplitude": amps.tolist(),
+        "revolutions": revolutions,
+        "eps": eps,
+        "deviation_start": float(dev[0]),
+        "deviation_end": float(dev[-1]),
+        "agrees": bool((measured < 1.0) == res.stable),
+    }
 
 
 def _spinning(model, z) -> bool:
@@ -548,8 +639,18 @@ def _spinning(model, z) -> bool:
     return bool(m[2, 2] > 0.5 and np.linalg.norm(x[3:6]) > 1.0 and abs(x[0:3] @ m[:, 2]) < 0.5)
 
 
-def analyse(vehicle, failed=(2, 4), gyro_sign="physical", damping=None, params=None, plant_rate=1200.0,
-            z_start=None, settle=20.0, confirm=True, parameter=None):  # fmt: skip
+def analyse(
+    vehicle,
+    failed=(2, 4),
+    gyro_sign="physical",
+    damping=None,
+    params=None,
+    plant_rate=1200.0,
+    z_start=None,
+    settle=20.0,
+    confirm=True,
+    parameter=None,
+):
     """Steady motion by simulation, Floquet multipliers of one revolution, confirmation by simulation.
 
     Returns ``(FloquetResult, ClosedLoopModel)``. The steady motion comes from the hover through the failures
@@ -571,8 +672,10 @@ def analyse(vehicle, failed=(2, 4), gyro_sign="physical", damping=None, params=N
         ref = refine_orbit(model, z_start)
         z0 = ref[0] if ref else model.simulate(np.asarray(z_start, dtype=float), int(round(settle / model.ts)))[-1]
     if not _spinning(model, z0):
-        raise SolverError(f"no steady relaxed hover reached by simulation (failed motors {model.failed}, "
-                          f"{gyro_sign} gyro sign): the motion diverged")  # fmt: skip
+        raise SolverError(
+            f"no steady relaxed hover reached by simulation (failed motors {model.failed}, "
+            f"{gyro_sign} gyro sign): the motion diverged"
+        )
     res = floquet(model, z0, parameter=parameter)
     if not res.method.startswith("relative"):  # a persistent oscillation means the orbit does not attract
         spin = np.linalg.norm(model.simulate(z0, int(round(4.0 / model.ts)))[:, model.nxc + 3 : model.nxc + 6], axis=1)
@@ -584,8 +687,17 @@ def analyse(vehicle, failed=(2, 4), gyro_sign="physical", damping=None, params=N
     return res, model
 
 
-def sweep(vehicle, param: str, values, failed=(2, 4), gyro_sign="physical", damping=None, params=None,
-          plant_rate=1200.0, settle=3.0) -> dict:  # fmt: skip
+def sweep(
+    vehicle,
+    param: str,
+    values,
+    failed=(2, 4),
+    gyro_sign="physical",
+    damping=None,
+    params=None,
+    plant_rate=1200.0,
+    settle=3.0,
+) -> dict:
     """Spectral radius of the relaxed hover over one parameter (continuation from the nominal design).
 
     Values are visited outward from the nominal one, each started from the nearest stable steady motion
@@ -608,16 +720,37 @@ def sweep(vehicle, param: str, values, failed=(2, 4), gyro_sign="physical", damp
         p, g = apply_parameter(base_params, damping, param, v)
         z_start = min(starts, key=lambda item: abs(item[0] - v))[1]
         try:
-            res, _ = analyse(vehicle, failed, gyro_sign, g, p, plant_rate, z_start=z_start, settle=settle,
-                             confirm=False, parameter={param: v})  # fmt: skip
+            res, _ = analyse(
+                vehicle,
+                failed,
+                gyro_sign,
+                g,
+                p,
+                plant_rate,
+                z_start=z_start,
+                settle=settle,
+                confirm=False,
+                parameter={param: v},
+            )
         except SolverError:
             out["diverged"][i] = True
             continue
-        for k, val in zip(keys, (res.spectral_radius, res.spin_rate, res.residual, res.method[0] == "r", res.stable,
-                                 res.limit_cycle_ptp), strict=True):  # fmt: skip
+        for k, val in zip(
+            keys,
+            (res.spectral_radius, res.spin_rate, res.residual, res.method[0] == "r", res.stable, res.limit_cycle_ptp),
+            strict=True,
+        ):
             out[k][i] = val
         if res.stable or res.method.startswith("relative"):  # exact orbits continue also when unstable
             starts.append((v, res.z))
     out["refined"], out["stable"] = out["refined"] == 1, out["stable"] == 1
-    return {"parameter": param, "values": values, **out, "nominal_value": nom_value, "failed": list(nominal.failed),
-            "nominal_spectral_radius": nominal.spectral_radius, "gyro_sign": gyro_sign, "damping": damping}
+    return {
+        "parameter": param,
+        "values": values,
+        **out,
+        "nominal_value": nom_value,
+        "failed": list(nominal.failed),
+        "nominal_spectral_radius": nominal.spectral_radius,
+        "gyro_sign": gyro_sign,
+        "damping": damping,
+    }

@@ -53,9 +53,22 @@ __all__ = [
 OBJECTIVES = ("min-power", "min-spin")
 _RESIDUAL_TOL = 1e-7  # accepted max |equation| (SI units) of a returned solution
 _JSON_KEYS = (
-    "vehicle", "failed", "gyro_sign", "objective", "exists", "feasible", "omega_body", "spin_rate",
-    "thrust_axis_body", "tilt_deg", "rotor_speed", "thrust", "duty", "power", "residual",
-)  # fmt: skip
+    "vehicle",
+    "failed",
+    "gyro_sign",
+    "objective",
+    "exists",
+    "feasible",
+    "omega_body",
+    "spin_rate",
+    "thrust_axis_body",
+    "tilt_deg",
+    "rotor_speed",
+    "thrust",
+    "duty",
+    "power",
+    "residual",
+)
 
 
 @dataclass(frozen=True, eq=False)
@@ -172,9 +185,8 @@ class Equilibrium:
         """Write the equilibrium (arrays + meta.json) atomically."""
         arrays = {
             k: np.asarray(getattr(self, k))
-            for k in ("omega_body", "thrust_axis_body", "rotor_speed", "thrust", "duty", "velocity_body",
-                      "damping")
-        }  # fmt: skip
+            for k in ("omega_body", "thrust_axis_body", "rotor_speed", "thrust", "duty", "velocity_body", "damping")
+        }
         meta = {k: v for k, v in self.to_dict().items() if k not in arrays}
         save_npz(path, arrays, meta)
 
@@ -281,9 +293,7 @@ class _Problem:
     def newton(self, n_starts):
         if self._newton is None or self._newton[0] != n_starts:
             g = ca.Function("g", [self.z, self.p], [self.g_expr])
-            rf = ca.rootfinder(
-                "relaxed_hover", "newton", g, {"error_on_fail": False, "max_iter": 60, "abstol": 1e-13}
-            )
+            rf = ca.rootfinder("relaxed_hover", "newton", g, {"error_on_fail": False, "max_iter": 60, "abstol": 1e-13})
             self._newton = (n_starts, rf.map(n_starts))
         return self._newton[1]
 
@@ -296,13 +306,13 @@ class _Problem:
                 f = (self.z[3] / 10.0) ** 2
             f = f + 1e-8 * ca.dot(v, v)  # selects V = 0 when lambda = 0 (V undetermined there)
             opts = {
-                "ipopt": {"print_level": 0, "tol": 1e-10, "constr_viol_tol": 1e-11, "max_iter": 100,
-                          "sb": "yes"},
+                "ipopt": {"print_level": 0, "tol": 1e-10, "constr_viol_tol": 1e-11, "max_iter": 100, "sb": "yes"},
                 "print_time": False,
                 "error_on_fail": False,
-            }  # fmt: skip
-            self._nlp[objective] = ca.nlpsol("relaxed_hover", "ipopt", {"x": self.z, "p": self.p, "f": f,
-                                                                        "g": self.g_expr}, opts)  # fmt: skip
+            }
+            self._nlp[objective] = ca.nlpsol(
+                "relaxed_hover", "ipopt", {"x": self.z, "p": self.p, "f": f, "g": self.g_expr}, opts
+            )
         return self._nlp[objective]
 
     def starts(self, damping, dense: bool, newton: bool = True) -> np.ndarray:
@@ -500,18 +510,31 @@ def _select(vehicle, prob, failed, gyro_sign, used_objective, objective, candida
     valid = _valid(prob, candidates, pval)
     n = vehicle.n_rotors
     empty = dict(
-        vehicle=vehicle.name, failed=failed, gyro_sign=gyro_sign, objective=used_objective,
-        damping=np.asarray(vehicle.rotational_damping, float), starts=n_starts,
-    )  # fmt: skip
+        vehicle=vehicle.name,
+        failed=failed,
+        gyro_sign=gyro_sign,
+        objective=used_objective,
+        damping=np.asarray(vehicle.rotational_damping, float),
+        starts=n_starts,
+    )
     if not valid:
         how = "Newton" if used_objective == "none" else "IPOPT"
         return Equilibrium(
-            **empty, exists=False, feasible=False, omega_body=np.full(3, np.nan), spin_rate=math.nan,
-            thrust_axis_body=np.full(3, np.nan), tilt_deg=math.nan, rotor_speed=np.full(n, np.nan),
-            thrust=np.full(n, np.nan), duty=np.full(n, np.nan), power=math.nan, residual=math.nan,
+            **empty,
+            exists=False,
+            feasible=False,
+            omega_body=np.full(3, np.nan),
+            spin_rate=math.nan,
+            thrust_axis_body=np.full(3, np.nan),
+            tilt_deg=math.nan,
+            rotor_speed=np.full(n, np.nan),
+            thrust=np.full(n, np.nan),
+            duty=np.full(n, np.nan),
+            power=math.nan,
+            residual=math.nan,
             reason=f"no relaxed hover found: {how} converged from none of {n_starts} starts to a solution with "
             f"residual < {_RESIDUAL_TOL:g}, thrust axis up and rotor speeds >= 0",
-        )  # fmt: skip
+        )
 
     def score(item):
         z = item[0]

@@ -133,13 +133,27 @@ class Linearization:
 
     def to_npz(self, path) -> None:
         """Write A, B, expansion point and eigenvalues (+ meta.json) atomically."""
-        arrays = {"A": self.A, "B": self.B, "x0": self.x0, "u0": self.u0, "eigenvalues": self.eigenvalues,
-                  "tilt_basis": self.tilt_basis, "up_axis": self.up_axis,
-                  "attitude_uncontrollable": self.attitude_uncontrollable}  # fmt: skip
-        meta = {"state_names": self.state_names, "input_names": self.input_names, "failed": list(self.failed),
-                "gyro_sign": self.gyro_sign, "chart": self.chart, "vehicle": self.vehicle,
-                "controllable_attitude": self.controllable_attitude, "residual": self.residual,
-                "attitude_states": list(self.attitude.state_labels)}  # fmt: skip
+        arrays = {
+            "A": self.A,
+            "B": self.B,
+            "x0": self.x0,
+            "u0": self.u0,
+            "eigenvalues": self.eigenvalues,
+            "tilt_basis": self.tilt_basis,
+            "up_axis": self.up_axis,
+            "attitude_uncontrollable": self.attitude_uncontrollable,
+        }
+        meta = {
+            "state_names": self.state_names,
+            "input_names": self.input_names,
+            "failed": list(self.failed),
+            "gyro_sign": self.gyro_sign,
+            "chart": self.chart,
+            "vehicle": self.vehicle,
+            "controllable_attitude": self.controllable_attitude,
+            "residual": self.residual,
+            "attitude_states": list(self.attitude.state_labels),
+        }
         save_npz(path, arrays, meta)
 
     @classmethod
@@ -150,12 +164,24 @@ class Linearization:
         names, inputs = meta["state_names"], meta["input_names"]
         sys = control.ss(arr["A"], arr["B"], np.eye(len(names)), 0.0, states=names, inputs=inputs, outputs=names)
         att = _subsystem(sys, names, meta["attitude_states"])
-        return cls(sys=sys, attitude=att, state_names=names, input_names=inputs, x0=arr["x0"], u0=arr["u0"],
-                   eigenvalues=arr["eigenvalues"], tilt_basis=arr["tilt_basis"], up_axis=arr["up_axis"],
-                   controllable_attitude=bool(meta["controllable_attitude"]),
-                   attitude_uncontrollable=arr["attitude_uncontrollable"], residual=float(meta["residual"]),
-                   failed=tuple(meta["failed"]), gyro_sign=meta["gyro_sign"], chart=meta["chart"],
-                   vehicle=meta.get("vehicle", ""))  # fmt: skip
+        return cls(
+            sys=sys,
+            attitude=att,
+            state_names=names,
+            input_names=inputs,
+            x0=arr["x0"],
+            u0=arr["u0"],
+            eigenvalues=arr["eigenvalues"],
+            tilt_basis=arr["tilt_basis"],
+            up_axis=arr["up_axis"],
+            controllable_attitude=bool(meta["controllable_attitude"]),
+            attitude_uncontrollable=arr["attitude_uncontrollable"],
+            residual=float(meta["residual"]),
+            failed=tuple(meta["failed"]),
+            gyro_sign=meta["gyro_sign"],
+            chart=meta["chart"],
+            vehicle=meta.get("vehicle", ""),
+        )
 
 
 def _subsystem(sys, names, keep):
@@ -164,8 +190,16 @@ def _subsystem(sys, names, keep):
     idx = [list(names).index(n) for n in keep]
     a = np.asarray(sys.A)[np.ix_(idx, idx)]
     b = np.asarray(sys.B)[idx]
-    return control.ss(a, b, np.eye(len(idx)), 0.0, states=list(keep), inputs=list(sys.input_labels),
-                      outputs=list(keep), name="attitude")  # fmt: skip
+    return control.ss(
+        a,
+        b,
+        np.eye(len(idx)),
+        0.0,
+        states=list(keep),
+        inputs=list(sys.input_labels),
+        outputs=list(keep),
+        name="attitude",
+    )
 
 
 def _up_vector(xi, n0, tb, chart):
@@ -232,8 +266,9 @@ def pbh_uncontrollable(sys: control.StateSpace, scale=None, rtol: float = 1e-9) 
     return _scaled_pbh(a, b, np.ones(a.shape[0]) if scale is None else scale, rtol)
 
 
-def linearize(vehicle: Vehicle, equilibrium, gyro_sign: str | None = None, damping=None,
-              chart: str = "tangent") -> Linearization:  # fmt: skip
+def linearize(
+    vehicle: Vehicle, equilibrium, gyro_sign: str | None = None, damping=None, chart: str = "tangent"
+) -> Linearization:
     """Linearise the reduced body-frame dynamics about an equilibrium.
 
     Parameters
@@ -296,8 +331,16 @@ def linearize(vehicle: Vehicle, equilibrium, gyro_sign: str | None = None, dampi
     names = ["p", "q", "r", *tilt, *[f"w_rotor{i + 1}" for i in range(n)], "v_down"]
     inputs = [f"u{i + 1}" for i in work]
     b = b.reshape(x0.size, len(work))
-    sys = control.ss(a, b, np.eye(x0.size), 0.0, states=names, inputs=inputs, outputs=names,
-                     name=f"relaxed_hover_{''.join(map(str, failed)) or 'none'}")  # fmt: skip
+    sys = control.ss(
+        a,
+        b,
+        np.eye(x0.size),
+        0.0,
+        states=names,
+        inputs=inputs,
+        outputs=names,
+        name=f"relaxed_hover_{''.join(map(str, failed)) or 'none'}",
+    )
     att_names = ["p", "q", "r", *tilt, *[f"w_rotor{i + 1}" for i in work]]
     att = _subsystem(sys, names, att_names)
     # similarity scaling for the PBH test: rates by max(1, |Omega|), rotor speeds by max(w0)
@@ -310,15 +353,28 @@ def linearize(vehicle: Vehicle, equilibrium, gyro_sign: str | None = None, dampi
     if chart == "xy":
         tb = np.array([[1.0, 0.0], [0.0, 1.0], [-n0[0] / n0[2], -n0[1] / n0[2]]])
     return Linearization(
-        sys=sys, attitude=att, state_names=names, input_names=inputs, x0=x0, u0=u0,
-        eigenvalues=ev[np.lexsort((ev.imag, ev.real))], tilt_basis=tb, up_axis=n0,
-        controllable_attitude=unc.size == 0, attitude_uncontrollable=unc, residual=residual, failed=failed,
-        gyro_sign=gyro_sign, chart=chart, vehicle=vehicle.name,
-    )  # fmt: skip
+        sys=sys,
+        attitude=att,
+        state_names=names,
+        input_names=inputs,
+        x0=x0,
+        u0=u0,
+        eigenvalues=ev[np.lexsort((ev.imag, ev.real))],
+        tilt_basis=tb,
+        up_axis=n0,
+        controllable_attitude=unc.size == 0,
+        attitude_uncontrollable=unc,
+        residual=residual,
+        failed=failed,
+        gyro_sign=gyro_sign,
+        chart=chart,
+        vehicle=vehicle.name,
+    )
 
 
-def linearize_relaxed_hover(vehicle: Vehicle, failed=(2, 3, 4), gyro_sign: str = "physical", damping=None,
-                            chart: str = "tangent", **kw) -> Linearization:  # fmt: skip
+def linearize_relaxed_hover(
+    vehicle: Vehicle, failed=(2, 3, 4), gyro_sign: str = "physical", damping=None, chart: str = "tangent", **kw
+) -> Linearization:
     """Solve the relaxed hover (:func:`relaxhover.equilibrium.solve_equilibrium`) and linearise there.
 
     Raises
@@ -344,8 +400,9 @@ def naive_up_vector_jacobian(omega0) -> np.ndarray:
     return -np.array([[0.0, -r, q], [r, 0.0, -p], [-q, p, 0.0]])
 
 
-def reduced_attitude_model(vehicle: Vehicle, equilibrium, gyro_sign: str | None = None,
-                           damping=None) -> control.StateSpace:  # fmt: skip
+def reduced_attitude_model(
+    vehicle: Vehicle, equilibrium, gyro_sign: str | None = None, damping=None
+) -> control.StateSpace:
     """Classic reduced-attitude model of the relaxed hover (Mueller & D'Andrea 2014 style), by hand.
 
     States ``(p, q, n_x, n_y)``, inputs the thrusts ``T_i`` (N) of the working rotors; the yaw-rate
@@ -391,9 +448,11 @@ def reduced_attitude_model(vehicle: Vehicle, equilibrium, gyro_sign: str | None 
     cols = []
     for i in work:
         x_i, y_i = r_.position[i, 0], r_.position[i, 1]
-        dq = (np.array([-y_i, x_i, 0.0]) * 2 * r_.thrust_coefficient[i] * w[i]
-              + r_.spin[i] * m.torque_constant**2 / m.resistance * ez
-              + sigma * r_.inertia[i] * r_.spin[i] * np.cross(om, ez))  # fmt: skip
+        dq = (
+            np.array([-y_i, x_i, 0.0]) * 2 * r_.thrust_coefficient[i] * w[i]
+            + r_.spin[i] * m.torque_constant**2 / m.resistance * ez
+            + sigma * r_.inertia[i] * r_.spin[i] * np.cross(om, ez)
+        )
         cols.append(ii @ dq / (2 * r_.thrust_coefficient[i] * w[i]))
     b_om = np.array(cols).T.reshape(3, len(work))
     dn_dxy = np.array([[1.0, 0.0], [0.0, 1.0], [-nb[0] / nb[2], -nb[1] / nb[2]]])
@@ -405,5 +464,13 @@ def reduced_attitude_model(vehicle: Vehicle, equilibrium, gyro_sign: str | None 
     a[2:4, 2:4] = kin_n[0:2]
     b = np.zeros((4, len(work)))
     b[0:2] = b_om[0:2]
-    return control.ss(a, b, np.eye(4), 0.0, states=["p", "q", "n_x", "n_y"], inputs=[f"T{i + 1}" for i in work],
-                      outputs=["p", "q", "n_x", "n_y"], name="reduced_attitude")  # fmt: skip
+    return control.ss(
+        a,
+        b,
+        np.eye(4),
+        0.0,
+        states=["p", "q", "n_x", "n_y"],
+        inputs=[f"T{i + 1}" for i in work],
+        outputs=["p", "q", "n_x", "n_y"],
+        name="reduced_attitude",
+    )

@@ -93,8 +93,9 @@ def test_triple_failure_matches_scipy_oracle(gyro, failed):
     work = [i for i in range(4) if i + 1 not in failed]
     # oracle started 5 % away from the solution in every unknown
     y0 = np.concatenate([e.thrust_axis_body, [e.spin_parameter], e.rotor_speed[work] / 1000.0, e.velocity_body])
-    y, info, ier, msg = fsolve(oracle_residual, y0 * 1.05, args=(VEH, work, VEH.rotational_damping, gyro),
-                               full_output=True, xtol=1e-13)  # fmt: skip
+    y, info, ier, msg = fsolve(
+        oracle_residual, y0 * 1.05, args=(VEH, work, VEH.rotational_damping, gyro), full_output=True, xtol=1e-13
+    )
     assert ier == 1, msg
     np.testing.assert_allclose(np.abs(oracle_residual(y, VEH, work, VEH.rotational_damping, gyro)), 0, atol=1e-9)
     # both solve the same equations to ~1e-12: solutions agree to ~1e-9 relative (conditioning ~1e3)
@@ -154,8 +155,9 @@ def test_equilibrium_is_steady_in_the_plant(failed):
         # spin axis vertical: M_bg^T n_b = -e_z
         from relaxhover.frames import dcm_from_quat_np
 
-        np.testing.assert_allclose(dcm_from_quat_np(x[lay.quaternion_bg]).T @ e.thrust_axis_body, [0, 0, -1],
-                                   atol=1e-12)  # fmt: skip
+        np.testing.assert_allclose(
+            dcm_from_quat_np(x[lay.quaternion_bg]).T @ e.thrust_axis_body, [0, 0, -1], atol=1e-12
+        )
 
 
 def test_infeasible_duty_is_reported_not_hidden():

@@ -77,9 +77,7 @@ def test_lqr_phase_margin_guarantee_of_the_ideal_loop():
         assert m["gain_margin_db"] == np.inf
 
 
-@pytest.mark.parametrize(
-    "poles", [(-15.0, -15.0, -15.0), (-30.0, -8.0 + 3.0j, -8.0 - 3.0j), (-5.0, -20.0, -60.0)]
-)
+@pytest.mark.parametrize("poles", [(-15.0, -15.0, -15.0), (-30.0, -8.0 + 3.0j, -8.0 - 3.0j), (-5.0, -20.0, -60.0)])
 def test_pole_placement_gives_the_requested_polynomial(poles):
     lag = 0.032
     k = place_gains(lag, poles)

@@ -138,7 +138,7 @@ def test_eigenvalue_structure_and_no_spurious_zero(minnie, equilibria, failed, g
     assert np.min(np.abs(naive)) < 1e-12 * eq.spin_rate
     # failed rotors: back-EMF braking only, -K_T^2/(R J)
     m = minnie.motor
-    wf = -m.torque_constant**2 / (m.resistance * minnie.rotors.inertia[0])
+    wf = -(m.torque_constant**2) / (m.resistance * minnie.rotors.inertia[0])
     assert np.sum(np.abs(ev - wf) < 1e-6 * abs(wf)) == len(failed)
     assert lin.controllable_attitude and lin.attitude_uncontrollable.size == 0
     assert lin.input_names == [f"u{i}" for i in range(1, 5) if i not in failed]
@@ -156,8 +156,9 @@ def test_cross_check_with_the_reduced_attitude_model(minnie, equilibria, failed,
     work = [k for k in range(4) if k + 1 not in failed]
     wi = lin.index(*[f"w_rotor{k + 1}" for k in work])
     dw_dt = 1 / (2 * minnie.rotors.thrust_coefficient[work] * eq.rotor_speed[work])
-    np.testing.assert_allclose(lin.A[np.ix_(i[:2], wi)] * dw_dt, red.B[:2], rtol=1e-10,
-                               atol=1e-12 * np.max(np.abs(red.B)))  # fmt: skip
+    np.testing.assert_allclose(
+        lin.A[np.ix_(i[:2], wi)] * dw_dt, red.B[:2], rtol=1e-10, atol=1e-12 * np.max(np.abs(red.B))
+    )
     # and the two charts are similar matrices
     ev_t, ev_x = linearize(minnie, eq).eigenvalues, lin.eigenvalues
     dist = np.abs(ev_t[:, None] - ev_x[None, :])
@@ -183,9 +184,15 @@ def test_two_opposing_rotors_structure_by_hand(minnie, gyro_sign):
     # T = m g / 2 each, yaw balance -2 d w^2 - Gamma_z r = 0 -> r = -(d/k) m g / Gamma_z (docs/model.md §M26)
     w = np.sqrt(m * g / (2 * k))
     rbar = -(d / k) * m * g / gz
-    eq = dict(omega_body=np.array([0.0, 0.0, rbar]), thrust_axis_body=np.array([0.0, 0.0, -1.0]),
-              rotor_speed=np.array([w, 0.0, w, 0.0]), duty=steady_duty(veh, [w, 0.0, w, 0.0]),
-              failed=(2, 4), gyro_sign=gyro_sign, damping=veh.rotational_damping)  # fmt: skip
+    eq = dict(
+        omega_body=np.array([0.0, 0.0, rbar]),
+        thrust_axis_body=np.array([0.0, 0.0, -1.0]),
+        rotor_speed=np.array([w, 0.0, w, 0.0]),
+        duty=steady_duty(veh, [w, 0.0, w, 0.0]),
+        failed=(2, 4),
+        gyro_sign=gyro_sign,
+        damping=veh.rotational_damping,
+    )
     eq["duty"][[1, 3]] = 0.0
     lin = linearize(veh, type("Eq", (), eq)(), chart="xy")
     assert lin.residual < 1e-9
@@ -227,8 +234,17 @@ def test_hover_linearization_and_npz_roundtrip(minnie, equilibria, tmp_path):
     from relaxhover.trim import hover_trim
 
     tr = hover_trim(minnie)
-    eq = type("Eq", (), dict(omega_body=np.zeros(3), thrust_axis_body=np.array([0, 0, -1.0]),
-                             rotor_speed=tr.rotor_speed, duty=tr.duty, failed=()))()  # fmt: skip
+    eq = type(
+        "Eq",
+        (),
+        dict(
+            omega_body=np.zeros(3),
+            thrust_axis_body=np.array([0, 0, -1.0]),
+            rotor_speed=tr.rotor_speed,
+            duty=tr.duty,
+            failed=(),
+        ),
+    )()
     lin = linearize(minnie, eq)
     # static hover: the tilt is a pure double integrator (two zeros) plus v_down
     assert np.sum(np.abs(lin.eigenvalues) < 1e-9) == 3
@@ -243,7 +259,16 @@ def test_hover_linearization_and_npz_roundtrip(minnie, equilibria, tmp_path):
 
 def test_rejects_non_equilibrium(minnie, equilibria):
     eq = equilibria[(2, 4), "physical"]
-    bad = type("Eq", (), dict(omega_body=eq.omega_body * 1.1, thrust_axis_body=eq.thrust_axis_body,
-                              rotor_speed=eq.rotor_speed, duty=eq.duty, failed=eq.failed))()  # fmt: skip
+    bad = type(
+        "Eq",
+        (),
+        dict(
+            omega_body=eq.omega_body * 1.1,
+            thrust_axis_body=eq.thrust_axis_body,
+            rotor_speed=eq.rotor_speed,
+            duty=eq.duty,
+            failed=eq.failed,
+        ),
+    )()
     with pytest.raises(InputError, match="not an equilibrium"):
         linearize(minnie, bad)

@@ -86,8 +86,12 @@ def test_margins_two_ways_and_confirmed_by_closed_loop_eigenvalues(minnie, chann
         np.testing.assert_allclose(a[key], b[key], rtol=1e-7)
     # The closed loop with the plant input scaled by kappa is stable exactly for
     # gain_margin_lower < kappa < gain_margin: check on both sides of both limits (0.2 %).
-    for kappa, stable in ((b["gain_margin"] * 0.998, True), (b["gain_margin"] * 1.002, False),
-                          (b["gain_margin_lower"] * 1.002, True), (b["gain_margin_lower"] * 0.998, False)):  # fmt: skip
+    for kappa, stable in (
+        (b["gain_margin"] * 0.998, True),
+        (b["gain_margin"] * 1.002, False),
+        (b["gain_margin_lower"] * 1.002, True),
+        (b["gain_margin_lower"] * 0.998, False),
+    ):
         rad = np.max(np.abs(feedback_poles(cfg, closed_loop(cfg, loop_gain=kappa))[0]))
         assert (rad < 1.0) == stable, (kappa, rad)
     assert b["phase_margin_deg"] > 45.0

@@ -92,8 +92,9 @@ def test_unstable_setting_agrees_with_simulation(minnie, paper_triple):
     np.testing.assert_allclose(c["measured_modulus"], c["predicted_modulus"], rtol=0.1)
 
 
-@pytest.mark.parametrize("sweep", ["foo=1:2:3", "k_n_scale=1:2:0", "k_n_scale=1:1:3", "k_n_scale=a:2:3",
-                                   "k_n_scale=1:2", "k_n_scale"])  # fmt: skip
+@pytest.mark.parametrize(
+    "sweep", ["foo=1:2:3", "k_n_scale=1:2:0", "k_n_scale=1:1:3", "k_n_scale=a:2:3", "k_n_scale=1:2", "k_n_scale"]
+)
 def test_cli_bad_sweep_exits_2_with_one_line(capsys, tmp_path, sweep):
     out = tmp_path / "s.png"
     assert main(["stability", "--sweep", sweep, "--plot", str(out)]) == 2

@@ -61,10 +61,10 @@ def test_good_file_and_per_rotor_coefficients(tmp_path):
         (("[[1e-3, 0, 0], [0, 1e-3, 0], [0, 0, 2e-3]]", "[[1e-3, 0], [0, 1e-3]]"), "inertia"),
         (("duty_min = 0.0", "duty_min = 1.0"), "motor.duty_min"),
         (("duty_max = 1.0", "duty_max = 1.5"), "motor.duty_max"),
-        (("name = \"t\"", "name = \"t\"\ncolour = \"red\""), "colour"),
+        (('name = "t"', 'name = "t"\ncolour = "red"'), "colour"),
         (("resistance = 0.3", "resistance = 0.3\nkv = 1700"), "motor.kv"),
         (("rotational_damping = [1e-3, 1e-3, 1e-3]", "rotational_damping = [1e-3, -1e-3, 1e-3]"), "rotational_damping"),
-        (("thrust_coefficient = 1e-6", "thrust_coefficient = \"big\""), "rotors.thrust_coefficient"),
+        (("thrust_coefficient = 1e-6", 'thrust_coefficient = "big"'), "rotors.thrust_coefficient"),
         (("drag_coefficient = 1e-8", "drag_coefficient = [1e-8, 1e-8]"), "rotors.drag_coefficient"),
     ],
 )

@@ -83,29 +83,39 @@ def run(args) -> int:
     src = res.design_inputs.get("lag_sources")
     if src:
         mt = src["motor_time_constants_s"]
-        print(f"T_h: table {src['table_s']:g} s (default, reproduces Table 2); derived T_mot + 2/omega_sf = "
-              f"{src['derived_T_mot_plus_2_over_omega_sf_s']:.7f} s (--lag derived); vehicle motor time constants: "
-              f"R J/K_T^2 = {mt['paper']:.5f} s, linearised at hover {mt['linearized']:.5f} s, controller "
-              f"{mt['controller']:g} s")  # fmt: skip
+        print(
+            f"T_h: table {src['table_s']:g} s (default, reproduces Table 2); derived T_mot + 2/omega_sf = "
+            f"{src['derived_T_mot_plus_2_over_omega_sf_s']:.7f} s (--lag derived); vehicle motor time constants: "
+            f"R J/K_T^2 = {mt['paper']:.5f} s, linearised at hover {mt['linearized']:.5f} s, controller "
+            f"{mt['controller']:g} s"
+        )
     print("closed-loop poles of the ideally inverted loop [1/s]:")
     for ch, poles in res.poles.items():
         print(f"  {ch:<5} " + ", ".join(f"{p.real:.3f}{p.imag:+.3f}j" for p in np.asarray(poles)))
     print("reference models:")
-    print(f"  lean PT2 omega={rm['lean']['omega']:g} rad/s zeta={rm['lean']['zeta']:g}; vertical PT2 "
-          f"omega={rm['vertical']['omega']:g} zeta={rm['vertical']['zeta']:g}; yaw-rate PT1 "
-          f"T={rm['yaw_rate']['time_constant']:g} s")  # fmt: skip
+    print(
+        f"  lean PT2 omega={rm['lean']['omega']:g} rad/s zeta={rm['lean']['zeta']:g}; vertical PT2 "
+        f"omega={rm['vertical']['omega']:g} zeta={rm['vertical']['zeta']:g}; yaw-rate PT1 "
+        f"T={rm['yaw_rate']['time_constant']:g} s"
+    )
     ad, pd = rm["attitude_delay"], rm["position_delay"]
-    print(f"  attitude delay PT2 omega=2/T_att={ad['omega']:.4f} rad/s (T_att={ad['T_att']:.7f} s); "
-          f"position delay PT2 omega={pd['omega']:.4f} rad/s (T_inner={pd['T_inner']:.6f} s)")  # fmt: skip
+    print(
+        f"  attitude delay PT2 omega=2/T_att={ad['omega']:.4f} rad/s (T_att={ad['T_att']:.7f} s); "
+        f"position delay PT2 omega={pd['omega']:.4f} rad/s (T_inner={pd['T_inner']:.6f} s)"
+    )
     print("margins (ideal: continuous chain, loop at nu; discrete: Ts loop at the duty command):")
     for ch in ("lean", "yaw"):
         ideal, disc = res.margins[ch]["ideal"], res.margins[ch]["discrete"]
-        print(f"  {ch:<5} ideal: GM {_fmt(ideal['gain_margin_db'], 1)} dB, PM {ideal['phase_margin_deg']:.1f} deg "
-              f"at {ideal['crossover_rad_s']:.1f} rad/s")  # fmt: skip
-        print(f"        discrete: GM +{_fmt(disc['gain_margin_db'], 1)} / {_fmt(disc['gain_margin_lower_db'], 1)} dB, "
-              f"PM {disc['phase_margin_deg']:.1f} deg at {disc['crossover_rad_s']:.1f} rad/s, bandwidth "
-              f"{disc['bandwidth_rad_s']:.2f} rad/s, max|z| {disc['spectral_radius']:.4f}, overshoot "
-              f"{disc['overshoot_pct']:.1f} %, settling {disc['settling_time_s']:.3f} s")  # fmt: skip
+        print(
+            f"  {ch:<5} ideal: GM {_fmt(ideal['gain_margin_db'], 1)} dB, PM {ideal['phase_margin_deg']:.1f} deg "
+            f"at {ideal['crossover_rad_s']:.1f} rad/s"
+        )
+        print(
+            f"        discrete: GM +{_fmt(disc['gain_margin_db'], 1)} / {_fmt(disc['gain_margin_lower_db'], 1)} dB, "
+            f"PM {disc['phase_margin_deg']:.1f} deg at {disc['crossover_rad_s']:.1f} rad/s, bandwidth "
+            f"{disc['bandwidth_rad_s']:.2f} rad/s, max|z| {disc['spectral_radius']:.4f}, overshoot "
+            f"{disc['overshoot_pct']:.1f} %, settling {disc['settling_time_s']:.3f} s"
+        )
     if args.plot:
         print(f"plots written to {args.plot}")
     return 0

@@ -28,8 +28,9 @@ or grows as predicted). With --sweep, the spectral radius is computed over one d
 def register(sub):
     from analysis.stability import SWEEP_PARAMETERS
 
-    p = sub.add_parser("stability", help="Floquet stability of the passive closed loop at the relaxed hover",
-                       description=_HELP)  # fmt: skip
+    p = sub.add_parser(
+        "stability", help="Floquet stability of the passive closed loop at the relaxed hover", description=_HELP
+    )
     add_vehicle_args(p)
     p.add_argument("--failed", default="2,4", metavar="2,4", help="failed motors, 1-based (default: 2,4)")
     p.add_argument(
@@ -38,8 +39,13 @@ def register(sub):
         metavar="PARAM=START:STOP:N",
         help=f"sweep one parameter over N values; PARAM in {', '.join(SWEEP_PARAMETERS)}",
     )
-    p.add_argument("--settle", type=float, default=20.0, metavar="S",
-                   help="settling time of the simulations (from hover, and per sweep point), s (default 20)")
+    p.add_argument(
+        "--settle",
+        type=float,
+        default=20.0,
+        metavar="S",
+        help="settling time of the simulations (from hover, and per sweep point), s (default 20)",
+    )
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.add_argument("--plot", default=None, metavar="F", help="write a PNG (multipliers, or the sweep)")
     p.set_defaults(func=run)
@@ -85,8 +91,9 @@ def plot_multipliers(res, ax=None):
     ax.set_xlabel("Re")
     ax.set_ylabel("Im")
     fl = ",".join(map(str, res.failed))
-    ax.set_title(f"failed {fl}, {res.gyro_sign} gyro: rho = {res.spectral_radius:.4f} "
-                 f"({'stable' if res.stable else 'unstable'})")  # fmt: skip
+    ax.set_title(
+        f"failed {fl}, {res.gyro_sign} gyro: rho = {res.spectral_radius:.4f} ({'stable' if res.stable else 'unstable'})"
+    )
     ax.legend(loc="lower left", fontsize=8)
     return ax
 
@@ -165,12 +172,23 @@ def run(args) -> int:
         if args.json:
             print_json(res)
             return 0
-        print(f"sweep of {name}: failed {','.join(map(str, failed))}, {args.gyro_sign} gyro, "
-              f"Gamma = {res['damping']:g} (nominal {name} = {res['nominal_value']:g}, rho = "
-              f"{res['nominal_spectral_radius']:.4f})")  # fmt: skip
+        print(
+            f"sweep of {name}: failed {','.join(map(str, failed))}, {args.gyro_sign} gyro, "
+            f"Gamma = {res['damping']:g} (nominal {name} = {res['nominal_value']:g}, rho = "
+            f"{res['nominal_spectral_radius']:.4f})"
+        )
         print(f"{name:>16} {'spectral radius':>16} {'spin [rad/s]':>13} {'periodicity':>12}  orbit       verdict")
-        rows = zip(values, res["spectral_radius"], res["spin_rate"], res["periodicity_residual"], res["refined"],
-                   res["diverged"], res["stable"], res["limit_cycle_ptp"], strict=True)  # fmt: skip
+        rows = zip(
+            values,
+            res["spectral_radius"],
+            res["spin_rate"],
+            res["periodicity_residual"],
+            res["refined"],
+            res["diverged"],
+            res["stable"],
+            res["limit_cycle_ptp"],
+            strict=True,
+        )
         for v, r, s, p, ref, d, st, lc in rows:
             verdict = "diverged" if d else ("stable" if st else "unstable")
             verdict += f" (limit cycle, spin ptp {lc:.2f} rad/s)" if lc > 0 else ""
@@ -187,20 +205,28 @@ def run(args) -> int:
         print_json(res.to_dict())
         return 0
     c = res.confirmation
-    print(f"relaxed hover of the passive closed loop: failed {','.join(map(str, res.failed))}, {res.gyro_sign} gyro, "
-          f"Gamma = {res.damping:g}")  # fmt: skip
-    print(f"  spin rate {res.spin_rate:.3f} rad/s, {res.steps_per_revolution:.2f} controller steps per revolution, "
-          f"periodicity residual {res.residual:.2e}")  # fmt: skip
+    print(
+        f"relaxed hover of the passive closed loop: failed {','.join(map(str, res.failed))}, {res.gyro_sign} gyro, "
+        f"Gamma = {res.damping:g}"
+    )
+    print(
+        f"  spin rate {res.spin_rate:.3f} rad/s, {res.steps_per_revolution:.2f} controller steps per revolution, "
+        f"periodicity residual {res.residual:.2e}"
+    )
     print(f"  spectral radius per revolution {res.spectral_radius:.5f} -> {'STABLE' if res.stable else 'UNSTABLE'}")
     if res.limit_cycle_ptp > 0:
-        print(f"  the settled motion keeps oscillating (spin-rate peak-to-peak {res.limit_cycle_ptp:.3f} rad/s): "
-              "the relaxed hover does not attract")  # fmt: skip
+        print(
+            f"  the settled motion keeps oscillating (spin-rate peak-to-peak {res.limit_cycle_ptp:.3f} rad/s): "
+            "the relaxed hover does not attract"
+        )
     for d in res.dominant:
         mu = complex(*d["multiplier"])
         print(f"  mode |mu| = {d['modulus']:.5f} (mu = {mu.real:+.4f}{mu.imag:+.4f}j): {', '.join(d['states'])}")
     if res.bound_multipliers is not None and len(res.bound_multipliers):
         mx = float(np.max(np.abs(res.bound_multipliers)))
         print(f"  dead-motor command modes (not in the verdict): max |mu| = {mx:.5f}")
-    print(f"  simulation: dominant-mode amplitude per revolution {c['measured_modulus']:.5f} "
-          f"(predicted {c['predicted_modulus']:.5f}) -> {'agrees' if c['agrees'] else 'DISAGREES'}")  # fmt: skip
+    print(
+        f"  simulation: dominant-mode amplitude per revolution {c['measured_modulus']:.5f} "
+        f"(predicted {c['predicted_modulus']:.5f}) -> {'agrees' if c['agrees'] else 'DISAGREES'}"
+    )
     return 0

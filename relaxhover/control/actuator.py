@@ -40,4 +40,3 @@ def actuator_update(p: ControllerParams, u_cmd, st: dict) -> dict:
     x_next = st["x_ref"] + (p.ts / p.t_mot) * (u_cmd - st["x_ref"])
     _, y_next, yd_next = pt2_step(st["u0_y"], st["u0_yd"], st["u0_delay"], p.omega_sens, p.zeta_sens, p.ts)
     return {"x_ref": x_next, "u0_delay": st["x_ref"], "u0_y": y_next, "u0_yd": yd_next}
-

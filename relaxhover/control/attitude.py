@@ -17,8 +17,7 @@ from .reference import wrap_2pi, wrap_pi
 __all__ = ["attitude_increment", "vertical_increment"]
 
 
-def attitude_increment(p: ControllerParams, ndd_ff, n_fl, nd_fl, ndd_fl, psi_ref, psi_meas, r_ref, rd_ref,
-                       r_f, rd_f):
+def attitude_increment(p: ControllerParams, ndd_ff, n_fl, nd_fl, ndd_fl, psi_ref, psi_meas, r_ref, rd_ref, r_f, rd_f):
     """Attitude pseudo-control increment Delta nu_att (3), docs/model.md §M19, paper Eqs. (22)-(23).
 
     ``nu_xy = n''_b,xy(undelayed reference, feed-forward) + k_n e_n + k_nd e_n' + k_ndd e_n''`` with

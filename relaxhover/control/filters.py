@@ -70,9 +70,7 @@ def pt1_step(y, u, t_const: float, ts: float, yd_min=-np.inf, yd_max=np.inf):
     y_next : state at step k+1
     """
     yd = (u - y) / t_const
-    if np.any(np.isfinite(np.asarray(yd_min, dtype=float))) or np.any(
-        np.isfinite(np.asarray(yd_max, dtype=float))
-    ):
+    if np.any(np.isfinite(np.asarray(yd_min, dtype=float))) or np.any(np.isfinite(np.asarray(yd_max, dtype=float))):
         yd = clip(yd, ca.DM(yd_min), ca.DM(yd_max))
     return yd, y + ts * yd
 
