@@ -103,6 +103,7 @@ class ChainDesign:
     nu_max: float = 1.0
 
     def __post_init__(self):
+        """Validate the error and input limits and the lag."""
         e = tuple(float(v) for v in self.e_max)
         if len(e) != 3 or not all(math.isfinite(v) and v > 0 for v in e):
             raise InputError(f"e_max must be three positive numbers, got {self.e_max!r}")
@@ -115,7 +116,7 @@ class ChainDesign:
         object.__setattr__(self, "nu_max", float(self.nu_max))
 
     def with_lag(self, lag: float) -> ChainDesign:
-        """Same error/input limits with another lag T_h."""
+        """Return a copy with the same error/input limits and another lag T_h."""
         return dataclasses.replace(self, lag=lag)
 
 
@@ -182,6 +183,7 @@ class ReferenceModelDesign:
         return 2.0 / self.lean_omega + self.t_att
 
     def to_dict(self) -> dict:
+        """Return the reference models and delay filters as a JSON-ready dict."""
         return {
             "lean": {"omega": self.lean_omega, "zeta": self.lean_zeta},
             "vertical": {"omega": self.vertical_omega, "zeta": self.vertical_zeta},
@@ -380,6 +382,7 @@ class GainDesign:
     vehicle: str = ""
 
     def to_dict(self) -> dict:
+        """Return the design as a JSON-ready dict (the ``relaxhover gains --json`` output)."""
         return {
             "vehicle": self.vehicle,
             "method": self.method,

@@ -106,6 +106,7 @@ class LoopConfig:
     plant_substeps: int | None = None
 
     def __post_init__(self):
+        """Validate the channel and the plant constants."""
         if self.channel not in CHANNELS:
             raise InputError(f"channel must be one of {', '.join(CHANNELS)}, got {self.channel!r}")
         for name in ("tau", "mu"):
@@ -119,10 +120,11 @@ class LoopConfig:
 
     @property
     def ts(self) -> float:
+        """Controller sample time Ts, s."""
         return self.params.ts
 
     def gains(self) -> np.ndarray:
-        """The controller's own gains of this channel [k, k_dot, k_ddot]."""
+        """Return the controller's own gains of this channel [k, k_dot, k_ddot]."""
         p = self.params
         return np.array([p.k_n, p.k_nd, p.k_ndd] if self.channel == "lean" else [p.k_psi, p.k_r, p.k_rd])
 
@@ -311,7 +313,7 @@ def controller_model(cfg: LoopConfig, gains=None) -> control.StateSpace:
 
 
 def closed_loop(cfg: LoopConfig, gains=None, loop_gain: float = 1.0) -> control.StateSpace:
-    """Closed loop, inputs ``[r, d]``, outputs ``[y, y_dot, u, nu]``.
+    """Build the closed loop, inputs ``[r, d]``, outputs ``[y, y_dot, u, nu]``.
 
     ``loop_gain`` multiplies the duty command on its way to the plant (the controller's motor model
     still sees the unscaled command): at ``loop_gain`` = gain margin the loop is marginally stable.
@@ -425,7 +427,7 @@ def margins_bisect(loop: control.StateSpace, n_grid: int = 1500) -> dict:
 
 
 def margins_control(loop: control.StateSpace, n_grid: int = 1500) -> dict:
-    """Same margins from ``control.stability_margins(returnall=True)`` on frequency-response data.
+    """Compute the same margins with ``control.stability_margins(returnall=True)`` on frequency-response data.
 
     (python-control's polynomial method is ill-conditioned for this 20+-state loop with poles at
     z = 1, so its FRD method on a dense grid up to Nyquist is used.)
@@ -529,14 +531,17 @@ class LoopReport:
 
     @property
     def gain_margin_db(self) -> float:
+        """Upper gain margin, dB."""
         return _db(self.margins["gain_margin"])
 
     @property
     def gain_margin_lower_db(self) -> float:
+        """Lower gain margin (gain reduction to instability), dB."""
         return _db(self.margins["gain_margin_lower"])
 
     @property
     def phase_margin_deg(self) -> float:
+        """Phase margin, deg."""
         return float(self.margins["phase_margin_deg"])
 
     def summary(self) -> dict:

@@ -224,6 +224,7 @@ class ClosedLoopModel:
 
     # ------------------------------------------------------------------ evaluation
     def f(self, z) -> np.ndarray:
+        """Evaluate the one-step closed-loop map ``z_k+1 = F(z_k)``."""
         return np.array(self._f(z)).ravel()
 
     def jacobian(self, z) -> tuple[np.ndarray, np.ndarray]:
@@ -280,7 +281,7 @@ class ClosedLoopModel:
         return [f"{m}@1" for m in pairs[0]] + [f"{m}@2" for m in self.failed if m not in pairs[0]], 2.0
 
     def from_hover(self, sequence: str = "staggered", settle: float = 6.0) -> np.ndarray:
-        """Final state z of a run from the healthy hover trim through :meth:`failure_sequence` plus ``settle`` s."""
+        """Return the final state z of a run from the hover trim through :meth:`failure_sequence` plus ``settle`` s."""
         tr = hover_trim(self.vehicle)
         x0 = tr.state
         z0 = np.concatenate([self.controller.initial_state(x0, tr.duty), x0])
@@ -312,7 +313,7 @@ def _scale(model: ClosedLoopModel, zs) -> np.ndarray:
 
 
 def _failed_motor_states(model: ClosedLoopModel) -> list[int]:
-    """Controller states of the failed motors (motor model, u0 path, previous increment)."""
+    """Return the indices of the controller states of the failed motors (motor model, u0 path, previous increment)."""
     return [
         model.names.index(f"{blk}.{m}")
         for m in model.failed
@@ -386,6 +387,8 @@ class FloquetResult:
     confirmation: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict:
+        """Return the scalar results as a JSON-ready dict (``relaxhover stability --json``)."""
+
         def cplx(v):
             return [[float(np.real(x)), float(np.imag(x))] for x in np.atleast_1d(v)]
 
@@ -410,6 +413,7 @@ class FloquetResult:
         }
 
     def to_npz(self, path) -> None:
+        """Write the result to ``path`` (``.npz`` + ``.meta.json``)."""
         arrays = {
             "multipliers": self.multipliers,
             "neutral": self.neutral,
@@ -420,6 +424,7 @@ class FloquetResult:
 
     @classmethod
     def from_npz(cls, path) -> FloquetResult:
+        """Read a result written by :meth:`to_npz`."""
         arr, m = load_npz(path)
         keys = (
             "gyro_sign",

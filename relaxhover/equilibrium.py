@@ -142,7 +142,7 @@ class Equilibrium:
     distinct_solutions: int = 0
 
     def to_json(self) -> dict:
-        """The CLI's JSON object: exactly the documented keys."""
+        """Return the CLI's JSON object: exactly the documented keys."""
         d = {k: getattr(self, k) for k in _JSON_KEYS}
         d["failed"] = list(self.failed)
         return to_jsonable(d)
@@ -316,7 +316,7 @@ class _Problem:
         return self._nlp[objective]
 
     def starts(self, damping, dense: bool, newton: bool = True) -> np.ndarray:
-        """Starting points (columns): tilted axes, spin rates, equal rotor speeds.
+        """Return the starting points (columns): tilted axes, spin rates, equal rotor speeds.
 
         The sparse set uses the spin direction of the yaw-balance estimate (drag torque of the
         working rotors against the yaw damping, weight shared equally); the dense set tries

@@ -70,6 +70,7 @@ class MotorFailure:
     slew: float | None = None
 
     def __post_init__(self):
+        """Validate motor number, time and slew."""
         if isinstance(self.motor, bool) or not isinstance(self.motor, int | np.integer):
             raise InputError(f"failure: motor must be an integer motor number, got {self.motor!r}")
         if not (isinstance(self.time, int | float) and math.isfinite(self.time)) or self.time < 0:
@@ -81,12 +82,15 @@ class MotorFailure:
 
     @property
     def abrupt(self) -> bool:
+        """True for an abrupt failure (no slew given)."""
         return self.slew is None
 
     def to_dict(self) -> dict:
+        """Return ``{"motor", "time", "slew"}`` (slew None when abrupt)."""
         return {"motor": int(self.motor), "time": float(self.time), "slew": self.slew}
 
     def __str__(self) -> str:
+        """Return the ``M@T[:SLEW]`` form accepted by :func:`parse_failure`."""
         return f"{self.motor}@{self.time:g}" + ("" if self.slew is None else f":{self.slew:g}")
 
 

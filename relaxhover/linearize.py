@@ -121,10 +121,12 @@ class Linearization:
 
     @property
     def A(self) -> np.ndarray:  # noqa: N802 - control-theory name
+        """State matrix of :attr:`sys`."""
         return np.asarray(self.sys.A)
 
     @property
     def B(self) -> np.ndarray:  # noqa: N802
+        """Input matrix of :attr:`sys`."""
         return np.asarray(self.sys.B)
 
     def index(self, *names) -> list[int]:
@@ -158,6 +160,7 @@ class Linearization:
 
     @classmethod
     def from_npz(cls, path) -> Linearization:
+        """Read a linearization written by :meth:`to_npz`."""
         import control
 
         arr, meta = load_npz(path)
@@ -203,7 +206,7 @@ def _subsystem(sys, names, keep):
 
 
 def _up_vector(xi, n0, tb, chart):
-    """Unit up-vector n_b(xi) of the chart (CasADi)."""
+    """Return the unit up-vector n_b(xi) of the chart (CasADi)."""
     if chart == "tangent":
         v = ca.DM(n0) + ca.mtimes(ca.DM(tb), xi)
         return v / ca.norm_2(v)

@@ -49,6 +49,7 @@ class StickSchedule:
     values: np.ndarray
 
     def __post_init__(self):
+        """Validate shapes, finiteness, increasing times and stick range."""
         t = np.atleast_1d(np.asarray(self.times, dtype=float))
         v = np.atleast_2d(np.asarray(self.values, dtype=float))
         if t.ndim != 1 or t.size < 1 or v.shape != (t.size, 4):
@@ -69,15 +70,17 @@ class StickSchedule:
         return self.values[idx]
 
     def to_dict(self) -> dict:
+        """Return ``{"times", "values"}`` as lists."""
         return {"times": self.times.tolist(), "values": self.values.tolist()}
 
     @classmethod
     def zero(cls) -> StickSchedule:
+        """Return the schedule with all sticks at zero."""
         return cls(np.array([0.0]), np.zeros((1, 4)))
 
 
 def square_sticks() -> StickSchedule:
-    """The 5 m square of the paper's Fig. 9 (docs/model.md §M13): 2 m/s East, North, West, South for 2.5 s each."""
+    """Return the 5 m square of the paper's Fig. 9 (docs/model.md §M13): 2 m/s East, North, West, South, 2.5 s each."""
     t = np.array([0.0, 5.0, 7.5, 10.0, 12.5, 15.0, 17.5, 20.0, 22.5, 25.0])
     v = np.zeros((t.size, 4))
     v[:, 0] = 0.365 * np.array([0, 1, 0, 0, 0, -1, 0, 0, 0, 0])
@@ -110,6 +113,7 @@ class Scenario:
     description: str = ""
 
     def to_dict(self) -> dict:
+        """Return the scenario as a JSON-ready dict."""
         return {
             "name": self.name,
             "failures": [f.to_dict() for f in self.failures],

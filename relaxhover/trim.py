@@ -36,7 +36,7 @@ class HoverTrim:
 
 
 def hover_trim(vehicle: Vehicle, failed=()) -> HoverTrim:
-    """Static hover with the smallest sum of squared thrusts that balances weight and moments.
+    """Compute the static hover with the smallest sum of squared thrusts that balances weight and moments.
 
     Solves ``sum T_i = m g``, ``sum r_i x (-T_i e_z) = 0`` and the yaw balance
     ``sum spin_i (d_i/k_i) T_i = 0`` over the working rotors (least-norm solution when

@@ -16,6 +16,7 @@ minimises the objective. Motor numbers are 1-based. Exit code 0 whenever the com
 
 
 def register(sub):
+    """Add the ``equilibrium`` subcommand to ``sub``."""
     p = sub.add_parser("equilibrium", help="relaxed-hover equilibria for a failure set", description=_HELP)
     add_vehicle_args(p)
     p.add_argument(
@@ -41,6 +42,7 @@ def register(sub):
 
 
 def run(args) -> int:
+    """Run ``relaxhover equilibrium``; return the exit code."""
     from ..equilibrium import failure_sets, parse_thrust_ratio, solve_equilibrium
     from ..errors import InputError
 

@@ -17,6 +17,7 @@ __all__ = ["register", "run"]
 
 
 def register(subparsers):
+    """Add the ``gains`` subcommand to ``subparsers``."""
     p = subparsers.add_parser(
         "gains",
         help="design the feedback gains (LQR / pole placement) and analyse the discrete inner loop",
@@ -51,6 +52,7 @@ def _save(fig, path):
 
 
 def run(args) -> int:
+    """Run ``relaxhover gains``; return the exit code."""
     import numpy as np
 
     from analysis.gains import design_gains

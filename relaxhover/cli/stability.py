@@ -26,6 +26,7 @@ or grows as predicted). With --sweep, the spectral radius is computed over one d
 
 
 def register(sub):
+    """Add the ``stability`` subcommand to ``sub``."""
     from analysis.stability import SWEEP_PARAMETERS
 
     p = sub.add_parser(
@@ -135,6 +136,7 @@ def _save(fig, path):
 
 
 def run(args) -> int:
+    """Run ``relaxhover stability``; return the exit code."""
     from ..control import ControllerParams
 
     veh = vehicle_from_args(args)

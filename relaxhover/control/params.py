@@ -153,7 +153,7 @@ class ControllerParams:
         return abs(0.7 * self.k_v * self.velxymax / self.k_s)
 
     def wls_iterations_for(self, n_rotors: int) -> int:
-        """Iteration cap of the SX allocation for ``n_rotors`` (``wls_max_iter`` or 4 per rotor)."""
+        """Return the iteration cap of the SX allocation for ``n_rotors`` (``wls_max_iter`` or 4 per rotor)."""
         return 4 * n_rotors if self.wls_max_iter is None else self.wls_max_iter
 
     @property
@@ -163,6 +163,8 @@ class ControllerParams:
 
     # ------------------------------------------------------------------ validation / IO
     def __post_init__(self):
+        """Validate every field (one InputError naming the field)."""
+
         def fail(name, msg):
             raise InputError(f"controller parameter {name}: {msg}")
 

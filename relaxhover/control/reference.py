@@ -63,7 +63,7 @@ def vertical_reference(p: ControllerParams, nu_sz, st: dict):
 
 
 def attitude_delay(p: ControllerParams, n_ref, nd_ref, ndd_ref, st: dict):
-    """Reference delay: three PT2(2/T_att, 1) on n_ref, its first and second derivative (docs/model.md §M18).
+    """Delay the lean reference: three PT2(2/T_att, 1) on n_ref, its first and second derivative (docs/model.md §M18).
 
     The group delay 2/omega = T_att = T_mot + 2/omega_sens matches the motor lag plus the sensor-filter
     lag. Returns ``(n_d, nd_d, ndd_d, next_states)``; states ``att_delay_y``, ``att_delay_yd`` (9 each,
