@@ -16,12 +16,14 @@ KEYS = {
 
 
 def run_cli(capsys, *argv):
+    """Run the CLI in-process; return (exit code, stdout, stderr)."""
     code = main(list(argv))
     out, err = capsys.readouterr()
     return code, out, err
 
 
 def test_equilibrium_json_keys_and_types(capsys):
+    """``equilibrium --json`` prints exactly the documented keys with their types."""
     code, out, err = run_cli(capsys, "equilibrium", "--failed", "2,3,4", "--json")
     assert code == 0, err
     obj = json.loads(out)
@@ -33,6 +35,7 @@ def test_equilibrium_json_keys_and_types(capsys):
 
 
 def test_equilibrium_all_json_and_table(capsys):
+    """``equilibrium --all`` covers every failure set, as JSON and as a table."""
     code, out, _ = run_cli(capsys, "equilibrium", "--all", "--json", "--gyro-sign", "paper", "--damping", "0.0019")
     assert code == 0
     objs = json.loads(out)
@@ -58,6 +61,7 @@ def test_equilibrium_all_json_and_table(capsys):
     ],
 )
 def test_bad_input_exit_2_one_line(capsys, argv):
+    """Bad input: exit 2 and one error line, no traceback."""
     with pytest.raises(SystemExit) as exc_info:  # argparse errors exit directly
         code = main(argv)
         raise SystemExit(code)
@@ -67,6 +71,7 @@ def test_bad_input_exit_2_one_line(capsys, argv):
 
 
 def test_malformed_toml_through_subprocess_has_no_traceback(tmp_path):
+    """A malformed vehicle file through a real subprocess: one line, exit 2, no traceback."""
     bad = tmp_path / "bad.toml"
     bad.write_text("name = 'x'\nmass = [\n")
     proc = subprocess.run(

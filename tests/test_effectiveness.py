@@ -51,7 +51,7 @@ def _hexarotor():
 
 
 def _plant_jacobian_oracle(vehicle):
-    """d nu/d u along the steady rotor-speed manifold and d nu/d u_dot, from the plant equations.
+    """Compute d nu/d u along the steady rotor-speed manifold and d nu/d u_dot, from the plant equations.
 
     ``w_ss(u)`` inverts the steady motor law (paper Eq. 7 with w_dot = 0), so the rotor-acceleration
     reaction vanishes identically along it; the total derivative of [P Omega_dot; V_dot_z] at the hover
@@ -95,7 +95,7 @@ def test_authors_matrices_reproduced_with_code_kd():
 
 
 def test_minnie_deviation_from_authors_matrices():
-    """minnie (paper Table 1: k = 1.06e-6, d = 9.9e-9) differs from the code's numbers by < 1 %."""
+    """Minnie (paper Table 1: k = 1.06e-6, d = 9.9e-9) differs from the code's numbers by < 1 %."""
     eff = control_effectiveness(load_vehicle("minnie"))
     rel_red = np.abs(eff.ny_du_red / NY_DU_RED - 1)
     # thrust-driven entries scale ~ sqrt(k): sqrt(1.06/1.0446) - 1 = 0.73 %, plus the motor gain D
@@ -129,6 +129,7 @@ def test_row_order_quirk_of_ny_du_dt():
 
 
 def test_g1_scaling_with_motor_state():
+    """G1 scales column-wise with max(x_ref, u_min) / u_trim (closed form)."""
     veh = load_vehicle("minnie")
     eff = control_effectiveness(veh)
     p = ControllerParams()
@@ -143,5 +144,6 @@ def test_g1_scaling_with_motor_state():
 
 
 def test_u_trim_override():
+    """An explicit u_trim (the authors' 0.2830) replaces the vehicle's steady hover duty."""
     eff = control_effectiveness(load_vehicle("minnie"), u_trim=0.2830)  # the authors' file value
     np.testing.assert_array_equal(eff.u_trim, np.full(4, 0.2830))

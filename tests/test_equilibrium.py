@@ -57,6 +57,7 @@ def test_two_opposing_failures_closed_form(gyro):
 
 
 def test_healthy_vehicle_gives_static_hover():
+    """Healthy vehicle: the static hover (no spin, level thrust axis, k w^2 = m g / n)."""
     e = solve_equilibrium(VEH, failed=())
     assert e.exists and e.feasible
     np.testing.assert_allclose(e.omega_body, 0.0, atol=1e-7)
@@ -88,6 +89,7 @@ def oracle_residual(y, veh, work, gamma, gyro_sign):
 @pytest.mark.parametrize("gyro", ["physical", "paper"])
 @pytest.mark.parametrize("failed", [(2, 3, 4), (1, 2, 4)])
 def test_triple_failure_matches_scipy_oracle(gyro, failed):
+    """One rotor left: the equilibrium equals an independent scipy fsolve of the relaxed-hover equations."""
     e = solve_equilibrium(VEH, failed=failed, gyro_sign=gyro)
     assert e.exists and e.feasible and e.residual < 1e-9
     work = [i for i in range(4) if i + 1 not in failed]
@@ -161,6 +163,7 @@ def test_equilibrium_is_steady_in_the_plant(failed):
 
 
 def test_infeasible_duty_is_reported_not_hidden():
+    """A working rotor whose steady duty leaves [duty_min, duty_max] is reported as infeasible."""
     low = dataclasses.replace(VEH, motor=dataclasses.replace(VEH.motor, battery_voltage=12.0))
     e = solve_equilibrium(low, failed=(2, 3, 4))
     assert e.exists and not e.feasible
@@ -168,6 +171,7 @@ def test_infeasible_duty_is_reported_not_hidden():
 
 
 def test_bad_inputs():
+    """Bad failure sets, objectives and thrust ratios raise InputError."""
     with pytest.raises(InputError, match="all rotors"):
         solve_equilibrium(VEH, failed=(1, 2, 3, 4))
     with pytest.raises(InputError, match="unknown motor"):
@@ -183,6 +187,7 @@ def test_bad_inputs():
 
 
 def test_solve_all_covers_every_failure_set():
+    """solve_all returns one result per failure set, both gyro signs."""
     sets = failure_sets(4)
     assert len(sets) == 15 and sets[0] == ()
     res = solve_all(VEH)
@@ -191,6 +196,7 @@ def test_solve_all_covers_every_failure_set():
 
 
 def test_npz_round_trip(tmp_path):
+    """Equilibrium.to_npz / from_npz round trip."""
     e = solve_equilibrium(VEH, failed=(2, 3, 4))
     e.to_npz(tmp_path / "eq.npz")
     back = type(e).from_npz(tmp_path / "eq.npz")

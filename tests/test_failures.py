@@ -19,6 +19,7 @@ from relaxhover.scenarios import SCENARIOS, StickSchedule, get_scenario, square_
 
 
 def test_parse_failure_forms():
+    """Accepted ``M@T[:SLEW]`` forms and one InputError for each malformed one."""
     assert parse_failure("3@2.0") == MotorFailure(3, 2.0, None)
     assert parse_failure(" 3 @ 2 : 0.2 ") == MotorFailure(3, 2.0, 0.2)
     for bad in ("3", "3@", "@2", "x@1", "3@t", "3@1:", "3@1:0", "3@1:-1", "3@-1", "3@inf", "3@1@2", "3@1:2:3"):
@@ -27,6 +28,7 @@ def test_parse_failure_forms():
 
 
 def test_validate_failures_checks_motors():
+    """Unknown or repeated motors are rejected; failures are sorted by time, then motor."""
     with pytest.raises(InputError, match="unknown motor 5"):
         validate_failures(["5@1"], 4)
     with pytest.raises(InputError, match="unknown motor 0"):
@@ -38,6 +40,7 @@ def test_validate_failures_checks_motors():
 
 
 def test_failure_factor_closed_form():
+    """Failure factor f(t) against its closed form (abrupt and ramped)."""
     times, slews = failure_arrays([MotorFailure(2, 1.0), MotorFailure(3, 2.0, 0.2)], 4)
     assert slews[1] == ABRUPT_SLEW and slews[0] == 0.0 and slews[3] == 0.0
     t = np.array([0.0, 0.999, 1.0, 1.0 - 1e-12, 1.5, 2.0, 3.0, 4.5, 7.0, 8.0])
@@ -52,6 +55,7 @@ def test_failure_factor_closed_form():
 
 
 def test_scenarios_match_the_model():
+    """The named scenarios have the failures and damping of docs/model.md §M13."""
     fig7 = get_scenario("fig7")
     assert {(f.motor, f.time, f.slew) for f in fig7.failures} == {(2, 1.0, None), (4, 1.0, None), (3, 2.0, None)}
     assert fig7.damping == 0.0019
@@ -63,6 +67,7 @@ def test_scenarios_match_the_model():
 
 
 def test_square_sticks_zero_order_hold():
+    """Square sticks: zero-order hold, and the velocity command they produce."""
     s = square_sticks()
     v = s.at([0.0, 4.999, 5.0, 7.4, 7.5, 10.0, 12.6, 15.0, 20.0, 30.0])
     np.testing.assert_allclose(v[:, 0], 0.365 * np.array([0, 0, 1, 1, 0, 0, 0, -1, 0, 0]))

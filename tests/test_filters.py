@@ -41,6 +41,7 @@ def _closed_form_step(omega, zeta, n, amplitude=1.0):
 
 
 def test_sensor_filter_double_pole():
+    """The forward-Euler sensor PT2 has the double pole 1 - omega Ts (closed form)."""
     p = ControllerParams()
     poles = pt2_poles(p.omega_sens, p.zeta_sens, p.ts)
     # docs/model.md §M15: double pole at 1 - omega Ts = -0.2566 (4 digits quoted); eigvals of a defective 2x2
@@ -57,6 +58,7 @@ def test_sensor_filter_double_pole():
     [(80 * 2 * math.pi, 1.0), (15.0, 1.0), (2 / ControllerParams().t_att, 1.0), (15.0, 0.7), (300.0, 1.3)],
 )
 def test_pt2_step_response_closed_form(omega, zeta):
+    """PT2 step response equals the closed-form discrete recursion."""
     n = 200
     y, yd, ydd = _pt2_run(omega, zeta, np.ones(n))
     ref = _closed_form_step(omega, zeta, n)
@@ -69,6 +71,7 @@ def test_pt2_step_response_closed_form(omega, zeta):
 
 
 def test_sensor_filter_impulse_alternates():
+    """The sensor filter's impulse response alternates in sign (pole at -0.2566)."""
     p = ControllerParams()
     n = 30
     u = np.zeros(n)
@@ -123,6 +126,7 @@ def test_pt1_with_rate_limit_closed_form():
 
 
 def test_discrete_derivative_of_filtered_ramp():
+    """Backward difference of a ramp is its slope (closed form)."""
     x = ca.SX.sym("x", 2)
     d = discrete_derivative(x[0], x[1], TS)
     f = ca.Function("d", [x], [d])

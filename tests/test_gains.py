@@ -37,6 +37,7 @@ def _rounded(values, decimals):
 
 
 def test_lqr_reproduces_table2_to_printed_digits():
+    """LQR with the Table 2 design inputs reproduces Table 2 to the printed digits."""
     lean, yaw = lqr_gains(LEAN_TABLE2), lqr_gains(YAW_TABLE2)
     # rounded to the printed digits, the designed gains are the printed numbers
     assert _rounded(lean, (4, 4, 4)) == list(TABLE2_LEAN)
@@ -47,6 +48,7 @@ def test_lqr_reproduces_table2_to_printed_digits():
 
 @pytest.mark.parametrize("design", [LEAN_TABLE2, YAW_TABLE2, ChainDesign(0.05, (0.1, 0.3, 3.0), 2.0)])
 def test_control_and_scipy_riccati_agree(design):
+    """python-control lqr and scipy's Riccati solver give the same gains (oracle)."""
     k_ctrl = lqr_gains(design, solver="control")
     k_scipy = lqr_gains(design, solver="scipy")
     # same CARE, two solvers (python-control without slycot also ends in scipy, but through its own
@@ -62,6 +64,7 @@ def test_control_and_scipy_riccati_agree(design):
 
 
 def test_lqr_first_gain_is_input_over_error_limit_and_only_ratios_matter():
+    """k_1 = nu_max / e_1,max exactly, and only the ratios of the limits matter (invariant)."""
     # return-difference argument (docs/model.md §M25): k1 = nu_max / e1_max exactly
     d = ChainDesign(0.04, (0.03, 0.2, 5.0), 3.0)
     np.testing.assert_allclose(lqr_gains(d)[0], 3.0 / 0.03, rtol=1e-10)
@@ -70,6 +73,7 @@ def test_lqr_first_gain_is_input_over_error_limit_and_only_ratios_matter():
 
 
 def test_lqr_phase_margin_guarantee_of_the_ideal_loop():
+    """Kalman's return-difference inequality: PM >= 60 deg, infinite upper gain margin."""
     # single-input LQR: PM >= 60 deg and infinite upper gain margin (Kalman's return-difference inequality)
     for d in (LEAN_TABLE2, YAW_TABLE2, LEAN_TABLE2.with_lag(0.08)):
         m = chain_margins(d.lag, lqr_gains(d))
@@ -79,6 +83,7 @@ def test_lqr_phase_margin_guarantee_of_the_ideal_loop():
 
 @pytest.mark.parametrize("poles", [(-15.0, -15.0, -15.0), (-30.0, -8.0 + 3.0j, -8.0 - 3.0j), (-5.0, -20.0, -60.0)])
 def test_pole_placement_gives_the_requested_polynomial(poles):
+    """Pole placement gives the closed-loop polynomial with the requested roots."""
     lag = 0.032
     k = place_gains(lag, poles)
     want = np.poly(poles).real
@@ -91,11 +96,13 @@ def test_pole_placement_gives_the_requested_polynomial(poles):
 
 
 def test_place_at_the_lqr_poles_returns_the_lqr_gains():
+    """Placing the poles at the LQR closed-loop poles returns the LQR gains."""
     k = lqr_gains(LEAN_TABLE2)
     np.testing.assert_allclose(place_gains(0.032, closed_loop_poles(0.032, k)), k, rtol=1e-9)
 
 
 def test_place_rejects_bad_poles():
+    """Unstable, non-conjugate or wrongly sized pole sets raise InputError."""
     with pytest.raises(InputError):
         place_gains(0.032, (1.0, -2.0, -3.0))
     with pytest.raises(InputError):
@@ -105,6 +112,7 @@ def test_place_rejects_bad_poles():
 
 
 def test_reference_model_and_delays_match_the_model_and_the_controller():
+    """Reference-model and delay constants equal docs/model.md and the controller's own values."""
     rm = ReferenceModelDesign()
     p = ControllerParams()
     # docs/model.md §M18, §M16 values and the controller's own derived properties
@@ -117,6 +125,7 @@ def test_reference_model_and_delays_match_the_model_and_the_controller():
 
 
 def test_design_gains_result_and_derived_lag():
+    """design_gains returns the full result; the derived lag T_mot + 2/omega_sf shifts the gains a little."""
     res = design_gains("lqr")
     np.testing.assert_array_equal(res.position, POSITION_TABLE2)
     assert "tabulated" in res.position_source and "not designed" in res.position_source
@@ -131,6 +140,7 @@ def test_design_gains_result_and_derived_lag():
 
 
 def test_cli_gains_json_and_errors(capsys):
+    """``relaxhover gains --json`` output and its one-line errors."""
     assert main(["gains", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     np.testing.assert_allclose(out["lean"], TABLE2_LEAN, atol=5e-5)

@@ -23,11 +23,13 @@ CASES = [((2, 4), "physical"), ((2, 4), "paper"), ((2, 3, 4), "physical"), ((2, 
 
 @pytest.fixture(scope="module")
 def minnie():
+    """Return the bundled vehicle minnie."""
     return load_vehicle("minnie")
 
 
 @pytest.fixture(scope="module")
 def equilibria(minnie):
+    """Return the equilibria of the tested failure cases."""
     out = {}
     for failed, gs in CASES:
         eq = solve_equilibrium(minnie, failed=failed, gyro_sign=gs)
@@ -96,6 +98,7 @@ def _oracle(vehicle, eq, gyro_sign):
 
 @pytest.mark.parametrize("failed,gyro_sign", CASES)
 def test_jacobian_matches_finite_differences_of_the_full_plant(minnie, equilibria, failed, gyro_sign):
+    """A and B equal central finite differences of the full plant (oracle)."""
     eq = equilibria[failed, gyro_sign]
     lin = linearize(minnie, eq)
     g, work = _oracle(minnie, eq, gyro_sign)
@@ -124,6 +127,7 @@ def test_jacobian_matches_finite_differences_of_the_full_plant(minnie, equilibri
 
 @pytest.mark.parametrize("failed,gyro_sign", CASES)
 def test_eigenvalue_structure_and_no_spurious_zero(minnie, equilibria, failed, gyro_sign):
+    """One zero eigenvalue (v_down), the tilt pair +-j|Omega_0|, back-EMF poles of failed rotors; no spurious zero."""
     eq = equilibria[failed, gyro_sign]
     lin = linearize(minnie, eq)
     ev = lin.eigenvalues
@@ -147,6 +151,7 @@ def test_eigenvalue_structure_and_no_spurious_zero(minnie, equilibria, failed, g
 
 @pytest.mark.parametrize("failed,gyro_sign", CASES)
 def test_cross_check_with_the_reduced_attitude_model(minnie, equilibria, failed, gyro_sign):
+    """The rate/tilt block agrees with the separately derived reduced attitude model."""
     eq = equilibria[failed, gyro_sign]
     lin = linearize(minnie, eq, chart="xy")
     red = reduced_attitude_model(minnie, eq)
@@ -173,6 +178,7 @@ def _symmetric(minnie):
 
 @pytest.mark.parametrize("gyro_sign", ["physical", "paper"])
 def test_two_opposing_rotors_structure_by_hand(minnie, gyro_sign):
+    """Two opposing rotors: the structure derived by hand (steady yaw rate r = -(d/k) m g / Gamma_z)."""
     veh = _symmetric(minnie)
     r_, mot = veh.rotors, veh.motor
     k, d, jr = r_.thrust_coefficient[0], r_.drag_coefficient[0], r_.inertia[0]
@@ -231,6 +237,7 @@ def test_two_opposing_rotors_structure_by_hand(minnie, gyro_sign):
 
 
 def test_hover_linearization_and_npz_roundtrip(minnie, equilibria, tmp_path):
+    """The static-hover linearization and the npz round trip."""
     from relaxhover.trim import hover_trim
 
     tr = hover_trim(minnie)
@@ -258,6 +265,7 @@ def test_hover_linearization_and_npz_roundtrip(minnie, equilibria, tmp_path):
 
 
 def test_rejects_non_equilibrium(minnie, equilibria):
+    """A point that is not an equilibrium of the model raises InputError."""
     eq = equilibria[(2, 4), "physical"]
     bad = type(
         "Eq",

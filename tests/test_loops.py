@@ -26,6 +26,7 @@ TS = 0.0025
 
 @pytest.fixture(scope="module")
 def minnie():
+    """Return the bundled vehicle minnie."""
     return load_vehicle("minnie")
 
 
@@ -36,6 +37,7 @@ def _block_poly(sys, names):
 
 
 def test_forward_euler_filters_have_the_closed_form_poles():
+    """The discrete filters have the closed-form forward-Euler poles."""
     p = ControllerParams()
     co = controller_model(LoopConfig("lean"))
     # sensor PT2 (zeta = 1), forward Euler: (z - (1 - omega Ts))^2, -0.2566 for 80*2*pi rad/s (docs/model.md §M15);
@@ -54,6 +56,7 @@ def test_forward_euler_filters_have_the_closed_form_poles():
 
 
 def test_controller_internal_u0_loop_is_an_integrator():
+    """The controller's x_ref -> u0 path has DC gain 1: a pole at z = 1 (the integrator of INDI)."""
     # u = du + u_bar, u_bar = PT2(delay(PT1(u))): with du = 0 the loop x_ref -> u0 has DC gain 1,
     # so the controller has a pole at z = 1 (it integrates the increments, the "I" of INDI)
     co = controller_model(LoopConfig("lean"))
@@ -63,6 +66,7 @@ def test_controller_internal_u0_loop_is_an_integrator():
 
 
 def test_plant_discretisation_zoh_vs_heun(minnie):
+    """Heun sub-steps (n per Ts) converge to the exact zero-order-hold plant at second order."""
     cfg = LoopConfig.from_vehicle(minnie, "yaw")
     exact = plant_model(cfg)
     errs = []
@@ -77,6 +81,7 @@ def test_plant_discretisation_zoh_vs_heun(minnie):
 
 @pytest.mark.parametrize("channel", ["lean", "yaw"])
 def test_margins_two_ways_and_confirmed_by_closed_loop_eigenvalues(minnie, channel):
+    """Margins by bisection and by python-control agree and match the closed-loop eigenvalues."""
     cfg = LoopConfig.from_vehicle(minnie, channel)
     loop = loop_transfer(cfg)
     a, b = margins_control(loop), margins_bisect(loop)
@@ -98,6 +103,7 @@ def test_margins_two_ways_and_confirmed_by_closed_loop_eigenvalues(minnie, chann
 
 
 def test_loop_report_numbers_and_step(minnie):
+    """LoopReport summary numbers and the step response of the lean loop."""
     rep = loop_report(LoopConfig.from_vehicle(minnie, "lean"))
     assert rep.spectral_radius < 1
     # the step is shaped by the 15 rad/s reference model: no overshoot, 2 % settling ~ 5.83/15 s
@@ -117,6 +123,7 @@ def test_loop_report_numbers_and_step(minnie):
 
 
 def test_sensor_filter_frequency_limits(minnie):
+    """Forward-Euler limits: stable at 500 and 600 rad/s, unstable at 700 and 850 rad/s (spectral radius)."""
     # Forward Euler: the filter itself is unstable for |1 - omega Ts| > 1, i.e. omega > 2/Ts = 800 rad/s.
     # Before that, at ~650 rad/s, the controller's own loop u -> x_ref -> delay -> PT2 -> u_bar -> u
     # becomes unstable (alternating mode, pole < -1): the loop transfer then has an unstable pole and

@@ -28,6 +28,7 @@ def _hist(t, z=None, x=None, rates=None, axis_z=None, vz=None):
 
 
 def test_altitude_horizontal_spin_and_gyro():
+    """Altitude loss, horizontal deviation, spin rate and gyro saturation on a synthetic history."""
     t = np.arange(0, 5.0001, 0.0025)
     z = 2.0 * np.sin(np.pi * t / 5)  # down by up to 2 m at t = 2.5 s, back to 0 at the end
     rates = np.zeros((len(t), 3))
@@ -47,6 +48,7 @@ def test_altitude_horizontal_spin_and_gyro():
 
 
 def test_lost_reasons():
+    """Each loss criterion (altitude, inverted time, sinking, NaN) gives its own reason."""
     t = np.arange(0, 4.0001, 0.0025)
     assert "altitude loss" in summarize(_hist(t, z=0.5 * 9.81 * t**2))["lost_reason"]
     # thrust axis below the horizon for 0.6 s (> 0.5 s) but no altitude loss

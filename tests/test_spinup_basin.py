@@ -21,7 +21,7 @@ from relaxhover.vehicle import load_vehicle
 
 @pytest.fixture(scope="module")
 def symmetric():
-    """minnie with a diagonal inertia, I_xx = I_yy, and no damping: the closed forms are then exact."""
+    """Return minnie with a diagonal inertia, I_xx = I_yy, and no damping: the closed forms are then exact."""
     v = load_vehicle("minnie")
     return dataclasses.replace(v, inertia=np.diag([1.05e-3, 1.05e-3, 1.75e-3]), rotational_damping=np.zeros(3))
 
@@ -36,6 +36,7 @@ def _rates_jacobian(veh, omega, w, sigma):
 
 @pytest.mark.parametrize("sigma", [-1.0, 1.0])
 def test_precession_frequency_is_the_plant_jacobian(symmetric, sigma):
+    """The precession frequencies equal the plant's rate Jacobian (diagonal inertia, no damping)."""
     # with diagonal inertia and no damping, dp_dot/dq = -nu_x and dq_dot/dp = nu_y exactly
     w = np.array([1500.0, 300.0, 0.0, 800.0])
     omega = [3.0, -2.0, -7.0]
@@ -48,6 +49,7 @@ def test_precession_frequency_is_the_plant_jacobian(symmetric, sigma):
 @pytest.mark.parametrize("r_abs", [2.0, 10.0, 40.0])
 @pytest.mark.parametrize("working", [0, 3])  # rotor 1 (spin +1, yaws the body to r < 0) and rotor 4 (spin -1)
 def test_quasi_static_speed_gives_the_forced_amplitude(symmetric, sigma, r_abs, working):
+    """The quasi-static rotor speed gives the forced (p, q) amplitude of the plant (oracle: linear solve)."""
     # oracle: the (p, q) at which the plant's p_dot = q_dot = 0 (linear in p, q for fixed r and w)
     amp = 25.0
     r_sign = -float(symmetric.rotors.spin[working])
@@ -66,10 +68,12 @@ def test_quasi_static_speed_gives_the_forced_amplitude(symmetric, sigma, r_abs, 
 
 
 def test_quasi_static_speed_is_zero_on_the_wrong_side(symmetric):
+    """On the wrong side of the yaw rate the quasi-static speed is zero."""
     assert quasi_static_speed(symmetric, 0, 3.0, 25.0, -1.0) == 0.0
 
 
 def test_polhode_ratio_closed_forms_and_invariance(symmetric):
+    """Polhode ratio: closed forms on the principal axes and conservation along a torque-free tumble."""
     v = load_vehicle("minnie")
     iv = np.diag(v.inertia)  # minnie: I_yy < I_xx < I_zz (products ~1 % are neglected below)
     i_mid = np.sort(np.linalg.eigvalsh(v.inertia))[1]
@@ -118,6 +122,7 @@ def _steady_rates_oracle(veh, w, guess):
 
 
 def test_basin_measured_on_minnie(tmp_path):
+    """Basin on minnie: classification, end state against an independent root solve, npz round trip."""
     b = spinup_basin(r0=(-3.0, -16.0), pq=(0.0,), phases=1)
     # from p = q = 0 and the rotor stopped: r0 = -16 rad/s spins up (to the relaxed hover), -3 does not
     assert not b.spun_up[0, 0, 0] and b.spun_up[1, 0, 0]
@@ -149,6 +154,7 @@ def test_basin_measured_on_minnie(tmp_path):
 
 
 def test_basin_bad_input():
+    """Two working rotors and non-positive durations raise InputError."""
     with pytest.raises(InputError, match="exactly one working rotor"):
         spinup_basin(failed=(2, 3))
     with pytest.raises(InputError, match="positive"):

@@ -14,6 +14,7 @@ from relaxhover.vehicle import load_vehicle
 
 @pytest.fixture(scope="module")
 def minnie():
+    """Return the bundled vehicle minnie."""
     return load_vehicle("minnie")
 
 
@@ -25,6 +26,7 @@ def paper_triple(minnie):
 
 
 def test_group_action_and_symmetries_of_the_closed_loop(paper_triple):
+    """The rotation about the vertical acts as a representation and commutes with the closed-loop step."""
     model, z = paper_triple
     f = model.f(z)
     # the group action is a representation: orthogonal, G(a) G(b) = G(a + b)
@@ -46,6 +48,7 @@ def test_group_action_and_symmetries_of_the_closed_loop(paper_triple):
 
 
 def test_ad_jacobian_matches_finite_differences_of_the_step(paper_triple):
+    """The AD Jacobian of the closed-loop step equals finite differences (oracle)."""
     model, z = paper_triple
     j, _ = model.jacobian(z)
     rng = np.random.default_rng(1)
@@ -60,6 +63,7 @@ def test_ad_jacobian_matches_finite_differences_of_the_step(paper_triple):
 
 
 def test_stable_setting_agrees_with_simulation(minnie, tmp_path):
+    """A stable setting: the predicted dominant multiplier is confirmed by simulation."""
     # physical gyro sign, motors 2, 3, 4 failed: the relaxed hover itself is stable (the Fig. 7 transition
     # tumbles with this sign, so the orbit is reached by continuing the paper-sign steady motion)
     res, _ = analyse(minnie, (2, 3, 4), "physical", settle=10.0)
@@ -79,6 +83,7 @@ def test_stable_setting_agrees_with_simulation(minnie, tmp_path):
 
 
 def test_unstable_setting_agrees_with_simulation(minnie, paper_triple):
+    """An unstable setting: the predicted growth is confirmed by simulation."""
     # halving the lean gain k_n destabilises the paper-sign triple-failure relaxed hover
     _, z = paper_triple
     p = dataclasses.replace(ControllerParams(), k_n=100.0)
@@ -96,6 +101,7 @@ def test_unstable_setting_agrees_with_simulation(minnie, paper_triple):
     "sweep", ["foo=1:2:3", "k_n_scale=1:2:0", "k_n_scale=1:1:3", "k_n_scale=a:2:3", "k_n_scale=1:2", "k_n_scale"]
 )
 def test_cli_bad_sweep_exits_2_with_one_line(capsys, tmp_path, sweep):
+    """Malformed --sweep values: exit 2 with one line."""
     out = tmp_path / "s.png"
     assert main(["stability", "--sweep", sweep, "--plot", str(out)]) == 2
     err = capsys.readouterr().err
@@ -104,6 +110,7 @@ def test_cli_bad_sweep_exits_2_with_one_line(capsys, tmp_path, sweep):
 
 
 def test_cli_bad_failed_and_plot_name(capsys):
+    """Bad --failed and a non-PNG --plot: exit 2 with one line."""
     assert main(["stability", "--failed", "1,2,3,4"]) == 2
     assert main(["stability", "--failed", "7"]) == 2
     assert main(["stability", "--plot", "x.txt"]) == 2

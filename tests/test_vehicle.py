@@ -28,6 +28,7 @@ duty_max = 1.0
 
 
 def test_minnie_matches_paper_table1_and_the_model():
+    """Minnie equals the paper's Table 1 with the inertia tensor of docs/model.md §M9."""
     v = load_vehicle("minnie")
     assert "minnie" in bundled_vehicles()
     assert v.mass == 0.43 and v.n_rotors == 4
@@ -39,6 +40,7 @@ def test_minnie_matches_paper_table1_and_the_model():
 
 
 def test_good_file_and_per_rotor_coefficients(tmp_path):
+    """A valid vehicle file loads, with per-rotor coefficients."""
     v = parse_vehicle(GOOD)
     assert v.n_rotors == 4
     text = GOOD.replace("thrust_coefficient = 1e-6", "thrust_coefficient = [1e-6, 1.1e-6, 1e-6, 1.1e-6]")
@@ -69,6 +71,7 @@ def test_good_file_and_per_rotor_coefficients(tmp_path):
     ],
 )
 def test_malformed_fields_are_named(edit, field):
+    """Each malformed field is rejected with one line naming it."""
     text = GOOD.replace(*edit)
     assert text != GOOD
     with pytest.raises(InputError) as exc:
@@ -79,6 +82,7 @@ def test_malformed_fields_are_named(edit, field):
 
 
 def test_malformed_toml_and_missing_file(tmp_path):
+    """A malformed TOML file and a missing file raise InputError."""
     with pytest.raises(InputError, match="malformed TOML"):
         parse_vehicle("mass = = 1", source="x.toml")
     with pytest.raises(InputError, match="no such file"):
@@ -86,6 +90,7 @@ def test_malformed_toml_and_missing_file(tmp_path):
 
 
 def test_with_damping():
+    """with_damping replaces the damping and validates it."""
     v = load_vehicle().with_damping(0.0019)
     np.testing.assert_array_equal(v.rotational_damping, [0.0019] * 3)
     with pytest.raises(InputError):
