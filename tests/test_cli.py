@@ -80,3 +80,19 @@ def test_malformed_toml_through_subprocess_has_no_traceback(tmp_path):
     assert proc.returncode == 2
     assert "Traceback" not in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
     assert "bad.toml" in proc.stderr
+
+
+def test_equilibrium_table_separates_the_columns_for_six_rotors(hexarotor):
+    """The equilibrium table keeps every rotor speed and duty a separate field for any rotor count."""
+    import numpy as np
+
+    from relaxhover.cli.equilibrium import format_table
+    from relaxhover.equilibrium import solve_equilibrium
+
+    eq = solve_equilibrium(hexarotor, failed=(1,))
+    row = format_table(hexarotor, [eq], "physical").splitlines()[2].split()
+    i = next(k for k, tok in enumerate(row) if tok.endswith("d"))  # the tilt, e.g. "5.2d"; then the rotors
+    speeds, duties = row[i + 1 : i + 7], row[i + 7 : i + 13]
+    np.testing.assert_allclose([float(v) for v in speeds], eq.rotor_speed, atol=0.5)  # printed to 1 rad/s
+    np.testing.assert_allclose([float(v) for v in duties], eq.duty, atol=5e-4)  # printed to 3 decimals
+    assert row[i + 13].endswith("W")  # the power column follows

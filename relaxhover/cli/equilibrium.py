@@ -70,13 +70,15 @@ def run(args) -> int:
 
 
 def format_table(vehicle, results, gyro_sign) -> str:
-    """Readable table of equilibria (one row per failure set)."""
+    """Format the equilibria as a readable table (one row per failure set, any number of rotors)."""
     g = vehicle.rotational_damping
+    n = vehicle.n_rotors
+    wsw, duw = max(28, 7 * n), max(26, 6 * n)  # column widths: 6 + 1 and 5 + 1 characters per rotor
     lines = [
         f"vehicle {vehicle.name}  gyro sign {gyro_sign}  "
         f"damping Gamma = [{g[0]:.4g}, {g[1]:.4g}, {g[2]:.4g}] N m s/rad",
         f"{'failed':<10}{'exists':<8}{'feas.':<7}{'p,q,r [rad/s]':<26}{'|Omega|':>9}{'tilt':>7}  "
-        f"{'rotor speed [rad/s]':<28}{'duty':<26}{'power':>8}{'residual':>10}",
+        f"{'rotor speed [rad/s]':<{wsw}}{'duty':<{duw}}{'power':>8}{'residual':>10}",
     ]
     for r in results:
         failed = ",".join(str(m) for m in r.failed) or "-"
@@ -88,7 +90,7 @@ def format_table(vehicle, results, gyro_sign) -> str:
         du = " ".join(f"{v:5.3f}" for v in r.duty)
         lines.append(
             f"{failed:<10}{'yes':<8}{('yes' if r.feasible else 'NO'):<7}{om:<26}{r.spin_rate:9.2f}{r.tilt_deg:6.1f}d  "
-            f"{ws:<28}{du:<26}{r.power:7.1f}W{r.residual:10.1e}"
+            f"{ws:<{wsw}}{du:<{duw}}{r.power:7.1f}W{r.residual:10.1e}"
         )
         if not r.feasible:
             lines.append(f"{'':<10}{r.reason}")
