@@ -1,8 +1,8 @@
 """Passive INDI + WLS fault-tolerant controller of Beyer et al. (EuroGNC 2022), docs/model.md §M14-§M24.
 
-One module per block of the paper's Figs. 3-5: :mod:`.filters` (3.0-3.1), :mod:`.position` (3.2),
-:mod:`.lean` (3.3), :mod:`.reference` (3.4-3.5), :mod:`.attitude` (3.6-3.7), :mod:`.actuator` (3.8),
-:mod:`.effectiveness` (3.9), :mod:`.allocation` (3.10), :mod:`.weighting` (3.11), :mod:`.params`
+One module per block of the paper's Figs. 3-5: :mod:`.filters` (§M15), :mod:`.position` (§M16),
+:mod:`.lean` (§M17), :mod:`.reference` (§M18), :mod:`.attitude` (§M19), :mod:`.actuator` (§M20),
+:mod:`.effectiveness` (§M21), :mod:`.allocation` (§M22), :mod:`.weighting` (§M23), :mod:`.params`
 (Table 2) and :mod:`.controller` (the assembled CasADi step Function).
 """
 
