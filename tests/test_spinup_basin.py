@@ -135,10 +135,10 @@ def test_basin_measured_on_minnie(tmp_path):
     om_star = _steady_rates_oracle(veh, w, guess=[5.0, -5.0, -40.0])
     # that fixed point is a relaxed hover: Omega parallel to the thrust axis n (up), k w^2 (n . -z_b) = m g
     n_up = -np.sign(om_star[2]) * om_star / np.linalg.norm(om_star)
-    np.testing.assert_allclose(
-        veh.rotors.thrust_coefficient * w[0] ** 2 * -n_up[2], veh.mass * veh.gravity, rtol=1e-9
-    )  # w_eq comes from the equilibrium solver (residual tolerance 1e-7)
-    np.testing.assert_allclose(b.meta["r_eq"], om_star[2], rtol=1e-9)
+    # w_eq and r_eq come from the equilibrium solver, which accepts equation residuals up to 1e-7 (SI):
+    # 1e-8 of g in the thrust balance, and ~2e-7 rad/s in r (residual / (Gamma_z / I_zz = 0.57 1/s))
+    np.testing.assert_allclose(veh.rotors.thrust_coefficient * w[0] ** 2 * -n_up[2], veh.mass * veh.gravity, rtol=1e-7)
+    np.testing.assert_allclose(b.meta["r_eq"], om_star[2], atol=1e-6)
     # the 8 s run is still in its decaying transient (measured 0.18 rad/s off); 30 s brings it to the
     # fixed point: the transient decays like exp(-0.66 t), measured 1.6e-7 rad/s at 30 s
     np.testing.assert_allclose(b.final_omega[1, 0, 0], om_star, atol=0.5)
