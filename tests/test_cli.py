@@ -96,3 +96,16 @@ def test_equilibrium_table_separates_the_columns_for_six_rotors(hexarotor):
     np.testing.assert_allclose([float(v) for v in speeds], eq.rotor_speed, atol=0.5)  # printed to 1 rad/s
     np.testing.assert_allclose([float(v) for v in duties], eq.duty, atol=5e-4)  # printed to 3 decimals
     assert row[i + 13].endswith("W")  # the power column follows
+
+
+def test_result_files_get_the_umask_permissions(tmp_path):
+    """Atomically written outputs are readable like plainly created files (0o666 minus the umask)."""
+    import os
+    import stat
+
+    from relaxhover.io import atomic_write_bytes
+
+    plain = tmp_path / "plain.bin"
+    plain.write_bytes(b"x")
+    out = atomic_write_bytes(tmp_path / "out.bin", b"x")
+    assert stat.S_IMODE(os.stat(out).st_mode) == stat.S_IMODE(os.stat(plain).st_mode)
