@@ -8,7 +8,7 @@ velocity points along ``+z_b`` (clockwise seen from above); its angular momentum
 ``J*spin_i*w_i*e_z`` and its drag reaction on the body is ``-spin_i*d*w_i**2*e_z``.
 Motor numbers are 1-based in every user-facing place; arrays are 0-based.
 
-The file schema is documented in the README ("Vehicle files"). ``thrust_coefficient``,
+The file schema is documented in docs/user-guide.md ("Adding a vehicle"). ``thrust_coefficient``,
 ``drag_coefficient`` and ``rotors.inertia`` accept one number for all rotors or one
 number per rotor.
 """
