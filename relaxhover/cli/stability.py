@@ -150,7 +150,7 @@ def run(args) -> int:
         if len(set(damping)) != 1:
             raise InputError("--damping: the stability analysis takes one value for all three axes")
         damping = damping[0]
-    sweep_spec = parse_sweep(args.sweep) if args.sweep is not None else None
+    sweep_request = parse_sweep(args.sweep) if args.sweep is not None else None
     if args.plot is not None and not str(args.plot).lower().endswith(".png"):
         raise InputError(f"--plot: expected a .png file name, got {args.plot!r}")
 
@@ -161,8 +161,8 @@ def run(args) -> int:
 
     from analysis.stability import GAMMA_DEFAULT, analyse, apply_parameter, sweep
 
-    if sweep_spec is not None:
-        name, values = sweep_spec
+    if sweep_request is not None:
+        name, values = sweep_request
         for v in values:  # all values valid before the long computation (one-line error otherwise)
             apply_parameter(ControllerParams(), GAMMA_DEFAULT if damping is None else damping, name, float(v))
         res = sweep(veh, name, values, failed, args.gyro_sign, damping, settle=args.settle)

@@ -50,7 +50,7 @@ def lean_command(p: ControllerParams, nu_s, sdd_f, m_f):
     -------
     n_cmd : SX (3,), unit lean command in NED
     """
-    spec_force = ca.fmax(ca.norm_2(sdd_f - ca.vertcat(0, 0, p.gravity)), p.eps)
-    n_sum = measured_lean(m_f) + (nu_s - sdd_f) / spec_force
+    specific_force = ca.fmax(ca.norm_2(sdd_f - ca.vertcat(0, 0, p.gravity)), p.eps)
+    n_sum = measured_lean(m_f) + (nu_s - sdd_f) / specific_force
     n_des = n_sum / ca.fmax(ca.norm_2(n_sum), p.eps)
     return tilt_limit(p, n_des)
