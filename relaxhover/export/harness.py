@@ -1,0 +1,325 @@
+"""Compile and drive an exported controller from Python: batch replay, closed loop in C, timing.
+
+:func:`build_harness` compiles ``NAME.c`` together with a small harness into a shared library loaded
+with ctypes. The harness has three entry points, each a loop in C (Python calls it once):
+
+* ``NAME_replay(n, x_ctrl, meas, sticks, u_cmd, x_ctrl_next, diag)``: ``n`` independent steps on the
+  rows of double arrays (converted to ``NAME_real`` per step);
+* ``NAME_sil_run(n, x0, xc0, sticks, fail_time, fail_slew, x_rec, u_rec)``: the closed loop of the C step
+  with the plant of :func:`relaxhover.simulate.build_step_function` (same Heun sub-steps and failure
+  factors, CasADi C code of the plant in ``NAME_plant.c``), recording ``x_k`` and ``u_cmd,k`` as the
+  simulator does;
+* ``NAME_bench(reps, n, ...)``: ``reps`` passes of the replay, wall time in seconds (``clock_gettime``).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import shutil
+import subprocess
+from pathlib import Path
+from types import SimpleNamespace
+
+import casadi as ca
+import numpy as np
+
+from ..errors import InputError
+
+__all__ = [
+    "STRICT_FLAGS",
+    "find_compiler",
+    "plant_step_function",
+    "plant_source",
+    "harness_source",
+    "build_harness",
+    "CHarness",
+    "undefined_symbols",
+    "text_size",
+    "MATH_SYMBOLS",
+]
+
+#: flags the export must compile cleanly with
+STRICT_FLAGS = ("-std=c99", "-O2", "-Wall", "-Wextra", "-Werror")
+
+_MATH_BASE = (
+    "acos asin atan atan2 cos sin tan acosh asinh atanh cosh sinh tanh exp exp2 expm1 log log10 log1p log2 "
+    "pow sqrt cbrt hypot erf erfc fabs floor ceil round trunc fmod fmin fmax copysign nearbyint rint lround "
+    "lrint remainder frexp ldexp modf"
+).split()
+#: C99 <math.h> functions in double and float (and long double) form
+MATH_SYMBOLS = frozenset(_MATH_BASE + [s + "f" for s in _MATH_BASE] + [s + "l" for s in _MATH_BASE])
+
+
+def find_compiler(cc: str | None = None) -> str | None:
+    """Path of the C compiler (``cc``, ``$CC`` or gcc), or None."""
+    return shutil.which(cc or os.environ.get("CC") or "gcc")
+
+
+def _run(cmd, cwd=None):
+    proc = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise RuntimeError(f"{' '.join(map(str, cmd))} failed:\n{proc.stderr.strip()}")
+    return proc.stdout
+
+
+def undefined_symbols(obj) -> list[str]:
+    """Undefined symbols of an object file (``nm -u``)."""
+    out = _run(["nm", "-u", str(obj)])
+    return sorted({line.split()[-1] for line in out.splitlines() if line.strip()})
+
+
+def text_size(obj) -> dict:
+    """``size`` of an object file: ``text``, ``data``, ``bss`` bytes."""
+    out = _run(["size", str(obj)]).splitlines()
+    vals = out[1].split()
+    return {"text": int(vals[0]), "data": int(vals[1]), "bss": int(vals[2])}
+
+
+def plant_step_function(vehicle, gyro_sign: str, ts: float, plant_rate: float, name: str) -> ca.Function:
+    """Plant over one controller step, exactly as in the simulator's closed-loop step.
+
+    ``name(u_cmd[n], x[nx], t, fail_time[n], fail_slew[n]) -> x_next[nx]``: the ``m`` Heun sub-steps of
+    :func:`relaxhover.simulate.build_step_function` with ``u_cmd`` held and the failure factors applied.
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+        With the damping of the scenario already applied.
+    gyro_sign : {"physical", "paper"}
+    ts : float
+        Controller sample time, s.
+    plant_rate : float
+        Heun rate, Hz.
+    name : str
+    """
+    from ..plant import Plant
+    from ..simulate import build_step_function, substeps_for
+
+    plant = Plant(vehicle, gyro_sign=gyro_sign)
+    n = plant.n_rotors
+    xc = ca.SX.sym("u", n)
+    # a pass-through "controller" whose state is the command: the simulator's step then is the plant alone
+    stub_step = ca.Function("hold", [xc, ca.SX.sym("x", plant.nx), ca.SX.sym("s", 4)], [xc, xc, ca.SX(0, 1)])
+    stub = SimpleNamespace(Ts=ts, nxc=n, step=stub_step)
+    cl = build_step_function(plant, stub, substeps_for(plant_rate, ts))
+    u = ca.SX.sym("u_cmd", n)
+    x = ca.SX.sym("x", plant.nx)
+    t = ca.SX.sym("t")
+    ft = ca.SX.sym("fail_time", n)
+    fs = ca.SX.sym("fail_slew", n)
+    out = cl(u, x, t, ca.SX.zeros(4), ft, fs)
+    return ca.Function(name, [u, x, t, ft, fs], [out[1]], ["u_cmd", "x", "t", "fail_time", "fail_slew"], ["x_next"])
+
+
+def plant_source(fn: ca.Function) -> str:
+    """CasADi C code of the plant Function (double precision, self-contained)."""
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        cg = ca.CodeGenerator(f"{fn.name()}.c", {"with_header": False, "prefix": fn.name(), "casadi_int": "int"})
+        cg.add(fn)
+        cg.generate(tmp + os.sep)
+        return (Path(tmp) / f"{fn.name()}.c").read_text()
+
+
+def harness_source(prefix: str, meas_index, plant_nx: int, plant_name: str | None) -> str:
+    """C text of the harness (see the module docstring); ``plant_name`` None leaves out ``NAME_sil_run``."""
+    P = prefix.upper()
+    idx = ", ".join(str(int(i)) for i in meas_index)
+    sil = ""
+    if plant_name:
+        sil = f"""
+int {plant_name}(const double** arg, double** res, int* iw, double* w, int mem);
+
+static const int meas_index[{P}_NM] = {{{idx}}};
+
+int {prefix}_sil_run(int n, const double* x0, const double* xc0, const double* sticks, const double* ftime,
+                     const double* fslew, double ts, double* x_rec, double* u_rec) {{
+  double x[{plant_nx}], xn[{plant_nx}], t, ud[{P}_NU];
+  {prefix}_real xc[{P}_NX], xcn[{P}_NX], meas[{P}_NM], st[{P}_NS], u[{P}_NU];
+  const double* arg[5];
+  double* res[1];
+  int k, i;
+  for (i = 0; i < {plant_nx}; ++i) x[i] = x0[i];
+  for (i = 0; i < {P}_NX; ++i) xc[i] = ({prefix}_real)xc0[i];
+  for (k = 0; k < n; ++k) {{
+    t = (double)k * ts;
+    for (i = 0; i < {plant_nx}; ++i) x_rec[k * {plant_nx} + i] = x[i];
+    for (i = 0; i < {P}_NM; ++i) meas[i] = ({prefix}_real)x[meas_index[i]];
+    for (i = 0; i < {P}_NS; ++i) st[i] = ({prefix}_real)sticks[k * {P}_NS + i];
+    if ({prefix}_step(xc, meas, st, u, xcn)) return -1;
+    for (i = 0; i < {P}_NU; ++i) u_rec[k * {P}_NU + i] = ud[i] = (double)u[i];
+    arg[0] = ud; arg[1] = x; arg[2] = &t; arg[3] = ftime; arg[4] = fslew;
+    res[0] = xn;
+    if ({plant_name}(arg, res, 0, 0, 0)) return -2;
+    for (i = 0; i < {plant_nx}; ++i) x[i] = xn[i];
+    for (i = 0; i < {P}_NX; ++i) xc[i] = xcn[i];
+  }}
+  return 0;
+}}
+"""
+    return f"""#define _POSIX_C_SOURCE 199309L
+#include <time.h>
+#include "{prefix}.h"
+
+int {prefix}_replay(int n, const double* x_ctrl, const double* meas, const double* sticks, double* u_cmd,
+                    double* x_ctrl_next, double* diag) {{
+  {prefix}_real xc[{P}_NX], ms[{P}_NM], st[{P}_NS], u[{P}_NU], xn[{P}_NX], d[{P}_ND + 1];
+  int k, i;
+  for (k = 0; k < n; ++k) {{
+    for (i = 0; i < {P}_NX; ++i) xc[i] = ({prefix}_real)x_ctrl[k * {P}_NX + i];
+    for (i = 0; i < {P}_NM; ++i) ms[i] = ({prefix}_real)meas[k * {P}_NM + i];
+    for (i = 0; i < {P}_NS; ++i) st[i] = ({prefix}_real)sticks[k * {P}_NS + i];
+    if ({prefix}_step_diag(xc, ms, st, u, xn, d)) return -1;
+    for (i = 0; i < {P}_NU; ++i) u_cmd[k * {P}_NU + i] = (double)u[i];
+    for (i = 0; i < {P}_NX; ++i) x_ctrl_next[k * {P}_NX + i] = (double)xn[i];
+    for (i = 0; i < {P}_ND; ++i) diag[k * {P}_ND + i] = (double)d[i];
+  }}
+  return 0;
+}}
+
+double {prefix}_bench(int reps, int n, const double* x_ctrl, const double* meas, const double* sticks,
+                      double* u_cmd, double* x_ctrl_next, double* diag) {{
+  struct timespec a, b;
+  int r;
+  clock_gettime(CLOCK_MONOTONIC, &a);
+  for (r = 0; r < reps; ++r) {prefix}_replay(n, x_ctrl, meas, sticks, u_cmd, x_ctrl_next, diag);
+  clock_gettime(CLOCK_MONOTONIC, &b);
+  return (double)(b.tv_sec - a.tv_sec) + 1e-9 * (double)(b.tv_nsec - a.tv_nsec);
+}}
+{sil}"""
+
+
+_DP = ctypes.POINTER(ctypes.c_double)
+
+
+def _ptr(a: np.ndarray):
+    return a.ctypes.data_as(_DP)
+
+
+class CHarness:
+    """ctypes front end of a compiled harness library (see :func:`build_harness`)."""
+
+    def __init__(self, so_path, prefix: str, nx: int, nm: int, ns: int, nu: int, nd: int, plant_nx=None):
+        self.path = str(so_path)
+        self.lib = ctypes.CDLL(self.path)
+        self.prefix = prefix
+        self.nx, self.nm, self.ns, self.nu, self.nd, self.plant_nx = nx, nm, ns, nu, nd, plant_nx
+        self._replay = getattr(self.lib, f"{prefix}_replay")
+        self._replay.restype = ctypes.c_int
+        self._bench = getattr(self.lib, f"{prefix}_bench")
+        self._bench.restype = ctypes.c_double
+
+    @staticmethod
+    def _rows(a, cols):
+        a = np.ascontiguousarray(a, dtype=float)
+        if a.ndim != 2 or a.shape[1] != cols:
+            raise ValueError(f"expected an (N, {cols}) array, got {a.shape}")
+        return a
+
+    def _io(self, x_ctrl, meas, sticks):
+        xc = self._rows(x_ctrl, self.nx)
+        ms = self._rows(meas, self.nm)
+        st = self._rows(sticks, self.ns)
+        n = xc.shape[0]
+        if ms.shape[0] != n or st.shape[0] != n:
+            raise ValueError("x_ctrl, meas and sticks need the same number of rows")
+        return n, xc, ms, st, np.empty((n, self.nu)), np.empty((n, self.nx)), np.empty((n, max(self.nd, 1)))
+
+    def replay(self, x_ctrl, meas, sticks):
+        """Run the C step on every row: ``(u_cmd, x_ctrl_next, diag)`` arrays."""
+        n, xc, ms, st, u, xn, d = self._io(x_ctrl, meas, sticks)
+        rc = self._replay(ctypes.c_int(n), _ptr(xc), _ptr(ms), _ptr(st), _ptr(u), _ptr(xn), _ptr(d))
+        if rc != 0:
+            raise RuntimeError(f"{self.prefix}_replay returned {rc}")
+        return u, xn, d[:, : self.nd]
+
+    def bench(self, x_ctrl, meas, sticks, reps: int) -> float:
+        """Wall time per step, s, over ``reps`` passes of the rows."""
+        n, xc, ms, st, u, xn, d = self._io(x_ctrl, meas, sticks)
+        secs = self._bench(ctypes.c_int(reps), ctypes.c_int(n), _ptr(xc), _ptr(ms), _ptr(st), _ptr(u), _ptr(xn), _ptr(d))
+        return secs / (reps * n)
+
+    def closed_loop(self, n_steps: int, x0, xc0, sticks, fail_time, fail_slew, ts: float):
+        """Closed loop in C (``NAME_sil_run``): recorded plant states ``(n, nx)`` and commands ``(n, nu)``."""
+        if self.plant_nx is None:
+            raise RuntimeError("this harness was built without a plant")
+        fn = getattr(self.lib, f"{self.prefix}_sil_run")
+        fn.restype = ctypes.c_int
+        x0 = np.ascontiguousarray(x0, dtype=float).reshape(self.plant_nx)
+        xc0 = np.ascontiguousarray(xc0, dtype=float).reshape(self.nx)
+        st = self._rows(sticks, self.ns)
+        if st.shape[0] != n_steps:
+            raise ValueError("sticks need one row per step")
+        ft = np.ascontiguousarray(fail_time, dtype=float).reshape(self.nu)
+        fs = np.ascontiguousarray(fail_slew, dtype=float).reshape(self.nu)
+        x_rec = np.empty((n_steps, self.plant_nx))
+        u_rec = np.empty((n_steps, self.nu))
+        rc = fn(
+            ctypes.c_int(n_steps), _ptr(x0), _ptr(xc0), _ptr(st), _ptr(ft), _ptr(fs), ctypes.c_double(ts),
+            _ptr(x_rec), _ptr(u_rec),
+        )
+        if rc != 0:
+            raise RuntimeError(f"{self.prefix}_sil_run returned {rc}")
+        return x_rec, u_rec
+
+
+def build_harness(
+    export_dir,
+    build_dir,
+    *,
+    prefix: str,
+    sizes: dict,
+    meas_index,
+    flags=STRICT_FLAGS,
+    real: str = "double",
+    plant: ca.Function | None = None,
+    cc: str | None = None,
+) -> CHarness:
+    """Compile ``export_dir/prefix.c`` with ``flags`` plus the harness into ``build_dir`` and load it.
+
+    Parameters
+    ----------
+    sizes : dict
+        ``nx``, ``nm``, ``ns``, ``nu``, ``nd``, ``plant_nx``.
+    real : {"double", "float"}
+        ``NAME_REAL`` of the build.
+    plant : casadi.Function, optional
+        :func:`plant_step_function` result; adds ``NAME_sil_run``.
+    """
+    exe = find_compiler(cc)
+    if exe is None:
+        raise InputError("no C compiler found (set CC)")
+    export_dir, build_dir = Path(export_dir), Path(build_dir)
+    build_dir.mkdir(parents=True, exist_ok=True)
+    P = prefix.upper()
+    tag = f"{real}_{abs(hash(tuple(flags))) % 10**8}"
+    defs = [f"-D{P}_REAL={real}", f"-I{export_dir}"]
+    obj = build_dir / f"{prefix}_{tag}.o"
+    _run([exe, *flags, "-fPIC", *defs, "-c", str(export_dir / f"{prefix}.c"), "-o", str(obj)])
+    objs = [obj]
+    hsrc = build_dir / f"{prefix}_harness.c"
+    hsrc.write_text(harness_source(prefix, meas_index, sizes["plant_nx"], plant.name() if plant else None))
+    hobj = build_dir / f"{prefix}_harness_{tag}.o"
+    _run([exe, "-std=c99", "-O2", "-fPIC", *defs, "-c", str(hsrc), "-o", str(hobj)])
+    objs.append(hobj)
+    if plant is not None:
+        psrc = build_dir / f"{plant.name()}.c"
+        psrc.write_text(plant_source(plant))
+        pobj = build_dir / f"{plant.name()}_{tag}.o"
+        # the plant is the simulator's reference: same IEEE operations as the CasADi VM (no contraction)
+        _run([exe, "-std=c99", "-O2", "-ffp-contract=off", "-fPIC", "-c", str(psrc), "-o", str(pobj)])
+        objs.append(pobj)
+    so = build_dir / f"lib{prefix}_harness_{tag}.so"
+    _run([exe, "-shared", *map(str, objs), "-o", str(so), "-lm"])
+    return CHarness(
+        so,
+        prefix,
+        sizes["nx"],
+        sizes["nm"],
+        sizes["ns"],
+        sizes["nu"],
+        sizes["nd"],
+        sizes["plant_nx"] if plant is not None else None,
+    )
