@@ -47,8 +47,11 @@ _MATH_BASE = (
     "pow sqrt cbrt hypot erf erfc fabs floor ceil round trunc fmod fmin fmax copysign nearbyint rint lround "
     "lrint remainder frexp ldexp modf"
 ).split()
-#: C99 <math.h> functions in double and float (and long double) form
-MATH_SYMBOLS = frozenset(_MATH_BASE + [s + "f" for s in _MATH_BASE] + [s + "l" for s in _MATH_BASE])
+#: C99 <math.h> functions in double, float and long double form, plus ``sincos``/``sincosf``, which gcc
+#: substitutes for a ``sin`` and a ``cos`` of the same argument (libm on glibc and newlib)
+MATH_SYMBOLS = frozenset(
+    _MATH_BASE + [s + "f" for s in _MATH_BASE] + [s + "l" for s in _MATH_BASE] + ["sincos", "sincosf"]
+)
 
 
 def find_compiler(cc: str | None = None) -> str | None:
@@ -238,7 +241,9 @@ class CHarness:
     def bench(self, x_ctrl, meas, sticks, reps: int) -> float:
         """Wall time per step, s, over ``reps`` passes of the rows."""
         n, xc, ms, st, u, xn, d = self._io(x_ctrl, meas, sticks)
-        secs = self._bench(ctypes.c_int(reps), ctypes.c_int(n), _ptr(xc), _ptr(ms), _ptr(st), _ptr(u), _ptr(xn), _ptr(d))
+        secs = self._bench(
+            ctypes.c_int(reps), ctypes.c_int(n), _ptr(xc), _ptr(ms), _ptr(st), _ptr(u), _ptr(xn), _ptr(d)
+        )
         return secs / (reps * n)
 
     def closed_loop(self, n_steps: int, x0, xc0, sticks, fail_time, fail_slew, ts: float):
@@ -257,8 +262,15 @@ class CHarness:
         x_rec = np.empty((n_steps, self.plant_nx))
         u_rec = np.empty((n_steps, self.nu))
         rc = fn(
-            ctypes.c_int(n_steps), _ptr(x0), _ptr(xc0), _ptr(st), _ptr(ft), _ptr(fs), ctypes.c_double(ts),
-            _ptr(x_rec), _ptr(u_rec),
+            ctypes.c_int(n_steps),
+            _ptr(x0),
+            _ptr(xc0),
+            _ptr(st),
+            _ptr(ft),
+            _ptr(fs),
+            ctypes.c_double(ts),
+            _ptr(x_rec),
+            _ptr(u_rec),
         )
         if rc != 0:
             raise RuntimeError(f"{self.prefix}_sil_run returned {rc}")

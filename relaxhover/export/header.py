@@ -126,7 +126,7 @@ def _diag_doc(name: str) -> tuple[str, str]:
         ("n_cmd_", "-", "lean command (unit thrust direction), NED axis"),
     ):
         if name.startswith(pre):
-            return unit, f"{meaning} {name[len(pre):]}"
+            return unit, f"{meaning} {name[len(pre) :]}"
     return "?", "controller diagnostic (see relaxhover.control.PassiveController)"
 
 

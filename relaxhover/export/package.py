@@ -30,8 +30,9 @@ from .vectors import closed_loop_vectors, write_vectors_csv
 
 __all__ = ["FLOAT_TOLERANCE", "ExportResult", "export_controller", "prepare_output_dir"]
 
-#: single-precision replay tolerance: max over outputs of |c - e| / (1 + |e|) (see docs/export.md)
-FLOAT_TOLERANCE = 1e-2
+#: single-precision replay tolerance on ``|c - e| / (1 + max_k |e|)`` per output element (docs/export.md):
+#: float rounding (6e-8) amplified by the high-gain reference filters and the allocation gives ~2e-4
+FLOAT_TOLERANCE = 1e-3
 
 
 @dataclass(frozen=True, eq=False)
@@ -214,7 +215,8 @@ Self-check at export time (strict flags, `nm -u`, replay of the vectors):
 {", ".join(vec["failures"]) or "none"}, gyro sign {vec["gyro_sign"]}, plant {vec["plant_rate_hz"]:g} Hz) from the Python
 step Function. Columns: `k, t`, then `x_ctrl.*`, `meas.*`, `sticks.*` (inputs) and `u_cmd.*`,
 `x_ctrl_next.*`, `diag.*` (expected outputs); 17 significant digits. Double precision reproduces them
-to 1e-12 (in practice bit for bit); single precision to `|c - e| <= {man["float_tolerance"]:g} (1 + |e|)`.
+to 1e-12 (in practice bit for bit); single precision to `|c - e| <= {man["float_tolerance"]:g} (1 + max|e|)`,
+the scale being the largest magnitude of that output over the file.
 
 ## Limits
 
@@ -352,6 +354,13 @@ def export_controller(
         raise
     files = sorted(p.name for p in out.iterdir())
     return ExportResult(
-        out=out, prefix=prefix, files=files, sizes=sizes, meas_index=ef.meas_index.tolist(), work=work,
-        ops=ops, check=chk, manifest=man,
+        out=out,
+        prefix=prefix,
+        files=files,
+        sizes=sizes,
+        meas_index=ef.meas_index.tolist(),
+        work=work,
+        ops=ops,
+        check=chk,
+        manifest=man,
     )

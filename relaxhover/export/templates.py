@@ -3,8 +3,9 @@
 ``example_main`` replays ``test_vectors.csv`` through ``NAME_step_diag``: for every row it feeds the
 recorded inputs, compares the outputs with the recorded ones and prints the largest deviation and the
 CPU time per step. It exits 0 if every output matches to the tolerance (1e-12 absolute in double
-precision; in single precision ``|c - e| <= tol (1 + |e|)`` with the tolerance the export states), 1 if
-not, 2 if the file cannot be read. It is the only part of the export that uses stdio, stdlib or time.h.
+precision; in single precision ``|c - e| <= tol (1 + max_k |e|)`` per output element, the scale being its
+largest magnitude over the file, with the tolerance the export states), 1 if not, 2 if the file cannot
+be read. It is the only part of the export that uses stdio, stdlib or time.h.
 """
 
 from __future__ import annotations
@@ -86,7 +87,8 @@ def example_main(prefix: str, float_tol: float) -> str:
  * Usage: ./example_main [test_vectors.csv [tolerance]]
  * Each CSV row holds k, t, x_ctrl, meas, sticks and the expected u_cmd, x_ctrl_next, diag of the Python
  * controller step. Exit status 0: every output matches (double: |c - e| <= tol, default 1e-12; float:
- * |c - e| <= tol (1 + |e|), default {float_tol:g}); 1: a mismatch; 2: unreadable file.
+ * |c - e| <= tol (1 + max_k |e|) with the largest magnitude of that output over the file, default
+ * {float_tol:g}); 1: a mismatch; 2: unreadable file.
  */
 #include <math.h>
 #include <stdio.h>
@@ -96,6 +98,10 @@ def example_main(prefix: str, float_tol: float) -> str:
 #include "{prefix}.h"
 
 #define NCOL (2 + 2 * {P}_NX + {P}_NM + {P}_NS + {P}_NU + {P}_ND)
+#define NIN (2 + {P}_NX + {P}_NM + {P}_NS)
+#define NOUT ({P}_NU + {P}_NX + {P}_ND)
+
+static double scale[NOUT + 1]; /* 1 + largest |expected output| over the file, per output */
 
 static int read_row(FILE* f, double* v) {{
   int i, c;
@@ -109,16 +115,15 @@ static int read_row(FILE* f, double* v) {{
   return 1;
 }}
 
-static double compare(const {prefix}_real* c, const double* e, int n, int single, double* rel) {{
+static double compare(const {prefix}_real* c, const double* e, int n, const double* sc, double* rel) {{
   double worst = 0.0;
   int i;
   for (i = 0; i < n; ++i) {{
     double d = fabs((double)c[i] - e[i]);
-    double r = d / (1.0 + fabs(e[i]));
+    double r = d / sc[i];
     if (d > worst) worst = d;
     if (r > *rel) *rel = r;
   }}
-  (void)single;
   return worst;
 }}
 
@@ -136,9 +141,17 @@ int main(int argc, char** argv) {{
     fprintf(stderr, "example_main: cannot open %s\\n", path);
     return 2;
   }}
+  for (i = 0; i < NOUT; ++i) scale[i] = 1.0;
   while ((i = fgetc(f)) != EOF && i != '\\n') {{
   }} /* header line */
-  while ((status = read_row(f, row)) == 1) {{
+  while ((status = read_row(f, row)) == 1) {{ /* pass 1: scales of the outputs */
+    for (i = 0; i < NOUT; ++i)
+      if (1.0 + fabs(row[NIN + i]) > scale[i]) scale[i] = 1.0 + fabs(row[NIN + i]);
+  }}
+  rewind(f);
+  while ((i = fgetc(f)) != EOF && i != '\\n') {{
+  }}
+  while ((status = read_row(f, row)) == 1) {{ /* pass 2: replay */
     const double* p = row + 2;
     clock_t c0;
     for (i = 0; i < {P}_NX; ++i) xc[i] = ({prefix}_real)p[i];
@@ -151,13 +164,13 @@ int main(int argc, char** argv) {{
     {prefix}_step_diag(xc, meas, sticks, u, xn, diag);
     cpu += (double)(clock() - c0) / CLOCKS_PER_SEC;
     {{
-      double d = compare(u, p, {P}_NU, single, &rmax);
+      double d = compare(u, p, {P}_NU, scale, &rmax);
       if (d > dmax) dmax = d;
       p += {P}_NU;
-      d = compare(xn, p, {P}_NX, single, &rmax);
+      d = compare(xn, p, {P}_NX, scale + {P}_NU, &rmax);
       if (d > dmax) dmax = d;
       p += {P}_NX;
-      d = compare(diag, p, {P}_ND, single, &rmax);
+      d = compare(diag, p, {P}_ND, scale + {P}_NU + {P}_NX, &rmax);
       if (d > dmax) dmax = d;
     }}
     ++rows;
@@ -167,7 +180,7 @@ int main(int argc, char** argv) {{
     fprintf(stderr, "example_main: %s: malformed row %ld (expected %d values per row)\\n", path, rows + 1, NCOL);
     return 2;
   }}
-  printf("{prefix}: %ld steps replayed (%s), max abs deviation %.3g, max rel deviation %.3g, %.2f us/step\\n",
+  printf("{prefix}: %ld steps replayed (%s), max abs deviation %.3g, max scaled deviation %.3g, %.2f us/step\\n",
          rows, single ? "float" : "double", dmax, rmax, 1e6 * cpu / (double)rows);
   if (single ? rmax > tol : dmax > tol) {{
     printf("{prefix}: MISMATCH (tolerance %g)\\n", tol);
