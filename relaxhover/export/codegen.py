@@ -154,6 +154,7 @@ _LIT = r"\d+\.\d*(?:e[-+]?\d+)?"
 _LIT_LEFT = re.compile(rf"\(({_LIT})([*/+-])")
 _LIT_RIGHT = re.compile(rf"([*/+-])({_LIT})\)")
 _ASSIGN_LIT = re.compile(rf"^\s*a\d+=-?{_LIT};\s*$")
+_INIT_ROW = re.compile(r"^[-+0-9.e, ]+$")  # rows of a constant array initializer
 _FUNC_DEF = re.compile(r"^(?:static )?[A-Za-z_][\w \*]*?\b(\w+)\(([^()]*)\)\s*\{\s*$")
 
 
@@ -165,8 +166,8 @@ def _cast_literals(src: str) -> str:
 def remaining_double_literals(src: str) -> list[str]:
     """Lines of generated code with a floating literal used in arithmetic without a ``casadi_real`` cast.
 
-    Assignments ``aN=<literal>;`` and literals in preprocessor lines or comments are conversions at
-    compile time and are not reported. An empty list means a ``float`` build does no double arithmetic.
+    Assignments ``aN=<literal>;``, rows of constant initializers and literals in preprocessor lines or
+    comments are conversions at compile time and are not reported. An empty list means a ``float`` build does no double arithmetic.
     """
     bad = []
     in_body = False
@@ -174,7 +175,7 @@ def remaining_double_literals(src: str) -> list[str]:
         s = line.strip()
         if "casadi_f" in s and s.endswith("{"):
             in_body = True
-        if not in_body or s.startswith(("#", "/*", "*")) or _ASSIGN_LIT.match(line):
+        if not in_body or s.startswith(("#", "/*", "*")) or _ASSIGN_LIT.match(line) or _INIT_ROW.match(s):
             continue
         stripped = re.sub(rf"\(casadi_real\){_LIT}", "", s)
         if re.search(rf"(?<![\w.]){_LIT}", stripped):

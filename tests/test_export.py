@@ -1,0 +1,342 @@
+"""Tests of the standalone C export of the controller step (relaxhover.export, export-controller)."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+
+from relaxhover.cli import main
+from relaxhover.control import PassiveController
+from relaxhover.errors import InputError
+from relaxhover.export import (
+    FLOAT_TOLERANCE,
+    STRICT_FLAGS,
+    build_harness,
+    closed_loop_vectors,
+    cortex_m4f_estimate,
+    export_controller,
+    export_function,
+    op_counts,
+    plant_states,
+    plant_step_function,
+    read_vectors_csv,
+    remaining_double_literals,
+    undefined_symbols,
+    validate_prefix,
+)
+from relaxhover.export.harness import MATH_SYMBOLS, find_compiler
+
+GCC = find_compiler("gcc")
+needs_gcc = pytest.mark.skipif(GCC is None, reason="gcc is not installed: the C export cannot be compiled")
+PREFIX = "rhx"
+
+
+@pytest.fixture(scope="module")
+def ctrl():
+    return PassiveController("minnie")
+
+
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory, ctrl):
+    out = tmp_path_factory.mktemp("export") / "ctrl"
+    res = export_controller(out, "minnie", prefix=PREFIX, check=False)
+    return res
+
+
+def _split(data, s):
+    o = 2
+    parts = []
+    for n in (s["nx"], s["nm"], s["ns"], s["nu"], s["nx"], s["nd"]):
+        parts.append(data[:, o : o + n])
+        o += n
+    assert o == data.shape[1]
+    return parts
+
+
+@pytest.fixture(scope="module")
+def vectors(exported):
+    cols, data = read_vectors_csv(exported.out / "test_vectors.csv")
+    return cols, _split(data, exported.sizes)
+
+
+def test_prefix_validation():
+    assert validate_prefix("my_ctrl2") == "my_ctrl2"
+    for bad in ("2ctrl", "a-b", "int", "casadi_x", "x_", "", "a" * 41):
+        with pytest.raises(InputError):
+            validate_prefix(bad)
+
+
+def test_meas_is_what_the_step_reads(ctrl):
+    ef = export_function(ctrl, "probe_eval")
+    lay = ctrl.plant_layout
+    # the controller reads rates, velocity, attitude and position, never rotor speeds (passive FTC)
+    expect = list(range(lay.rotor_speed.start))
+    assert ef.meas_index.tolist() == expect
+    assert (ef.nx, ef.ns, ef.nu, ef.nd) == (ctrl.nxc, 4, ctrl.n, len(ctrl.diag_names))
+    # invariant: the composed Function equals the step on random inputs with random rotor speeds
+    rng = np.random.default_rng(1)
+    xc = ctrl.initial_state(np.r_[0, 0, 0, 0.1, -0.2, 0.3, 1, 0, 0, 0, 0, 0, 0, 500, 500, 500, 500])
+    xp = np.r_[rng.normal(size=6), 0.9, 0.1, 0.2, 0.3, rng.normal(size=3), rng.uniform(100, 900, 4)]
+    st = rng.uniform(-1, 1, 4)
+    a = ctrl.step(xc, xp, st)
+    b = ef.function(xc, xp[ef.meas_index], st)
+    for x, y in zip(a, b, strict=True):
+        # same operations in the same order: bit-identical
+        assert np.array_equal(np.asarray(x), np.asarray(y))
+
+
+def test_op_counts_and_estimate(ctrl):
+    c = op_counts(ctrl.step)
+    assert c["total"] == ctrl.step.n_instructions()
+    kinds = sum(v for k, v in c.items() if k not in ("total", "flops"))
+    assert kinds == c["total"]
+    assert c["other"] == 0  # every op kind of the step has a cycle cost
+    single, double = cortex_m4f_estimate(c, "single"), cortex_m4f_estimate(c, "double")
+    assert double["cycles"] > 10 * single["cycles"] > 0
+    assert single["time_us"] == pytest.approx(single["cycles"] / 168.0)
+
+
+def test_export_folder_and_header(exported, ctrl):
+    files = set(exported.files)
+    assert {
+        f"{PREFIX}.c",
+        f"{PREFIX}.h",
+        "example_main.c",
+        "Makefile",
+        "CMakeLists.txt",
+        "test_vectors.csv",
+        "README.md",
+        "export.json",
+    } <= files
+    h = (exported.out / f"{PREFIX}.h").read_text()
+    c = (exported.out / f"{PREFIX}.c").read_text()
+    assert f"#define RHX_NX {ctrl.nxc} " in h and "#define RHX_NU 4 " in h and "#define RHX_NM 13 " in h
+    assert f"int {PREFIX}_step(const {PREFIX}_real x_ctrl[RHX_NX], const {PREFIX}_real meas[RHX_NM]" in h
+    assert "#define RHX_TS 0.0025" in h and "#define RHX_RATE_HZ 400.0" in h
+    # every element of every array is documented, none with an unknown unit
+    for name in ctrl.state_names + ctrl.diag_names + ctrl.plant_layout.names[:13]:
+        assert f" {name} " in h, name
+    assert " ?  " not in h
+    for bad in ("malloc", "calloc", "free(", "printf", "stdio.h", "stdlib.h", "int main("):
+        assert bad not in c
+    # a float build does no double arithmetic: every literal in an expression is cast
+    assert remaining_double_literals(c) == []
+    man = json.loads((exported.out / "export.json").read_text())
+    assert np.array_equal(man["x_ctrl_hover"], exported.manifest["x_ctrl_hover"])
+    # hover constant in the C file equals PassiveController.initial_state of the trim
+    from relaxhover.trim import hover_trim
+
+    trim = hover_trim(ctrl.vehicle)
+    assert np.array_equal(man["x_ctrl_hover"], ctrl.initial_state(trim.state, trim.duty))
+    # nothing left behind next to the folder
+    assert [p.name for p in exported.out.parent.iterdir()] == [exported.out.name]
+
+
+def test_vectors_are_a_closed_loop_run(exported, vectors, ctrl):
+    cols, (xc, meas, st, u, xn, diag) = vectors
+    assert xc.shape == (2000, ctrl.nxc)
+    assert cols[:3] == ["k", "t", f"x_ctrl.{ctrl.state_names[0]}"]
+    # the controller state chains from step to step, starting at the hover trim
+    assert np.array_equal(xc[1:], xn[:-1])
+    assert np.array_equal(xc[0], exported.manifest["x_ctrl_hover"])
+    assert exported.manifest["vectors"]["rerun_max_abs_deviation"] == {"u_cmd": 0.0, "diag": 0.0}
+    # the run contains the failures: after 2 s three rotors are cut and the vehicle spins up
+    r = meas[:, 5]
+    assert np.max(np.abs(r[:400])) < 1e-6 < 5 < np.max(np.abs(r))
+    it = diag[:, ctrl.diag_names.index("wls_iterations")]
+    assert it.max() > 1
+
+
+@needs_gcc
+def test_strict_compile_and_only_math_symbols(exported, tmp_path):
+    src = exported.out / f"{PREFIX}.c"
+    for real in ("double", "float"):
+        obj = tmp_path / f"{real}.o"
+        proc = subprocess.run(
+            [GCC, *STRICT_FLAGS, f"-DRHX_REAL={real}", f"-I{exported.out}", "-c", str(src), "-o", str(obj)],
+            capture_output=True,
+            text=True,
+        )
+        assert proc.returncode == 0, proc.stderr
+        undefined = undefined_symbols(obj)
+        assert undefined and set(undefined) <= MATH_SYMBOLS, undefined
+        if real == "float":
+            assert "sqrtf" in undefined and "sqrt" not in undefined
+        defined = subprocess.run(["nm", "--defined-only", str(obj)], capture_output=True, text=True).stdout
+        assert " main" not in defined and f"{PREFIX}_step" in defined
+
+
+@needs_gcc
+@pytest.mark.slow
+def test_c_step_matches_the_python_step(exported, vectors, ctrl, tmp_path):
+    _, (xc, meas, st, u, xn, diag) = vectors
+    h = build_harness(exported.out, tmp_path, prefix=PREFIX, sizes=exported.sizes, meas_index=exported.meas_index)
+    cu, cxn, cd = h.replay(xc, meas, st)
+    # oracle: the Python step Function itself on the full plant states (mapped, one call)
+    xp = np.zeros((xc.shape[0], exported.sizes["plant_nx"]))
+    xp[:, exported.meas_index] = meas
+    pu, pxn, pd = (np.asarray(a).T for a in ctrl.step.map(xc.shape[0])(xc.T, xp.T, st.T))
+    # same IEEE operations in C and in the CasADi VM: bit-identical (1e-12 is the stated bound)
+    for c, p, e in ((cu, pu, u), (cxn, pxn, xn), (cd, pd, diag)):
+        assert np.max(np.abs(c - p)) <= 1e-12
+        assert np.array_equal(p, e)  # the CSV holds the Python step's outputs exactly
+
+
+@needs_gcc
+@pytest.mark.slow
+def test_float_build_within_stated_tolerance(exported, vectors, tmp_path):
+    _, (xc, meas, st, u, xn, diag) = vectors
+    h = build_harness(
+        exported.out, tmp_path, prefix=PREFIX, sizes=exported.sizes, meas_index=exported.meas_index, real="float"
+    )
+    cu, cxn, cd = h.replay(xc, meas, st)
+    worst = 0.0
+    for c, e in ((cu, u), (cxn, xn), (cd, diag)):
+        worst = max(worst, float(np.max(np.abs(c - e) / (1.0 + np.max(np.abs(e), axis=0)))))
+    # FLOAT_TOLERANCE (1e-3 of each output's scale) covers float rounding amplified by the filters
+    assert worst <= FLOAT_TOLERANCE
+    assert worst > 1e-8  # it really ran in single precision
+    assert np.max(np.abs(cu - u)) < 1e-3  # duty commands within 0.1 % duty
+
+
+@needs_gcc
+@pytest.mark.slow
+def test_closed_loop_of_the_c_step_reproduces_simulate(exported, ctrl, tmp_path):
+    from relaxhover.failures import failure_arrays
+    from relaxhover.scenarios import get_scenario
+    from relaxhover.simulate import simulate
+    from relaxhover.trim import hover_trim
+
+    ref = simulate("minnie", "fig7", gyro_sign="paper")  # = relaxhover simulate --scenario fig7 --gyro-sign paper
+    sc = get_scenario("fig7")
+    veh = ctrl.vehicle.with_damping(sc.damping)
+    plant = plant_step_function(veh, "paper", ctrl.Ts, 1200.0, "rhx_plant")
+    h = build_harness(
+        exported.out,
+        tmp_path,
+        prefix=PREFIX,
+        sizes=exported.sizes,
+        meas_index=exported.meas_index,
+        plant=plant,
+    )
+    trim = hover_trim(veh)
+    ft, fs = failure_arrays(sc.failures, ctrl.n)
+    n = ref.t.size
+    x_rec, u_rec = h.closed_loop(
+        n, trim.state, ctrl.initial_state(trim.state, trim.duty), np.zeros((n, 4)), ft, fs, ctrl.Ts
+    )
+    assert np.max(np.abs(x_rec - plant_states(ref))) <= 1e-9
+    assert np.max(np.abs(u_rec - ref.duty_command)) <= 1e-9
+    assert ref.summary["lost"] is False or ref.summary["lost"] == 0
+
+
+@needs_gcc
+@pytest.mark.slow
+def test_make_check_replays_the_vectors(exported, tmp_path):
+    if shutil.which("make") is None:
+        pytest.skip("make is not installed")
+    work = tmp_path / "build"
+    shutil.copytree(exported.out, work)
+    for real in ("double", "float"):
+        subprocess.run(["make", "clean"], cwd=work, capture_output=True)
+        proc = subprocess.run(["make", f"REAL={real}", "check"], cwd=work, capture_output=True, text=True)
+        assert proc.returncode == 0, proc.stdout + proc.stderr
+        assert "all outputs match" in proc.stdout
+
+
+def test_vectors_reject_too_few_steps(ctrl):
+    with pytest.raises(InputError):
+        closed_loop_vectors(ctrl, "minnie", [0], steps=1)
+
+
+# ------------------------------------------------------------------------------------------------ CLI
+
+
+def _one_line_error(capsys, argv):
+    code = main(argv)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2
+    assert len(err) == 1 and "error" in err[0]
+    return err[0]
+
+
+def test_cli_unknown_vehicle(capsys, tmp_path):
+    msg = _one_line_error(capsys, ["export-controller", "--vehicle", "nosuch", "--out", str(tmp_path / "o")])
+    assert "nosuch" in msg
+    assert not (tmp_path / "o").exists()
+
+
+def test_cli_invalid_params(capsys, tmp_path):
+    bad = tmp_path / "p.toml"
+    bad.write_text("k_n = -3.0\n")
+    msg = _one_line_error(capsys, ["export-controller", "--params", str(bad), "--out", str(tmp_path / "o")])
+    assert "k_n" in msg
+    unknown = tmp_path / "q.toml"
+    unknown.write_text("[controller]\nno_such_gain = 1.0\n")
+    assert "no_such_gain" in _one_line_error(capsys, ["export-controller", "--params", str(unknown)])
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["p.toml", "q.toml"]
+
+
+def test_cli_unwritable_out(capsys, tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    _one_line_error(capsys, ["export-controller", "--out", str(blocker / "sub")])
+    _one_line_error(capsys, ["export-controller", "--out", str(blocker)])
+    _one_line_error(capsys, ["export-controller", "--out", str(tmp_path / "missing" / "sub")])
+    full = tmp_path / "full"
+    full.mkdir()
+    (full / "keep").write_text("x")
+    _one_line_error(capsys, ["export-controller", "--out", str(full)])
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["file", "full"]
+    assert [p.name for p in full.iterdir()] == ["keep"]
+
+
+def test_cli_bad_options(capsys, tmp_path):
+    _one_line_error(capsys, ["export-controller", "--prefix", "9x", "--out", str(tmp_path / "o")])
+    _one_line_error(capsys, ["export-controller", "--steps", "1", "--out", str(tmp_path / "o")])
+    _one_line_error(capsys, ["export-controller", "--scenario", "nosuch", "--out", str(tmp_path / "o")])
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_failure_mid_export_leaves_nothing(tmp_path, monkeypatch):
+    import relaxhover.export.package as pkg
+
+    def boom(*a, **k):
+        raise RuntimeError("interrupted")
+
+    monkeypatch.setattr(pkg, "closed_loop_vectors", boom)
+    with pytest.raises(RuntimeError):
+        export_controller(tmp_path / "o", check=False, prefix=PREFIX)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_cli_small_export(capsys, tmp_path):
+    out = tmp_path / "c"
+    code = main(["export-controller", "--out", str(out), "--steps", "20", "--no-check", "--prefix", "tiny", "--json"])
+    assert code == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["sizes"]["nu"] == 4 and doc["vectors"]["steps"] == 20
+    _, data = read_vectors_csv(out / "test_vectors.csv")
+    assert data.shape[0] == 20
+    assert (out / "tiny.h").is_file() and (out / "tiny.c").is_file()
+
+
+@needs_gcc
+@pytest.mark.slow
+def test_export_of_a_hexarotor(hexarotor, tmp_path):
+    """Sizes, names and the hover state follow the vehicle: a six-rotor export compiles and replays."""
+    out = tmp_path / "hexa"
+    res = export_controller(out, hexarotor, prefix="hexa", scenario="hover", steps=40, check=False)
+    ctrl = PassiveController(hexarotor)
+    assert res.sizes["nu"] == 6 and res.sizes["nx"] == ctrl.nxc and res.sizes["plant_nx"] == 19
+    h = (out / "hexa.h").read_text()
+    assert "#define HEXA_NU 6 " in h and " du_6 " in h and " x_ref.6 " in h
+    _, data = read_vectors_csv(out / "test_vectors.csv")
+    xc, meas, st, u, xn, diag = _split(data, res.sizes)
+    harness = build_harness(out, tmp_path / "b", prefix="hexa", sizes=res.sizes, meas_index=res.meas_index)
+    cu, cxn, cd = harness.replay(xc, meas, st)
+    assert np.max(np.abs(cu - u)) <= 1e-12 and np.max(np.abs(cxn - xn)) <= 1e-12
