@@ -47,6 +47,44 @@ def exported(tmp_path_factory, ctrl):
     return res
 
 
+@pytest.fixture(scope="module")
+def fig7_plant(ctrl):
+    from relaxhover.scenarios import get_scenario
+
+    veh = ctrl.vehicle.with_damping(get_scenario("fig7").damping)
+    return veh, plant_step_function(veh, "paper", ctrl.Ts, 1200.0, "rhx_plant")
+
+
+@pytest.fixture(scope="module")
+def h_double(exported, fig7_plant, tmp_path_factory):
+    """The export compiled with the strict flags (-O2), with the Fig. 7 plant for the closed loop."""
+    if GCC is None:
+        pytest.skip("gcc is not installed: the C export cannot be compiled")
+    return build_harness(
+        exported.out,
+        tmp_path_factory.mktemp("h_double"),
+        prefix=PREFIX,
+        sizes=exported.sizes,
+        meas_index=exported.meas_index,
+        plant=fig7_plant[1],
+    )
+
+
+@pytest.fixture(scope="module")
+def h_float(exported, tmp_path_factory):
+    """The export compiled with the strict flags (-O2) and -DRHX_REAL=float."""
+    if GCC is None:
+        pytest.skip("gcc is not installed: the C export cannot be compiled")
+    return build_harness(
+        exported.out,
+        tmp_path_factory.mktemp("h_float"),
+        prefix=PREFIX,
+        sizes=exported.sizes,
+        meas_index=exported.meas_index,
+        real="float",
+    )
+
+
 def _split(data, s):
     o = 2
     parts = []
@@ -152,17 +190,14 @@ def test_vectors_are_a_closed_loop_run(exported, vectors, ctrl):
 
 
 @needs_gcc
-def test_strict_compile_and_only_math_symbols(exported, tmp_path):
-    src = exported.out / f"{PREFIX}.c"
-    for real in ("double", "float"):
-        obj = tmp_path / f"{real}.o"
-        proc = subprocess.run(
-            [GCC, *STRICT_FLAGS, f"-DRHX_REAL={real}", f"-I{exported.out}", "-c", str(src), "-o", str(obj)],
-            capture_output=True,
-            text=True,
-        )
-        assert proc.returncode == 0, proc.stderr
+def test_strict_compile_and_only_math_symbols(h_double, h_float):
+    # build_harness compiled RHX.c with gcc -std=c99 -O2 -Wall -Wextra -Werror (it raises on any warning)
+    assert tuple(STRICT_FLAGS) == ("-std=c99", "-O2", "-Wall", "-Wextra", "-Werror")
+    for h, real in ((h_double, "double"), (h_float, "float")):
+        obj = h.core_object
+        assert obj is not None and obj.is_file()
         undefined = undefined_symbols(obj)
+        # no libc beyond the maths library: no malloc, memcpy, printf, ... (the step allocates nothing)
         assert undefined and set(undefined) <= MATH_SYMBOLS, undefined
         if real == "float":
             assert "sqrtf" in undefined and "sqrt" not in undefined
@@ -188,12 +223,9 @@ def test_c_step_matches_the_python_step(exported, vectors, ctrl, tmp_path):
 
 @needs_gcc
 @pytest.mark.slow
-def test_float_build_within_stated_tolerance(exported, vectors, tmp_path):
+def test_float_build_within_stated_tolerance(vectors, h_float):
     _, (xc, meas, st, u, xn, diag) = vectors
-    h = build_harness(
-        exported.out, tmp_path, prefix=PREFIX, sizes=exported.sizes, meas_index=exported.meas_index, real="float"
-    )
-    cu, cxn, cd = h.replay(xc, meas, st)
+    cu, cxn, cd = h_float.replay(xc, meas, st)
     worst = 0.0
     for c, e in ((cu, u), (cxn, xn), (cd, diag)):
         worst = max(worst, float(np.max(np.abs(c - e) / (1.0 + np.max(np.abs(e), axis=0)))))
@@ -205,33 +237,27 @@ def test_float_build_within_stated_tolerance(exported, vectors, tmp_path):
 
 @needs_gcc
 @pytest.mark.slow
-def test_closed_loop_of_the_c_step_reproduces_simulate(exported, ctrl, tmp_path):
+def test_closed_loop_of_the_c_step_reproduces_simulate(ctrl, fig7_plant, h_double, tmp_path, capsys):
     from relaxhover.failures import failure_arrays
     from relaxhover.scenarios import get_scenario
-    from relaxhover.simulate import simulate
+    from relaxhover.simulate import SimulationResult
     from relaxhover.trim import hover_trim
 
-    ref = simulate("minnie", "fig7", gyro_sign="paper")  # = relaxhover simulate --scenario fig7 --gyro-sign paper
-    sc = get_scenario("fig7")
-    veh = ctrl.vehicle.with_damping(sc.damping)
-    plant = plant_step_function(veh, "paper", ctrl.Ts, 1200.0, "rhx_plant")
-    h = build_harness(
-        exported.out,
-        tmp_path,
-        prefix=PREFIX,
-        sizes=exported.sizes,
-        meas_index=exported.meas_index,
-        plant=plant,
-    )
+    npz = tmp_path / "fig7.npz"
+    assert main(["simulate", "--scenario", "fig7", "--gyro-sign", "paper", "--out", str(npz)]) == 0
+    capsys.readouterr()
+    ref = SimulationResult.from_npz(npz)
+    veh = fig7_plant[0]
     trim = hover_trim(veh)
-    ft, fs = failure_arrays(sc.failures, ctrl.n)
+    ft, fs = failure_arrays(get_scenario("fig7").failures, ctrl.n)
     n = ref.t.size
-    x_rec, u_rec = h.closed_loop(
-        n, trim.state, ctrl.initial_state(trim.state, trim.duty), np.zeros((n, 4)), ft, fs, ctrl.Ts
-    )
+    xc0 = ctrl.initial_state(trim.state, trim.duty)
+    # the whole 10 s loop runs in C: the C step and the simulator's plant (CasADi C code of its Heun step)
+    x_rec, u_rec = h_double.closed_loop(n, trim.state, xc0, np.zeros((n, 4)), ft, fs, ctrl.Ts)
+    # 1e-9: the stated bound; the C loop performs the simulator's IEEE operations, so it is bit for bit
     assert np.max(np.abs(x_rec - plant_states(ref))) <= 1e-9
     assert np.max(np.abs(u_rec - ref.duty_command)) <= 1e-9
-    assert ref.summary["lost"] is False or ref.summary["lost"] == 0
+    assert not ref.summary["lost"]  # the reference run recovers, so the comparison covers the whole flight
 
 
 @needs_gcc
@@ -243,7 +269,9 @@ def test_make_check_replays_the_vectors(exported, tmp_path):
     shutil.copytree(exported.out, work)
     for real in ("double", "float"):
         subprocess.run(["make", "clean"], cwd=work, capture_output=True)
-        proc = subprocess.run(["make", f"REAL={real}", "check"], cwd=work, capture_output=True, text=True)
+        # -O0: this checks the Makefile and the replay program; the -O2 build is checked by the harness tests
+        flags = "CFLAGS=-std=c99 -O0 -Wall -Wextra -Werror"
+        proc = subprocess.run(["make", f"REAL={real}", flags, "check"], cwd=work, capture_output=True, text=True)
         assert proc.returncode == 0, proc.stdout + proc.stderr
         assert "all outputs match" in proc.stdout
 
@@ -337,6 +365,13 @@ def test_export_of_a_hexarotor(hexarotor, tmp_path):
     assert "#define HEXA_NU 6 " in h and " du_6 " in h and " x_ref.6 " in h
     _, data = read_vectors_csv(out / "test_vectors.csv")
     xc, meas, st, u, xn, diag = _split(data, res.sizes)
-    harness = build_harness(out, tmp_path / "b", prefix="hexa", sizes=res.sizes, meas_index=res.meas_index)
+    harness = build_harness(
+        out,
+        tmp_path / "b",
+        prefix="hexa",
+        sizes=res.sizes,
+        meas_index=res.meas_index,
+        flags=("-std=c99", "-O0", "-Wall", "-Wextra", "-Werror"),  # -O0 for build time; same IEEE operations
+    )
     cu, cxn, cd = harness.replay(xc, meas, st)
     assert np.max(np.abs(cu - u)) <= 1e-12 and np.max(np.abs(cxn - xn)) <= 1e-12

@@ -15,6 +15,7 @@ with ctypes. The harness has three entry points, each a loop in C (Python calls 
 from __future__ import annotations
 
 import ctypes
+import hashlib
 import os
 import shutil
 import subprocess
@@ -209,6 +210,7 @@ class CHarness:
         self.lib = ctypes.CDLL(self.path)
         self.prefix = prefix
         self.nx, self.nm, self.ns, self.nu, self.nd, self.plant_nx = nx, nm, ns, nu, nd, plant_nx
+        self.core_object = None  # object file of NAME.c (set by build_harness)
         self._replay = getattr(self.lib, f"{prefix}_replay")
         self._replay.restype = ctypes.c_int
         self._bench = getattr(self.lib, f"{prefix}_bench")
@@ -306,7 +308,7 @@ def build_harness(
     export_dir, build_dir = Path(export_dir), Path(build_dir)
     build_dir.mkdir(parents=True, exist_ok=True)
     P = prefix.upper()
-    tag = f"{real}_{abs(hash(tuple(flags))) % 10**8}"
+    tag = f"{real}_{hashlib.sha256(' '.join(flags).encode()).hexdigest()[:8]}"
     defs = [f"-D{P}_REAL={real}", f"-I{export_dir}"]
     obj = build_dir / f"{prefix}_{tag}.o"
     _run([exe, *flags, "-fPIC", *defs, "-c", str(export_dir / f"{prefix}.c"), "-o", str(obj)])
@@ -321,11 +323,11 @@ def build_harness(
         psrc.write_text(plant_source(plant))
         pobj = build_dir / f"{plant.name()}_{tag}.o"
         # the plant is the simulator's reference: same IEEE operations as the CasADi VM (no contraction)
-        _run([exe, "-std=c99", "-O2", "-ffp-contract=off", "-fPIC", "-c", str(psrc), "-o", str(pobj)])
+        _run([exe, "-std=c99", "-O1", "-ffp-contract=off", "-fPIC", "-c", str(psrc), "-o", str(pobj)])
         objs.append(pobj)
     so = build_dir / f"lib{prefix}_harness_{tag}.so"
     _run([exe, "-shared", *map(str, objs), "-o", str(so), "-lm"])
-    return CHarness(
+    harness = CHarness(
         so,
         prefix,
         sizes["nx"],
@@ -335,3 +337,5 @@ def build_harness(
         sizes["nd"],
         sizes["plant_nx"] if plant is not None else None,
     )
+    harness.core_object = obj
+    return harness
