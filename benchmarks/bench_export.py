@@ -48,6 +48,7 @@ PREFIX = "relaxhover_ctrl"
 
 
 def split(data, s):
+    """Split test-vector rows into x_ctrl, meas, sticks, u_cmd, x_ctrl_next, diag."""
     o, parts = 2, []
     for n in (s["nx"], s["nm"], s["ns"], s["nu"], s["nx"], s["nd"]):
         parts.append(data[:, o : o + n])
@@ -56,11 +57,12 @@ def split(data, s):
 
 
 def scaled_dev(c, e):
-    """max |c - e| / (1 + max_k |e|) per column, over all columns."""
+    """Max |c - e| / (1 + max_k |e|) per column, over all columns."""
     return float(np.max(np.abs(c - e) / (1.0 + np.max(np.abs(e), axis=0))))
 
 
 def main():
+    """Run the benchmark and print (and document) the results."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--reps", type=int, default=5)
     ap.add_argument("--vehicle", default="minnie")

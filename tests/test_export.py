@@ -57,7 +57,7 @@ def fig7_plant(ctrl):
 
 @pytest.fixture(scope="module")
 def h_double(exported, fig7_plant, tmp_path_factory):
-    """The export compiled with the strict flags (-O2), with the Fig. 7 plant for the closed loop."""
+    """Compile the export with the strict flags (-O2), with the Fig. 7 plant for the closed loop."""
     if GCC is None:
         pytest.skip("gcc is not installed: the C export cannot be compiled")
     return build_harness(
@@ -72,7 +72,7 @@ def h_double(exported, fig7_plant, tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def h_float(exported, tmp_path_factory):
-    """The export compiled with the strict flags (-O2) and -DRHX_REAL=float."""
+    """Compile the export with the strict flags (-O2) and -DRHX_REAL=float."""
     if GCC is None:
         pytest.skip("gcc is not installed: the C export cannot be compiled")
     return build_harness(

@@ -1,5 +1,7 @@
-"""``relaxhover export-controller``: the passive controller step as standalone C (a layer over
-:func:`relaxhover.export.export_controller`)."""
+"""``relaxhover export-controller``: the passive controller step as standalone C.
+
+A thin layer over :func:`relaxhover.export.export_controller`.
+"""
 
 from __future__ import annotations
 
@@ -12,6 +14,7 @@ __all__ = ["register", "run"]
 
 
 def register(subparsers):
+    """Add the ``export-controller`` subcommand to ``subparsers``."""
     p = subparsers.add_parser(
         "export-controller",
         help="export the compiled passive controller step as standalone C (flight code)",
@@ -63,6 +66,7 @@ def _steps(text):
 
 
 def run(args) -> int:
+    """Export the controller as the parsed ``args`` ask; returns the exit code (1 if the self-check fails)."""
     from ..export import export_controller
     from ..export.codegen import validate_prefix
 

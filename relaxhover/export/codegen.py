@@ -167,7 +167,8 @@ def remaining_double_literals(src: str) -> list[str]:
     """Lines of generated code with a floating literal used in arithmetic without a ``casadi_real`` cast.
 
     Assignments ``aN=<literal>;``, rows of constant initializers and literals in preprocessor lines or
-    comments are conversions at compile time and are not reported. An empty list means a ``float`` build does no double arithmetic.
+    comments are conversions at compile time and are not reported. An empty list means a ``float``
+    build does no double arithmetic.
     """
     bad = []
     in_body = False

@@ -249,7 +249,7 @@ class CHarness:
         return secs / (reps * n)
 
     def closed_loop(self, n_steps: int, x0, xc0, sticks, fail_time, fail_slew, ts: float):
-        """Closed loop in C (``NAME_sil_run``): recorded plant states ``(n, nx)`` and commands ``(n, nu)``."""
+        """Run the closed loop in C (``NAME_sil_run``): recorded plant states ``(n, nx)`` and commands ``(n, nu)``."""
         if self.plant_nx is None:
             raise RuntimeError("this harness was built without a plant")
         fn = getattr(self.lib, f"{self.prefix}_sil_run")

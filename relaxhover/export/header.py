@@ -65,7 +65,7 @@ _DIAG = {
 
 
 def _unit_of_element(elem: str) -> tuple[str, str]:
-    """Unit and meaning of a filtered element name (``p``, ``vn``, ``m12``, ``s_x``, ``nd_y``...)."""
+    """Return unit and meaning of a filtered element name (``p``, ``vn``, ``m12``, ``s_x``, ``nd_y``...)."""
     if elem in _SIGNAL:
         return _SIGNAL[elem]
     if len(elem) == 3 and elem[0] == "m" and elem[1:].isdigit():
