@@ -37,11 +37,13 @@ PREFIX = "rhx"
 
 @pytest.fixture(scope="module")
 def ctrl():
+    """The default controller of minnie."""
     return PassiveController("minnie")
 
 
 @pytest.fixture(scope="module")
 def exported(tmp_path_factory, ctrl):
+    """One export of minnie's controller (no self-check), shared by the tests."""
     out = tmp_path_factory.mktemp("export") / "ctrl"
     res = export_controller(out, "minnie", prefix=PREFIX, check=False)
     return res
@@ -49,6 +51,7 @@ def exported(tmp_path_factory, ctrl):
 
 @pytest.fixture(scope="module")
 def fig7_plant(ctrl):
+    """The Fig. 7 vehicle (Gamma 0.0019) and the simulator's plant over one controller step."""
     from relaxhover.scenarios import get_scenario
 
     veh = ctrl.vehicle.with_damping(get_scenario("fig7").damping)
@@ -97,11 +100,13 @@ def _split(data, s):
 
 @pytest.fixture(scope="module")
 def vectors(exported):
+    """The CSV test vectors, split into the arrays."""
     cols, data = read_vectors_csv(exported.out / "test_vectors.csv")
     return cols, _split(data, exported.sizes)
 
 
 def test_prefix_validation():
+    """C prefixes must be identifiers that cannot clash with C or CasADi names."""
     assert validate_prefix("my_ctrl2") == "my_ctrl2"
     for bad in ("2ctrl", "a-b", "int", "casadi_x", "x_", "", "a" * 41):
         with pytest.raises(InputError):
@@ -109,6 +114,7 @@ def test_prefix_validation():
 
 
 def test_meas_is_what_the_step_reads(ctrl):
+    """Meas is the structural dependency of the step; the composed Function is the step."""
     ef = export_function(ctrl, "probe_eval")
     lay = ctrl.plant_layout
     # the controller reads rates, velocity, attitude and position, never rotor speeds (passive FTC)
@@ -128,6 +134,7 @@ def test_meas_is_what_the_step_reads(ctrl):
 
 
 def test_op_counts_and_estimate(ctrl):
+    """Instruction kinds add up to the Function's count; the estimate follows the table."""
     c = op_counts(ctrl.step)
     assert c["total"] == ctrl.step.n_instructions()
     kinds = sum(v for k, v in c.items() if k not in ("total", "flops"))
@@ -139,6 +146,7 @@ def test_op_counts_and_estimate(ctrl):
 
 
 def test_export_folder_and_header(exported, ctrl):
+    """Files, sizes, documented elements, no libc, hover state = initial_state."""
     files = set(exported.files)
     assert {
         f"{PREFIX}.c",
@@ -175,6 +183,7 @@ def test_export_folder_and_header(exported, ctrl):
 
 
 def test_vectors_are_a_closed_loop_run(exported, vectors, ctrl):
+    """The vectors chain step to step and contain the failures."""
     cols, (xc, meas, st, u, xn, diag) = vectors
     assert xc.shape == (2000, ctrl.nxc)
     assert cols[:3] == ["k", "t", f"x_ctrl.{ctrl.state_names[0]}"]
@@ -191,6 +200,7 @@ def test_vectors_are_a_closed_loop_run(exported, vectors, ctrl):
 
 @needs_gcc
 def test_strict_compile_and_only_math_symbols(h_double, h_float):
+    """Strict compile in both precisions; only maths symbols are undefined."""
     # build_harness compiled RHX.c with gcc -std=c99 -O2 -Wall -Wextra -Werror (it raises on any warning)
     assert tuple(STRICT_FLAGS) == ("-std=c99", "-O2", "-Wall", "-Wextra", "-Werror")
     for h, real in ((h_double, "double"), (h_float, "float")):
@@ -207,10 +217,10 @@ def test_strict_compile_and_only_math_symbols(h_double, h_float):
 
 @needs_gcc
 @pytest.mark.slow
-def test_c_step_matches_the_python_step(exported, vectors, ctrl, tmp_path):
+def test_c_step_matches_the_python_step(exported, vectors, ctrl, h_double):
+    """The C step equals the Python step on all 2000 vectors (double)."""
     _, (xc, meas, st, u, xn, diag) = vectors
-    h = build_harness(exported.out, tmp_path, prefix=PREFIX, sizes=exported.sizes, meas_index=exported.meas_index)
-    cu, cxn, cd = h.replay(xc, meas, st)
+    cu, cxn, cd = h_double.replay(xc, meas, st)
     # oracle: the Python step Function itself on the full plant states (mapped, one call)
     xp = np.zeros((xc.shape[0], exported.sizes["plant_nx"]))
     xp[:, exported.meas_index] = meas
@@ -224,6 +234,7 @@ def test_c_step_matches_the_python_step(exported, vectors, ctrl, tmp_path):
 @needs_gcc
 @pytest.mark.slow
 def test_float_build_within_stated_tolerance(vectors, h_float):
+    """The float build reproduces the vectors within FLOAT_TOLERANCE."""
     _, (xc, meas, st, u, xn, diag) = vectors
     cu, cxn, cd = h_float.replay(xc, meas, st)
     worst = 0.0
@@ -238,6 +249,7 @@ def test_float_build_within_stated_tolerance(vectors, h_float):
 @needs_gcc
 @pytest.mark.slow
 def test_closed_loop_of_the_c_step_reproduces_simulate(ctrl, fig7_plant, h_double, tmp_path, capsys):
+    """The closed loop in C reproduces relaxhover simulate --scenario fig7 --gyro-sign paper."""
     from relaxhover.failures import failure_arrays
     from relaxhover.scenarios import get_scenario
     from relaxhover.simulate import SimulationResult
@@ -263,6 +275,7 @@ def test_closed_loop_of_the_c_step_reproduces_simulate(ctrl, fig7_plant, h_doubl
 @needs_gcc
 @pytest.mark.slow
 def test_make_check_replays_the_vectors(exported, tmp_path):
+    """The exported Makefile builds example_main, whose replay passes in both precisions."""
     if shutil.which("make") is None:
         pytest.skip("make is not installed")
     work = tmp_path / "build"
@@ -277,6 +290,7 @@ def test_make_check_replays_the_vectors(exported, tmp_path):
 
 
 def test_vectors_reject_too_few_steps(ctrl):
+    """Fewer than two steps is an input error."""
     with pytest.raises(InputError):
         closed_loop_vectors(ctrl, "minnie", [0], steps=1)
 
@@ -293,12 +307,14 @@ def _one_line_error(capsys, argv):
 
 
 def test_cli_unknown_vehicle(capsys, tmp_path):
+    """Unknown vehicle: one line, exit 2, nothing written."""
     msg = _one_line_error(capsys, ["export-controller", "--vehicle", "nosuch", "--out", str(tmp_path / "o")])
     assert "nosuch" in msg
     assert not (tmp_path / "o").exists()
 
 
 def test_cli_invalid_params(capsys, tmp_path):
+    """Parameters failing validation or unknown keys: one line, exit 2."""
     bad = tmp_path / "p.toml"
     bad.write_text("k_n = -3.0\n")
     msg = _one_line_error(capsys, ["export-controller", "--params", str(bad), "--out", str(tmp_path / "o")])
@@ -310,6 +326,7 @@ def test_cli_invalid_params(capsys, tmp_path):
 
 
 def test_cli_unwritable_out(capsys, tmp_path):
+    """Unwritable, missing or occupied --out: one line, exit 2, no partial folder."""
     blocker = tmp_path / "file"
     blocker.write_text("x")
     _one_line_error(capsys, ["export-controller", "--out", str(blocker / "sub")])
@@ -324,6 +341,7 @@ def test_cli_unwritable_out(capsys, tmp_path):
 
 
 def test_cli_bad_options(capsys, tmp_path):
+    """Bad prefix, step count or scenario: one line, exit 2, nothing written."""
     _one_line_error(capsys, ["export-controller", "--prefix", "9x", "--out", str(tmp_path / "o")])
     _one_line_error(capsys, ["export-controller", "--steps", "1", "--out", str(tmp_path / "o")])
     _one_line_error(capsys, ["export-controller", "--scenario", "nosuch", "--out", str(tmp_path / "o")])
@@ -331,6 +349,7 @@ def test_cli_bad_options(capsys, tmp_path):
 
 
 def test_failure_mid_export_leaves_nothing(tmp_path, monkeypatch):
+    """An error after work has started removes the temporary folder."""
     import relaxhover.export.package as pkg
 
     def boom(*a, **k):
@@ -343,6 +362,7 @@ def test_failure_mid_export_leaves_nothing(tmp_path, monkeypatch):
 
 
 def test_cli_small_export(capsys, tmp_path):
+    """A short export through the CLI with --json."""
     out = tmp_path / "c"
     code = main(["export-controller", "--out", str(out), "--steps", "20", "--no-check", "--prefix", "tiny", "--json"])
     assert code == 0
