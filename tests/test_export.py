@@ -37,13 +37,13 @@ PREFIX = "rhx"
 
 @pytest.fixture(scope="module")
 def ctrl():
-    """The default controller of minnie."""
+    """Build the default controller of minnie."""
     return PassiveController("minnie")
 
 
 @pytest.fixture(scope="module")
 def exported(tmp_path_factory, ctrl):
-    """One export of minnie's controller (no self-check), shared by the tests."""
+    """Export minnie's controller (no self-check), shared by the tests."""
     out = tmp_path_factory.mktemp("export") / "ctrl"
     res = export_controller(out, "minnie", prefix=PREFIX, check=False)
     return res
@@ -51,7 +51,7 @@ def exported(tmp_path_factory, ctrl):
 
 @pytest.fixture(scope="module")
 def fig7_plant(ctrl):
-    """The Fig. 7 vehicle (Gamma 0.0019) and the simulator's plant over one controller step."""
+    """Build the Fig. 7 vehicle (Gamma 0.0019) and the simulator's plant over one controller step."""
     from relaxhover.scenarios import get_scenario
 
     veh = ctrl.vehicle.with_damping(get_scenario("fig7").damping)
@@ -100,7 +100,7 @@ def _split(data, s):
 
 @pytest.fixture(scope="module")
 def vectors(exported):
-    """The CSV test vectors, split into the arrays."""
+    """Read the CSV test vectors, split into the arrays."""
     cols, data = read_vectors_csv(exported.out / "test_vectors.csv")
     return cols, _split(data, exported.sizes)
 
