@@ -105,7 +105,7 @@ def main():
         say()
         say(f"| build | us per step | share of the {1e3 * ts:g} ms period | text [bytes] | max deviation |")
         say("|---|---|---|---|---|")
-        builds = {}
+        builds, builds_s = {}, {}
         veh = ctrl.vehicle.with_damping(get_scenario("fig7").damping)
         plant = plant_step_function(veh, "paper", ts, 1200.0, f"{PREFIX}_plant")
         for opt in ("-O2", "-O3"):
@@ -133,12 +133,15 @@ def main():
                     dev = max(scaled_dev(c, e) for c, e in ((cu, u), (cxn, xn), (cd, diag)))
                     dtxt = f"{dev:.2g} (scaled), u_cmd {np.max(np.abs(cu - u)):.2g} (abs)"
                 builds[(opt, real)] = (h, per, size, dev)
-                say(
-                    f"| gcc {opt} {real} | {1e6 * per:.2f} | {100 * per / ts:.3f} % | {size['text']} | {dtxt} |"
-                    f" <!-- build {t_build:.0f} s -->"
-                )
+                builds_s[(opt, real)] = t_build
+                say(f"| gcc {opt} {real} | {1e6 * per:.2f} | {100 * per / ts:.3f} % | {size['text']} | {dtxt} |")
         say(f"| CasADi VM (map, double) | {us_vm:.2f} | {100e-6 * us_vm / ts:.3f} % | - | reference |")
         say()
+        say(
+            "Text sizes are of the position-independent (-fPIC) objects. Compile times: "
+            + ", ".join(f"{o} {r} {t:.0f} s" for (o, r), t in builds_s.items())
+            + "."
+        )
         say(
             f"Ratio VM / C -O2 double: {us_vm / (1e6 * builds[('-O2', 'double')][1]):.1f}x. "
             f"Work: {res.work['sz_arg']} argument and {res.work['sz_res']} result pointers, {res.work['sz_iw']} "
