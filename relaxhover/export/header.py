@@ -118,9 +118,14 @@ def _meas_doc(layout: StateLayout, index: int) -> tuple[str, str]:
 def _diag_doc(name: str) -> tuple[str, str]:
     if name in _DIAG:
         return _DIAG[name]
+    for pre in ("dnu_tot_", "dnu_"):
+        if name.startswith(pre) and name[len(pre) :].isdigit():
+            i = int(name[len(pre) :])
+            unit = "m/s^2" if i == 4 else "rad/s^2"
+            axis = {1: "p_dot", 2: "q_dot", 3: "r_dot", 4: "z_ddot"}.get(i, str(i))
+            what = "WLS demand dnu + G2 Delta u_prev" if pre == "dnu_tot_" else "pseudo-control increment"
+            return unit, f"{what}, {axis}"
     for pre, unit, meaning in (
-        ("dnu_tot_", "1/s^2 | m/s^2", "WLS demand dnu + G2 Delta u_prev, axis"),
-        ("dnu_", "1/s^2 | m/s^2", "pseudo-control increment (p_dot, q_dot, r_dot, z_ddot), axis"),
         ("du_", "-", "allocation output Delta u (duty), motor"),
         ("nu_s_", "m/s^2", "commanded acceleration, NED axis"),
         ("n_cmd_", "-", "lean command (unit thrust direction), NED axis"),
