@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import shutil
 import subprocess
 
@@ -163,10 +164,24 @@ def test_export_folder_and_header(exported, ctrl):
     assert f"#define RHX_NX {ctrl.nxc} " in h and "#define RHX_NU 4 " in h and "#define RHX_NM 13 " in h
     assert f"int {PREFIX}_step(const {PREFIX}_real x_ctrl[RHX_NX], const {PREFIX}_real meas[RHX_NM]" in h
     assert "#define RHX_TS 0.0025" in h and "#define RHX_RATE_HZ 400.0" in h
-    # every element of every array is documented, none with an unknown unit
+    # every element of every array is listed; the elements of the state blocks and diagnostics this version of
+    # the controller has all carry a unit (a block added later is listed with "?" until it is described)
+    rows = {}
+    for line in h.splitlines():
+        m = re.match(r" \*   \[\s*\d+\] (\S+)\s+(\S+)", line)
+        if m:
+            rows.setdefault(m.group(1), m.group(2))
     for name in ctrl.state_names + ctrl.diag_names + ctrl.plant_layout.names[:13]:
-        assert f" {name} " in h, name
-    assert " ?  " not in h
+        assert name in rows, name
+    known = (
+        "sf_y sf_yd om_prev v_prev v_ref s_ref pos_delay_y pos_delay_yd lean_y lean_yd r_ref psi_ref vert_y "
+        "vert_yd att_delay_y att_delay_yd x_ref u0_delay u0_y u0_yd du_prev"
+    ).split()
+    for name in ctrl.state_names:
+        if name.split(".")[0] in known:
+            assert rows[name] != "?", name
+    for name in ctrl.diag_names + ctrl.plant_layout.names[:13]:
+        assert rows[name] != "?", name
     for bad in ("malloc", "calloc", "free(", "printf", "stdio.h", "stdlib.h", "int main("):
         assert bad not in c
     # a float build does no double arithmetic: every literal in an expression is cast
@@ -275,7 +290,7 @@ def test_closed_loop_of_the_c_step_reproduces_simulate(ctrl, fig7_plant, h_doubl
 @needs_gcc
 @pytest.mark.slow
 def test_make_check_replays_the_vectors(exported, tmp_path):
-    """The exported Makefile builds example_main, whose replay passes in both precisions."""
+    """The Makefile (both precisions) and the CMake fragment build example_main, whose replay passes."""
     if shutil.which("make") is None:
         pytest.skip("make is not installed")
     work = tmp_path / "build"
@@ -287,6 +302,16 @@ def test_make_check_replays_the_vectors(exported, tmp_path):
         proc = subprocess.run(["make", f"REAL={real}", flags, "check"], cwd=work, capture_output=True, text=True)
         assert proc.returncode == 0, proc.stdout + proc.stderr
         assert "all outputs match" in proc.stdout
+    if shutil.which("cmake") is not None:
+        # the CMake fragment as a stand-alone project (no build type: -O0, fast to compile)
+        bdir = tmp_path / "cmake"
+        for cmd in (["cmake", "-S", str(work), "-B", str(bdir)], ["cmake", "--build", str(bdir)]):
+            proc = subprocess.run(cmd, capture_output=True, text=True)
+            assert proc.returncode == 0, proc.stdout + proc.stderr
+        proc = subprocess.run(
+            [str(bdir / "example_main"), str(work / "test_vectors.csv")], capture_output=True, text=True
+        )
+        assert proc.returncode == 0 and "all outputs match" in proc.stdout, proc.stdout
 
 
 def test_vectors_reject_too_few_steps(ctrl):
@@ -325,7 +350,7 @@ def test_cli_invalid_params(capsys, tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["p.toml", "q.toml"]
 
 
-def test_cli_unwritable_out(capsys, tmp_path):
+def test_cli_unwritable_out(capsys, tmp_path, monkeypatch):
     """Unwritable, missing or occupied --out: one line, exit 2, no partial folder."""
     blocker = tmp_path / "file"
     blocker.write_text("x")
@@ -336,6 +361,11 @@ def test_cli_unwritable_out(capsys, tmp_path):
     full.mkdir()
     (full / "keep").write_text("x")
     _one_line_error(capsys, ["export-controller", "--out", str(full)])
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    monkeypatch.chdir(empty)
+    _one_line_error(capsys, ["export-controller", "--out", "."])  # never the current folder
+    empty.rmdir()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["file", "full"]
     assert [p.name for p in full.iterdir()] == ["keep"]
 

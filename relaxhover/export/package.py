@@ -80,8 +80,11 @@ def prepare_output_dir(out, overwrite: bool = False) -> Path:
     InputError
         ``out`` exists (and not ``overwrite``) or is not a folder, or its parent is missing or not writable.
     """
-    out = Path(out)
-    parent = out.parent if str(out.parent) else Path(".")
+    out = Path(out).absolute()
+    parent = out.parent
+    cwd = Path.cwd().absolute()
+    if out.name in ("", ".", "..") or cwd == out or out in cwd.parents:
+        raise InputError(f"--out {out}: give a new folder, not the current folder or one of its parents")
     if out.exists() and not out.is_dir():
         raise InputError(f"--out {out}: exists and is not a folder")
     if out.exists() and any(out.iterdir()) and not overwrite:
