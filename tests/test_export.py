@@ -214,6 +214,7 @@ def test_vectors_are_a_closed_loop_run(exported, vectors, ctrl):
 
 
 @needs_gcc
+@pytest.mark.slow
 def test_strict_compile_and_only_math_symbols(h_double, h_float):
     """Strict compile in both precisions; only maths symbols are undefined."""
     # build_harness compiled RHX.c with gcc -std=c99 -O2 -Wall -Wextra -Werror (it raises on any warning)
