@@ -105,10 +105,13 @@ class Dimension:
     sensor: bool = False
 
 
-#: Controller registry: name -> factory ``(vehicle) -> controller`` (``Ts``, ``nxc``, ``step``,
-#: ``diag_names``, ``initial_state``). Filled lazily by :func:`controller_factory` so that importing the
-#: sweep does not import CasADi code.
-CONTROLLERS: dict = {"passive": "relaxhover.control:PassiveController"}
+#: Controller registry: name -> ``"module:factory"``; ``factory(vehicle, *, failed, gyro_sign)`` returns a
+#: controller with the :class:`relaxhover.control.PassiveController` interface (``Ts``, ``nxc``, ``step``,
+#: ``diag_names``, ``initial_state``) designed on the nominal ``vehicle`` (its damping is the run's Gamma);
+#: ``failed`` is the final failure set (1-based motors). Resolved lazily (no CasADi import here).
+CONTROLLERS: dict = {
+    "passive": "analysis.sweep_run:passive_controller",
+}
 
 DIMENSIONS: dict[str, Dimension] = {
     d.name: d

@@ -24,7 +24,17 @@ import numpy as np
 from relaxhover.errors import InputError
 from relaxhover.metrics import LossCriteria
 
-__all__ = ["SweepContext", "run_chunk", "run_point", "sensors_supported", "controller_factory", "ROW_METRICS"]
+__all__ = [
+    "SweepContext",
+    "run_chunk",
+    "run_point",
+    "sensors_supported",
+    "controller_factory",
+    "passive_controller",
+    "lqr_controller",
+    "summary_row",
+    "ROW_METRICS",
+]
 
 #: Per-run numeric metrics of a sweep row (NaN where the summary gives None), in column order.
 ROW_METRICS = (
@@ -85,8 +95,22 @@ def sensors_supported() -> bool:
     return False
 
 
+def passive_controller(vehicle, *, failed=(), gyro_sign="physical"):
+    """The passive INDI + WLS controller of the paper (failure-agnostic: ``failed`` and ``gyro_sign`` unused)."""
+    from relaxhover.control import PassiveController
+
+    return PassiveController(vehicle)
+
+
+def lqr_controller(vehicle, *, failed=(), gyro_sign="physical"):
+    """The failure-aware LQR of :mod:`relaxhover.control.lqr` holding the relaxed hover of ``failed``."""
+    from relaxhover.control import LqrController
+
+    return LqrController(vehicle=vehicle, failed=tuple(failed), gyro_sign=gyro_sign)
+
+
 def controller_factory(name: str):
-    """The controller class registered as ``name`` in :data:`analysis.sweep.CONTROLLERS`."""
+    """The controller factory registered as ``name`` in :data:`analysis.sweep.CONTROLLERS`."""
     from .sweep import CONTROLLERS
 
     if name not in CONTROLLERS:
@@ -105,16 +129,16 @@ def _key(veh) -> str:
     return json.dumps(to_jsonable(d), sort_keys=True)
 
 
-def _build(nominal, plant_vehicle, gyro_sign: str, controller: str, plant_rate: float):
+def _build(nominal, plant_vehicle, gyro_sign: str, controller: str, plant_rate: float, failed: tuple):
     from relaxhover.plant import Plant
     from relaxhover.simulate import build_step_function, substeps_for
 
-    key = (_key(nominal), _key(plant_vehicle), gyro_sign, controller, repr(float(plant_rate)))
+    key = (_key(nominal), _key(plant_vehicle), gyro_sign, controller, repr(float(plant_rate)), tuple(failed))
     if key in _BUILDS:
         _BUILDS.move_to_end(key)
         return _BUILDS[key]
     plant = Plant(plant_vehicle, gyro_sign=gyro_sign)
-    ctrl = controller_factory(controller)(nominal)
+    ctrl = controller_factory(controller)(nominal, failed=tuple(sorted(failed)), gyro_sign=gyro_sign)
     step = build_step_function(plant, ctrl, substeps_for(plant_rate, ctrl.Ts))
     _BUILDS[key] = (plant, ctrl, step)
     while len(_BUILDS) > _BUILD_CACHE_SIZE:
@@ -135,10 +159,11 @@ def run_point(ctx: SweepContext, point) -> dict:
     gamma = [p["damping_x"], p["damping_y"], p["damping_z"]]
     nominal = ctx.vehicle.with_damping(gamma)
     plant_vehicle = perturb_vehicle(nominal, point.factors)
-    plant, ctrl, step = _build(nominal, plant_vehicle, p["gyro_sign"], p["controller"], ctx.plant_rate)
     t1 = float(ctx.first_failure_s)
     fails = [MotorFailure(int(m), t1) for m in ctx.double_motors]
     fails.append(MotorFailure(int(ctx.third_motor), t1 + float(p["delay"])))
+    failed = tuple(sorted(f.motor for f in fails))
+    plant, ctrl, step = _build(nominal, plant_vehicle, p["gyro_sign"], p["controller"], ctx.plant_rate, failed)
     trim = hover_trim(plant_vehicle)
     res = run_closed_loop(
         plant,
