@@ -25,7 +25,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-__all__ = ["LossCriteria", "summarize", "SUMMARY_KEYS"]
+__all__ = ["LossCriteria", "summarize", "SUMMARY_KEYS", "StreamingSummary"]
 
 SUMMARY_KEYS = (
     "max_altitude_loss",
@@ -155,3 +155,184 @@ def summarize(result, gyro_range_deg_s: float = 2000.0, criteria: LossCriteria |
     out["lost_reason"] = reason
     out["criteria"] = asdict(crit)
     return out
+
+
+class StreamingSummary:
+    """The metrics of :func:`summarize` for ``R`` runs at once, fed chunk by chunk (no full histories).
+
+    Feed the records of consecutive samples with :meth:`update`; :meth:`result` returns, per run, the
+    same dict as :func:`summarize` would for the full history (same formulas; the last-second window is
+    kept in a tail buffer). Samples from the first non-finite one on are ignored, as in :func:`summarize`.
+
+    Parameters
+    ----------
+    runs : int
+    ts : float
+        Sample interval, s (records at ``t_k = k ts``).
+    n_samples : int
+        Total number of samples of each run.
+    gyro_range_deg_s : float or (R,) array
+    criteria : LossCriteria, optional
+    """
+
+    def __init__(self, runs, ts, n_samples, gyro_range_deg_s=2000.0, criteria=None):
+        self.runs, self.ts, self.n = int(runs), float(ts), int(n_samples)
+        self.t_all = np.arange(self.n) * self.ts
+        self.crit = criteria or LossCriteria()
+        self.range_deg_s = np.broadcast_to(np.asarray(gyro_range_deg_s, dtype=float), (self.runs,)).copy()
+        r = self.runs
+        self.n_ok = np.full(r, -1, dtype=np.int64)  # first non-finite sample (-1: none yet)
+        self.z0 = np.full(r, np.nan)
+        self.xy0 = np.full((r, 2), np.nan)
+        self.max_dz = np.full(r, -np.inf)
+        self.last_dz = np.full(r, np.nan)
+        self.first_loss = np.full(r, -1, dtype=np.int64)
+        self.max_hor = np.full(r, -np.inf)
+        self.max_rates = np.full((r, 3), -np.inf)
+        self.first_sat = np.full(r, -1, dtype=np.int64)
+        self.n_sat = np.zeros(r, dtype=np.int64)
+        self.n_notconv = np.zeros(r, dtype=np.int64)
+        self.inv_start = np.full(r, -1, dtype=np.int64)  # start of the open inverted interval
+        self.inv_best = np.zeros(r)
+        self.inv_best_start = np.full(r, -1, dtype=np.int64)
+        self.inv_prev = np.zeros(r, dtype=bool)
+        self.tail_len = int(np.ceil(1.0 / self.ts)) + 2
+        self.tail_om = np.zeros((r, 0, 3))
+        self.tail_vz = np.zeros((r, 0))
+        self.tail_start = np.zeros(r, dtype=np.int64)
+        self.count = 0
+        self._frozen_tail: dict = {}
+
+    def update(self, position, omega, velocity_ned_z, thrust_axis_z, converged):
+        """Add the next samples: position (R, K, 3) m NED, omega (R, K, 3) rad/s, velocity_ned_z (R, K)
+        m/s, thrust_axis_z (R, K) (NED z of the thrust axis), converged (R, K) WLS flag."""
+        r, k = position.shape[:2]
+        i0 = self.count
+        idx = i0 + np.arange(k)
+        fin = np.all(np.isfinite(position), axis=2) & np.all(np.isfinite(omega), axis=2)
+        fin &= np.isfinite(velocity_ned_z) & np.isfinite(thrust_axis_z)
+        # samples before the first non-finite one (of this or an earlier chunk)
+        first_bad = np.where(np.any(~fin, axis=1), np.argmin(fin, axis=1), k)
+        limit = np.where(self.n_ok >= 0, np.minimum(self.n_ok - i0, 0), first_bad)
+        self.n_ok = np.where((self.n_ok < 0) & (first_bad < k), i0 + first_bad, self.n_ok)
+        valid = np.arange(k)[None, :] < limit[:, None]
+        if i0 == 0:
+            self.z0 = position[:, 0, 2].copy()
+            self.xy0 = position[:, 0, :2].copy()
+        neg = -np.inf
+        dz = position[:, :, 2] - self.z0[:, None]
+        self.max_dz = np.maximum(self.max_dz, np.max(np.where(valid, dz, neg), axis=1))
+        has = limit > 0
+        last = np.clip(limit - 1, 0, k - 1)
+        rows = np.arange(r)
+        self.last_dz = np.where(has, dz[rows, last], self.last_dz)
+        over = valid & (dz > self.crit.max_altitude_loss_m)
+        new_loss = (self.first_loss < 0) & np.any(over, axis=1)
+        self.first_loss = np.where(new_loss, i0 + np.argmax(over, axis=1), self.first_loss)
+        dxy = position[:, :, :2] - self.xy0[:, None, :]
+        hor = np.hypot(dxy[..., 0], dxy[..., 1])
+        self.max_hor = np.maximum(self.max_hor, np.max(np.where(valid, hor, neg), axis=1))
+        aom = np.abs(omega)
+        self.max_rates = np.maximum(self.max_rates, np.max(np.where(valid[..., None], aom, neg), axis=1))
+        sat = valid & (np.max(aom, axis=2) > np.deg2rad(self.range_deg_s)[:, None])
+        new_sat = (self.first_sat < 0) & np.any(sat, axis=1)
+        self.first_sat = np.where(new_sat, i0 + np.argmax(sat, axis=1), self.first_sat)
+        self.n_sat += np.sum(sat, axis=1)
+        self.n_notconv += np.sum(valid & (np.asarray(converged) < 0.5), axis=1)
+        self._inverted(valid & (thrust_axis_z > 0.0), idx)
+        # tail (last second) of the valid samples
+        om_c = np.concatenate([self.tail_om, omega], axis=1)
+        vz_c = np.concatenate([self.tail_vz, velocity_ned_z], axis=1)
+        keep = self.tail_len
+        if om_c.shape[1] > keep:
+            om_c, vz_c = om_c[:, -keep:], vz_c[:, -keep:]
+        for i in np.flatnonzero(limit < k):
+            # a run that ended (non-finite) keeps the tail up to its last valid sample
+            if i not in self._frozen_tail:
+                lim = max(int(limit[i]), 0)
+                om_i = np.concatenate([self.tail_om[i], omega[i, :lim]])[-keep:]
+                vz_i = np.concatenate([self.tail_vz[i], velocity_ned_z[i, :lim]])[-keep:]
+                self._frozen_tail[i] = (om_i, vz_i)
+        self.tail_om, self.tail_vz = om_c, vz_c
+        self.count += k
+
+    def _inverted(self, mask, idx):
+        """Longest contiguous interval of ``mask`` (as :func:`_longest_run`), carried across chunks."""
+        r, k = mask.shape
+        prev = np.concatenate([self.inv_prev[:, None], mask[:, :-1]], axis=1)
+        starts = mask & ~prev
+        cur = np.where(starts, idx[None, :], -1)
+        cur[:, 0] = np.where(starts[:, 0], idx[0], np.where(mask[:, 0], self.inv_start, -1))
+        run_start = np.maximum.accumulate(cur, axis=1)
+        # interval ends at sample i-1 where mask[i-1] and not mask[i] (i within this chunk)
+        ends = prev & ~mask  # end index is idx - 1
+        start_of_end = np.concatenate([self.inv_start[:, None], run_start[:, :-1]], axis=1)
+        for i in np.flatnonzero(np.any(ends, axis=1)):
+            for j in np.flatnonzero(ends[i]):
+                self._close(i, start_of_end[i, j], idx[j] - 1)
+        self.inv_start = np.where(mask[:, -1], run_start[:, -1], -1)
+        self.inv_prev = mask[:, -1].copy()
+
+    def _close(self, i, start, end):
+        t = self.t_all
+        length = t[end] - t[start] + (t[1] - t[0] if self.n > 1 else 0.0)
+        if length > self.inv_best[i]:
+            self.inv_best[i], self.inv_best_start[i] = float(length), start
+
+    def result(self) -> list[dict]:
+        """Per-run summary dicts (keys of :func:`summarize`)."""
+        out = []
+        t = self.t_all
+        for i in range(self.runs):
+            n_ok = self.n if self.n_ok[i] < 0 else int(self.n_ok[i])
+            if i in self._frozen_tail:
+                om_t, vz_t = self._frozen_tail[i]
+            else:
+                om_t, vz_t = self.tail_om[i], self.tail_vz[i]
+            if self.inv_start[i] >= 0 and n_ok == self.n:
+                self._close(i, self.inv_start[i], n_ok - 1)
+                self.inv_start[i] = -1
+            s: dict = {"gyro_range_deg_s": float(self.range_deg_s[i])}
+            if n_ok == 0:
+                s.update(
+                    max_altitude_loss=None,
+                    final_altitude_offset=None,
+                    max_horizontal_deviation=None,
+                    max_abs_rates=[None, None, None],
+                    first_gyro_saturation_time=None,
+                    gyro_saturated_time=None,
+                    steady_spin_rate=None,
+                )
+            else:
+                tt = t[:n_ok]
+                tail_t = tt[n_ok - len(vz_t) :]
+                last = tail_t >= tt[-1] - 1.0
+                s["max_altitude_loss"] = float(self.max_dz[i])
+                s["final_altitude_offset"] = float(-self.last_dz[i])
+                s["max_horizontal_deviation"] = float(self.max_hor[i])
+                s["max_abs_rates"] = self.max_rates[i].tolist()
+                s["first_gyro_saturation_time"] = float(t[self.first_sat[i]]) if self.first_sat[i] >= 0 else None
+                s["gyro_saturated_time"] = float(self.n_sat[i] * (tt[1] - tt[0])) if n_ok > 1 else 0.0
+                s["steady_spin_rate"] = float(np.mean(np.linalg.norm(om_t[last], axis=1)))
+            s["wls_not_converged_steps"] = int(self.n_notconv[i])
+            reason = None
+            if n_ok < self.n:
+                reason = f"non-finite state from t = {t[n_ok]:.4f} s"
+            elif s["max_altitude_loss"] > self.crit.max_altitude_loss_m:
+                reason = (
+                    f"altitude loss above {self.crit.max_altitude_loss_m:g} m (from t = {t[self.first_loss[i]]:.3f} s)"
+                )
+            elif self.inv_best[i] > self.crit.inverted_time_s:
+                reason = (
+                    f"thrust axis below the horizon for {self.inv_best[i]:.2f} s "
+                    f"(from t = {t[self.inv_best_start[i]]:.3f} s)"
+                )
+            else:
+                sink = float(np.mean(vz_t[last]))
+                if sink > self.crit.sink_rate_mps:
+                    reason = f"still sinking at {sink:.2f} m/s over the last second"
+            s["lost"] = reason is not None
+            s["lost_reason"] = reason
+            s["criteria"] = asdict(self.crit)
+            out.append(s)
+        return out

@@ -285,3 +285,170 @@ class Plant:
         q = np.asarray(x)[..., self.layout.quaternion_bg]
         m = dcm_from_quat_np(q)
         return -np.swapaxes(m, -1, -2)[..., :, 2]
+
+
+# ------------------------------------------------------------------------------ parametric (uncertain) plant
+
+#: Relative factors of :class:`ParametricPlant` (true plant = nominal value times factor).
+PARAMETER_FACTORS = (
+    "mass",
+    "inertia_x",
+    "inertia_y",
+    "inertia_z",
+    "thrust_coefficient",
+    "drag_coefficient",
+    "rotor_inertia",
+    "torque_constant",
+    "resistance",
+    "battery_voltage",
+)
+
+
+def scaled_vehicle(vehicle: Vehicle, factors=None, damping=None) -> Vehicle:
+    """Numeric vehicle with the relative factors of :data:`PARAMETER_FACTORS` applied.
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+    factors : mapping name -> float, optional
+        Relative factors (> 0); missing names are 1. The inertia tensor becomes ``D I D`` with
+        ``D = diag(sqrt(f_x), sqrt(f_y), sqrt(f_z))`` (diagonal entries scale by ``f_i``; the tensor stays
+        symmetric positive definite).
+    damping : float or 3 floats, optional
+        Gamma, N m s/rad (replaces the vehicle's).
+    """
+    import dataclasses
+
+    f = {name: 1.0 for name in PARAMETER_FACTORS}
+    for name, value in dict(factors or {}).items():
+        if name not in f:
+            raise InputError(f"unknown plant parameter {name!r} (one of {', '.join(PARAMETER_FACTORS)})")
+        v = float(value)
+        if not np.isfinite(v) or v <= 0:
+            raise InputError(f"plant parameter factor {name} must be a finite number > 0, got {value!r}")
+        f[name] = v
+    if damping is not None:
+        vehicle = vehicle.with_damping(damping)
+    dsq = np.sqrt([f["inertia_x"], f["inertia_y"], f["inertia_z"]])
+    r, m = vehicle.rotors, vehicle.motor
+
+    def frozen(a):
+        a = np.array(a, dtype=float)
+        a.setflags(write=False)
+        return a
+
+    rotors = dataclasses.replace(
+        r,
+        thrust_coefficient=frozen(r.thrust_coefficient * f["thrust_coefficient"]),
+        drag_coefficient=frozen(r.drag_coefficient * f["drag_coefficient"]),
+        inertia=frozen(r.inertia * f["rotor_inertia"]),
+    )
+    motor = dataclasses.replace(
+        m,
+        torque_constant=m.torque_constant * f["torque_constant"],
+        resistance=m.resistance * f["resistance"],
+        battery_voltage=m.battery_voltage * f["battery_voltage"],
+    )
+    return dataclasses.replace(
+        vehicle,
+        mass=vehicle.mass * f["mass"],
+        inertia=frozen(dsq[:, None] * vehicle.inertia * dsq[None, :]),
+        rotors=rotors,
+        motor=motor,
+    )
+
+
+class ParametricPlant:
+    """The plant of :class:`Plant` with the gyro sign, damping and relative parameter factors as inputs.
+
+    The parameter vector ``theta`` (size :attr:`n_theta`) is
+    ``[sigma, Gamma_x, Gamma_y, Gamma_z, f_1 .. f_10]``: the gyro factor (-1 physical, +1 paper), the
+    rotational damping (N m s/rad) and the relative factors of :data:`PARAMETER_FACTORS` (inertia as in
+    :func:`scaled_vehicle`). The expressions repeat those of :class:`Plant` operation for operation, so
+    with ``theta = nominal_theta(...)`` (factors 1) the state derivative equals ``Plant.xdot`` bit for bit.
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+        Nominal vehicle.
+    """
+
+    n_theta = 4 + len(PARAMETER_FACTORS)
+
+    def __init__(self, vehicle: Vehicle):
+        self.vehicle = vehicle
+        self.layout = StateLayout(vehicle.n_rotors)
+
+    @property
+    def n_rotors(self) -> int:
+        return self.vehicle.n_rotors
+
+    @property
+    def nx(self) -> int:
+        return self.layout.nx
+
+    def theta(self, gyro_sign: str = "physical", damping=None, factors=None) -> np.ndarray:
+        """Numeric parameter vector (validated); ``damping`` None = the vehicle's."""
+        sigma = gyro_factor(gyro_sign)
+        veh = self.vehicle if damping is None else self.vehicle.with_damping(damping)
+        scaled_vehicle(veh, factors)  # validates the names and values
+        f = dict.fromkeys(PARAMETER_FACTORS, 1.0)
+        f.update({k: float(v) for k, v in dict(factors or {}).items()})
+        return np.array([sigma, *veh.rotational_damping, *(f[k] for k in PARAMETER_FACTORS)])
+
+    def xdot(self, x, u, theta):
+        """Symbolic state derivative with parameters ``theta`` (SX or MX)."""
+        veh, lay = self.vehicle, self.layout
+        fac = {name: theta[4 + i] for i, name in enumerate(PARAMETER_FACTORS)}
+        sigma, gamma = theta[0], theta[1:4]
+        v = x[lay.velocity_body]
+        om = x[lay.omega_body]
+        q = x[lay.quaternion_bg]
+        w = x[lay.rotor_speed]
+        m, r = veh.motor, veh.rotors
+        kt = m.torque_constant * fac["torque_constant"]
+        res = m.resistance * fac["resistance"]
+        vb = m.battery_voltage * fac["battery_voltage"]
+        f_k, f_d, f_j = fac["thrust_coefficient"], fac["drag_coefficient"], fac["rotor_inertia"]
+        j_nom, d_nom, k_nom = ca.DM(r.inertia), ca.DM(r.drag_coefficient), ca.DM(r.thrust_coefficient)
+        # motor law, paper Eq. (7) (as rotor_speed_rate)
+        j = j_nom * f_j
+        w_dot = (kt / res) * (u * vb - kt * w) / j - d_nom * f_d * w**2 / j
+        # wrench, paper Eqs. (8)-(9) (as body_wrench); the factors multiply the nominal sums (SX folds the
+        # constants of the nominal sums, so this keeps them identical)
+        pos = ca.DM(r.position)
+        s = ca.DM(r.spin)
+        thrust = k_nom * w**2
+        force = -(f_k * ca.sum1(thrust)) * E_Z
+        m_thrust = f_k * ca.vertcat(-ca.dot(pos[:, 1], thrust), ca.dot(pos[:, 0], thrust), 0)
+        yaw = -(f_d * ca.dot(s, d_nom * w**2)) - f_j * ca.dot(s * j_nom, w_dot)
+        h = f_j * ca.dot(s * j_nom, w) * E_Z
+        moment = m_thrust + yaw * E_Z + sigma * ca.cross(om, h) - gamma * om
+        dsq = ca.sqrt(ca.vertcat(fac["inertia_x"], fac["inertia_y"], fac["inertia_z"]))
+        # I' = D I D: I' om = D (I (D om)), I'^-1 b = D^-1 I^-1 (D^-1 b) (exact for D = 1)
+        inertia = ca.DM(veh.inertia)
+        i_om = dsq * ca.mtimes(inertia, dsq * om)
+        om_dot = ca.solve(inertia, (moment - ca.cross(om, i_om)) / dsq) / dsq
+        m_bg = dcm_from_quat(q)
+        mass = veh.mass * fac["mass"]
+        v_dot = force / mass + ca.mtimes(m_bg, ca.vertcat(0, 0, veh.gravity)) - ca.cross(om, v)
+        qn = q / ca.norm_2(q)
+        q_dot = 0.5 * ca.mtimes(quat_rate_matrix(om), qn) + (1 - ca.dot(q, q)) * qn
+        s_dot = ca.mtimes(m_bg.T, v)
+        return ca.vertcat(v_dot, om_dot, q_dot, s_dot, w_dot)
+
+    def specific_force(self, x, theta):
+        """Specific force ``F_b / m`` (m/s^2, FRD): the rotor force over the mass (what an accelerometer at
+        the CG measures; body aerodynamics are not modelled)."""
+        veh, lay = self.vehicle, self.layout
+        f_k = theta[4 + PARAMETER_FACTORS.index("thrust_coefficient")]
+        f_m = theta[4 + PARAMETER_FACTORS.index("mass")]
+        w = x[lay.rotor_speed]
+        force = -(f_k * ca.sum1(ca.DM(veh.rotors.thrust_coefficient) * w**2)) * E_Z
+        return force / (veh.mass * f_m)
+
+    def heun_expr(self, x, u, theta, h: float):
+        """One explicit Heun (ode2) step of ``h`` seconds as an expression (input held)."""
+        k1 = self.xdot(x, u, theta)
+        k2 = self.xdot(x + h * k1, u, theta)
+        return x + 0.5 * h * (k1 + k2)

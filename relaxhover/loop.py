@@ -1,0 +1,282 @@
+"""The closed-loop step with sensors and uncertain plant, and its fixed-size chunk Functions.
+
+One controller step of ``Ts`` (see :mod:`relaxhover.simulate` for the timing) as one CasADi Function::
+
+    loop_step(xc[nxc], x[nx], xs[nxs], t, sticks[4], fail_time[n], fail_slew[n], theta[nt], sens_par[8],
+              noise[nn]) -> (xc_next, x_next, xs_next, rec)
+
+``xs`` is the sensor state and ``theta`` the plant parameters of :class:`relaxhover.plant.ParametricPlant`
+(gyro factor, damping, relative factors); the controller sees the measured state of
+:class:`relaxhover.sensors.SensorModel`. ``rec`` holds the records of step k: ``"full"`` =
+``[x_k, u_cmd, u_applied, f(t_k), diag, omega_meas]``, ``"light"`` = ``[x_k, wls_converged]``.
+
+Cost linear in the duration
+---------------------------
+:class:`ChunkRunner` unrolls the step with ``mapaccum`` over a fixed number of controller steps (a chunk)
+once per configuration and calls it repeatedly, carrying ``(xc, x, xs)``: one CasADi call per chunk, never
+per step. A remainder of fewer steps gets its own (cheap) ``mapaccum`` of the same step. For a batch of runs
+the chunk is mapped over the runs (``Function.map(R, "thread", threads)``): every run is evaluated by the
+same code, so run i of a batch of 1000 equals the same run alone, bit for bit, and a chunked run equals an
+unchunked one (the state is carried in double precision). With ``jit`` the step is gcc-compiled once
+(:func:`relaxhover.jit.compile_function`, cached on disk) and the chunk maps the compiled step.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections import OrderedDict
+
+import casadi as ca
+import numpy as np
+
+from .failures import failure_factor_expr
+from .io import to_jsonable
+from .jit import compile_function
+from .plant import ParametricPlant, StateLayout
+from .sensors import SensorModel
+
+__all__ = ["LOOP_INPUTS", "build_loop_step", "ChunkRunner", "call_buffered", "DEFAULT_CHUNK", "get_runner"]
+
+#: Controller steps per chunk (1 s at 400 Hz).
+DEFAULT_CHUNK = 400
+
+LOOP_INPUTS = ("xc", "x", "xs", "t", "sticks", "fail_time", "fail_slew", "theta", "sens_par", "noise")
+_ACCUM = 3  # xc, x, xs
+_SHARED_STEP = (3, 4)  # t, sticks: one time grid and stick schedule for all runs of a batch
+_PER_RUN = (5, 6, 7, 8)  # fail_time, fail_slew, theta, sens_par: constant over a run
+_PER_STEP_RUN = (9,)  # noise: per run and per step
+
+
+def build_loop_step(plant: ParametricPlant, controller, substeps: int, sensors: SensorModel, records="full"):
+    """The closed-loop step Function (signature in the module docstring).
+
+    Parameters
+    ----------
+    plant : ParametricPlant
+    controller : object with ``Ts``, ``nxc``, ``step`` (``(xc, x, sticks) -> (u, xc', diag)``) and
+        ``diag_names``
+    substeps : int
+        Heun steps per controller step.
+    sensors : SensorModel
+    records : {"full", "light"}
+    """
+    n, nx = plant.n_rotors, plant.nx
+    lay = plant.layout
+    ts = float(controller.Ts)
+    h = ts / substeps
+    is_sx = controller.step.is_a("SXFunction")
+    sym = ca.SX.sym if is_sx else ca.MX.sym
+    xc = sym("xc", int(controller.nxc))
+    x = sym("x", nx)
+    xs = sym("xs", sensors.nxs)
+    t = sym("t")
+    sticks = sym("sticks", 4)
+    ftime = sym("fail_time", n)
+    fslew = sym("fail_slew", n)
+    theta = sym("theta", plant.n_theta)
+    par = sym("sens_par", sensors.n_par)
+    noise = sym("noise", max(1, sensors.n_noise))
+    f_spec = plant.specific_force(x, theta) if sensors.accel else None
+    x_meas, d_next, om_meas = sensors.measure(x, xs, par, noise, f_spec)
+    u_cmd, xc_next, diag = controller.step(xc, x_meas, sticks)
+    xj = x
+    fac0 = None
+    om_sample = x[lay.omega_body] if sensors.sample_substep == 0 else None
+    for j in range(substeps):
+        fac = failure_factor_expr(t + j * h, ftime, fslew)
+        if j == 0:
+            fac0 = fac
+        xj = plant.heun_expr(xj, u_cmd * fac**2, theta, h)
+        if j + 1 == sensors.sample_substep:
+            om_sample = xj[lay.omega_body]
+    xs_next = sensors.next_state(xs, om_sample, par, noise, d_next)
+    if records == "full":
+        rec = ca.vertcat(x, u_cmd, u_cmd * fac0**2, fac0, diag, om_meas)
+    elif records == "light":
+        names = list(getattr(controller, "diag_names", []))
+        conv = diag[names.index("wls_converged")] if "wls_converged" in names else 1.0
+        rec = ca.vertcat(x, conv)
+    else:
+        raise ValueError(f"records must be 'full' or 'light', got {records!r}")
+    return ca.Function(
+        "loop_step",
+        [xc, x, xs, t, sticks, ftime, fslew, theta, par, noise],
+        [ca.densify(e) for e in (xc_next, xj, xs_next, rec)],
+        list(LOOP_INPUTS),
+        ["xc_next", "x_next", "xs_next", "rec"],
+        {"cse": True} if is_sx else {},
+    )
+
+
+def call_buffered(fn: ca.Function, args) -> list[np.ndarray]:
+    """Evaluate ``fn`` on NumPy arrays through CasADi's zero-copy ``Function.buffer`` (dense signatures).
+
+    CasADi matrices are column-major, so an (rows, N) argument or result is a C-ordered (N, rows) array.
+    Every argument must have the full input size.
+    """
+    args = [np.ascontiguousarray(a, dtype=float) for a in args]
+    outs = [np.empty((fn.size2_out(i), fn.size1_out(i))) for i in range(fn.n_out())]
+    buf, trigger = fn.buffer()
+    for i, a in enumerate(args):
+        if a.size != fn.nnz_in(i):
+            raise ValueError(f"argument {i} of {fn.name()} has {a.size} entries, expected {fn.nnz_in(i)}")
+        buf.set_arg(i, memoryview(a))
+    for i, o in enumerate(outs):
+        buf.set_res(i, memoryview(o))
+    trigger()
+    return outs
+
+
+class ChunkRunner:
+    """Fixed-size chunk Functions of one loop step, and the chunked evaluation of a batch of runs.
+
+    Parameters
+    ----------
+    step : casadi.Function
+        :func:`build_loop_step` result.
+    chunk : int
+        Controller steps per chunk.
+    jit : bool
+        gcc-compile the step (cached on disk by content hash; VM fallback with a warning).
+    cache_dir : path, optional
+        jit cache folder.
+    """
+
+    def __init__(self, step: ca.Function, chunk: int = DEFAULT_CHUNK, jit: bool = False, cache_dir=None):
+        self.chunk = int(chunk)
+        self.info = {"jit": False, "cached": False, "compile_s": 0.0, "path": None}
+        if jit:
+            step, self.info = compile_function(step, cache_dir=cache_dir)
+        self.step = step
+        self._fns: OrderedDict = OrderedDict()
+
+    def _chunk_fn(self, k: int) -> ca.Function:
+        """One run over ``k`` steps: per-run inputs (n, 1), per-step inputs (n, k); returns final states."""
+        st = self.step
+        acc = st.mapaccum("loop_acc", k, _ACCUM)
+        syms, args = [], []
+        for i in range(st.n_in()):
+            rows = st.size1_in(i)
+            if i < _ACCUM or i in _PER_RUN:
+                s = ca.MX.sym(st.name_in(i), rows, 1)
+                a = s if i < _ACCUM else ca.repmat(s, 1, k)
+            else:
+                s = ca.MX.sym(st.name_in(i), rows, k)
+                a = s
+            syms.append(s)
+            args.append(a)
+        res = acc(*args)
+        outs = [res[i][:, k - 1] for i in range(_ACCUM)] + list(res[_ACCUM:])
+        return ca.Function(
+            f"loop_chunk{k}",
+            syms,
+            outs,
+            [st.name_in(i) for i in range(st.n_in())],
+            [st.name_out(i) for i in range(st.n_out())],
+        )
+
+    def batch_fn(self, k: int, runs: int, threads: int = 1) -> ca.Function:
+        """``k``-step chunk mapped over ``runs`` runs (t and sticks shared), cached."""
+        key = (k, runs, threads)
+        if key not in self._fns:
+            base = self._base(k)
+            if runs == 1:
+                fn = base
+            else:
+                opts = {"max_num_threads": int(threads)} if threads > 1 else {}
+                fn = base.map(
+                    f"loop_batch{k}", "thread" if threads > 1 else "serial", runs, list(_SHARED_STEP), [], opts
+                )
+            self._fns[key] = fn
+            while len(self._fns) > 16:
+                self._fns.popitem(last=False)
+        return self._fns[key]
+
+    def _base(self, k):
+        key = ("base", k)
+        if key not in self._fns:
+            self._fns[key] = self._chunk_fn(k)
+        return self._fns[key]
+
+    def run(self, state, per_run, t, sticks, noise_source, on_records=None, threads: int = 1) -> dict:
+        """Evaluate ``len(t)`` controller steps for ``R`` runs, chunk by chunk.
+
+        Parameters
+        ----------
+        state : list of 3 arrays (R, nxc), (R, nx), (R, nxs)
+            Initial loop states (not modified).
+        per_run : list of 4 arrays (R, n), (R, n), (R, nt), (R, 8)
+            fail_time, fail_slew, theta, sens_par.
+        t : (N,) s, controller instants; sticks : (N, 4)
+        noise_source : callable ``(steps) -> (R, steps, nn)``
+            Next noise block of every run (called once per chunk, in time order).
+        on_records : callable ``(start, rec)``, optional
+            Receives each chunk's records ``rec`` (R, steps, n_rec) starting at sample ``start``.
+        threads : int
+
+        Returns
+        -------
+        dict
+            ``state`` (final states), ``run_s`` and ``build_s`` (s).
+        """
+        xc, x, xs = (np.ascontiguousarray(a, dtype=float) for a in state)
+        runs = xc.shape[0]
+        n_total = len(t)
+        run_s = build_s = 0.0
+        start = 0
+        while start < n_total:
+            k = min(self.chunk, n_total - start)
+            tb = time.perf_counter()
+            fn = self.batch_fn(k, runs, threads)
+            build_s += time.perf_counter() - tb
+            nz = noise_source(k)
+            args = [xc, x, xs, t[start : start + k], sticks[start : start + k], *per_run, nz]
+            tr = time.perf_counter()
+            out = call_buffered(fn, args)
+            run_s += time.perf_counter() - tr
+            xc, x, xs = (o.reshape(runs, -1) for o in out[:_ACCUM])
+            if on_records is not None:
+                on_records(start, out[_ACCUM].reshape(runs, k, -1))
+            start += k
+        return {"state": (xc, x, xs), "run_s": run_s, "build_s": build_s}
+
+
+# In-process cache of runners per configuration (strong references keep the controller ids valid).
+_RUNNERS: OrderedDict = OrderedDict()
+_RUNNERS_SIZE = 8
+
+
+def get_runner(
+    vehicle, controller, substeps, sensor_structure, *, records="full", jit=False, cache_dir=None, chunk=DEFAULT_CHUNK
+):
+    """Cached ``(ChunkRunner, SensorModel, ParametricPlant, info)`` for one configuration.
+
+    The key is the nominal vehicle (without its damping, a numeric input), the controller object, the plant
+    substeps, the sensor structure, the record kind, jit and the chunk size; never the duration.
+    ``info["compile_s_now"]`` is the gcc time spent in this call (0 when cached).
+    """
+    vdict = vehicle.to_dict()
+    vdict.pop("rotational_damping", None)
+    key = (
+        json.dumps(to_jsonable(vdict), sort_keys=True),
+        id(controller),
+        int(substeps),
+        tuple(sensor_structure),
+        records,
+        bool(jit),
+        str(cache_dir),
+        int(chunk),
+    )
+    if key in _RUNNERS:
+        _RUNNERS.move_to_end(key)
+        entry = _RUNNERS[key]
+        return entry[1], entry[2], entry[3], dict(entry[1].info, compile_s_now=0.0, reused_in_process=True)
+    pplant = ParametricPlant(vehicle)
+    sensors = SensorModel(sensor_structure, StateLayout(vehicle.n_rotors), float(controller.Ts), int(substeps))
+    step = build_loop_step(pplant, controller, int(substeps), sensors, records=records)
+    runner = ChunkRunner(step, chunk=chunk, jit=jit, cache_dir=cache_dir)
+    _RUNNERS[key] = (controller, runner, sensors, pplant)
+    while len(_RUNNERS) > _RUNNERS_SIZE:
+        _RUNNERS.popitem(last=False)
+    return runner, sensors, pplant, dict(runner.info, compile_s_now=runner.info["compile_s"], reused_in_process=False)
