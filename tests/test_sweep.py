@@ -1,0 +1,301 @@
+"""Tests of the survivability sweep: planning, seeds, statistics, the run table and its files, the CLI."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose, assert_array_equal
+
+from analysis.executors import SerialExecutor
+from analysis.sweep import (
+    DIMENSIONS,
+    UNCERTAIN_PARAMETERS,
+    base_failure_times,
+    make_plan,
+    parse_uncertainty,
+    parse_vary,
+    perturb_vehicle,
+    sample_factors,
+    sample_seed,
+)
+from analysis.sweep_results import SweepResult, compute_summary, read_csv, run_sweep
+from analysis.sweep_stats import Z95, loss_quantiles, lost_kind, wilson_interval
+from relaxhover.cli import main
+from relaxhover.errors import InputError
+from relaxhover.vehicle import load_vehicle
+
+# ----------------------------------------------------------------------------------------------- statistics
+
+
+def test_z95_is_the_normal_quantile():
+    # Phi(z) = (1 + erf(z / sqrt 2)) / 2 = 0.975; erf is accurate to ~1e-16
+    assert_allclose(0.5 * (1 + math.erf(Z95 / math.sqrt(2))), 0.975, rtol=0, atol=1e-15)
+
+
+def test_wilson_hand_computed_8_of_10():
+    # by hand from the closed form with z = 1.96: p = 0.8, z^2/n = 0.38415, centre = 0.99207/1.38415 = 0.71674,
+    # half = 1.41601 * sqrt(0.016 + 0.0096040) = 0.22658 -> [0.4902, 0.9433] (4 digits carried by hand)
+    lo, hi = wilson_interval(8, 10)
+    assert_allclose([lo, hi], [0.4902, 0.9433], atol=1e-4)
+
+
+def test_wilson_ends_are_exact():
+    # k = 0: centre == half exactly in real arithmetic, lower = 0; upper = z^2 / (n + z^2)
+    lo, hi = wilson_interval(0, 20)
+    assert lo == 0.0
+    assert_allclose(hi, Z95**2 / (20 + Z95**2), rtol=1e-14)  # closed form at k = 0, rounding only
+    lo, hi = wilson_interval(20, 20)
+    assert hi == 1.0
+    assert_allclose(lo, 20 / (20 + Z95**2), rtol=1e-14)
+
+
+@pytest.mark.parametrize("k,n", [(0, 5), (1, 7), (3, 10), (17, 50), (49, 50), (50, 50), (123, 400)])
+def test_wilson_equals_brute_force_score_test_inversion(k, n):
+    # oracle: the interval is {p : |k/n - p| <= z sqrt(p (1 - p) / n)}; find its ends by dense scan + bisection
+    ph = k / n
+
+    def accepted(p):
+        return abs(ph - p) <= Z95 * math.sqrt(p * (1 - p) / n)
+
+    grid = np.linspace(0.0, 1.0, 20001)
+    acc = np.array([accepted(p) for p in grid])
+    inside = grid[acc]
+
+    def edge(a, b):  # a accepted, b rejected
+        for _ in range(60):
+            m = 0.5 * (a + b)
+            a, b = (m, b) if accepted(m) else (a, m)
+        return a
+
+    i_lo, i_hi = np.flatnonzero(acc)[[0, -1]]
+    lo = inside[0] if i_lo == 0 else edge(grid[i_lo], grid[i_lo - 1])
+    hi = inside[-1] if i_hi == grid.size - 1 else edge(grid[i_hi], grid[i_hi + 1])
+    # bisection to 60 halvings of a 5e-5 step: ~1e-20; float rounding of the test ~1e-15
+    assert_allclose(wilson_interval(k, n), [lo, hi], atol=1e-12)
+
+
+def test_wilson_rejects_bad_counts():
+    with pytest.raises(ValueError):
+        wilson_interval(3, 2)
+    with pytest.raises(ValueError):
+        wilson_interval(0, 0)
+
+
+def test_loss_quantiles_inverted_cdf_and_nonfinite_runs():
+    x = np.array([3.0, 1.0, 2.0, np.nan, 5.0])
+    q = loss_quantiles(x)
+    # sorted with nan -> inf: [1, 2, 3, 5, inf]; inverted CDF: smallest x_(i) with i/n >= q
+    assert q == {"q05": 1.0, "q50": 3.0, "q95": math.inf}
+    rng = np.random.default_rng(1)
+    y = rng.normal(size=37)
+    s = np.sort(y)
+    for qq in (0.05, 0.5, 0.95):
+        assert loss_quantiles(y, (qq,))[f"q{round(qq * 100):02d}"] == s[math.ceil(qq * y.size) - 1]
+
+
+def test_lost_kind_categories():
+    assert lost_kind("") == ""
+    assert lost_kind("altitude loss above 10 m (from t = 2.4 s)") == "altitude-loss"
+    assert lost_kind("non-finite state from t = 1 s") == "non-finite"
+    assert lost_kind("thrust axis below the horizon for 0.6 s (from t = 2 s)") == "inverted"
+    assert lost_kind("still sinking at 2 m/s over the last second") == "sinking"
+
+
+# ------------------------------------------------------------------------------------------------- parsing
+
+
+def test_parse_vary_range_and_list():
+    assert parse_vary("delay=0:2:9") == ("delay", tuple(np.linspace(0, 2, 9)))
+    assert parse_vary("damping=0.001,0.002") == ("damping", (0.001, 0.002))
+    assert parse_vary("gyro_sign=physical,paper") == ("gyro_sign", ("physical", "paper"))
+    assert parse_vary("gyro_range=2000,none") == ("gyro_range", (2000.0, math.inf))
+
+
+@pytest.mark.parametrize(
+    "text",
+    ["foo=1:2:3", "delay=1:2:0", "delay=", "delay=1:1:3", "delay=-1,2", "damping=1,1", "gyro_sign=up", "delay"],
+)
+def test_parse_vary_rejects(text):
+    with pytest.raises(InputError):
+        parse_vary(text)
+
+
+def test_parse_uncertainty():
+    assert parse_uncertainty("mass=5%,inertia=0.1") == {"mass": 0.05, "inertia": 0.1}
+    for bad in ("mass=-5%", "foo=1%", "mass=40%", "mass", "mass=5%,mass=3%"):
+        with pytest.raises(InputError):
+            parse_uncertainty(bad)
+
+
+def test_base_scenario_is_fig7():
+    assert base_failure_times() == (1.0, 1.0, (2, 4), 3)
+
+
+# ------------------------------------------------------------------------------------- Monte Carlo, seeds
+
+
+def test_factors_reproducible_independent_and_truncated():
+    unc = {"mass": 0.05, "k": 0.1}
+    a = sample_factors(7, 3, unc, 4)
+    b = sample_factors(7, 3, unc, 4)
+    for key in UNCERTAIN_PARAMETERS:
+        assert_array_equal(a[key], b[key])
+    assert not np.array_equal(a["k"], sample_factors(8, 3, unc, 4)["k"])
+    assert not np.array_equal(a["k"], sample_factors(7, 4, unc, 4)["k"])
+    # adding a parameter leaves the draws of the others unchanged
+    c = sample_factors(7, 3, {"mass": 0.05}, 4)
+    assert_array_equal(a["mass"], c["mass"])
+    assert_array_equal(c["k"], np.ones(4))
+    zs = np.concatenate([(sample_factors(0, j, {"k": 0.1}, 4)["k"] - 1) / 0.1 for j in range(1000)])
+    assert np.max(np.abs(zs)) <= 3.0
+    # truncated standard normal at 3 sigma: mean 0, std 0.98658 (= sqrt(1 - 6 phi(3) / (2 Phi(3) - 1)));
+    # 4000 draws: standard error of the mean 0.016, of the std ~0.011 -> 4-sigma bounds
+    assert abs(zs.mean()) < 0.064
+    assert abs(zs.std() - 0.98658) < 0.045
+
+
+def test_sample_seed_stable_and_distinct():
+    seeds = [sample_seed(0, j) for j in range(100)]
+    assert len(set(seeds)) == 100
+    assert all(0 <= s < 2**63 for s in seeds)
+    assert sample_seed(0, 5) == seeds[5]
+    assert sample_seed(1, 5) != seeds[5]
+
+
+def test_perturb_vehicle_scales_parameters(hexarotor):
+    veh = load_vehicle("minnie")
+    f = sample_factors(3, 0, {"mass": 0.05, "inertia": 0.1, "d": 0.1, "resistance": 0.02}, 4)
+    p = perturb_vehicle(veh, f)
+    assert p.mass == veh.mass * f["mass"][0]
+    s = np.sqrt(f["inertia"])
+    # S I S: diagonal scaled by f_i, products of inertia by sqrt(f_i f_j); stays symmetric positive definite
+    assert_allclose(p.inertia, veh.inertia * np.outer(s, s), rtol=1e-15)
+    assert np.all(np.linalg.eigvalsh(p.inertia) > 0)
+    assert_allclose(p.rotors.drag_coefficient, veh.rotors.drag_coefficient * f["d"], rtol=1e-15)
+    assert_array_equal(p.rotors.thrust_coefficient, veh.rotors.thrust_coefficient)
+    assert p.motor.resistance == veh.motor.resistance * f["resistance"][0]
+    fh = sample_factors(3, 0, {"k": 0.1}, 6)
+    assert fh["k"].shape == (6,)
+    assert_allclose(perturb_vehicle(hexarotor, fh).rotors.thrust_coefficient, 1.06e-6 * fh["k"], rtol=1e-15)
+
+
+# ---------------------------------------------------------------------------------------------------- plan
+
+
+def test_plan_indexing_and_chunks():
+    plan = make_plan(vary=["delay=0:1:3", "damping=0.001,0.002"], samples=2, uncertainty="mass=5%", chunk_size=4)
+    assert plan.shape == (3, 2) and plan.n_runs == 12
+    pts = plan.points()
+    assert [p.index for p in pts] == list(range(12))
+    # last dimension fastest, samples innermost
+    assert pts[2].params["delay"] == 0.0 and pts[2].params["damping_x"] == 0.002 and pts[2].sample == 0
+    assert pts[5].params["delay"] == 0.5 and pts[5].params["damping_z"] == 0.001 and pts[5].sample == 1
+    # common random numbers: sample j is the same plant in every cell
+    assert_array_equal(pts[1].factors["mass"], pts[7].factors["mass"])
+    assert pts[1].seed == pts[7].seed
+    assert sum(plan.chunks(), []) == list(range(12))
+    assert max(len(c) for c in plan.chunks()) == 4
+
+
+@pytest.mark.parametrize(
+    "kw",
+    [
+        {"vary": ["delay=0:1:2", "delay=1,2"]},
+        {"vary": ["damping=0.001,0.002", "damping_x=0.001,0.002"]},
+        {"samples": 0},
+        {"samples": 3},
+        {"seed": -1},
+        {"chunk_size": 0},
+        {"duration": 2.5},
+        {"base": {"nope": 1}},
+        {"base": {"damping": -1}},
+        {"vary": ["gyro_noise=0,0.1"]},
+    ],
+)
+def test_plan_rejects(kw):
+    with pytest.raises(InputError):
+        make_plan(**kw)
+
+
+def test_every_dimension_has_a_base_value():
+    plan = make_plan()
+    p = plan.run_params(0)
+    for name in DIMENSIONS:
+        if name != "damping":
+            assert name in p
+
+
+# ------------------------------------------------------------------------------------ runs and their files
+
+_SMALL = {"vary": ["delay=0.2,0.6"], "duration": 2.7, "chunk_size": 1}
+
+
+@pytest.fixture(scope="module")
+def small_result(tmp_path_factory):
+    out = tmp_path_factory.mktemp("sw") / "out"
+    plan = make_plan(**_SMALL)
+    return plan, run_sweep(plan, executor=SerialExecutor(), out=out, progress="off"), out
+
+
+def test_sweep_run_equals_simulate(small_result):
+    # invariant: a nominal sweep run is exactly the relaxhover.simulate run with the same failures and Gamma
+    from relaxhover.simulate import simulate
+
+    plan, res, _ = small_result
+    s = simulate("minnie", "fig7", failures=["2@1", "4@1", "3@1.6"], duration=2.7, damping=0.0019)
+    summ = s.summary
+    i = 1
+    assert res.columns["delay"][i] == 0.6
+    assert res.columns["max_altitude_loss"][i] == summ["max_altitude_loss"]
+    assert res.columns["max_abs_q"][i] == summ["max_abs_rates"][1]
+    assert bool(res.columns["lost"][i]) == summ["lost"]
+    assert res.columns["lost_reason"][i] == (summ["lost_reason"] or "")
+
+
+def test_output_files_round_trip(small_result):
+    plan, res, out = small_result
+    names = sorted(p.name for p in out.iterdir())
+    assert names == ["summary.json", "survival_physical_passive.png", "sweep.csv", "sweep.meta.json", "sweep.npz"]
+    back = SweepResult.from_npz(out / "sweep.npz")
+    csv_cols = read_csv(out / "sweep.csv")
+    assert list(back.columns) == list(res.columns) == list(csv_cols)
+    for k, v in res.columns.items():
+        assert v.dtype == back.columns[k].dtype == csv_cols[k].dtype, k
+        assert_array_equal(back.columns[k], v)
+        assert_array_equal(csv_cols[k], v)  # repr floats read back exactly
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary == json.loads(json.dumps(compute_summary(back.meta["plan"], back.columns)))
+    assert [c["runs"] for c in summary["cells"]] == [1, 1]
+    assert summary["overall"]["survived"] == int(np.sum(~res.columns["lost"]))
+
+
+def test_reproducible_and_chunking_independent():
+    kw = dict(vary=["delay=0.5"], duration=2.6, samples=2, uncertainty="mass=5%,k=3%", seed=11)
+    a = run_sweep(make_plan(**kw, chunk_size=1), executor=SerialExecutor(), progress="off")
+    b = run_sweep(make_plan(**kw, chunk_size=2), executor=SerialExecutor(), progress="off")
+    assert a.csv_text() == b.csv_text()
+    assert a.columns["factor_mass"][0] != a.columns["factor_mass"][1]
+    assert a.columns["max_altitude_loss"][0] != a.columns["max_altitude_loss"][1]  # a different plant
+
+
+def test_cli_bad_input_exits_2_without_output(tmp_path, capsys):
+    out = tmp_path / "o"
+    for argv in (
+        ["--vary", "foo=1:2:3"],
+        ["--vary", "delay=0:1:0"],
+        ["--uncertainty", "mass=-5%"],
+        ["--samples", "x"],
+        ["--gyro-sign", "both", "--vary", "gyro_sign=paper"],
+        ["--set", "delay"],
+    ):
+        assert main(["sweep", *argv, "--out", str(out)]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "error" in err
+    assert main(["sweep", "--out", str(tmp_path / "missing" / "o")]) == 2
+    assert list(tmp_path.iterdir()) == []
+    (tmp_path / "x").mkdir()
+    (tmp_path / "x" / "keep.txt").write_text("mine")
+    assert main(["sweep", "--out", str(tmp_path / "x")]) == 2
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["x"]
+    assert [p.name for p in (tmp_path / "x").iterdir()] == ["keep.txt"]
