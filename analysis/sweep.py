@@ -18,12 +18,14 @@ Dimensions (:data:`DIMENSIONS`; each has a base value and may be varied on a gri
 ``controller``
     A name of :data:`CONTROLLERS` (``passive``: the INDI + WLS controller of the paper).
 ``gyro_range``, ``gyro_noise``, ``gyro_bias``, ``gyro_delay``, ``accel_range``, ``accel_noise``
-    Sensor settings (deg/s, rad/s, rad/s, s, m/s^2, m/s^2; ``none`` = no clipping); they act on the
-    controller's measurements when :mod:`relaxhover.sensors` is available, see :mod:`analysis.sweep_run`.
+    Sensors between plant and controller (:class:`relaxhover.sensors.SensorConfig`): gyro range deg/s
+    (base 2000: the controller sees clipped rates; ``none`` = no clipping), gyro white noise rad/s per
+    controller sample, gyro bias rad/s (all axes), gyro transport delay s (a multiple of the plant step),
+    accelerometer range in g (base none) and noise m/s^2 per sample. Base: only the 2000 deg/s clipping.
 
 Monte Carlo
 -----------
-``samples`` runs per grid cell. Sample ``j`` perturbs the *plant* by relative factors ``1 + s z`` with
+``samples`` runs per grid cell. Sample ``j`` scales the *true plant* by relative factors ``1 + s z`` with
 ``z`` a standard normal truncated to ``|z| <= 3`` (redrawn beyond) and ``s`` the relative standard deviation
 of :data:`UNCERTAIN_PARAMETERS`; the controller keeps the nominal model. The draws of parameter ``p`` of
 sample ``j`` come from ``numpy.random.SeedSequence(seed, spawn_key=(j, index of p))`` and the sensor-noise
@@ -61,7 +63,6 @@ __all__ = [
     "parse_uncertainty",
     "sample_factors",
     "sample_seed",
-    "perturb_vehicle",
     "base_failure_times",
 ]
 
@@ -127,7 +128,9 @@ DIMENSIONS: dict[str, Dimension] = {
         Dimension("gyro_noise", "rad/s", "gyro white-noise standard deviation per sample", sensor=True),
         Dimension("gyro_bias", "rad/s", "gyro bias (all axes)", minimum=-math.inf, sensor=True),
         Dimension("gyro_delay", "s", "gyro transport delay", sensor=True),
-        Dimension("accel_range", "m/s^2", "accelerometer range (none: no clipping)", none_ok=True, sensor=True),
+        Dimension(
+            "accel_range", "g", "accelerometer range, 9.80665 m/s^2 (none: no clipping)", none_ok=True, sensor=True
+        ),
         Dimension("accel_noise", "m/s^2", "accelerometer white-noise standard deviation per sample", sensor=True),
     )
 }
@@ -137,11 +140,12 @@ SENSOR_DIMENSIONS = tuple(n for n, d in DIMENSIONS.items() if d.sensor)
 UNCERTAIN_PARAMETERS = {
     "mass": "vehicle mass m (one factor)",
     "inertia": "inertia tensor I -> S I S, S = diag(sqrt(f_x), sqrt(f_y), sqrt(f_z)) (one factor per axis)",
-    "k": "thrust coefficient k (one factor per rotor)",
-    "d": "drag coefficient d (one factor per rotor)",
-    "rotor_inertia": "rotor inertia J (one factor per rotor)",
+    "k": "thrust coefficient k (one factor for all rotors)",
+    "d": "drag coefficient d (one factor for all rotors)",
+    "rotor_inertia": "rotor inertia J (one factor for all rotors)",
     "torque_constant": "motor torque constant K_T (one factor)",
     "resistance": "motor resistance R (one factor)",
+    "battery_voltage": "battery voltage V_bat (one factor)",
 }
 _NOISE_KEY = 1000
 _Z_MAX = 3.0
@@ -270,7 +274,7 @@ def _truncated_normal(rng: np.random.Generator, n: int) -> np.ndarray:
 
 
 def _factor_size(key: str, n_rotors: int) -> int:
-    return {"inertia": 3, "k": n_rotors, "d": n_rotors, "rotor_inertia": n_rotors}.get(key, 1)
+    return 3 if key == "inertia" else 1
 
 
 def sample_factors(seed: int, sample: int, uncertainty: dict, n_rotors: int) -> dict[str, np.ndarray]:
@@ -292,39 +296,6 @@ def sample_seed(seed: int, sample: int) -> int:
     """Sensor-noise seed (0 .. 2**63 - 1) of Monte-Carlo sample ``sample``."""
     ss = np.random.SeedSequence(int(seed), spawn_key=(int(sample), _NOISE_KEY))
     return int(ss.generate_state(1, dtype=np.uint64)[0]) >> 1
-
-
-def perturb_vehicle(vehicle, factors: dict):
-    """The plant vehicle of a Monte-Carlo sample: ``vehicle`` with its parameters scaled by ``factors``."""
-    import dataclasses
-
-    def frozen(a):
-        a = np.array(a, dtype=float)
-        a.setflags(write=False)
-        return a
-
-    f = {k: np.asarray(v, dtype=float) for k, v in factors.items()}
-    one = np.ones(1)
-    s = np.diag(np.sqrt(f.get("inertia", np.ones(3))))
-    r = vehicle.rotors
-    rotors = dataclasses.replace(
-        r,
-        thrust_coefficient=frozen(r.thrust_coefficient * f.get("k", one)),
-        drag_coefficient=frozen(r.drag_coefficient * f.get("d", one)),
-        inertia=frozen(r.inertia * f.get("rotor_inertia", one)),
-    )
-    motor = dataclasses.replace(
-        vehicle.motor,
-        torque_constant=float(vehicle.motor.torque_constant * f.get("torque_constant", one)[0]),
-        resistance=float(vehicle.motor.resistance * f.get("resistance", one)[0]),
-    )
-    return dataclasses.replace(
-        vehicle,
-        mass=float(vehicle.mass * f.get("mass", one)[0]),
-        inertia=frozen(s @ vehicle.inertia @ s),
-        rotors=rotors,
-        motor=motor,
-    )
 
 
 @dataclass(frozen=True)
@@ -466,7 +437,6 @@ def make_plan(
     jit: bool = False,
     chunk_size: int = 8,
     criteria: LossCriteria | None = None,
-    sensors_available: bool | None = None,
 ) -> SweepPlan:
     """Validate sweep options and return the :class:`SweepPlan` (InputError on any bad value).
 
@@ -488,12 +458,8 @@ def make_plan(
         Hz.
     chunk_size : int
         Runs per task (>= 1).
-    sensors_available : bool, optional
-        Whether the controller can see modelled sensors (default: :mod:`relaxhover.sensors` importable).
     """
     from relaxhover.vehicle import load_vehicle
-
-    from .sweep_run import sensors_supported
 
     veh = load_vehicle(vehicle)
     t1, _, double, third = base_failure_times()
@@ -537,15 +503,6 @@ def make_plan(
             f"--duration {dur:g} s leaves less than 1 s after the last third failure (t = {t1 + max(delays):g} s)"
         )
     rate = _number(plant_rate, "--plant-rate")
-    sensors = sensors_supported() if sensors_available is None else sensors_available
-    if not sensors:
-        off = _base_values()
-        for name in SENSOR_DIMENSIONS:
-            varied = name in dict(grid) and name != "gyro_range"
-            if varied or (name != "gyro_range" and b[name] != off[name]):
-                raise InputError(f"{name}: the controller sees no modelled sensors in this installation")
-        if "gyro_range" in dict(grid):
-            raise InputError("gyro_range: the controller sees no modelled gyro in this installation (metric only)")
     noisy = b["gyro_noise"] > 0 or b["accel_noise"] > 0 or any(n.endswith("_noise") for n, _ in grid)
     if samples > 1 and not unc and not noisy:
         raise InputError("--samples > 1 repeats the same run: give --uncertainty or sensor noise")

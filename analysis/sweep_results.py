@@ -321,8 +321,18 @@ def run_sweep(plan, executor=None, out=None, progress="auto", plots: bool = True
     try:
         executor = make_executor() if own else executor
         _, _, double, third = base_failure_times()
+        # one thread per batch call inside a pool of workers (the pool uses the cores), else every CPU
+        threads = None if executor.name == "serial" else 1
         ctx = SweepContext(
-            plan.vehicle, plan.duration, plan.first_failure_s, double, third, plan.plant_rate, plan.jit, plan.criteria
+            plan.vehicle,
+            plan.duration,
+            plan.first_failure_s,
+            double,
+            third,
+            plan.plant_rate,
+            plan.jit,
+            plan.criteria,
+            threads,
         )
         chunks = plan.chunks()
         arglist = [(ctx, plan.points(c)) for c in chunks]

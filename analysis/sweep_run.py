@@ -1,22 +1,23 @@
 """Running the closed-loop runs of a sweep: one chunk of run points -> one summary row per run.
 
-:func:`run_chunk` is the task an executor runs (in a worker process or on a Dask worker); its arguments are
-plain picklable data (a :class:`SweepContext` and a list of :class:`~analysis.sweep.RunPoint`), never CasADi
-objects: every process builds and caches its own CasADi Functions (one closed-loop step Function per
-configuration, keyed by the nominal and plant vehicles, gyro sign, controller and plant rate).
+:func:`run_chunk` is the task an executor runs (in this process, a worker process or on a Dask worker). Its
+arguments are plain picklable data (a :class:`SweepContext` and a list of :class:`~analysis.sweep.RunPoint`),
+never CasADi objects. It turns the points into :class:`relaxhover.batch.RunSpec` entries and runs them in one
+:func:`relaxhover.batch.run_batch` call (one mapped CasADi call per group of runs sharing a structure). A run's
+numbers do not depend on which other runs share its chunk, nor on the thread count (the batch contract), so
+the sweep may split its runs into chunks freely.
 
-A run: the plant is the (perturbed) vehicle of the Monte-Carlo sample with the run's damping Gamma and gyro
-sign; the controller is built on the nominal vehicle with the same Gamma; both start in the plant's healthy
-static hover trim (NED origin, level, rotors at trim speed). The double failure (motors 2 and 4) is abrupt at
-``first_failure_s``, the third (motor 3) abrupt ``delay`` seconds later. Metrics and the lost criterion are
-those of :func:`relaxhover.metrics.summarize` with the run's gyro range.
+A run: the true plant is the nominal vehicle with the run's damping Gamma, gyro sign and the relative
+parameter factors of its Monte-Carlo sample; the controller keeps the nominal model and sees the plant state
+through the run's sensors (:class:`relaxhover.sensors.SensorConfig`). Every run starts in the healthy static
+hover trim of its true plant. The double failure (motors 2 and 4) is abrupt at ``first_failure_s``, the third
+(motor 3) abrupt ``delay`` seconds later. Metrics and the lost criterion are those of
+:func:`relaxhover.metrics.summarize`.
 """
 
 from __future__ import annotations
 
 import importlib
-import json
-from collections import OrderedDict
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -27,16 +28,16 @@ from relaxhover.metrics import LossCriteria
 __all__ = [
     "SweepContext",
     "run_chunk",
-    "run_point",
-    "sensors_supported",
+    "run_specs",
+    "sensor_config",
+    "param_scale",
     "controller_factory",
     "passive_controller",
     "lqr_controller",
-    "summary_row",
     "ROW_METRICS",
 ]
 
-#: Per-run numeric metrics of a sweep row (NaN where the summary gives None), in column order.
+#: Per-run numeric metrics of a sweep row (NaN where a metric is undefined), in column order.
 ROW_METRICS = (
     "max_altitude_loss",
     "final_altitude_offset",
@@ -50,8 +51,19 @@ ROW_METRICS = (
     "wls_not_converged_steps",
 )
 
-_BUILDS: OrderedDict = OrderedDict()
-_BUILD_CACHE_SIZE = 16
+#: Uncertain parameter of the sweep -> parameter factors of :data:`relaxhover.plant.PARAMETER_FACTORS`.
+_PARAM_NAMES = {
+    "mass": ("mass",),
+    "inertia": ("inertia_x", "inertia_y", "inertia_z"),
+    "k": ("thrust_coefficient",),
+    "d": ("drag_coefficient",),
+    "rotor_inertia": ("rotor_inertia",),
+    "torque_constant": ("torque_constant",),
+    "resistance": ("resistance",),
+    "battery_voltage": ("battery_voltage",),
+}
+
+_CONTROLLERS: dict = {}
 
 
 @dataclass(frozen=True, eq=False)
@@ -74,6 +86,8 @@ class SweepContext:
         Hz.
     jit : bool
     criteria : LossCriteria
+    threads : int or None
+        Threads of a batch call (None: every CPU of the process; 1 inside a pool of worker processes).
     """
 
     vehicle: object
@@ -84,22 +98,12 @@ class SweepContext:
     plant_rate: float = 1200.0
     jit: bool = False
     criteria: LossCriteria = field(default_factory=LossCriteria)
-
-
-def sensors_supported() -> bool:
-    """True when :func:`run_point` feeds modelled sensors to the controller.
-
-    The direct closed loop of :func:`relaxhover.simulate.run_closed_loop` gives the controller the true
-    state, so sensor settings other than the gyro range of the metrics are not available on this path.
-    """
-    return False
+    threads: int | None = None
 
 
 def passive_controller(vehicle, *, failed=(), gyro_sign="physical"):
     """The passive INDI + WLS controller of the paper (failure-agnostic: ``failed`` and ``gyro_sign`` unused)."""
-    from relaxhover.control import PassiveController
-
-    return PassiveController(vehicle)
+    return "passive"
 
 
 def lqr_controller(vehicle, *, failed=(), gyro_sign="physical"):
@@ -122,74 +126,103 @@ def controller_factory(name: str):
     return getattr(importlib.import_module(mod), attr)
 
 
-def _key(veh) -> str:
-    from relaxhover.io import to_jsonable
-
-    d = {k: v for k, v in veh.to_dict().items() if k != "source"}
-    return json.dumps(to_jsonable(d), sort_keys=True)
-
-
-def _build(nominal, plant_vehicle, gyro_sign: str, controller: str, plant_rate: float, failed: tuple):
-    from relaxhover.plant import Plant
-    from relaxhover.simulate import build_step_function, substeps_for
-
-    key = (_key(nominal), _key(plant_vehicle), gyro_sign, controller, repr(float(plant_rate)), tuple(failed))
-    if key in _BUILDS:
-        _BUILDS.move_to_end(key)
-        return _BUILDS[key]
-    plant = Plant(plant_vehicle, gyro_sign=gyro_sign)
-    ctrl = controller_factory(controller)(nominal, failed=tuple(sorted(failed)), gyro_sign=gyro_sign)
-    step = build_step_function(plant, ctrl, substeps_for(plant_rate, ctrl.Ts))
-    _BUILDS[key] = (plant, ctrl, step)
-    while len(_BUILDS) > _BUILD_CACHE_SIZE:
-        _BUILDS.popitem(last=False)
-    return _BUILDS[key]
+def _controller(ctx: SweepContext, name: str, gamma: tuple, gyro_sign: str, failed: tuple):
+    """One controller object per configuration and process (the batch groups runs by controller identity)."""
+    key = (name, gamma, gyro_sign, failed, id(ctx.vehicle))
+    if key not in _CONTROLLERS:
+        if len(_CONTROLLERS) > 32:
+            _CONTROLLERS.clear()
+        _CONTROLLERS[key] = controller_factory(name)(
+            ctx.vehicle.with_damping(gamma), failed=failed, gyro_sign=gyro_sign
+        )
+    return _CONTROLLERS[key]
 
 
-def run_point(ctx: SweepContext, point) -> dict:
-    """Simulate one run point; returns its :func:`relaxhover.metrics.summarize` dictionary."""
-    from relaxhover.failures import MotorFailure
-    from relaxhover.metrics import summarize
-    from relaxhover.simulate import run_closed_loop
-    from relaxhover.trim import hover_trim
+def sensor_config(params: dict):
+    """:class:`relaxhover.sensors.SensorConfig` of a run's settings (``inf`` range = no clipping)."""
+    from relaxhover.sensors import SensorConfig
 
-    from .sweep import perturb_vehicle
+    def rng(v):
+        return None if not np.isfinite(v) else float(v)
 
-    p = point.params
-    gamma = [p["damping_x"], p["damping_y"], p["damping_z"]]
-    nominal = ctx.vehicle.with_damping(gamma)
-    plant_vehicle = perturb_vehicle(nominal, point.factors)
-    t1 = float(ctx.first_failure_s)
-    fails = [MotorFailure(int(m), t1) for m in ctx.double_motors]
-    fails.append(MotorFailure(int(ctx.third_motor), t1 + float(p["delay"])))
-    failed = tuple(sorted(f.motor for f in fails))
-    plant, ctrl, step = _build(nominal, plant_vehicle, p["gyro_sign"], p["controller"], ctx.plant_rate, failed)
-    trim = hover_trim(plant_vehicle)
-    res = run_closed_loop(
-        plant,
-        ctrl,
-        duration=ctx.duration,
-        failures=fails,
-        plant_rate=ctx.plant_rate,
-        x0=trim.state,
-        u_trim=trim.duty,
-        jit=ctx.jit,
-        step_function=step,
+    return SensorConfig(
+        gyro_range_deg_s=rng(params["gyro_range"]),
+        gyro_noise=float(params["gyro_noise"]),
+        gyro_bias=(float(params["gyro_bias"]),) * 3,
+        gyro_delay_s=float(params["gyro_delay"]),
+        accel_range_g=rng(params["accel_range"]),
+        accel_noise=float(params["accel_noise"]),
     )
-    return summarize(res, gyro_range_deg_s=float(p["gyro_range"]), criteria=ctx.criteria)
 
 
-def summary_row(summary: dict) -> dict:
-    """The numeric metrics (:data:`ROW_METRICS`, NaN for None), ``lost`` and ``lost_reason`` of a run."""
-    rates = summary.get("max_abs_rates") or [None] * 3
-    vals = dict(summary)
-    vals.update(max_abs_p=rates[0], max_abs_q=rates[1], max_abs_r=rates[2])
-    row = {k: (np.nan if vals.get(k) is None else float(vals[k])) for k in ROW_METRICS}
-    row["lost"] = bool(summary["lost"])
-    row["lost_reason"] = summary["lost_reason"] or ""
-    return row
+def param_scale(factors: dict) -> dict:
+    """Relative plant factors of a sample (sweep parameter names) -> ``RunSpec.param_scale`` mapping."""
+    out = {}
+    for key, values in factors.items():
+        names = _PARAM_NAMES[key]
+        vals = np.asarray(values, dtype=float).reshape(-1)
+        if vals.size != len(names):
+            raise ValueError(f"parameter {key}: expected {len(names)} factors, got {vals.size}")
+        out.update({n: float(v) for n, v in zip(names, vals, strict=True) if v != 1.0})
+    return out
+
+
+def run_specs(ctx: SweepContext, points) -> list:
+    """The :class:`relaxhover.batch.RunSpec` of every point."""
+    from relaxhover.batch import RunSpec
+    from relaxhover.failures import MotorFailure
+
+    t1 = float(ctx.first_failure_s)
+    specs = []
+    for pt in points:
+        p = pt.params
+        gamma = (float(p["damping_x"]), float(p["damping_y"]), float(p["damping_z"]))
+        fails = tuple(MotorFailure(int(m), t1) for m in ctx.double_motors) + (
+            MotorFailure(int(ctx.third_motor), t1 + float(p["delay"])),
+        )
+        failed = tuple(sorted(f.motor for f in fails))
+        specs.append(
+            RunSpec(
+                failures=fails,
+                damping=gamma,
+                gyro_sign=p["gyro_sign"],
+                sensors=sensor_config(p),
+                seed=int(pt.seed),
+                param_scale=param_scale(pt.factors),
+                controller=_controller(ctx, p["controller"], gamma, p["gyro_sign"], failed),
+            )
+        )
+    return specs
 
 
 def run_chunk(ctx: SweepContext, points: list) -> list[dict]:
-    """Run the points of one chunk in order; returns one :func:`summary_row` per point (same order)."""
-    return [summary_row(run_point(ctx, p)) for p in points]
+    """Run the points of one chunk in one batch; returns one row (metrics, ``lost``, ``lost_reason``) per point."""
+    from relaxhover.batch import run_batch
+
+    res = run_batch(
+        ctx.vehicle,
+        run_specs(ctx, points),
+        duration=ctx.duration,
+        plant_rate=ctx.plant_rate,
+        jit=ctx.jit,
+        threads=ctx.threads,
+        criteria=ctx.criteria,
+    )
+    rows = []
+    for i in range(len(points)):
+        row = {
+            "max_altitude_loss": float(res.max_altitude_loss[i]),
+            "final_altitude_offset": float(res.final_altitude_offset[i]),
+            "max_horizontal_deviation": float(res.max_horizontal_deviation[i]),
+            "max_abs_p": float(res.max_abs_rates[i, 0]),
+            "max_abs_q": float(res.max_abs_rates[i, 1]),
+            "max_abs_r": float(res.max_abs_rates[i, 2]),
+            "first_gyro_saturation_time": float(res.first_gyro_saturation_time[i]),
+            "gyro_saturated_time": float(res.gyro_saturated_time[i]),
+            "steady_spin_rate": float(res.steady_spin_rate[i]),
+            "wls_not_converged_steps": float(res.wls_not_converged_steps[i]),
+            "lost": bool(res.lost[i]),
+            "lost_reason": str(res.lost_reason[i]),
+        }
+        rows.append(row)
+    return rows

@@ -15,7 +15,6 @@ from analysis.sweep import (
     make_plan,
     parse_uncertainty,
     parse_vary,
-    perturb_vehicle,
     sample_factors,
     sample_seed,
 )
@@ -23,7 +22,6 @@ from analysis.sweep_results import SweepResult, compute_summary, read_csv, run_s
 from analysis.sweep_stats import Z95, loss_quantiles, lost_kind, wilson_interval
 from relaxhover.cli import main
 from relaxhover.errors import InputError
-from relaxhover.vehicle import load_vehicle
 
 # ----------------------------------------------------------------------------------------------- statistics
 
@@ -146,8 +144,8 @@ def test_factors_reproducible_independent_and_truncated():
     # adding a parameter leaves the draws of the others unchanged
     c = sample_factors(7, 3, {"mass": 0.05}, 4)
     assert_array_equal(a["mass"], c["mass"])
-    assert_array_equal(c["k"], np.ones(4))
-    zs = np.concatenate([(sample_factors(0, j, {"k": 0.1}, 4)["k"] - 1) / 0.1 for j in range(1000)])
+    assert_array_equal(c["k"], np.ones(1))
+    zs = np.concatenate([(sample_factors(0, j, {"k": 0.1}, 4)["k"] - 1) / 0.1 for j in range(4000)])
     assert np.max(np.abs(zs)) <= 3.0
     # truncated standard normal at 3 sigma: mean 0, std 0.98658 (= sqrt(1 - 6 phi(3) / (2 Phi(3) - 1)));
     # 4000 draws: standard error of the mean 0.016, of the std ~0.011 -> 4-sigma bounds
@@ -163,21 +161,17 @@ def test_sample_seed_stable_and_distinct():
     assert sample_seed(1, 5) != seeds[5]
 
 
-def test_perturb_vehicle_scales_parameters(hexarotor):
-    veh = load_vehicle("minnie")
-    f = sample_factors(3, 0, {"mass": 0.05, "inertia": 0.1, "d": 0.1, "resistance": 0.02}, 4)
-    p = perturb_vehicle(veh, f)
-    assert p.mass == veh.mass * f["mass"][0]
-    s = np.sqrt(f["inertia"])
-    # S I S: diagonal scaled by f_i, products of inertia by sqrt(f_i f_j); stays symmetric positive definite
-    assert_allclose(p.inertia, veh.inertia * np.outer(s, s), rtol=1e-15)
-    assert np.all(np.linalg.eigvalsh(p.inertia) > 0)
-    assert_allclose(p.rotors.drag_coefficient, veh.rotors.drag_coefficient * f["d"], rtol=1e-15)
-    assert_array_equal(p.rotors.thrust_coefficient, veh.rotors.thrust_coefficient)
-    assert p.motor.resistance == veh.motor.resistance * f["resistance"][0]
-    fh = sample_factors(3, 0, {"k": 0.1}, 6)
-    assert fh["k"].shape == (6,)
-    assert_allclose(perturb_vehicle(hexarotor, fh).rotors.thrust_coefficient, 1.06e-6 * fh["k"], rtol=1e-15)
+def test_param_scale_names_match_the_batch_plant(hexarotor):
+    from analysis.sweep_run import param_scale
+    from relaxhover.plant import PARAMETER_FACTORS
+
+    unc = {k: 0.05 for k in UNCERTAIN_PARAMETERS}
+    f = sample_factors(3, 0, unc, hexarotor.n_rotors)
+    assert f["inertia"].shape == (3,) and f["k"].shape == (1,)
+    ps = param_scale(f)
+    assert sorted(ps) == sorted(PARAMETER_FACTORS)  # every uncertain parameter reaches the true plant
+    assert ps["inertia_y"] == f["inertia"][1] and ps["thrust_coefficient"] == f["k"][0]
+    assert param_scale(sample_factors(3, 0, {}, 4)) == {}  # nominal plant: no factors at all
 
 
 # ---------------------------------------------------------------------------------------------------- plan
@@ -210,7 +204,8 @@ def test_plan_indexing_and_chunks():
         {"duration": 2.5},
         {"base": {"nope": 1}},
         {"base": {"damping": -1}},
-        {"vary": ["gyro_noise=0,0.1"]},
+        {"vary": ["gyro_noise=0,-0.1"]},
+        {"uncertainty": {"mass": -0.1}},
     ],
 )
 def test_plan_rejects(kw):
@@ -228,7 +223,7 @@ def test_every_dimension_has_a_base_value():
 
 # ------------------------------------------------------------------------------------ runs and their files
 
-_SMALL = {"vary": ["delay=0.2,0.6"], "duration": 2.7, "chunk_size": 1}
+_SMALL = {"vary": ["delay=0.2,0.6"], "duration": 2.7, "chunk_size": 1, "base": {"gyro_range": "none"}}
 
 
 @pytest.fixture(scope="module")
@@ -239,7 +234,8 @@ def small_result(tmp_path_factory):
 
 
 def test_sweep_run_equals_simulate(small_result):
-    # invariant: a nominal sweep run is exactly the relaxhover.simulate run with the same failures and Gamma
+    # invariant: a nominal sweep run with an ideal gyro is exactly the relaxhover.simulate run with the same
+    # failures and Gamma
     from relaxhover.simulate import simulate
 
     plan, res, _ = small_result
@@ -299,3 +295,28 @@ def test_cli_bad_input_exits_2_without_output(tmp_path, capsys):
     assert main(["sweep", "--out", str(tmp_path / "x")]) == 2
     assert sorted(p.name for p in tmp_path.iterdir()) == ["x"]
     assert [p.name for p in (tmp_path / "x").iterdir()] == ["keep.txt"]
+
+
+def test_clipping_noisy_gyro_run_equals_simulate_with_the_same_sensors_and_seed():
+    # invariant: the sweep passes sensors, seed and plant factors through unchanged
+    from relaxhover.sensors import SensorConfig
+    from relaxhover.simulate import simulate
+
+    plan = make_plan(
+        vary=["delay=0.4"], duration=2.5, samples=2, base={"gyro_noise": 0.01}, uncertainty="mass=5%", seed=3
+    )
+    res = run_sweep(plan, executor=SerialExecutor(), progress="off")
+    pt = plan.points()[1]
+    s = simulate(
+        "minnie",
+        "fig7",
+        failures=["2@1", "4@1", "3@1.4"],
+        duration=2.5,
+        damping=0.0019,
+        sensors=SensorConfig(gyro_range_deg_s=2000.0, gyro_noise=0.01),
+        seed=pt.seed,
+        param_scale={"mass": float(pt.factors["mass"][0])},
+    ).summary
+    assert res.columns["max_altitude_loss"][1] == s["max_altitude_loss"]
+    assert res.columns["steady_spin_rate"][1] == s["steady_spin_rate"]
+    assert res.columns["max_altitude_loss"][0] != res.columns["max_altitude_loss"][1]
