@@ -50,6 +50,7 @@ import numpy as np
 __all__ = ["wls_alloc_numpy", "wls_alloc_sx", "wls_function", "stack_problem"]
 
 EPS = float(np.finfo(float).eps)
+_TINY = float(np.finfo(float).tiny)
 
 
 def stack_problem(B, v, Wv, Wu, ud, gamma):
@@ -134,7 +135,9 @@ def _householder_lstsq(rows, rhs):
         alpha = ca.if_else(x0 >= 0, -normx, normx)
         v = [x0 - alpha] + col[1:]
         vtv = 2.0 * normx * (normx + ca.fabs(x0))
-        beta = ca.if_else(vtv > 0, 2.0 / vtv, 0.0)
+        # vtv > 0 for a full-column-rank matrix; the floor only keeps a zero column finite (no select, whose
+        # product CasADi would distribute as a select over every update below)
+        beta = 2.0 / ca.fmax(vtv, _TINY)
         for c in range(j + 1, m):
             s = beta * sum(v[i - j] * R[i][c] for i in range(j, nr))
             for i in range(j, nr):
@@ -150,18 +153,87 @@ def _householder_lstsq(rows, rhs):
     return p
 
 
+def _sel(c, nc, a, b):
+    """``if_else(c, a, b)`` with the negation ``nc = !c`` shared (the operations of ``casadi.if_else``)."""
+    return ca.if_else(c, a, 0.0) + ca.if_else(nc, b, 0.0)
+
+
+def _all(flags):
+    out = flags[0]
+    for f in flags[1:]:
+        out = ca.logic_and(out, f)
+    return out
+
+
+def _any(flags):
+    out = flags[0]
+    for f in flags[1:]:
+        out = ca.logic_or(out, f)
+    return out
+
+
 def _argmin_onehot(vals):
-    """Minimum and one-hot indicator of its first occurrence (branch-free)."""
-    best = vals[0]
-    onehot = [ca.SX(1.0)] + [ca.SX(0.0)] * (len(vals) - 1)
+    """Minimum and one-hot indicator (1.0/0.0) of its first occurrence (branch-free, ties to the lowest index)."""
+    best, idx = vals[0], ca.SX(0.0)
     for i in range(1, len(vals)):
         c = vals[i] < best
-        best = ca.if_else(c, vals[i], best)
-        onehot = [ca.if_else(c, 1.0 if j == i else 0.0, onehot[j]) for j in range(len(vals))]
-    return best, onehot
+        nc = ca.logic_not(c)
+        best = _sel(c, nc, vals[i], best)
+        idx = _sel(c, nc, float(i), idx)
+    return best, [idx == j for j in range(len(vals))]
 
 
-def wls_alloc_sx(B, v, umin, umax, Wv, Wu, ud, gamma, n_iter, tol=EPS):
+def _active_set_iteration(A, b, k, lo, hi, u, W, done, iters, tol):
+    """One branch-free QCAT iteration on the stacked problem; a finished solve (``done = 1``) is kept."""
+    m = len(lo)
+    nr = len(b)
+
+    def residual(uu):
+        return [b[r] - sum(A[r][j] * uu[j] for j in range(m) if not _is_zero(A[r][j])) for r in range(nr)]
+
+    free = [W[i] == 0 for i in range(m)]
+    d = residual(u)
+    rows = [[A[r][j] * free[j] for j in range(m)] for r in range(k)]
+    rows += [[(A[k + i][i] * free[i] + (1 - free[i])) if i == j else ca.SX(0.0) for j in range(m)] for i in range(m)]
+    rhs = d[:k] + [d[k + i] * free[i] for i in range(m)]
+    p = [pi * fi for pi, fi in zip(_householder_lstsq(rows, rhs), free, strict=True)]
+    u_opt = [u[i] + p[i] for i in range(m)]
+    infeasible = _any([ca.logic_and(free[i], ca.logic_or(u_opt[i] < lo[i], u_opt[i] > hi[i])) for i in range(m)])
+    feasible = ca.logic_not(infeasible)
+    # feasible branch: accept the step, test the multipliers, free the most negative one
+    d1 = residual(u_opt)
+    lam = [W[j] * sum(A[r][j] * d1[r] for r in range(nr) if not _is_zero(A[r][j])) for j in range(m)]
+    optimal = _all([lam[j] >= -tol for j in range(m)])
+    _, neg = _argmin_onehot(lam)
+    not_opt = ca.logic_not(optimal)
+    W_feas = [W[j] * (1 - ca.logic_and(neg[j], not_opt)) for j in range(m)]
+    # infeasible branch: step to the first bound, fix the blocking variable there
+    neg_p = [p[i] < 0 for i in range(m)]
+    pos_p = [ca.logic_not(c) for c in neg_p]
+    dist = []
+    for i in range(m):
+        moving = ca.logic_and(free[i], ca.logic_or(neg_p[i], p[i] > 0))
+        to_bound = _sel(neg_p[i], pos_p[i], lo[i] - u[i], hi[i] - u[i])
+        dist.append(_sel(moving, ca.logic_not(moving), to_bound / p[i], 1.0))
+    alpha, blk = _argmin_onehot(dist)
+    u_inf, W_inf = [], []
+    for i in range(m):
+        nblk = ca.logic_not(blk[i])
+        u_inf.append(_sel(blk[i], nblk, _sel(neg_p[i], pos_p[i], lo[i], hi[i]), u[i] + alpha * p[i]))
+        W_inf.append(_sel(blk[i], nblk, _sel(neg_p[i], pos_p[i], -1.0, 1.0), W[i]))
+    active = ca.logic_not(done)
+    step_inf = ca.logic_and(active, infeasible)
+    step_feas = ca.logic_and(active, feasible)
+
+    def pick(x_inf, x_feas, x_old):
+        return ca.if_else(step_inf, x_inf, 0.0) + ca.if_else(step_feas, x_feas, 0.0) + ca.if_else(done, x_old, 0.0)
+
+    u = [pick(u_inf[i], u_opt[i], u[i]) for i in range(m)]
+    W = [pick(W_inf[i], W_feas[i], W[i]) for i in range(m)]
+    done = ca.logic_or(done, ca.logic_and(feasible, optimal))
+    return u, W, done, iters + active
+
+def wls_solve_sx(B, v, umin, umax, Wv, Wu, ud, gamma, n_iter, tol=EPS, W0=None):
     """Branch-free QCAT ``wls_alloc`` in CasADi SX with ``n_iter`` unrolled active-set iterations.
 
     Parameters
@@ -171,10 +243,15 @@ def wls_alloc_sx(B, v, umin, umax, Wv, Wu, ud, gamma, n_iter, tol=EPS):
     gamma : SX/float, weight of the primary objective
     n_iter : int, number of iterations (the cap)
     tol : float, optimality test ``lambda >= -tol``
+    W0 : SX (m,), optional
+        Start working set (warm start, e.g. the final set of the previous allocation): variables with
+        ``W0 < 0`` start at their lower bound, ``W0 > 0`` at their upper bound, the others free at the box
+        centre. Default: cold start (all free at the box centre, QCAT's default).
 
     Returns
     -------
     u : SX (m,), solution or the iterate after ``n_iter`` iterations
+    W : SX (m,), final working set (-1 lower bound, +1 upper bound, 0 free)
     iterations : SX, iterations used (``n_iter`` when not converged)
     converged : SX, 1.0 if the optimality test passed within the cap, else 0.0
     """
@@ -190,48 +267,27 @@ def wls_alloc_sx(B, v, umin, umax, Wv, Wu, ud, gamma, n_iter, tol=EPS):
     lo = [umin[i] for i in range(m)]
     hi = [umax[i] for i in range(m)]
     u = [(lo[i] + hi[i]) / 2 for i in range(m)]
-    W = [ca.SX(0.0)] * m
+    if W0 is None:
+        W = [ca.SX(0.0)] * m
+    else:
+        W, u_ws = [], []
+        for i in range(m):
+            at_lo, at_hi = W0[i] < 0, W0[i] > 0
+            W.append(ca.if_else(at_lo, -1.0, 0.0) + ca.if_else(at_hi, 1.0, 0.0))
+            u_ws.append(ca.if_else(at_lo, lo[i], 0.0) + ca.if_else(at_hi, hi[i], 0.0)
+                        + ca.if_else(ca.logic_not(ca.logic_or(at_lo, at_hi)), u[i], 0.0))
+        u = u_ws
     done = ca.SX(0.0)
     iters = ca.SX(0.0)
-    nr = k + m
-
-    def residual(uu):
-        return [b[r] - sum(A[r][j] * uu[j] for j in range(m) if not _is_zero(A[r][j])) for r in range(nr)]
-
     for _ in range(n_iter):
-        free = [ca.if_else(W[i] == 0, 1.0, 0.0) for i in range(m)]
-        d = residual(u)
-        rows = [[A[r][j] * free[j] for j in range(m)] for r in range(k)]
-        rows += [[(A[k + i][i] * free[i] + (1 - free[i])) if i == j else ca.SX(0.0) for j in range(m)]
-                 for i in range(m)]
-        rhs = d[:k] + [d[k + i] * free[i] for i in range(m)]
-        p = [pi * fi for pi, fi in zip(_householder_lstsq(rows, rhs), free, strict=True)]
-        u_opt = [u[i] + p[i] for i in range(m)]
-        n_infeasible = sum(free[i] * ca.if_else(ca.logic_or(u_opt[i] < lo[i], u_opt[i] > hi[i]), 1.0, 0.0)
-                           for i in range(m))
-        infeasible = n_infeasible > 0
-        # feasible branch: accept the step, test the multipliers
-        d1 = residual(u_opt)
-        lam = [W[j] * sum(A[r][j] * d1[r] for r in range(nr) if not _is_zero(A[r][j])) for j in range(m)]
-        optimal = sum(ca.if_else(lam[j] >= -tol, 0.0, 1.0) for j in range(m)) == 0
-        _, neg = _argmin_onehot(lam)
-        W_feas = [ca.if_else(optimal, W[j], W[j] * (1 - neg[j])) for j in range(m)]
-        # infeasible branch: step to the first bound, fix the blocking variable
-        dist = []
-        for i in range(m):
-            dl = (lo[i] - u[i]) / ca.if_else(p[i] < 0, p[i], -1.0)
-            dh = (hi[i] - u[i]) / ca.if_else(p[i] > 0, p[i], 1.0)
-            dist.append(ca.if_else(free[i] * (p[i] < 0), dl, ca.if_else(free[i] * (p[i] > 0), dh, 1.0)))
-        alpha, blk = _argmin_onehot(dist)
-        sgn = [ca.if_else(p[i] < 0, -1.0, 1.0) for i in range(m)]
-        u_inf = [ca.if_else(blk[i], ca.if_else(p[i] < 0, lo[i], hi[i]), u[i] + alpha * p[i]) for i in range(m)]
-        W_inf = [ca.if_else(blk[i], sgn[i], W[i]) for i in range(m)]
-        active = 1 - done
-        u = [ca.if_else(active, ca.if_else(infeasible, u_inf[i], u_opt[i]), u[i]) for i in range(m)]
-        W = [ca.if_else(active, ca.if_else(infeasible, W_inf[i], W_feas[i]), W[i]) for i in range(m)]
-        done = ca.if_else(done, 1.0, ca.if_else(infeasible, 0.0, ca.if_else(optimal, 1.0, 0.0)))
-        iters = iters + active
-    return ca.vertcat(*u), iters, done
+        u, W, done, iters = _active_set_iteration(A, b, k, lo, hi, u, W, done, iters, tol)
+    return ca.vertcat(*u), ca.vertcat(*W), iters, done
+
+
+def wls_alloc_sx(B, v, umin, umax, Wv, Wu, ud, gamma, n_iter, tol=EPS, W0=None):
+    """:func:`wls_solve_sx` without the working set: ``(u, iterations, converged)``."""
+    u, _, it, conv = wls_solve_sx(B, v, umin, umax, Wv, Wu, ud, gamma, n_iter, tol, W0)
+    return u, it, conv
 
 
 def _is_zero(e) -> bool:

@@ -30,7 +30,7 @@ from ..frames import dcm_from_quat
 from ..plant import StateLayout
 from ..vehicle import Vehicle, load_vehicle
 from .actuator import actuator_update, duty_command, u0_output
-from .allocation import wls_alloc_sx
+from .allocation import wls_solve_sx
 from .attitude import attitude_increment, vertical_increment
 from .effectiveness import control_effectiveness, g1_g2
 from .filters import clip, discrete_derivative, pt2_step
@@ -82,6 +82,7 @@ def _blocks(n: int):
         ("u0_y", n, mot),
         ("u0_yd", n, mot),
         ("du_prev", n, mot),
+        ("wls_w", n, mot),
     ]
 
 
@@ -214,9 +215,9 @@ class PassiveController:
         gamma = p.gamma * (1.0 - p.gamma_cut * clip((0.2 - thr01) / 0.1, 0.0, 1.0))
         w_v = ca.vertcat(p.w_v[0], p.w_v[1], p.w_v[2], p.w_v[3] + dwz)
         ones = ca.DM.ones(n)
-        du, n_it, conv = wls_alloc_sx(
+        du, nxt["wls_w"], n_it, conv = wls_solve_sx(
             g1, dnu_tot, p.u_min - x_ref, p.u_max - x_ref, w_v, p.w_u, p.u_d * ones - x_ref, gamma,
-            self.wls_max_iter, p.wls_lambda_tol,
+            self.wls_max_iter, p.wls_lambda_tol, st["wls_w"] if p.wls_warm_start else None,
         )
 
         # 3.8 command, motor model, u0 synchronisation
