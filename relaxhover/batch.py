@@ -20,7 +20,6 @@ from __future__ import annotations
 import json
 import os
 import time
-from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -32,22 +31,11 @@ from .frames import dcm_from_quat_np
 from .io import load_npz, save_npz, to_jsonable, versions
 from .loop import DEFAULT_CHUNK, get_runner
 from .metrics import LossCriteria, StreamingSummary
-from .plant import GYRO_SIGNS, PARAMETER_FACTORS, StateLayout, scaled_vehicle
+from .plant import GYRO_SIGNS, PARAM_ALIASES, StateLayout, resolve_param_scale, scaled_vehicle
 from .scenarios import StickSchedule
 from .sensors import SensorConfig, noise_block
 
 __all__ = ["PARAM_ALIASES", "RunSpec", "BatchResult", "run_batch", "resolve_param_scale", "BATCH_KEYS"]
-
-#: Short names accepted in ``RunSpec.param_scale`` (``inertia`` scales all three axes).
-PARAM_ALIASES = {
-    "k": ("thrust_coefficient",),
-    "d": ("drag_coefficient",),
-    "inertia": ("inertia_x", "inertia_y", "inertia_z"),
-    "J": ("rotor_inertia",),
-    "kt": ("torque_constant",),
-    "R": ("resistance",),
-    "vbat": ("battery_voltage",),
-}
 
 #: Per-run arrays of a :class:`BatchResult` (aligned with the specs).
 BATCH_KEYS = (
@@ -63,26 +51,6 @@ BATCH_KEYS = (
     "lost_reason",
     "wls_not_converged_steps",
 )
-
-
-def resolve_param_scale(scale) -> dict:
-    """``{"mass": 1.05, "inertia": 0.9}`` -> factors by :data:`relaxhover.plant.PARAMETER_FACTORS` name."""
-    out: dict = {}
-    items = scale.items() if isinstance(scale, Mapping) else tuple(scale or ())
-    for name, value in items:
-        names = PARAM_ALIASES.get(name, (name,))
-        for n in names:
-            if n not in PARAMETER_FACTORS:
-                allowed = ", ".join([*PARAM_ALIASES, *PARAMETER_FACTORS])
-                raise InputError(f"unknown plant parameter {name!r} (one of {allowed})")
-            try:
-                v = float(value)
-            except (TypeError, ValueError):
-                raise InputError(f"plant parameter {name}: expected a number, got {value!r}") from None
-            if not np.isfinite(v) or v <= 0:
-                raise InputError(f"plant parameter {name}: factor must be a finite number > 0, got {value!r}")
-            out[n] = out.get(n, 1.0) * v
-    return out
 
 
 @dataclass(frozen=True)
@@ -392,16 +360,17 @@ def run_batch(
             if nn == 0:
                 if zeros is None or zeros.shape[1] != k:
                     zeros = np.zeros((len(rngs), k, 1))
-                return zeros
-            return np.stack([noise_block(g, k, nn) for g in rngs])
+                return [zeros]
+            return [np.stack([noise_block(g, k, nn) for g in rngs])]
 
         ranges = [specs[i].sensors.gyro_range_deg_s or 2000.0 for i in idx]
         stream = StreamingSummary(r, ts, n_rec, gyro_range_deg_s=ranges, criteria=criteria)
         post = [0.0]
 
-        def on_records(start, rec, stream=stream, post=post):
+        def on_records(start, outs, stream=stream, post=post):
             nonlocal done
             tp = time.perf_counter()
+            rec = outs[0]
             x = rec[..., : lay.nx]
             mbg = dcm_from_quat_np(x[..., lay.quaternion_bg])
             v_b = x[..., lay.velocity_body]
@@ -416,8 +385,7 @@ def run_batch(
         out = runner.run(
             [xc0, x0, xs0],
             [ftime, fslew, theta, spar],
-            t_grid,
-            sched.at(t_grid),
+            [t_grid, sched.at(t_grid)],
             noise_source,
             on_records=on_records,
             threads=min(n_threads, r),

@@ -36,16 +36,27 @@ from .jit import compile_function
 from .plant import ParametricPlant, StateLayout
 from .sensors import SensorModel
 
-__all__ = ["LOOP_INPUTS", "build_loop_step", "ChunkRunner", "call_buffered", "DEFAULT_CHUNK", "get_runner"]
+__all__ = [
+    "LOOP_LAYOUT",
+    "LEGACY_LAYOUT",
+    "LOOP_INPUTS",
+    "build_loop_step",
+    "ChunkRunner",
+    "call_buffered",
+    "DEFAULT_CHUNK",
+    "get_runner",
+]
 
 #: Controller steps per chunk (1 s at 400 Hz).
 DEFAULT_CHUNK = 400
 
 LOOP_INPUTS = ("xc", "x", "xs", "t", "sticks", "fail_time", "fail_slew", "theta", "sens_par", "noise")
-_ACCUM = 3  # xc, x, xs
-_SHARED_STEP = (3, 4)  # t, sticks: one time grid and stick schedule for all runs of a batch
-_PER_RUN = (5, 6, 7, 8)  # fail_time, fail_slew, theta, sens_par: constant over a run
-_PER_STEP_RUN = (9,)  # noise: per run and per step
+#: Input layout of :func:`build_loop_step` for :class:`ChunkRunner`: accumulated (xc, x, xs), shared per
+#: step (t, sticks: one grid and stick schedule for all runs of a batch), constant per run (fail_time,
+#: fail_slew, theta, sens_par); the rest (noise) is per run and per step.
+LOOP_LAYOUT = (3, (3, 4), (5, 6, 7, 8))
+#: The same for :func:`relaxhover.simulate.build_step_function` ``(xc, x, t, sticks, fail_time, fail_slew)``.
+LEGACY_LAYOUT = (2, (2, 3), (4, 5))
 
 
 def build_loop_step(plant: ParametricPlant, controller, substeps: int, sensors: SensorModel, records="full"):
@@ -110,13 +121,19 @@ def build_loop_step(plant: ParametricPlant, controller, substeps: int, sensors: 
 
 
 def call_buffered(fn: ca.Function, args) -> list[np.ndarray]:
-    """Evaluate ``fn`` on NumPy arrays through CasADi's zero-copy ``Function.buffer`` (dense signatures).
+    """Evaluate ``fn`` on NumPy arrays through CasADi's zero-copy ``Function.buffer``.
 
     CasADi matrices are column-major, so an (rows, N) argument or result is a C-ordered (N, rows) array.
     Every argument must have the full input size.
     """
     args = [np.ascontiguousarray(a, dtype=float) for a in args]
     outs = [np.empty((fn.size2_out(i), fn.size1_out(i))) for i in range(fn.n_out())]
+    dense = all(fn.sparsity_in(i).is_dense() for i in range(fn.n_in())) and all(
+        fn.sparsity_out(i).is_dense() for i in range(fn.n_out())
+    )
+    if not dense:  # a sparse signature: plain call, densified
+        res = fn(*[ca.DM(a.reshape(fn.size2_in(i), fn.size1_in(i)).T) for i, a in enumerate(args)])
+        return [np.asarray(ca.densify(r)).T for r in res]
     buf, trigger = fn.buffer()
     for i, a in enumerate(args):
         if a.size != fn.nnz_in(i):
@@ -129,22 +146,27 @@ def call_buffered(fn: ca.Function, args) -> list[np.ndarray]:
 
 
 class ChunkRunner:
-    """Fixed-size chunk Functions of one loop step, and the chunked evaluation of a batch of runs.
+    """Fixed-size chunk Functions of one step Function, and the chunked evaluation of a batch of runs.
 
     Parameters
     ----------
     step : casadi.Function
-        :func:`build_loop_step` result.
+        :func:`build_loop_step` result (or another step with the ``layout`` below).
     chunk : int
         Controller steps per chunk.
     jit : bool
         gcc-compile the step (cached on disk by content hash; VM fallback with a warning).
     cache_dir : path, optional
         jit cache folder.
+    layout : tuple
+        ``(n_accum, shared, per_run)``: the first ``n_accum`` inputs/outputs are the carried state, inputs
+        ``shared`` are per step and common to all runs, inputs ``per_run`` are constant over a run, all
+        others are per run and per step (:data:`LOOP_LAYOUT`, :data:`LEGACY_LAYOUT`).
     """
 
-    def __init__(self, step: ca.Function, chunk: int = DEFAULT_CHUNK, jit: bool = False, cache_dir=None):
+    def __init__(self, step, chunk: int = DEFAULT_CHUNK, jit: bool = False, cache_dir=None, layout=LOOP_LAYOUT):
         self.chunk = int(chunk)
+        self.n_accum, self.shared, self.per_run = int(layout[0]), tuple(layout[1]), tuple(layout[2])
         self.info = {"jit": False, "cached": False, "compile_s": 0.0, "path": None}
         if jit:
             step, self.info = compile_function(step, cache_dir=cache_dir)
@@ -153,31 +175,26 @@ class ChunkRunner:
 
     def _chunk_fn(self, k: int) -> ca.Function:
         """One run over ``k`` steps: per-run inputs (n, 1), per-step inputs (n, k); returns final states."""
-        st = self.step
-        acc = st.mapaccum("loop_acc", k, _ACCUM)
+        st, na = self.step, self.n_accum
+        acc = st.mapaccum("loop_acc", k, na)
         syms, args = [], []
         for i in range(st.n_in()):
             rows = st.size1_in(i)
-            if i < _ACCUM or i in _PER_RUN:
-                s = ca.MX.sym(st.name_in(i), rows, 1)
-                a = s if i < _ACCUM else ca.repmat(s, 1, k)
+            if i < na or i in self.per_run:
+                sym = ca.MX.sym(st.name_in(i), rows, 1)
+                args.append(sym if i < na else ca.repmat(sym, 1, k))
             else:
-                s = ca.MX.sym(st.name_in(i), rows, k)
-                a = s
-            syms.append(s)
-            args.append(a)
+                sym = ca.MX.sym(st.name_in(i), rows, k)
+                args.append(sym)
+            syms.append(sym)
         res = acc(*args)
-        outs = [res[i][:, k - 1] for i in range(_ACCUM)] + list(res[_ACCUM:])
-        return ca.Function(
-            f"loop_chunk{k}",
-            syms,
-            outs,
-            [st.name_in(i) for i in range(st.n_in())],
-            [st.name_out(i) for i in range(st.n_out())],
-        )
+        outs = [res[i][:, k - 1] for i in range(na)] + list(res[na:])
+        names_in = [st.name_in(i) for i in range(st.n_in())]
+        names_out = [st.name_out(i) for i in range(st.n_out())]
+        return ca.Function(f"loop_chunk{k}", syms, outs, names_in, names_out)
 
     def batch_fn(self, k: int, runs: int, threads: int = 1) -> ca.Function:
-        """``k``-step chunk mapped over ``runs`` runs (t and sticks shared), cached."""
+        """``k``-step chunk mapped over ``runs`` runs (shared per-step inputs not mapped), cached in-process."""
         key = (k, runs, threads)
         if key not in self._fns:
             base = self._base(k)
@@ -185,9 +202,8 @@ class ChunkRunner:
                 fn = base
             else:
                 opts = {"max_num_threads": int(threads)} if threads > 1 else {}
-                fn = base.map(
-                    f"loop_batch{k}", "thread" if threads > 1 else "serial", runs, list(_SHARED_STEP), [], opts
-                )
+                mode = "thread" if threads > 1 else "serial"
+                fn = base.map(f"loop_batch{k}", mode, runs, list(self.shared), [], opts)
             self._fns[key] = fn
             while len(self._fns) > 16:
                 self._fns.popitem(last=False)
@@ -199,30 +215,32 @@ class ChunkRunner:
             self._fns[key] = self._chunk_fn(k)
         return self._fns[key]
 
-    def run(self, state, per_run, t, sticks, noise_source, on_records=None, threads: int = 1) -> dict:
-        """Evaluate ``len(t)`` controller steps for ``R`` runs, chunk by chunk.
+    def run(self, state, per_run, shared, per_step_source=None, on_records=None, threads: int = 1) -> dict:
+        """Evaluate ``N`` controller steps for ``R`` runs, chunk by chunk (one CasADi call per chunk).
 
         Parameters
         ----------
-        state : list of 3 arrays (R, nxc), (R, nx), (R, nxs)
-            Initial loop states (not modified).
-        per_run : list of 4 arrays (R, n), (R, n), (R, nt), (R, 8)
-            fail_time, fail_slew, theta, sens_par.
-        t : (N,) s, controller instants; sticks : (N, 4)
-        noise_source : callable ``(steps) -> (R, steps, nn)``
-            Next noise block of every run (called once per chunk, in time order).
-        on_records : callable ``(start, rec)``, optional
-            Receives each chunk's records ``rec`` (R, steps, n_rec) starting at sample ``start``.
+        state : list of ``n_accum`` arrays (R, size)
+            Initial carried states (not modified).
+        per_run : list of arrays (R, size), in the order of ``layout[2]``
+        shared : list of arrays (N, size), in the order of ``layout[1]`` (e.g. t (N,), sticks (N, 4))
+        per_step_source : callable ``(steps) -> list of arrays (R, steps, size)``, optional
+            The next block of the remaining inputs (e.g. noise) for every run, called once per chunk in
+            time order.
+        on_records : callable ``(start, records)``, optional
+            Receives each chunk's remaining outputs as arrays (R, steps, size), first sample ``start``.
         threads : int
 
         Returns
         -------
         dict
-            ``state`` (final states), ``run_s`` and ``build_s`` (s).
+            ``state`` (final carried states), ``run_s`` and ``build_s`` (s).
         """
-        xc, x, xs = (np.ascontiguousarray(a, dtype=float) for a in state)
-        runs = xc.shape[0]
-        n_total = len(t)
+        cur = [np.ascontiguousarray(a, dtype=float) for a in state]
+        runs = cur[0].shape[0]
+        n_total = len(shared[0])
+        na, n_in = self.n_accum, self.step.n_in()
+        other = [i for i in range(na, n_in) if i not in self.shared and i not in self.per_run]
         run_s = build_s = 0.0
         start = 0
         while start < n_total:
@@ -230,16 +248,23 @@ class ChunkRunner:
             tb = time.perf_counter()
             fn = self.batch_fn(k, runs, threads)
             build_s += time.perf_counter() - tb
-            nz = noise_source(k)
-            args = [xc, x, xs, t[start : start + k], sticks[start : start + k], *per_run, nz]
+            args = [None] * n_in
+            args[:na] = cur
+            for i, a in zip(self.shared, shared, strict=True):
+                args[i] = a[start : start + k]
+            for i, a in zip(self.per_run, per_run, strict=True):
+                args[i] = a
+            if other:
+                for i, a in zip(other, per_step_source(k), strict=True):
+                    args[i] = a
             tr = time.perf_counter()
             out = call_buffered(fn, args)
             run_s += time.perf_counter() - tr
-            xc, x, xs = (o.reshape(runs, -1) for o in out[:_ACCUM])
+            cur = [o.reshape(runs, -1) for o in out[:na]]
             if on_records is not None:
-                on_records(start, out[_ACCUM].reshape(runs, k, -1))
+                on_records(start, [o.reshape(runs, k, -1) for o in out[na:]])
             start += k
-        return {"state": (xc, x, xs), "run_s": run_s, "build_s": build_s}
+        return {"state": cur, "run_s": run_s, "build_s": build_s}
 
 
 # In-process cache of runners per configuration (strong references keep the controller ids valid).
@@ -271,7 +296,9 @@ def get_runner(
     if key in _RUNNERS:
         _RUNNERS.move_to_end(key)
         entry = _RUNNERS[key]
-        return entry[1], entry[2], entry[3], dict(entry[1].info, compile_s_now=0.0, reused_in_process=True)
+        info = dict(entry[1].info, compile_s_now=0.0, reused_in_process=True)
+        info["cached"] = info["cached"] or info["jit"]
+        return entry[1], entry[2], entry[3], info
     pplant = ParametricPlant(vehicle)
     sensors = SensorModel(sensor_structure, StateLayout(vehicle.n_rotors), float(controller.Ts), int(substeps))
     step = build_loop_step(pplant, controller, int(substeps), sensors, records=records)

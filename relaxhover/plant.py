@@ -34,6 +34,7 @@ are not modelled (decision 6, off for ``minnie``).
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import casadi as ca
@@ -52,6 +53,11 @@ __all__ = [
     "body_wrench",
     "rotational_dynamics",
     "steady_duty",
+    "PARAMETER_FACTORS",
+    "PARAM_ALIASES",
+    "resolve_param_scale",
+    "scaled_vehicle",
+    "ParametricPlant",
 ]
 
 GYRO_SIGNS = ("physical", "paper")
@@ -302,6 +308,38 @@ PARAMETER_FACTORS = (
     "resistance",
     "battery_voltage",
 )
+
+
+#: Short names accepted in ``RunSpec.param_scale`` (``inertia`` scales all three axes).
+PARAM_ALIASES = {
+    "k": ("thrust_coefficient",),
+    "d": ("drag_coefficient",),
+    "inertia": ("inertia_x", "inertia_y", "inertia_z"),
+    "J": ("rotor_inertia",),
+    "kt": ("torque_constant",),
+    "R": ("resistance",),
+    "vbat": ("battery_voltage",),
+}
+
+def resolve_param_scale(scale) -> dict:
+    """``{"mass": 1.05, "inertia": 0.9}`` -> factors by :data:`PARAMETER_FACTORS` name (aliases resolved;
+    factors of names given twice multiply)."""
+    out: dict = {}
+    items = scale.items() if isinstance(scale, Mapping) else tuple(scale or ())
+    for name, value in items:
+        names = PARAM_ALIASES.get(name, (name,))
+        for n in names:
+            if n not in PARAMETER_FACTORS:
+                allowed = ", ".join([*PARAM_ALIASES, *PARAMETER_FACTORS])
+                raise InputError(f"unknown plant parameter {name!r} (one of {allowed})")
+            try:
+                v = float(value)
+            except (TypeError, ValueError):
+                raise InputError(f"plant parameter {name}: expected a number, got {value!r}") from None
+            if not np.isfinite(v) or v <= 0:
+                raise InputError(f"plant parameter {name}: factor must be a finite number > 0, got {value!r}")
+            out[n] = out.get(n, 1.0) * v
+    return out
 
 
 def scaled_vehicle(vehicle: Vehicle, factors=None, damping=None) -> Vehicle:

@@ -1,26 +1,28 @@
-"""Closed-loop simulation: passive INDI/WLS controller + plant + rotor failures (issue 3, spec 1.10, 2).
+"""Closed-loop simulation: controller + sensors + plant + rotor failures.
 
-Timing (spec 1.10, decision 5)
-------------------------------
-The controller runs at ``Ts = controller.Ts`` (2.5 ms, 400 Hz). At ``t_k = k Ts`` it samples the true plant
-state (noise free) and computes the duty command ``u_cmd,k``, which is held over ``[t_k, t_k+1)`` (zero-order
-hold, no extra delay). The plant is integrated with ``m = plant_rate * Ts`` explicit Heun (ode2) steps of
+Timing
+------
+The controller runs at ``Ts = controller.Ts`` (2.5 ms, 400 Hz). At ``t_k = k Ts`` it samples the measured
+plant state (the true state through the sensor models of :mod:`relaxhover.sensors`; ideal sensors by
+default) and computes the duty command ``u_cmd,k``, held over ``[t_k, t_k+1)`` (zero-order hold, no extra
+delay). The plant is integrated with ``m = plant_rate * Ts`` explicit Heun (ode2) steps of
 ``h = 1/plant_rate`` per controller step (default 1200 Hz, m = 3; 800 Hz, m = 2, reproduces the authors'
 code). On plant step ``j`` (start time ``t_j = t_k + j h``) the plant input is ``u_cmd,k * f(t_j)**2`` with
 the failure factors ``f`` of :mod:`relaxhover.failures`, held over that plant step.
 
-One CasADi call per run
------------------------
-:func:`build_step_function` builds one SX Function per controller step (controller step, failure factors,
-``m`` Heun steps); :func:`build_run_function` unrolls it with ``mapaccum`` over all controller steps, with
-time, stick inputs and failure parameters as mapped inputs, so a whole run is a single call. ``jit=True``
-compiles the step Function with gcc (:func:`compile_function`; the shared object is cached under
-``~/.cache/relaxhover/jit`` by a hash of the serialized Function, flags, CasADi version and CPU) and maps the
-compiled function; without a working compiler it warns and stays in the CasADi virtual machine. The run is
-evaluated through CasADi's zero-copy ``Function.buffer`` on NumPy arrays.
+Evaluation
+----------
+:func:`run_closed_loop` evaluates the loop step of :mod:`relaxhover.loop` chunk by chunk (a fixed number of
+controller steps unrolled with ``mapaccum``, built once per configuration), one CasADi call per chunk,
+carrying the controller, plant and sensor states: the cost is linear in the duration. ``jit=True``
+compiles the step with gcc (:func:`relaxhover.jit.compile_function`, cached on disk); without a working
+compiler it warns and stays in the CasADi virtual machine. :func:`build_step_function` and
+:func:`build_run_function` build the sensor-free step and its whole-run unrolling for other uses (e.g.
+the Floquet analysis).
 
 Records are taken at the controller rate: sample k holds the plant state at ``t_k``, the command computed
-from it, the duty actually applied at ``t_k`` and the controller diagnostics of step k.
+from it, the duty actually applied at ``t_k``, the controller diagnostics of step k and the gyro reading
+the controller used.
 """
 
 from __future__ import annotations
@@ -41,9 +43,11 @@ from .failures import failure_arrays, failure_factor_expr, validate_failures
 from .frames import dcm_from_quat_np
 from .io import load_npz, save_npz, to_jsonable, versions
 from .jit import JIT_FLAGS, compile_function, default_cache_dir
-from .metrics import LossCriteria, summarize
-from .plant import Plant, gyro_factor
+from .loop import DEFAULT_CHUNK, LEGACY_LAYOUT, ChunkRunner, get_runner
+from .metrics import LossCriteria, StreamingSummary, summarize
+from .plant import Plant, gyro_factor, resolve_param_scale, scaled_vehicle
 from .scenarios import StickSchedule, get_scenario
+from .sensors import SensorConfig, noise_block
 
 __all__ = [
     "SimulationResult",
@@ -60,11 +64,8 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
-# In-process caches (strong references keep the ids valid): compiled externals per step Function, unrolled
-# run Functions per (step, steps), and controller/step builds per configuration in simulate().
+# In-process cache of passive controllers per configuration in simulate().
 _CACHE_SIZE = 8
-_COMPILED: OrderedDict = OrderedDict()
-_RUNS: OrderedDict = OrderedDict()
 _BUILDS: OrderedDict = OrderedDict()
 
 
@@ -77,6 +78,7 @@ def _cache_get(cache: OrderedDict, key, make):
     while len(cache) > _CACHE_SIZE:
         cache.popitem(last=False)
     return value
+
 
 NPZ_KEYS = (
     "t",
@@ -95,6 +97,8 @@ NPZ_KEYS = (
     "wls_converged",
     "controller_diag",
 )
+#: Optional arrays (absent from files written before they existed).
+NPZ_OPTIONAL = ("omega_measured",)
 
 
 @dataclass(frozen=True, eq=False)
@@ -118,6 +122,7 @@ class SimulationResult:
     wls_iterations : (N,) active-set iterations of the allocation
     wls_converged : (N,) 1 if the allocation converged within the iteration cap
     controller_diag : (N, nd) all controller diagnostics (names in ``meta["diag_names"]``)
+    omega_measured : (N, 3) rad/s, the gyro reading fed to the controller at t_k (None if not recorded)
     meta : dict
         Options, vehicle, gyro sign, failures, timings, versions, ``summary`` (see :mod:`relaxhover.metrics`).
     """
@@ -137,6 +142,7 @@ class SimulationResult:
     wls_iterations: np.ndarray
     wls_converged: np.ndarray
     controller_diag: np.ndarray
+    omega_measured: np.ndarray | None = None
     meta: dict = field(default_factory=dict)
 
     @property
@@ -154,6 +160,7 @@ class SimulationResult:
     def to_npz(self, path) -> Path:
         """Write ``path`` (.npz, keys :data:`NPZ_KEYS`) and ``path.meta.json`` atomically."""
         arrays = {k: getattr(self, k) for k in NPZ_KEYS}
+        arrays.update({k: getattr(self, k) for k in NPZ_OPTIONAL if getattr(self, k) is not None})
         return save_npz(path, arrays, self.meta)
 
     @classmethod
@@ -162,7 +169,8 @@ class SimulationResult:
         missing = [k for k in NPZ_KEYS if k not in arrays]
         if missing:
             raise InputError(f"{path}: not a relaxhover simulation result (missing {', '.join(missing)})")
-        return cls(**{k: arrays[k] for k in NPZ_KEYS}, meta=meta)
+        extra = {k: arrays[k] for k in NPZ_OPTIONAL if k in arrays}
+        return cls(**{k: arrays[k] for k in NPZ_KEYS}, **extra, meta=meta)
 
 
 # ----------------------------------------------------------------------------------------------- building
@@ -250,33 +258,14 @@ def build_run_function(step: ca.Function, n_steps: int, chunk: int = 64) -> tupl
 
 # ------------------------------------------------------------------------------------------------ running
 
+# Chunk runners of prebuilt legacy step Functions (strong references keep the ids valid).
+_LEGACY: OrderedDict = OrderedDict()
 
-def _call_buffered(fn: ca.Function, args) -> list[np.ndarray]:
-    """Evaluate ``fn`` on NumPy arrays without DM conversions (CasADi's zero-copy ``Function.buffer``).
 
-    CasADi matrices are column-major, so an (rows, N) argument or result is a C-ordered (N, rows) array:
-    exactly the (time, channel) layout of the records. Every argument must have the full input size.
-    """
-    args = [np.ascontiguousarray(a, dtype=float) for a in args]
-    outs = [np.empty((fn.size2_out(i), fn.size1_out(i))) for i in range(fn.n_out())]
-    dense = all(fn.sparsity_in(i).is_dense() for i in range(fn.n_in())) and all(
-        fn.sparsity_out(i).is_dense() for i in range(fn.n_out())
-    )
-    try:
-        if not dense:
-            raise AttributeError("sparse input/output: no buffer")
-        buf, trigger = fn.buffer()
-    except (AttributeError, RuntimeError):  # older CasADi or a sparse signature: plain call
-        res = fn(*[ca.DM(a.reshape(fn.size2_in(i), fn.size1_in(i)).T) for i, a in enumerate(args)])
-        return [np.asarray(ca.densify(r)).T for r in res]
-    for i, a in enumerate(args):
-        if a.size != fn.nnz_in(i):
-            raise ValueError(f"argument {i} of {fn.name()} has {a.size} entries, expected {fn.nnz_in(i)}")
-        buf.set_arg(i, memoryview(a))
-    for i, o in enumerate(outs):
-        buf.set_res(i, memoryview(o))
-    trigger()
-    return outs
+def _positive_int(value, name) -> int:
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
+        raise InputError(f"{name} must be a positive integer, got {value!r}")
+    return int(value)
 
 
 def run_closed_loop(
@@ -293,12 +282,24 @@ def run_closed_loop(
     jit: bool = False,
     cache_dir=None,
     step_function: ca.Function | None = None,
+    sensors: SensorConfig | None = None,
+    seed: int = 0,
+    param_scale=None,
+    record_every: int = 1,
+    chunk: int = DEFAULT_CHUNK,
+    gyro_range_deg_s: float = 2000.0,
+    criteria: LossCriteria | None = None,
 ) -> SimulationResult:
-    """Simulate ``plant`` under ``controller`` for ``duration`` seconds in one CasADi call.
+    """Simulate ``plant`` under ``controller`` for ``duration`` seconds, one CasADi call per chunk.
+
+    The loop step (controller, sensors, ``m`` Heun steps) is unrolled over a fixed chunk of controller
+    steps once per configuration and called repeatedly with the carried state (:mod:`relaxhover.loop`), so
+    the cost is linear in the duration and a new duration costs no new build.
 
     Parameters
     ----------
     plant : Plant
+        The plant (vehicle, damping and gyro sign); ``param_scale`` perturbs it.
     controller : object
         ``Ts``, ``nxc``, ``step``, ``diag_names`` and ``initial_state(x_plant, u_trim)`` (the
         :class:`relaxhover.control.PassiveController` interface).
@@ -308,13 +309,27 @@ def run_closed_loop(
     sticks : StickSchedule, optional (zero sticks if None)
     plant_rate : float
         Hz, an integer multiple of ``1/Ts``.
-    x0 : (nx,) plant state at t = 0; default the static hover trim of the healthy vehicle.
+    x0 : (nx,) plant state at t = 0; default the static hover trim of the (true) healthy vehicle.
     xc0 : (nxc,) controller state; default ``controller.initial_state(x0, u_trim)``.
     u_trim : (n,) duty for the controller initialisation; default the hover-trim duty.
     jit : bool
-        Compile the step Function with gcc (cached); VM fallback with a warning.
+        Compile the loop step with gcc (cached); VM fallback with a warning.
     step_function : ca.Function, optional
-        A prebuilt :func:`build_step_function` result (must match ``plant_rate``).
+        A prebuilt :func:`build_step_function` result (must match ``plant_rate``; ideal sensors only).
+    sensors : SensorConfig, optional
+        Sensor models between plant and controller (:mod:`relaxhover.sensors`); None = ideal sensors.
+    seed : int
+        Seed of the sensor noise.
+    param_scale : mapping, optional
+        Relative factors of the plant parameters (:data:`relaxhover.plant.PARAMETER_FACTORS`); the
+        controller is not changed.
+    record_every : int
+        Keep every ``record_every``-th controller sample in the records (1 = all); the summary metrics
+        always use every sample.
+    chunk : int
+        Controller steps per chunk.
+    gyro_range_deg_s, criteria
+        For the summary metrics computed while running (``meta["summary"]``).
     """
     from .trim import hover_trim
 
@@ -326,10 +341,21 @@ def run_closed_loop(
     if not np.isfinite(duration) or duration <= 0:
         raise InputError(f"duration must be a finite number > 0 s, got {duration:g}")
     m = substeps_for(plant_rate, ts)
+    every = _positive_int(record_every, "record_every")
+    chunk = _positive_int(chunk, "chunk")
     n, lay = plant.n_rotors, plant.layout
     fails = validate_failures(failures, n)
+    sens = SensorConfig.ideal() if sensors is None else sensors
+    if not isinstance(sens, SensorConfig):
+        raise InputError(f"sensors must be a SensorConfig, got {type(sens).__name__}")
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+        raise InputError(f"seed must be a non-negative integer, got {seed!r}")
+    factors = resolve_param_scale(param_scale or {})
+    true_vehicle = scaled_vehicle(plant.vehicle, factors)
+    if step_function is not None and (not sens.is_ideal or factors):
+        raise InputError("a prebuilt step_function supports ideal sensors and the nominal plant only")
     if x0 is None or u_trim is None:
-        trim = hover_trim(plant.vehicle)
+        trim = hover_trim(true_vehicle)
         x0 = trim.state if x0 is None else x0
         u_trim = trim.duty if u_trim is None else u_trim
     x0 = np.asarray(x0, dtype=float).reshape(-1)
@@ -343,39 +369,127 @@ def run_closed_loop(
     sched = sticks if sticks is not None else StickSchedule.zero()
     stick_vals = sched.at(t)
     ftime, fslew = failure_arrays(fails, n)
+    names = list(getattr(controller, "diag_names", []))
+    nd = int(controller.step.size1_out(2))
 
     t_build = time.perf_counter()
-    step = step_function if step_function is not None else build_step_function(plant, controller, m)
-    info = {"jit": False, "cached": False, "compile_s": 0.0, "path": None}
-    if jit:
-        key = (id(step), str(cache_dir))
-        reused = key in _COMPILED
-        _, step, info = _cache_get(_COMPILED, key, lambda: (step, *compile_function(step, cache_dir=cache_dir)))
-        info = dict(info, reused_in_process=reused, compile_s=0.0 if reused else info["compile_s"])
-    _, run, n_pad = _cache_get(_RUNS, (id(step), n_rec), lambda: (step, *build_run_function(step, n_rec)))
-    build_s = time.perf_counter() - t_build
-    t_pad = np.arange(n_pad) * ts
-    stick_pad = np.vstack([stick_vals, np.repeat(stick_vals[-1:], n_pad - n_rec, axis=0)])
-    args = [xc0, x0, t_pad, stick_pad, np.tile(ftime, (n_pad, 1)), np.tile(fslew, (n_pad, 1))]
-    t_run = time.perf_counter()
-    out = _call_buffered(run, args)
-    run_s = time.perf_counter() - t_run
+    if step_function is not None:
+        key = (id(step_function), bool(jit), str(cache_dir), chunk)
+        if key not in _LEGACY:
+            _LEGACY[key] = (step_function, ChunkRunner(step_function, chunk, jit, cache_dir, LEGACY_LAYOUT))
+            while len(_LEGACY) > 8:
+                _LEGACY.popitem(last=False)
+            reused = False
+        else:
+            _LEGACY.move_to_end(key)
+            reused = True
+        runner = _LEGACY[key][1]
+        info = dict(runner.info, reused_in_process=reused)
+        if reused:
+            info.update(compile_s=0.0, cached=info["jit"])
+        state = [xc0[None], x0[None]]
+        per_run = [ftime[None], fslew[None]]
+        noise = None
+        nn = 0
+    else:
+        runner, smodel, pplant, info = get_runner(
+            plant.vehicle,
+            controller,
+            m,
+            sens.structure(plant_rate),
+            records="full",
+            jit=jit,
+            cache_dir=cache_dir,
+            chunk=chunk,
+        )
+        info = dict(info, compile_s=info.pop("compile_s_now"))
+        theta = pplant.theta(plant.gyro_sign, None, factors)
+        state = [xc0[None], x0[None], smodel.initial_state(x0)[None]]
+        per_run = [ftime[None], fslew[None], theta[None], smodel.parameters(sens)[None]]
+        nn = smodel.n_noise
+        rng = np.random.default_rng(int(seed))
 
-    xk = out[2][:n_rec]
-    u_cmd = out[3][:n_rec]
-    u_app = out[4][:n_rec]
-    fac = out[5][:n_rec]
-    diag = out[6].reshape(n_pad, -1)[:n_rec]
-    names = list(getattr(controller, "diag_names", []))
+        def noise(k):
+            return [noise_block(rng, k, nn)[None]]
+
+    build_s = time.perf_counter() - t_build
+
+    n_keep = -(-n_rec // every)
+    xk = np.empty((n_keep, lay.nx))
+    u_cmd = np.empty((n_keep, n))
+    u_app = np.empty((n_keep, n))
+    fac = np.empty((n_keep, n))
+    diag = np.empty((n_keep, nd))
+    om_meas = np.empty((n_keep, 3))
+    stream = None
+    if every > 1:
+        stream = StreamingSummary(1, ts, n_rec, gyro_range_deg_s=gyro_range_deg_s, criteria=criteria)
+
+    def on_records(start, outs):
+        if step_function is not None:
+            parts = [o[0] for o in outs]
+            rec_x = parts[0]
+            cols = parts
+        else:
+            r = outs[0][0]
+            o = np.cumsum([0, lay.nx, n, n, n, nd, 3])
+            cols = [r[:, o[i] : o[i + 1]] for i in range(6)]
+            rec_x = cols[0]
+        j0 = (-start) % every
+        d0 = (start + j0) // every
+        for dst, src in zip((xk, u_cmd, u_app, fac, diag, om_meas), cols, strict=False):
+            sel = src[j0::every]
+            dst[d0 : d0 + len(sel)] = sel
+        if step_function is not None:
+            om_meas[d0 : d0 + len(rec_x[j0::every])] = rec_x[j0::every, lay.omega_body]
+        if stream is not None:
+            mbg = dcm_from_quat_np(rec_x[:, lay.quaternion_bg])
+            vz = np.einsum("...j,...j->...", mbg[..., :, 2], rec_x[:, lay.velocity_body])
+            dcol_c = cols[4][:, names.index("wls_converged")] if "wls_converged" in names else np.ones(len(rec_x))
+            stream.update(
+                rec_x[None, :, lay.position_ned],
+                rec_x[None, :, lay.omega_body],
+                vz[None],
+                -mbg[None, :, 2, 2],
+                dcol_c[None],
+            )
+
+    out = runner.run(state, per_run, [t, stick_vals], noise, on_records=on_records)
+    build_s += out["build_s"]
+    run_s = out["run_s"]
+
+    t_rec = t[::every]
 
     def dcol(name, default):
-        return diag[:, names.index(name)] if name in names else np.full(n_rec, default)
+        return diag[:, names.index(name)] if name in names else np.full(n_keep, default)
 
     q = xk[:, lay.quaternion_bg]
     m_bg = dcm_from_quat_np(q)
     v_b = xk[:, lay.velocity_body]
+    meta = {
+        "kind": "relaxhover.simulate",
+        "vehicle": plant.vehicle.to_dict(),
+        "versions": versions(),
+        "diag_names": names,
+        "controller_rate_hz": 1.0 / ts,
+        "plant_rate_hz": float(plant_rate),
+        "plant_substeps": m,
+        "integrator": "heun",
+        "failures": [f.to_dict() for f in fails],
+        "sticks": sched.to_dict(),
+        "gyro_sign": plant.gyro_sign,
+        "damping": plant.vehicle.rotational_damping.tolist(),
+        "sensors": sens.to_dict(),
+        "seed": int(seed),
+        "param_scale": factors,
+        "record_every": every,
+        "x0": x0.tolist(),
+        "timing": {"build_s": build_s, "run_s": run_s, "steps_run": n_rec, "chunk": chunk, **info},
+    }
+    if stream is not None:
+        meta["summary"] = stream.result()[0]
     res = SimulationResult(
-        t=t,
+        t=t_rec,
         position_ned=xk[:, lay.position_ned],
         velocity_ned=np.einsum("nji,nj->ni", m_bg, v_b),
         velocity_body=v_b,
@@ -390,30 +504,16 @@ def run_closed_loop(
         wls_iterations=dcol("wls_iterations", np.nan),
         wls_converged=dcol("wls_converged", 1.0),
         controller_diag=diag,
-        meta={
-            "kind": "relaxhover.simulate",
-            "vehicle": plant.vehicle.to_dict(),
-            "versions": versions(),
-            "diag_names": names,
-            "controller_rate_hz": 1.0 / ts,
-            "plant_rate_hz": float(plant_rate),
-            "plant_substeps": m,
-            "integrator": "heun",
-            "failures": [f.to_dict() for f in fails],
-            "sticks": sched.to_dict(),
-            "gyro_sign": plant.gyro_sign,
-            "damping": plant.vehicle.rotational_damping.tolist(),
-            "x0": x0.tolist(),
-            "timing": {"build_s": build_s, "run_s": run_s, "steps_run": n_pad, **info},
-        },
+        omega_measured=om_meas,
+        meta=meta,
     )
     bad = np.flatnonzero(res.wls_converged < 0.5)
     if bad.size:
         log.warning(
-            "WLS allocation did not converge in %d of %d controller steps (first at t = %s s)",
+            "WLS allocation did not converge in %d of %d (recorded) controller steps (first at t = %s s)",
             bad.size,
-            n_rec,
-            ", ".join(f"{t[i]:.4f}" for i in bad[:5]),
+            n_keep,
+            ", ".join(f"{t_rec[i]:.4f}" for i in bad[:5]),
         )
     return res
 
@@ -433,8 +533,13 @@ def simulate(
     gyro_range_deg_s: float = 2000.0,
     loss_criteria: LossCriteria | None = None,
     cache_dir=None,
+    sensors: SensorConfig | None = None,
+    seed: int = 0,
+    param_scale=None,
+    controller="passive",
+    record_every: int = 1,
 ) -> SimulationResult:
-    """Closed-loop run of the passive INDI/WLS controller (spec section 3) on the plant (section 1).
+    """Closed-loop run of a controller (default the passive INDI/WLS controller) on the plant.
 
     Parameters
     ----------
@@ -450,18 +555,31 @@ def simulate(
     damping : float or 3 floats, optional
         Gamma, N m s/rad; default the scenario's, else the vehicle file's.
     gyro_sign : {"physical", "paper"}
-        Sign of the rotor gyroscopic moment (spec decision 4).
+        Sign of the rotor gyroscopic moment (see :mod:`relaxhover.plant`).
     plant_rate : float
         Heun rate, Hz (default 1200; 800 reproduces the authors' code).
     jit : bool
-        gcc-compile the step Function (cached; VM fallback with a warning).
+        gcc-compile the loop step (cached; VM fallback with a warning).
     sticks : StickSchedule, optional
         Replaces the scenario's stick schedule.
     controller_params : ControllerParams, optional
+        For the passive controller.
     x0 : (13+n,) optional initial plant state (default: healthy hover trim at the origin).
     gyro_range_deg_s : float
-        Gyro range for ``first_gyro_saturation_time`` (default 2000 deg/s).
+        Gyro range for ``first_gyro_saturation_time`` when the gyro does not clip (default 2000 deg/s);
+        with a clipping gyro its range is used.
     loss_criteria : LossCriteria, optional
+    sensors : SensorConfig, optional
+        Sensors between plant and controller; None = ideal (the controller sees the true state).
+    seed : int
+        Seed of the sensor noise.
+    param_scale : mapping, optional
+        Relative factors of the true plant parameters (names of :data:`relaxhover.batch.PARAM_ALIASES` or
+        :data:`relaxhover.plant.PARAMETER_FACTORS`); the controller keeps the nominal vehicle.
+    controller : "passive" or controller object
+        An object with ``Ts``, ``nxc``, ``step``, ``diag_names`` and ``initial_state``.
+    record_every : int
+        Record every n-th controller sample (the summary always uses all samples).
 
     Returns
     -------
@@ -481,26 +599,37 @@ def simulate(
     dur = sc.duration if duration is None else duration
     sched = sticks if sticks is not None else sc.sticks
     rate = float(plant_rate) if isinstance(plant_rate, int | float) else plant_rate
-
-    def build():
-        plant = Plant(veh, gyro_sign=gyro_sign)
-        ctrl = PassiveController(veh, params=controller_params)
-        return plant, ctrl, build_step_function(plant, ctrl, substeps_for(rate, ctrl.Ts))
-
-    key = (json.dumps(to_jsonable(veh.to_dict()), sort_keys=True), gyro_sign, repr(rate), repr(controller_params))
     gyro_factor(gyro_sign)
-    plant, ctrl, step = _cache_get(_BUILDS, key, build)
+    if sensors is not None and not isinstance(sensors, SensorConfig):
+        raise InputError(f"sensors must be a SensorConfig, got {type(sensors).__name__}")
+    metric_range = gyro_range_deg_s
+    if sensors is not None and sensors.gyro_range_deg_s is not None:
+        metric_range = sensors.gyro_range_deg_s
+
+    if isinstance(controller, str):
+        if controller != "passive":
+            raise InputError(f"controller must be 'passive' or a controller object, got {controller!r}")
+        ckey = (json.dumps(to_jsonable(veh.to_dict()), sort_keys=True), repr(controller_params))
+        ctrl = _cache_get(_BUILDS, ckey, lambda: PassiveController(veh, params=controller_params))
+    else:
+        ctrl = controller
+    plant = Plant(veh, gyro_sign=gyro_sign)
     res = run_closed_loop(
         plant,
         ctrl,
         duration=dur,
         failures=fails,
         sticks=sched,
-        plant_rate=plant_rate,
+        plant_rate=rate,
         x0=x0,
         jit=jit,
         cache_dir=cache_dir,
-        step_function=step,
+        sensors=sensors,
+        seed=seed,
+        param_scale=param_scale,
+        record_every=record_every,
+        gyro_range_deg_s=metric_range,
+        criteria=loss_criteria,
     )
     params = getattr(ctrl, "params", controller_params)
     meta = dict(res.meta)
@@ -516,13 +645,19 @@ def simulate(
                 "gyro_sign": gyro_sign,
                 "plant_rate": float(plant_rate),
                 "jit": bool(jit),
-                "gyro_range_deg_s": float(gyro_range_deg_s),
+                "gyro_range_deg_s": float(metric_range),
+                "sensors": None if sensors is None else sensors.to_dict(),
+                "seed": int(seed),
+                "param_scale": res.meta["param_scale"],
+                "controller": controller if isinstance(controller, str) else type(controller).__name__,
+                "record_every": int(record_every),
             },
             "controller_params": _params_dict(params),
         }
     )
     res = dataclasses.replace(res, meta=meta)
-    meta["summary"] = summarize(res, gyro_range_deg_s=gyro_range_deg_s, criteria=loss_criteria)
+    if int(record_every) == 1:
+        meta["summary"] = summarize(res, gyro_range_deg_s=metric_range, criteria=loss_criteria)
     return res
 
 

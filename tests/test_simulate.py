@@ -401,7 +401,7 @@ def test_non_converged_allocation_is_logged(openloop_case, caplog):
     with caplog.at_level("WARNING", logger="relaxhover.simulate"):
         r = run_closed_loop(plant, OpenLoop(u, converged=3), duration=0.05)
     np.testing.assert_array_equal(r.wls_converged, [1, 1, 1] + [0] * 18)
-    assert "did not converge in 18 of 21 controller steps (first at t = 0.0075" in caplog.text
+    assert "did not converge in 18 of 21 (recorded) controller steps (first at t = 0.0075" in caplog.text
     from relaxhover.metrics import summarize
 
     assert summarize(r)["wls_not_converged_steps"] == 18
@@ -449,7 +449,7 @@ def test_closed_loop_converges_in_the_plant_rate(minnie):
 
 
 def test_buffered_call_matches_plain_call():
-    from relaxhover.simulate import _call_buffered
+    from relaxhover.loop import call_buffered as _call_buffered
 
     x = ca.SX.sym("x", 3)
     t = ca.SX.sym("t")
