@@ -188,7 +188,7 @@ class DaskExecutor:
             for i, args in enumerate(arglist)
         ]
         index = {f.key: i for i, f in enumerate(self._futures)}
-        for fut in self._distributed.as_completed(self._futures):
+        for fut in self._distributed.as_completed(self._futures, loop=self.client.loop):
             res = fut.result()
             yield index[fut.key], res
             fut.release()
