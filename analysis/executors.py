@@ -8,8 +8,9 @@ software on the same kind of CPU.
 
 * :class:`SerialExecutor`: in this process (debugging, tests, ``workers=1``).
 * :class:`ProcessExecutor`: a ``concurrent.futures`` process pool (``spawn`` start method), the default;
-  no extra dependency. If a worker process dies (killed, out of memory), the pool is rebuilt and the tasks
-  that had not finished are submitted again, up to ``retries`` times.
+  no extra dependency. The pool lives until :meth:`ProcessExecutor.close` (several sweeps reuse its
+  processes and their CasADi builds). If a worker process dies (killed, out of memory), the pool is rebuilt
+  and the tasks that had not finished are submitted again, up to ``retries`` times.
 * :class:`DaskExecutor`: a ``distributed.Client`` connected to a scheduler (``tcp://HOST:8786``) or an
   existing client (e.g. a ``dask_jobqueue.SLURMCluster``'s); install with ``pip install 'relaxhover[distributed]'``.
   Tasks are submitted with ``retries=retries`` (a task that raises is run again) and streamed back with
@@ -94,34 +95,41 @@ class ProcessExecutor:
             self._pool = None
 
     def imap_unordered(self, fn, arglist):
-        """Yield ``(index, result)`` as tasks finish."""
+        """Yield ``(index, result)`` as tasks finish.
+
+        The pool stays up between calls (its processes keep their CasADi builds) until :meth:`close`.
+        """
         arglist = list(arglist)
         todo = set(range(len(arglist)))
         attempts = 0
         while todo:
-            self.close()
-            self._pool = self._new_pool()
+            if self._pool is None:
+                self._pool = self._new_pool()
             futures = {self._pool.submit(fn, *arglist[i]): i for i in sorted(todo)}
             broken = False
             pending = set(futures)
-            while pending and not broken:
-                done, pending = wait(pending, return_when=FIRST_COMPLETED)
-                for fut in sorted(done, key=futures.get):
-                    try:
-                        res = fut.result()
-                    except BrokenProcessPool:
-                        broken = True
-                        continue
-                    todo.discard(futures[fut])
-                    yield futures[fut], res
+            try:
+                while pending and not broken:
+                    done, pending = wait(pending, return_when=FIRST_COMPLETED)
+                    for fut in sorted(done, key=futures.get):
+                        try:
+                            res = fut.result()
+                        except BrokenProcessPool:
+                            broken = True
+                            continue
+                        todo.discard(futures[fut])
+                        yield futures[fut], res
+            except BaseException:
+                for fut in pending:
+                    fut.cancel()
+                raise
             if broken:
+                self.close()
                 attempts += 1
                 if attempts > self.retries:
-                    self.close()
                     raise LostWorkersError(
                         f"a worker process died {attempts} times; {len(todo)} of {len(arglist)} tasks unfinished"
                     )
-        self.close()
 
     def describe(self) -> dict:
         return {"kind": self.name, "workers": self.workers}
