@@ -408,8 +408,8 @@ class SweepPlan:
         """Plain-JSON description (for meta.json)."""
         return {
             "vehicle": self.vehicle.to_dict(),
-            "base": dict(self.base),
-            "vary": [[name, list(values)] for name, values in self.vary],
+            "base": {k: _plain(v) for k, v in self.base.items()},
+            "vary": [[name, [_plain(v) for v in values]] for name, values in self.vary],
             "samples": self.samples,
             "uncertainty": dict(self.uncertainty),
             "seed": self.seed,
@@ -423,6 +423,11 @@ class SweepPlan:
             + ",".join(map(str, base_failure_times()[2]))
             + f" fail at {self.first_failure_s:g} s, motor {base_failure_times()[3]} after the delay",
         }
+
+
+def _plain(v):
+    """A value for JSON: an infinite range (no clipping) becomes ``"none"``."""
+    return "none" if isinstance(v, float) and math.isinf(v) else v
 
 
 def make_plan(
