@@ -20,6 +20,7 @@ from __future__ import annotations
 import json
 import os
 import time
+from collections import OrderedDict
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -27,15 +28,22 @@ import numpy as np
 
 from .errors import InputError
 from .failures import failure_arrays, parse_failure, validate_failures
-from .frames import dcm_from_quat_np
 from .io import load_npz, save_npz, to_jsonable, versions
 from .loop import DEFAULT_CHUNK, get_runner
-from .metrics import LossCriteria, StreamingSummary
+from .metrics import METRIC_STATE, LossCriteria, metric_state0, summary_from_metric_state
 from .plant import GYRO_SIGNS, PARAM_ALIASES, StateLayout, resolve_param_scale, scaled_vehicle
 from .scenarios import StickSchedule
 from .sensors import SensorConfig, noise_block
 
-__all__ = ["PARAM_ALIASES", "RunSpec", "BatchResult", "run_batch", "resolve_param_scale", "BATCH_KEYS"]
+__all__ = [
+    "PARAM_ALIASES",
+    "passive_controller",
+    "RunSpec",
+    "BatchResult",
+    "run_batch",
+    "resolve_param_scale",
+    "BATCH_KEYS",
+]
 
 #: Per-run arrays of a :class:`BatchResult` (aligned with the specs).
 BATCH_KEYS = (
@@ -215,6 +223,37 @@ class BatchResult:
         return cls(**{k: arrays[k] for k in BATCH_KEYS}, meta=meta)
 
 
+_PASSIVE: OrderedDict = OrderedDict()
+_TRIMS: OrderedDict = OrderedDict()
+
+
+def passive_controller(vehicle, params=None):
+    """The passive controller of ``vehicle`` (cached in-process per vehicle and parameters; damping is not
+    used by the controller, so runs with any damping share it)."""
+    from .control import PassiveController
+
+    vdict = vehicle.to_dict()
+    vdict.pop("rotational_damping", None)
+    key = (json.dumps(to_jsonable(vdict), sort_keys=True), repr(params))
+    if key not in _PASSIVE:
+        _PASSIVE[key] = PassiveController(vehicle, params=params)
+        while len(_PASSIVE) > 4:
+            _PASSIVE.popitem(last=False)
+    return _PASSIVE[key]
+
+
+def _true_trim(vehicle, param_scale):
+    """Hover trim of the true (scaled) vehicle, cached per vehicle and factors."""
+    from .trim import hover_trim
+
+    key = (id(vehicle), param_scale)
+    if key not in _TRIMS:
+        _TRIMS[key] = (vehicle, hover_trim(scaled_vehicle(vehicle, dict(param_scale))))
+        while len(_TRIMS) > 4096:
+            _TRIMS.popitem(last=False)
+    return _TRIMS[key][1]
+
+
 def _threads(threads) -> int:
     if threads is None:
         try:
@@ -281,9 +320,7 @@ def run_batch(
     -------
     BatchResult
     """
-    from .control import PassiveController
     from .simulate import substeps_for
-    from .trim import hover_trim
     from .vehicle import load_vehicle
 
     veh = load_vehicle(vehicle)
@@ -303,7 +340,7 @@ def run_batch(
     for i, s in enumerate(specs):
         if isinstance(s.controller, str):
             if passive is None:
-                passive = PassiveController(veh, params=controller_params)
+                passive = passive_controller(veh, controller_params)
             ctrl = passive
         else:
             ctrl = s.controller
@@ -324,17 +361,21 @@ def run_batch(
         total_steps += n_rec * len(idx)
         plan.append((key, ctrl, m, idx, ts, n_rec))
     done = 0
+    crit = criteria or LossCriteria()
     for key, ctrl, m, idx, ts, n_rec in plan:
         t0 = time.perf_counter()
         runner, sensors, pplant, info = get_runner(
-            veh, ctrl, m, key[1], records="light", jit=jit, cache_dir=cache_dir, chunk=chunk
+            veh, ctrl, m, key[1], records="metrics", jit=jit, cache_dir=cache_dir, chunk=chunk
         )
-        timing["build_s"] += time.perf_counter() - t0 - info.get("compile_s_now", 0.0)
-        timing["compile_s"] += info.get("compile_s_now", 0.0)
+        timing["build_s"] += time.perf_counter() - t0 - info["compile_s_now"]
+        timing["compile_s"] += info["compile_s_now"]
+        timing["jit"] = bool(info["jit"])
         r = len(idx)
+        ranges = [specs[i].sensors.gyro_range_deg_s or 2000.0 for i in idx]
         xc0 = np.empty((r, ctrl.nxc))
         x0 = np.empty((r, lay.nx))
         xs0 = np.empty((r, sensors.nxs))
+        xm0 = np.empty((r, len(METRIC_STATE)))
         ftime = np.empty((r, veh.n_rotors))
         fslew = np.empty((r, veh.n_rotors))
         theta = np.empty((r, pplant.n_theta))
@@ -343,58 +384,45 @@ def run_batch(
         for j, i in enumerate(idx):
             s = specs[i]
             factors = dict(s.param_scale)
-            true_veh = scaled_vehicle(veh, factors)
-            trim = hover_trim(true_veh)
+            trim = _true_trim(veh, s.param_scale)
             x0[j] = trim.state
             xc0[j] = ctrl.initial_state(trim.state, trim.duty)
             xs0[j] = sensors.initial_state(trim.state)
+            xm0[j] = metric_state0(trim.state[lay.position_ned], n_rec, ts, ranges[j], crit)
             ftime[j], fslew[j] = failure_arrays(s.failures, veh.n_rotors)
             theta[j] = pplant.theta(s.gyro_sign, s.damping, factors)
             spar[j] = sensors.parameters(s.sensors)
             rngs.append(np.random.default_rng(s.seed))
         nn = sensors.n_noise
-        zeros = None
+        zeros = {}
 
-        def noise_source(k, rngs=rngs, nn=nn):
-            nonlocal zeros
+        def noise_source(k, rngs=rngs, nn=nn, zeros=zeros):
             if nn == 0:
-                if zeros is None or zeros.shape[1] != k:
-                    zeros = np.zeros((len(rngs), k, 1))
-                return [zeros]
+                if k not in zeros:
+                    zeros[k] = np.zeros((len(rngs), k, 1))
+                return [zeros[k]]
             return [np.stack([noise_block(g, k, nn) for g in rngs])]
 
-        ranges = [specs[i].sensors.gyro_range_deg_s or 2000.0 for i in idx]
-        stream = StreamingSummary(r, ts, n_rec, gyro_range_deg_s=ranges, criteria=criteria)
-        post = [0.0]
-
-        def on_records(start, outs, stream=stream, post=post):
+        def on_chunk(start, outs, r=r, n_rec=n_rec, k_chunk=runner.chunk):
             nonlocal done
-            tp = time.perf_counter()
-            rec = outs[0]
-            x = rec[..., : lay.nx]
-            mbg = dcm_from_quat_np(x[..., lay.quaternion_bg])
-            v_b = x[..., lay.velocity_body]
-            vz = np.einsum("...j,...j->...", mbg[..., :, 2], v_b)
-            stream.update(x[..., lay.position_ned], x[..., lay.omega_body], vz, -mbg[..., 2, 2], rec[..., lay.nx])
-            post[0] += time.perf_counter() - tp
-            done += rec.shape[0] * rec.shape[1]
+            done += r * min(k_chunk, n_rec - start)
             if progress is not None:
                 progress(done, total_steps)
 
         t_grid = np.arange(n_rec) * ts
         out = runner.run(
-            [xc0, x0, xs0],
+            [xc0, x0, xs0, xm0],
             [ftime, fslew, theta, spar],
             [t_grid, sched.at(t_grid)],
             noise_source,
-            on_records=on_records,
+            on_records=on_chunk,
             threads=min(n_threads, r),
         )
         timing["run_s"] += out["run_s"]
         timing["build_s"] += out["build_s"]
-        timing["post_s"] += post[0]
-        for j, summ in zip(idx, stream.result(), strict=True):
-            summaries[j] = summ
+        xm = out["state"][3]
+        for j, i in enumerate(idx):
+            summaries[i] = summary_from_metric_state(xm[j], n_rec, ts, ranges[j], crit)
     timing["runs"] = len(specs)
     timing["threads"] = n_threads
     meta = {

@@ -33,12 +33,15 @@ import numpy as np
 from .failures import failure_factor_expr
 from .io import to_jsonable
 from .jit import compile_function
+from .metrics import METRIC_STATE
 from .plant import ParametricPlant, StateLayout
 from .sensors import SensorModel
 
 __all__ = [
     "LOOP_LAYOUT",
     "LEGACY_LAYOUT",
+    "METRICS_LAYOUT",
+    "metric_update",
     "LOOP_INPUTS",
     "build_loop_step",
     "ChunkRunner",
@@ -57,6 +60,8 @@ LOOP_INPUTS = ("xc", "x", "xs", "t", "sticks", "fail_time", "fail_slew", "theta"
 LOOP_LAYOUT = (3, (3, 4), (5, 6, 7, 8))
 #: The same for :func:`relaxhover.simulate.build_step_function` ``(xc, x, t, sticks, fail_time, fail_slew)``.
 LEGACY_LAYOUT = (2, (2, 3), (4, 5))
+#: The layout of :func:`build_loop_step` with ``records="metrics"`` (running metrics ``xm`` carried too).
+METRICS_LAYOUT = (4, (4, 5), (6, 7, 8, 9))
 
 
 def build_loop_step(plant: ParametricPlant, controller, substeps: int, sensors: SensorModel, records="full"):
@@ -70,7 +75,9 @@ def build_loop_step(plant: ParametricPlant, controller, substeps: int, sensors: 
     substeps : int
         Heun steps per controller step.
     sensors : SensorModel
-    records : {"full", "light"}
+    records : {"full", "light", "metrics"}
+        ``"metrics"``: no records; the running metrics ``xm`` are a fourth carried state (input after
+        ``xs``, output ``xm_next``).
     """
     n, nx = plant.n_rotors, plant.nx
     lay = plant.layout
@@ -88,6 +95,7 @@ def build_loop_step(plant: ParametricPlant, controller, substeps: int, sensors: 
     theta = sym("theta", plant.n_theta)
     par = sym("sens_par", sensors.n_par)
     noise = sym("noise", max(1, sensors.n_noise))
+    xm = sym("xm", len(METRIC_STATE)) if records == "metrics" else None
     f_spec = plant.specific_force(x, theta) if sensors.accel else None
     x_meas, d_next, om_meas = sensors.measure(x, xs, par, noise, f_spec)
     u_cmd, xc_next, diag = controller.step(xc, x_meas, sticks)
@@ -104,12 +112,22 @@ def build_loop_step(plant: ParametricPlant, controller, substeps: int, sensors: 
     xs_next = sensors.next_state(xs, om_sample, par, noise, d_next)
     if records == "full":
         rec = ca.vertcat(x, u_cmd, u_cmd * fac0**2, fac0, diag, om_meas)
-    elif records == "light":
+    elif records in ("light", "metrics"):
         names = list(getattr(controller, "diag_names", []))
         conv = diag[names.index("wls_converged")] if "wls_converged" in names else 1.0
         rec = ca.vertcat(x, conv)
     else:
-        raise ValueError(f"records must be 'full' or 'light', got {records!r}")
+        raise ValueError(f"records must be 'full', 'light' or 'metrics', got {records!r}")
+    if records == "metrics":
+        xm_next = metric_update(xm, x, t, conv, lay, ts)
+        return ca.Function(
+            "loop_step",
+            [xc, x, xs, xm, t, sticks, ftime, fslew, theta, par, noise],
+            [ca.densify(e) for e in (xc_next, xj, xs_next, xm_next)],
+            ["xc", "x", "xs", "xm", *LOOP_INPUTS[3:]],
+            ["xc_next", "x_next", "xs_next", "xm_next"],
+            {"cse": True} if is_sx else {},
+        )
     return ca.Function(
         "loop_step",
         [xc, x, xs, t, sticks, ftime, fslew, theta, par, noise],
@@ -118,6 +136,62 @@ def build_loop_step(plant: ParametricPlant, controller, substeps: int, sensors: 
         ["xc_next", "x_next", "xs_next", "rec"],
         {"cse": True} if is_sx else {},
     )
+
+
+def metric_update(xm, x, t, conv, lay, ts: float):
+    """Running-metric state after sample ``t`` (:data:`relaxhover.metrics.METRIC_STATE`), symbolic.
+
+    The same quantities as :func:`relaxhover.metrics.summarize`: the NED z velocity and thrust axis from
+    the normalised quaternion, maxima, first times and counts over the finite samples, the longest
+    interval with the thrust axis below the horizon, and sums over the last-second window.
+    """
+    m = {name: xm[i] for i, name in enumerate(METRIC_STATE)}
+    pos, om, v_b, q = x[lay.position_ned], x[lay.omega_body], x[lay.velocity_body], x[lay.quaternion_bg]
+    qn = q / ca.norm_2(q)
+    q0, q1, q2, q3 = qn[0], qn[1], qn[2], qn[3]
+    m02 = 2 * (q1 * q3 - q0 * q2)
+    m12 = 2 * (q2 * q3 + q0 * q1)
+    m22 = q0**2 - q1**2 - q2**2 + q3**2
+    vz = m02 * v_b[0] + m12 * v_b[1] + m22 * v_b[2]
+    axis_z = -m22
+    total = ca.sum1(pos) + ca.sum1(om) + ca.sum1(v_b) + vz + axis_z
+    valid = m["ok"] * ((total - total) == 0)  # 0 from the first NaN/inf sample on
+
+    def upd(new, old):
+        return ca.if_else(valid, new, old)
+
+    dz = pos[2] - m["z0"]
+    hor = ca.sqrt((pos[0] - m["x0"]) ** 2 + (pos[1] - m["y0"]) ** 2)
+    a = ca.fabs(om)
+    sat = ca.fmax(ca.fmax(a[0], a[1]), a[2]) > m["sat_threshold"]
+    inv = valid * (axis_z > 0)
+    is_open = m["inv_start_t"] >= 0
+    length = m["inv_last_t"] - m["inv_start_t"] + ts
+    better = is_open * (1 - inv) * (length > m["inv_best_len"])
+    win = valid * (t >= m["window_start"])
+    new = dict(m)
+    new.update(
+        ok=valid,
+        n_ok=m["n_ok"] + valid,
+        max_dz=upd(ca.fmax(m["max_dz"], dz), m["max_dz"]),
+        last_dz=upd(dz, m["last_dz"]),
+        first_loss_t=ca.if_else(valid * (m["first_loss_t"] < 0) * (dz > m["loss_limit"]), t, m["first_loss_t"]),
+        max_hor=upd(ca.fmax(m["max_hor"], hor), m["max_hor"]),
+        max_p=upd(ca.fmax(m["max_p"], a[0]), m["max_p"]),
+        max_q=upd(ca.fmax(m["max_q"], a[1]), m["max_q"]),
+        max_r=upd(ca.fmax(m["max_r"], a[2]), m["max_r"]),
+        first_sat_t=ca.if_else(valid * (m["first_sat_t"] < 0) * sat, t, m["first_sat_t"]),
+        n_sat=m["n_sat"] + valid * sat,
+        n_notconv=m["n_notconv"] + valid * (conv < 0.5),
+        inv_start_t=ca.if_else(inv, ca.if_else(is_open, m["inv_start_t"], t), -1.0),
+        inv_last_t=ca.if_else(inv, t, m["inv_last_t"]),
+        inv_best_len=ca.if_else(better, length, m["inv_best_len"]),
+        inv_best_start=ca.if_else(better, m["inv_start_t"], m["inv_best_start"]),
+        win_sum_norm=m["win_sum_norm"] + ca.if_else(win, ca.norm_2(om), 0.0),
+        win_n=m["win_n"] + win,
+        win_sum_vz=m["win_sum_vz"] + ca.if_else(win, vz, 0.0),
+    )
+    return ca.vertcat(*[new[k] for k in METRIC_STATE])
 
 
 def call_buffered(fn: ca.Function, args) -> list[np.ndarray]:
@@ -302,7 +376,8 @@ def get_runner(
     pplant = ParametricPlant(vehicle)
     sensors = SensorModel(sensor_structure, StateLayout(vehicle.n_rotors), float(controller.Ts), int(substeps))
     step = build_loop_step(pplant, controller, int(substeps), sensors, records=records)
-    runner = ChunkRunner(step, chunk=chunk, jit=jit, cache_dir=cache_dir)
+    layout = METRICS_LAYOUT if records == "metrics" else LOOP_LAYOUT
+    runner = ChunkRunner(step, chunk=chunk, jit=jit, cache_dir=cache_dir, layout=layout)
     _RUNNERS[key] = (controller, runner, sensors, pplant)
     while len(_RUNNERS) > _RUNNERS_SIZE:
         _RUNNERS.popitem(last=False)

@@ -25,7 +25,16 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-__all__ = ["LossCriteria", "summarize", "SUMMARY_KEYS", "StreamingSummary"]
+__all__ = [
+    "LossCriteria",
+    "summarize",
+    "SUMMARY_KEYS",
+    "StreamingSummary",
+    "ned_z_components",
+    "METRIC_STATE",
+    "metric_state0",
+    "summary_from_metric_state",
+]
 
 SUMMARY_KEYS = (
     "max_altitude_loss",
@@ -220,8 +229,13 @@ class StreamingSummary:
             self.z0 = position[:, 0, 2].copy()
             self.xy0 = position[:, 0, :2].copy()
         neg = -np.inf
+        all_valid = bool(np.all(limit == k))
+
+        def masked(a, v=valid):
+            return a if all_valid else np.where(v, a, neg)
+
         dz = position[:, :, 2] - self.z0[:, None]
-        self.max_dz = np.maximum(self.max_dz, np.max(np.where(valid, dz, neg), axis=1))
+        self.max_dz = np.maximum(self.max_dz, np.max(masked(dz), axis=1))
         has = limit > 0
         last = np.clip(limit - 1, 0, k - 1)
         rows = np.arange(r)
@@ -231,10 +245,11 @@ class StreamingSummary:
         self.first_loss = np.where(new_loss, i0 + np.argmax(over, axis=1), self.first_loss)
         dxy = position[:, :, :2] - self.xy0[:, None, :]
         hor = np.hypot(dxy[..., 0], dxy[..., 1])
-        self.max_hor = np.maximum(self.max_hor, np.max(np.where(valid, hor, neg), axis=1))
+        self.max_hor = np.maximum(self.max_hor, np.max(masked(hor), axis=1))
         aom = np.abs(omega)
-        self.max_rates = np.maximum(self.max_rates, np.max(np.where(valid[..., None], aom, neg), axis=1))
-        sat = valid & (np.max(aom, axis=2) > np.deg2rad(self.range_deg_s)[:, None])
+        self.max_rates = np.maximum(self.max_rates, np.max(masked(aom, valid[..., None]), axis=1))
+        sat = np.max(aom, axis=2) > np.deg2rad(self.range_deg_s)[:, None]
+        sat = sat if all_valid else valid & sat
         new_sat = (self.first_sat < 0) & np.any(sat, axis=1)
         self.first_sat = np.where(new_sat, i0 + np.argmax(sat, axis=1), self.first_sat)
         self.n_sat += np.sum(sat, axis=1)
@@ -258,18 +273,25 @@ class StreamingSummary:
 
     def _inverted(self, mask, idx):
         """Longest contiguous interval of ``mask`` (as :func:`_longest_run`), carried across chunks."""
-        r, k = mask.shape
         prev = np.concatenate([self.inv_prev[:, None], mask[:, :-1]], axis=1)
         starts = mask & ~prev
         cur = np.where(starts, idx[None, :], -1)
         cur[:, 0] = np.where(starts[:, 0], idx[0], np.where(mask[:, 0], self.inv_start, -1))
         run_start = np.maximum.accumulate(cur, axis=1)
-        # interval ends at sample i-1 where mask[i-1] and not mask[i] (i within this chunk)
-        ends = prev & ~mask  # end index is idx - 1
-        start_of_end = np.concatenate([self.inv_start[:, None], run_start[:, :-1]], axis=1)
-        for i in np.flatnonzero(np.any(ends, axis=1)):
-            for j in np.flatnonzero(ends[i]):
-                self._close(i, start_of_end[i, j], idx[j] - 1)
+        # an interval ends at sample i - 1 where mask[i - 1] and not mask[i] (i within this chunk)
+        ri, ji = np.nonzero(prev & ~mask)
+        if ri.size:
+            start_of_end = np.where(ji > 0, run_start[ri, np.maximum(ji - 1, 0)], self.inv_start[ri])
+            t = self.t_all
+            step = t[1] - t[0] if self.n > 1 else 0.0
+            length = t[idx[ji] - 1] - t[start_of_end] + step
+            # per run the first longest interval of this chunk (np.nonzero is row-major, ji increasing)
+            order = np.lexsort((ji, -length, ri))
+            first = order[np.concatenate([[True], ri[order][1:] != ri[order][:-1]])]
+            rr, ll = ri[first], length[first]
+            better = ll > self.inv_best[rr]
+            self.inv_best[rr[better]] = ll[better]
+            self.inv_best_start[rr[better]] = start_of_end[first][better]
         self.inv_start = np.where(mask[:, -1], run_start[:, -1], -1)
         self.inv_prev = mask[:, -1].copy()
 
@@ -336,3 +358,127 @@ class StreamingSummary:
             s["criteria"] = asdict(self.crit)
             out.append(s)
         return out
+
+
+def ned_z_components(q, v_b):
+    """NED z-components of the velocity and of the thrust axis ``-z_b`` from ``q_bg`` and ``V_Kb``.
+
+    Parameters
+    ----------
+    q : (..., 4) q_bg, scalar first (normalised here, as in :func:`relaxhover.frames.dcm_from_quat_np`)
+    v_b : (..., 3) m/s, FRD
+
+    Returns
+    -------
+    vz : (...,) m/s, NED z of ``M_bg^T V_Kb`` (positive down)
+    axis_z : (...,) NED z of the thrust axis (negative: pointing up)
+    """
+    q = np.asarray(q, dtype=float)
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    q0, q1, q2, q3 = np.moveaxis(q, -1, 0)
+    # third column of M_bg, the same expressions as dcm_from_quat_np
+    m02 = 2 * (q1 * q3 - q0 * q2)
+    m12 = 2 * (q2 * q3 + q0 * q1)
+    m22 = q0**2 - q1**2 - q2**2 + q3**2
+    v_b = np.asarray(v_b, dtype=float)
+    vz = m02 * v_b[..., 0] + m12 * v_b[..., 1] + m22 * v_b[..., 2]
+    return vz, -m22
+
+
+#: Entries of the running-metric state accumulated inside the closed-loop Function (see
+#: :func:`relaxhover.loop.build_loop_step` with ``records="metrics"``): times in s, -1 = not yet.
+METRIC_STATE = (
+    "ok",  # 1 while every sample so far is finite
+    "n_ok",  # finite samples
+    "max_dz",  # m, max of z - z0 (NED, positive = below the start)
+    "last_dz",  # m, z - z0 of the last finite sample
+    "first_loss_t",  # s, first sample with z - z0 above the altitude-loss limit
+    "max_hor",  # m, max horizontal distance from the start
+    "max_p",
+    "max_q",
+    "max_r",  # rad/s, max |p|, |q|, |r|
+    "first_sat_t",  # s, first sample with a rate beyond the gyro range
+    "n_sat",  # samples beyond the gyro range
+    "n_notconv",  # samples with a non-converged allocation
+    "inv_start_t",  # s, start of the open thrust-axis-below-horizon interval
+    "inv_last_t",  # s, last sample of that interval so far
+    "inv_best_len",  # s, longest closed interval
+    "inv_best_start",  # s, its start
+    "win_sum_norm",  # sum of ||Omega|| over the last-second window
+    "win_n",  # samples in the window
+    "win_sum_vz",  # m/s, sum of the NED z velocity over the window
+    "z0",
+    "x0",
+    "y0",  # m, start position
+    "sat_threshold",  # rad/s, gyro range
+    "loss_limit",  # m, altitude-loss limit of the criteria
+    "window_start",  # s, first instant of the last-second window
+)
+
+
+def metric_state0(x0_position, n_samples, ts, gyro_range_deg_s=2000.0, criteria=None) -> np.ndarray:
+    """Initial running-metric state (:data:`METRIC_STATE`) for a run starting at ``x0_position`` (NED, m)."""
+    crit = criteria or LossCriteria()
+    t_last = (int(n_samples) - 1) * float(ts)
+    vals = dict.fromkeys(METRIC_STATE, 0.0)
+    vals.update(ok=1.0, max_dz=-1e300, max_hor=-1e300, max_p=-1e300, max_q=-1e300, max_r=-1e300)
+    vals.update(first_loss_t=-1.0, first_sat_t=-1.0, inv_start_t=-1.0, inv_last_t=-1.0, inv_best_start=-1.0)
+    vals.update(z0=x0_position[2], x0=x0_position[0], y0=x0_position[1])
+    vals.update(sat_threshold=float(np.deg2rad(gyro_range_deg_s)), loss_limit=crit.max_altitude_loss_m)
+    vals.update(window_start=t_last - 1.0)
+    return np.array([vals[k] for k in METRIC_STATE])
+
+
+def summary_from_metric_state(state, n_samples, ts, gyro_range_deg_s=2000.0, criteria=None) -> dict:
+    """The :func:`summarize` dict from a final running-metric state.
+
+    Maxima, counts, first times and the inverted interval are exact; the last-second means are running
+    sums (equal to :func:`summarize` to rounding). A run with a non-finite state reports no steady spin
+    rate (the window of its last finite second is not tracked); its reason is the non-finite state.
+    """
+    crit = criteria or LossCriteria()
+    m = dict(zip(METRIC_STATE, np.asarray(state, dtype=float), strict=True))
+    n = int(n_samples)
+    t = np.arange(n) * float(ts)
+    n_ok = int(m["n_ok"])
+    best, best_start = m["inv_best_len"], m["inv_best_start"]
+    if m["inv_start_t"] >= 0:  # close the interval open at the end of the finite part
+        length = m["inv_last_t"] - m["inv_start_t"] + (t[1] - t[0] if n > 1 else 0.0)
+        if length > best:
+            best, best_start = length, m["inv_start_t"]
+    out: dict = {"gyro_range_deg_s": float(gyro_range_deg_s)}
+    if n_ok == 0:
+        out.update(
+            max_altitude_loss=None,
+            final_altitude_offset=None,
+            max_horizontal_deviation=None,
+            max_abs_rates=[None, None, None],
+            first_gyro_saturation_time=None,
+            gyro_saturated_time=None,
+            steady_spin_rate=None,
+        )
+    else:
+        out["max_altitude_loss"] = float(m["max_dz"])
+        out["final_altitude_offset"] = float(-m["last_dz"])
+        out["max_horizontal_deviation"] = float(m["max_hor"])
+        out["max_abs_rates"] = [float(m["max_p"]), float(m["max_q"]), float(m["max_r"])]
+        out["first_gyro_saturation_time"] = float(m["first_sat_t"]) if m["first_sat_t"] >= 0 else None
+        out["gyro_saturated_time"] = float(m["n_sat"] * (t[1] - t[0])) if n_ok > 1 else 0.0
+        full = n_ok == n and m["win_n"] > 0
+        out["steady_spin_rate"] = float(m["win_sum_norm"] / m["win_n"]) if full else None
+    out["wls_not_converged_steps"] = int(m["n_notconv"])
+    reason = None
+    if n_ok < n:
+        reason = f"non-finite state from t = {t[n_ok]:.4f} s"
+    elif out["max_altitude_loss"] > crit.max_altitude_loss_m:
+        reason = f"altitude loss above {crit.max_altitude_loss_m:g} m (from t = {m['first_loss_t']:.3f} s)"
+    elif best > crit.inverted_time_s:
+        reason = f"thrust axis below the horizon for {best:.2f} s (from t = {best_start:.3f} s)"
+    else:
+        sink = float(m["win_sum_vz"] / m["win_n"]) if m["win_n"] > 0 else 0.0
+        if sink > crit.sink_rate_mps:
+            reason = f"still sinking at {sink:.2f} m/s over the last second"
+    out["lost"] = reason is not None
+    out["lost_reason"] = reason
+    out["criteria"] = asdict(crit)
+    return out

@@ -44,7 +44,7 @@ from .frames import dcm_from_quat_np
 from .io import load_npz, save_npz, to_jsonable, versions
 from .jit import JIT_FLAGS, compile_function, default_cache_dir
 from .loop import DEFAULT_CHUNK, LEGACY_LAYOUT, ChunkRunner, get_runner
-from .metrics import LossCriteria, StreamingSummary, summarize
+from .metrics import LossCriteria, StreamingSummary, ned_z_components, summarize
 from .plant import Plant, gyro_factor, resolve_param_scale, scaled_vehicle
 from .scenarios import StickSchedule, get_scenario
 from .sensors import SensorConfig, noise_block
@@ -443,14 +443,13 @@ def run_closed_loop(
         if step_function is not None:
             om_meas[d0 : d0 + len(rec_x[j0::every])] = rec_x[j0::every, lay.omega_body]
         if stream is not None:
-            mbg = dcm_from_quat_np(rec_x[:, lay.quaternion_bg])
-            vz = np.einsum("...j,...j->...", mbg[..., :, 2], rec_x[:, lay.velocity_body])
+            vz, axis_z = ned_z_components(rec_x[:, lay.quaternion_bg], rec_x[:, lay.velocity_body])
             dcol_c = cols[4][:, names.index("wls_converged")] if "wls_converged" in names else np.ones(len(rec_x))
             stream.update(
                 rec_x[None, :, lay.position_ned],
                 rec_x[None, :, lay.omega_body],
                 vz[None],
-                -mbg[None, :, 2, 2],
+                axis_z[None],
                 dcol_c[None],
             )
 
