@@ -352,7 +352,7 @@ def run_batch(
     sched = sticks if sticks is not None else StickSchedule.zero()
     lay = StateLayout(veh.n_rotors)
     summaries: list = [None] * len(specs)
-    timing = {"build_s": 0.0, "compile_s": 0.0, "run_s": 0.0, "post_s": 0.0, "groups": len(groups)}
+    timing = {"build_s": 0.0, "compile_s": 0.0, "run_s": 0.0, "cpu_s": 0.0, "groups": len(groups)}
     total_steps = 0
     plan = []
     for key, (ctrl, m, idx) in groups.items():
@@ -419,6 +419,7 @@ def run_batch(
             threads=min(n_threads, r),
         )
         timing["run_s"] += out["run_s"]
+        timing["cpu_s"] += out["cpu_s"]
         timing["build_s"] += out["build_s"]
         xm = out["state"][3]
         for j, i in enumerate(idx):

@@ -308,14 +308,15 @@ class ChunkRunner:
         Returns
         -------
         dict
-            ``state`` (final carried states), ``run_s`` and ``build_s`` (s).
+            ``state`` (final carried states), ``run_s`` (wall), ``cpu_s`` (process CPU time, all threads)
+            and ``build_s``, in s.
         """
         cur = [np.ascontiguousarray(a, dtype=float) for a in state]
         runs = cur[0].shape[0]
         n_total = len(shared[0])
         na, n_in = self.n_accum, self.step.n_in()
         other = [i for i in range(na, n_in) if i not in self.shared and i not in self.per_run]
-        run_s = build_s = 0.0
+        run_s = build_s = cpu_s = 0.0
         start = 0
         while start < n_total:
             k = min(self.chunk, n_total - start)
@@ -331,14 +332,15 @@ class ChunkRunner:
             if other:
                 for i, a in zip(other, per_step_source(k), strict=True):
                     args[i] = a
-            tr = time.perf_counter()
+            tr, tc = time.perf_counter(), time.process_time()
             out = call_buffered(fn, args)
             run_s += time.perf_counter() - tr
+            cpu_s += time.process_time() - tc
             cur = [o.reshape(runs, -1) for o in out[:na]]
             if on_records is not None:
                 on_records(start, [o.reshape(runs, k, -1) for o in out[na:]])
             start += k
-        return {"state": cur, "run_s": run_s, "build_s": build_s}
+        return {"state": cur, "run_s": run_s, "cpu_s": cpu_s, "build_s": build_s}
 
 
 # In-process cache of runners per configuration (strong references keep the controller ids valid).

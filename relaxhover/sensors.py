@@ -108,8 +108,12 @@ class SensorConfig:
         object.__setattr__(self, "accel_noise", _finite(self.accel_noise, "accel noise", nonneg=True))
         object.__setattr__(self, "gyro_delay_s", _finite(self.gyro_delay_s, "gyro delay", nonneg=True))
         object.__setattr__(self, "accel_blend_s", _finite(self.accel_blend_s, "accel blend time", positive=True))
-        bias = np.broadcast_to(np.asarray(self.gyro_bias, dtype=float), (3,)) if np.ndim(self.gyro_bias) < 2 else None
-        if bias is None or not np.all(np.isfinite(bias)):
+        try:
+            bias = np.atleast_1d(np.asarray(self.gyro_bias, dtype=float))
+            bias = np.repeat(bias, 3) if bias.shape == (1,) else bias
+        except (TypeError, ValueError):
+            bias = None
+        if bias is None or bias.shape != (3,) or not np.all(np.isfinite(bias)):
             raise InputError(f"sensor setting gyro bias: expected 1 or 3 finite numbers, got {self.gyro_bias!r}")
         object.__setattr__(self, "gyro_bias", tuple(float(b) for b in bias))
 

@@ -456,6 +456,7 @@ def run_closed_loop(
     out = runner.run(state, per_run, [t, stick_vals], noise, on_records=on_records)
     build_s += out["build_s"]
     run_s = out["run_s"]
+    cpu_s = out["cpu_s"]
 
     t_rec = t[::every]
 
@@ -483,7 +484,7 @@ def run_closed_loop(
         "param_scale": factors,
         "record_every": every,
         "x0": x0.tolist(),
-        "timing": {"build_s": build_s, "run_s": run_s, "steps_run": n_rec, "chunk": chunk, **info},
+        "timing": {"build_s": build_s, "run_s": run_s, "cpu_s": cpu_s, "steps_run": n_rec, "chunk": chunk, **info},
     }
     if stream is not None:
         meta["summary"] = stream.result()[0]
