@@ -48,8 +48,9 @@ class SurvivalConfig:
     seed : int
     duration : float
         Run length, s.
-    chunk_size : int
-        Runs per task.
+    jit : bool
+        gcc-compile the closed loop (cached on disk; VM fallback with a warning). The first report on a
+        machine pays the compile of the two sensor structures (ideal and clipping gyro) once.
     """
 
     delays: tuple = (0.0, 0.5, 1.0, 1.5, 2.0)
@@ -58,7 +59,7 @@ class SurvivalConfig:
     uncertainty: dict = field(default_factory=lambda: {"mass": 0.05, "inertia": 0.1, "k": 0.05, "d": 0.1})
     seed: int = 0
     duration: float = 10.0
-    chunk_size: int = 25
+    jit: bool = True
 
     @classmethod
     def quick(cls) -> SurvivalConfig:
@@ -78,7 +79,10 @@ class SurvivalSection:
 def _plans(vehicle, cfg: SurvivalConfig) -> dict:
     from .sweep import make_plan
 
-    common = {"vehicle": vehicle, "duration": cfg.duration, "chunk_size": cfg.chunk_size, "seed": cfg.seed}
+    common = {"vehicle": vehicle, "duration": cfg.duration, "seed": cfg.seed, "jit": cfg.jit}
+    # one task per gyro (ideal / clipping) in the map and per sign in the Monte Carlo: each worker builds
+    # (or compiles) a sensor structure once and no two workers compile the same one at the same time
+    n_map = 2 * len(cfg.delays) * len(cfg.dampings)
     return {
         "map": make_plan(
             vary=[
@@ -87,6 +91,7 @@ def _plans(vehicle, cfg: SurvivalConfig) -> dict:
                 ("damping", tuple(cfg.dampings)),
                 ("delay", tuple(cfg.delays)),
             ],
+            chunk_size=n_map,
             **common,
         ),
         "montecarlo": make_plan(
@@ -94,6 +99,7 @@ def _plans(vehicle, cfg: SurvivalConfig) -> dict:
             samples=cfg.samples,
             uncertainty=dict(cfg.uncertainty),
             base={"delay": FIG7_DELAY_S, "damping": FIG7_GAMMA, "gyro_range": 2000.0},
+            chunk_size=int(cfg.samples),
             **common,
         ),
     }

@@ -320,3 +320,24 @@ def test_clipping_noisy_gyro_run_equals_simulate_with_the_same_sensors_and_seed(
     assert res.columns["max_altitude_loss"][1] == s["max_altitude_loss"]
     assert res.columns["steady_spin_rate"][1] == s["steady_spin_rate"]
     assert res.columns["max_altitude_loss"][0] != res.columns["max_altitude_loss"][1]
+
+
+def test_progress_log_lines_and_fallback_without_tqdm(monkeypatch):
+    import io
+    import sys
+
+    from analysis.sweep_results import Progress
+
+    buf = io.StringIO()
+    p = Progress(20, "auto", stream=buf)  # not a terminal: log lines
+    assert p.mode == "log"
+    for _ in range(20):
+        p.update(1, 0)
+    lines = buf.getvalue().splitlines()
+    assert lines[-1].startswith("relaxhover sweep: 20/20 runs (100 %)")
+    assert 5 <= len(lines) <= 11  # about every 10 %
+    monkeypatch.setitem(sys.modules, "tqdm", None)  # tqdm not installed
+    assert Progress(5, "bar", stream=io.StringIO()).mode == "log"
+    got = []
+    Progress(2, got.append).update(2, 1)
+    assert got and "1 lost" in got[0]
