@@ -29,7 +29,7 @@ import numpy as np
 from .errors import InputError
 from .failures import failure_arrays, parse_failure, validate_failures
 from .io import load_npz, save_npz, to_jsonable, versions
-from .loop import DEFAULT_CHUNK, get_runner
+from .loop import DEFAULT_CHUNK, get_runner, substeps_for
 from .metrics import METRIC_STATE, LossCriteria, metric_state0, summary_from_metric_state
 from .plant import GYRO_SIGNS, PARAM_ALIASES, StateLayout, resolve_param_scale, scaled_vehicle
 from .scenarios import StickSchedule
@@ -320,7 +320,6 @@ def run_batch(
     -------
     BatchResult
     """
-    from .simulate import substeps_for
     from .vehicle import load_vehicle
 
     veh = load_vehicle(vehicle)

@@ -30,11 +30,12 @@ from collections import OrderedDict
 import casadi as ca
 import numpy as np
 
+from .errors import InputError
 from .failures import failure_factor_expr
 from .io import to_jsonable
 from .jit import compile_function
 from .metrics import METRIC_STATE
-from .plant import ParametricPlant, StateLayout
+from .plant import ParametricPlant, Plant, StateLayout
 from .sensors import SensorModel
 
 __all__ = [
@@ -44,6 +45,9 @@ __all__ = [
     "metric_update",
     "LOOP_INPUTS",
     "build_loop_step",
+    "build_step_function",
+    "build_run_function",
+    "substeps_for",
     "ChunkRunner",
     "call_buffered",
     "DEFAULT_CHUNK",
@@ -62,6 +66,86 @@ LOOP_LAYOUT = (3, (3, 4), (5, 6, 7, 8))
 LEGACY_LAYOUT = (2, (2, 3), (4, 5))
 #: The layout of :func:`build_loop_step` with ``records="metrics"`` (running metrics ``xm`` carried too).
 METRICS_LAYOUT = (4, (4, 5), (6, 7, 8, 9))
+
+
+def substeps_for(plant_rate: float, ts: float) -> int:
+    """Number of plant Heun steps per controller step; ``plant_rate * ts`` must be a positive integer."""
+    try:
+        rate = float(plant_rate)
+    except (TypeError, ValueError):
+        raise InputError(f"plant rate must be a number in Hz, got {plant_rate!r}") from None
+    m = rate * ts
+    if not np.isfinite(m) or m < 0.5 or abs(m - round(m)) > 1e-9 * max(1.0, m):
+        raise InputError(
+            f"plant rate {rate:g} Hz is not a positive integer multiple of the controller rate {1 / ts:g} Hz"
+        )
+    return int(round(m))
+
+
+def build_step_function(plant: Plant, controller, substeps: int) -> ca.Function:
+    """The per-controller-step SX Function of the closed loop.
+
+    ``cl_step(xc[nxc], x[nx], t, sticks[4], fail_time[n], fail_slew[n])
+    -> (xc_next, x_next, x_k, u_cmd, u_applied, factor, diag)``
+
+    ``x_k``, ``u_cmd``, ``u_applied = u_cmd * f(t)^2`` and ``factor = f(t)`` are the records at ``t``.
+
+    Parameters
+    ----------
+    plant : Plant
+    controller : object with ``Ts``, ``nxc`` and ``step``
+        (``ca.Function`` ``(xc, x, sticks) -> (u, xc', diag)``)
+    substeps : int
+        Heun steps per controller step.
+    """
+    n, nx = plant.n_rotors, plant.nx
+    ts = float(controller.Ts)
+    h = ts / substeps
+    # SX (inlined, one flat instruction list) for an SX controller; MX for an MX controller (e.g. one that
+    # short-circuits work with MX if_else / conditional Functions), which SX cannot call
+    is_sx = controller.step.is_a("SXFunction")
+    sym = ca.SX.sym if is_sx else ca.MX.sym
+    xc = sym("xc", int(controller.nxc))
+    x = sym("x", nx)
+    t = sym("t")
+    sticks = sym("sticks", 4)
+    ftime = sym("fail_time", n)
+    fslew = sym("fail_slew", n)
+    u_cmd, xc_next, diag = controller.step(xc, x, sticks)
+    heun = plant.heun(h, 1)
+    xj = x
+    fac0 = None
+    for j in range(substeps):
+        fac = failure_factor_expr(t + j * h, ftime, fslew)
+        if j == 0:
+            fac0 = fac
+        xj = heun(xj, u_cmd * fac**2)
+    # cse: merge the expressions that controller and plant build separately (e.g. M_bg), ~10 % fewer ops
+    return ca.Function(
+        "cl_step",
+        [xc, x, t, sticks, ftime, fslew],
+        [ca.densify(e) for e in (xc_next, xj, x, u_cmd, u_cmd * fac0**2, fac0, diag)],
+        ["xc", "x", "t", "sticks", "fail_time", "fail_slew"],
+        ["xc_next", "x_next", "x_k", "u_cmd", "u_applied", "factor", "diag"],
+        {"cse": True} if is_sx else {},
+    )
+
+
+def build_run_function(step: ca.Function, n_steps: int, chunk: int = 64) -> tuple[ca.Function, int]:
+    """Unroll ``step`` over (at least) ``n_steps`` controller steps in one Function (xc and x accumulated).
+
+    Nested ``mapaccum``: an inner ``mapaccum`` over ``chunk`` steps, mapped-accumulated ``ceil(n/chunk)``
+    times (for 4000 steps this builds in ~0.06 s against ~0.1 s for one flat ``mapaccum``; evaluation costs
+    the same, ~2 us per step of CasADi overhead). The run is padded to a multiple of ``chunk``; returns
+    ``(function, n_padded)`` and the caller drops the samples beyond ``n_steps``. Building is the "cold"
+    cost of a run; :func:`run_closed_loop` caches the result per (step Function, steps).
+    """
+    n_steps = int(n_steps)
+    k = max(1, min(int(chunk), n_steps))
+    n_chunks = -(-n_steps // k)
+    if n_chunks == 1:
+        return step.mapaccum("cl_run", k, 2), k
+    return step.mapaccum("cl_chunk", k, 2).mapaccum("cl_run", n_chunks, 2), k * n_chunks
 
 
 def build_loop_step(plant: ParametricPlant, controller, substeps: int, sensors: SensorModel, records="full"):
