@@ -231,6 +231,14 @@ def test_step_function_is_one_mapaccum_call(openloop_case):
         (["--duration", "-2"], "--duration"),
         (["--plant-rate", "1000"], "integer multiple"),
         (["--out", "x.txt"], ".npz"),
+        (["--gyro-range", "-5"], "gyro range"),
+        (["--gyro-range", "fast"], "gyro range"),
+        (["--sensor-noise", "gyro"], "gyro=STD"),
+        (["--sensor-noise", "gyro=-1"], "gyro noise"),
+        (["--seed", "x"], "--seed"),
+        (["--gyro-delay", "0.001"], "multiple of the plant step"),
+        (["--gyro-bias", "1,2"], "gyro bias"),
+        (["--record-every", "0"], "--record-every"),
     ],
 )
 def test_cli_bad_input_exit_2_one_line(argv, msg, capsys, tmp_path):
@@ -466,3 +474,19 @@ def test_buffered_call_matches_plain_call():
     np.testing.assert_array_equal(got[1], np.column_stack([ts, np.zeros(5)]))
     with pytest.raises(ValueError, match="expected"):
         _call_buffered(run, [np.ones(3), np.arange(4.0)])
+
+
+def test_cli_sensors_in_the_loop(capsys):
+    """--gyro-range none is the ideal loop; noise, seed and the record decimation reach the run."""
+    assert main(["simulate", "--duration", "0.3", "--gyro-range", "none", "--json"]) == 0
+    ideal = json.loads(capsys.readouterr().out)
+    assert ideal["options"]["sensors"] is None
+    argv = ["simulate", "--duration", "0.3", "--sensor-noise", "gyro=0.01,accel=0.05", "--seed", "3", "--json"]
+    assert main([*argv, "--record-every", "4"]) == 0
+    noisy = json.loads(capsys.readouterr().out)
+    sens = noisy["options"]["sensors"]
+    assert sens["gyro_noise"] == 0.01 and sens["accel_noise"] == 0.05 and sens["gyro_range_deg_s"] == 2000.0
+    assert noisy["options"]["seed"] == 3 and noisy["options"]["record_every"] == 4
+    assert noisy["summary"]["max_altitude_loss"] != ideal["summary"]["max_altitude_loss"]
+    assert main(["simulate", "--duration", "0.3", "--sensor-noise", "gyro=0.01"]) == 0
+    assert "gyro clips at 2000 deg/s, gyro noise 0.01 rad/s" in capsys.readouterr().out

@@ -44,7 +44,40 @@ def register(subparsers):
         metavar="HZ",
         help="Heun integration rate, an integer multiple of 400 Hz (default 1200; 800 = authors' code)",
     )
-    p.add_argument("--gyro-range", default="2000", metavar="DEG_S", help="gyro range in deg/s (default 2000)")
+    p.add_argument(
+        "--gyro-range",
+        default="2000",
+        metavar="DEG_S|none",
+        help="range of the gyro the controller reads, deg/s: its readings clip there (default 2000); 'none' = an "
+        "ideal gyro (no clipping; saturation is then only reported against 2000 deg/s)",
+    )
+    p.add_argument(
+        "--sensor-noise",
+        default=None,
+        metavar="gyro=STD,accel=STD",
+        help="white sensor noise, standard deviation per 400 Hz controller sample: gyro in rad/s, "
+        "accelerometer in m/s^2 (e.g. gyro=0.01,accel=0.05; default none)",
+    )
+    p.add_argument("--gyro-bias", default=None, metavar="P,Q,R", help="constant gyro bias, rad/s (FRD)")
+    p.add_argument(
+        "--gyro-delay", default=None, metavar="S", help="gyro transport delay, s, a multiple of the plant step"
+    )
+    p.add_argument(
+        "--accel-range",
+        default="none",
+        metavar="G|none",
+        help="accelerometer range in units of 9.80665 m/s^2 (default none = no clipping)",
+    )
+    p.add_argument("--seed", default="0", metavar="INT", help="seed of the sensor noise (default 0)")
+    p.add_argument(
+        "--controller", default="passive", choices=["passive"], help="controller (default passive INDI + WLS)"
+    )
+    p.add_argument(
+        "--record-every",
+        default="1",
+        metavar="N",
+        help="keep every N-th controller sample in --out (summary metrics use all; default 1)",
+    )
     p.add_argument("--jit", action="store_true", help="compile the closed loop with gcc (cached)")
     p.add_argument("--out", default=None, metavar="FILE.npz", help="write the time histories (+ .meta.json)")
     p.add_argument("--plot", default=None, metavar="FILE.png", help="draw the Fig. 7 panels")
@@ -63,6 +96,39 @@ def _positive(text, option):
     return v
 
 
+def _nonneg_int(text, option) -> int:
+    try:
+        v = int(str(text))
+    except ValueError:
+        raise InputError(f"{option}: expected a non-negative integer, got {text!r}") from None
+    if v < 0:
+        raise InputError(f"{option}: expected a non-negative integer, got {text!r}")
+    return v
+
+
+def _sensors(args):
+    """SensorConfig from the options, or None for an ideal sensor set (today's loop)."""
+    from ..sensors import SensorConfig, parse_gyro_range, parse_sensor_noise
+
+    gyro = parse_gyro_range(args.gyro_range)
+    accel = None if str(args.accel_range).lower() in ("none", "off") else _positive(args.accel_range, "--accel-range")
+    kw = parse_sensor_noise(args.sensor_noise)
+    if args.gyro_bias is not None:
+        parts = str(args.gyro_bias).split(",")
+        try:
+            kw["gyro_bias"] = tuple(float(v) for v in parts)
+        except ValueError:
+            raise InputError(f"--gyro-bias: expected P,Q,R in rad/s, got {args.gyro_bias!r}") from None
+    if args.gyro_delay is not None:
+        try:
+            kw["gyro_delay_s"] = float(args.gyro_delay)
+        except ValueError:
+            raise InputError(f"--gyro-delay: expected seconds, got {args.gyro_delay!r}") from None
+    cfg = SensorConfig(gyro_range_deg_s=gyro, accel_range_g=accel, **kw)
+    cfg.delay_substeps(_positive(args.plant_rate, "--plant-rate"))
+    return None if cfg.is_ideal else cfg
+
+
 def run(args) -> int:
     from ..failures import parse_failure, validate_failures
     from ..scenarios import get_scenario
@@ -78,7 +144,11 @@ def run(args) -> int:
         validate_failures(scenario.failures, vehicle.n_rotors)
     duration = None if args.duration is None else _positive(args.duration, "--duration")
     plant_rate = _positive(args.plant_rate, "--plant-rate")
-    gyro_range = _positive(args.gyro_range, "--gyro-range")
+    sensors = _sensors(args)
+    seed = _nonneg_int(args.seed, "--seed")
+    record_every = _nonneg_int(args.record_every, "--record-every")
+    if record_every < 1:
+        raise InputError(f"--record-every: must be >= 1, got {args.record_every!r}")
     for path, ext, opt in ((args.out, ".npz", "--out"), (args.plot, ".png", "--plot")):
         if path is not None and not str(path).endswith(ext):
             raise InputError(f"{opt}: file name must end in {ext}, got {path!r}")
@@ -94,7 +164,10 @@ def run(args) -> int:
         gyro_sign=args.gyro_sign,
         plant_rate=plant_rate,
         jit=args.jit,
-        gyro_range_deg_s=gyro_range,
+        sensors=sensors,
+        seed=seed,
+        controller=args.controller,
+        record_every=record_every,
     )
     if args.out:
         res.to_npz(args.out)
@@ -134,6 +207,7 @@ def _human(res, vname) -> str:
         "  max |p|, |q|, |r|: "
         + ("n/a" if rates[0] is None else ", ".join(f"{v:.1f}" for v in rates) + " rad/s")
         + f"; steady spin rate {_fmt(s['steady_spin_rate'], 'rad/s', '.2f')}",
+        f"  sensors: {_sensor_text(o.get('sensors'))}",
         f"  gyro range {s['gyro_range_deg_s']:g} deg/s: "
         + (
             "not exceeded"
@@ -149,3 +223,22 @@ def _human(res, vname) -> str:
         f"build {t['build_s']:.2f} s" + (", jit" if t["jit"] else "")
     )
     return "\n".join(lines)
+
+
+def _sensor_text(cfg) -> str:
+    if not cfg:
+        return "ideal (the controller reads the true state)"
+    parts = []
+    g = cfg["gyro_range_deg_s"]
+    parts.append("gyro unclipped" if g is None else f"gyro clips at {g:g} deg/s")
+    if cfg["gyro_noise"]:
+        parts.append(f"gyro noise {cfg['gyro_noise']:g} rad/s")
+    if any(cfg["gyro_bias"]):
+        parts.append("gyro bias " + ",".join(f"{b:g}" for b in cfg["gyro_bias"]) + " rad/s")
+    if cfg["gyro_delay_s"]:
+        parts.append(f"gyro delay {cfg['gyro_delay_s'] * 1e3:g} ms")
+    if cfg["accel_range_g"] is not None:
+        parts.append(f"accel clips at {cfg['accel_range_g']:g} g")
+    if cfg["accel_noise"]:
+        parts.append(f"accel noise {cfg['accel_noise']:g} m/s^2")
+    return ", ".join(parts)
