@@ -143,8 +143,10 @@ def main():
           f"lost {int(res.lost.sum())} of {len(res)}")  # fmt: skip
     print(f"compile (gcc, excluded above): before {compile_b:.1f} s, after {compile_a:.1f} s; "
           f"before build (whole-run unrolling) {build_b:.2f} s")  # fmt: skip
-    print(f"targets: {len(specs)} x {dur:g} s under 10 s -> {'met' if wall_a < 10 else 'NOT met'} ({wall_a:.1f} s); "
-          f"single jit run >= 1000x -> {'met' if dur / best_a >= 1000 else 'NOT met'} ({dur / best_a:.0f}x)")  # fmt: skip
+    ok_batch = "met" if wall_a < 10 else "NOT met"
+    ok_single = "met" if dur / best_a >= 1000 else "NOT met"
+    print(f"targets: {len(specs)} x {dur:g} s under 10 s -> {ok_batch} ({wall_a:.1f} s); "
+          f"single jit run >= 1000x -> {ok_single} ({dur / best_a:.0f}x)")  # fmt: skip
     load = os.getloadavg()[0]
     print(f"load average at the end: {load:.2f} on {os.cpu_count()} cores (shared machine: timings noisy)")
 
