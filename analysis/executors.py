@@ -1,7 +1,9 @@
 """Executors: run independent tasks in this process, in a local process pool or on a Dask cluster.
 
 Every executor takes a picklable top-level function and a list of argument tuples (one per task), runs the
-tasks and yields ``(task index, result)`` as they finish (completion order). :func:`run_tasks` puts the
+tasks and yields ``(task index, result)`` as they finish (completion order) (``imap_unordered``); for task
+graphs whose tasks depend on earlier results, ``submit(fn, *args)`` returns a future (``.result()``) and
+``wait_first(futures)`` returns the ``(done, pending)`` sets once one of them has finished. :func:`run_tasks` puts the
 results back in task order, so what a caller builds from them never depends on where or in which order the
 tasks ran: a sweep on a Dask cluster gives the same bytes as a local run when the workers run the same
 software on the same kind of CPU.
@@ -22,7 +24,7 @@ from __future__ import annotations
 
 import os
 import uuid
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from multiprocessing import get_context
 
@@ -54,6 +56,19 @@ class SerialExecutor:
         """Yield ``(index, fn(*args))`` for every task, in task order."""
         for i, args in enumerate(arglist):
             yield i, fn(*args)
+
+    def submit(self, fn, *args):
+        """Run ``fn(*args)`` now; returns a finished ``concurrent.futures.Future``."""
+        fut = Future()
+        try:
+            fut.set_result(fn(*args))
+        except Exception as exc:  # noqa: BLE001 - delivered through the future, as in a pool
+            fut.set_exception(exc)
+        return fut
+
+    def wait_first(self, futures):
+        """``(done, pending)`` sets: every future of this executor is already done."""
+        return set(futures), set()
 
     def describe(self) -> dict:
         return {"kind": self.name, "workers": 1}
@@ -131,6 +146,20 @@ class ProcessExecutor:
                         f"a worker process died {attempts} times; {len(todo)} of {len(arglist)} tasks unfinished"
                     )
 
+    def submit(self, fn, *args):
+        """Submit one task (for dynamic task graphs); returns a ``concurrent.futures.Future``.
+
+        Unlike :meth:`imap_unordered` a task submitted here is not resubmitted if its worker dies: its future
+        raises ``BrokenProcessPool``.
+        """
+        if self._pool is None:
+            self._pool = self._new_pool()
+        return self._pool.submit(fn, *args)
+
+    def wait_first(self, futures):
+        """Block until at least one of ``futures`` is done; ``(done, pending)`` sets."""
+        return wait(list(futures), return_when=FIRST_COMPLETED)
+
     def describe(self) -> dict:
         return {"kind": self.name, "workers": self.workers}
 
@@ -201,6 +230,17 @@ class DaskExecutor:
             yield index[fut.key], res
             fut.release()
         self._futures = []
+
+    def submit(self, fn, *args):
+        """Submit one task (for dynamic task graphs) with ``retries``; returns a ``distributed.Future``."""
+        return self.client.submit(fn, *args, pure=False, retries=self.retries)
+
+    def wait_first(self, futures):
+        """Block until at least one of ``futures`` is done; ``(done, pending)`` sets."""
+        futures = list(futures)
+        next(iter(self._distributed.as_completed(futures, loop=self.client.loop)))
+        done = {f for f in futures if f.done()}
+        return done, set(futures) - done
 
     def describe(self) -> dict:
         return {"kind": self.name, "scheduler": self.address, "workers": self.workers, "retries": self.retries}

@@ -133,3 +133,22 @@ def test_dask_sweep_equals_local_bit_for_bit(cluster, tmp_path):
         assert_array_equal(dask.columns[k], v)
     for name in ("sweep.csv", "summary.json"):
         assert (tmp_path / "local" / name).read_bytes() == (tmp_path / "dask" / name).read_bytes()
+
+
+def _submit_chain(ex):
+    a = ex.submit(_work, 0, 0.2)
+    b = ex.submit(_work, 1, 0.0)
+    done, pending = ex.wait_first([a, b])
+    assert done and not (done & pending)
+    while pending:
+        _, pending = ex.wait_first(pending)
+    c = ex.submit(_work, int(a.result()[0] > b.result()[0]) + 2, 0.0)  # a task that depends on both
+    return [a.result(), b.result(), c.result()]
+
+
+def test_submit_and_wait_first_for_task_graphs(cluster):
+    ref = _submit_chain(SerialExecutor())
+    with ProcessExecutor(2) as ex:
+        _same(ref, _submit_chain(ex))
+    with DaskExecutor(cluster.scheduler_address) as ex:
+        _same(ref, _submit_chain(ex))
