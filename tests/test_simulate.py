@@ -490,3 +490,25 @@ def test_cli_sensors_in_the_loop(capsys):
     assert noisy["summary"]["max_altitude_loss"] != ideal["summary"]["max_altitude_loss"]
     assert main(["simulate", "--duration", "0.3", "--sensor-noise", "gyro=0.01"]) == 0
     assert "gyro clips at 2000 deg/s, gyro noise 0.01 rad/s" in capsys.readouterr().out
+
+
+def test_chunked_run_is_bitwise_the_unchunked_run_and_decimation_keeps_the_summary(minnie):
+    """The carried state is exact: any chunk size gives the same records; records every 7th sample are those
+    samples, and the summary (computed while running from every sample) equals summarize() of the full run."""
+    from relaxhover.control import PassiveController
+    from relaxhover.metrics import summarize
+
+    veh = minnie.with_damping(0.0019)
+    plant = Plant(veh, gyro_sign="paper")
+    ctrl = PassiveController(veh)
+    kw = dict(duration=2.6, failures=["2@1", "4@1", "3@2"])
+    ref = run_closed_loop(plant, ctrl, **kw)
+    odd = run_closed_loop(plant, ctrl, chunk=37, **kw)
+    one = run_closed_loop(plant, ctrl, chunk=2000, **kw)  # a single chunk
+    for r in (odd, one):
+        for key in NPZ_KEYS:
+            np.testing.assert_array_equal(getattr(r, key), getattr(ref, key), err_msg=key)
+    dec = run_closed_loop(plant, ctrl, record_every=7, **kw)
+    np.testing.assert_array_equal(dec.t, ref.t[::7])
+    np.testing.assert_array_equal(dec.omega_body, ref.omega_body[::7])
+    assert dec.meta["summary"] == summarize(ref)
