@@ -1,15 +1,17 @@
-"""WLS control allocation (QCAT wls_alloc semantics): SX solver vs NumPy reference vs scipy lsq_linear."""
+"""WLS control allocation (QCAT wls_alloc semantics): SX solver (unrolled / early exit, cold / warm start)
+vs NumPy reference vs scipy lsq_linear vs brute-force enumeration of the active sets."""
 
 import functools
+import itertools
 import shutil
 
 import numpy as np
 import pytest
 from scipy.optimize import lsq_linear
 
-from relaxhover import load_vehicle
+from relaxhover import InputError, load_vehicle
 from relaxhover.control import ControllerParams, control_effectiveness, wls_alloc_numpy, wls_function
-from relaxhover.control.allocation import stack_problem
+from relaxhover.control.allocation import stack_problem, warm_start_point
 
 K, M = 4, 4
 CAP = 30  # generous cap for the tests; every problem below must report convergence
@@ -52,20 +54,50 @@ _JIT = {"jit": True, "compiler": "shell", "jit_cleanup": True, "jit_options": {"
 
 
 @functools.cache
-def _wls(cap, jit):
-    return wls_function(K, M, cap, opts=_JIT if jit else None)
+def _wls(cap, jit, early_exit=False, warm_start=False):
+    return wls_function(K, M, cap, opts=_JIT if jit else None, early_exit=early_exit, warm_start=warm_start)
 
 
-def _sx_batch(problems, cap=CAP, jit=False):
-    f = _wls(cap, jit)
+KEYS = ("v", "umin", "umax", "Wv", "Wu", "ud", "gamma")
+
+
+def _sx_batch(problems, cap=CAP, jit=False, early_exit=False, W0=None):
+    """SX solves of many problems in one mapped call; with ``W0`` (n, M) warm-started (also returns W)."""
+    f = _wls(cap, jit, early_exit, W0 is not None)
     n = len(problems)
     fm = f.map(n)
     args = [np.hstack([pr["B"] for pr in problems])] + [
-        np.column_stack([np.atleast_1d(pr[key]) for pr in problems])
-        for key in ("v", "umin", "umax", "Wv", "Wu", "ud", "gamma")
+        np.column_stack([np.atleast_1d(pr[key]) for pr in problems]) for key in KEYS
     ]
-    u, it, conv = fm(*args)
-    return np.array(u).T, np.array(it).ravel(), np.array(conv).ravel()
+    if W0 is not None:
+        args.append(np.asarray(W0, dtype=float).T)
+    out = [np.array(o) for o in fm(*args)]
+    u, it, conv = out[0].T, out[1].ravel(), out[2].ravel()
+    return (u, it, conv) if W0 is None else (u, it, conv, out[3].T)
+
+
+def _brute_force(pr):
+    """Enumerate all 3^M working sets: fixed variables at their bounds, free ones by least squares.
+
+    The convex optimum is the least-squares point of its own active set, and it is feasible; every other
+    feasible candidate costs at least as much. So the optimum is the cheapest feasible candidate.
+    """
+    A, b = stack_problem(pr["B"], pr["v"], pr["Wv"], pr["Wu"], pr["ud"], pr["gamma"])
+    lo, hi = pr["umin"], pr["umax"]
+    best, best_cost = None, np.inf
+    for ws in itertools.product((-1, 0, 1), repeat=M):
+        ws = np.array(ws)
+        free = ws == 0
+        u = np.where(ws < 0, lo, hi)
+        if np.any(free):
+            u[free] = np.linalg.lstsq(A[:, free], b - A[:, ~free] @ u[~free], rcond=None)[0]
+        scale = np.maximum(1.0, hi - lo)
+        if np.any(u < lo - 1e-12 * scale) or np.any(u > hi + 1e-12 * scale):
+            continue
+        cost = _cost(A, b, u)
+        if cost < best_cost:
+            best, best_cost = u, cost
+    return best
 
 
 def _cost(A, b, u):
@@ -98,8 +130,9 @@ def test_numpy_reference_matches_lsq_linear(problems):
     assert sat > 150  # the set really exercises the active-set logic (most problems saturate)
 
 
-def test_sx_solver_matches_numpy_reference_and_oracle(problems):
-    u_sx, it_sx, conv_sx = _sx_batch(problems)
+@pytest.mark.parametrize("early_exit", [False, True], ids=["unrolled", "early-exit"])
+def test_sx_solver_matches_numpy_reference_and_oracle(problems, early_exit):
+    u_sx, it_sx, conv_sx = _sx_batch(problems, early_exit=early_exit)
     for k, pr in enumerate(problems):
         u_np, _, it_np, conv_np = wls_alloc_numpy(**pr)
         assert conv_sx[k] == 1.0 and conv_np
@@ -144,11 +177,12 @@ def test_unconstrained_solution_one_iteration():
     np.testing.assert_allclose(u_sx[0], u_ls, atol=1e-11)  # normal equations, cond(A)^2 ~ 1e6 * eps
 
 
-def test_cap_reached_reports_not_converged(problems):
+@pytest.mark.parametrize("early_exit", [False, True], ids=["unrolled", "early-exit"])
+def test_cap_reached_reports_not_converged(problems, early_exit):
     """With a cap below the needed count the SX solver returns QCAT's iterate after i_max iterations."""
     hard = [pr for pr in problems if wls_alloc_numpy(**pr)[2] >= 4][:20]
     assert hard
-    u_sx, it_sx, conv_sx = _sx_batch(hard, cap=2)
+    u_sx, it_sx, conv_sx = _sx_batch(hard, cap=2, early_exit=early_exit)
     for k, pr in enumerate(hard):
         u_np, _, it_np, conv_np = wls_alloc_numpy(**pr, imax=2)
         assert not conv_np and conv_sx[k] == 0.0 and it_sx[k] == 2 == it_np
@@ -157,17 +191,66 @@ def test_cap_reached_reports_not_converged(problems):
 
 
 @pytest.mark.skipif(shutil.which("gcc") is None, reason="no C compiler for CasADi jit")
-def test_jit_equals_vm(problems):
+@pytest.mark.parametrize("early_exit", [False, True], ids=["unrolled", "early-exit"])
+def test_jit_equals_vm(problems, early_exit):
     sub = problems[::8]
-    u_vm, it_vm, c_vm = _sx_batch(sub, cap=P.wls_iterations_for(M))
-    u_jit, it_jit, c_jit = _sx_batch(sub, cap=P.wls_iterations_for(M), jit=True)
+    u_vm, it_vm, c_vm = _sx_batch(sub, cap=P.wls_iterations_for(M), early_exit=early_exit)
+    u_jit, it_jit, c_jit = _sx_batch(sub, cap=P.wls_iterations_for(M), jit=True, early_exit=early_exit)
     # same arithmetic compiled at -O1 (no fast-math): identical up to a few ulp of the O(1) duties
     np.testing.assert_allclose(u_jit, u_vm, rtol=0, atol=1e-13)
     np.testing.assert_array_equal(it_jit, it_vm)
     np.testing.assert_array_equal(c_jit, c_vm)
 
 
-def _scenario_allocations(gyro_sign, failures, duration, damping=0.0019):
+@pytest.mark.parametrize("cap", [1, 2, 5, 16])
+def test_early_exit_equals_unrolled_bit_for_bit(problems, cap):
+    """Early exit skips the iterations after convergence instead of carrying the result through them: the
+    same operations in the same order, so every output is identical (also when the cap is reached)."""
+    unrolled = _sx_batch(problems, cap=cap)
+    early = _sx_batch(problems, cap=cap, early_exit=True)
+    for a, b in zip(unrolled, early, strict=True):
+        np.testing.assert_array_equal(b, a)
+    assert _wls(16, False, True).n_instructions() < _wls(16, False, False).n_instructions() / 10
+
+
+@pytest.mark.parametrize("early_exit", [False, True], ids=["unrolled", "early-exit"])
+def test_warm_start_matches_reference_and_oracles(problems, early_exit):
+    """Started from any working set, the solver follows the NumPy reference started there and converges to
+    the unique optimum (scipy BVLS and brute-force enumeration of the 3^4 active sets)."""
+    rng = np.random.default_rng(7)
+    W0 = rng.integers(-1, 2, size=(len(problems), M)).astype(float)
+    u_sx, it_sx, conv_sx, W_sx = _sx_batch(problems, early_exit=early_exit, W0=W0)
+    for k, pr in enumerate(problems):
+        u0, w0 = warm_start_point(pr["umin"], pr["umax"], W0[k])
+        u_np, W_np, it_np, conv_np = wls_alloc_numpy(**pr, u=u0, W=w0)
+        assert conv_np and conv_sx[k] == 1.0 and it_sx[k] == it_np
+        np.testing.assert_array_equal(W_sx[k] != 0, W_np != 0)  # same final working set
+        np.testing.assert_allclose(u_sx[k], u_np, atol=1e-11)  # same iterates, exact LS: rounding only
+        u_ref, _, _ = _lsq_oracle(pr)
+        np.testing.assert_allclose(u_sx[k], u_ref, atol=1e-11)  # tolerance: see test_numpy_reference_...
+    # the brute-force oracle (independent of both active-set codes) on a subset; its feasibility slack
+    # 1e-12 and lstsq rounding keep it within 1e-11 of the optimum
+    for k in range(0, len(problems), 10):
+        np.testing.assert_allclose(u_sx[k], _brute_force(problems[k]), atol=1e-11)
+    # a warm start from the optimal working set confirms it in one iteration
+    u1, it1, conv1, _ = _sx_batch(problems, early_exit=early_exit, W0=W_sx)
+    assert np.all(it1 == 1) and np.all(conv1 == 1)
+    np.testing.assert_allclose(u1, u_sx, atol=1e-11)
+
+
+def test_brute_force_oracle_agrees_with_cold_start(problems):
+    u_sx, _, _ = _sx_batch(problems[::5], early_exit=True)
+    for k, pr in enumerate(problems[::5]):
+        np.testing.assert_allclose(u_sx[k], _brute_force(pr), atol=1e-11)  # see the warm-start test
+
+
+def test_solver_flags_are_validated():
+    for name in ("wls_warm_start", "wls_early_exit"):
+        with pytest.raises(InputError, match=name):
+            ControllerParams(**{name: 1})
+
+
+def _scenario_allocations(gyro_sign, failures, duration, damping=0.0019, params=None):
     """Closed loop (controller + Heun plant at 1200 Hz, one mapaccum call); per-step WLS data."""
     import casadi as ca
 
@@ -176,7 +259,7 @@ def _scenario_allocations(gyro_sign, failures, duration, damping=0.0019):
     from relaxhover.control.effectiveness import g1_g2
 
     veh = load_vehicle("minnie").with_damping(damping)
-    c = PassiveController(veh)
+    c = PassiveController(veh, params)
     plant = Plant(veh, gyro_sign=gyro_sign)
     heun = plant.heun(c.Ts, 3)
     xc = ca.SX.sym("xc", c.nxc)
@@ -208,6 +291,7 @@ def _scenario_allocations(gyro_sign, failures, duration, damping=0.0019):
             du=np.array([diag[names.index(f"du_{i}"), k] for i in (1, 2, 3, 4)]),
             iterations=diag[names.index("wls_iterations"), k],
             converged=diag[names.index("wls_converged"), k],
+            W0=xcs[c.layout["wls_w"], k],
         ))
     return out, c.wls_max_iter
 
@@ -227,3 +311,40 @@ def test_allocations_along_reference_scenarios(gyro_sign, failures):
         np.testing.assert_allclose(s["du"], u_np, atol=1e-11)  # same iterates, exact LS: rounding only
         worst = max(worst, it_np)
     assert worst >= 5  # the runs do exercise the active set (saturated failed rotors, spinning)
+
+
+SCENARIOS = pytest.mark.parametrize(
+    ("gyro_sign", "failures"),
+    [("paper", ((2, 0.5), (4, 0.5), (3, 1.5))), ("physical", ((2, 0.5), (3, 0.5), (4, 0.5)))],
+    ids=["fig7-paper", "triple-simultaneous-physical"],
+)
+
+
+@SCENARIOS
+def test_early_exit_closed_loop_equals_unrolled(gyro_sign, failures):
+    """The default (early exit) and the fully unrolled allocation give the same closed loop, bit for bit."""
+    early, _ = _scenario_allocations(gyro_sign, failures, 2.0)
+    unrolled, _ = _scenario_allocations(gyro_sign, failures, 2.0, params=ControllerParams(wls_early_exit=False))
+    for a, b in zip(early, unrolled, strict=True):
+        np.testing.assert_array_equal(a["du"], b["du"])
+        assert a["iterations"] == b["iterations"] and a["converged"] == b["converged"]
+        np.testing.assert_array_equal(a["problem"]["B"], b["problem"]["B"])
+
+
+@SCENARIOS
+def test_warm_start_along_reference_scenarios(gyro_sign, failures):
+    """Warm-started from the working set carried in the controller state: every allocation follows the
+    NumPy reference started there and equals the cold-started QCAT optimum (i_max = 100)."""
+    steps, cap = _scenario_allocations(gyro_sign, failures, 3.0, params=ControllerParams(wls_warm_start=True))
+    iters_warm, iters_cold = [], []
+    for s in steps:
+        u0, w0 = warm_start_point(s["problem"]["umin"], s["problem"]["umax"], s["W0"])
+        u_np, _, it_np, conv_np = wls_alloc_numpy(**s["problem"], u=u0, W=w0)
+        assert conv_np and s["converged"] == 1.0 and s["iterations"] == it_np <= cap
+        np.testing.assert_allclose(s["du"], u_np, atol=1e-11)  # same iterates, exact LS: rounding only
+        u_cold, _, it_cold, conv_cold = wls_alloc_numpy(**s["problem"], imax=100)
+        assert conv_cold
+        np.testing.assert_allclose(s["du"], u_cold, atol=1e-11)  # unique optimum, see the oracle tests
+        iters_warm.append(it_np)
+        iters_cold.append(it_cold)
+    assert np.mean(iters_warm) < np.mean(iters_cold)  # the carried working set saves iterations

@@ -1,4 +1,4 @@
-"""Weighted-least-squares control allocation, QCAT ``wls_alloc`` semantics (spec 3.10, paper Eq. 20).
+"""Weighted-least-squares control allocation, QCAT ``wls_alloc`` semantics (paper Eq. 20, docs/model.md).
 
 Problem (QCAT form; W_v enters squared)::
 
@@ -13,31 +13,35 @@ the most negative multiplier leaves the working set); otherwise the largest feas
 step is taken and the blocking variable is fixed at its bound (``W_i = sign(p_i)``). Ties go to the
 lowest index (MATLAB ``min``).
 
-Two implementations with identical iterates:
+Implementations with identical iterates:
 
 * :func:`wls_alloc_numpy` -- plain NumPy, Python branching, ``numpy.linalg.lstsq`` on the free columns
   (the reference for the tests);
-* :func:`wls_alloc_sx` -- branch-free CasADi SX with a fixed number of unrolled iterations
-  (``if_else``), for the compiled controller step. The least-squares sub-problem is solved exactly for
-  the free variables by a Householder QR of a masked, fixed-size matrix: the column of a fixed variable
-  i is replaced by the unit vector of its own W_u row (which has no other non-zero since W_u is
-  diagonal) and that row's residual is set to 0, so the problem decouples exactly into the free-variable
-  least squares and ``p_i = 0``.
+* :func:`wls_solve_sx` (and :func:`wls_alloc_sx`) -- CasADi SX for the compiled controller step. The
+  least-squares sub-problem is solved exactly for the free variables by a Householder QR of a masked,
+  fixed-size matrix: the column of a fixed variable i is replaced by the unit vector of its own W_u row
+  (which has no other non-zero since W_u is diagonal) and that row's residual is set to 0, so the
+  problem decouples exactly into the free-variable least squares and ``p_i = 0``. Every decision is a
+  branch-free select (``if_else``). Two ways to run the iterations, with the same operations and results:
+  *unrolled* (all ``n_iter`` iterations in the expression graph; a finished solve is carried through the
+  rest, so the cost is that of the cap) and *early exit* (the first iteration unrolled, the others one
+  call node to a never-inlined Function of nested conditionals that returns at convergence, so the cost
+  follows the iterations actually used; the step stays an SX Function and generates plain C).
 
 Both differ from the literal QCAT code in two places that are exact in exact arithmetic: the residual
 ``d = b - A u`` is recomputed after each step instead of updated incrementally, and a variable that
 blocks a step is set exactly to its bound (QCAT lands there up to rounding).
 
-Iteration cap of the SX solver (``ControllerParams.wls_max_iter``, default 4 per rotor = 16 for a
-quadrotor; QCAT allows 100). How it was chosen: every reference scenario (hover, double failure 2+4,
-Fig. 7 successive triple failure abrupt and with a 0.2/s slew, simultaneous triple failure, the 5 m
-square; both gyro signs; plant at 1200 and 800 Hz; 15 s each, square 30 s; about 2e5 allocations) was
-run with a cap of 40; every allocation converged. Along the hover, double, Fig. 7 and simultaneous-triple runs every
-allocation was also re-solved with :func:`wls_alloc_numpy` at i_max = 100: the SX result equalled the
-uncapped QCAT result to < 2e-13 with the same iteration count. The largest count was 11 (in the lost,
-tumbling simultaneous-triple runs; 6 in the recovered Fig. 7 run, 4 after a double failure, 1 in
-hover). 16 leaves a margin of 5 over the worst case, at about 15 % more run time than the minimum. Each
-unrolled iteration costs ~900 SX instructions because an ``if_else`` evaluates both branches. A step
+Warm start (optional): QCAT's ``wls_alloc`` also accepts a start point and working set. Started from the
+previous allocation's final working set (variables at its bounds, the others at the box centre), the
+solver usually confirms it in one iteration. The minimiser of this strictly convex problem (W_u > 0) is
+unique, so the converged result equals the cold start's up to rounding; a closed loop that amplifies
+rounding (a tumbling vehicle) then follows a different trajectory, which is why the cold start stays the
+default.
+
+Iteration cap (``ControllerParams.wls_max_iter``, default 4 per rotor = 16 for a quadrotor; QCAT allows
+100). All reference scenarios (hover, double and Fig. 7 successive and simultaneous triple failures, the
+square; both gyro signs) converge well within it (at most 11 iterations with the cold start). A step
 that hits the cap returns the current feasible iterate with ``converged = 0`` (QCAT's behaviour after
 i_max), which the simulator logs.
 """
@@ -47,7 +51,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-__all__ = ["wls_alloc_numpy", "wls_alloc_sx", "wls_function", "stack_problem"]
+__all__ = ["wls_alloc_numpy", "wls_alloc_sx", "wls_solve_sx", "wls_function", "stack_problem", "warm_start_point"]
 
 EPS = float(np.finfo(float).eps)
 _TINY = float(np.finfo(float).tiny)
@@ -135,9 +139,9 @@ def _householder_lstsq(rows, rhs):
         alpha = ca.if_else(x0 >= 0, -normx, normx)
         v = [x0 - alpha] + col[1:]
         vtv = 2.0 * normx * (normx + ca.fabs(x0))
-        # vtv > 0 for a full-column-rank matrix; the floor only keeps a zero column finite (no select, whose
-        # product CasADi would distribute as a select over every update below)
-        beta = 2.0 / ca.fmax(vtv, _TINY)
+        # vtv > 0 for a full-column-rank matrix, and vtv + tiny == vtv unless vtv < 2^-969: the term only keeps
+        # a zero column finite, without a select (CasADi distributes a product with a select over every update)
+        beta = 2.0 / (vtv + _TINY)
         for c in range(j + 1, m):
             s = beta * sum(v[i - j] * R[i][c] for i in range(j, nr))
             for i in range(j, nr):
@@ -233,8 +237,9 @@ def _active_set_iteration(A, b, k, lo, hi, u, W, done, iters, tol):
     done = ca.logic_or(done, ca.logic_and(feasible, optimal))
     return u, W, done, iters + active
 
-def wls_solve_sx(B, v, umin, umax, Wv, Wu, ud, gamma, n_iter, tol=EPS, W0=None):
-    """Branch-free QCAT ``wls_alloc`` in CasADi SX with ``n_iter`` unrolled active-set iterations.
+
+def wls_solve_sx(B, v, umin, umax, Wv, Wu, ud, gamma, n_iter, tol=EPS, W0=None, early_exit=False):
+    """QCAT ``wls_alloc`` in CasADi SX with at most ``n_iter`` active-set iterations.
 
     Parameters
     ----------
@@ -247,6 +252,12 @@ def wls_solve_sx(B, v, umin, umax, Wv, Wu, ud, gamma, n_iter, tol=EPS, W0=None):
         Start working set (warm start, e.g. the final set of the previous allocation): variables with
         ``W0 < 0`` start at their lower bound, ``W0 > 0`` at their upper bound, the others free at the box
         centre. Default: cold start (all free at the box centre, QCAT's default).
+    early_exit : bool
+        False: all ``n_iter`` iterations are unrolled branch-free (``if_else``) into the expression graph;
+        a finished solve is carried through the remaining ones. True: the first iteration is unrolled, the
+        others are one call node (a never-inlined Function of nested ``casadi.Function.if_else``
+        conditionals) that stops at convergence, so evaluation and generated C run only the iterations
+        that are used. Both evaluate the same operations in the same order: identical results.
 
     Returns
     -------
@@ -255,6 +266,67 @@ def wls_solve_sx(B, v, umin, umax, Wv, Wu, ud, gamma, n_iter, tol=EPS, W0=None):
     iterations : SX, iterations used (``n_iter`` when not converged)
     converged : SX, 1.0 if the optimality test passed within the cap, else 0.0
     """
+    A, b, lo, hi = _stack_sx(B, v, umin, umax, Wv, Wu, ud, gamma)
+    k = len(b) - len(lo)
+    u, W = _start_sx(lo, hi, W0)
+    done = ca.SX(0.0)
+    iters = ca.SX(0.0)
+    n_unrolled = min(n_iter, 1) if early_exit else n_iter
+    for _ in range(n_unrolled):
+        u, W, done, iters = _active_set_iteration(A, b, k, lo, hi, u, W, done, iters, tol)
+    if n_iter > n_unrolled:
+        rest, data = _remaining_iterations(A, b, k, lo, hi, n_iter - n_unrolled, tol)
+        u, W, done, iters = rest(data, ca.vertcat(*u), ca.vertcat(*W), done, iters)
+        return u, W, iters, done
+    return ca.vertcat(*u), ca.vertcat(*W), iters, done
+
+
+def _remaining_iterations(A, b, k, lo, hi, n_rest, tol):
+    """Never-inlined Function of up to ``n_rest`` iterations that stops at convergence, and its data vector.
+
+    ``rest(data, u, W, done, iterations) -> (u, W, done, iterations)``; ``data`` holds the non-constant
+    entries of ``A``, ``b`` and the bounds (constants, e.g. the ``W_u`` block, are built into the iteration).
+    Nested conditionals: level j runs one iteration and, unless it converged, level j - 1.
+    """
+    m = len(lo)
+    flat = [A[r][j] for r in range(k + m) for j in range(m)] + list(b) + list(lo) + list(hi)
+    sym_flat, data_sym, data_expr = [], [], []
+    for e in flat:
+        if isinstance(e, ca.SX) and e.is_constant():
+            sym_flat.append(e)
+        else:
+            s = ca.SX.sym(f"d{len(data_sym)}")
+            sym_flat.append(s)
+            data_sym.append(s)
+            data_expr.append(e)
+    nA = (k + m) * m
+    A_s = [sym_flat[r * m : (r + 1) * m] for r in range(k + m)]
+    b_s = sym_flat[nA : nA + k + m]
+    lo_s = sym_flat[nA + k + m : nA + k + 2 * m]
+    hi_s = sym_flat[nA + k + 2 * m :]
+    data = ca.vertcat(*data_sym)
+    u_s, W_s, done_s, it_s = ca.SX.sym("u", m), ca.SX.sym("W", m), ca.SX.sym("done"), ca.SX.sym("iterations")
+    u1, W1, done1, it1 = _active_set_iteration(
+        A_s, b_s, k, lo_s, hi_s, [u_s[i] for i in range(m)], [W_s[i] for i in range(m)], done_s, it_s, tol
+    )
+    names = ["data", "u", "W", "done", "iterations"]
+    out_names = [f"{nm}_next" for nm in names[1:]]
+    state = [data, u_s, W_s, done_s, it_s]
+    f_iter = ca.Function("wls_iteration", state, [ca.vertcat(*u1), ca.vertcat(*W1), done1, it1], names, out_names)
+    f_keep = ca.Function("wls_keep", state, state[1:], names, out_names)
+    mx = [ca.MX.sym(nm, x.sparsity()) for nm, x in zip(names, state, strict=True)]
+    level = f_iter  # one iteration left
+    for j in range(2, n_rest + 1):
+        guarded = ca.Function.if_else(f"wls_next_{j - 1}", f_keep, level)  # (done, data, state) -> state
+        out = f_iter(*mx)
+        level = ca.Function(f"wls_iterations_{j}", mx, guarded(out[2], mx[0], *out), names, out_names)
+    top = ca.Function.if_else(f"wls_next_{n_rest}", f_keep, level)
+    rest = ca.Function(f"wls_rest_{n_rest}", mx, top(mx[3], *mx), names, out_names, {"never_inline": True})
+    return rest, ca.vertcat(*data_expr)
+
+
+def _stack_sx(B, v, umin, umax, Wv, Wu, ud, gamma):
+    """Rows of ``A`` (lists of SX scalars, structural zeros in the ``W_u`` block), ``b`` and the bounds."""
     B = ca.SX(B)
     k, m = B.shape
     sg = ca.sqrt(gamma)
@@ -262,31 +334,31 @@ def wls_solve_sx(B, v, umin, umax, Wv, Wu, ud, gamma, n_iter, tol=EPS, W0=None):
     wu = np.broadcast_to(np.asarray(Wu, dtype=float), (m,)) if not isinstance(Wu, ca.SX) else Wu
     A_top = [[sg * wv[i] * B[i, j] for j in range(m)] for i in range(k)]
     A_bot = [[(ca.SX(wu[i]) if i == j else ca.SX(0.0)) for j in range(m)] for i in range(m)]
-    A = A_top + A_bot
     b = [sg * wv[i] * v[i] for i in range(k)] + [wu[i] * ud[i] for i in range(m)]
-    lo = [umin[i] for i in range(m)]
-    hi = [umax[i] for i in range(m)]
+    return A_top + A_bot, b, [umin[i] for i in range(m)], [umax[i] for i in range(m)]
+
+
+def _start_sx(lo, hi, W0):
+    """Start point and working set: box centre, all free (cold) or at the bounds of ``sign(W0)`` (warm)."""
+    m = len(lo)
     u = [(lo[i] + hi[i]) / 2 for i in range(m)]
     if W0 is None:
-        W = [ca.SX(0.0)] * m
-    else:
-        W, u_ws = [], []
-        for i in range(m):
-            at_lo, at_hi = W0[i] < 0, W0[i] > 0
-            W.append(ca.if_else(at_lo, -1.0, 0.0) + ca.if_else(at_hi, 1.0, 0.0))
-            u_ws.append(ca.if_else(at_lo, lo[i], 0.0) + ca.if_else(at_hi, hi[i], 0.0)
-                        + ca.if_else(ca.logic_not(ca.logic_or(at_lo, at_hi)), u[i], 0.0))
-        u = u_ws
-    done = ca.SX(0.0)
-    iters = ca.SX(0.0)
-    for _ in range(n_iter):
-        u, W, done, iters = _active_set_iteration(A, b, k, lo, hi, u, W, done, iters, tol)
-    return ca.vertcat(*u), ca.vertcat(*W), iters, done
+        return u, [ca.SX(0.0)] * m
+    W, u_ws = [], []
+    for i in range(m):
+        at_lo, at_hi = W0[i] < 0, W0[i] > 0
+        W.append(ca.if_else(at_lo, -1.0, 0.0) + ca.if_else(at_hi, 1.0, 0.0))
+        u_ws.append(
+            ca.if_else(at_lo, lo[i], 0.0)
+            + ca.if_else(at_hi, hi[i], 0.0)
+            + ca.if_else(ca.logic_not(ca.logic_or(at_lo, at_hi)), u[i], 0.0)
+        )
+    return u_ws, W
 
 
-def wls_alloc_sx(B, v, umin, umax, Wv, Wu, ud, gamma, n_iter, tol=EPS, W0=None):
+def wls_alloc_sx(B, v, umin, umax, Wv, Wu, ud, gamma, n_iter, tol=EPS, W0=None, early_exit=False):
     """:func:`wls_solve_sx` without the working set: ``(u, iterations, converged)``."""
-    u, _, it, conv = wls_solve_sx(B, v, umin, umax, Wv, Wu, ud, gamma, n_iter, tol, W0)
+    u, _, it, conv = wls_solve_sx(B, v, umin, umax, Wv, Wu, ud, gamma, n_iter, tol, W0, early_exit)
     return u, it, conv
 
 
@@ -295,26 +367,36 @@ def _is_zero(e) -> bool:
     return isinstance(e, ca.SX) and e.is_zero()
 
 
-def wls_function(k: int, m: int, n_iter: int, tol=EPS, name="wls_alloc", opts=None) -> ca.Function:
-    """A stand-alone CasADi Function of :func:`wls_alloc_sx` (for tests and benchmarks).
+def wls_function(
+    k: int, m: int, n_iter: int, tol=EPS, name="wls_alloc", opts=None, early_exit=False, warm_start=False
+) -> ca.Function:
+    """A stand-alone CasADi Function of :func:`wls_solve_sx` (for tests and benchmarks).
 
     ``opts`` is passed to ``casadi.Function`` (e.g. the jit options). Inputs ``(B[k x m], v[k],
-    umin[m], umax[m], Wv[k], Wu[m], ud[m], gamma)``, outputs ``(u[m], iterations, converged)``.
+    umin[m], umax[m], Wv[k], Wu[m], ud[m], gamma)`` and, with ``warm_start``, the start working set
+    ``W0[m]``; outputs ``(u[m], iterations, converged)`` and, with ``warm_start``, the final working set
+    ``W[m]``. ``early_exit``: see :func:`wls_solve_sx`.
     """
     B = ca.SX.sym("B", k, m)
-    v = ca.SX.sym("v", k)
-    umin = ca.SX.sym("umin", m)
-    umax = ca.SX.sym("umax", m)
-    wv = ca.SX.sym("Wv", k)
-    wu = ca.SX.sym("Wu", m)
-    ud = ca.SX.sym("ud", m)
-    gamma = ca.SX.sym("gamma")
-    u, it, conv = wls_alloc_sx(B, v, umin, umax, wv, wu, ud, gamma, n_iter, tol)
-    return ca.Function(
-        name,
-        [B, v, umin, umax, wv, wu, ud, gamma],
-        [u, it, conv],
-        ["B", "v", "umin", "umax", "Wv", "Wu", "ud", "gamma"],
-        ["u", "iterations", "converged"],
-        {} if opts is None else opts,
-    )
+    syms = [B] + [ca.SX.sym(nm, n) for nm, n in (("v", k), ("umin", m), ("umax", m), ("Wv", k), ("Wu", m), ("ud", m))]
+    syms.append(ca.SX.sym("gamma"))
+    names_in = ["B", "v", "umin", "umax", "Wv", "Wu", "ud", "gamma"]
+    W0 = ca.SX.sym("W0", m) if warm_start else None
+    u, W, it, conv = wls_solve_sx(*syms, n_iter, tol, W0, early_exit)
+    outs, names_out = [u, it, conv], ["u", "iterations", "converged"]
+    if warm_start:
+        syms, names_in = [*syms, W0], [*names_in, "W0"]
+        outs, names_out = [*outs, W], [*names_out, "W"]
+    return ca.Function(name, syms, outs, names_in, names_out, {} if opts is None else opts)
+
+
+def warm_start_point(umin, umax, W):
+    """NumPy start point of a warm start from working set ``W`` (as :func:`wls_solve_sx` with ``W0``).
+
+    Returns ``(u0, W)``: ``u0`` at the lower/upper bound where ``W < 0`` / ``W > 0``, else the box centre;
+    ``W`` reduced to -1/0/+1.
+    """
+    umin, umax = np.asarray(umin, dtype=float), np.asarray(umax, dtype=float)
+    W = np.sign(np.asarray(W, dtype=float))
+    u0 = np.where(W < 0, umin, np.where(W > 0, umax, (umin + umax) / 2))
+    return u0, W

@@ -111,7 +111,7 @@ class PassiveController:
     u_trim : (n,) ndarray
         Scaling duty of G1 (default: steady duty of the hover trim).
     wls_max_iter : int
-        Active-set iterations unrolled in the allocation (default 4 per rotor).
+        Iteration cap of the allocation (default 4 per rotor).
     """
 
     def __init__(self, vehicle: Vehicle | str, params: ControllerParams | None = None):
@@ -217,7 +217,7 @@ class PassiveController:
         ones = ca.DM.ones(n)
         du, nxt["wls_w"], n_it, conv = wls_solve_sx(
             g1, dnu_tot, p.u_min - x_ref, p.u_max - x_ref, w_v, p.w_u, p.u_d * ones - x_ref, gamma,
-            self.wls_max_iter, p.wls_lambda_tol, st["wls_w"] if p.wls_warm_start else None,
+            self.wls_max_iter, p.wls_lambda_tol, st["wls_w"] if p.wls_warm_start else None, p.wls_early_exit,
         )
 
         # 3.8 command, motor model, u0 synchronisation
@@ -284,7 +284,7 @@ class PassiveController:
         = current position; lean reference model and attitude delays = current (tilt-limited) lean
         vector with zero derivatives; vertical reference 0; yaw-rate reference 0; yaw reference =
         measured yaw about the thrust axis; motor model, u0 delay and u0 filter = ``u_trim``;
-        Delta u_prev = 0.
+        Delta u_prev = 0; allocation working set ``wls_w`` empty (all free).
 
         Parameters
         ----------

@@ -79,15 +79,19 @@ class ControllerParams:
         Adaptive vertical weight of paper Eq. (28): Delta W_z,max (s^2/m), r_mid (rad/s),
         r_range (rad/s) and the constant 2.297 (~ atanh 0.98).
     wls_max_iter : int or None
-        Number of active-set iterations unrolled in the SX allocation. QCAT uses i_max = 100; the
-        default ``None`` means 4 per rotor (16 for a quadrotor), justified in
-        ``relaxhover.control.allocation`` (at most 11 were needed in all reference scenarios).
+        Iteration cap of the SX allocation. QCAT uses i_max = 100; the default ``None`` means 4 per
+        rotor (16 for a quadrotor), justified in ``relaxhover.control.allocation`` (at most 11 were
+        needed in all reference scenarios).
     wls_lambda_tol : float
         Optimality test lambda >= -tol of the active-set solver (QCAT: MATLAB eps).
     wls_warm_start : bool
         Start each allocation from the previous step's final working set (carried in the controller
         state) instead of QCAT's cold start (all free at the box centre). The optimum of the strictly
         convex box-constrained problem is unique, so both starts give the same duties up to rounding.
+    wls_early_exit : bool
+        True (default): the allocation stops at convergence (the iterations after the first are one
+        call node of nested conditionals in the SX step), so its cost follows the iterations used.
+        False: all ``wls_max_iter`` iterations are unrolled branch-free. Identical results.
     u_trim : None, float or tuple
         Duty cycle used to scale G1 (spec 3.9). ``None``: the steady duty of the vehicle's hover
         trim (see ``relaxhover.control.effectiveness``); the authors' file uses 0.2830.
@@ -138,6 +142,7 @@ class ControllerParams:
     wls_max_iter: int | None = None
     wls_lambda_tol: float = _EPS
     wls_warm_start: bool = False
+    wls_early_exit: bool = True
     u_trim: float | tuple | None = None
     eps: float = _EPS
 
@@ -173,14 +178,15 @@ class ControllerParams:
 
         for f in dataclasses.fields(self):
             name, val = f.name, getattr(self, f.name)
-            if name in ("w_v", "w_u", "u_trim", "wls_max_iter", "wls_warm_start"):
+            if name in ("w_v", "w_u", "u_trim", "wls_max_iter", "wls_warm_start", "wls_early_exit"):
                 continue
             if isinstance(val, bool) or not isinstance(val, int | float) or not math.isfinite(val):
                 fail(name, f"must be a finite number, got {val!r}")
             if val < 0 or (val == 0 and name not in ("dwz_max", "gamma_cut", "wls_lambda_tol", "u_d")):
                 fail(name, f"must be positive, got {val!r}")
-        if not isinstance(self.wls_warm_start, bool):
-            fail("wls_warm_start", f"must be true or false, got {self.wls_warm_start!r}")
+        for name in ("wls_warm_start", "wls_early_exit"):
+            if not isinstance(getattr(self, name), bool):
+                fail(name, f"must be true or false, got {getattr(self, name)!r}")
         it = self.wls_max_iter
         if it is not None and (isinstance(it, bool) or not isinstance(it, int) or it < 1):
             fail("wls_max_iter", f"must be an integer >= 1 or None, got {it!r}")
