@@ -386,11 +386,11 @@ def run_batch(
             trim = _true_trim(veh, s.param_scale)
             x0[j] = trim.state
             xc0[j] = ctrl.initial_state(trim.state, trim.duty)
-            xs0[j] = sensors.initial_state(trim.state)
             xm0[j] = metric_state0(trim.state[lay.position_ned], n_rec, ts, ranges[j], crit)
             ftime[j], fslew[j] = failure_arrays(s.failures, veh.n_rotors)
             theta[j] = pplant.theta(s.gyro_sign, s.damping, factors)
             spar[j] = sensors.parameters(s.sensors)
+            xs0[j] = sensors.initial_state(trim.state, spar[j])
             rngs.append(np.random.default_rng(s.seed))
         nn = sensors.n_noise
         zeros = {}

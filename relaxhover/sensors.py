@@ -244,11 +244,22 @@ class SensorModel:
         alpha = math.exp(-self.ts / cfg.accel_blend_s)
         return np.array([rg, cfg.gyro_noise, *cfg.gyro_bias, ra, cfg.accel_noise, alpha])
 
-    def initial_state(self, x0) -> np.ndarray:
-        """Sensor state at t = 0: the gyro buffer holds the initial true rate, the velocity error is 0."""
+    def initial_state(self, x0, par) -> np.ndarray:
+        """Sensor state at t = 0: the gyro buffer holds the reading of the initial rate (bias and range
+        applied, no noise), the velocity error is 0.
+
+        Parameters
+        ----------
+        x0 : (nx,) plant state at t = 0
+        par : (n_par,) parameters from :meth:`parameters`
+        """
         x0 = np.asarray(x0, dtype=float).reshape(-1)
-        om0 = x0[self.layout.omega_body]
-        xs = np.concatenate([np.tile(om0, self.buffer_len), np.zeros(3 if self.accel else 0)])
+        y0 = x0[self.layout.omega_body]
+        if self.bias_g:
+            y0 = y0 + par[2:5]
+        if self.clip_g:
+            y0 = np.minimum(np.maximum(y0, -par[0]), par[0])
+        xs = np.concatenate([np.tile(y0, self.buffer_len), np.zeros(3 if self.accel else 0)])
         return xs if xs.size else np.zeros(1)
 
     def gyro_sample(self, omega, par, noise):
@@ -303,7 +314,7 @@ class SensorModel:
         else:
             parts.append(x[lay.velocity_body])
         parts.append(om_m)
-        parts.append(x[6:])
+        parts.append(x[lay.omega_body.stop :])
         changed = self.clip_g or self.noise_g or self.bias_g or self.buffer_len or self.accel
         x_meas = ca.vertcat(*parts) if changed else x
         return x_meas, d_next, om_m

@@ -329,8 +329,9 @@ def run_closed_loop(
         )
         info = dict(info, compile_s=info.pop("compile_s_now"))
         theta = pplant.theta(plant.gyro_sign, None, factors)
-        state = [xc0[None], x0[None], smodel.initial_state(x0)[None]]
-        per_run = [ftime[None], fslew[None], theta[None], smodel.parameters(sens)[None]]
+        spar = smodel.parameters(sens)
+        state = [xc0[None], x0[None], smodel.initial_state(x0, spar)[None]]
+        per_run = [ftime[None], fslew[None], theta[None], spar[None]]
         nn = smodel.n_noise
         rng = np.random.default_rng(int(seed))
 
