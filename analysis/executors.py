@@ -43,10 +43,10 @@ class SerialExecutor:
     name = "serial"
     workers = 1
 
-    def __enter__(self):
+    def __enter__(self):  # noqa: D105 - context manager protocol
         return self
 
-    def __exit__(self, *exc):
+    def __exit__(self, *exc):  # noqa: D105 - closes the executor
         self.close()
 
     def close(self):
@@ -71,6 +71,7 @@ class SerialExecutor:
         return set(futures), set()
 
     def describe(self) -> dict:
+        """Kind and size of the executor, for meta.json."""
         return {"kind": self.name, "workers": 1}
 
 
@@ -94,10 +95,10 @@ class ProcessExecutor:
         self.retries = int(retries)
         self._pool = None
 
-    def __enter__(self):
+    def __enter__(self):  # noqa: D105 - context manager protocol
         return self
 
-    def __exit__(self, *exc):
+    def __exit__(self, *exc):  # noqa: D105 - closes the executor
         self.close()
 
     def _new_pool(self):
@@ -161,6 +162,7 @@ class ProcessExecutor:
         return wait(list(futures), return_when=FIRST_COMPLETED)
 
     def describe(self) -> dict:
+        """Kind and size of the executor, for meta.json."""
         return {"kind": self.name, "workers": self.workers}
 
 
@@ -203,10 +205,10 @@ class DaskExecutor:
         """Workers currently connected."""
         return len(self.client.scheduler_info().get("workers", {}))
 
-    def __enter__(self):
+    def __enter__(self):  # noqa: D105 - context manager protocol
         return self
 
-    def __exit__(self, *exc):
+    def __exit__(self, *exc):  # noqa: D105 - closes the executor
         self.close()
 
     def close(self):
@@ -243,6 +245,7 @@ class DaskExecutor:
         return done, set(futures) - done
 
     def describe(self) -> dict:
+        """Kind and size of the executor, for meta.json."""
         return {"kind": self.name, "scheduler": self.address, "workers": self.workers, "retries": self.retries}
 
 

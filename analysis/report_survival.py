@@ -63,7 +63,7 @@ class SurvivalConfig:
 
     @classmethod
     def quick(cls) -> SurvivalConfig:
-        """A small version (3 x 3 map, 6 samples, 8 s runs)."""
+        """Return a small version (3 x 3 map, 6 samples, 8 s runs)."""
         return cls(delays=(0.0, 1.0, 2.0), dampings=(0.001, FIG7_GAMMA, 0.003), samples=6, duration=8.0)
 
 

@@ -37,7 +37,7 @@ def map_axes(summary) -> tuple[str | None, str | None]:
 
 
 def map_groups(summary) -> list[dict]:
-    """The settings that tell the maps apart: one dict per map (gyro sign and controller always included)."""
+    """Return the settings that tell the maps apart: one dict per map (gyro sign and controller always set)."""
     x, y = map_axes(summary)
     others = [(n, v) for n, v in summary["grid"] if n not in (x, y)]
     groups = []
@@ -107,8 +107,10 @@ def _file_name(group: dict) -> str:
 
 
 def save_heatmaps(summary, folder) -> list[Path]:
-    """Write one heat map PNG per :func:`map_groups` entry into ``folder`` (none if neither delay nor damping
-    is varied); returns the paths."""
+    """Write one heat map PNG per :func:`map_groups` entry into ``folder``; return the paths.
+
+    Nothing is written when neither the delay nor a damping is varied.
+    """
     from relaxhover.io import atomic_write_bytes
 
     x, y = map_axes(summary)

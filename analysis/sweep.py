@@ -359,14 +359,16 @@ class SweepPlan:
 
     @property
     def n_cells(self) -> int:
+        """Number of grid cells."""
         return int(np.prod(self.shape, dtype=int))
 
     @property
     def n_runs(self) -> int:
+        """Number of runs (cells times samples)."""
         return self.n_cells * self.samples
 
     def cell_values(self, cell: int) -> dict:
-        """The varied settings of grid cell ``cell`` (name -> value)."""
+        """Return the varied settings of grid cell ``cell`` (name -> value)."""
         idx = np.unravel_index(int(cell), self.shape) if self.vary else ()
         return {name: values[i] for (name, values), i in zip(self.vary, idx, strict=True)}
 
@@ -426,7 +428,7 @@ class SweepPlan:
 
 
 def _plain(v):
-    """A value for JSON: an infinite range (no clipping) becomes ``"none"``."""
+    """Return ``v`` for JSON: an infinite range (no clipping) becomes ``"none"``."""
     return "none" if isinstance(v, float) and math.isinf(v) else v
 
 

@@ -155,7 +155,7 @@ class SweepResult:
         return cls(cols, meta, compute_summary(meta["plan"], cols))
 
     def csv_text(self) -> str:
-        """The run table as CSV (header + one row per run)."""
+        """Return the run table as CSV text (header + one row per run)."""
         buf = io.StringIO()
         w = csv.writer(buf, lineterminator="\n")
         names = list(self.columns)

@@ -102,19 +102,19 @@ class SweepContext:
 
 
 def passive_controller(vehicle, *, failed=(), gyro_sign="physical"):
-    """The passive INDI + WLS controller of the paper (failure-agnostic: ``failed`` and ``gyro_sign`` unused)."""
+    """Select the passive INDI + WLS controller of the paper (failure-agnostic: ``failed``, ``gyro_sign`` unused)."""
     return "passive"
 
 
 def lqr_controller(vehicle, *, failed=(), gyro_sign="physical"):
-    """The failure-aware LQR of :mod:`relaxhover.control.lqr` holding the relaxed hover of ``failed``."""
+    """Build the failure-aware LQR of :mod:`relaxhover.control.lqr` holding the relaxed hover of ``failed``."""
     from relaxhover.control import LqrController
 
     return LqrController(vehicle=vehicle, failed=tuple(failed), gyro_sign=gyro_sign)
 
 
 def controller_factory(name: str):
-    """The controller factory registered as ``name`` in :data:`analysis.sweep.CONTROLLERS`."""
+    """Return the controller factory registered as ``name`` in :data:`analysis.sweep.CONTROLLERS`."""
     from .sweep import CONTROLLERS
 
     if name not in CONTROLLERS:
@@ -168,7 +168,7 @@ def param_scale(factors: dict) -> dict:
 
 
 def run_specs(ctx: SweepContext, points) -> list:
-    """The :class:`relaxhover.batch.RunSpec` of every point."""
+    """Return the :class:`relaxhover.batch.RunSpec` of every point."""
     from relaxhover.batch import RunSpec
     from relaxhover.failures import MotorFailure
 

@@ -25,6 +25,7 @@ example: relaxhover sweep --vary delay=0:2:9 --vary damping=0.001:0.003:5 --samp
 
 
 def register(sub):
+    """Add the ``sweep`` subcommand to the subparsers ``sub``."""
     import argparse
 
     p = sub.add_parser(
@@ -93,6 +94,7 @@ def _int(text, option, minimum):
 
 
 def run(args) -> int:
+    """Run ``relaxhover sweep`` (InputError before any work on bad input); returns the exit code."""
     from analysis.executors import make_executor
     from analysis.sweep import make_plan
     from analysis.sweep_results import run_sweep
