@@ -160,6 +160,9 @@ def plot_montecarlo(result, ax=None):
         x = np.arange(order.size) / max(order.size - 1, 1)
         ax.plot(x, loss[order], "-", color=color, lw=1, label=f"{sign}: {int((~lost).sum())}/{lost.size} survived")
         ax.plot(x[lost[order]], loss[order][lost[order]], "x", color=color)
+    limit = result.meta["plan"]["criteria"]["max_altitude_loss_m"]
+    ax.axhline(limit, color="r", lw=0.8, ls="--")
+    ax.text(0.0, limit * 1.1, f"lost above {limit:g} m", color="r", fontsize=8)
     ax.set_yscale("log")
     ax.set_xlabel("fraction of runs (sorted by altitude loss)")
     ax.set_ylabel("max altitude loss [m]")
