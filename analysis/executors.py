@@ -104,6 +104,15 @@ class ProcessExecutor:
     def _new_pool(self):
         return ProcessPoolExecutor(max_workers=self.workers, mp_context=get_context("spawn"))
 
+    def terminate(self):
+        """Stop the worker processes now (running tasks are lost), e.g. after Ctrl-C."""
+        if self._pool is not None:
+            procs = list((getattr(self._pool, "_processes", None) or {}).values())
+            self._pool.shutdown(wait=False, cancel_futures=True)
+            for p in procs:
+                p.terminate()
+            self._pool = None
+
     def close(self):
         """Shut the pool down (pending tasks are cancelled)."""
         if self._pool is not None:
@@ -135,6 +144,9 @@ class ProcessExecutor:
                             continue
                         todo.discard(futures[fut])
                         yield futures[fut], res
+            except KeyboardInterrupt:
+                self.terminate()
+                raise
             except BaseException:
                 for fut in pending:
                     fut.cancel()

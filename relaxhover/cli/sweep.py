@@ -9,17 +9,18 @@ __all__ = ["register", "run"]
 
 _HELP = """Closed-loop survivability sweep of the successive triple failure of the paper's Fig. 7: motors 2
 and 4 fail abruptly at 1 s, motor 3 DELAY seconds later (base 1 s), rotational damping Gamma (base 0.0019
-N m s/rad, all axes). Every grid cell (the Cartesian product of the --vary dimensions) runs --samples
-Monte-Carlo samples whose plant parameters are perturbed by --uncertainty (the controller keeps the nominal
-model); per-run seeds derive from --seed, so a sweep is reproducible wherever it runs. Writes DIR/sweep.npz
-(+ sweep.meta.json), DIR/sweep.csv (one row per run), DIR/summary.json (survival probability with its 95 %%
+N m s/rad, all axes), the controller seeing the body rates through a gyro that clips at 2000 deg/s
+(--set gyro_range=none: ideal gyro). Every grid cell (the Cartesian product of the --vary
+dimensions) runs --samples Monte-Carlo samples whose plant parameters are perturbed by
+--uncertainty (the controller keeps the nominal model); per-run seeds derive from --seed, so a sweep is reproducible wherever it runs. Writes DIR/sweep.npz
+(+ sweep.meta.json), DIR/sweep.csv (one row per run), DIR/summary.json (survival probability with its 95 %
 Wilson interval and altitude-loss quantiles per cell) and heat maps DIR/survival_<sign>_<controller>.png."""
 
 _EPILOG = """dimensions for --vary and --set: delay (s), damping, damping_x, damping_y, damping_z (N m s/rad),
 gyro_sign (physical, paper), controller (passive), gyro_range (deg/s or none), gyro_noise (rad/s),
-gyro_bias (rad/s), gyro_delay (s), accel_range (m/s^2 or none), accel_noise (m/s^2).
+gyro_bias (rad/s), gyro_delay (s), accel_range (g or none), accel_noise (m/s^2).
 --uncertainty parameters (relative standard deviation, normal truncated at 3 sigma): mass, inertia,
-k, d, rotor_inertia, torque_constant, resistance.
+k, d, rotor_inertia, torque_constant, resistance, battery_voltage.
 example: relaxhover sweep --vary delay=0:2:9 --vary damping=0.001:0.003:5 --samples 50
          --uncertainty mass=5%,inertia=10% --gyro-sign both --out DIR"""
 
@@ -66,7 +67,9 @@ def register(sub):
     p.add_argument("--seed", default="0", metavar="S", help="master seed (default 0)")
     p.add_argument("--duration", default="10", metavar="S", help="run length in s (default 10)")
     p.add_argument("--plant-rate", default="1200", metavar="HZ", help="Heun rate, Hz (default 1200)")
-    p.add_argument("--jit", action="store_true", help="compile the closed loop with gcc (cached)")
+    p.add_argument(
+        "--jit", action="store_true", help="compile the closed loop with gcc (cached; much faster for large sweeps)"
+    )
     p.add_argument("--chunk-size", default="8", metavar="N", help="runs per task (default 8)")
     p.add_argument("--workers", default=None, metavar="N", help="local worker processes (default: CPU count)")
     p.add_argument("--scheduler", default=None, metavar="ADDR", help="run on a Dask cluster, e.g. tcp://HOST:8786")
