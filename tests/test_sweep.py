@@ -341,3 +341,10 @@ def test_progress_log_lines_and_fallback_without_tqdm(monkeypatch):
     got = []
     Progress(2, got.append).update(2, 1)
     assert got and "1 lost" in got[0]
+
+
+def test_cli_help_lists_every_dimension_and_parameter():
+    from relaxhover.cli.sweep import _EPILOG
+
+    for name in list(DIMENSIONS) + list(UNCERTAIN_PARAMETERS):
+        assert name in _EPILOG
