@@ -157,7 +157,7 @@ def test_submit_and_wait_first_for_task_graphs(cluster):
 def test_cli_sweep_on_the_cluster_equals_local(cluster, tmp_path, capsys):
     from relaxhover.cli import main
 
-    argv = ["sweep", "--vary", "delay=0.3,0.7", "--duration", "2.8", "--chunk-size", "1", "--json"]
+    argv = ["sweep", "--vary", "delay=0.3,0.7", "--duration", "2.8", "--chunk-size", "1", "--json", "--no-jit"]
     assert main([*argv, "--workers", "1", "--out", str(tmp_path / "a")]) == 0
     local = capsys.readouterr().out
     assert main([*argv, "--scheduler", cluster.scheduler_address, "--out", str(tmp_path / "b")]) == 0

@@ -69,7 +69,11 @@ def register(sub):
     p.add_argument("--duration", default="10", metavar="S", help="run length in s (default 10)")
     p.add_argument("--plant-rate", default="1200", metavar="HZ", help="Heun rate, Hz (default 1200)")
     p.add_argument(
-        "--jit", action="store_true", help="compile the closed loop with gcc (cached; much faster for large sweeps)"
+        "--jit",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="compile the closed loop with gcc, cached on disk (default; about 20x faster than the CasADi VM "
+        "after a one-time compile per sensor structure; VM fallback with a warning without gcc)",
     )
     p.add_argument("--chunk-size", default="8", metavar="N", help="runs per task (default 8)")
     p.add_argument("--workers", default=None, metavar="N", help="local worker processes (default: CPU count)")
