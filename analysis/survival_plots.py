@@ -102,7 +102,11 @@ def plot_survival_map(summary, group: dict | None = None, ax=None):
 
 def _file_name(group: dict) -> str:
     parts = [str(group["gyro_sign"]), str(group["controller"])]
-    parts += [f"{k}={_fmt(v)}" for k, v in group.items() if k not in ("gyro_sign", "controller")]
+    parts += [
+        f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}"
+        for k, v in group.items()
+        if k not in ("gyro_sign", "controller")
+    ]
     return "survival_" + "_".join(p.replace("/", "-") for p in parts) + ".png"
 
 

@@ -343,8 +343,54 @@ def test_progress_log_lines_and_fallback_without_tqdm(monkeypatch):
     assert got and "1 lost" in got[0]
 
 
-def test_cli_help_lists_every_dimension_and_parameter():
-    from relaxhover.cli.sweep import _EPILOG
-
+def test_cli_help_lists_every_dimension_and_parameter(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["sweep", "--help"])
+    assert exc.value.code == 0
+    text = capsys.readouterr().out
     for name in list(DIMENSIONS) + list(UNCERTAIN_PARAMETERS):
-        assert name in _EPILOG
+        assert name in text
+
+
+def test_heat_map_groups_files_and_axes(tmp_path):
+    import matplotlib.pyplot as plt
+
+    from analysis.survival_plots import map_axes, map_groups, plot_survival_map, save_heatmaps
+
+    summary = {
+        "grid": [["gyro_range", [2000.0, "none"]], ["damping_y", [0.001, 0.002]], ["delay", [0.0, 1.0, 2.0]]],
+        "base": {"gyro_sign": "paper", "controller": "passive"},
+        "cells": [],
+    }
+    k = 0
+    for rng in (2000.0, "none"):
+        for g in (0.001, 0.002):
+            for d in (0.0, 1.0, 2.0):
+                s = k % 3
+                summary["cells"].append(
+                    {
+                        "params": {"gyro_range": rng, "damping_y": g, "delay": d},
+                        "runs": 2,
+                        "survived": min(s, 2),
+                        "survival_probability": min(s, 2) / 2,
+                        "wilson95": [0.0, 1.0],
+                    }
+                )
+                k += 1
+    assert map_axes(summary) == ("delay", "damping_y")
+    groups = map_groups(summary)
+    assert groups == [
+        {"gyro_sign": "paper", "controller": "passive", "gyro_range": 2000.0},
+        {"gyro_sign": "paper", "controller": "passive", "gyro_range": "none"},
+    ]
+    fig, ax = plt.subplots()
+    assert plot_survival_map(summary, groups[1], ax=ax) is ax
+    img = ax.images[0].get_array()
+    assert img.shape == (2, 3)  # damping rows x delay columns
+    assert_array_equal(img[0], [c["survival_probability"] for c in summary["cells"][6:9]])
+    plt.close(fig)
+    paths = save_heatmaps(summary, tmp_path)
+    assert [p.name for p in paths] == [
+        "survival_paper_passive_gyro_range=2000.png",
+        "survival_paper_passive_gyro_range=none.png",
+    ]
