@@ -485,8 +485,22 @@ class ParametricPlant:
         force = -(f_k * ca.sum1(ca.DM(veh.rotors.thrust_coefficient) * w**2)) * E_Z
         return force / (veh.mass * f_m)
 
+    #: rad/s: rotor speeds below this are set to 0 after a step (see :meth:`heun_expr`).
+    rotor_speed_floor = 1e-100
+
     def heun_expr(self, x, u, theta, h: float):
-        """One explicit Heun (ode2) step of ``h`` seconds as an expression (input held)."""
+        """One explicit Heun (ode2) step of ``h`` seconds as an expression (input held).
+
+        A failed rotor spins down exponentially; its speed would underflow into subnormal numbers after
+        about ten seconds and stay there (a subnormal times a factor close to 1 rounds to itself), which
+        slows every floating-point operation that touches it. Speeds below :attr:`rotor_speed_floor`
+        (physically zero) are therefore set to exactly 0. Their thrust and torque (below 1e-200 N) vanish
+        against those of the working rotors in double precision, so the other states are unchanged.
+        """
         k1 = self.xdot(x, u, theta)
         k2 = self.xdot(x + h * k1, u, theta)
-        return x + 0.5 * h * (k1 + k2)
+        xn = x + 0.5 * h * (k1 + k2)
+        lay = self.layout
+        w = xn[lay.rotor_speed]
+        w = ca.if_else(ca.fabs(w) < self.rotor_speed_floor, 0.0, w)
+        return ca.vertcat(xn[: lay.rotor_speed.start], w)

@@ -181,3 +181,23 @@ def test_sensor_input_errors():
     for bad in ("gyro", "mag=1", "gyro=1,gyro=2", "accel=-1"):
         with pytest.raises(InputError):
             parse_sensor_noise(bad)
+
+
+def test_stopped_rotor_speed_floor_keeps_the_other_states_bitwise(minnie):
+    """Long after a failure the rotor speed of the sensor-free step Function underflows into subnormal
+    numbers; the loop sets speeds below 1e-100 rad/s to 0. Every other state and the controller output stay
+    bit-identical (the removed thrust, < 1e-200 N, vanishes against the working rotors)."""
+    from relaxhover.control import PassiveController
+
+    veh = minnie.with_damping(0.0019)
+    plant = Plant(veh, gyro_sign="paper")
+    ctrl = PassiveController(veh)
+    kw = dict(duration=25.0, failures=["2@1", "4@1", "3@2"])
+    new = run_closed_loop(plant, ctrl, **kw)
+    old = run_closed_loop(plant, ctrl, step_function=build_step_function(plant, ctrl, 3), **kw)
+    for key in ("velocity_body", "omega_body", "quaternion_bg", "position_ned", "duty_command", "controller_diag"):
+        np.testing.assert_array_equal(getattr(new, key), getattr(old, key), err_msg=key)
+    differ = new.motor_speed != old.motor_speed
+    assert differ.any() and np.max(np.abs(old.motor_speed[differ])) < 1e-100
+    assert np.all(new.motor_speed[-1, 1:] == 0.0)
+    assert 0 < np.max(old.motor_speed[-1, 1:]) < np.finfo(float).tiny  # subnormal in the old loop
