@@ -16,8 +16,15 @@ from analysis.sweep_results import run_sweep
 from relaxhover.errors import InputError
 
 
-def _work(i, sleep_s, log_dir=None, crash_first=False):
-    """A deterministic float computation of task ``i``; logs each attempt as ``<i>-<pid>-<n>`` in ``log_dir``."""
+def _work(i, sleep_s, log_dir=None, crash_first=False, wait_for=None):
+    """A deterministic float computation of task ``i``; logs each attempt as ``<i>-<pid>-<n>`` in ``log_dir``.
+
+    ``wait_for``: ``(folder, pattern)`` of a file to wait for (up to 60 s) before computing.
+    """
+    if wait_for is not None:
+        t_end = time.monotonic() + 60.0
+        while not list(Path(wait_for[0]).glob(wait_for[1])) and time.monotonic() < t_end:
+            time.sleep(0.02)
     if log_dir is not None:
         d = Path(log_dir)
         n = len(list(d.glob(f"{i}-*")))
@@ -41,14 +48,18 @@ def _same(a, b):
         assert_array_equal(u, v)
 
 
-def test_serial_and_process_pool_give_task_order():
+def test_serial_and_process_pool_give_task_order(tmp_path):
     ref = run_tasks(_work, _args(6), SerialExecutor())
     order = []
+    # task 0 waits until task 5 has started (logged its attempt): the other worker runs tasks 1-5 meanwhile,
+    # so task 1 finishes first; the result list is still in task order
+    args = [(0, 0.0, None, False, (str(tmp_path), "5-*"))] + [(i, 0.0) for i in range(1, 5)]
+    args.append((5, 0.0, str(tmp_path)))
     with ProcessExecutor(2) as ex:
-        # task 0 sleeps longest: it finishes after later tasks, the result list is still in task order
-        got = run_tasks(_work, _args(6, sleep=(1.0, 0.0, 0.0)), ex, on_result=lambda i, *_: order.append(i))
+        got = run_tasks(_work, args, ex, on_result=lambda i, *_: order.append(i))
     _same(ref, got)
-    assert sorted(order) == list(range(6)) and order != list(range(6))
+    assert sorted(order) == list(range(6))
+    assert order.index(1) < order.index(0)
 
 
 def test_process_pool_rebuilt_after_a_worker_dies(tmp_path):
