@@ -106,29 +106,36 @@ def test_dask_results_in_task_order(cluster):
 def test_dask_killed_worker_task_is_retried(cluster, tmp_path):
     distributed = pytest.importorskip("distributed")
     ref = run_tasks(_work, _args(6), SerialExecutor())
-    killed = {}
-    with distributed.Client(cluster.scheduler_address, set_as_default=False) as client:
-        pids = client.run(os.getpid)  # worker address -> pid
+    killed, finished = {}, set()
 
-        def kill_busy_worker(i, res, n_done, n_total):
+    def attempts():
+        out = {}
+        for f in tmp_path.iterdir():
+            i, pid, _ = f.name.split("-")
+            out.setdefault(int(i), []).append(int(pid))
+        return out
+
+    with distributed.Client(cluster.scheduler_address, set_as_default=False) as client:
+        pids = set(client.run(os.getpid).values())
+
+        def kill_a_running_task(i, res, n_done, n_total):
+            # SIGKILL the worker process of a task that has started (logged its attempt) and not finished
+            finished.add(i)
             if killed:
                 return
-            busy = {w: keys for w, keys in client.processing().items() if keys}
-            addr = sorted(busy)[0]
-            killed.update(addr=addr, pid=pids[addr], keys=list(busy[addr]))
-            os.kill(pids[addr], signal.SIGKILL)
+            running = [(t, p[-1]) for t, p in sorted(attempts().items()) if t not in finished and p[-1] in pids]
+            if running:
+                killed.update(task=running[0][0], pid=running[0][1])
+                os.kill(killed["pid"], signal.SIGKILL)
 
         ex = DaskExecutor(client, retries=2)
-        got = run_tasks(_work, _args(6, sleep=(1.5,), log_dir=str(tmp_path)), ex, on_result=kill_busy_worker)
+        got = run_tasks(_work, _args(6, sleep=(1.5,), log_dir=str(tmp_path)), ex, on_result=kill_a_running_task)
         client.wait_for_workers(2, timeout=60)  # the nanny restarts the killed worker
     _same(ref, got)
-    attempts = {}
-    for f in tmp_path.iterdir():
-        i, pid, _ = f.name.split("-")
-        attempts.setdefault(int(i), []).append(int(pid))
-    retried = [i for i, p in attempts.items() if killed["pid"] in p and len(p) > 1]
-    # the task running on the killed worker started there and finished on another worker
-    assert killed["keys"] and retried, (killed, attempts)
+    # the task that was running on the killed worker was run again on another worker process
+    assert killed, attempts()
+    pids_of_task = attempts()[killed["task"]]
+    assert killed["pid"] in pids_of_task and len(set(pids_of_task)) == 2, (killed, attempts())
 
 
 _TINY = {"vary": ["delay=0.3,0.7", "damping=0.0016,0.0022"], "duration": 2.8, "chunk_size": 1}
