@@ -510,6 +510,10 @@ def make_plan(
             f"--duration {dur:g} s leaves less than 1 s after the last third failure (t = {t1 + max(delays):g} s)"
         )
     rate = _number(plant_rate, "--plant-rate")
+    from relaxhover.control.params import ControllerParams
+    from relaxhover.simulate import substeps_for
+
+    substeps_for(rate, ControllerParams().ts)  # an integer multiple of the controller rate, else InputError
     noisy = b["gyro_noise"] > 0 or b["accel_noise"] > 0 or any(n.endswith("_noise") for n, _ in grid)
     if samples > 1 and not unc and not noisy:
         raise InputError("--samples > 1 repeats the same run: give --uncertainty or sensor noise")

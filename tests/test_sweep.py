@@ -202,6 +202,7 @@ def test_plan_indexing_and_chunks():
         {"seed": -1},
         {"chunk_size": 0},
         {"duration": 2.5},
+        {"plant_rate": 1000},
         {"base": {"nope": 1}},
         {"base": {"damping": -1}},
         {"vary": ["gyro_noise=0,-0.1"]},
