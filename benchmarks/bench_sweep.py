@@ -86,8 +86,8 @@ def main():
     build_b += time.perf_counter() - t0
     trim = hover_trim(veh)
     xc0 = ctrl.initial_state(trim.state, trim.duty)
-    # damping is a constant of the old step Function: "before" runs all use Gamma = 1e-3 (same cost)
-    nb = min(args.before_runs, len(specs))
+    # the first runs of the grid all have Gamma = 1e-3 and the paper sign, the constants of the old step
+    nb = min(args.before_runs, len(specs), 25)
     c0, t0 = time.process_time(), time.perf_counter()
     for s in specs[:nb]:
         run, n_pad = runs_b[s.gyro_sign]
@@ -108,6 +108,15 @@ def main():
     res = run_batch(veh, specs, duration=dur, jit=jit, cache_dir=cache, threads=args.threads)
     wall_a = time.perf_counter() - t0
     tm = res.meta["timing"]
+
+    same = run_batch(veh, specs[:nb], duration=dur, jit=jit, cache_dir=cache, threads=1)
+    same_cpu = same.meta["timing"]["cpu_s"]
+    same_wall = same.meta["timing"]["run_s"]
+    check = run_batch(veh, specs[:: max(1, len(specs) // 20)], duration=dur, jit=jit, cache_dir=cache, threads=1)
+    sub = res.lost[:: max(1, len(specs) // 20)]
+    bitwise = np.array_equal(check.lost, sub) and np.array_equal(
+        check.max_altitude_loss, res.max_altitude_loss[:: max(1, len(specs) // 20)]
+    )
 
     # ---- single run: whole-run call vs chunked run_closed_loop
     plant = Plant(veh.with_damping(0.0019), gyro_sign="paper")
@@ -130,6 +139,8 @@ def main():
     rows = [
         (f"{len(specs)} runs, wall [s] (compile excluded)", wall_b, wall_a),
         (f"{len(specs)} runs, CPU [s] (all threads)", cpu_b, tm["cpu_s"]),
+        (f"the same {nb} runs, 1 thread, CPU [s]", cpu_b / len(specs) * nb, same_cpu),
+        (f"the same {nb} runs, 1 thread, wall [s]", wall_b / len(specs) * nb, same_wall),
         ("runs per second (wall)", len(specs) / wall_b, len(specs) / wall_a),
         ("aggregate real-time factor (wall)", sim / wall_b, sim / wall_a),
         (f"single run {dur:g} s, x real time (wall, best of 3)", dur / best_b, dur / best_a),
@@ -141,6 +152,8 @@ def main():
     print()
     print(f"after: build {tm['build_s']:.2f} s, CasADi calls {tm['run_s']:.2f} s, groups {tm['groups']}, "
           f"lost {int(res.lost.sum())} of {len(res)}")  # fmt: skip
+    print(f"runs of the batch recomputed alone (1 thread, every {max(1, len(specs) // 20)}th): "
+          f"{'bit-identical' if bitwise else 'DIFFERENT'}")  # fmt: skip
     print(f"compile (gcc, excluded above): before {compile_b:.1f} s, after {compile_a:.1f} s; "
           f"before build (whole-run unrolling) {build_b:.2f} s")  # fmt: skip
     ok_batch = "met" if wall_a < 10 else "NOT met"
