@@ -152,7 +152,7 @@ def main():
     print()
     print(f"after: build {tm['build_s']:.2f} s, CasADi calls {tm['run_s']:.2f} s, groups {tm['groups']}, "
           f"lost {int(res.lost.sum())} of {len(res)}")  # fmt: skip
-    print(f"runs of the batch recomputed alone (1 thread, every {max(1, len(specs) // 20)}th): "
+    print(f"every {max(1, len(specs) // 20)}th run recomputed in a batch of 20 (1 thread): "
           f"{'bit-identical' if bitwise else 'DIFFERENT'}")  # fmt: skip
     print(f"compile (gcc, excluded above): before {compile_b:.1f} s, after {compile_a:.1f} s; "
           f"before build (whole-run unrolling) {build_b:.2f} s")  # fmt: skip
