@@ -253,14 +253,14 @@ def main():
         kw = dict(duration=args.duration, failures=sc.failures, step_function=step, cache_dir=cache)
         r_vm = run_closed_loop(plant, ctrl, **kw)
         t_vm = min(run_closed_loop(plant, ctrl, **kw).meta["timing"]["run_s"] for _ in range(args.repeats))
-        t_jit = c_s = float("nan")
+        t_jit = cpu_jit = c_s = float("nan")
         r = r_vm
         if jit:
             r = run_closed_loop(plant, ctrl, jit=True, **kw)
             c_s = r.meta["timing"]["compile_s"]
-            t_jit = min(
-                run_closed_loop(plant, ctrl, jit=True, **kw).meta["timing"]["run_s"] for _ in range(args.repeats)
-            )
+            timings = [run_closed_loop(plant, ctrl, jit=True, **kw).meta["timing"] for _ in range(args.repeats)]
+            t_jit = min(tm["run_s"] for tm in timings)
+            cpu_jit = min(tm.get("cpu_s", np.nan) for tm in timings)
         n = r.t.size
         ref = r if ref is None else ref
         dev = max(
@@ -274,6 +274,7 @@ def main():
             t_vm / n * 1e6,
             t_jit / n * 1e6,
             args.duration / t_jit,
+            args.duration / cpu_jit,
             c_s,
             it.mean(),
             it.max(),
@@ -287,7 +288,8 @@ def main():
         ("closed-loop step SX instructions", "{:>18.0f}"),
         ("VM us per controller step", "{:>18.2f}"),
         ("jit us per controller step", "{:>18.3f}"),
-        ("jit x real time", "{:>18.0f}"),
+        ("jit x real time (wall)", "{:>18.0f}"),
+        ("jit x real time (CPU time)", "{:>18.0f}"),
         ("gcc compile [s]", "{:>18.1f}"),
         ("WLS iterations, mean", "{:>18.2f}"),
         ("WLS iterations, max", "{:>18.0f}"),

@@ -291,7 +291,7 @@ def _scenario_allocations(gyro_sign, failures, duration, damping=0.0019, params=
             du=np.array([diag[names.index(f"du_{i}"), k] for i in (1, 2, 3, 4)]),
             iterations=diag[names.index("wls_iterations"), k],
             converged=diag[names.index("wls_converged"), k],
-            W0=xcs[c.layout["wls_w"], k],
+            W0=xcs[c.layout["wls_w"], k] if "wls_w" in c.layout else None,
         ))
     return out, c.wls_max_iter
 

@@ -217,8 +217,11 @@ def _active_set_iteration(A, b, k, lo, hi, u, W, done, iters, tol):
     dist = []
     for i in range(m):
         moving = ca.logic_and(free[i], ca.logic_or(neg_p[i], p[i] > 0))
+        still = ca.logic_not(moving)
         to_bound = _sel(neg_p[i], pos_p[i], lo[i] - u[i], hi[i] - u[i])
-        dist.append(_sel(moving, ca.logic_not(moving), to_bound / p[i], 1.0))
+        # p_i + 0 = p_i where the variable moves; 1 where it does not (p_i = 0 there): the discarded quotient
+        # stays finite, so that derivatives (0 * d(quotient) in the select) stay finite too
+        dist.append(_sel(moving, still, to_bound / (p[i] + still), 1.0))
     alpha, blk = _argmin_onehot(dist)
     u_inf, W_inf = [], []
     for i in range(m):

@@ -54,8 +54,8 @@ _M_NAMES = [f"m{i}{j}" for i in range(1, 4) for j in range(1, 4)]
 _SENSOR_NAMES = ["p", "q", "r", "vn", "ve", "vd", "sn", "se", "sd", *_M_NAMES]
 
 
-def _blocks(n: int):
-    """(name, size, element names) of the controller state, in storage order."""
+def _blocks(n: int, warm_start: bool = False):
+    """(name, size, element names) of the controller state, in storage order (``wls_w``: warm start only)."""
     xyz = ["x", "y", "z"]
     ref9 = [f"{a}_{c}" for a in ("s", "v", "a") for c in xyz]
     att9 = [f"{a}_{c}" for a in ("n", "nd", "ndd") for c in xyz]
@@ -82,8 +82,7 @@ def _blocks(n: int):
         ("u0_y", n, mot),
         ("u0_yd", n, mot),
         ("du_prev", n, mot),
-        ("wls_w", n, mot),
-    ]
+    ] + ([("wls_w", n, mot)] if warm_start else [])
 
 
 class PassiveController:
@@ -132,7 +131,7 @@ class PassiveController:
         self.layout = {}
         self.state_names = []
         offset = 0
-        for name, size, elems in _blocks(self.n):
+        for name, size, elems in _blocks(self.n, self.params.wls_warm_start):
             self.layout[name] = slice(offset, offset + size)
             self.state_names += [f"{name}.{e}" if e else name for e in elems]
             offset += size
@@ -215,10 +214,12 @@ class PassiveController:
         gamma = p.gamma * (1.0 - p.gamma_cut * clip((0.2 - thr01) / 0.1, 0.0, 1.0))
         w_v = ca.vertcat(p.w_v[0], p.w_v[1], p.w_v[2], p.w_v[3] + dwz)
         ones = ca.DM.ones(n)
-        du, nxt["wls_w"], n_it, conv = wls_solve_sx(
+        du, w_set, n_it, conv = wls_solve_sx(
             g1, dnu_tot, p.u_min - x_ref, p.u_max - x_ref, w_v, p.w_u, p.u_d * ones - x_ref, gamma,
             self.wls_max_iter, p.wls_lambda_tol, st["wls_w"] if p.wls_warm_start else None, p.wls_early_exit,
         )
+        if p.wls_warm_start:
+            nxt["wls_w"] = w_set  # the final working set starts the next allocation
 
         # 3.8 command, motor model, u0 synchronisation
         u_cmd = duty_command(p, du, u0_output(st))
@@ -284,7 +285,7 @@ class PassiveController:
         = current position; lean reference model and attitude delays = current (tilt-limited) lean
         vector with zero derivatives; vertical reference 0; yaw-rate reference 0; yaw reference =
         measured yaw about the thrust axis; motor model, u0 delay and u0 filter = ``u_trim``;
-        Delta u_prev = 0; allocation working set ``wls_w`` empty (all free).
+        Delta u_prev = 0; with ``wls_warm_start``, the allocation working set ``wls_w`` empty (all free).
 
         Parameters
         ----------
