@@ -514,6 +514,7 @@ def make_plan(
     from relaxhover.simulate import substeps_for
 
     substeps_for(rate, ControllerParams().ts)  # an integer multiple of the controller rate, else InputError
+    _check_sensors(b, grid, rate)
     noisy = b["gyro_noise"] > 0 or b["accel_noise"] > 0 or any(n.endswith("_noise") for n, _ in grid)
     if samples > 1 and not unc and not noisy:
         raise InputError("--samples > 1 repeats the same run: give --uncertainty or sensor noise")
@@ -533,7 +534,13 @@ def make_plan(
     )
 
 
-def iter_cells(plan: SweepPlan):
-    """Yield ``(cell, values)`` for every grid cell in index order."""
-    for cell, combo in enumerate(itertools.product(*[v for _, v in plan.vary])):
-        yield cell, dict(zip([n for n, _ in plan.vary], combo, strict=True))
+def _check_sensors(base: dict, grid: list, plant_rate: float):
+    """Build the sensor configuration of every combination of sensor settings (InputError before any work)."""
+    from .sweep_run import sensor_config
+
+    g = dict(grid)
+    names = [n for n in SENSOR_DIMENSIONS if n in g]
+    for combo in itertools.product(*[g[n] for n in names]):
+        params = dict(base)
+        params.update(zip(names, combo, strict=True))
+        sensor_config(params).structure(plant_rate)

@@ -203,6 +203,8 @@ def test_plan_indexing_and_chunks():
         {"chunk_size": 0},
         {"duration": 2.5},
         {"plant_rate": 1000},
+        {"vary": ["gyro_delay=0,0.0003"]},
+        {"base": {"gyro_delay": 0.001}},
         {"base": {"nope": 1}},
         {"base": {"damping": -1}},
         {"vary": ["gyro_noise=0,-0.1"]},
