@@ -215,6 +215,8 @@ def survival_section(out, vehicle="minnie", *, quick=False, config=None, executo
     """
     import matplotlib.pyplot as plt
 
+    from relaxhover.io import atomic_write_text
+
     from .executors import make_executor
     from .sweep_results import SweepResult, run_sweep
 
@@ -235,7 +237,7 @@ def survival_section(out, vehicle="minnie", *, quick=False, config=None, executo
                 executor = make_executor()
             mode = "off" if progress is None else progress
             results[name] = run_sweep(plan, executor=executor, out=folder, progress=mode)
-            key_file.write_text(key + "\n")
+            atomic_write_text(key_file, key + "\n")
             computed[name] = True
     finally:
         if own and executor is not None:
