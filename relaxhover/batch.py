@@ -93,6 +93,7 @@ class RunSpec:
     controller: object = "passive"
 
     def __post_init__(self):
+        """Parse and validate the fields (InputError on bad input)."""
         fails = tuple(parse_failure(f) if isinstance(f, str) else f for f in self.failures)
         object.__setattr__(self, "failures", fails)
         if self.damping is not None:
@@ -157,6 +158,7 @@ class BatchResult:
     meta: dict = field(default_factory=dict)
 
     def __len__(self) -> int:
+        """Return the number of runs."""
         return int(self.lost.shape[0])
 
     def summary(self, i: int) -> dict:
@@ -228,8 +230,10 @@ _TRIMS: OrderedDict = OrderedDict()
 
 
 def passive_controller(vehicle, params=None):
-    """The passive controller of ``vehicle`` (cached in-process per vehicle and parameters; damping is not
-    used by the controller, so runs with any damping share it)."""
+    """Return the passive controller of ``vehicle``, cached in-process per vehicle and parameters.
+
+    The controller does not use the damping, so runs with any damping share it.
+    """
     from .control import PassiveController
 
     vdict = vehicle.to_dict()

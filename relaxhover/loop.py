@@ -69,7 +69,7 @@ METRICS_LAYOUT = (4, (4, 5), (6, 7, 8, 9))
 
 
 def substeps_for(plant_rate: float, ts: float) -> int:
-    """Number of plant Heun steps per controller step; ``plant_rate * ts`` must be a positive integer."""
+    """Return the plant Heun steps per controller step; ``plant_rate * ts`` must be a positive integer."""
     try:
         rate = float(plant_rate)
     except (TypeError, ValueError):
@@ -83,7 +83,7 @@ def substeps_for(plant_rate: float, ts: float) -> int:
 
 
 def build_step_function(plant: Plant, controller, substeps: int) -> ca.Function:
-    """The per-controller-step SX Function of the closed loop.
+    """Build the per-controller-step SX Function of the closed loop.
 
     ``cl_step(xc[nxc], x[nx], t, sticks[4], fail_time[n], fail_slew[n])
     -> (xc_next, x_next, x_k, u_cmd, u_applied, factor, diag)``
@@ -149,7 +149,7 @@ def build_run_function(step: ca.Function, n_steps: int, chunk: int = 64) -> tupl
 
 
 def build_loop_step(plant: ParametricPlant, controller, substeps: int, sensors: SensorModel, records="full"):
-    """The closed-loop step Function (signature in the module docstring).
+    """Build the closed-loop step Function (signature in the module docstring).
 
     Parameters
     ----------
@@ -435,7 +435,7 @@ _RUNNERS_SIZE = 8
 def get_runner(
     vehicle, controller, substeps, sensor_structure, *, records="full", jit=False, cache_dir=None, chunk=DEFAULT_CHUNK
 ):
-    """Cached ``(ChunkRunner, SensorModel, ParametricPlant, info)`` for one configuration.
+    """Return the cached ``(ChunkRunner, SensorModel, ParametricPlant, info)`` of one configuration.
 
     The key is the nominal vehicle (without its damping, a numeric input), the controller object, the plant
     substeps, the sensor structure, the record kind, jit and the chunk size; never the duration.

@@ -213,8 +213,16 @@ class StreamingSummary:
         self._frozen_tail: dict = {}
 
     def update(self, position, omega, velocity_ned_z, thrust_axis_z, converged):
-        """Add the next samples: position (R, K, 3) m NED, omega (R, K, 3) rad/s, velocity_ned_z (R, K)
-        m/s, thrust_axis_z (R, K) (NED z of the thrust axis), converged (R, K) WLS flag."""
+        """Add the next samples of every run.
+
+        Parameters
+        ----------
+        position : (R, K, 3) m, NED
+        omega : (R, K, 3) rad/s, FRD
+        velocity_ned_z : (R, K) m/s (positive down)
+        thrust_axis_z : (R, K) NED z of the thrust axis
+        converged : (R, K) WLS convergence flag
+        """
         r, k = position.shape[:2]
         i0 = self.count
         idx = i0 + np.arange(k)
@@ -417,7 +425,11 @@ METRIC_STATE = (
 
 
 def metric_state0(x0_position, n_samples, ts, gyro_range_deg_s=2000.0, criteria=None) -> np.ndarray:
-    """Initial running-metric state (:data:`METRIC_STATE`) for a run starting at ``x0_position`` (NED, m)."""
+    """Return the initial running-metric state (:data:`METRIC_STATE`) of a run starting at ``x0_position``.
+
+    ``x0_position`` is the NED start position (m); the window of the last second starts at
+    ``(n_samples - 1) ts - 1``.
+    """
     crit = criteria or LossCriteria()
     t_last = (int(n_samples) - 1) * float(ts)
     vals = dict.fromkeys(METRIC_STATE, 0.0)
@@ -430,7 +442,7 @@ def metric_state0(x0_position, n_samples, ts, gyro_range_deg_s=2000.0, criteria=
 
 
 def summary_from_metric_state(state, n_samples, ts, gyro_range_deg_s=2000.0, criteria=None) -> dict:
-    """The :func:`summarize` dict from a final running-metric state.
+    """Return the :func:`summarize` dict of a final running-metric state.
 
     Maxima, counts, first times and the inverted interval are exact; the last-second means are running
     sums (equal to :func:`summarize` to rounding). A run with a non-finite state reports no steady spin

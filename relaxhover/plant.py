@@ -322,8 +322,10 @@ PARAM_ALIASES = {
 }
 
 def resolve_param_scale(scale) -> dict:
-    """``{"mass": 1.05, "inertia": 0.9}`` -> factors by :data:`PARAMETER_FACTORS` name (aliases resolved;
-    factors of names given twice multiply)."""
+    """Resolve ``{"mass": 1.05, "inertia": 0.9}`` to factors by :data:`PARAMETER_FACTORS` name.
+
+    Aliases (:data:`PARAM_ALIASES`) are expanded; factors of a name given twice multiply.
+    """
     out: dict = {}
     items = scale.items() if isinstance(scale, Mapping) else tuple(scale or ())
     for name, value in items:
@@ -419,10 +421,12 @@ class ParametricPlant:
 
     @property
     def n_rotors(self) -> int:
+        """Number of rotors."""
         return self.vehicle.n_rotors
 
     @property
     def nx(self) -> int:
+        """State size, 13 + n."""
         return self.layout.nx
 
     def theta(self, gyro_sign: str = "physical", damping=None, factors=None) -> np.ndarray:
@@ -476,8 +480,11 @@ class ParametricPlant:
         return ca.vertcat(v_dot, om_dot, q_dot, s_dot, w_dot)
 
     def specific_force(self, x, theta):
-        """Specific force ``F_b / m`` (m/s^2, FRD): the rotor force over the mass (what an accelerometer at
-        the CG measures; body aerodynamics are not modelled)."""
+        """Specific force ``F_b / m`` (m/s^2, FRD), symbolic.
+
+        The rotor force over the mass: what an accelerometer at the CG measures (body aerodynamics are not
+        modelled).
+        """
         veh, lay = self.vehicle, self.layout
         f_k = theta[4 + PARAMETER_FACTORS.index("thrust_coefficient")]
         f_m = theta[4 + PARAMETER_FACTORS.index("mass")]

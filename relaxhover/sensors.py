@@ -100,6 +100,7 @@ class SensorConfig:
     accel_blend_s: float = 0.5
 
     def __post_init__(self):
+        """Validate the settings (InputError on bad input)."""
         if self.gyro_range_deg_s is not None:
             object.__setattr__(self, "gyro_range_deg_s", _finite(self.gyro_range_deg_s, "gyro range", positive=True))
         if self.accel_range_g is not None:
@@ -245,8 +246,10 @@ class SensorModel:
         return np.array([rg, cfg.gyro_noise, *cfg.gyro_bias, ra, cfg.accel_noise, alpha])
 
     def initial_state(self, x0, par) -> np.ndarray:
-        """Sensor state at t = 0: the gyro buffer holds the reading of the initial rate (bias and range
-        applied, no noise), the velocity error is 0.
+        """Sensor state at t = 0.
+
+        The gyro buffer holds the reading of the initial rate (bias and range applied, no noise), the
+        velocity error is 0.
 
         Parameters
         ----------
