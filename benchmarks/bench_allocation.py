@@ -229,11 +229,10 @@ def main():
         it_ref = np.array(out[1]).ravel() if it_ref is None else it_ref
         t_vm = best_of(lambda fm=fm: fm(*data), args.repeats) / args.problems
         t_jit = c_s = float("nan")
-        if jit:
+        if jit:  # the mapped Function is compiled as a whole (a C loop over the problems)
             t0 = time.perf_counter()
-            fj, info = compile_function(f, cache_dir=cache)
+            fjm, info = compile_function(fm, cache_dir=cache)
             c_s = time.perf_counter() - t0
-            fjm = fj.map(args.problems)
             t_jit = best_of(lambda fjm=fjm: fjm(*data), args.repeats) / args.problems if info["jit"] else t_jit
         rows_wls[v] = (f.n_instructions(), t_vm * 1e6, t_jit * 1e6, c_s)
     print(
