@@ -26,6 +26,7 @@ from __future__ import annotations
 import json
 import time
 from collections import OrderedDict
+from concurrent.futures import ThreadPoolExecutor
 
 import casadi as ca
 import numpy as np
@@ -401,11 +402,22 @@ class ChunkRunner:
         na, n_in = self.n_accum, self.step.n_in()
         other = [i for i in range(na, n_in) if i not in self.shared and i not in self.per_run]
         run_s = build_s = cpu_s = 0.0
+        # runs split into contiguous groups, one serial map per group, evaluated in Python threads (CasADi
+        # releases the GIL during the call; its own "thread" map costs twice the CPU time with a jit step)
+        n_groups = max(1, min(int(threads), runs))
+        bounds = np.linspace(0, runs, n_groups + 1).round().astype(int)
+        groups = [(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
+        pool = ThreadPoolExecutor(max_workers=n_groups) if n_groups > 1 else None
+        per_run_idx = set(range(na)) | set(self.per_run) | set(other)
+
+        def part(args, a, b):
+            return [x[a:b] if i in per_run_idx else x for i, x in enumerate(args)]
+
         start = 0
         while start < n_total:
             k = min(self.chunk, n_total - start)
             tb = time.perf_counter()
-            fn = self.batch_fn(k, runs, threads)
+            fns = [self.batch_fn(k, b - a, 1) for a, b in groups]
             build_s += time.perf_counter() - tb
             args = [None] * n_in
             args[:na] = cur
@@ -417,13 +429,20 @@ class ChunkRunner:
                 for i, a in zip(other, per_step_source(k), strict=True):
                     args[i] = a
             tr, tc = time.perf_counter(), time.process_time()
-            out = call_buffered(fn, args)
+            if pool is None:
+                out = call_buffered(fns[0], args)
+            else:
+                jobs = [pool.submit(call_buffered, f, part(args, a, b)) for f, (a, b) in zip(fns, groups, strict=True)]
+                outs = [j.result() for j in jobs]
+                out = [np.concatenate([o[i] for o in outs], axis=0) for i in range(len(outs[0]))]
             run_s += time.perf_counter() - tr
             cpu_s += time.process_time() - tc
             cur = [o.reshape(runs, -1) for o in out[:na]]
             if on_records is not None:
                 on_records(start, [o.reshape(runs, k, -1) for o in out[na:]])
             start += k
+        if pool is not None:
+            pool.shutdown()
         return {"state": cur, "run_s": run_s, "cpu_s": cpu_s, "build_s": build_s}
 
 
