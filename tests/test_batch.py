@@ -172,3 +172,19 @@ def test_batch_input_errors():
         run_batch("minnie", [RunSpec()], duration=0)
     with pytest.raises(InputError, match="threads"):
         run_batch("minnie", [RunSpec()], duration=1.0, threads=0)
+
+
+@pytest.mark.slow
+def test_jit_batch_threads_bitwise_and_close_to_vm(mixed_specs, tmp_path):
+    """The gcc-compiled loop in 2 threads equals each run alone (bit for bit) and the VM to rounding (the
+    compiler may contract or reorder float operations; the runs are 0.6 s long, far from any instability)."""
+    specs = mixed_specs[:4]
+    jit = run_batch("minnie", specs, duration=0.6, jit=True, threads=2, cache_dir=tmp_path)
+    assert jit.meta["timing"]["jit"]
+    for i in (0, 3):
+        alone = run_batch("minnie", [specs[i]], duration=0.6, jit=True, threads=1, cache_dir=tmp_path)
+        _assert_same(_arrays(jit, slice(i, i + 1)), _arrays(alone))
+    vm = run_batch("minnie", specs, duration=0.6, threads=2)
+    np.testing.assert_allclose(jit.max_altitude_loss, vm.max_altitude_loss, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(jit.max_abs_rates, vm.max_abs_rates, rtol=1e-9, atol=1e-12)
+    assert jit.lost.tolist() == vm.lost.tolist()
