@@ -33,8 +33,16 @@ def _random_problem(rng, pinned=None):
     v = rng.normal(size=K) * np.array([300.0, 300.0, 60.0, 15.0]) * rng.choice([0.1, 1.0, 5.0])
     wv = np.array(P.w_v)
     wv[3] += rng.uniform(0, 300)
-    return dict(B=_g1_like(rng), v=v, umin=umin, umax=umax, Wv=wv, Wu=np.ones(M), ud=P.u_d - x_ref,
-                gamma=P.gamma * rng.choice([1.0, 1e-5, 1e3]))
+    return dict(
+        B=_g1_like(rng),
+        v=v,
+        umin=umin,
+        umax=umax,
+        Wv=wv,
+        Wu=np.ones(M),
+        ud=P.u_d - x_ref,
+        gamma=P.gamma * rng.choice([1.0, 1e-5, 1e3]),
+    )
 
 
 def _lsq_oracle(pr):
@@ -43,8 +51,9 @@ def _lsq_oracle(pr):
     pin = pr["umin"] == pr["umax"]
     u = np.where(pin, pr["umin"], 0.0)
     b_red = b - A[:, pin] @ u[pin]
-    res = lsq_linear(A[:, ~pin], b_red, bounds=(pr["umin"][~pin], pr["umax"][~pin]), method="bvls",
-                     tol=1e-14, lsmr_tol=None)
+    res = lsq_linear(
+        A[:, ~pin], b_red, bounds=(pr["umin"][~pin], pr["umax"][~pin]), method="bvls", tol=1e-14, lsmr_tol=None
+    )
     assert res.status > 0
     u[~pin] = res.x
     return u, A, b
@@ -153,8 +162,16 @@ def test_failed_rotor_saturated_at_upper_bound():
     eff = control_effectiveness(load_vehicle("minnie"))
     x_ref = np.array([0.45, 1.0, 0.42, 1.0])
     B = eff.ny_du_red * (x_ref / eff.u_trim) + eff.ny_du_dt / P.ts
-    pr = dict(B=B, v=np.array([150.0, -80.0, -30.0, -5.0]), umin=P.u_min - x_ref, umax=P.u_max - x_ref,
-              Wv=np.array([10, 10, 0.01, 301.0]), Wu=np.ones(4), ud=P.u_d - x_ref, gamma=1000.0)
+    pr = dict(
+        B=B,
+        v=np.array([150.0, -80.0, -30.0, -5.0]),
+        umin=P.u_min - x_ref,
+        umax=P.u_max - x_ref,
+        Wv=np.array([10, 10, 0.01, 301.0]),
+        Wu=np.ones(4),
+        ud=P.u_d - x_ref,
+        gamma=1000.0,
+    )
     u_ref, _, _ = _lsq_oracle(pr)
     u_np, W, it, conv = wls_alloc_numpy(**pr)
     u_sx, it_sx, conv_sx = _sx_batch([pr])
@@ -285,14 +302,24 @@ def _scenario_allocations(gyro_sign, failures, duration, damping=0.0019, params=
         wv = np.array(p.w_v)
         wv[3] += diag[names.index("delta_w_z"), k]
         v = np.array([diag[names.index(f"dnu_tot_{i}"), k] for i in (1, 2, 3, 4)])
-        out.append(dict(
-            problem=dict(B=np.array(g1(xcs[:, k])), v=v, umin=p.u_min - x_ref, umax=p.u_max - x_ref, Wv=wv,
-                         Wu=np.ones(4), ud=p.u_d - x_ref, gamma=diag[names.index("gamma"), k]),
-            du=np.array([diag[names.index(f"du_{i}"), k] for i in (1, 2, 3, 4)]),
-            iterations=diag[names.index("wls_iterations"), k],
-            converged=diag[names.index("wls_converged"), k],
-            W0=xcs[c.layout["wls_w"], k] if "wls_w" in c.layout else None,
-        ))
+        out.append(
+            dict(
+                problem=dict(
+                    B=np.array(g1(xcs[:, k])),
+                    v=v,
+                    umin=p.u_min - x_ref,
+                    umax=p.u_max - x_ref,
+                    Wv=wv,
+                    Wu=np.ones(4),
+                    ud=p.u_d - x_ref,
+                    gamma=diag[names.index("gamma"), k],
+                ),
+                du=np.array([diag[names.index(f"du_{i}"), k] for i in (1, 2, 3, 4)]),
+                iterations=diag[names.index("wls_iterations"), k],
+                converged=diag[names.index("wls_converged"), k],
+                W0=xcs[c.layout["wls_w"], k] if "wls_w" in c.layout else None,
+            )
+        )
     return out, c.wls_max_iter
 
 
