@@ -57,6 +57,8 @@ __all__ = [
 
 #: Controller steps per chunk (1 s at 400 Hz).
 DEFAULT_CHUNK = 400
+#: Controller steps per gcc-compiled block (chunks are whole blocks; a partial last block is discarded).
+JIT_BLOCK = 25
 
 LOOP_INPUTS = ("xc", "x", "xs", "t", "sticks", "fail_time", "fail_slew", "theta", "sens_par", "noise")
 #: Input layout of :func:`build_loop_step` for :class:`ChunkRunner`: accumulated (xc, x, xs), shared per
@@ -327,13 +329,20 @@ class ChunkRunner:
         self.chunk = int(chunk)
         self.n_accum, self.shared, self.per_run = int(layout[0]), tuple(layout[1]), tuple(layout[2])
         self.info = {"jit": False, "cached": False, "compile_s": 0.0, "path": None}
-        if jit:
-            step, self.info = compile_function(step, cache_dir=cache_dir)
         self.step = step
+        self.block = None
+        if jit:
+            # compile a block of JIT_BLOCK steps (a C loop: no CasADi call overhead per step, about a quarter
+            # of a jit step); chunks are mapaccums of the block; outputs: the accumulated state histories
+            block, self.info = compile_function(step.mapaccum("loop_block", JIT_BLOCK, self.n_accum), cache_dir)
+            if self.info["jit"]:
+                self.block = block
         self._fns: OrderedDict = OrderedDict()
 
     def _chunk_fn(self, k: int) -> ca.Function:
         """One run over ``k`` steps: per-run inputs (n, 1), per-step inputs (n, k); returns final states."""
+        if self.block is not None:
+            return self._block_chunk_fn(k)
         st, na = self.step, self.n_accum
         acc = st.mapaccum("loop_acc", k, na)
         syms, args = [], []
@@ -348,6 +357,38 @@ class ChunkRunner:
             syms.append(sym)
         res = acc(*args)
         outs = [res[i][:, k - 1] for i in range(na)] + list(res[na:])
+        names_in = [st.name_in(i) for i in range(st.n_in())]
+        names_out = [st.name_out(i) for i in range(st.n_out())]
+        return ca.Function(f"loop_chunk{k}", syms, outs, names_in, names_out)
+
+    def _block_chunk_fn(self, k: int) -> ca.Function:
+        """``k`` steps from ``ceil(k / JIT_BLOCK)`` compiled blocks; the state after exactly ``k`` steps is
+        taken from the state history (the steps of the last block beyond ``k`` run on repeated inputs and are
+        discarded)."""
+        st, na, blk = self.step, self.n_accum, self.block
+        nb = -(-k // JIT_BLOCK)
+        pad = nb * JIT_BLOCK - k
+        # the block with final states as accumulators (for the outer mapaccum) and the histories as outputs
+        bsyms = [ca.MX.sym(blk.name_in(i), blk.sparsity_in(i)) for i in range(blk.n_in())]
+        bres = list(blk(*bsyms))
+        wrap = ca.Function(
+            "loop_block_acc", bsyms, [bres[i][:, JIT_BLOCK - 1] for i in range(na)] + list(bres[na:]) + bres[:na]
+        )
+        outer = wrap.mapaccum("loop_blocks", nb, na)
+        syms, args = [], []
+        for i in range(st.n_in()):
+            rows = st.size1_in(i)
+            if i < na or i in self.per_run:
+                sym = ca.MX.sym(st.name_in(i), rows, 1)
+                args.append(sym if i < na else ca.repmat(sym, 1, nb * JIT_BLOCK))
+            else:
+                sym = ca.MX.sym(st.name_in(i), rows, k)
+                args.append(ca.horzcat(sym, ca.repmat(sym[:, k - 1], 1, pad)) if pad else sym)
+            syms.append(sym)
+        res = outer(*args)
+        n_rec = st.n_out() - na
+        outs = [res[na + n_rec + i][:, k - 1] for i in range(na)]
+        outs += [r[:, :k] if pad else r for r in res[na : na + n_rec]]
         names_in = [st.name_in(i) for i in range(st.n_in())]
         names_out = [st.name_out(i) for i in range(st.n_out())]
         return ca.Function(f"loop_chunk{k}", syms, outs, names_in, names_out)
