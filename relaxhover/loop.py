@@ -15,10 +15,15 @@ Cost linear in the duration
 :class:`ChunkRunner` unrolls the step with ``mapaccum`` over a fixed number of controller steps (a chunk)
 once per configuration and calls it repeatedly, carrying ``(xc, x, xs)``: one CasADi call per chunk, never
 per step. A remainder of fewer steps gets its own (cheap) ``mapaccum`` of the same step. For a batch of runs
-the chunk is mapped over the runs (``Function.map(R, "thread", threads)``): every run is evaluated by the
+the chunk is mapped over the runs (``Function.map``): every run is evaluated by the
 same code, so run i of a batch of 1000 equals the same run alone, bit for bit, and a chunked run equals an
-unchunked one (the state is carried in double precision). With ``jit`` the step is gcc-compiled once
-(:func:`relaxhover.jit.compile_function`, cached on disk) and the chunk maps the compiled step.
+unchunked one (the state is carried in double precision). With ``jit`` a block of :data:`JIT_BLOCK` steps
+(``mapaccum``, a loop in C) is gcc-compiled once per configuration (:func:`relaxhover.jit.compile_function`,
+cached on disk) and every chunk is a ``mapaccum`` of that block; a chunk that is not a whole number of
+blocks takes its final state from the state history of the last block.
+
+Batches run in ``threads`` Python threads, each evaluating a contiguous group of runs with one serial
+``map`` (CasADi releases the GIL during the call).
 """
 
 from __future__ import annotations
@@ -316,7 +321,8 @@ class ChunkRunner:
     chunk : int
         Controller steps per chunk.
     jit : bool
-        gcc-compile the step (cached on disk by content hash; VM fallback with a warning).
+        gcc-compile a block of :data:`JIT_BLOCK` steps (cached on disk by content hash; VM fallback with a
+        warning).
     cache_dir : path, optional
         jit cache folder.
     layout : tuple
