@@ -377,9 +377,8 @@ class ChunkRunner:
         # the block with final states as accumulators (for the outer mapaccum) and the histories as outputs
         bsyms = [ca.MX.sym(blk.name_in(i), blk.sparsity_in(i)) for i in range(blk.n_in())]
         bres = list(blk(*bsyms))
-        wrap = ca.Function(
-            "loop_block_acc", bsyms, [bres[i][:, JIT_BLOCK - 1] for i in range(na)] + list(bres[na:]) + bres[:na]
-        )
+        hist = bres[:na] if pad else []  # state histories, only needed to stop inside the last block
+        wrap = ca.Function("loop_block_acc", bsyms, [bres[i][:, JIT_BLOCK - 1] for i in range(na)] + bres[na:] + hist)
         outer = wrap.mapaccum("loop_blocks", nb, na)
         syms, args = [], []
         for i in range(st.n_in()):
@@ -393,7 +392,7 @@ class ChunkRunner:
             syms.append(sym)
         res = outer(*args)
         n_rec = st.n_out() - na
-        outs = [res[na + n_rec + i][:, k - 1] for i in range(na)]
+        outs = [res[na + n_rec + i][:, k - 1] if pad else res[i][:, nb - 1] for i in range(na)]
         outs += [r[:, :k] if pad else r for r in res[na : na + n_rec]]
         names_in = [st.name_in(i) for i in range(st.n_in())]
         names_out = [st.name_out(i) for i in range(st.n_out())]
