@@ -158,8 +158,10 @@ def main():
           f"before build (whole-run unrolling) {build_b:.2f} s")  # fmt: skip
     ok_batch = "met" if wall_a < 10 else "NOT met"
     ok_single = "met" if dur / best_a >= 1000 else "NOT met"
-    print(f"targets: {len(specs)} x {dur:g} s under 10 s -> {ok_batch} ({wall_a:.1f} s); "
+    print(f"targets (wall): {len(specs)} x {dur:g} s under 10 s -> {ok_batch} ({wall_a:.1f} s); "
           f"single jit run >= 1000x -> {ok_single} ({dur / best_a:.0f}x)")  # fmt: skip
+    print(f"(CPU-time equivalents: {len(specs)} runs {tm['cpu_s']:.1f} CPU-s on {args.threads} threads, single run "
+          f"{dur / cpu_sa:.0f}x; on a loaded machine the wall time exceeds the CPU time)")  # fmt: skip
     load = os.getloadavg()[0]
     print(f"load average at the end: {load:.2f} on {os.cpu_count()} cores (shared machine: timings noisy)")
 
