@@ -321,6 +321,7 @@ PARAM_ALIASES = {
     "vbat": ("battery_voltage",),
 }
 
+
 def resolve_param_scale(scale) -> dict:
     """Resolve ``{"mass": 1.05, "inertia": 0.9}`` to factors by :data:`PARAMETER_FACTORS` name.
 
