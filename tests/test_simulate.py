@@ -512,3 +512,16 @@ def test_chunked_run_is_bitwise_the_unchunked_run_and_decimation_keeps_the_summa
     np.testing.assert_array_equal(dec.t, ref.t[::7])
     np.testing.assert_array_equal(dec.omega_body, ref.omega_body[::7])
     assert dec.meta["summary"] == summarize(ref)
+
+
+def test_simulate_accepts_a_controller_object(minnie):
+    """Any object with the controller interface runs through simulate(); unknown names are input errors."""
+    from relaxhover.simulate import simulate
+
+    trim = hover_trim(minnie)
+    r = simulate(minnie, "hover", duration=0.2, controller=OpenLoop(trim.duty))
+    assert r.meta["options"]["controller"] == "OpenLoop" and r.meta["diag_names"] == DIAG
+    # the trim duty holds the hover: no motion beyond rounding (0.2 s, open loop, 1e-9 m)
+    assert np.max(np.abs(r.position_ned)) < 1e-9
+    with pytest.raises(InputError, match="controller"):
+        simulate(minnie, "hover", duration=0.2, controller="lqr")
