@@ -231,6 +231,14 @@ def test_step_function_is_one_mapaccum_call(openloop_case):
         (["--duration", "-2"], "--duration"),
         (["--plant-rate", "1000"], "integer multiple"),
         (["--out", "x.txt"], ".npz"),
+        (["--gyro-range", "-5"], "gyro range"),
+        (["--gyro-range", "fast"], "gyro range"),
+        (["--sensor-noise", "gyro"], "gyro=STD"),
+        (["--sensor-noise", "gyro=-1"], "gyro noise"),
+        (["--seed", "x"], "--seed"),
+        (["--gyro-delay", "0.001"], "multiple of the plant step"),
+        (["--gyro-bias", "1,2"], "gyro bias"),
+        (["--record-every", "0"], "--record-every"),
     ],
 )
 def test_cli_bad_input_exit_2_one_line(argv, msg, capsys, tmp_path):
@@ -401,7 +409,7 @@ def test_non_converged_allocation_is_logged(openloop_case, caplog):
     with caplog.at_level("WARNING", logger="relaxhover.simulate"):
         r = run_closed_loop(plant, OpenLoop(u, converged=3), duration=0.05)
     np.testing.assert_array_equal(r.wls_converged, [1, 1, 1] + [0] * 18)
-    assert "did not converge in 18 of 21 controller steps (first at t = 0.0075" in caplog.text
+    assert "did not converge in 18 of 21 (recorded) controller steps (first at t = 0.0075" in caplog.text
     from relaxhover.metrics import summarize
 
     assert summarize(r)["wls_not_converged_steps"] == 18
@@ -449,7 +457,7 @@ def test_closed_loop_converges_in_the_plant_rate(minnie):
 
 
 def test_buffered_call_matches_plain_call():
-    from relaxhover.simulate import _call_buffered
+    from relaxhover.loop import call_buffered as _call_buffered
 
     x = ca.SX.sym("x", 3)
     t = ca.SX.sym("t")
@@ -466,3 +474,54 @@ def test_buffered_call_matches_plain_call():
     np.testing.assert_array_equal(got[1], np.column_stack([ts, np.zeros(5)]))
     with pytest.raises(ValueError, match="expected"):
         _call_buffered(run, [np.ones(3), np.arange(4.0)])
+
+
+def test_cli_sensors_in_the_loop(capsys):
+    """--gyro-range none is the ideal loop; noise, seed and the record decimation reach the run."""
+    assert main(["simulate", "--duration", "0.3", "--gyro-range", "none", "--json"]) == 0
+    ideal = json.loads(capsys.readouterr().out)
+    assert ideal["options"]["sensors"] is None
+    argv = ["simulate", "--duration", "0.3", "--sensor-noise", "gyro=0.01,accel=0.05", "--seed", "3", "--json"]
+    assert main([*argv, "--record-every", "4"]) == 0
+    noisy = json.loads(capsys.readouterr().out)
+    sens = noisy["options"]["sensors"]
+    assert sens["gyro_noise"] == 0.01 and sens["accel_noise"] == 0.05 and sens["gyro_range_deg_s"] == 2000.0
+    assert noisy["options"]["seed"] == 3 and noisy["options"]["record_every"] == 4
+    assert noisy["summary"]["max_altitude_loss"] != ideal["summary"]["max_altitude_loss"]
+    assert main(["simulate", "--duration", "0.3", "--sensor-noise", "gyro=0.01"]) == 0
+    assert "gyro clips at 2000 deg/s, gyro noise 0.01 rad/s" in capsys.readouterr().out
+
+
+def test_chunked_run_is_bitwise_the_unchunked_run_and_decimation_keeps_the_summary(minnie):
+    """The carried state is exact: any chunk size gives the same records; records every 7th sample are those
+    samples, and the summary (computed while running from every sample) equals summarize() of the full run."""
+    from relaxhover.control import PassiveController
+    from relaxhover.metrics import summarize
+
+    veh = minnie.with_damping(0.0019)
+    plant = Plant(veh, gyro_sign="paper")
+    ctrl = PassiveController(veh)
+    kw = dict(duration=2.6, failures=["2@1", "4@1", "3@2"])
+    ref = run_closed_loop(plant, ctrl, **kw)
+    odd = run_closed_loop(plant, ctrl, chunk=37, **kw)
+    one = run_closed_loop(plant, ctrl, chunk=2000, **kw)  # a single chunk
+    for r in (odd, one):
+        for key in NPZ_KEYS:
+            np.testing.assert_array_equal(getattr(r, key), getattr(ref, key), err_msg=key)
+    dec = run_closed_loop(plant, ctrl, record_every=7, **kw)
+    np.testing.assert_array_equal(dec.t, ref.t[::7])
+    np.testing.assert_array_equal(dec.omega_body, ref.omega_body[::7])
+    assert dec.meta["summary"] == summarize(ref)
+
+
+def test_simulate_accepts_a_controller_object(minnie):
+    """Any object with the controller interface runs through simulate(); unknown names are input errors."""
+    from relaxhover.simulate import simulate
+
+    trim = hover_trim(minnie)
+    r = simulate(minnie, "hover", duration=0.2, controller=OpenLoop(trim.duty))
+    assert r.meta["options"]["controller"] == "OpenLoop" and r.meta["diag_names"] == DIAG
+    # the trim duty holds the hover: no motion beyond rounding (0.2 s, open loop, 1e-9 m)
+    assert np.max(np.abs(r.position_ned)) < 1e-9
+    with pytest.raises(InputError, match="controller"):
+        simulate(minnie, "hover", duration=0.2, controller="lqr")
