@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 __all__ = [
+    "check_writable",
     "atomic_write_bytes",
     "atomic_write_text",
     "save_npz",
@@ -32,6 +33,49 @@ def _umask() -> int:
     mask = os.umask(0o022)
     os.umask(mask)
     return mask
+
+
+def check_writable(path, option: str = "output") -> Path:
+    """Check, before any work, that ``path`` (a file or a folder to be written) can be created.
+
+    The nearest existing ancestor of ``path`` must be a folder in which a file can be created; this is
+    tried for real (a temporary file is created and removed at once), so it also holds for root and for
+    file systems such as ``/proc``. Nothing is left behind.
+
+    Parameters
+    ----------
+    path : str or Path
+        The output file or folder; missing parent folders are allowed (the writers create them).
+    option : str
+        Name of the option in the error message (e.g. ``"--out"``).
+
+    Returns
+    -------
+    Path
+        ``path`` as a Path.
+
+    Raises
+    ------
+    InputError
+        One line naming the option, the path and the reason.
+    """
+    from .errors import InputError
+
+    path = Path(path)
+    base = path.absolute()
+    if base.exists() and not base.is_dir():
+        base = base.parent
+    while not base.exists():
+        base = base.parent
+    if not base.is_dir():
+        raise InputError(f"{option} {path}: {base} is not a folder")
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=".relaxhover-write-check.", dir=base)
+    except OSError as exc:
+        raise InputError(f"{option} {path}: cannot write in {base} ({exc.strerror or exc})") from None
+    os.close(fd)
+    os.unlink(tmp)
+    return path
 
 
 def atomic_write_bytes(path, data: bytes) -> Path:

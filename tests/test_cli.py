@@ -109,3 +109,34 @@ def test_result_files_get_the_umask_permissions(tmp_path):
     plain.write_bytes(b"x")
     out = atomic_write_bytes(tmp_path / "out.bin", b"x")
     assert stat.S_IMODE(os.stat(out).st_mode) == stat.S_IMODE(os.stat(plain).st_mode)
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["simulate", "--duration", "1", "--out", "{bad}/x.npz"],
+        ["simulate", "--duration", "1", "--plot", "{bad}/x.png"],
+        ["ocp", "--quick", "--gyro-sign", "paper", "--out", "{bad}/x.npz"],
+        ["ocp", "--quick", "--gyro-sign", "paper", "--plot", "{bad}/x.png"],
+        ["report", "--quick", "--out", "{bad}/rep"],
+        ["gains", "--plot", "{bad}/figs"],
+        ["stability", "--failed", "2,4", "--plot", "{bad}/x.png"],
+        ["sweep", "--vary", "delay=0:1:2", "--out", "{bad}/sweep"],
+        ["export-controller", "--out", "{bad}/export"],
+    ],
+)
+def test_unwritable_output_fails_before_any_work(capsys, tmp_path, argv):
+    """An output path that cannot be created: exit 2 and one line, before the subcommand runs.
+
+    The path lies under a regular file, which no user (root included) can create a folder in; the
+    check runs before any solve, so each case takes milliseconds.
+    """
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a folder")
+    argv = [a.replace("{bad}", str(blocker)) for a in argv]
+    code, out, err = run_cli(capsys, *argv)
+    assert code == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "error" in lines[0] and str(blocker) in lines[0]
+    assert out == ""
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a-file"]
