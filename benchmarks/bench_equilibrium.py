@@ -1,4 +1,4 @@
-"""Time the relaxed-hover equilibrium solver (issue 2 targets: < 50 ms per solve, < 5 s for --all).
+"""Time the relaxed-hover equilibrium solver (targets: < 50 ms per solve, < 5 s for --all).
 
 Prints, in one run: the first call per failure set (includes building the CasADi/IPOPT solver),
 repeated calls (solver cached), and the whole ``--all`` sweep, for minnie and both gyro signs.
@@ -9,7 +9,7 @@ repeated calls (solver cached), and the whole ``--all`` sweep, for minnie and bo
 import time
 
 from relaxhover import load_vehicle
-from relaxhover.equilibrium import _CACHE, solve_all, solve_equilibrium
+from relaxhover.equilibrium import clear_problem_cache, solve_all, solve_equilibrium
 
 
 def timed(fn, repeat=1):
@@ -30,7 +30,7 @@ def main():
             label = ",".join(map(str, failed)) or "-"
             print(f"{label:<10}{gyro:<10}{t_first * 1e3:12.1f}{t_rep * 1e3:13.1f}{e.starts:8d}  {method}")
     for gyro in ("physical", "paper"):
-        _CACHE.clear()
+        clear_problem_cache()
         t_cold, res = timed(lambda g=gyro: solve_all(veh, gyro_sign=g))
         t_warm, _ = timed(lambda g=gyro: solve_all(veh, gyro_sign=g))
         print(f"--all {gyro}: {len(res)} sets, cold {t_cold:.2f} s (incl. builds), warm {t_warm:.2f} s "

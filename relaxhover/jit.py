@@ -72,7 +72,6 @@ def branchless_select(src: str) -> str:
     return out if i < 0 or out == src else out[:i] + _SELECT_HELPER + out[i:]
 
 
-_branchless = branchless_select  # former private name, still imported by existing tests
 
 
 def _cpu_id() -> str:

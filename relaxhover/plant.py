@@ -1,4 +1,4 @@
-"""CasADi plant model of a multirotor with duty-cycle inputs (spec section 1, decisions 1-7).
+"""CasADi plant model of a multirotor with duty-cycle inputs (docs/model.md §M1-§M12).
 
 State vector ``x`` (``13 + n`` entries, documented order, see :class:`StateLayout`):
 
@@ -14,7 +14,7 @@ block                 size   meaning (frame, unit)
 
 Input ``u`` (n): motor duty cycles (dimensionless). The plant does not saturate ``u``.
 
-Equations (paper Eqs. 1-9, spec 1.2-1.6)::
+Equations (paper Eqs. 1-9, docs/model.md §M3-§M7)::
 
     T_i    = k_i w_i^2                      tau_i = d_i w_i^2
     w_dot_i = (K_T/(R J_i)) (u_i V_bat - K_T w_i) - tau_i / J_i                (Eq. 7)
@@ -28,8 +28,8 @@ Equations (paper Eqs. 1-9, spec 1.2-1.6)::
 
 with ``s_i = spin_i`` and ``sigma = -1`` for ``gyro_sign="physical"`` (the rigid-body law) or
 ``sigma = +1`` for ``gyro_sign="paper"`` (the sign of the code behind the published figures,
-spec decision 4 and section 5.2). Air density is constant (rho/1.225 = 1); body aerodynamics
-are not modelled (decision 6, off for ``minnie``).
+docs/model.md §M4). Air density is constant (rho/1.225 = 1); body aerodynamics
+are not modelled (docs/model.md §M10, off for ``minnie``).
 """
 
 from __future__ import annotations
@@ -205,7 +205,7 @@ class Plant:
     ----------
     vehicle : Vehicle
     gyro_sign : {"physical", "paper"}, default "physical"
-        Sign of the rotor gyroscopic moment (spec decision 4).
+        Sign of the rotor gyroscopic moment (docs/model.md §M4).
     damping : float or 3 floats, optional
         Overrides ``vehicle.rotational_damping`` (N m s/rad) without editing the file.
 

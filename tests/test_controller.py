@@ -1,4 +1,4 @@
-"""The assembled passive INDI + WLS controller step (spec section 3)."""
+"""The assembled passive INDI + WLS controller step (docs/model.md §M14-§M24)."""
 
 import dataclasses
 import math
@@ -66,7 +66,7 @@ def test_hover_is_fixed_point(ctrl, minnie):
     u, xn, d = (np.array(v).ravel() for v in ctrl.step(xc, trim.state, [0, 0, 0, 0]))
     diag = dict(zip(ctrl.diag_names, d, strict=True))
     p = ctrl.params
-    # spec 3.11: Delta W_z = 150 (1 + tanh(-2.297/6 * 8)) = 0.655 in hover, closed form
+    # docs/model.md §M23: Delta W_z = 150 (1 + tanh(-2.297/6 * 8)) = 0.655 in hover, closed form
     np.testing.assert_allclose(diag["delta_w_z"], 150 * (1 + math.tanh(-2.297 / 6 * 8)), rtol=1e-14)
     assert diag["wls_iterations"] == 1 and diag["wls_converged"] == 1
     np.testing.assert_array_equal([diag[f"dnu_tot_{i}"] for i in range(1, 5)], 0.0)
@@ -173,7 +173,7 @@ def test_yaw_about_thrust_axis_decomposition():
 
 def test_params_validation_and_toml(tmp_path):
     p = ControllerParams()
-    np.testing.assert_allclose(p.eposmax, 12.2174, atol=1e-4)  # spec 3.2
+    np.testing.assert_allclose(p.eposmax, 12.2174, atol=1e-4)  # docs/model.md §M16
     assert p.acccntrlmax == 9.0
     q = dataclasses.replace(p, k_n=150.0, w_v=[10, 10, 0.02, 1])
     assert q.k_n == 150.0 and q.w_v == (10.0, 10.0, 0.02, 1.0)
@@ -262,7 +262,7 @@ def test_closed_loop_double_failure_spins_up(minnie, gyro_sign):
     c, t, x, d = _closed_loop(minnie, gyro_sign, (2, 4), 0.5, 5.0)
     last = t > t[-1] - 0.5
     r = x[5, last]
-    # yaw balance with only the CW rotors 1, 3 and the thrust axis vertical (spec 5.3):
+    # yaw balance with only the CW rotors 1, 3 and the thrust axis vertical (docs/model.md §M26):
     # r_ss = -(d/k) m g / Gamma_z = -39.4 rad/s, approached with Izz/Gamma_z = 1.75 s
     r_ss = -(9.9e-9 / 1.06e-6) * minnie.mass * minnie.gravity / minnie.rotational_damping[2]
     assert np.all(r < 0) and np.all(np.abs(r) > 0.75 * abs(r_ss)) and np.all(np.abs(r) < 1.05 * abs(r_ss))
@@ -280,7 +280,7 @@ def test_stick_shaping_and_tilt_limit():
     p = ControllerParams()
     s = ca.SX.sym("s", 4)
     f = ca.Function("v", [s], [velocity_command(p, s)])
-    # spec 2.2: stick 0.365 -> 0.365 * 15 * 0.365 = 1.998 m/s (quadratic shaping); ch2 < 0 is North
+    # docs/model.md §M13: stick 0.365 -> 0.365 * 15 * 0.365 = 1.998 m/s (quadratic shaping); ch2 < 0 is North
     np.testing.assert_allclose(np.array(f([0, -0.365, 0, 0])).ravel(), [0.365**2 * 15, 0, 0], rtol=1e-15)
     np.testing.assert_allclose(np.array(f([0.365, 0, 0, 0])).ravel(), [0, 0.365**2 * 15, 0], rtol=1e-15)
     np.testing.assert_allclose(np.array(f([0, 0, 0, 1])).ravel(), [0, 0, -10], rtol=1e-15)  # climb
@@ -326,7 +326,7 @@ def test_delta_w_z_closed_form_and_upset_logic():
 
 
 def test_low_throttle_gamma_cut(ctrl, minnie):
-    """Spec 3.10: gamma + interp(thr01; [0, .1, .2, 1] -> [-c g, -c g, 0, 0]) with thr01 = (thr + 1)/2."""
+    """docs/model.md §M22: gamma + interp(thr01; [0, .1, .2, 1] -> [-c g, -c g, 0, 0]) with thr01 = (thr + 1)/2."""
     trim = hover_trim(minnie)
     xc = ctrl.initial_state(trim.state, trim.duty)
     i = ctrl.diag_names.index("gamma")

@@ -181,11 +181,11 @@ def test_jit_branchless_select_keeps_if_else_semantics(tmp_path):
     c, x, y = ca.SX.sym("c"), ca.SX.sym("x"), ca.SX.sym("y")
     outs = [ca.if_else(c, x, y), ca.if_else(c > 0, x, y), ca.if_else(c, x * y, -x), ca.if_else(c == 0, x, 0)]
     f = ca.Function("sel", [c, x, y], [ca.vertcat(*outs)])
-    from relaxhover.jit import _branchless
+    from relaxhover.jit import branchless_select
 
     cg = ca.CodeGenerator("sel.c", {"with_header": False})
     cg.add(f)
-    assert _branchless(cg.dump()).count("casadi_ifz(") >= 8  # the rewrite applies to these selects
+    assert branchless_select(cg.dump()).count("casadi_ifz(") >= 8  # the rewrite applies to these selects
     ext, info = compile_function(f, cache_dir=tmp_path)
     assert info["jit"]
     vals = [0.0, -0.0, 1.0, -2.5, np.nan, np.inf, -np.inf]
@@ -297,7 +297,7 @@ def test_healthy_hover_stays_put(minnie):
     x0 = hover_trim(minnie).state.copy()
     x0[3], x0[1] = 0.5, 0.3
     r = simulate(minnie, scenario="hover", duration=6.0, x0=x0)
-    # the position loop (slowest poles -1.38 +- 0.88j 1/s, spec 4) has decayed by ~e^-7 after 5 s:
+    # the position loop (slowest poles -1.38 +- 0.88j 1/s, docs/model.md §M25) has decayed by ~e^-7 after 5 s:
     # measured |Omega| 2e-5 rad/s, |position| 1.4e-4 m at 6 s, peak drift 0.107 m East, 1.4e-4 m altitude
     assert np.max(np.abs(r.omega_body[-40:])) < 1e-4
     assert r.summary["max_horizontal_deviation"] < 0.2 and r.summary["max_altitude_loss"] < 1e-3

@@ -1,13 +1,13 @@
-"""The passive INDI + WLS controller step as one CasADi SX Function (spec section 3, decision 8).
+"""The passive INDI + WLS controller step as one CasADi SX Function (docs/model.md §M14-§M24).
 
 ``PassiveController(vehicle, params).step`` is ``ctrl_step(xc[nxc], x_plant[13+n], sticks[4]) ->
 (u_cmd[n], xc_next[nxc], diag[nd])``: pure SX, branch-free (``if_else``), so it can be mapped with
-``mapaccum`` and jit-compiled. Execution order within step k (spec 3.0): sensor filters and backward
-differences (3.1) -> position loop (3.2) -> lean command (3.3) -> reference models, delays, body
-transformation, upset logic, yaw about n (3.4-3.5) -> attitude/vertical increments (3.6-3.7) and
-Delta W_z (3.11) -> G1, G2 from x_ref,k (3.9) and WLS (3.10) -> u_k = clip(Delta u + u_bar) (3.8).
+``mapaccum`` and jit-compiled. Execution order within step k (docs/model.md §M14): sensor filters and backward
+differences (§M15) -> position loop (§M16) -> lean command (§M17) -> reference models, delays, body
+transformation, upset logic, yaw about n (§M18) -> attitude/vertical increments (§M19) and
+Delta W_z (§M23) -> G1, G2 from x_ref,k (§M21) and WLS (§M22) -> u_k = clip(Delta u + u_bar) (§M20).
 
-Measurements taken from the plant state (true, noise-free, spec 1.10): body rates Omega_b (FRD,
+Measurements taken from the plant state (true, noise-free, docs/model.md §M12): body rates Omega_b (FRD,
 rad/s), NED velocity ``V_Kg = M_bg^T V_Kb`` (m/s), NED position (m) and ``M_bg``. Never rotor speeds
 and never the failure state (passive FTC). Sticks ``[ch1 lateral, ch2 pitch, ch3 yaw rate, ch4
 throttle]`` in [-1, 1] (clipped inside); the forward command is ``-ch2``.
@@ -91,9 +91,9 @@ class PassiveController:
     Parameters
     ----------
     vehicle : Vehicle or str
-        Vehicle whose parameters give G1, G2 (decision 8) and the trim duty.
+        Vehicle whose parameters give G1, G2 (docs/model.md §M21) and the trim duty.
     params : ControllerParams, optional
-        Defaults: paper Table 2 and the spec.
+        Defaults: paper Table 2 and docs/model.md.
 
     Attributes
     ----------
@@ -278,7 +278,7 @@ class PassiveController:
         return ca.Function("ctrl_init", [xp, ut], [self._join(st)], ["x_plant", "u_trim"], ["xc0"])
 
     def initial_state(self, x_plant, u_trim=None) -> np.ndarray:
-        """Trim initialisation of the controller state (spec 2.3 and 3.0).
+        """Trim initialisation of the controller state (docs/model.md §M14).
 
         Sensor filters = true signals (derivative states 0, previous samples = current, so the
         backward differences start at 0); velocity reference 0; position reference and its delay
@@ -297,7 +297,7 @@ class PassiveController:
         Notes
         -----
         The initialisation assumes a steady start: the lean reference is the lean command for
-        ``nu_s = 0`` and the vertical reference is 0, which equal the spec's ``n_cmd(t0)`` and
+        ``nu_s = 0`` and the vertical reference is 0, which equal the reference's ``n_cmd(t0)`` and
         ``nu_s,z(t0)`` in trim. Started away from trim (e.g. with a velocity, where the position
         loop's ``nu_s(t0) = -k_v V``), the loop goes through a short start-up transient.
 

@@ -1,4 +1,4 @@
-"""Adaptive weight of the vertical pseudo-control, paper Eq. (28) (spec 3.11, ``caWlsDeltaWz.m``).
+"""Adaptive weight of the vertical pseudo-control, paper Eq. (28) (docs/model.md §M23, ``caWlsDeltaWz.m``).
 
 W_v,44 = w_z + Delta W_z raises the priority of the vertical acceleration when the vehicle spins about
 its thrust axis (after a failure), so that altitude is held at the cost of roll/pitch errors.
@@ -20,7 +20,7 @@ def delta_w_z(p: ControllerParams, om_f, m_f):
     ``f = |n_b . om_f| / max(||om_f||, eps)`` (~ |r|/||om||), and, if ``n_g,z < 0`` (thrust has an
     upward component; else 0):
     ``Delta W_z = dwz_max/2 (1 + tanh(dwz_slope/r_range (f |r_f| - r_mid)))``.
-    In hover (r = 0) this is 150 (1 + tanh(-3.063)) = 0.655, not 0 (spec 6.14).
+    In hover (r = 0) this is 150 (1 + tanh(-3.063)) = 0.655, not 0 (docs/model.md §M23).
 
     Parameters
     ----------
