@@ -72,8 +72,6 @@ def branchless_select(src: str) -> str:
     return out if i < 0 or out == src else out[:i] + _SELECT_HELPER + out[i:]
 
 
-
-
 def _cpu_id() -> str:
     try:
         with open("/proc/cpuinfo") as fh:
