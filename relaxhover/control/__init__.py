@@ -10,7 +10,7 @@ relaxed-hover LQR (Mueller & D'Andrea 2014) with the same interface.
 from .allocation import wls_alloc_numpy, wls_alloc_sx, wls_function
 from .controller import PassiveController
 from .effectiveness import ControlEffectiveness, control_effectiveness
-from .lqr import LqrController, LqrDesign, LqrWeights, OuterLoop, design_lqr
+from .lqr import ErrorLimits, LqrController, LqrDesign, LqrWeights, OuterLoop, design_lqr
 from .params import ControllerParams
 
 __all__ = [
@@ -18,6 +18,7 @@ __all__ = [
     "LqrController",
     "LqrDesign",
     "LqrWeights",
+    "ErrorLimits",
     "OuterLoop",
     "design_lqr",
     "ControllerParams",

@@ -61,7 +61,7 @@ from ..linearize import linearize, pbh_uncontrollable, tangent_basis
 from ..plant import StateLayout, gyro_factor
 from ..vehicle import Vehicle, load_vehicle
 
-__all__ = ["LqrWeights", "OuterLoop", "LqrDesign", "design_lqr", "LqrController"]
+__all__ = ["LqrWeights", "ErrorLimits", "OuterLoop", "LqrDesign", "design_lqr", "LqrController"]
 
 #: Controller sample time of the discrete (zero-order-hold) controller, s (400 Hz, as the passive one).
 DEFAULT_TS = 0.0025
@@ -101,11 +101,39 @@ class LqrWeights:
     duty: float | None = None
 
     def __post_init__(self):
+        """Validate the fields (InputError)."""
         for k, v in asdict(self).items():
             if v is None and k == "duty":
                 continue
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
                 raise InputError(f"LQR weight {k} must be a positive number, got {v!r}")
+
+
+@dataclass(frozen=True)
+class ErrorLimits:
+    """Saturation of the errors fed to the linear law (large-error behaviour).
+
+    Far from the relaxed hover (e.g. just after a further rotor failure) the unsaturated linear law asks
+    the working rotors for large duty swings that end in a flat spin about a transverse axis. Limiting the
+    reduced-attitude error and the yaw-rate error keeps the law's demand within what the rotors can give;
+    near the relaxed hover (errors below the limits) the law is the linear LQR.
+
+    Attributes
+    ----------
+    tilt : float
+        Largest norm of the reduced-attitude error ``e`` used by the law (about rad).
+    yaw_rate : float
+        Largest magnitude of the yaw-rate error ``r - r0`` used by the law, rad/s.
+    """
+
+    tilt: float = 0.15
+    yaw_rate: float = 15.0
+
+    def __post_init__(self):
+        """Validate the fields (InputError)."""
+        for k, v in asdict(self).items():
+            if not (isinstance(v, int | float) and v > 0):
+                raise InputError(f"LQR error limit {k} must be a positive number (inf: no limit), got {v!r}")
 
 
 @dataclass(frozen=True)
@@ -127,6 +155,7 @@ class OuterLoop:
     tilt_max: float = 0.2
 
     def __post_init__(self):
+        """Validate the fields (InputError)."""
         for k, v in asdict(self).items():
             if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
                 raise InputError(f"outer-loop parameter {k} must be a non-negative number, got {v!r}")
@@ -316,6 +345,7 @@ class LqrController:
         Rotational damping Gamma, N m s/rad (default the vehicle file's).
     weights : LqrWeights, optional
     outer : OuterLoop, optional
+    limits : ErrorLimits, optional
     ts : float
         Sample time of the discrete controller, s (default 0.0025, 400 Hz).
     objective : str
@@ -349,9 +379,19 @@ class LqrController:
         Plant state on the relaxed hover at the NED origin (:meth:`Equilibrium.plant_state`).
     """
 
-    def __init__(self, vehicle: Vehicle | str = "minnie", failed=(2, 3, 4), gyro_sign: str = "physical",
-                 damping=None, weights: LqrWeights | None = None, outer: OuterLoop | None = None,
-                 ts: float = DEFAULT_TS, objective: str = "min-power", position_ref=(0.0, 0.0, 0.0)):  # fmt: skip
+    def __init__(
+        self,
+        vehicle: Vehicle | str = "minnie",
+        failed=(2, 3, 4),
+        gyro_sign: str = "physical",
+        damping=None,
+        weights: LqrWeights | None = None,
+        outer: OuterLoop | None = None,
+        limits: ErrorLimits | None = None,
+        ts: float = DEFAULT_TS,
+        objective: str = "min-power",
+        position_ref=(0.0, 0.0, 0.0),
+    ):
         from ..equilibrium import solve_equilibrium
 
         gyro_factor(gyro_sign)
@@ -373,6 +413,7 @@ class LqrController:
         self.gyro_sign = gyro_sign
         self.weights = LqrWeights() if weights is None else weights
         self.outer = OuterLoop() if outer is None else outer
+        self.limits = ErrorLimits() if limits is None else limits
         self.Ts = float(ts)
         self.design = design_lqr(veh, eq, self.weights, ts=self.Ts, gyro_sign=gyro_sign)
         self.work = [i for i in range(self.n) if i + 1 not in set(failed)]
@@ -421,7 +462,12 @@ class LqrController:
         x = ca.SX.sym("x", self.plant_layout.nx)
         s_ref = ca.SX.sym("s_ref", 3)
         dx, tilt_cmd = self._errors(x, s_ref)
-        u_lin = ca.DM(self.design.u0) - ca.mtimes(ca.DM(self.design.K), dx)
+        lim = self.limits
+        e = dx[3:5]
+        e = e * lim.tilt / ca.fmax(ca.norm_2(e), lim.tilt) if math.isfinite(lim.tilt) else e
+        dr = ca.fmin(ca.fmax(dx[2], -lim.yaw_rate), lim.yaw_rate)
+        dx_sat = ca.vertcat(dx[0:2], dr, e, dx[5:])
+        u_lin = ca.DM(self.design.u0) - ca.mtimes(ca.DM(self.design.K), dx_sat)
         u_w = ca.fmin(ca.fmax(u_lin, mot.duty_min), mot.duty_max)
         u_all = [ca.SX(0.0)] * self.n
         for a, i in enumerate(self.work):
@@ -457,7 +503,7 @@ class LqrController:
         return ca.Function("lqr_init", [x], [s_c], ["x_plant"], ["xc0"])
 
     def initial_state(self, x_plant, u_trim=None) -> np.ndarray:
-        """Controller state for a start in ``x_plant``: hold the current circle centre and altitude.
+        """Return the controller state for a start in ``x_plant``: hold its circle centre and altitude.
 
         Parameters
         ----------
