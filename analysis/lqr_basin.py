@@ -1,0 +1,382 @@
+"""Basin of the failure-aware relaxed-hover LQR: which spinning states and third-failure delays it recovers from.
+
+The controller (:class:`relaxhover.control.LqrController`, the relaxed hover of the final failure set as
+its target) runs in the discrete closed loop of :func:`relaxhover.simulate.run_closed_loop`: the law is
+sampled every ``Ts`` (zero-order hold) and the plant integrated with ``substeps`` Heun steps per sample. One
+CasADi Function rolls out all initial states at once: the closed-loop step (law + Heun steps, plus the
+running maximum of the NED altitude ``z``) is folded over ``record_every`` samples, accumulated over the
+records (``mapaccum``) and mapped over the initial states (``map``); there is no Python loop over time.
+
+Two families of initial states, both entered at the instant the last rotor fails (``t = 0``, the failed
+rotors' duty is 0 from then on, a still-spinning failed rotor coasts down under its back-EMF):
+
+* a grid of body rates ``(p0, q0, r0)`` (rad/s, FRD) on a base state, by default the double-failure (2, 4)
+  relaxed hover (its attitude, velocity and rotor speeds): the vehicle spins in an arbitrary way when the
+  third rotor fails;
+* third-failure delays ``d``: the state of a passive-controller run (:func:`relaxhover.simulate.simulate`,
+  scenario ``double``: motors 2 and 4 fail at 1 s) at ``t = 1 + d``, the states the optimal benchmark starts
+  from (``d = 0``: the simultaneous triple failure from the healthy hover).
+
+A state counts as recovered when on every record of the last ``settle_window`` seconds of the run the body
+rates are within ``rate_tol`` (relative) of the relaxed hover's, the primary axis ``n_0`` is within
+``tilt_tol_deg`` of the vertical and the vertical speed is below ``vz_tol``. The altitude loss is
+``max_t z(t) - z(0)`` (NED z down, m), over the whole run.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+
+import casadi as ca
+import numpy as np
+
+from relaxhover.control import LqrController
+from relaxhover.equilibrium import solve_equilibrium
+from relaxhover.errors import InputError
+from relaxhover.frames import dcm_from_quat_np
+from relaxhover.io import load_npz, save_npz, versions
+from relaxhover.plant import Plant
+from relaxhover.vehicle import load_vehicle
+
+__all__ = ["LqrBasin", "rollout_function", "rollout", "lqr_basin", "plot_basin", "plot_delays"]
+
+DEFAULT_R0 = (-60.0, -50.0, -40.0, -30.0, -20.0, -10.0, 0.0, 10.0, 20.0)
+DEFAULT_PQ0 = (-20.0, -10.0, 0.0, 10.0, 20.0)
+DEFAULT_DELAYS = (0.0, 0.1, 0.25, 0.5, 0.75, 1.0, 1.5, 2.0, 3.0, 4.0)
+FIRST_FAILURE_S = 1.0  # scenario "double": motors 2 and 4 fail at 1 s
+
+
+def rollout_function(plant: Plant, controller: LqrController, n_records: int, record_every: int,
+                     substeps: int = 3) -> ca.Function:  # fmt: skip
+    """Closed-loop rollout of many initial states in one Function.
+
+    ``lqr_rollout(x0[nx], s_ref[3]) -> (x_rec[nx, n_records], zmax)``: the plant states every
+    ``record_every`` controller samples (the first record after ``record_every`` samples) and the largest
+    NED altitude ``z`` (m) reached over all Heun steps. Use ``.map(M)`` for M initial states.
+
+    Parameters
+    ----------
+    plant : Plant
+    controller : LqrController
+    n_records : int
+        Number of records; the run lasts ``n_records * record_every * controller.Ts`` seconds.
+    record_every : int
+        Controller samples per record.
+    substeps : int
+        Heun steps per controller sample (``plant_rate * Ts``; 3 is 1200 Hz at 400 Hz).
+    """
+    nx = plant.nx
+    h = controller.Ts / substeps
+    x = ca.SX.sym("x", nx)
+    zmax = ca.SX.sym("zmax")
+    s_ref = ca.SX.sym("s_ref", 3)
+    u = controller.law_with_reference(x, s_ref)
+    heun = plant.heun(h, 1)
+    xj, zj = x, zmax
+    for _ in range(substeps):
+        xj = heun(xj, u)
+        zj = ca.fmax(zj, xj[plant.layout.position_ned][2])
+    step = ca.Function("lqr_cl_step", [ca.vertcat(x, zmax), s_ref], [ca.vertcat(xj, zj)], {"cse": True})
+    chunk = step.fold(int(record_every))
+    # mapaccum over the records: accumulated (x, zmax) is also the record
+    acc = chunk.mapaccum("lqr_records", int(n_records), [0], [0])
+    xa0 = ca.MX.sym("x0", nx)
+    sr = ca.MX.sym("s_ref", 3)
+    recs = acc(ca.vertcat(xa0, xa0[plant.layout.position_ned][2]), ca.repmat(sr, 1, int(n_records)))
+    return ca.Function("lqr_rollout", [xa0, sr], [recs[:nx, :], recs[nx, -1]], ["x0", "s_ref"], ["x_rec", "zmax"])
+
+
+def rollout(controller: LqrController, x0s, duration: float = 5.0, record_dt: float = 0.05, plant_rate=1200.0,
+            parallel: int = 2):  # fmt: skip
+    """Roll out the closed loop from each row of ``x0s`` (one CasADi call).
+
+    Returns
+    -------
+    t : (R,) record times, s
+    x : (M, R, nx) plant states at the records
+    zmax : (M,) largest NED z over the run, m
+    s_ref : (M, 3) reference positions held (the initial circle centre), m
+    """
+    x0s = np.atleast_2d(np.asarray(x0s, dtype=float))
+    plant = Plant(controller.vehicle, gyro_sign=controller.gyro_sign)
+    if x0s.shape[1] != plant.nx:
+        raise InputError(f"initial states must have {plant.nx} entries, got {x0s.shape[1]}")
+    ts = controller.Ts
+    every = max(1, int(round(record_dt / ts)))
+    n_rec = max(1, int(math.ceil(duration / (every * ts) - 1e-9)))
+    m = plant_rate * ts
+    if abs(m - round(m)) > 1e-9 or round(m) < 1:
+        raise InputError(f"plant rate {plant_rate:g} Hz is not an integer multiple of {1 / ts:g} Hz")
+    fn = rollout_function(plant, controller, n_rec, every, int(round(m)))
+    s_ref = np.array([controller.initial_state(x) for x in x0s])
+    mapped = fn.map(x0s.shape[0], "thread", max(1, int(parallel)))
+    xr, zm = mapped(x0s.T, s_ref.T)
+    xr = np.asarray(xr).reshape(plant.nx, x0s.shape[0], n_rec).transpose(1, 2, 0)
+    t = (np.arange(n_rec) + 1) * every * ts
+    return t, xr, np.asarray(zm).reshape(-1), s_ref
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class LqrBasin:
+    """Result of :func:`lqr_basin` for one gyro sign.
+
+    Attributes
+    ----------
+    r0, p0, q0 : (nr,), (np,), (nq,) ndarray
+        Grid of initial body rates, rad/s (FRD).
+    recovered : (nr, np, nq) bool ndarray
+    altitude_loss : (nr, np, nq) ndarray
+        ``max z - z(0)``, m.
+    final_rate_error : (nr, np, nq) ndarray
+        ``|Omega(T) - Omega_0|``, rad/s.
+    delays : (nd,) ndarray
+        Third-failure delays, s.
+    delay_recovered : (nd,) bool ndarray
+    delay_altitude_loss : (nd,) ndarray
+        m (after the third failure).
+    delay_rates : (nd, 3) ndarray
+        Body rates at the third failure, rad/s.
+    target_rates : (3,) ndarray
+        Relaxed-hover body rates of the final failure set, rad/s.
+    meta : dict
+        Vehicle, failure set, gyro sign, damping, duration, criteria, base state, timing, versions.
+    """
+
+    r0: np.ndarray
+    p0: np.ndarray
+    q0: np.ndarray
+    recovered: np.ndarray
+    altitude_loss: np.ndarray
+    final_rate_error: np.ndarray
+    delays: np.ndarray
+    delay_recovered: np.ndarray
+    delay_altitude_loss: np.ndarray
+    delay_rates: np.ndarray
+    target_rates: np.ndarray
+    meta: dict
+
+    _ARRAYS = ("r0", "p0", "q0", "recovered", "altitude_loss", "final_rate_error", "delays", "delay_recovered",
+               "delay_altitude_loss", "delay_rates", "target_rates")  # fmt: skip
+
+    @property
+    def gyro_sign(self) -> str:
+        """Gyro sign of the run."""
+        return self.meta["gyro_sign"]
+
+    def fraction_recovered(self) -> float:
+        """Fraction of the rate grid that recovers."""
+        return float(np.mean(self.recovered))
+
+    def smallest_recovered_delay(self):
+        """Smallest delay from which every larger delay of the sweep recovers (None if the last one fails)."""
+        best = None
+        for d, ok in sorted(zip(self.delays, self.delay_recovered, strict=True), reverse=True):
+            if not ok:
+                break
+            best = float(d)
+        return best
+
+    def to_npz(self, path) -> None:
+        """Write arrays + meta.json atomically."""
+        save_npz(path, {k: np.asarray(getattr(self, k)) for k in self._ARRAYS}, self.meta)
+
+    @classmethod
+    def from_npz(cls, path) -> LqrBasin:
+        """Read a file written by :meth:`to_npz`."""
+        arr, meta = load_npz(path)
+        vals = {k: np.asarray(arr[k]) for k in cls._ARRAYS}
+        for k in ("recovered", "delay_recovered"):
+            vals[k] = vals[k].astype(bool)
+        return cls(**vals, meta=dict(meta))
+
+
+def _judge(controller: LqrController, t, x, window, rate_tol, tilt_tol_deg, vz_tol):
+    """(recovered, final rate error) for records x (M, R, nx)."""
+    lay = controller.plant_layout
+    om0 = controller.equilibrium.omega_body
+    n0 = controller.equilibrium.thrust_axis_body
+    last = t >= t[-1] - window - 1e-12
+    xl = x[:, last]
+    om = xl[..., lay.omega_body]
+    m_bg = dcm_from_quat_np(xl[..., lay.quaternion_bg])
+    n_b = -m_bg[..., :, 2]
+    v_g = np.einsum("...ji,...j->...i", m_bg, xl[..., lay.velocity_body])
+    rate_ok = np.linalg.norm(om - om0, axis=-1) <= rate_tol * np.linalg.norm(om0)
+    tilt_ok = np.einsum("...i,i->...", n_b, n0) >= math.cos(math.radians(tilt_tol_deg))
+    vz_ok = np.abs(v_g[..., 2]) <= vz_tol
+    finite = np.all(np.isfinite(xl), axis=(-1, -2))
+    ok = np.all(rate_ok & tilt_ok & vz_ok, axis=-1) & finite
+    err = np.linalg.norm(x[:, -1, lay.omega_body] - om0, axis=-1)
+    return ok, np.where(np.isfinite(err), err, np.inf)
+
+
+def lqr_basin(vehicle="minnie", failed=(2, 3, 4), gyro_sign: str = "physical", damping=0.0019, r0=DEFAULT_R0,
+              p0=DEFAULT_PQ0, q0=DEFAULT_PQ0, delays=DEFAULT_DELAYS, duration: float = 5.0, base_failed=(2, 4),
+              controller_kw=None, rate_tol: float = 0.1, tilt_tol_deg: float = 20.0, vz_tol: float = 0.5,
+              settle_window: float = 1.0, parallel: int = 2, progress=None) -> LqrBasin:  # fmt: skip
+    """Basin of the relaxed-hover LQR for one gyro sign (module docstring).
+
+    Parameters
+    ----------
+    vehicle : str, Path or Vehicle
+    failed : iterable of int
+        Final failure set (the LQR target), 1-based.
+    gyro_sign : {"physical", "paper"}
+    damping : float or 3 floats or None
+        Gamma, N m s/rad (default the paper's Fig. 7 value 0.0019; None: the vehicle file's).
+    r0, p0, q0 : iterables of float
+        Initial body rates, rad/s.
+    delays : iterable of float
+        Third-failure delays after the double failure ``base_failed`` at 1 s, s (empty: skip).
+    duration : float
+        Run length after the last failure, s.
+    base_failed : iterable of int
+        Failure set whose relaxed hover is the base state of the rate grid, and which fails first in the
+        delay runs (the passive controller's scenario ``double`` for minnie's (2, 4)).
+    controller_kw : dict, optional
+        Extra :class:`relaxhover.control.LqrController` arguments (weights, outer, limits).
+    rate_tol, tilt_tol_deg, vz_tol, settle_window
+        Recovery criterion (module docstring): relative, degrees, m/s, s.
+    parallel : int
+        Threads of the CasADi map.
+    progress : callable, optional
+        ``progress(message)`` for long stages.
+
+    Returns
+    -------
+    LqrBasin
+    """
+    from relaxhover.simulate import simulate
+
+    say = progress or (lambda _msg: None)
+    veh = load_vehicle(vehicle)
+    if damping is not None:
+        veh = veh.with_damping(damping)
+    if not (math.isfinite(duration) and duration > settle_window > 0):
+        raise InputError(f"duration must exceed the settle window ({settle_window:g} s), got {duration!r}")
+    ctrl = LqrController(veh, failed=failed, gyro_sign=gyro_sign, **(controller_kw or {}))
+    lay = ctrl.plant_layout
+    r0, p0, q0 = (np.atleast_1d(np.asarray(v, dtype=float)) for v in (r0, p0, q0))
+    delays = np.atleast_1d(np.asarray(delays, dtype=float)) if len(delays) else np.zeros(0)
+    if np.any(delays < 0):
+        raise InputError("delays must be >= 0 s")
+    base_eq = solve_equilibrium(veh, failed=tuple(base_failed), gyro_sign=gyro_sign)
+    if not base_eq.exists:
+        raise InputError(f"no relaxed hover of the base failure set {tuple(base_failed)}: {base_eq.reason}")
+    base = base_eq.plant_state()
+    rr, pp, qq = np.meshgrid(r0, p0, q0, indexing="ij")
+    grid = np.repeat(base[None, :], rr.size, axis=0)
+    grid[:, lay.omega_body] = np.column_stack([pp.ravel(), qq.ravel(), rr.ravel()])
+    x0s = [grid]
+    if delays.size:
+        say(f"passive double-failure run ({gyro_sign}) for the delay states")
+        sim = simulate(veh, scenario="double", failures=[f"{m}@{FIRST_FAILURE_S}" for m in base_failed],
+                       duration=FIRST_FAILURE_S + float(delays.max()) + 0.01, gyro_sign=gyro_sign,
+                       damping=veh.rotational_damping)  # fmt: skip
+        idx = np.rint((FIRST_FAILURE_S + delays) / (sim.t[1] - sim.t[0])).astype(int)
+        xd = np.zeros((delays.size, lay.nx))
+        xd[:, lay.velocity_body] = sim.velocity_body[idx]
+        xd[:, lay.omega_body] = sim.omega_body[idx]
+        xd[:, lay.quaternion_bg] = sim.quaternion_bg[idx]
+        xd[:, lay.position_ned] = sim.position_ned[idx]
+        xd[:, lay.rotor_speed] = sim.motor_speed[idx]
+        x0s.append(xd)
+    allx = np.vstack(x0s)
+    say(f"LQR rollouts of {allx.shape[0]} initial states over {duration:g} s ({gyro_sign})")
+    t_run = time.perf_counter()
+    t, xr, zmax, _ = rollout(ctrl, allx, duration=duration, parallel=parallel)
+    run_s = time.perf_counter() - t_run
+    ok, err = _judge(ctrl, t, xr, settle_window, rate_tol, tilt_tol_deg, vz_tol)
+    loss = zmax - allx[:, lay.position_ned][:, 2]
+    loss = np.where(np.isfinite(loss), loss, np.inf)
+    ng = grid.shape[0]
+    shape = rr.shape
+    meta = {
+        "kind": "analysis.lqr_basin",
+        "vehicle": veh.to_dict(),
+        "failed": list(ctrl.failed),
+        "base_failed": list(base_failed),
+        "gyro_sign": gyro_sign,
+        "damping": veh.rotational_damping.tolist(),
+        "duration_s": float(duration),
+        "criteria": {
+            "rate_tol": rate_tol,
+            "tilt_tol_deg": tilt_tol_deg,
+            "vz_tol_m_s": vz_tol,
+            "settle_window_s": settle_window,
+        },  # fmt: skip
+        "base_state": base.tolist(),
+        "closed_loop_eigenvalues": [[float(e.real), float(e.imag)] for e in ctrl.design.closed_loop_eigenvalues],
+        "controller_kw": {k: dataclasses.asdict(v) for k, v in (controller_kw or {}).items()},
+        "timing": {"rollout_s": run_s, "states": int(allx.shape[0])},
+        "versions": versions(),
+    }
+    return LqrBasin(
+        r0=r0, p0=p0, q0=q0, recovered=ok[:ng].reshape(shape), altitude_loss=loss[:ng].reshape(shape),
+        final_rate_error=err[:ng].reshape(shape), delays=delays, delay_recovered=ok[ng:],
+        delay_altitude_loss=loss[ng:], delay_rates=allx[ng:, lay.omega_body], target_rates=ctrl.equilibrium.omega_body,
+        meta=meta,
+    )  # fmt: skip
+
+
+def plot_basin(result: LqrBasin, ax=None):
+    """Fraction of the ``q0`` values that recover, over the ``(r0, p0)`` grid (image), with the target's r."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    if ax is None:
+        _, ax = plt.subplots(figsize=(6, 4))
+    frac = np.mean(result.recovered, axis=2).T  # (np, nr)
+    r, p = result.r0, result.p0
+    dr = np.diff(r).min() if r.size > 1 else 1.0
+    dp = np.diff(p).min() if p.size > 1 else 1.0
+    im = ax.imshow(frac, origin="lower", aspect="auto", vmin=0, vmax=1, cmap="viridis",
+                   extent=(r[0] - dr / 2, r[-1] + dr / 2, p[0] - dp / 2, p[-1] + dp / 2))  # fmt: skip
+    ax.figure.colorbar(im, ax=ax, label=f"fraction of q0 in [{result.q0.min():g}, {result.q0.max():g}] recovered")
+    ax.axvline(result.target_rates[2], color="w", ls="--", lw=1, label="relaxed-hover r")
+    ax.set_xlabel("initial yaw rate r0 [rad/s]")
+    ax.set_ylabel("initial roll rate p0 [rad/s]")
+    ax.set_title(f"LQR basin, failed {tuple(result.meta['failed'])}, {result.gyro_sign} sign")
+    ax.legend(loc="upper right", fontsize=8)
+    return ax
+
+
+def plot_delays(result: LqrBasin, ax=None):
+    """Altitude loss after the third failure against the delay; recovered (o) or not (x)."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    if ax is None:
+        _, ax = plt.subplots(figsize=(6, 4))
+    d, loss, ok = result.delays, result.delay_altitude_loss, result.delay_recovered
+    shown = np.where(np.isfinite(loss), loss, np.nan)
+    ax.plot(d, shown, "-", color="0.6", lw=1)
+    ax.plot(d[ok], shown[ok], "o", label="recovered")
+    ax.plot(d[~ok], shown[~ok], "x", color="C3", label="not recovered")
+    ax.set_xlabel("third-failure delay d [s]")
+    ax.set_ylabel("altitude loss [m]")
+    ax.set_title(f"LQR after the third failure, {result.gyro_sign} sign")
+    ax.legend(fontsize=8)
+    return ax
+
+
+def _main() -> None:  # pragma: no cover - manual entry point
+    for gs in ("physical", "paper"):
+        res = lqr_basin(gyro_sign=gs, progress=print)
+        tm = res.meta["timing"]
+        print(
+            f"{gs}: {res.fraction_recovered():.0%} of the rate grid recovers ({tm['states']} rollouts, {tm['rollout_s']:.1f} s)"
+        )
+        for d, ok, loss, om in zip(res.delays, res.delay_recovered, res.delay_altitude_loss, res.delay_rates,
+                                   strict=True):  # fmt: skip
+            print(f"  d = {d:4.2f} s  r = {om[2]:7.2f} rad/s  {'recovered' if ok else 'LOST     '}  loss {loss:7.2f} m")
+
+
+if __name__ == "__main__":  # pragma: no cover
+    _main()
