@@ -371,7 +371,8 @@ def _main() -> None:  # pragma: no cover - manual entry point
         res = lqr_basin(gyro_sign=gs, progress=print)
         tm = res.meta["timing"]
         print(
-            f"{gs}: {res.fraction_recovered():.0%} of the rate grid recovers ({tm['states']} rollouts, {tm['rollout_s']:.1f} s)"
+            f"{gs}: {res.fraction_recovered():.0%} of the rate grid recovers "
+            f"({tm['states']} rollouts, {tm['rollout_s']:.1f} s)"
         )
         for d, ok, loss, om in zip(res.delays, res.delay_recovered, res.delay_altitude_loss, res.delay_rates,
                                    strict=True):  # fmt: skip
