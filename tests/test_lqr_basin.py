@@ -1,0 +1,66 @@
+"""Tests of analysis.lqr_basin: mapped closed-loop rollouts of the relaxed-hover LQR."""
+
+import numpy as np
+import pytest
+
+from analysis.lqr_basin import LqrBasin, lqr_basin, plot_basin, plot_delays, rollout
+from relaxhover.control import LqrController
+from relaxhover.equilibrium import solve_equilibrium
+from relaxhover.errors import InputError
+from relaxhover.plant import Plant
+from relaxhover.simulate import run_closed_loop
+
+GAMMA = 0.0019
+
+
+@pytest.fixture(scope="module")
+def small_basin():
+    return lqr_basin(gyro_sign="physical", damping=GAMMA, r0=(-40.0, -20.0), p0=(0.0, 10.0), q0=(0.0,),
+                     delays=(4.0,), duration=4.0)  # fmt: skip
+
+
+def test_rollout_is_the_discrete_closed_loop_of_run_closed_loop():
+    c = LqrController("minnie", (2, 3, 4), "physical", damping=GAMMA)
+    x0 = solve_equilibrium(c.vehicle, failed=(2, 4)).plant_state()
+    x1 = x0.copy()
+    x1[3:6] = [5.0, -3.0, -30.0]
+    t, xr, zmax, _ = rollout(c, np.vstack([x0, x1]), duration=2.0, record_dt=0.05)
+    k = np.rint(t / c.Ts).astype(int)
+    for i, x in enumerate((x0, x1)):
+        ref = run_closed_loop(Plant(c.vehicle), c, duration=2.0, failures=["2@0", "3@0", "4@0"], x0=x)
+        # same law, same Heun steps at 1200 Hz, same ZOH at 400 Hz: identical up to rounding (1e-9 rad/s, m)
+        np.testing.assert_allclose(xr[i, :, 3:6], ref.omega_body[k], atol=1e-9)
+        np.testing.assert_allclose(xr[i, :, 10:13], ref.position_ned[k], atol=1e-9)
+        # zmax covers every Heun step, the records only the samples: at least their maximum
+        assert zmax[i] >= ref.position_ned[:, 2].max() - 1e-12
+
+
+def test_basin_invariants(small_basin):
+    b = small_basin
+    assert b.recovered.shape == b.altitude_loss.shape == (2, 2, 1)
+    om0 = np.linalg.norm(b.target_rates)
+    # every recovered state ends within the rate tolerance
+    assert np.all(b.final_rate_error[b.recovered] <= b.meta["criteria"]["rate_tol"] * om0)
+    assert np.all(b.altitude_loss >= 0.0)
+    # a spin beyond the relaxed hover's (r0 = -40 rad/s on the double-failure attitude) recovers
+    assert b.recovered[0, 0, 0]
+    # the delay states start where the passive double-failure run is: spinning about r < 0
+    assert b.delay_rates.shape == (1, 3) and b.delay_rates[0, 2] < -15.0
+    assert b.delay_recovered.shape == (1,)
+
+
+def test_npz_round_trip_and_plots(small_basin, tmp_path):
+    small_basin.to_npz(tmp_path / "basin.npz")
+    back = LqrBasin.from_npz(tmp_path / "basin.npz")
+    np.testing.assert_array_equal(back.recovered, small_basin.recovered)
+    np.testing.assert_array_equal(back.altitude_loss, small_basin.altitude_loss)
+    assert back.recovered.dtype == bool and back.gyro_sign == "physical"
+    assert plot_basin(back).get_xlabel().startswith("initial yaw rate")
+    assert plot_delays(back).get_xlabel().startswith("third-failure delay")
+
+
+def test_bad_input():
+    with pytest.raises(InputError, match="delays"):
+        lqr_basin(r0=(0.0,), p0=(0.0,), q0=(0.0,), delays=(-1.0,))
+    with pytest.raises(InputError, match="settle window"):
+        lqr_basin(r0=(0.0,), p0=(0.0,), q0=(0.0,), delays=(), duration=0.5)
