@@ -182,15 +182,28 @@ class SpinFamily:
         return self.eig.real.max(axis=1) < 0
 
     def at_duty(self, duty: float) -> np.ndarray:
-        """The stable member with steady duty ``duty`` (interpolated on the stable branch through the target).
+        """The stable member ``(p, q, r, w)`` with steady duty ``duty`` on the stable branch through the target.
 
-        Raises InputError if ``duty`` is outside that branch."""
+        Interpolated between stored members, then corrected by Newton's method on the body rates at the
+        exact steady rotor speed of ``duty`` (``max |Omega_dot| < FAMILY_TOL``). Raises InputError if
+        ``duty`` is outside that branch, SolverError if the correction fails."""
         lo, hi = self.stable_branch()
         d, xs = self.duty[lo : hi + 1], self.x[lo : hi + 1]
         order = np.argsort(d)
         if not d.min() <= duty <= d.max():
             raise InputError(f"duty {duty} is outside the stable branch [{d.min():.4f}, {d.max():.4f}]")
-        return np.array([np.interp(duty, d[order], xs[order, k]) for k in range(4)])
+        z = np.array([np.interp(duty, d[order], xs[order, k]) for k in range(4)])
+        m = self.meta
+        sub = rate_subsystem(m["vehicle"], m["failed"], m["gyro_sign"], m["damping"])
+        z[3] = sub.speed(duty)
+        zs = ca.SX.sym("z", 4)
+        gj = ca.Function("steady_jac", [zs], [ca.jacobian(sub.residual(zs), zs[:3])])
+        for _ in range(30):
+            r = np.asarray(sub.residual(z), float).ravel()
+            if np.max(np.abs(r)) < FAMILY_TOL:
+                return z
+            z[:3] -= np.linalg.solve(np.asarray(gj(z), float), r)
+        raise SolverError(f"the family member at duty {duty} did not converge (Newton on the body rates)")
 
     def stability_limit(self):
         """``(x, duty)`` where the stable branch through the relaxed hover loses stability (None if never).
@@ -629,7 +642,8 @@ def reachable_yaw(
     vehicle, every rotor carrying ``m g / n``), each step holds one of ``levels`` evenly spaced duties in
     ``[duty_min, duty_max]`` for ``hold`` s. Of all children, one per cell of size
     ``(10, 10, 1, 100)`` in ``(p, q, r, w)`` is kept (the most negative r); of those the ``width / 2``
-    most negative and a random draw (seeded: deterministic) of ``width / 2`` others go on. The search runs twice: without a bound on ``p, q`` and with ``|p|, |q| <= pq_bound``.
+    most negative and a random draw (seeded: deterministic) of ``width / 2`` others go on. The search runs
+    twice: without a bound on ``p, q`` and with ``|p|, |q| <= pq_bound``.
     "Most negative" is along the sign of the relaxed hover's yaw rate. The result bounds the reachable set
     from inside only.
 
