@@ -44,7 +44,7 @@ __all__ = ["LqrBasin", "rollout_function", "rollout", "lqr_basin", "plot_basin",
 
 DEFAULT_R0 = (-60.0, -50.0, -40.0, -30.0, -20.0, -10.0, 0.0, 10.0, 20.0)
 DEFAULT_PQ0 = (-20.0, -10.0, 0.0, 10.0, 20.0)
-DEFAULT_DELAYS = (0.0, 0.1, 0.25, 0.5, 0.75, 1.0, 1.5, 2.0, 3.0, 4.0)
+DEFAULT_DELAYS = (0.0, 0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 2.0, 3.0, 4.0)
 FIRST_FAILURE_S = 1.0  # scenario "double": motors 2 and 4 fail at 1 s
 
 
@@ -213,7 +213,7 @@ def _judge(controller: LqrController, t, x, window, rate_tol, tilt_tol_deg, vz_t
 
 
 def lqr_basin(vehicle="minnie", failed=(2, 3, 4), gyro_sign: str = "physical", damping=0.0019, r0=DEFAULT_R0,
-              p0=DEFAULT_PQ0, q0=DEFAULT_PQ0, delays=DEFAULT_DELAYS, duration: float = 5.0, base_failed=(2, 4),
+              p0=DEFAULT_PQ0, q0=DEFAULT_PQ0, delays=DEFAULT_DELAYS, duration: float = 10.0, base_failed=(2, 4),
               controller_kw=None, rate_tol: float = 0.1, tilt_tol_deg: float = 20.0, vz_tol: float = 0.5,
               settle_window: float = 1.0, parallel: int = 2, progress=None) -> LqrBasin:  # fmt: skip
     """Basin of the relaxed-hover LQR for one gyro sign (module docstring).

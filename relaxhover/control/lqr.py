@@ -96,8 +96,8 @@ class LqrWeights:
     yaw_rate: float = 10.0
     tilt: float = 0.1
     rotor_speed: float = 300.0
-    vertical_speed: float = 0.5
-    altitude: float = 0.5
+    vertical_speed: float = 1.0
+    altitude: float = 1.0
     duty: float | None = None
 
     def __post_init__(self):
