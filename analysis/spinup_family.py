@@ -165,6 +165,8 @@ class SpinFamily:
     target_index : int
         Index of the relaxed hover.
     meta : dict
+    vehicle : Vehicle, optional
+        The vehicle (with damping) it was computed for; not stored in the npz (reloaded by name).
     """
 
     x: np.ndarray
@@ -175,6 +177,7 @@ class SpinFamily:
     fold_duty: float
     target_index: int
     meta: dict
+    vehicle: Vehicle | None = None
 
     @property
     def stable(self) -> np.ndarray:
@@ -193,8 +196,7 @@ class SpinFamily:
         if not d.min() <= duty <= d.max():
             raise InputError(f"duty {duty} is outside the stable branch [{d.min():.4f}, {d.max():.4f}]")
         z = np.array([np.interp(duty, d[order], xs[order, k]) for k in range(4)])
-        m = self.meta
-        sub = rate_subsystem(m["vehicle"], m["failed"], m["gyro_sign"], m["damping"])
+        sub = self.subsystem()
         z[3] = sub.speed(duty)
         zs = ca.SX.sym("z", 4)
         gj = ca.Function("steady_jac", [zs], [ca.jacobian(sub.residual(zs), zs[:3])])
@@ -204,6 +206,12 @@ class SpinFamily:
                 return z
             z[:3] -= np.linalg.solve(np.asarray(gj(z), float), r)
         raise SolverError(f"the family member at duty {duty} did not converge (Newton on the body rates)")
+
+    def subsystem(self) -> RateSubsystem:
+        """The :class:`RateSubsystem` of this family (vehicle by name if not attached)."""
+        m = self.meta
+        return rate_subsystem(self.vehicle if self.vehicle is not None else m["vehicle"], m["failed"],
+                              m["gyro_sign"], m["damping"])  # fmt: skip
 
     def stability_limit(self):
         """``(x, duty)`` where the stable branch through the relaxed hover loses stability (None if never).
@@ -382,7 +390,7 @@ def steady_spin_family(
         "target_duty": float(eq.duty[j]),
         "target_omega": list(eq.omega_body),
     }
-    return SpinFamily(pts, duty, eig, res, fold, fold_duty, k_target, meta)
+    return SpinFamily(pts, duty, eig, res, fold, fold_duty, k_target, meta, veh)
 
 
 def _compiled(fn: ca.Function, jit: bool) -> ca.Function:
@@ -503,9 +511,7 @@ def spin_basins(
     """
     if duration <= 0 or dt <= 0 or tol <= 0:
         raise InputError("duration, dt and tol must be positive")
-    sub = rate_subsystem(
-        family.meta["vehicle"], family.meta["failed"], family.meta["gyro_sign"], family.meta["damping"]
-    )
+    sub = family.subsystem()
     duties = sorted(set(float(d) for d in duties) | {float(family.meta["target_duty"])})
     targets = np.array([family.at_duty(d) for d in duties])
     r0 = np.linspace(-30.0, 0.0, 31) if r0 is None else np.asarray(r0, float)
@@ -793,7 +799,7 @@ def plot_reachable(reach: ReachableYaw, basins: SpinBasins | None = None, family
 
 
 def evidence_section(
-    out_dir, vehicle="minnie", failed=(2, 3, 4), gyro_sign="physical", damping=None, quick=False, jit=True
+    out_dir, vehicle="minnie", gyro_sign="physical", damping=None, quick=False, *, failed=(2, 3, 4), jit=True
 ):
     """Compute the family, basins and reachable yaw rate; write npz + PNG files; return markdown.
 
@@ -801,9 +807,11 @@ def evidence_section(
     ----------
     out_dir : path
         Folder for ``spin_family.npz``, ``spin_basins.npz``, ``reachable_yaw.npz`` and the PNGs (created).
-    vehicle, failed, gyro_sign, damping : see :func:`rate_subsystem`
+    vehicle, gyro_sign, damping : see :func:`rate_subsystem`
     quick : bool
         Coarser basin grid and a narrower beam.
+    failed : tuple of int
+        1-based failed motors (all but one).
     jit : bool
 
     Returns

@@ -17,7 +17,7 @@ from ..errors import InputError, SolverError
 
 __all__ = ["main", "build_parser", "SUBCOMMANDS"]
 
-SUBCOMMANDS = ("equilibrium", "simulate", "ocp", "gains", "stability", "report")
+SUBCOMMANDS = ("equilibrium", "simulate", "ocp", "gains", "stability", "report", "spinup")
 
 
 class OneLineParser(argparse.ArgumentParser):
