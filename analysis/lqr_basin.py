@@ -337,7 +337,7 @@ def plot_basin(result: LqrBasin, ax=None):
     im = ax.imshow(frac, origin="lower", aspect="auto", vmin=0, vmax=1, cmap="viridis",
                    extent=(r[0] - dr / 2, r[-1] + dr / 2, p[0] - dp / 2, p[-1] + dp / 2))  # fmt: skip
     ax.figure.colorbar(im, ax=ax, label=f"fraction of q0 in [{result.q0.min():g}, {result.q0.max():g}] recovered")
-    ax.axvline(result.target_rates[2], color="w", ls="--", lw=1, label="relaxed-hover r")
+    ax.axvline(result.target_rates[2], color="C3", ls="--", lw=1.5, label="relaxed-hover r")
     ax.set_xlabel("initial yaw rate r0 [rad/s]")
     ax.set_ylabel("initial roll rate p0 [rad/s]")
     ax.set_title(f"LQR basin, failed {tuple(result.meta['failed'])}, {result.gyro_sign} sign")
@@ -346,7 +346,7 @@ def plot_basin(result: LqrBasin, ax=None):
 
 
 def plot_delays(result: LqrBasin, ax=None):
-    """Altitude loss after the third failure against the delay; recovered (o) or not (x)."""
+    """Altitude loss after the third failure against the delay (log scale); recovered (o) or not (x)."""
     import matplotlib
 
     matplotlib.use("Agg", force=False)
@@ -355,11 +355,12 @@ def plot_delays(result: LqrBasin, ax=None):
     if ax is None:
         _, ax = plt.subplots(figsize=(6, 4))
     d, loss, ok = result.delays, result.delay_altitude_loss, result.delay_recovered
-    shown = np.where(np.isfinite(loss), loss, np.nan)
+    shown = np.where(np.isfinite(loss), np.maximum(loss, 1e-3), np.nan)  # log axis: floor 1 mm
     ax.plot(d, shown, "-", color="0.6", lw=1)
     ax.plot(d[ok], shown[ok], "o", label="recovered")
     ax.plot(d[~ok], shown[~ok], "x", color="C3", label="not recovered")
     ax.set_xlabel("third-failure delay d [s]")
+    ax.set_yscale("log")
     ax.set_ylabel("altitude loss [m]")
     ax.set_title(f"LQR after the third failure, {result.gyro_sign} sign")
     ax.legend(fontsize=8)
