@@ -35,7 +35,6 @@ import numpy as np
 from relaxhover.control import LqrController
 from relaxhover.equilibrium import solve_equilibrium
 from relaxhover.errors import InputError
-from relaxhover.frames import dcm_from_quat_np
 from relaxhover.io import load_npz, save_npz, versions
 from relaxhover.plant import Plant
 from relaxhover.vehicle import load_vehicle
@@ -194,21 +193,9 @@ class LqrBasin:
 
 def _judge(controller: LqrController, t, x, window, rate_tol, tilt_tol_deg, vz_tol):
     """(recovered, final rate error) for records x (M, R, nx)."""
-    lay = controller.plant_layout
-    om0 = controller.equilibrium.omega_body
-    n0 = controller.equilibrium.thrust_axis_body
     last = t >= t[-1] - window - 1e-12
-    xl = x[:, last]
-    om = xl[..., lay.omega_body]
-    m_bg = dcm_from_quat_np(xl[..., lay.quaternion_bg])
-    n_b = -m_bg[..., :, 2]
-    v_g = np.einsum("...ji,...j->...i", m_bg, xl[..., lay.velocity_body])
-    rate_ok = np.linalg.norm(om - om0, axis=-1) <= rate_tol * np.linalg.norm(om0)
-    tilt_ok = np.einsum("...i,i->...", n_b, n0) >= math.cos(math.radians(tilt_tol_deg))
-    vz_ok = np.abs(v_g[..., 2]) <= vz_tol
-    finite = np.all(np.isfinite(xl), axis=(-1, -2))
-    ok = np.all(rate_ok & tilt_ok & vz_ok, axis=-1) & finite
-    err = np.linalg.norm(x[:, -1, lay.omega_body] - om0, axis=-1)
+    ok = np.all(controller.near_target(x[:, last], rate_tol, tilt_tol_deg, vz_tol), axis=-1)
+    err = np.linalg.norm(x[:, -1, controller.plant_layout.omega_body] - controller.equilibrium.omega_body, axis=-1)
     return ok, np.where(np.isfinite(err), err, np.inf)
 
 

@@ -183,3 +183,15 @@ def test_bad_input(minnie, hexarotor):
         ErrorLimits(tilt=0.0)
     with pytest.raises(InputError, match="x_plant"):
         LqrController(minnie, (2, 4)).initial_state(np.zeros(5))
+
+
+def test_near_target(triple):
+    c = triple["physical"]
+    x = c.x_target
+    assert c.near_target(x)
+    far = np.array([x, x, x, x])
+    far[1, 5] += 0.2 * c.equilibrium.spin_rate  # yaw rate 20 % off
+    far[2, 0:3] = -c.equilibrium.thrust_axis_body * 1.0  # 1 m/s down along the (vertical) primary axis
+    far[3, 3] = np.nan
+    np.testing.assert_array_equal(c.near_target(far), [True, False, False, False])
+    assert c.near_target(far.reshape(2, 2, -1)).shape == (2, 2)

@@ -522,6 +522,41 @@ class LqrController:
             raise InputError(f"x_plant must have {self.plant_layout.nx} entries, got {x_plant.shape[0]}")
         return np.array(self._init_fn(x_plant)).reshape(-1)
 
+    def near_target(self, x_plant, rate_tol: float = 0.1, tilt_tol_deg: float = 20.0, vz_tol: float = 0.5):
+        """Whether plant states are in the target relaxed hover's regime (NumPy, any leading batch shape).
+
+        True where the body rates are within ``rate_tol * |Omega_0|`` of ``Omega_0``, the primary axis
+        ``n_0`` is within ``tilt_tol_deg`` of the vertical (the outer loop may tilt it while it flies back to
+        the reference) and the NED vertical speed is below ``vz_tol`` (m/s); non-finite states are False.
+
+        Parameters
+        ----------
+        x_plant : (..., 13+n) array
+        rate_tol : float
+            Relative rate tolerance.
+        tilt_tol_deg : float
+            Degrees.
+        vz_tol : float
+            m/s.
+
+        Returns
+        -------
+        bool ndarray of the leading shape
+        """
+        from ..frames import dcm_from_quat_np
+
+        x = np.asarray(x_plant, dtype=float)
+        lay = self.plant_layout
+        om0, n0 = self.equilibrium.omega_body, self.equilibrium.thrust_axis_body
+        with np.errstate(invalid="ignore"):
+            m_bg = dcm_from_quat_np(x[..., lay.quaternion_bg])
+            n_b = -m_bg[..., :, 2]
+            v_down = np.einsum("...j,...j->...", m_bg[..., :, 2], x[..., lay.velocity_body])
+            ok = np.linalg.norm(x[..., lay.omega_body] - om0, axis=-1) <= rate_tol * np.linalg.norm(om0)
+            ok &= np.einsum("...i,i->...", n_b, n0) >= math.cos(math.radians(tilt_tol_deg))
+            ok &= np.abs(v_down) <= vz_tol
+        return ok & np.all(np.isfinite(x), axis=-1)
+
     def deviation(self, x_plant, position_ref=None) -> np.ndarray:
         """LQR state deviation ``dx`` (order ``design.state_names``) of a plant state (NumPy)."""
         ref = self.position_ref if position_ref is None else np.asarray(position_ref, dtype=float)
