@@ -31,11 +31,21 @@ from .initialization import continue_delay, continue_state, refine, solve_direct
 from .nlp import OcpNlp
 from .problem import OBJECTIVES, TerminalTolerances, TripleFailureProblem, make_problem
 from .result import OcpResult
+from .transcription import WallTimeExceeded
 from .validate import RESIM_FACTOR, validate
 
-#: Initialization strategies: ``auto`` = ``stored`` if a stored guess exists for the problem, else
-#: ``direct`` if the initial state already spins (|Omega_0| >= SPIN_FRACTION |Omega_eq|), else ``pulse``.
+#: Initialization strategies (:mod:`ocp.initialization`).
 STRATEGIES = ("auto", "stored", "direct", "pulse", "homotopy", "state", "delay")
+#: The ``auto`` rule. 1. ``stored`` if a stored optimum of the same problem exists (:mod:`ocp.store`).
+#: 2. A spinning initial state (|Omega_0| >= SPIN_FRACTION |Omega_eq|): ``state``, the continuation in the
+#: initial state from the relaxed hover, whose every stage starts from a feasible neighbour and so never
+#: leaves the rates the grid resolves; then the fallbacks :data:`FALLBACKS_SPINNING` in that order.
+#: (An open-loop rollout under a constant duty from a spinning state can end in the fast flat tumble of the
+#: one-rotor dynamics, hundreds of rad/s, where the grid has two intervals per revolution and IPOPT stalls.)
+#: 3. Otherwise (from rest): ``pulse``, then :data:`FALLBACKS_REST`.
+AUTO_RULE = "stored, else state (spinning x0), else pulse"
+FALLBACKS_SPINNING = ("direct", "delay", "pulse", "homotopy")
+FALLBACKS_REST = ("homotopy", "state", "delay", "direct")
 SPIN_FRACTION = 0.2
 #: Pulse search (:mod:`ocp.pulse`): profiles drawn, seed, and candidates tried per pulse start.
 PULSE_SAMPLES = 8000
@@ -48,6 +58,9 @@ __all__ = [
     "OcpSolverError",
     "OBJECTIVES",
     "STRATEGIES",
+    "AUTO_RULE",
+    "FALLBACKS_SPINNING",
+    "FALLBACKS_REST",
     "QUICK",
     "DEFAULTS",
     "OcpResult",
@@ -90,73 +103,67 @@ def _pulse_search(problem, n_starts, progress, cache) -> list:
     return cache["candidates"]
 
 
-def _pulse_start(nlp, index, n_starts, progress, time_budget, cache):
+def _pulse_start(nlp, index, n_starts, progress, cache):
     """Pulse start ``index``: tries candidates index, index + n_starts, ... (PULSE_TRIES of them)."""
     cands = _pulse_search(nlp.problem, n_starts, progress, cache)[index::n_starts][:PULSE_TRIES]
     if not cands:
         raise SolverError(NO_PULSE_MSG.format(n=PULSE_SAMPLES))
-    t0 = time.perf_counter()
     errors, stages, last = [], [], None
     for k, cand in enumerate(cands):
-        left = None if time_budget is None else time_budget - (time.perf_counter() - t0)
-        if left is not None and left <= 1.0:
-            break
         try:
-            sol, st = solve_pulse(nlp, cand, progress=progress, time_budget=left,
-                                  label=f"[pulse {index + 1}.{k + 1}]")
+            sol, st = solve_pulse(nlp, cand, progress=progress, label=f"[pulse {index + 1}.{k + 1}]")
             return sol, stages + st
+        except WallTimeExceeded:
+            raise
         except SolverError as exc:
             errors.append(str(exc))
             stages += getattr(exc, "stages", [])
             last = getattr(exc, "last", None)
-    exc = SolverError("; ".join(errors) or "pulse strategy: time budget spent")
+    exc = SolverError("; ".join(errors))
     exc.last, exc.stages = last, stages
     raise exc
 
 
-def _homotopy_start(nlp, progress, time_budget):
+def _homotopy_start(nlp, progress):
     """Spin-up duty by the gyro-factor homotopy of the rates-only subsystem (:mod:`ocp.spinup`), then the
-    soft and hard stages of :func:`solve_pulse` from it; one time budget for both."""
+    soft and hard stages of :func:`solve_pulse` from it."""
     from .spinup import gyro_homotopy
 
-    t0 = time.perf_counter()
     stages: list = []
+    left = None if nlp.tr.deadline is None else max(nlp.tr.deadline - time.perf_counter(), 0.0)
     try:
         cand = gyro_homotopy(nlp.problem, samples=PULSE_SAMPLES, seed=PULSE_SEED, progress=progress,
-                             time_budget=time_budget, stages=stages)
+                             time_budget=left, stages=stages)
     except SolverError as exc:
         exc.stages = stages
         raise
-    left = None if time_budget is None else max(time_budget - (time.perf_counter() - t0), 1.0)
     try:
-        sol, st = solve_pulse(nlp, cand, progress=progress, time_budget=left, label="[homotopy]")
+        sol, st = solve_pulse(nlp, cand, progress=progress, label="[homotopy]")
     except SolverError as exc:
         exc.stages = stages + getattr(exc, "stages", [])
         raise
     return sol, stages + st
 
 
-def _run_strategy(nlp, strategy, progress, time_budget, index=0, n_starts=1, cache=None):
+def _run_strategy(nlp, strategy, progress, index=0, n_starts=1, cache=None):
     if strategy == "homotopy":
-        return _homotopy_start(nlp, progress, time_budget)
+        return _homotopy_start(nlp, progress)
     if strategy == "pulse":
-        return _pulse_start(nlp, index, n_starts, progress, time_budget, {} if cache is None else cache)
+        return _pulse_start(nlp, index, n_starts, progress, {} if cache is None else cache)
     if strategy == "delay":
-        return continue_delay(nlp, progress=progress, time_budget=time_budget)
+        return continue_delay(nlp, progress=progress)
     if strategy == "state":
-        return continue_state(nlp, progress=progress, time_budget=time_budget)
+        return continue_state(nlp, progress=progress)
     if strategy == "direct":
-        return solve_direct(nlp, progress=progress, time_budget=time_budget)
+        return solve_direct(nlp, progress=progress)
     from .store import find_guess
 
     g = find_guess(nlp.problem)
     if g is None:
         raise SolverError("no stored guess for this problem")
     stages: list = []
-    budget = None if time_budget is None else {"max_wall_time": float(time_budget)}
     same_grid = len(g[0]) == nlp.N + 1 and np.allclose(g[0], nlp.t)
-    sol = refine(nlp, g[0], g[1], g[2], ipopt=budget, progress=progress, stages=stages,
-                 soft_first=None if same_grid else 100.0)
+    sol = refine(nlp, g[0], g[1], g[2], progress=progress, stages=stages, soft_first=None if same_grid else 100.0)
     stages[-1]["found_by"] = g[3].get("found_by")
     if not sol.success:
         exc = SolverError(f"final stage from the stored guess did not converge ({sol.status})")
@@ -212,8 +219,8 @@ def solve_triple_failure(
         sign, :mod:`ocp.spinup`, then soft and hard stages like ``pulse``),
         ``state`` / ``delay`` continuation, ``stored`` warm start from an earlier optimum of the same
         problem (:mod:`ocp.store`, soft then hard stage when its grid differs); ``auto`` = stored
-        (falling back to the from-scratch choice if it does not converge), else direct for a spinning
-        initial state, else pulse.
+        (falling back to the from-scratch choice if it does not converge), else the rule
+        :data:`AUTO_RULE`.
     starts : int
         Number of independent starts (with ``pulse``: that many different spin-up profiles, then the
         other strategies; otherwise the given strategy, then the others);
@@ -224,8 +231,9 @@ def solve_triple_failure(
     jit : bool
         Compile the interval functions with gcc (cached), VM fallback.
     time_budget : float, optional
-        Wall-time budget per start, s (exceeded -> the start fails); each refinement solve (below) gets
-        the same budget as IPOPT ``max_wall_time``.
+        Wall-time safety net of the whole call, s: when it is reached the call raises
+        :class:`OcpSolverError` (no result, no fallback to another start). Every IPOPT stage is capped by
+        iterations only, so a call that returns gives the same numbers on an idle or a loaded machine.
     validate_fine : int
         RK4 sub-steps per interval of the validating re-simulation.
     substeps : int, optional
@@ -269,14 +277,14 @@ def solve_triple_failure(
         pb = build(FROM_REST_SUBSTEPS)
     from .store import find_guess
 
-    scratch = "direct" if spinning else "pulse"  # the from-scratch choice of auto
+    scratch = "state" if spinning else "pulse"  # the from-scratch choice of auto (AUTO_RULE)
     has_guess = find_guess(pb) is not None
     auto_stored = strategy == "auto" and has_guess
     if strategy == "auto":
         strategy = "stored" if has_guess else scratch
     # starts: the chosen strategy first; pulse starts use different spin-up profiles; then the others
     n_pulse = int(starts) if strategy == "pulse" else 1
-    rest = ("stored", scratch) + tuple(s for s in ("direct", "pulse", "homotopy", "state", "delay") if s != scratch)
+    rest = ("stored", scratch) + tuple(s for s in (FALLBACKS_SPINNING if spinning else FALLBACKS_REST) if s != scratch)
     order = [strategy] * n_pulse + [s for s in rest if s != strategy and (s != "stored" or has_guess)]
     pulse_cache: dict = {}
     # only pulse starts: search first, so that nothing found costs no NLP build (a compile)
@@ -285,6 +293,8 @@ def solve_triple_failure(
     t0 = time.perf_counter()
     nlp = OcpNlp(pb, jit=jit)
     build_s = time.perf_counter() - t0
+    deadline = None if time_budget is None else t_all + float(time_budget)
+    nlp.tr.deadline = deadline
     runs = []
     n_run = min(int(starts), len(order))
     i = 0
@@ -292,9 +302,12 @@ def solve_triple_failure(
         strat = order[i]
         t1 = time.perf_counter()
         try:
-            sol, stages = _run_strategy(nlp, strat, progress, time_budget, index=order[:i].count("pulse"),
-                                        n_starts=n_pulse, cache=pulse_cache)
+            sol, stages = _run_strategy(nlp, strat, progress, index=order[:i].count("pulse"), n_starts=n_pulse,
+                                        cache=pulse_cache)
             runs.append({"strategy": strat, "sol": sol, "stages": stages, "wall_s": time.perf_counter() - t1})
+        except WallTimeExceeded as exc:
+            raise OcpSolverError(f"wall-time safety net of {time_budget:g} s reached (start {i + 1}, {strat}): "
+                                 f"{exc}; no result is returned, raise --time-budget") from None
         except SolverError as exc:
             runs.append({"strategy": strat, "sol": None, "error": str(exc), "wall_s": time.perf_counter() - t1,
                          "last": getattr(exc, "last", None), "stages": getattr(exc, "stages", [])})
@@ -336,9 +349,13 @@ def solve_triple_failure(
                      f"refining to {n_new} intervals")
         pb2 = build(pb.substeps, n_new)
         nlp2 = OcpNlp(pb2, jit=jit)
+        nlp2.tr.deadline = deadline
         t_old = nlp.t
-        budget = None if time_budget is None else {"max_wall_time": float(time_budget)}
-        sol2 = refine(nlp2, t_old, sol.x, sol.u, ipopt=budget, progress=progress, stages=best["stages"])
+        try:
+            sol2 = refine(nlp2, t_old, sol.x, sol.u, progress=progress, stages=best["stages"])
+        except WallTimeExceeded as exc:
+            raise OcpSolverError(f"wall-time safety net of {time_budget:g} s reached (refinement to {n_new} "
+                                 f"intervals): {exc}; no result is returned, raise --time-budget") from None
         refinements.append({"intervals": n_new, "status": sol2.status, "iterations": sol2.iterations,
                             "resim_passed_before": bool(check["passed"])})
         if not sol2.success:

@@ -40,8 +40,6 @@ stage raises :class:`~relaxhover.errors.SolverError` carrying the last iterate.
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
 from relaxhover.errors import SolverError
@@ -49,7 +47,7 @@ from relaxhover.errors import SolverError
 from .nlp import OcpNlp
 from .transcription import NlpSolution
 
-__all__ = ["STRATEGIES", "Stage", "bisecting_continuation", "wall_time_option", "continue_delay", "continue_state",
+__all__ = ["STRATEGIES", "Stage", "bisecting_continuation", "continue_delay", "continue_state",
            "solve_direct", "solve_pulse", "slerp", "spinup_guess",
            "regrid", "refine"]
 
@@ -182,28 +180,17 @@ DELAY_SCHEDULE = (3.0, 2.5, 2.0, 1.6, 1.2, 0.9, 0.65, 0.45, 0.3, 0.2, 0.12, 0.06
 STATE_SCHEDULE = (1.0, 0.8, 0.6, 0.45, 0.35, 0.27, 0.22, 0.18, 0.15, 0.12, 0.09, 0.06, 0.04, 0.02, 0.0)
 
 
-def wall_time_option(t_start: float, time_budget: float | None, granularity: float = 15.0) -> dict:
-    """IPOPT ``max_wall_time`` for the budget left (rounded up to ``granularity`` s so that few solver
-    instances are built); ``{}`` without a budget."""
-    if time_budget is None:
-        return {}
-    left = max(time_budget - (time.perf_counter() - t_start), 1.0)
-    return {"max_wall_time": float(granularity * np.ceil(left / granularity))}
-
-
-def bisecting_continuation(schedule, solve_stage, *, name, min_step, time_budget=None, on_stage=None,
-                           initial=None, stages=None):
+def bisecting_continuation(schedule, solve_stage, *, name, min_step, on_stage=None, initial=None, stages=None):
     """Drive a continuation over the decreasing parameter values ``schedule`` (ending at the real problem).
 
-    ``solve_stage(value, current, ipopt_extra) -> NlpSolution`` solves one stage warm-started from the
-    last converged ``current`` (None for the first). A failed stage is retried halfway between the last
-    converged value and the failed one, down to steps of ``min_step``; each IPOPT call gets the wall time
-    left in ``time_budget`` (s) as ``max_wall_time``. ``initial = (value, NlpSolution)`` resumes from a
-    converged stage. Returns the converged solution of the last value; raises SolverError (carrying
-    ``.last`` and the caller's stage records ``stages``) when the step gets too small or the budget is spent.
+    ``solve_stage(value, current) -> NlpSolution`` solves one stage warm-started from the last converged
+    ``current`` (None for the first). A failed stage is retried halfway between the last converged value
+    and the failed one, down to steps of ``min_step``. Every stage is capped by IPOPT iterations only, so
+    the path (and the result) does not depend on the machine load. ``initial = (value, NlpSolution)``
+    resumes from a converged stage. Returns the converged solution of the last value; raises SolverError
+    (carrying ``.last`` and the caller's stage records ``stages``) when the step gets too small.
     """
     stages = [] if stages is None else stages
-    t_start = time.perf_counter()
     sched = [float(v) for v in schedule]
     if sched[-1] != 0.0:
         sched.append(0.0)
@@ -214,7 +201,7 @@ def bisecting_continuation(schedule, solve_stage, *, name, min_step, time_budget
     s = None
     while i < len(sched):
         value = sched[i]
-        s = solve_stage(value, cur, wall_time_option(t_start, time_budget))
+        s = solve_stage(value, cur)
         if s.success:
             cur, prev = s, value
             i += 1
@@ -225,14 +212,11 @@ def bisecting_continuation(schedule, solve_stage, *, name, min_step, time_budget
                 raise _fail(f"{name} continuation stopped at {value:.4g} ({s.status}); last converged {prev}", s,
                             stages)
             sched.insert(i, 0.5 * (prev + value))
-        if time_budget is not None and time.perf_counter() - t_start > time_budget and i < len(sched):
-            raise _fail(f"{name} continuation exceeded its time budget of {time_budget:.0f} s at {value:.4g}", s,
-                        stages)
     return cur
 
 
 def continue_delay(nlp: OcpNlp, schedule=None, min_step=0.005, ipopt=None, progress=None, penalty=10.0,
-                   time_budget=None, on_stage=None, ramp=False):
+                   on_stage=None, ramp=False):
     """Continuation in the failure time (see module docstring).
 
     Returns
@@ -245,18 +229,18 @@ def continue_delay(nlp: OcpNlp, schedule=None, min_step=0.005, ipopt=None, progr
     T = nlp.problem.horizon
     sched = [T] + [float(t) for t in (DELAY_SCHEDULE if schedule is None else schedule) if t < T]
 
-    def stage(tf, cur, extra):
+    def stage(tf, cur):
         ub = nlp.failed_duty_bound(t_fail=tf, ramp=ramp)
         label = f"[delay t_f={tf:.3f} s]"
-        opts = dict(FINAL_IPOPT if tf == 0.0 else STAGE_IPOPT, **(ipopt or {}), **extra)
+        opts = dict(FINAL_IPOPT if tf == 0.0 else STAGE_IPOPT, **(ipopt or {}))
         if cur is None:
             gx, gu = spinup_guess(nlp, 0.75 * T)
             return _solve_pair(nlp, gx, gu, ub, None, opts, progress, label, penalty, stages, "delay", tf, True)
         return _solve_pair(nlp, cur.x, cur.u, ub, None, opts, progress, label, penalty, stages, "delay", tf,
                            False, lam=(cur.lam_g, cur.lam_x))
 
-    sol = bisecting_continuation(sched, stage, name="delay (t_f, s)", min_step=min_step, time_budget=time_budget,
-                                 on_stage=on_stage, stages=stages)
+    sol = bisecting_continuation(sched, stage, name="delay (t_f, s)", min_step=min_step, on_stage=on_stage,
+                                 stages=stages)
     return sol, stages
 
 
@@ -268,8 +252,7 @@ def _blend_state(x_eq, x_target, a, lay):
 
 
 def continue_state(nlp: OcpNlp, schedule=STATE_SCHEDULE,
-                   min_step=1e-3, ipopt=None, progress=None, penalty=10.0, time_budget=None, on_stage=None,
-                   initial=None):
+                   min_step=1e-3, ipopt=None, progress=None, penalty=10.0, on_stage=None, initial=None):
     """Continuation in the initial state from the relaxed hover (alpha = 1) to ``problem.x0`` (alpha = 0).
 
     ``initial = (alpha, NlpSolution)`` resumes from a converged stage (the schedule is cut below alpha).
@@ -280,10 +263,10 @@ def continue_state(nlp: OcpNlp, schedule=STATE_SCHEDULE,
     stages: list = []
     ub = nlp.failed_duty_bound()
 
-    def stage(a, cur, extra):
+    def stage(a, cur):
         x0 = _blend_state(x_eq, pb.x0, a, lay)
         label = f"[state alpha={a:.3f}]"
-        opts = dict(FINAL_IPOPT if a == 0.0 else STAGE_IPOPT, **(ipopt or {}), **extra)
+        opts = dict(FINAL_IPOPT if a == 0.0 else STAGE_IPOPT, **(ipopt or {}))
         if cur is None:
             gx, gu = _first_guess(nlp, ub, x0)
             return _solve_pair(nlp, gx, gu, ub, x0, opts, progress, label, penalty, stages, "state", a, True)
@@ -292,21 +275,20 @@ def continue_state(nlp: OcpNlp, schedule=STATE_SCHEDULE,
         return _solve_pair(nlp, gx, cur.u, ub, x0, opts, progress, label, penalty, stages, "state", a, False,
                            lam=(cur.lam_g, cur.lam_x))
 
-    sol = bisecting_continuation(schedule, stage, name="state (alpha)", min_step=min_step, time_budget=time_budget,
-                                 on_stage=on_stage, initial=initial, stages=stages)
+    sol = bisecting_continuation(schedule, stage, name="state (alpha)", min_step=min_step, on_stage=on_stage,
+                                 initial=initial, stages=stages)
     return sol, stages
 
 
-def _soft_then_hard(nlp: OcpNlp, gx, gu, penalties, max_iters, *, name, label, ipopt, progress, time_budget):
-    """Soft stages with terminal weights ``penalties`` (at least ``max_iters`` iterations each; each stage
-    after the first warm-started from the last), then the hard problem; ``time_budget`` (s) caps all of them
-    together (``max_wall_time``). Raises SolverError (``.last``, ``.stages``) at the first failed stage."""
+def _soft_then_hard(nlp: OcpNlp, gx, gu, penalties, max_iters, *, name, label, ipopt, progress):
+    """Soft stages with terminal weights ``penalties`` (at most ``max_iters`` iterations each; each stage
+    after the first warm-started from the last), then the hard problem. Raises SolverError (``.last``,
+    ``.stages``) at the first failed stage."""
     stages: list = []
-    t_start = time.perf_counter()
     lam = None
     for pen, n_it in zip(penalties, max_iters, strict=True):
-        opts = dict(STAGE_IPOPT, **(ipopt or {}), **wall_time_option(t_start, time_budget))
-        opts["max_iter"] = max(opts["max_iter"], n_it)
+        opts = dict(STAGE_IPOPT, **(ipopt or {}))
+        opts["max_iter"] = int(n_it)
         s = nlp.solve(gx, gu, penalty=pen, hard=False, ipopt=opts, progress=progress, label=f"{label} soft {pen:g}",
                       lam=lam)
         _record(stages, name, pen, s, nlp, False)
@@ -315,7 +297,7 @@ def _soft_then_hard(nlp: OcpNlp, gx, gu, penalties, max_iters, *, name, label, i
         if not s.success:
             raise _fail(f"{name} strategy: soft stage (weight {pen:g}) did not converge ({s.status})", s, stages)
         gx, gu, lam = s.x, s.u, (s.lam_g, s.lam_x)
-    opts = dict(FINAL_IPOPT, **(ipopt or {}), **wall_time_option(t_start, time_budget))
+    opts = dict(FINAL_IPOPT, **(ipopt or {}))
     s = nlp.solve(gx, gu, hard=True, ipopt=opts, progress=progress, label=label)
     _record(stages, name, 0.0, s, nlp, True)
     _log(progress, f"{label}: {s.status}, {s.iterations} it, {s.wall_s:.1f} s, loss {nlp.max_altitude_loss(s.x):.3f} m")
@@ -324,19 +306,17 @@ def _soft_then_hard(nlp: OcpNlp, gx, gu, penalties, max_iters, *, name, label, i
     return s, stages
 
 
-def solve_direct(nlp: OcpNlp, ipopt=None, progress=None, penalty=10.0, time_budget=None):
-    """Soft stage from the relaxed-hover-duty rollout of ``x0``, then the hard problem (module docstring).
-
-    ``time_budget`` (s) caps the wall time of both IPOPT calls together (``max_wall_time``)."""
+def solve_direct(nlp: OcpNlp, ipopt=None, progress=None, penalty=10.0):
+    """Soft stage from the relaxed-hover-duty rollout of ``x0``, then the hard problem (module docstring)."""
     gx, gu = _first_guess(nlp, nlp.failed_duty_bound())
     return _soft_then_hard(nlp, gx, gu, (penalty,), (1000,), name="direct", label="[direct]", ipopt=ipopt,
-                           progress=progress, time_budget=time_budget)
+                           progress=progress)
 
 
 PULSE_PENALTIES = (10.0, 100.0)
 
 
-def solve_pulse(nlp: OcpNlp, candidate, ipopt=None, progress=None, time_budget=None, label="[pulse]"):
+def solve_pulse(nlp: OcpNlp, candidate, ipopt=None, progress=None, label="[pulse]"):
     """From a spin-up profile of :func:`ocp.pulse.pulse_candidates`: its rollout as the first guess, soft
     stages with terminal weights :data:`PULSE_PENALTIES` (each warm-started from the last), then the hard
     problem. The soft stages walk the typically 50-150 m fall of the rollout down to a few metres with the
@@ -345,7 +325,7 @@ def solve_pulse(nlp: OcpNlp, candidate, ipopt=None, progress=None, time_budget=N
 
     gu = sample_on_grid(candidate, nlp.problem, nlp.nu)
     s, stages = _soft_then_hard(nlp, nlp.rollout(gu), gu, PULSE_PENALTIES, (3000, 1000), name="pulse", label=label,
-                                ipopt=ipopt, progress=progress, time_budget=time_budget)
+                                ipopt=ipopt, progress=progress)
     stages[-1]["pulse"] = {"family": candidate["family"], "rate_error": candidate["rate_error"],
                            "params": candidate["params"]}
     return s, stages
@@ -366,11 +346,7 @@ def refine(nlp_fine: OcpNlp, t_old, x_old, u_old, ipopt=None, progress=None, sta
     """Solve the (final, hard) problem of ``nlp_fine`` from a solution on another grid.
 
     ``soft_first`` (a terminal weight): first a soft stage from the regridded guess (which is not
-    dynamically consistent on the new grid), then the hard stage from its result. An IPOPT
-    ``max_wall_time`` in ``ipopt`` is the budget of both stages together: the hard stage gets what the soft
-    stage left (:func:`wall_time_option`)."""
-    t_start = time.perf_counter()
-    budget = (ipopt or {}).get("max_wall_time")
+    dynamically consistent on the new grid), then the hard stage from its result."""
     gx, gu = regrid(t_old, x_old, u_old, nlp_fine.t)
     if soft_first is not None:
         so = dict(STAGE_IPOPT, **(ipopt or {}))
@@ -382,8 +358,6 @@ def refine(nlp_fine: OcpNlp, t_old, x_old, u_old, ipopt=None, progress=None, sta
         if s.success:
             gx, gu = s.x, s.u
     opts = dict(FINAL_IPOPT, **(ipopt or {}))
-    if budget is not None:
-        opts.update(wall_time_option(t_start, float(budget)))
     s = nlp_fine.solve(gx, gu, hard=True, ipopt=opts, progress=progress, label=f"[refine N={nlp_fine.N}]")
     if stages is not None:
         _record(stages, "refine", nlp_fine.N, s, nlp_fine, True)

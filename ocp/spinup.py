@@ -43,9 +43,9 @@ import numpy as np
 from relaxhover.errors import SolverError
 from relaxhover.plant import Plant, gyro_factor, rotational_dynamics
 
-from .initialization import wall_time_option
 from .problem import TripleFailureProblem, state_scale
 from .pulse import PulseCandidate
+from .transcription import WallTimeExceeded
 
 __all__ = ["RateSpinup", "gyro_homotopy", "rate_ode"]
 
@@ -195,7 +195,8 @@ def gyro_homotopy(problem: TripleFailureProblem, tail_fraction: float = 0.7, rat
     samples, seed : int
         Pulse search of the paper-sign start (:func:`ocp.pulse.pulse_candidates`).
     time_budget : float, optional
-        Wall-time cap (s) of the whole continuation (IPOPT ``max_wall_time`` per stage).
+        Wall-time safety net (s) of the whole continuation: checked between stages, raises
+        :class:`~ocp.transcription.WallTimeExceeded` (stages are capped by iterations only).
     stages : list, optional
         Receives one record per stage (``kind="gyro"``, ``value=sigma``, ``horizon``).
 
@@ -234,9 +235,11 @@ def gyro_homotopy(problem: TripleFailureProblem, tail_fraction: float = 0.7, rat
         return (1 - a) * t_paper + a * t_end
 
     def budget():
-        if time_budget is not None and time_budget - (time.perf_counter() - t_start) <= 1.0:
-            raise SolverError(f"homotopy strategy: time budget of {time_budget:.0f} s spent at sigma {cur_sig:+.3f}")
-        return wall_time_option(t_start, time_budget)
+        # safety net only: stop with an error, never with a different result (stages are capped by max_iter)
+        if time_budget is not None and time.perf_counter() - t_start > time_budget:
+            raise WallTimeExceeded(f"homotopy strategy: wall-time safety net of {time_budget:.0f} s reached at "
+                                   f"sigma {cur_sig:+.3f}")
+        return {}
 
     def record(sig, status, ok, it, wall, rms):
         stages.append({"kind": "gyro", "value": float(sig), "hard": False, "status": status, "success": bool(ok),

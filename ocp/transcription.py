@@ -29,9 +29,13 @@ import numpy as np
 
 from relaxhover.errors import InputError, SolverError
 
-__all__ = ["Transcription", "NlpSolution", "rk4_interval", "IPOPT_SUCCESS"]
+__all__ = ["Transcription", "NlpSolution", "WallTimeExceeded", "rk4_interval", "IPOPT_SUCCESS"]
 
 IPOPT_SUCCESS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+
+
+class WallTimeExceeded(SolverError):
+    """The wall-time safety net of :meth:`Transcription.solve` stopped IPOPT (never a result)."""
 
 
 def rk4_interval(xdot, x, u, h, substeps: int):
@@ -80,15 +84,24 @@ class NlpSolution:
     wall_s: float
 
 
-class _Progress(ca.Callback):
-    """IPOPT iteration callback forwarding one compact line per iteration to ``sink``."""
+class _Monitor(ca.Callback):
+    """IPOPT iteration callback: progress line and the wall-time safety net.
 
-    def __init__(self, nw, ng, np_, sink, label_ref):
+    Per iteration it sends ``sink`` one line (stage label, iteration, objective, max constraint
+    violation ``inf_pr`` of the unscaled NLP constraints) and stops IPOPT (returns 1, status
+    ``User_Requested_Stop``) once ``deadline`` (``time.perf_counter()`` value) has passed. It never
+    changes an iterate, so a solve that ends before the deadline is the same with or without it.
+    """
+
+    def __init__(self, nw, ng, np_):
         ca.Callback.__init__(self)
         self.nw, self.ng, self.np_ = nw, ng, np_
-        self.sink, self.label_ref = sink, label_ref
+        self.sink, self.label = None, "ocp"
+        self.deadline = None
+        self.lbg = self.ubg = None
         self.it = 0
-        self.construct("ocp_progress", {})
+        self.stopped = False
+        self.construct("ocp_monitor", {})
 
     def get_n_in(self):
         return ca.nlpsol_n_out()
@@ -115,7 +128,12 @@ class _Progress(ca.Callback):
     def eval(self, arg):
         self.it += 1
         if self.sink is not None:
-            self.sink(f"{self.label_ref[0]} iter {self.it:4d}  objective {float(arg[1]):+.6e}")
+            g = np.array(arg[ca.nlpsol_out().index("g")]).ravel()
+            inf = float(max(np.max(self.lbg - g, initial=0.0), np.max(g - self.ubg, initial=0.0)))
+            self.sink(f"{self.label} iter {self.it:4d}  objective {float(arg[1]):+.6e}  inf_pr {inf:.2e}")
+        if self.deadline is not None and time.perf_counter() > self.deadline:
+            self.stopped = True
+            return [1]
         return [0]
 
 
@@ -230,7 +248,9 @@ class Transcription:
         self._nlp = {"x": w, "p": p, "f": f_mx, "g": g}
         self._derivs = {"jac_g": jac_fun, "hess_lag": hess_fun}
         self._solvers = {}
-        self.label = ["ocp"]
+        self._monitor = _Monitor(self.nw, self.ng, self.n_params)
+        #: Wall-time safety net (``time.perf_counter()`` value) or None; see :meth:`solve`.
+        self.deadline = None
         self.build_s = time.perf_counter() - t0
 
     # ------------------------------------------------------------------ construction helpers
@@ -309,8 +329,8 @@ class Transcription:
         return lb, ub
 
     # ------------------------------------------------------------------ solving
-    def solver(self, ipopt_options: dict | None = None, progress=None):
-        """The IPOPT nlpsol (cached per option set)."""
+    def solver(self, ipopt_options: dict | None = None):
+        """The IPOPT nlpsol (cached per option set); every instance carries the iteration monitor."""
         opts = {
             "ipopt.linear_solver": "mumps",
             "ipopt.print_level": 0,
@@ -322,26 +342,35 @@ class Transcription:
             "calc_lam_p": False,  # would need derivatives of the compiled interval functions
         }
         opts.update({"ipopt." + k if "." not in k else k: v for k, v in (ipopt_options or {}).items()})
-        key = repr(sorted(opts.items())) + repr(progress is not None)
+        if "ipopt.max_wall_time" in opts or "ipopt.max_cpu_time" in opts:
+            raise InputError("IPOPT time limits make results depend on the machine load: cap by max_iter, and use "
+                             "Transcription.deadline as the safety net")
+        key = repr(sorted(opts.items()))
         if key not in self._solvers:
             o = dict(opts)
             o.update(self._derivs)
-            if progress is not None:
-                cb = _Progress(self.nw, self.ng, self.n_params, progress, self.label)
-                o["iteration_callback"] = cb
-                self._cb = cb
+            o["iteration_callback"] = self._monitor
             self._solvers[key] = ca.nlpsol("ocp", "ipopt", self._nlp, o)
         return self._solvers[key]
 
     def solve(self, w0, lbw, ubw, lbg_rest, ubg_rest, p=(), lam_g0=None, lam_x0=None,
               ipopt_options=None, progress=None, label="ocp") -> NlpSolution:
-        """One IPOPT solve; the return status is always checked (``success``), never raised here."""
-        solver = self.solver(ipopt_options, progress)
-        self.label[0] = label
-        if progress is not None:
-            self._cb.it = 0
+        """One IPOPT solve, capped by ``max_iter`` only; the return status is checked (``success``).
+
+        Raises
+        ------
+        WallTimeExceeded
+            :attr:`deadline` has passed (before or during the solve). The safety net never returns a
+            result, so which result a call returns does not depend on the machine load.
+        """
+        if self.deadline is not None and time.perf_counter() > self.deadline:
+            raise WallTimeExceeded(f"{label}: wall-time safety net reached before the solve")
+        solver = self.solver(ipopt_options)
+        mon = self._monitor
+        mon.label, mon.sink, mon.deadline, mon.it, mon.stopped = label, progress, self.deadline, 0, False
         lbg = np.concatenate([np.zeros(self.nx * self.N), np.asarray(lbg_rest, float).ravel()])
         ubg = np.concatenate([np.zeros(self.nx * self.N), np.asarray(ubg_rest, float).ravel()])
+        mon.lbg, mon.ubg = lbg, ubg
         args = {"x0": w0, "lbx": lbw, "ubx": ubw, "lbg": lbg, "ubg": ubg, "p": np.asarray(p, float)}
         if lam_g0 is not None:
             args["lam_g0"] = lam_g0
@@ -352,7 +381,11 @@ class Transcription:
             sol = solver(**args)
         except RuntimeError as exc:  # evaluation errors (NaN) inside IPOPT
             raise SolverError(f"{label}: IPOPT aborted: {exc}") from None
+        finally:
+            mon.sink = None
         wall = time.perf_counter() - t0
+        if mon.stopped:
+            raise WallTimeExceeded(f"{label}: wall-time safety net reached after {mon.it} IPOPT iterations")
         st = solver.stats()
         status = str(st.get("return_status", "unknown"))
         wv = np.array(sol["x"]).ravel()

@@ -70,38 +70,35 @@ def test_pack_unpack_roundtrip():
     assert e2[0] == 0.5
 
 
-def test_refine_soft_and_hard_share_the_wall_time_budget(monkeypatch):
-    """The hard stage of a refine gets what the soft stage left of ``max_wall_time``, not the whole."""
-    import types
+def test_ipopt_time_limits_are_refused():
+    """Results must not depend on the machine load: IPOPT's own time limits are rejected (cap by iterations)."""
+    tr, _ = _double_integrator(1.0, 10)
+    for opt in ("max_wall_time", "max_cpu_time"):
+        with pytest.raises(InputError, match="max_iter"):
+            tr.solver({opt: 10.0})
 
-    import ocp.initialization as ini
 
-    clock = {"t": 1000.0}
-    monkeypatch.setattr(ini.time, "perf_counter", lambda: clock["t"])
-    calls = []
+def test_wall_time_safety_net_raises_and_never_changes_a_result():
+    """The deadline either leaves the solve bit-for-bit unchanged or raises WallTimeExceeded."""
+    import time
 
-    class FakeNlp:
-        N, t = 2, np.array([0.0, 0.5, 1.0])
+    from ocp.transcription import WallTimeExceeded
 
-        def solve(self, gx, gu, penalty=None, hard=True, ipopt=None, progress=None, label=""):
-            calls.append((hard, dict(ipopt)))
-            clock["t"] += 100.0  # each stage takes 100 s
-            return types.SimpleNamespace(success=True, x=gx, u=gu, status="Solve_Succeeded", iterations=1,
-                                         wall_s=100.0)
-
-        def max_altitude_loss(self, x):
-            return 0.0
-
-    x_old = np.zeros((17, 3))
-    x_old[6] = 1.0  # unit quaternions
-    ini.refine(FakeNlp(), FakeNlp.t, x_old, np.zeros((4, 2)), ipopt={"max_wall_time": 120.0}, soft_first=100.0)
-    assert [c[0] for c in calls] == [False, True]
-    assert calls[0][1]["max_wall_time"] == 120.0
-    # 20 s left, rounded up to the 15 s granularity of wall_time_option
-    assert calls[1][1]["max_wall_time"] == 30.0
-    calls.clear()
-    ini.refine(FakeNlp(), FakeNlp.t, x_old, np.zeros((4, 2)))  # no budget: no wall-time option at all
-    assert len(calls) == 1 and "max_wall_time" not in calls[0][1]
+    tr, ref = _double_integrator(1.0, 20)
+    assert ref.success
+    N = 20
+    xl = np.full((2, N + 1), -np.inf)
+    xu = -xl
+    xl[:, 0] = xu[:, 0] = [0.0, 0.0]
+    xl[:, -1] = xu[:, -1] = [1.0, 0.0]
+    lb, ub = tr.bounds(xl, xu, [-np.inf], [np.inf])
+    tr.deadline = time.perf_counter() + 3600.0  # far away: the same numbers
+    again = tr.solve(np.zeros(tr.nw), lb, ub, [], [])
+    np.testing.assert_array_equal(again.w, ref.w)
+    assert again.iterations == ref.iterations
+    tr.deadline = time.perf_counter() - 1.0  # passed: an error, not a number
+    with pytest.raises(WallTimeExceeded, match="safety net"):
+        tr.solve(np.zeros(tr.nw), lb, ub, [], [])
 
 
 # ------------------------------------------------------------------------------------- bad input
@@ -281,16 +278,21 @@ def test_simultaneous_triple_failure_from_hover_paper_sign(tmp_path):
     np.testing.assert_allclose(np.linalg.norm(om), m["relaxed_hover"]["spin_rate"], rtol=0.01)
 
 
-def test_simultaneous_triple_failure_physical_sign_reports_no_optimum(tmp_path):
-    """Physical gyro sign from hover: no spin-up profile is found, so the CLI exits 1 with one line and
-    writes no result file (see docs/ocp-from-hover.md for why this case is still open)."""
+@pytest.mark.slow
+def test_from_hover_physical_sign_cli_answers_in_one_line(tmp_path):
+    """Physical gyro sign from hover (no optimum is known, docs/ocp-from-hover.md): the CLI either returns a
+    validated result or exits 1 with one plain line and no file. It never asserts the failure, so finding an
+    optimum cannot break the suite."""
     import subprocess
     import sys
 
     out = tmp_path / "phys.npz"
     p = subprocess.run([sys.executable, "-m", "relaxhover", "ocp", "--quick", "--json", "--out", str(out)],
-                       capture_output=True, text=True, timeout=600)
-    assert p.returncode == 1
-    lines = [ln for ln in p.stderr.strip().splitlines() if ln.strip()]
-    assert len(lines) == 1 and "pulse search" in lines[0] and "Traceback" not in p.stderr
-    assert not out.exists()
+                       capture_output=True, text=True, timeout=900)
+    assert p.returncode in (0, 1), p.stderr
+    if p.returncode == 1:
+        lines = [ln for ln in p.stderr.strip().splitlines() if ln.strip()]
+        assert len(lines) == 1 and "Traceback" not in p.stderr
+        assert not out.exists()
+    else:
+        assert json.loads(p.stdout)["passed"]

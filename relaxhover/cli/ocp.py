@@ -34,7 +34,7 @@ def register(subparsers):
                    help="initialization: stored warm start of an earlier optimum, direct (rollout guess), pulse "
                    "(searched spin-up duty profile), homotopy (rates-only spin-up continued in the gyro factor "
                    "from the paper sign; slow, try with a long --horizon), continuation in the initial state or "
-                   "in the failure time (auto: stored, else direct for a spinning initial state, else pulse)")
+                   "in the failure time (auto: stored, else state continuation for a spinning initial state, else pulse)")
     p.add_argument("--x0", default=None, metavar="FILE",
                    help="initial plant state (.npy with 13+n numbers, or .npz with key 'state'; e.g. the state "
                    "at a delayed failure); default: the healthy hover trim")
@@ -43,8 +43,9 @@ def register(subparsers):
                    "the other strategies (default 1)")
     p.add_argument("--quick", action="store_true", help="coarsest admissible resolution (fast, for CI)")
     p.add_argument("--no-jit", action="store_true", help="run the CasADi VM instead of gcc-compiled code")
-    p.add_argument("--time-budget", type=float, default=1200.0, metavar="S",
-                   help="wall-time budget per start, s (default 1200; exceeded -> exit 1)")
+    p.add_argument("--time-budget", type=float, default=1800.0, metavar="S",
+                   help="wall-time safety net of the whole solve, s (default 1800; reached -> exit 1, no result). "
+                   "Every IPOPT stage is capped by iterations, so a returned result does not depend on the load")
     p.add_argument("--out", default=None, metavar="FILE.npz", help="write the result (+ FILE.meta.json)")
     p.add_argument("--plot", default=None, metavar="FILE.png", help="altitude, rates, rotor speeds, duty")
     p.add_argument("--json", action="store_true", help="print meta.json to stdout (no progress output)")
