@@ -9,11 +9,12 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from relaxhover import load_vehicle
-from relaxhover.control import ErrorLimits, LqrController, LqrDesign, LqrWeights
+from relaxhover.control import ErrorLimits, LqrController, LqrDesign, LqrWeights, ScheduledLqrController
 from relaxhover.equilibrium import solve_equilibrium
 from relaxhover.errors import InputError
 from relaxhover.plant import Plant
 from relaxhover.simulate import run_closed_loop
+from relaxhover.trim import hover_trim
 
 GAMMA = 0.0019  # N m s/rad, the paper's Fig. 7 damping
 SIGNS = ("physical", "paper")
@@ -195,3 +196,22 @@ def test_near_target(triple):
     far[3, 3] = np.nan
     np.testing.assert_array_equal(c.near_target(far), [True, False, False, False])
     assert c.near_target(far.reshape(2, 2, -1)).shape == (2, 2)
+
+
+def test_scheduled_controller_switches_at_the_failures(minnie):
+    fails = ["2@1", "4@1", "3@2"]
+    c = ScheduledLqrController(minnie, fails, "paper", damping=GAMMA)
+    assert c.phases == [(0.0, ()), (1.0, (2, 4)), (2.0, (2, 3, 4))]
+    x0 = hover_trim(c.vehicle).state
+    res = run_closed_loop(Plant(c.vehicle, gyro_sign="paper"), c, duration=8.0, failures=fails, x0=x0)
+    phase = res.controller_diag[:, c.diag_names.index("phase")]
+    np.testing.assert_array_equal(phase, np.select([res.t >= 2 - 1e-9, res.t >= 1 - 1e-9], [2, 1], 0))
+    after = res.t >= 1 - 1e-9
+    assert np.all(res.duty_command[after][:, [1, 3]] == 0.0)
+    assert np.all(res.duty_command[res.t >= 2 - 1e-9][:, 2] == 0.0)
+    # healthy hover held exactly until the first failure; the triple-failure relaxed hover reached at the end
+    assert np.max(np.abs(res.position_ned[res.t < 1])) < 1e-9
+    x = np.hstack([res.velocity_body, res.omega_body, res.quaternion_bg, res.position_ned, res.motor_speed])
+    assert np.all(c.controllers[-1].near_target(x[-400:]))
+    # failures at t = 0 form the first phase
+    assert ScheduledLqrController(minnie, ["2@0", "4@0"], damping=GAMMA).phases == [(0.0, (2, 4))]
