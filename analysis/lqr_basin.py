@@ -47,8 +47,9 @@ DEFAULT_DELAYS = (0.0, 0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 2.0, 3.0, 4.0)
 FIRST_FAILURE_S = 1.0  # scenario "double": motors 2 and 4 fail at 1 s
 
 
-def rollout_function(plant: Plant, controller: LqrController, n_records: int, record_every: int,
-                     substeps: int = 3) -> ca.Function:  # fmt: skip
+def rollout_function(
+    plant: Plant, controller: LqrController, n_records: int, record_every: int, substeps: int = 3
+) -> ca.Function:
     """Closed-loop rollout of many initial states in one Function.
 
     ``lqr_rollout(x0[nx], s_ref[3]) -> (x_rec[nx, n_records], zmax)``: the plant states every
@@ -87,8 +88,9 @@ def rollout_function(plant: Plant, controller: LqrController, n_records: int, re
     return ca.Function("lqr_rollout", [xa0, sr], [recs[:nx, :], recs[nx, -1]], ["x0", "s_ref"], ["x_rec", "zmax"])
 
 
-def rollout(controller: LqrController, x0s, duration: float = 5.0, record_dt: float = 0.05, plant_rate=1200.0,
-            parallel: int = 2):  # fmt: skip
+def rollout(
+    controller: LqrController, x0s, duration: float = 5.0, record_dt: float = 0.05, plant_rate=1200.0, parallel: int = 2
+):
     """Roll out the closed loop from each row of ``x0s`` (one CasADi call).
 
     Returns
@@ -117,6 +119,115 @@ def rollout(controller: LqrController, x0s, duration: float = 5.0, record_dt: fl
     return t, xr, np.asarray(zm).reshape(-1), s_ref
 
 
+def scheduled_rollout_function(
+    plant: Plant, controllers, n_records: int, record_every: int, substeps: int = 3
+) -> ca.Function:
+    """Rollout of a failure-scheduled LQR (one design per phase) with the switch times as inputs.
+
+    ``lqr_sched_rollout(x0[nx], s_ref[3], T[K-1]) -> (x_rec[nx, n_records], zmax_after, z_at)``: phase ``k``
+    (``controllers[k].law_with_reference``) is active from ``T[k-1]`` on (``t >= T - 1e-9 s``, the instant an
+    abrupt failure acts; the laws give failed rotors duty 0, so no failure factor is needed for abrupt
+    failures); ``zmax_after`` is the largest NED ``z`` after the last switch, ``z_at`` the ``z`` at the
+    sample ``t = T[-1]`` (the switch times must be multiples of the sample time). Time starts at 0.
+    """
+    nx, ts = plant.nx, controllers[0].Ts
+    h = ts / substeps
+    k_sw = len(controllers) - 1
+    x = ca.SX.sym("x", nx)
+    t, zmax, z_at = ca.SX.sym("t"), ca.SX.sym("zmax"), ca.SX.sym("z_at")
+    s_ref = ca.SX.sym("s_ref", 3)
+    sw = ca.SX.sym("T", k_sw)
+    iz = plant.layout.position_ned.start + 2
+    u = controllers[0].law_with_reference(x, s_ref)
+    for k in range(1, k_sw + 1):
+        u = ca.if_else(t >= sw[k - 1] - 1e-9, controllers[k].law_with_reference(x, s_ref), u)
+    z_at_next = ca.if_else(ca.fabs(t - sw[k_sw - 1]) < ts / 2, x[iz], z_at)
+    heun = plant.heun(h, 1)
+    xj, zj = x, zmax
+    for j in range(substeps):
+        xj = heun(xj, u)
+        zj = ca.if_else(t + (j + 1) * h >= sw[k_sw - 1] - 1e-9, ca.fmax(zj, xj[iz]), -ca.inf)
+    xa = ca.vertcat(x, t, zmax, z_at)
+    step = ca.Function("lqr_sched_step", [xa, s_ref, sw], [ca.vertcat(xj, t + ts, zj, z_at_next)], {"cse": True})
+    acc = step.fold(int(record_every)).mapaccum("lqr_sched_records", int(n_records), [0], [0])
+    x0 = ca.MX.sym("x0", nx)
+    sr = ca.MX.sym("s_ref", 3)
+    tsw = ca.MX.sym("T", k_sw)
+    rec = acc(ca.vertcat(x0, 0.0, -ca.inf, np.nan), ca.repmat(sr, 1, int(n_records)), ca.repmat(tsw, 1, int(n_records)))
+    return ca.Function(
+        "lqr_sched_rollout",
+        [x0, sr, tsw],
+        [rec[:nx, :], rec[nx + 1, -1], rec[nx + 2, -1]],
+        ["x0", "s_ref", "T"],
+        ["x_rec", "zmax_after", "z_at"],
+    )
+
+
+def scheduled_delay_sweep(
+    vehicle="minnie",
+    first_failed=(2, 4),
+    last_failed=(3,),
+    gyro_sign: str = "physical",
+    damping=0.0019,
+    delays=DEFAULT_DELAYS,
+    duration: float = 10.0,
+    controller_kw=None,
+    parallel: int = 2,
+    rate_tol: float = 0.1,
+    tilt_tol_deg: float = 20.0,
+    vz_tol: float = 0.5,
+    settle_window: float = 1.0,
+):
+    """Fly the whole scenario with the LQR: healthy hover, ``first_failed`` at 1 s, ``last_failed`` ``d`` s later.
+
+    One design per phase (:class:`relaxhover.control.ScheduledLqrController` logic), all delays in one mapped
+    call. The run lasts ``1 + max(delays) + duration`` s from the healthy hover trim at the origin. ``damping``
+    (Gamma, N m s/rad; None: the vehicle file's) and ``controller_kw`` as in :func:`lqr_basin`.
+
+    Returns
+    -------
+    recovered : (nd,) bool
+        In the final relaxed hover over the last ``settle_window`` s (criterion of :func:`lqr_basin`).
+    altitude_loss : (nd,) ndarray
+        ``max z - z`` after the last failure, m.
+    rates : (nd, 3) ndarray
+        Body rates at the last failure, rad/s.
+    """
+    from relaxhover.trim import hover_trim
+
+    veh = load_vehicle(vehicle)
+    if damping is not None:
+        veh = veh.with_damping(damping)
+    kw = controller_kw or {}
+    sets = [(), tuple(sorted(first_failed)), tuple(sorted({*first_failed, *last_failed}))]
+    ctrls = [LqrController(veh, s, gyro_sign, **kw) for s in sets]
+    ts = ctrls[0].Ts
+    delays = np.atleast_1d(np.asarray(delays, dtype=float))
+    t3 = FIRST_FAILURE_S + delays
+    if np.any(np.abs(t3 / ts - np.rint(t3 / ts)) > 1e-9) or np.any(delays < 0):
+        raise InputError(f"delays must be >= 0 and multiples of the sample time {ts:g} s")
+    every = max(1, int(round(0.05 / ts)))
+    total = FIRST_FAILURE_S + float(delays.max()) + duration
+    n_rec = int(math.ceil(total / (every * ts) - 1e-9))
+    plant = Plant(veh, gyro_sign=gyro_sign)
+    fn = scheduled_rollout_function(plant, ctrls, n_rec, every)
+    x0 = hover_trim(veh).state
+    s_ref = ctrls[0].initial_state(x0)
+    sw = np.vstack([np.full(delays.size, FIRST_FAILURE_S), t3])
+    mapped = fn.map(delays.size, "thread", max(1, int(parallel)))
+    xr, zmax, z_at = mapped(np.tile(x0, (delays.size, 1)).T, np.tile(s_ref, (delays.size, 1)).T, sw)
+    xr = np.asarray(xr).reshape(plant.nx, delays.size, n_rec).transpose(1, 2, 0)
+    t = (np.arange(n_rec) + 1) * every * ts
+    ok, _ = _judge(ctrls[-1], t, xr, settle_window, rate_tol, tilt_tol_deg, vz_tol)
+    zmax, z_at = np.asarray(zmax).ravel(), np.asarray(z_at).ravel()
+    loss = np.where(np.isfinite(zmax), np.maximum(zmax, z_at) - z_at, np.inf)
+    idx = np.rint(t3 / (every * ts)).astype(int) - 1
+    rates = np.where((idx >= 0)[:, None], xr[np.arange(delays.size), np.maximum(idx, 0), 3:6], 0.0)
+    on_record = np.abs(t3 / (every * ts) - np.rint(t3 / (every * ts))) < 1e-9
+    rates[~on_record] = np.nan
+    return ok, loss, rates
+
+
 @dataclasses.dataclass(frozen=True, eq=False)
 class LqrBasin:
     """Result of :func:`lqr_basin` for one gyro sign.
@@ -137,6 +248,9 @@ class LqrBasin:
         m (after the third failure).
     delay_rates : (nd, 3) ndarray
         Body rates at the third failure, rad/s.
+    scheduled_recovered, scheduled_altitude_loss, scheduled_rates : (nd,), (nd,), (nd, 3) ndarray
+        The same when the LQR flies the whole scenario (:func:`scheduled_delay_sweep`: healthy hover, the
+        double failure at 1 s, the third ``d`` s later, one design per phase).
     target_rates : (3,) ndarray
         Relaxed-hover body rates of the final failure set, rad/s.
     meta : dict
@@ -153,11 +267,28 @@ class LqrBasin:
     delay_recovered: np.ndarray
     delay_altitude_loss: np.ndarray
     delay_rates: np.ndarray
+    scheduled_recovered: np.ndarray
+    scheduled_altitude_loss: np.ndarray
+    scheduled_rates: np.ndarray
     target_rates: np.ndarray
     meta: dict
 
-    _ARRAYS = ("r0", "p0", "q0", "recovered", "altitude_loss", "final_rate_error", "delays", "delay_recovered",
-               "delay_altitude_loss", "delay_rates", "target_rates")  # fmt: skip
+    _ARRAYS = (
+        "r0",
+        "p0",
+        "q0",
+        "recovered",
+        "altitude_loss",
+        "final_rate_error",
+        "delays",
+        "delay_recovered",
+        "delay_altitude_loss",
+        "delay_rates",
+        "scheduled_recovered",
+        "scheduled_altitude_loss",
+        "scheduled_rates",
+        "target_rates",
+    )
 
     @property
     def gyro_sign(self) -> str:
@@ -168,10 +299,14 @@ class LqrBasin:
         """Fraction of the rate grid that recovers."""
         return float(np.mean(self.recovered))
 
-    def smallest_recovered_delay(self):
-        """Smallest delay from which every larger delay of the sweep recovers (None if the last one fails)."""
+    def smallest_recovered_delay(self, scheduled: bool = False):
+        """Smallest delay from which every larger delay of the sweep recovers (None if the last one fails).
+
+        ``scheduled``: of the runs the LQR flies from the healthy hover (else: from the passive states).
+        """
         best = None
-        for d, ok in sorted(zip(self.delays, self.delay_recovered, strict=True), reverse=True):
+        rec = self.scheduled_recovered if scheduled else self.delay_recovered
+        for d, ok in sorted(zip(self.delays, rec, strict=True), reverse=True):
             if not ok:
                 break
             best = float(d)
@@ -186,7 +321,7 @@ class LqrBasin:
         """Read a file written by :meth:`to_npz`."""
         arr, meta = load_npz(path)
         vals = {k: np.asarray(arr[k]) for k in cls._ARRAYS}
-        for k in ("recovered", "delay_recovered"):
+        for k in ("recovered", "delay_recovered", "scheduled_recovered"):
             vals[k] = vals[k].astype(bool)
         return cls(**vals, meta=dict(meta))
 
@@ -199,10 +334,25 @@ def _judge(controller: LqrController, t, x, window, rate_tol, tilt_tol_deg, vz_t
     return ok, np.where(np.isfinite(err), err, np.inf)
 
 
-def lqr_basin(vehicle="minnie", failed=(2, 3, 4), gyro_sign: str = "physical", damping=0.0019, r0=DEFAULT_R0,
-              p0=DEFAULT_PQ0, q0=DEFAULT_PQ0, delays=DEFAULT_DELAYS, duration: float = 10.0, base_failed=(2, 4),
-              controller_kw=None, rate_tol: float = 0.1, tilt_tol_deg: float = 20.0, vz_tol: float = 0.5,
-              settle_window: float = 1.0, parallel: int = 2, progress=None) -> LqrBasin:  # fmt: skip
+def lqr_basin(
+    vehicle="minnie",
+    failed=(2, 3, 4),
+    gyro_sign: str = "physical",
+    damping=0.0019,
+    r0=DEFAULT_R0,
+    p0=DEFAULT_PQ0,
+    q0=DEFAULT_PQ0,
+    delays=DEFAULT_DELAYS,
+    duration: float = 10.0,
+    base_failed=(2, 4),
+    controller_kw=None,
+    rate_tol: float = 0.1,
+    tilt_tol_deg: float = 20.0,
+    vz_tol: float = 0.5,
+    settle_window: float = 1.0,
+    parallel: int = 2,
+    progress=None,
+) -> LqrBasin:
     """Basin of the relaxed-hover LQR for one gyro sign (module docstring).
 
     Parameters
@@ -259,9 +409,14 @@ def lqr_basin(vehicle="minnie", failed=(2, 3, 4), gyro_sign: str = "physical", d
     x0s = [grid]
     if delays.size:
         say(f"passive double-failure run ({gyro_sign}) for the delay states")
-        sim = simulate(veh, scenario="double", failures=[f"{m}@{FIRST_FAILURE_S}" for m in base_failed],
-                       duration=FIRST_FAILURE_S + float(delays.max()) + 0.01, gyro_sign=gyro_sign,
-                       damping=veh.rotational_damping)  # fmt: skip
+        sim = simulate(
+            veh,
+            scenario="double",
+            failures=[f"{m}@{FIRST_FAILURE_S}" for m in base_failed],
+            duration=FIRST_FAILURE_S + float(delays.max()) + 0.01,
+            gyro_sign=gyro_sign,
+            damping=veh.rotational_damping,
+        )
         idx = np.rint((FIRST_FAILURE_S + delays) / (sim.t[1] - sim.t[0])).astype(int)
         xd = np.zeros((delays.size, lay.nx))
         xd[:, lay.velocity_body] = sim.velocity_body[idx]
@@ -280,6 +435,25 @@ def lqr_basin(vehicle="minnie", failed=(2, 3, 4), gyro_sign: str = "physical", d
     loss = np.where(np.isfinite(loss), loss, np.inf)
     ng = grid.shape[0]
     shape = rr.shape
+    sched = (np.zeros(0, bool), np.zeros(0), np.zeros((0, 3)))
+    if delays.size:
+        say(f"LQR flying the whole scenario for {delays.size} delays ({gyro_sign})")
+        last = tuple(sorted(set(ctrl.failed) - set(base_failed)))
+        sched = scheduled_delay_sweep(
+            veh,
+            base_failed,
+            last,
+            gyro_sign,
+            None,
+            delays,
+            duration,
+            controller_kw,
+            parallel,
+            rate_tol,
+            tilt_tol_deg,
+            vz_tol,
+            settle_window,
+        )
     meta = {
         "kind": "analysis.lqr_basin",
         "vehicle": veh.to_dict(),
@@ -293,7 +467,7 @@ def lqr_basin(vehicle="minnie", failed=(2, 3, 4), gyro_sign: str = "physical", d
             "tilt_tol_deg": tilt_tol_deg,
             "vz_tol_m_s": vz_tol,
             "settle_window_s": settle_window,
-        },  # fmt: skip
+        },
         "base_state": base.tolist(),
         "closed_loop_eigenvalues": [[float(e.real), float(e.imag)] for e in ctrl.design.closed_loop_eigenvalues],
         "controller_kw": {k: dataclasses.asdict(v) for k, v in (controller_kw or {}).items()},
@@ -301,11 +475,22 @@ def lqr_basin(vehicle="minnie", failed=(2, 3, 4), gyro_sign: str = "physical", d
         "versions": versions(),
     }
     return LqrBasin(
-        r0=r0, p0=p0, q0=q0, recovered=ok[:ng].reshape(shape), altitude_loss=loss[:ng].reshape(shape),
-        final_rate_error=err[:ng].reshape(shape), delays=delays, delay_recovered=ok[ng:],
-        delay_altitude_loss=loss[ng:], delay_rates=allx[ng:, lay.omega_body], target_rates=ctrl.equilibrium.omega_body,
+        r0=r0,
+        p0=p0,
+        q0=q0,
+        recovered=ok[:ng].reshape(shape),
+        altitude_loss=loss[:ng].reshape(shape),
+        final_rate_error=err[:ng].reshape(shape),
+        delays=delays,
+        delay_recovered=ok[ng:],
+        delay_altitude_loss=loss[ng:],
+        delay_rates=allx[ng:, lay.omega_body],
+        scheduled_recovered=sched[0],
+        scheduled_altitude_loss=sched[1],
+        scheduled_rates=sched[2],
+        target_rates=ctrl.equilibrium.omega_body,
         meta=meta,
-    )  # fmt: skip
+    )
 
 
 def plot_basin(result: LqrBasin, ax=None):
@@ -321,8 +506,15 @@ def plot_basin(result: LqrBasin, ax=None):
     r, p = result.r0, result.p0
     dr = np.diff(r).min() if r.size > 1 else 1.0
     dp = np.diff(p).min() if p.size > 1 else 1.0
-    im = ax.imshow(frac, origin="lower", aspect="auto", vmin=0, vmax=1, cmap="viridis",
-                   extent=(r[0] - dr / 2, r[-1] + dr / 2, p[0] - dp / 2, p[-1] + dp / 2))  # fmt: skip
+    im = ax.imshow(
+        frac,
+        origin="lower",
+        aspect="auto",
+        vmin=0,
+        vmax=1,
+        cmap="viridis",
+        extent=(r[0] - dr / 2, r[-1] + dr / 2, p[0] - dp / 2, p[-1] + dp / 2),
+    )
     ax.figure.colorbar(im, ax=ax, label=f"fraction of q0 in [{result.q0.min():g}, {result.q0.max():g}] recovered")
     ax.axvline(result.target_rates[2], color="C3", ls="--", lw=1.5, label="relaxed-hover r")
     ax.set_xlabel("initial yaw rate r0 [rad/s]")
@@ -333,7 +525,10 @@ def plot_basin(result: LqrBasin, ax=None):
 
 
 def plot_delays(result: LqrBasin, ax=None):
-    """Altitude loss after the third failure against the delay (log scale); recovered (o) or not (x)."""
+    """Altitude loss after the third failure against the delay (log scale); recovered (o) or lost (x).
+
+    Two series: the LQR from the passive controller's double-failure state, and the LQR in every phase.
+    """
     import matplotlib
 
     matplotlib.use("Agg", force=False)
@@ -341,11 +536,15 @@ def plot_delays(result: LqrBasin, ax=None):
 
     if ax is None:
         _, ax = plt.subplots(figsize=(6, 4))
-    d, loss, ok = result.delays, result.delay_altitude_loss, result.delay_recovered
-    shown = np.where(np.isfinite(loss), np.maximum(loss, 1e-3), np.nan)  # log axis: floor 1 mm
-    ax.plot(d, shown, "-", color="0.6", lw=1)
-    ax.plot(d[ok], shown[ok], "o", label="recovered")
-    ax.plot(d[~ok], shown[~ok], "x", color="C3", label="not recovered")
+    d = result.delays
+    series = [("from the passive double-failure state", result.delay_altitude_loss, result.delay_recovered, "C0")]
+    if result.scheduled_recovered.size:
+        series.append(("LQR in every phase", result.scheduled_altitude_loss, result.scheduled_recovered, "C2"))
+    for label, loss, ok, col in series:
+        shown = np.where(np.isfinite(loss), np.maximum(loss, 1e-3), np.nan)  # log axis: floor 1 mm
+        ax.plot(d, shown, "-", color=col, lw=1, alpha=0.5)
+        ax.plot(d[ok], shown[ok], "o", color=col, label=f"{label}: recovered")
+        ax.plot(d[~ok], shown[~ok], "x", color=col, label=f"{label}: lost")
     ax.set_xlabel("third-failure delay d [s]")
     ax.set_yscale("log")
     ax.set_ylabel("altitude loss [m]")
@@ -362,9 +561,12 @@ def _main() -> None:  # pragma: no cover - manual entry point
             f"{gs}: {res.fraction_recovered():.0%} of the rate grid recovers "
             f"({tm['states']} rollouts, {tm['rollout_s']:.1f} s)"
         )
-        for d, ok, loss, om in zip(res.delays, res.delay_recovered, res.delay_altitude_loss, res.delay_rates,
-                                   strict=True):  # fmt: skip
+        for d, ok, loss, om in zip(
+            res.delays, res.delay_recovered, res.delay_altitude_loss, res.delay_rates, strict=True
+        ):
             print(f"  d = {d:4.2f} s  r = {om[2]:7.2f} rad/s  {'recovered' if ok else 'LOST     '}  loss {loss:7.2f} m")
+        for d, ok, loss in zip(res.delays, res.scheduled_recovered, res.scheduled_altitude_loss, strict=True):
+            print(f"  LQR in every phase: d = {d:4.2f} s  {'recovered' if ok else 'LOST     '}  loss {loss:7.2f} m")
 
 
 if __name__ == "__main__":  # pragma: no cover

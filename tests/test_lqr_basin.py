@@ -3,12 +3,13 @@
 import numpy as np
 import pytest
 
-from analysis.lqr_basin import LqrBasin, lqr_basin, plot_basin, plot_delays, rollout
-from relaxhover.control import LqrController
+from analysis.lqr_basin import LqrBasin, lqr_basin, plot_basin, plot_delays, rollout, scheduled_delay_sweep
+from relaxhover.control import LqrController, ScheduledLqrController
 from relaxhover.equilibrium import solve_equilibrium
 from relaxhover.errors import InputError
 from relaxhover.plant import Plant
 from relaxhover.simulate import run_closed_loop
+from relaxhover.trim import hover_trim
 
 GAMMA = 0.0019
 
@@ -35,6 +36,22 @@ def test_rollout_is_the_discrete_closed_loop_of_run_closed_loop():
         assert zmax[i] >= ref.position_ned[:, 2].max() - 1e-12
 
 
+def test_scheduled_sweep_is_the_scheduled_controller_in_run_closed_loop():
+    ok, loss, rates = scheduled_delay_sweep(gyro_sign="paper", damping=GAMMA, delays=(0.5, 1.0), duration=4.0)
+    for i, d in enumerate((0.5, 1.0)):
+        fails = ["2@1", "4@1", f"3@{1 + d:g}"]
+        c = ScheduledLqrController("minnie", fails, "paper", damping=GAMMA)
+        res = run_closed_loop(Plant(c.vehicle, gyro_sign="paper"), c, duration=1 + 1.0 + 4.0, failures=fails,
+                              x0=hover_trim(c.vehicle).state)  # fmt: skip
+        k = int(round((1 + d) / c.Ts))
+        z = res.position_ned[:, 2]
+        # the sweep's running maximum covers every Heun step, the records only the samples (1e-9: rounding)
+        assert loss[i] >= z[k:].max() - z[k] - 1e-9
+        assert loss[i] <= z[k:].max() - z[k] + 0.01  # between samples z moves < 1 cm at these speeds
+        np.testing.assert_allclose(rates[i], res.omega_body[k], atol=1e-9)
+    assert ok.dtype == bool and ok.shape == (2,)
+
+
 def test_basin_invariants(small_basin):
     b = small_basin
     assert b.recovered.shape == b.altitude_loss.shape == (2, 2, 1)
@@ -47,6 +64,8 @@ def test_basin_invariants(small_basin):
     # the delay states start where the passive double-failure run is: spinning about r < 0
     assert b.delay_rates.shape == (1, 3) and b.delay_rates[0, 2] < -15.0
     assert b.delay_recovered.shape == (1,)
+    assert b.scheduled_recovered.shape == b.scheduled_altitude_loss.shape == (1,)
+    assert b.scheduled_rates.shape == (1, 3) and b.scheduled_rates[0, 2] < -15.0
 
 
 def test_npz_round_trip_and_plots(small_basin, tmp_path):
