@@ -160,6 +160,9 @@ class SpinFamily:
         Eigenvalues of the subsystem Jacobian at constant duty, 1/s, sorted by real part (largest first).
     residual : (N,) ndarray
         ``max |Omega_dot|`` at each point, rad/s^2.
+    branch : (N,) int ndarray
+        0: the branch through the relaxed hover (continued both ways in duty); 1: the branch through rest
+        (``Omega = 0`` at ``w = 0``), continued up in duty.
     fold : (4,) ndarray
         ``(p, q, r, w)`` of the refined fold (NaN if none found); ``fold_duty`` its duty.
     target_index : int
@@ -173,6 +176,7 @@ class SpinFamily:
     duty: np.ndarray
     eig: np.ndarray
     residual: np.ndarray
+    branch: np.ndarray
     fold: np.ndarray
     fold_duty: float
     target_index: int
@@ -228,7 +232,7 @@ class SpinFamily:
 
     def stable_branch(self) -> tuple[int, int]:
         """First and last index of the connected stable run that contains the relaxed hover."""
-        s, k = self.stable, self.target_index
+        s, k = self.stable & (self.branch == 0), self.target_index
         lo = hi = k
         while lo > 0 and s[lo - 1]:
             lo -= 1
@@ -246,6 +250,7 @@ class SpinFamily:
                 "eig_re": self.eig.real,
                 "eig_im": self.eig.imag,
                 "residual": self.residual,
+                "branch": self.branch,
                 "fold": self.fold,
                 "fold_duty": self.fold_duty,
                 "target_index": self.target_index,
@@ -262,6 +267,7 @@ class SpinFamily:
             a["duty"],
             a["eig_re"] + 1j * a["eig_im"],
             a["residual"],
+            a["branch"],
             a["fold"],
             float(a["fold_duty"]),
             int(a["target_index"]),
@@ -290,12 +296,12 @@ def _continue(sub, z0, direction, scale, ds, n_max, w_max, omega_max):
     """Pseudo-arclength branch from ``z0`` (scaled steps ``ds``), first tangent with ``sign(dw) = direction``."""
     zs = ca.SX.sym("z", 4)
     g = sub.residual(zs)
-    gj = ca.Function("steady_jac", [zs], [ca.jacobian(g, zs)])
-    pts = [z0]
+    gfun = ca.Function("steady_eq_jac", [zs], [g, ca.jacobian(g, zs)])
+    pts = [np.asarray(z0, float)]
     t_prev = None
-    z = z0
+    z = pts[0]
     while len(pts) < n_max:
-        jz = np.asarray(gj(z), float) * scale  # d G / d (z / scale)
+        jz = np.asarray(gfun(z)[1], float) * scale  # d G / d (z / scale)
         t = np.linalg.svd(jz)[2][-1]
         if t_prev is None:
             t = t if t[3] * direction > 0 else -t
@@ -304,9 +310,16 @@ def _continue(sub, z0, direction, scale, ds, n_max, w_max, omega_max):
         h = ds
         for _ in range(8):
             zp = z + h * t * scale
-            aug = ca.Function("aug", [zs], [ca.vertcat(g, ca.dot(ca.DM(t), (zs - zp) / ca.DM(scale)))])
-            augj = ca.Function("aug_jac", [zs], [ca.jacobian(aug(zs), zs)])
-            zn, ok = _newton(aug, augj, zp, FAMILY_TOL * 0.1, 20)
+            zn, ok = zp.copy(), False
+            for _ in range(20):  # Newton on [G(z) = 0, t . (z - zp) / scale = 0]
+                gv, jv = (np.asarray(v, float) for v in gfun(zn))
+                res = np.r_[gv.ravel(), t @ ((zn - zp) / scale)]
+                if np.max(np.abs(res)) < FAMILY_TOL * 0.1:
+                    ok = True
+                    break
+                zn = zn - np.linalg.solve(np.vstack([jv, t / scale]), res)
+                if not np.all(np.isfinite(zn)):
+                    break
             if ok and np.linalg.norm((zn - z) / scale) < 2 * h:
                 break
             h /= 2
@@ -322,7 +335,10 @@ def _continue(sub, z0, direction, scale, ds, n_max, w_max, omega_max):
 def steady_spin_family(
     vehicle="minnie", failed=(2, 3, 4), gyro_sign="physical", damping=None, step=0.5, max_points=400, omega_max=400.0
 ) -> SpinFamily:
-    """Continue the one-rotor steady-spin family (module docstring) from the relaxed hover.
+    """Continue the one-rotor steady spins (module docstring) from the relaxed hover and from rest.
+
+    Two branches: the one through the relaxed hover, continued down in duty (through its fold) and up to
+    ``duty_max``; and the one through rest (``Omega = 0``, ``w = 0``), continued up in duty.
 
     Parameters
     ----------
@@ -330,7 +346,7 @@ def steady_spin_family(
     step : float
         Arclength step in the scaled variables ``(p, q, r [rad/s], w / 100 [rad/s])``.
     max_points : int
-        Per direction.
+        Per direction from the relaxed hover (four times that for the branch through rest).
     omega_max : float
         Stop a branch when ``|Omega|`` exceeds this, rad/s.
 
@@ -360,6 +376,11 @@ def steady_spin_family(
     keep = (pts[:, 3] > 0) & (pts[:, 3] <= w_max)
     k_target = len(down) - 1 - int(np.sum(~keep[: len(down) - 1]))
     pts = pts[keep]
+    n0 = len(pts)
+    rest = np.array(_continue(sub, np.zeros(4), +1.0, scale, step, 4 * max_points, w_max, omega_max))
+    rest = rest[(rest[:, 3] >= 0) & (rest[:, 3] <= w_max)]
+    pts = np.vstack([pts, rest])
+    branch = np.r_[np.zeros(n0, int), np.ones(len(rest), int)]
     xs = ca.SX.sym("x", 4)
     xu = ca.SX.sym("u")
     jac = ca.Function("rates_jac", [xs, xu], [ca.jacobian(sub.f(xs, xu), xs)])
@@ -368,7 +389,7 @@ def steady_spin_family(
     res = np.array([np.max(np.abs(np.asarray(sub.residual(p), float))) for p in pts])
     # fold: sign change of dw along the curve, refined on [G, det(dG/dOmega)] = 0
     fold, fold_duty = np.full(4, np.nan), math.nan
-    dw = np.diff(pts[:, 3])
+    dw = np.diff(pts[:n0, 3])
     idx = np.where(np.sign(dw[1:]) != np.sign(dw[:-1]))[0]
     if idx.size:
         gz = sub.residual(zs)
@@ -390,7 +411,7 @@ def steady_spin_family(
         "target_duty": float(eq.duty[j]),
         "target_omega": list(eq.omega_body),
     }
-    return SpinFamily(pts, duty, eig, res, fold, fold_duty, k_target, meta, veh)
+    return SpinFamily(pts, duty, eig, res, branch, fold, fold_duty, k_target, meta, veh)
 
 
 def _compiled(fn: ca.Function, jit: bool) -> ca.Function:
@@ -732,8 +753,15 @@ def plot_family(family: SpinFamily, quantity: str = "r", ax=None):
     else:
         raise InputError(f"quantity must be one of max_real, {', '.join(_QUANTITY)}, got {quantity!r}")
     st = family.stable
-    ax.plot(family.duty, np.where(st, y, np.nan), "C0-", label="stable")
-    ax.plot(family.duty, np.where(~st, y, np.nan), "C3--", label="unstable")
+    for b, name, cs, cu in ((0, "relaxed-hover branch", "C0-", "C3--"), (1, "rest branch", "C4-", "C1--")):
+        m = family.branch == b
+        if not m.any():
+            continue
+        d = np.where(m, family.duty, np.nan)
+        if (st & m).any():
+            ax.plot(d, np.where(st & m, y, np.nan), cs, label=f"{name}, stable")
+        if (~st & m).any():
+            ax.plot(d, np.where(~st & m, y, np.nan), cu, label=f"{name}, unstable")
     if np.isfinite(family.fold_duty):
         yf = 0.0 if quantity == "max_real" else family.fold[_QUANTITY[quantity][0]]
         ax.plot(family.fold_duty, yf, "ko", label=f"fold (duty {family.fold_duty:.4f})")
@@ -853,11 +881,12 @@ def evidence_section(
     bas.to_npz(out / "spin_basins.npz")
     reach.to_npz(out / "reachable_yaw.npz")
     figs = []
-    fig, axs = plt.subplots(1, 3, figsize=(15, 4))
+    fig, axs = plt.subplots(1, 4, figsize=(20, 4.5))
     plot_family(fam, "r", axs[0])
     plot_family(fam, "p", axs[1])
-    plot_family(fam, "max_real", axs[2])
-    axs[2].set_ylim(-3, 3)
+    plot_family(fam, "q", axs[2])
+    plot_family(fam, "max_real", axs[3])
+    axs[3].set_ylim(-3, 3)
     fig.suptitle(f"steady-spin family, {fam.meta['vehicle']}, {gyro_sign} sign")
     fig.tight_layout()
     figs.append(out / "spin_family.png")
@@ -908,6 +937,7 @@ def evidence_section(
         },
         "stability_limit": None if lim is None else {"r": float(lim[0][2]), "w": float(lim[0][3]), "duty": lim[1]},
         "stable_duty_range": [d_lo, float(fam.duty[hi])],
+        "rest_branch": _rest_summary(fam),
         "basins": thr,
         "reachable": [{"t": t, "r_any": reach.at(t)[0], "r_bounded": reach.at(t)[1]} for t in times],
         "pq_bound": reach.meta["pq_bound"],
@@ -915,6 +945,16 @@ def evidence_section(
     }
     md = _markdown(summary, [f.name for f in figs])
     return md, figs, summary
+
+
+def _rest_summary(fam: SpinFamily):
+    m = fam.branch == 1
+    if not m.any():
+        return None
+    st = fam.stable[m]
+    return {"duty_max": float(fam.duty[m].max()), "all_stable": bool(st.all()),
+            "r_range": [float(fam.x[m, 2].min()), float(fam.x[m, 2].max())],
+            "omega_max": float(np.linalg.norm(fam.x[m, :3], axis=1).max())}  # fmt: skip
 
 
 def _markdown(s: dict, figs) -> str:
@@ -938,6 +978,13 @@ def _markdown(s: dict, figs) -> str:
             f"{lm['duty']:.4f} (r = {lm['r']:.2f} rad/s, w = {lm['w']:.0f} rad/s), where it loses "
             "stability; no quasi-static duty ramp connects rest to the relaxed hover."
         )
+    rb = s.get("rest_branch")
+    if rb is not None:
+        lines.append(f"The branch of steady spins through rest reaches duty {rb['duty_max']:.2f}"
+                     f"{' and is stable all the way' if rb['all_stable'] else ''}: a flat spin, |Omega| up to "
+                     f"{rb['omega_max']:.0f} rad/s, with r only between {rb['r_range'][0]:.1f} and "
+                     f"{rb['r_range'][1]:.1f} rad/s. Slow duty changes from rest follow it, not the relaxed-hover "
+                     "branch.")  # fmt: skip
     lines += [
         "",
         "| duty | steady r [rad/s] | converges from r0 <= (p0 = q0 = 0) | (p0, q0 at the steady values) "

@@ -88,7 +88,10 @@ def test_fold_matches_eigenvalue_scan(fam, sub):
     assert np.abs(np.asarray(sub.residual(fam.fold), float)).max() < FAMILY_TOL
     # brute force: along the stored points, the determinant of the finite-difference 3x3 block (product of
     # its eigenvalues) changes sign exactly once between the two sides of the fold; interpolate in w
-    dets = np.array([np.linalg.det(_fd_jacobian(sub, x, d)[:3, :3]) for x, d in zip(fam.x, fam.duty, strict=True)])
+    on = fam.branch == 0
+    dets = np.array(
+        [np.linalg.det(_fd_jacobian(sub, x, d)[:3, :3]) for x, d in zip(fam.x[on], fam.duty[on], strict=True)]
+    )
     idx = np.where(np.sign(dets[1:]) != np.sign(dets[:-1]))[0]
     assert idx.size == 1
     i = idx[0]
@@ -98,7 +101,14 @@ def test_fold_matches_eigenvalue_scan(fam, sub):
     spacing = abs(fam.x[i + 1, 3] - fam.x[i, 3]) + abs(fam.x[i, 3] - fam.x[i - 1, 3])
     assert abs(w_scan - fam.fold[3]) <= spacing
     # and no member of the sampled family has a lower rotor speed than the fold (a turning point in w)
-    assert fam.x[:, 3].min() >= fam.fold[3] - 1e-9
+    assert fam.x[on, 3].min() >= fam.fold[3] - 1e-9
+
+
+def test_rest_branch_starts_at_rest(fam):
+    # closed form: at w = 0 (no thrust, no drag) Omega = 0 is the steady state; the branch leaves from it
+    rest = fam.x[fam.branch == 1]
+    assert_allclose(rest[0], 0.0, atol=1e-12)
+    assert np.all(np.diff(rest[:, 3]) > 0)
 
 
 def test_stability_limit_and_branch(fam):
