@@ -36,6 +36,7 @@ from relaxhover.control import LqrController
 from relaxhover.equilibrium import solve_equilibrium
 from relaxhover.errors import InputError
 from relaxhover.io import load_npz, save_npz, versions
+from relaxhover.jit import compile_function
 from relaxhover.plant import Plant
 from relaxhover.vehicle import load_vehicle
 
@@ -48,7 +49,7 @@ FIRST_FAILURE_S = 1.0  # scenario "double": motors 2 and 4 fail at 1 s
 
 
 def rollout_function(
-    plant: Plant, controller: LqrController, n_records: int, record_every: int, substeps: int = 3
+    plant: Plant, controller: LqrController, n_records: int, record_every: int, substeps: int = 3, jit: bool = False
 ) -> ca.Function:
     """Closed-loop rollout of many initial states in one Function.
 
@@ -66,6 +67,9 @@ def rollout_function(
         Controller samples per record.
     substeps : int
         Heun steps per controller sample (``plant_rate * Ts``; 3 is 1200 Hz at 400 Hz).
+    jit : bool
+        Compile the closed-loop step with gcc (:func:`relaxhover.jit.compile_function`, cached; CasADi VM
+        fallback with a warning).
     """
     nx = plant.nx
     h = controller.Ts / substeps
@@ -79,6 +83,8 @@ def rollout_function(
         xj = heun(xj, u)
         zj = ca.fmax(zj, xj[plant.layout.position_ned][2])
     step = ca.Function("lqr_cl_step", [ca.vertcat(x, zmax), s_ref], [ca.vertcat(xj, zj)], {"cse": True})
+    if jit:
+        step, _ = compile_function(step)
     chunk = step.fold(int(record_every))
     # mapaccum over the records: accumulated (x, zmax) is also the record
     acc = chunk.mapaccum("lqr_records", int(n_records), [0], [0])
@@ -89,9 +95,15 @@ def rollout_function(
 
 
 def rollout(
-    controller: LqrController, x0s, duration: float = 5.0, record_dt: float = 0.05, plant_rate=1200.0, parallel: int = 2
+    controller: LqrController,
+    x0s,
+    duration: float = 5.0,
+    record_dt: float = 0.05,
+    plant_rate=1200.0,
+    parallel: int = 2,
+    jit: bool = False,
 ):
-    """Roll out the closed loop from each row of ``x0s`` (one CasADi call).
+    """Roll out the closed loop from each row of ``x0s`` (one CasADi call; ``jit``: see :func:`rollout_function`).
 
     Returns
     -------
@@ -110,7 +122,7 @@ def rollout(
     m = plant_rate * ts
     if abs(m - round(m)) > 1e-9 or round(m) < 1:
         raise InputError(f"plant rate {plant_rate:g} Hz is not an integer multiple of {1 / ts:g} Hz")
-    fn = rollout_function(plant, controller, n_rec, every, int(round(m)))
+    fn = rollout_function(plant, controller, n_rec, every, int(round(m)), jit=jit)
     s_ref = np.array([controller.initial_state(x) for x in x0s])
     mapped = fn.map(x0s.shape[0], "thread", max(1, int(parallel)))
     xr, zm = mapped(x0s.T, s_ref.T)
@@ -120,7 +132,7 @@ def rollout(
 
 
 def scheduled_rollout_function(
-    plant: Plant, controllers, n_records: int, record_every: int, substeps: int = 3
+    plant: Plant, controllers, n_records: int, record_every: int, substeps: int = 3, jit: bool = False
 ) -> ca.Function:
     """Rollout of a failure-scheduled LQR (one design per phase) with the switch times as inputs.
 
@@ -149,6 +161,8 @@ def scheduled_rollout_function(
         zj = ca.if_else(t + (j + 1) * h >= sw[k_sw - 1] - 1e-9, ca.fmax(zj, xj[iz]), -ca.inf)
     xa = ca.vertcat(x, t, zmax, z_at)
     step = ca.Function("lqr_sched_step", [xa, s_ref, sw], [ca.vertcat(xj, t + ts, zj, z_at_next)], {"cse": True})
+    if jit:
+        step, _ = compile_function(step)
     acc = step.fold(int(record_every)).mapaccum("lqr_sched_records", int(n_records), [0], [0])
     x0 = ca.MX.sym("x0", nx)
     sr = ca.MX.sym("s_ref", 3)
@@ -173,6 +187,7 @@ def scheduled_delay_sweep(
     duration: float = 10.0,
     controller_kw=None,
     parallel: int = 2,
+    jit: bool = False,
     rate_tol: float = 0.1,
     tilt_tol_deg: float = 20.0,
     vz_tol: float = 0.5,
@@ -182,7 +197,7 @@ def scheduled_delay_sweep(
 
     One design per phase (:class:`relaxhover.control.ScheduledLqrController` logic), all delays in one mapped
     call. The run lasts ``1 + max(delays) + duration`` s from the healthy hover trim at the origin. ``damping``
-    (Gamma, N m s/rad; None: the vehicle file's) and ``controller_kw`` as in :func:`lqr_basin`.
+    (Gamma, N m s/rad; None: the vehicle file's), ``controller_kw``, ``parallel`` and ``jit`` as in :func:`lqr_basin`.
 
     Returns
     -------
@@ -210,7 +225,7 @@ def scheduled_delay_sweep(
     total = FIRST_FAILURE_S + float(delays.max()) + duration
     n_rec = int(math.ceil(total / (every * ts) - 1e-9))
     plant = Plant(veh, gyro_sign=gyro_sign)
-    fn = scheduled_rollout_function(plant, ctrls, n_rec, every)
+    fn = scheduled_rollout_function(plant, ctrls, n_rec, every, jit=jit)
     x0 = hover_trim(veh).state
     s_ref = ctrls[0].initial_state(x0)
     sw = np.vstack([np.full(delays.size, FIRST_FAILURE_S), t3])
@@ -351,6 +366,7 @@ def lqr_basin(
     vz_tol: float = 0.5,
     settle_window: float = 1.0,
     parallel: int = 2,
+    jit: bool = False,
     progress=None,
 ) -> LqrBasin:
     """Basin of the relaxed-hover LQR for one gyro sign (module docstring).
@@ -378,6 +394,8 @@ def lqr_basin(
         Recovery criterion (module docstring): relative, degrees, m/s, s.
     parallel : int
         Threads of the CasADi map.
+    jit : bool
+        gcc-compile the closed-loop steps (cached; VM fallback with a warning).
     progress : callable, optional
         ``progress(message)`` for long stages.
 
@@ -428,7 +446,7 @@ def lqr_basin(
     allx = np.vstack(x0s)
     say(f"LQR rollouts of {allx.shape[0]} initial states over {duration:g} s ({gyro_sign})")
     t_run = time.perf_counter()
-    t, xr, zmax, _ = rollout(ctrl, allx, duration=duration, parallel=parallel)
+    t, xr, zmax, _ = rollout(ctrl, allx, duration=duration, parallel=parallel, jit=jit)
     run_s = time.perf_counter() - t_run
     ok, err = _judge(ctrl, t, xr, settle_window, rate_tol, tilt_tol_deg, vz_tol)
     loss = zmax - allx[:, lay.position_ned][:, 2]
@@ -444,15 +462,16 @@ def lqr_basin(
             base_failed,
             last,
             gyro_sign,
-            None,
-            delays,
-            duration,
-            controller_kw,
-            parallel,
-            rate_tol,
-            tilt_tol_deg,
-            vz_tol,
-            settle_window,
+            damping=None,
+            delays=delays,
+            duration=duration,
+            controller_kw=controller_kw,
+            parallel=parallel,
+            jit=jit,
+            rate_tol=rate_tol,
+            tilt_tol_deg=tilt_tol_deg,
+            vz_tol=vz_tol,
+            settle_window=settle_window,
         )
     meta = {
         "kind": "analysis.lqr_basin",
@@ -471,7 +490,7 @@ def lqr_basin(
         "base_state": base.tolist(),
         "closed_loop_eigenvalues": [[float(e.real), float(e.imag)] for e in ctrl.design.closed_loop_eigenvalues],
         "controller_kw": {k: dataclasses.asdict(v) for k, v in (controller_kw or {}).items()},
-        "timing": {"rollout_s": run_s, "states": int(allx.shape[0])},
+        "timing": {"rollout_s": run_s, "states": int(allx.shape[0]), "jit": bool(jit)},
         "versions": versions(),
     }
     return LqrBasin(

@@ -83,3 +83,13 @@ def test_bad_input():
         lqr_basin(r0=(0.0,), p0=(0.0,), q0=(0.0,), delays=(-1.0,))
     with pytest.raises(InputError, match="settle window"):
         lqr_basin(r0=(0.0,), p0=(0.0,), q0=(0.0,), delays=(), duration=0.5)
+
+
+def test_jit_rollout_equals_the_vm():
+    c = LqrController("minnie", (2, 3, 4), "paper", damping=GAMMA)
+    x0 = np.vstack([c.x_target, solve_equilibrium(c.vehicle, failed=(2, 4), gyro_sign="paper").plant_state()])
+    _, x_vm, z_vm, _ = rollout(c, x0, duration=1.0)
+    _, x_jit, z_jit, _ = rollout(c, x0, duration=1.0, jit=True)
+    # the jit flags keep IEEE semantics (no fast-math, no FMA contraction): same numbers up to rounding
+    np.testing.assert_allclose(x_jit, x_vm, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(z_jit, z_vm, rtol=1e-12, atol=1e-12)
