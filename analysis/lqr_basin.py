@@ -288,23 +288,6 @@ class LqrBasin:
     target_rates: np.ndarray
     meta: dict
 
-    _ARRAYS = (
-        "r0",
-        "p0",
-        "q0",
-        "recovered",
-        "altitude_loss",
-        "final_rate_error",
-        "delays",
-        "delay_recovered",
-        "delay_altitude_loss",
-        "delay_rates",
-        "scheduled_recovered",
-        "scheduled_altitude_loss",
-        "scheduled_rates",
-        "target_rates",
-    )
-
     @property
     def gyro_sign(self) -> str:
         """Gyro sign of the run."""
@@ -329,16 +312,20 @@ class LqrBasin:
 
     def to_npz(self, path) -> None:
         """Write arrays + meta.json atomically."""
-        save_npz(path, {k: np.asarray(getattr(self, k)) for k in self._ARRAYS}, self.meta)
+        save_npz(path, {k: np.asarray(getattr(self, k)) for k in _array_fields()}, self.meta)
 
     @classmethod
     def from_npz(cls, path) -> LqrBasin:
         """Read a file written by :meth:`to_npz`."""
         arr, meta = load_npz(path)
-        vals = {k: np.asarray(arr[k]) for k in cls._ARRAYS}
+        vals = {k: np.asarray(arr[k]) for k in _array_fields()}
         for k in ("recovered", "delay_recovered", "scheduled_recovered"):
             vals[k] = vals[k].astype(bool)
         return cls(**vals, meta=dict(meta))
+
+
+def _array_fields() -> list[str]:
+    return [f.name for f in dataclasses.fields(LqrBasin) if f.name != "meta"]
 
 
 def _judge(controller: LqrController, t, x, window, rate_tol, tilt_tol_deg, vz_tol):
@@ -453,25 +440,13 @@ def lqr_basin(
     loss = np.where(np.isfinite(loss), loss, np.inf)
     ng = grid.shape[0]
     shape = rr.shape
+    crit = {"rate_tol": rate_tol, "tilt_tol_deg": tilt_tol_deg, "vz_tol": vz_tol, "settle_window": settle_window}
     sched = (np.zeros(0, bool), np.zeros(0), np.zeros((0, 3)))
     if delays.size:
         say(f"LQR flying the whole scenario for {delays.size} delays ({gyro_sign})")
         last = tuple(sorted(set(ctrl.failed) - set(base_failed)))
         sched = scheduled_delay_sweep(
-            veh,
-            base_failed,
-            last,
-            gyro_sign,
-            damping=None,
-            delays=delays,
-            duration=duration,
-            controller_kw=controller_kw,
-            parallel=parallel,
-            jit=jit,
-            rate_tol=rate_tol,
-            tilt_tol_deg=tilt_tol_deg,
-            vz_tol=vz_tol,
-            settle_window=settle_window,
+            veh, base_failed, last, gyro_sign, None, delays, duration, controller_kw, parallel, jit, **crit
         )
     meta = {
         "kind": "analysis.lqr_basin",
@@ -481,12 +456,7 @@ def lqr_basin(
         "gyro_sign": gyro_sign,
         "damping": veh.rotational_damping.tolist(),
         "duration_s": float(duration),
-        "criteria": {
-            "rate_tol": rate_tol,
-            "tilt_tol_deg": tilt_tol_deg,
-            "vz_tol_m_s": vz_tol,
-            "settle_window_s": settle_window,
-        },
+        "criteria": crit,
         "base_state": base.tolist(),
         "closed_loop_eigenvalues": [[float(e.real), float(e.imag)] for e in ctrl.design.closed_loop_eigenvalues],
         "controller_kw": {k: dataclasses.asdict(v) for k, v in (controller_kw or {}).items()},
@@ -572,20 +542,53 @@ def plot_delays(result: LqrBasin, ax=None):
     return ax
 
 
-def _main() -> None:  # pragma: no cover - manual entry point
-    for gs in ("physical", "paper"):
-        res = lqr_basin(gyro_sign=gs, progress=print)
-        tm = res.meta["timing"]
+def _main(argv=None) -> None:  # pragma: no cover - manual entry point
+    import argparse
+    import os
+    import sys
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ap = argparse.ArgumentParser(prog="python -m analysis.lqr_basin", description=__doc__.splitlines()[0])
+    ap.add_argument("--vehicle", default="minnie", help="bundled vehicle name or TOML file (default minnie)")
+    ap.add_argument("--damping", type=float, default=0.0019, help="Gamma, N m s/rad (default 0.0019)")
+    ap.add_argument("--out", help="folder for lqr_basin_<sign>.npz and lqr_basin.png (default: print only)")
+    ap.add_argument("--jit", action="store_true", help="gcc-compile the closed-loop steps")
+    args = ap.parse_args(argv)
+    if args.out and not (os.makedirs(args.out, exist_ok=True) or os.access(args.out, os.W_OK)):
+        sys.exit(f"lqr_basin: output folder {args.out} is not writable")
+    fig, ax = plt.subplots(2, 2, figsize=(12, 8))
+    for k, gs in enumerate(("physical", "paper")):
+        try:
+            res = lqr_basin(args.vehicle, gyro_sign=gs, damping=args.damping, jit=args.jit, progress=print)
+        except InputError as exc:
+            sys.exit(f"lqr_basin: {exc}")
         print(
-            f"{gs}: {res.fraction_recovered():.0%} of the rate grid recovers "
-            f"({tm['states']} rollouts, {tm['rollout_s']:.1f} s)"
+            f"{gs}: {res.fraction_recovered():.0%} of the rate grid recovers; per r0:",
+            ", ".join(f"{r:g}: {int(n)}" for r, n in zip(res.r0, res.recovered.sum(axis=(1, 2)), strict=True)),
         )
-        for d, ok, loss, om in zip(
-            res.delays, res.delay_recovered, res.delay_altitude_loss, res.delay_rates, strict=True
+        for d, *v in zip(
+            res.delays,
+            res.delay_recovered,
+            res.delay_altitude_loss,
+            res.scheduled_recovered,
+            res.scheduled_altitude_loss,
+            strict=True,
         ):
-            print(f"  d = {d:4.2f} s  r = {om[2]:7.2f} rad/s  {'recovered' if ok else 'LOST     '}  loss {loss:7.2f} m")
-        for d, ok, loss in zip(res.delays, res.scheduled_recovered, res.scheduled_altitude_loss, strict=True):
-            print(f"  LQR in every phase: d = {d:4.2f} s  {'recovered' if ok else 'LOST     '}  loss {loss:7.2f} m")
+            a, b = (f"{loss:7.2f} m" if ok else "   lost  " for ok, loss in (v[0:2], v[2:4]))
+            print(f"  d = {d:4.2f} s: from the passive state {a}, LQR in every phase {b}")
+        plot_basin(res, ax=ax[k, 0])
+        plot_delays(res, ax=ax[k, 1])
+        if args.out:
+            res.to_npz(os.path.join(args.out, f"lqr_basin_{gs}.npz"))
+    if args.out:
+        fig.tight_layout()
+        tmp = os.path.join(args.out, ".lqr_basin.png.tmp")
+        fig.savefig(tmp, format="png", dpi=70)
+        os.replace(tmp, os.path.join(args.out, "lqr_basin.png"))
 
 
 if __name__ == "__main__":  # pragma: no cover
