@@ -50,14 +50,11 @@ import math
 from dataclasses import asdict, dataclass
 
 import casadi as ca
-import control
 import numpy as np
-import scipy.linalg
 
 from ..errors import InputError
 from ..frames import dcm_from_quat
 from ..io import load_npz, save_npz
-from ..linearize import linearize, pbh_uncontrollable, tangent_basis
 from ..plant import StateLayout, gyro_factor
 from ..vehicle import Vehicle, load_vehicle
 
@@ -273,6 +270,12 @@ def design_lqr(vehicle: Vehicle, equilibrium, weights: LqrWeights | None = None,
     InputError
         No feasible equilibrium, or the design model is not controllable (PBH).
     """
+    # python-control (via relaxhover.linearize) and scipy.linalg load on first use, not on import of the package
+    import control
+    import scipy.linalg
+
+    from ..linearize import linearize, pbh_uncontrollable
+
     weights = LqrWeights() if weights is None else weights
     if not getattr(equilibrium, "exists", True):
         raise InputError("no relaxed hover to design the LQR about: " + getattr(equilibrium, "reason", ""))
@@ -435,6 +438,8 @@ class LqrController:
     # ------------------------------------------------------------------ law
     def _errors(self, x, s_ref):
         """LQR state deviation dx (SX) and the commanded tilt for plant state x and reference s_ref."""
+        from ..linearize import tangent_basis
+
         d, lay, veh = self.design, self.plant_layout, self.vehicle
         v_b, om, q, s, w = (x[lay.velocity_body], x[lay.omega_body], x[lay.quaternion_bg], x[lay.position_ned],
                             x[lay.rotor_speed])  # fmt: skip
