@@ -18,7 +18,7 @@ rotors' duty is 0 from then on, a still-spinning failed rotor coasts down under 
   from (``d = 0``: the simultaneous triple failure from the healthy hover).
 
 A state counts as recovered when on every record of the last ``settle_window`` seconds of the run the body
-rates are within ``rate_tol`` (relative) of the relaxed hover's, the primary axis ``n_0`` is within
+rates are within ``rate_tol`` (relative, at least 1 rad/s) of the relaxed hover's, the primary axis ``n_0`` is within
 ``tilt_tol_deg`` of the vertical and the vertical speed is below ``vz_tol``. The altitude loss is
 ``max_t z(t) - z(0)`` (NED z down, m), over the whole run.
 """

@@ -196,6 +196,11 @@ def test_near_target(triple):
     far[3, 3] = np.nan
     np.testing.assert_array_equal(c.near_target(far), [True, False, False, False])
     assert c.near_target(far.reshape(2, 2, -1)).shape == (2, 2)
+    # a static-hover target (|Omega_0| = 0): the rate tolerance has a floor of 1 rad/s
+    h = LqrController(c.vehicle, (), "physical")
+    x = np.array([h.x_target, h.x_target])
+    x[0, 5], x[1, 5] = 0.5, 2.0
+    np.testing.assert_array_equal(h.near_target(x), [True, False])
 
 
 def test_scheduled_controller_switches_at_the_failures(minnie):

@@ -527,10 +527,12 @@ class LqrController:
             raise InputError(f"x_plant must have {self.plant_layout.nx} entries, got {x_plant.shape[0]}")
         return np.array(self._init_fn(x_plant)).reshape(-1)
 
-    def near_target(self, x_plant, rate_tol: float = 0.1, tilt_tol_deg: float = 20.0, vz_tol: float = 0.5):
+    def near_target(
+        self, x_plant, rate_tol: float = 0.1, tilt_tol_deg: float = 20.0, vz_tol: float = 0.5, rate_floor: float = 1.0
+    ):
         """Whether plant states are in the target relaxed hover's regime (NumPy, any leading batch shape).
 
-        True where the body rates are within ``rate_tol * |Omega_0|`` of ``Omega_0``, the primary axis
+        True where the body rates are within ``max(rate_tol |Omega_0|, rate_floor)`` of ``Omega_0``, the primary axis
         ``n_0`` is within ``tilt_tol_deg`` of the vertical (the outer loop may tilt it while it flies back to
         the reference) and the NED vertical speed is below ``vz_tol`` (m/s); non-finite states are False.
 
@@ -539,6 +541,8 @@ class LqrController:
         x_plant : (..., 13+n) array
         rate_tol : float
             Relative rate tolerance.
+        rate_floor : float
+            Smallest rate tolerance, rad/s (a static-hover target has ``|Omega_0| = 0``).
         tilt_tol_deg : float
             Degrees.
         vz_tol : float
@@ -557,7 +561,8 @@ class LqrController:
             m_bg = dcm_from_quat_np(x[..., lay.quaternion_bg])
             n_b = -m_bg[..., :, 2]
             v_down = np.einsum("...j,...j->...", m_bg[..., :, 2], x[..., lay.velocity_body])
-            ok = np.linalg.norm(x[..., lay.omega_body] - om0, axis=-1) <= rate_tol * np.linalg.norm(om0)
+            tol = max(rate_tol * float(np.linalg.norm(om0)), rate_floor)
+            ok = np.linalg.norm(x[..., lay.omega_body] - om0, axis=-1) <= tol
             ok &= np.einsum("...i,i->...", n_b, n0) >= math.cos(math.radians(tilt_tol_deg))
             ok &= np.abs(v_down) <= vz_tol
         return ok & np.all(np.isfinite(x), axis=-1)
