@@ -27,7 +27,7 @@ import numpy as np
 
 from relaxhover.errors import InputError, SolverError
 
-from .initialization import continue_delay, continue_state, refine, solve_direct, solve_pulse
+from .initialization import continue_delay, continue_state, refine, solve_direct, solve_lqr, solve_pulse
 from .nlp import OcpNlp
 from .problem import OBJECTIVES, TerminalTolerances, TripleFailureProblem, make_problem
 from .result import OcpResult
@@ -35,17 +35,18 @@ from .transcription import WallTimeExceeded
 from .validate import RESIM_FACTOR, validate
 
 #: Initialization strategies (:mod:`ocp.initialization`).
-STRATEGIES = ("auto", "stored", "direct", "pulse", "homotopy", "state", "delay")
+STRATEGIES = ("auto", "stored", "lqr", "direct", "pulse", "homotopy", "state", "delay")
 #: The ``auto`` rule. 1. ``stored`` if a stored optimum of the same problem exists (:mod:`ocp.store`).
-#: 2. A spinning initial state (|Omega_0| >= SPIN_FRACTION |Omega_eq|): ``state``, the continuation in the
-#: initial state from the relaxed hover, whose every stage starts from a feasible neighbour and so never
-#: leaves the rates the grid resolves; then the fallbacks :data:`FALLBACKS_SPINNING` in that order.
+#: 2. A spinning initial state (|Omega_0| >= SPIN_FRACTION |Omega_eq|): ``lqr``, the closed-loop rollout of
+#: the relaxed-hover LQR (:mod:`ocp.warmstart`), if it ends in the relaxed hover; else ``state``, the
+#: continuation in the initial state from the relaxed hover (every stage starts from a feasible neighbour,
+#: slower but it never leaves the rates the grid resolves); then :data:`FALLBACKS_SPINNING` in that order.
 #: (An open-loop rollout under a constant duty from a spinning state can end in the fast flat tumble of the
 #: one-rotor dynamics, hundreds of rad/s, where the grid has two intervals per revolution and IPOPT stalls.)
 #: 3. Otherwise (from rest): ``pulse``, then :data:`FALLBACKS_REST`.
-AUTO_RULE = "stored, else state (spinning x0), else pulse"
-FALLBACKS_SPINNING = ("direct", "delay", "pulse", "homotopy")
-FALLBACKS_REST = ("homotopy", "state", "delay", "direct")
+AUTO_RULE = "stored, else lqr then state (spinning x0), else pulse"
+FALLBACKS_SPINNING = ("state", "direct", "delay", "pulse", "homotopy")
+FALLBACKS_REST = ("lqr", "homotopy", "state", "delay", "direct")
 SPIN_FRACTION = 0.2
 #: Pulse search (:mod:`ocp.pulse`): profiles drawn, seed, and candidates tried per pulse start.
 PULSE_SAMPLES = 8000
@@ -156,6 +157,8 @@ def _run_strategy(nlp, strategy, progress, index=0, n_starts=1, cache=None):
         return continue_state(nlp, progress=progress)
     if strategy == "direct":
         return solve_direct(nlp, progress=progress)
+    if strategy == "lqr":
+        return solve_lqr(nlp, progress=progress)
     from .store import find_guess
 
     g = find_guess(nlp.problem)
@@ -277,9 +280,11 @@ def solve_triple_failure(
         pb = build(FROM_REST_SUBSTEPS)
     from .store import find_guess
 
-    scratch = "state" if spinning else "pulse"  # the from-scratch choice of auto (AUTO_RULE)
+    scratch = "lqr" if spinning else "pulse"  # the from-scratch choice of auto (AUTO_RULE)
     has_guess = find_guess(pb) is not None
     auto_stored = strategy == "auto" and has_guess
+    # auto from a spinning state: a failed start is replaced by the next fallback (up to all of them)
+    auto_spinning = strategy == "auto" and spinning
     if strategy == "auto":
         strategy = "stored" if has_guess else scratch
     # starts: the chosen strategy first; pulse starts use different spin-up profiles; then the others
@@ -313,7 +318,9 @@ def solve_triple_failure(
                          "last": getattr(exc, "last", None), "stages": getattr(exc, "stages", [])})
             if progress is not None:
                 progress(f"start {i + 1} ({strat}) failed: {exc}")
-            if i == 0 and auto_stored and n_run == 1 and len(order) > 1:
+            if auto_spinning and n_run < len(order):
+                n_run += 1  # auto, spinning x0: the next fallback takes the failed start's place
+            elif i == 0 and auto_stored and n_run == 1 and len(order) > 1:
                 n_run = 2  # auto: a stored guess that does not converge here falls back to the from-scratch strategy
         i += 1
     ok = [r for r in runs if r["sol"] is not None and r["sol"].success]

@@ -48,10 +48,10 @@ from .nlp import OcpNlp
 from .transcription import NlpSolution
 
 __all__ = ["STRATEGIES", "Stage", "bisecting_continuation", "continue_delay", "continue_state",
-           "solve_direct", "solve_pulse", "slerp", "spinup_guess",
+           "solve_direct", "solve_lqr", "solve_pulse", "slerp", "spinup_guess",
            "regrid", "refine"]
 
-STRATEGIES = ("direct", "pulse", "state", "delay")
+STRATEGIES = ("lqr", "direct", "pulse", "state", "delay")
 #: IPOPT settings of the final stage (the reported optimum).
 FINAL_IPOPT = {
     "max_iter": 2000,
@@ -311,6 +311,24 @@ def solve_direct(nlp: OcpNlp, ipopt=None, progress=None, penalty=10.0):
     gx, gu = _first_guess(nlp, nlp.failed_duty_bound())
     return _soft_then_hard(nlp, gx, gu, (penalty,), (1000,), name="direct", label="[direct]", ipopt=ipopt,
                            progress=progress)
+
+
+def solve_lqr(nlp: OcpNlp, ipopt=None, progress=None, penalty=10.0, controller=None):
+    """Soft stage from the closed-loop LQR rollout of ``x0`` (:mod:`ocp.warmstart`), then the hard problem.
+
+    Raises SolverError (no result) when the rollout does not end in the relaxed hover (the acceptance rule
+    of :func:`ocp.warmstart.lqr_guess`), so that the caller falls back to another strategy."""
+    from .warmstart import lqr_guess
+
+    gx, gu, info = lqr_guess(nlp, controller)
+    _log(progress, f"[lqr] rollout {'reaches' if info['reached'] else 'does not reach'} the relaxed hover"
+         + (f" (loss {info['max_altitude_loss']:.3f} m)" if info["reached"] else ""))
+    if not info["reached"]:
+        raise _fail("lqr strategy: the LQR rollout does not end in the relaxed hover", None, [])
+    s, stages = _soft_then_hard(nlp, gx, gu, (penalty,), (1000,), name="lqr", label="[lqr]", ipopt=ipopt,
+                                progress=progress)
+    stages[0]["rollout"] = info
+    return s, stages
 
 
 PULSE_PENALTIES = (10.0, 100.0)

@@ -1,0 +1,90 @@
+"""First guess from a feedback law: the closed-loop rollout of the relaxed-hover LQR on the OCP grid.
+
+The failure-aware LQR of :mod:`relaxhover.control.lqr` (reduced attitude, rates and rotor speeds about the
+target relaxed hover, duty saturation; Mueller & D'Andrea, ICRA 2014) is applied sample-and-hold on the
+OCP's own control grid: ``u_k = law(x_k, s_ref)`` and ``x_{k+1} = F(x_k, u_k)`` with ``F`` the
+transcription's integrator (``substeps`` RK4 steps of ``h / substeps``). The guess is therefore
+dynamically consistent (all shooting defects zero) and, where the LQR recovers, ends in the relaxed
+hover; only the altitude objective and the tight terminal tolerances are left to the NLP. The reference
+position is the initial one (``s_ref = controller.initial_state(x0)``), so the rollout holds the altitude
+where the failure happens.
+
+Acceptance rule (:func:`lqr_guess`): the rollout is used if every grid state of the last
+:data:`TAIL_S` seconds is in the target regime (:meth:`relaxhover.control.LqrController.near_target`);
+otherwise the strategy raises :class:`~relaxhover.errors.SolverError` and the caller falls back to the
+next strategy.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from relaxhover.errors import InputError, SolverError
+
+from .nlp import OcpNlp
+from .transcription import rk4_interval
+
+__all__ = ["TAIL_S", "closed_loop_rollout", "lqr_controller", "lqr_guess"]
+
+#: The rollout must stay in the target relaxed-hover regime over this final part of the horizon, s.
+TAIL_S = 1.0
+
+
+def lqr_controller(nlp: OcpNlp):
+    """The relaxed-hover LQR of the problem's failure set, gyro sign and damping."""
+    from relaxhover.control import LqrController
+
+    pb = nlp.problem
+    try:
+        return LqrController(vehicle=pb.vehicle, failed=pb.failed, gyro_sign=pb.plant.gyro_sign)
+    except InputError as exc:  # no controllable design for this failure set: not a guess, a fallback
+        raise SolverError(f"lqr strategy: no LQR design ({exc})") from None
+
+
+def closed_loop_rollout(nlp: OcpNlp, law: ca.Function, s_ref, x0=None):
+    """States ``(nx, N+1)`` and duties ``(nu, N)`` of ``u_k = law(x_k, s_ref)`` held over each interval.
+
+    Parameters
+    ----------
+    nlp : OcpNlp
+    law : casadi.Function
+        ``law(x[13+n], s_ref[3]) -> u[n]`` (duty of every rotor).
+    s_ref : (3,) array
+        NED reference position of the law, m.
+    x0 : (13+n,) array, optional
+        Initial state (default: the problem's).
+    """
+    pb = nlp.problem
+    x0 = pb.x0 if x0 is None else np.asarray(x0, float)
+    x = ca.SX.sym("x", pb.plant.nx)
+    s = ca.SX.sym("s", 3)
+    u = law(x, s)
+    ub = ca.DM(nlp.failed_duty_bound()[:, 0])  # failed rotors exactly 0
+    u = ca.fmin(u, ub)
+    xn = rk4_interval(pb.plant.f, x, u, pb.h, pb.substeps)
+    roll = ca.Function("lqr_rollout_step", [x, s], [xn, u]).mapaccum("lqr_rollout", pb.intervals)
+    xs, us = roll(x0, ca.repmat(ca.DM(np.asarray(s_ref, float)), 1, pb.intervals))
+    return np.hstack([x0[:, None], np.array(xs)]), np.array(us)
+
+
+def lqr_guess(nlp: OcpNlp, controller=None):
+    """LQR rollout from ``problem.x0`` and whether it ends in the relaxed hover (module docstring).
+
+    Returns
+    -------
+    x : (nx, N+1) ndarray
+    u : (nu, N) ndarray
+    info : dict
+        ``reached`` (bool, the acceptance rule), ``max_altitude_loss`` (m) and ``terminal_ratio``
+        (max |r_i| / tol_i of the rollout's final state).
+    """
+    pb = nlp.problem
+    ctrl = lqr_controller(nlp) if controller is None else controller
+    x, u = closed_loop_rollout(nlp, ctrl.law_with_reference, ctrl.initial_state(pb.x0))
+    n_tail = max(1, int(np.ceil(TAIL_S / pb.h)))
+    ok = bool(np.all(np.isfinite(x)) and np.all(ctrl.near_target(x[:, -n_tail:].T)))
+    r = pb.terminal_residual_np(x[:, -1]) if np.all(np.isfinite(x[:, -1])) else np.full(pb.n_terminal, np.inf)
+    info = {"reached": ok, "max_altitude_loss": nlp.max_altitude_loss(x) if ok else None,
+            "terminal_ratio": float(np.max(np.abs(r) / pb.tolerance_vector()))}  # fmt: skip
+    return x, u, info
