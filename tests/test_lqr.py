@@ -220,3 +220,18 @@ def test_scheduled_controller_switches_at_the_failures(minnie):
     assert np.all(c.controllers[-1].near_target(x[-400:]))
     # failures at t = 0 form the first phase
     assert ScheduledLqrController(minnie, ["2@0", "4@0"], damping=GAMMA).phases == [(0.0, (2, 4))]
+
+
+def test_scheduled_with_all_failures_at_start_is_the_single_design(minnie, triple):
+    s = ScheduledLqrController(minnie, ["2@0", "3@0", "4@0"], "physical", damping=GAMMA)
+    c = triple["physical"]
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        x = c.x_target + np.concatenate([rng.normal(0, 1, 6), np.zeros(4), rng.normal(0, 1, 3), rng.normal(0, 50, 4)])
+        xc = c.initial_state(x)
+        u1, _, d1 = c.step(xc, x, np.zeros(4))
+        u2, xc2, d2 = s.step(np.concatenate([xc, [0.7]]), x, np.zeros(4))
+        # the same SX expressions: identical numbers
+        np.testing.assert_array_equal(np.array(u2), np.array(u1))
+        np.testing.assert_array_equal(np.array(d2)[1:], np.array(d1))
+        assert float(xc2[3]) == pytest.approx(0.7 + s.Ts, abs=1e-15)
