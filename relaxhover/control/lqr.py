@@ -26,7 +26,12 @@ Inputs are the duty deviations ``du_j = u_j - u0_j`` of the working rotors. With
 (:class:`LqrWeights`) ``Q = diag(1/dx_max^2)``, ``R = diag(1/du_max^2)`` and ``K`` from the continuous
 algebraic Riccati equation, the law is::
 
-    u_j = clip(u0_j - K_j dx, duty_min, duty_max)  (working rotors),   u_i = 0  (failed rotors)
+    u_j = clip(u0_j - K_j dx_sat, duty_min, duty_max)  (working rotors),   u_i = 0  (failed rotors)
+
+where ``dx_sat`` is ``dx`` with the tilt error limited in norm and the yaw-rate error in magnitude
+(:class:`ErrorLimits`): far from the relaxed hover the law's demand stays within what the rotors can give.
+The controller is checked stable in continuous time and as the zero-order-hold loop at its sample time
+(:attr:`LqrDesign.stable`).
 
 Horizontal position (outer loop)
 --------------------------------
