@@ -104,8 +104,9 @@ class ReportConfig:
 
     @property
     def ocp_time_budget_s(self) -> float:
-        """Wall-time budget per OCP start, s (a solve that needs more is reported as not converged)."""
-        return 45.0 if self.quick else 300.0
+        """Wall-time safety net per OCP, s: reaching it reports the OCP as not converged (with that reason).
+        Every IPOPT stage is capped by iterations, so the report's numbers do not depend on the machine load."""
+        return 900.0 if self.quick else 1800.0
 
     @property
     def after_last_failure_s(self) -> float:
@@ -192,6 +193,11 @@ def build_plan(cfg: ReportConfig, vehicle) -> _Plan:
                 plan.add(f"ocp_{d:.2f}_{g}", "ocp", {"kind": "ocp", "args": ocp_args}, vd, deps=[s.name])
             else:  # d = 0: all three fail in hover, the OCP starts in the hover trim (the benchmark)
                 plan.add(f"ocp_{d:.2f}_{g}", "ocp", {"kind": "ocp", "args": ocp_args}, vd)
+            # the failure-aware LQR takes over at the third failure, from the same state as the OCP
+            lqr_args = {"failed": list(cfg.failed_triple), "gyro_sign": g, "damping": cfg.damping, "duration": tail}
+            if d > 0:
+                lqr_args["x0_from"] = {"key": s.key, "time": t1 + d}
+            plan.add(f"lqr_{d:.2f}_{g}", "lqr", {"kind": "lqr", "args": lqr_args}, vd, deps=[s.name] if d > 0 else ())
     return plan
 
 
@@ -224,7 +230,7 @@ def _execute(plan: _Plan, cfg: ReportConfig, vehicle, cache_dir: Path, progress:
     # long tasks first: the delay runs the OCPs start from (fractions of a second), then the OCPs (those from
     # a delayed failure first: they converge and may refine, the from-hover ones end at their budget), then
     # the other simulations
-    order = {"delay": 0, "ocp": 1, "passive": 2, "gamma": 3, "equilibria": 4}
+    order = {"delay": 0, "ocp": 1, "lqr": 2, "passive": 3, "gamma": 4, "equilibria": 5}
 
     def priority(t):
         return (order[t.stage], "x0_from" not in t.spec.get("args", {}), t.name)
@@ -394,9 +400,16 @@ def compute_summary(cfg: ReportConfig, vehicle, plan: _Plan) -> dict:
                 "starts": res.meta.get("starts"),
             }
 
+        def lqr_metrics(name, g=g):
+            res = SimulationResult.from_npz(tasks[name].path)
+            s = summarize(res, gyro_range_deg_s=GYRO_RANGE_DEG_S)
+            return {"altitude_loss_after_last_failure": altitude_loss_after(res.t, res.position_ned[:, 2], 0.0),
+                    "lost": bool(s["lost"]), "lost_reason": s["lost_reason"]}  # fmt: skip
+
         out["passive"][g] = {sc: passive_metrics(f"sim_{sc}_{g}", third_t[sc], final_set[sc]) for sc in third_t}
         delays = cfg.resolved_delays()
-        sweep = {"delay": list(delays), "passive_loss_after_third": [], "passive_lost": [], "optimal_loss": []}
+        sweep = {"delay": list(delays), "passive_loss_after_third": [], "passive_lost": [], "optimal_loss": [],
+                 "lqr_loss_after_third": [], "lqr_lost": []}  # fmt: skip
         out["ocp"][g] = {}
         for d in delays:
             pm = passive_metrics(f"delay_{d:.2f}_{g}", cfg.first_failure_s + d, cfg.failed_triple)
@@ -405,6 +418,9 @@ def compute_summary(cfg: ReportConfig, vehicle, plan: _Plan) -> dict:
             sweep["passive_loss_after_third"].append(pm["altitude_loss_after_last_failure"])
             sweep["passive_lost"].append(pm["lost"])
             sweep["optimal_loss"].append(om["max_altitude_loss"])
+            lm = lqr_metrics(f"lqr_{d:.2f}_{g}")
+            sweep["lqr_loss_after_third"].append(lm["altitude_loss_after_last_failure"])
+            sweep["lqr_lost"].append(lm["lost"])
         # sanity of optimality: the optimum from the passive state at the third failure loses no more altitude
         # than the passive controller does from there (checked where the passive controller recovers)
         sweep["optimum_not_worse_than_passive"] = [
@@ -420,6 +436,12 @@ def compute_summary(cfg: ReportConfig, vehicle, plan: _Plan) -> dict:
                 break
             always = d
         sweep["survives_all_delays_from"] = always
+        # headline: smallest delay of the sweep at which each controller survives the third failure (the
+        # optimum "survives" where a validated optimum exists: it reaches the relaxed hover within the horizon)
+        ok_lqr = [d for d, lost in zip(delays, sweep["lqr_lost"], strict=True) if not lost]
+        ok_opt = [d for d, o in zip(delays, sweep["optimal_loss"], strict=True) if o is not None]
+        sweep["smallest_survived_delay_lqr"] = min(ok_lqr) if ok_lqr else None
+        sweep["smallest_survived_delay_optimal"] = min(ok_opt) if ok_opt else None
         out["delay_sweep"][g] = sweep
         dbl, trp = ",".join(map(str, cfg.failed_double)), ",".join(map(str, cfg.failed_triple))
         rest = ",".join(str(m) for m in cfg.failed_triple if m not in cfg.failed_double)

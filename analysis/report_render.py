@@ -17,7 +17,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-__all__ = ["publish", "plot_gamma_sweep", "plot_delay_sweep", "plot_ocp_vs_passive", "metrics_table_md"]
+__all__ = ["publish", "plot_gamma_sweep", "plot_delay_sweep", "plot_ocp_vs_passive", "metrics_table_md", "survival_md",
+           "EXTRA_SECTIONS", "add_section"]
 
 GYRO_RAD_S = math.radians(2000.0)
 
@@ -165,13 +166,41 @@ def _equilibria_md(summary) -> str:
 
 
 def _delay_md(summary) -> str:
-    rows = ["| delay [s] | gyro sign | passive loss after 3rd failure [m] | passive | optimal loss [m] |",
-            "|---|---|---|---|---|"]  # fmt: skip
+    rows = ["| delay [s] | gyro sign | passive loss after 3rd failure [m] | passive | LQR loss [m] | LQR | "
+            "optimal loss [m] |", "|---|---|---|---|---|---|---|"]  # fmt: skip
     for g, sw in summary["delay_sweep"].items():
-        for d, p, lost, o in zip(sw["delay"], sw["passive_loss_after_third"], sw["passive_lost"], sw["optimal_loss"],
-                                 strict=True):  # fmt: skip
-            rows.append(f"| {d:.2f} | {g} | {_fmt(p)} | {'lost' if lost else 'recovered'} | {_fmt(o)} |")
+        lq = sw.get("lqr_loss_after_third") or [None] * len(sw["delay"])
+        ll = sw.get("lqr_lost") or [None] * len(sw["delay"])
+        for d, p, lost, lql, lqlost, o in zip(sw["delay"], sw["passive_loss_after_third"], sw["passive_lost"], lq, ll,
+                                              sw["optimal_loss"], strict=True):  # fmt: skip
+            lqs = "-" if lqlost is None else ("lost" if lqlost else "recovered")
+            rows.append(f"| {d:.2f} | {g} | {_fmt(p)} | {'lost' if lost else 'recovered'} | {_fmt(lql)} | {lqs} | "
+                        f"{_fmt(o) if o is not None else 'none found'} |")  # fmt: skip
     return "\n".join(rows)
+
+
+def survival_md(summary) -> str:
+    """Headline table: smallest third-failure delay of the sweep each controller survives, per gyro sign."""
+    rows = ["| gyro sign | passive INDI/WLS [s] | failure-aware LQR [s] | optimal (IPOPT) [s] |", "|---|---|---|---|"]
+    for g, sw in summary["delay_sweep"].items():
+        def cell(v):
+            return "none in the sweep" if v is None else _fmt(v)
+
+        rows.append(f"| {g} | {cell(sw['smallest_survived_delay'])} | {cell(sw.get('smallest_survived_delay_lqr'))} | "
+                    f"{cell(sw.get('smallest_survived_delay_optimal'))} |")  # fmt: skip
+    return "\n".join(rows)
+
+
+#: Extra report sections: callables ``section(summary, cfg, vehicle) -> (title, markdown)`` appended after the
+#: delay sweep (e.g. a survivability or a spin-up evidence section); register with :func:`add_section`.
+EXTRA_SECTIONS: list = []
+
+
+def add_section(fn):
+    """Register an extra report section (see :data:`EXTRA_SECTIONS`); returns ``fn``."""
+    if fn not in EXTRA_SECTIONS:
+        EXTRA_SECTIONS.append(fn)
+    return fn
 
 
 def _markdown(cfg, veh, summary, figures) -> str:
@@ -199,6 +228,9 @@ def _markdown(cfg, veh, summary, figures) -> str:
                f"the passive controller survives none of the delays of the sweep "
                f"({', '.join(_fmt(d) for d in sw['delay'])} s).")
         )  # fmt: skip
+    lines += ["", "Smallest delay of the third failure (after the double failure) that each controller survives; "
+              "the LQR and the optimum take over at the third failure from the passive controller's state:", "",
+              survival_md(summary)]  # fmt: skip
     lines += ["", "## Metrics per scenario", "", metrics_table_md(summary), "",
               "Definitions: " + "; ".join(f"*{k}*: {v}" for k, v in summary["definitions"].items()), ""]  # fmt: skip
     captions = {
@@ -212,8 +244,11 @@ def _markdown(cfg, veh, summary, figures) -> str:
         cap = captions.get(name.split("_")[0], name.replace("_", " "))
         lines += [f"![{name}](figures/{name}.png)", "", f"*{cap}*", ""]
     lines += ["## Relaxed-hover equilibria (vehicle damping)", "", _equilibria_md(summary), "",
-              "## Delay sweep", "", _delay_md(summary), "",
-              "## Optimal benchmark (IPOPT)", ""]  # fmt: skip
+              "## Delay sweep", "", _delay_md(summary), ""]  # fmt: skip
+    for section in EXTRA_SECTIONS:
+        title, body = section(summary, cfg, veh)
+        lines += [f"## {title}", "", body, ""]
+    lines += ["## Optimal benchmark (IPOPT)", ""]
     for g, runs in summary["ocp"].items():
         for d, o in runs.items():
             if not o["converged"]:

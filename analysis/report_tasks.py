@@ -22,7 +22,7 @@ import numpy as np
 
 __all__ = ["task_key", "code_fingerprint", "run_task", "cache_file", "TASK_KINDS"]
 
-TASK_KINDS = ("equilibria", "gamma_sweep", "sim", "ocp")
+TASK_KINDS = ("equilibria", "gamma_sweep", "sim", "ocp", "lqr")
 
 
 @cache
@@ -73,6 +73,8 @@ def run_task(spec: dict, vehicle_dict: dict, vehicle_source: str, cache_dir: str
         _sim(veh, args, path)
     elif kind == "ocp":
         _ocp(veh, args, path, cache_dir)
+    elif kind == "lqr":
+        _lqr(veh, args, path, cache_dir)
     else:  # pragma: no cover - specs are built by analysis.report
         raise ValueError(f"unknown task kind {kind!r}")
     return str(path)
@@ -141,6 +143,24 @@ def _ocp(veh, args, path, cache_dir):
     except SolverError as exc:  # an honest "no optimum found" result, shown as such in the report
         save_npz(path, {"converged": np.array(False)}, {"converged": False, "error": " ".join(str(exc).split())})
         return
+    res.to_npz(path)
+
+
+def _lqr(veh, args, path, cache_dir):
+    """The failure-aware relaxed-hover LQR (:mod:`relaxhover.control.lqr`) takes over when the last rotor
+    fails, from the same state as the OCP (the passive run's state at that time, or the hover trim)."""
+    from relaxhover.control import LqrController
+    from relaxhover.plant import Plant
+    from relaxhover.simulate import SimulationResult, run_closed_loop
+
+    x0 = None
+    if args.get("x0_from") is not None:
+        src = SimulationResult.from_npz(cache_file(cache_dir, args["x0_from"]["key"]))
+        x0 = _state_at(src, float(args["x0_from"]["time"]), veh.n_rotors)
+    plant = Plant(veh, gyro_sign=args["gyro_sign"], damping=args["damping"])
+    ctrl = LqrController(vehicle=plant.vehicle, failed=tuple(args["failed"]), gyro_sign=args["gyro_sign"])
+    res = run_closed_loop(plant, ctrl, duration=float(args["duration"]), x0=x0, jit=True,
+                          failures=[f"{m}@0" for m in args["failed"]])  # fmt: skip
     res.to_npz(path)
 
 

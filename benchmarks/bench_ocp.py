@@ -1,7 +1,12 @@
 """Benchmark of the triple-failure OCP: build time, solve time and iterations, default vs --quick.
 
-Run: ``/work/venv/bin/python benchmarks/bench_ocp.py [--gyro-sign physical|paper] [--only quick|default]
+Run: ``python benchmarks/bench_ocp.py [--gyro-sign physical|paper] [--only quick|default]
 [--strategy auto|stored|pulse|state|delay] [--hover] [--no-timing]``
+
+Convergence table from every spinning state with no stored guess (``auto``): ``python benchmarks/bench_ocp.py
+table [--signs physical,paper] [--default] [--starts K] [--jsonl rows.jsonl]``: the third failure (motor 3)
+0.25-2 s after the double failure (2, 4) under the passive controller (the report's delay sweep), the (2, 4)
+relaxed hover at Gamma = 1e-3, 0.0019, 0.003, and the same on ``minnie-heavy``; one process per solve.
 
 Also measures, side by side in the same run, one exact-Hessian evaluation of the default NLP with the
 gcc-compiled interval functions and with the CasADi VM (the ratio is what the jit buys).
@@ -46,6 +51,122 @@ def _hessian_timing(jit: bool, reps: int = 10):
         jac(w, [0.0])
     tj = (time.perf_counter() - t0) / reps
     return pb.intervals, build, th, tj
+
+
+# ------------------------------------------------------------------ convergence table (spinning states)
+TABLE_DELAYS = (0.25, 0.5, 1.0, 1.5, 2.0)
+TABLE_GAMMAS = (1e-3, 0.0019, 0.003)
+
+
+def table_cases(signs=("physical", "paper"), vehicle2="minnie-heavy"):
+    """The states of the convergence table: (name, vehicle, gyro sign, Gamma, x0 recipe)."""
+    cases = []
+    for g in signs:
+        for d in TABLE_DELAYS:
+            cases.append((f"delay {d:g} s", "minnie", g, 0.0019, ("delay", d)))
+        for gam in TABLE_GAMMAS:
+            cases.append((f"(2,4) hover G={gam:g}", "minnie", g, gam, ("double", gam)))
+        cases.append((f"{vehicle2} (2,4) hover", vehicle2, g, 0.0019, ("double", 0.0019)))
+    return cases
+
+
+def initial_state(vehicle, gyro_sign, damping, recipe, first_failure_s=1.0):
+    """Plant state when motor 3 fails: in the (2,4) relaxed hover, or under the passive INDI/WLS controller
+    ``d`` s after motors 2 and 4 failed at ``first_failure_s`` in hover (the report's delay sweep)."""
+    from relaxhover.equilibrium import solve_equilibrium
+    from relaxhover.simulate import simulate
+    from relaxhover.vehicle import load_vehicle
+
+    veh = load_vehicle(vehicle)
+    kind, val = recipe
+    if kind == "double":
+        return solve_equilibrium(veh, failed=(2, 4), gyro_sign=gyro_sign, damping=val).plant_state()
+    sim = simulate(veh, scenario="hover", failures=[(2, first_failure_s), (4, first_failure_s)],
+                   duration=first_failure_s + val, damping=damping, gyro_sign=gyro_sign)
+    i = int(np.argmin(np.abs(sim.t - (first_failure_s + val))))
+    x = np.concatenate([sim.velocity_body[i], sim.omega_body[i], sim.quaternion_bg[i], sim.position_ned[i],
+                        sim.motor_speed[i]])
+    x[6:10] /= np.linalg.norm(x[6:10])
+    return x
+
+
+def run_case(case, quick=True, starts=1, time_budget=900.0):
+    """Solve one table case; returns a JSON-able row (wall and CPU time include the guess and the build)."""
+    import ocp
+
+    name, vehicle, g, gam, recipe = case
+    x0 = initial_state(vehicle, g, gam, recipe)
+    t0, c0 = time.perf_counter(), time.process_time()
+    row = {"case": name, "vehicle": vehicle, "gyro_sign": g, "damping": gam,
+           "spin0": float(np.linalg.norm(x0[3:6]))}  # fmt: skip
+    try:
+        res = ocp.solve_triple_failure(vehicle, failed=(2, 3, 4), gyro_sign=g, damping=gam, x0=x0, quick=quick,
+                                       starts=starts, time_budget=time_budget)  # fmt: skip
+        m = res.meta
+        row.update(converged=True, passed=bool(m["passed"]), loss=m["max_altitude_loss"],
+                   iterations=m["iterations_total"], strategy=m["initialization"]["strategy"],
+                   starts=m["starts"], starts_converged=m["starts_converged"], starts_agreeing=m["starts_agreeing"],
+                   losses=[s["max_altitude_loss"] for s in m["initialization"]["starts"]],
+                   intervals=m["intervals"])  # fmt: skip
+    except ocp.OcpSolverError as exc:
+        row.update(converged=False, error=" ".join(str(exc).split())[:300])
+    row.update(wall_s=time.perf_counter() - t0, cpu_s=time.process_time() - c0)
+    return row
+
+
+def print_table(rows):
+    print(f"{'state':24s} {'sign':8s} {'|W0|':>6s} {'conv':>5s} {'loss m':>8s} {'wall s':>7s} {'cpu s':>7s} "
+          f"{'iter':>5s} {'agree':>6s}  strategy / reason")
+    for r in rows:
+        if r["converged"]:
+            print(f"{r['case']:24s} {r['gyro_sign']:8s} {r['spin0']:6.1f} {'yes':>5s} {r['loss']:8.3f} "
+                  f"{r['wall_s']:7.1f} {r['cpu_s']:7.1f} {r['iterations']:5d} "
+                  f"{r['starts_agreeing']:>2d}/{r['starts_converged']:<2d}  {r['strategy']}")
+        else:
+            print(f"{r['case']:24s} {r['gyro_sign']:8s} {r['spin0']:6.1f} {'no':>5s} {'-':>8s} {r['wall_s']:7.1f} "
+                  f"{r['cpu_s']:7.1f} {'-':>5s} {'-':>6s}  {r['error'][:90]}")
+
+
+def table_main(argv):
+    """``bench_ocp.py table [--signs ..] [--default] [--starts K] [--jsonl FILE] [--only SUBSTRING]``."""
+    import json
+    import subprocess
+    import sys
+
+    ap = argparse.ArgumentParser(prog="bench_ocp.py table")
+    ap.add_argument("--signs", default="physical,paper")
+    ap.add_argument("--default", action="store_true", help="default grid instead of --quick")
+    ap.add_argument("--starts", type=int, default=1)
+    ap.add_argument("--only", default=None, help="only cases whose name contains this")
+    ap.add_argument("--jsonl", default=None, help="append rows to this file (and print the table of it)")
+    ap.add_argument("--case", type=int, default=None, help=argparse.SUPPRESS)  # one case in this process
+    args = ap.parse_args(argv)
+    cases = table_cases(tuple(args.signs.split(",")))
+    if args.case is not None:
+        print(json.dumps(run_case(cases[args.case], quick=not args.default, starts=args.starts)), flush=True)
+        return
+    rows = []
+    for i, c in enumerate(cases):
+        if args.only and args.only not in c[0]:
+            continue
+        # one process per case: one solve at a time, its CPU time measured alone
+        cmd = [sys.executable, __file__, "table", "--signs", args.signs, "--starts", str(args.starts), "--case", str(i)]
+        if args.default:
+            cmd.append("--default")
+        out = subprocess.run(cmd, capture_output=True, text=True)
+        line = [ln for ln in out.stdout.splitlines() if ln.startswith("{")]
+        row = json.loads(line[-1]) if line else {"case": c[0], "gyro_sign": c[2], "spin0": float("nan"),
+                                                 "converged": False, "error": out.stderr.strip()[-200:],
+                                                 "wall_s": float("nan"), "cpu_s": float("nan")}  # fmt: skip
+        rows.append(row)
+        if args.jsonl:
+            with open(args.jsonl, "a") as f:
+                f.write(json.dumps(row) + "\n")
+        print_table(rows[-1:])
+    print()
+    print_table(rows)
+    print("(wall and CPU time per solve include the initial state, the guess and the NLP build; timings "
+          "depend on the machine load)")
 
 
 def main():
@@ -106,4 +227,9 @@ def _row(name, m):
 
 
 if __name__ == "__main__":
-    main()
+    import sys
+
+    if len(sys.argv) > 1 and sys.argv[1] == "table":
+        table_main(sys.argv[2:])
+    else:
+        main()

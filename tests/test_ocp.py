@@ -296,3 +296,87 @@ def test_from_hover_physical_sign_cli_answers_in_one_line(tmp_path):
         assert not out.exists()
     else:
         assert json.loads(p.stdout)["passed"]
+
+
+# ------------------------------------------------------------------------------ determinism, spinning states
+def _delayed_state(gyro, delay, damping=0.0019, vehicle="minnie"):
+    """State of the passive controller ``delay`` s after motors 2 and 4 failed at 1 s in hover."""
+    from relaxhover.simulate import simulate
+
+    sim = simulate(vehicle, scenario="hover", failures=[(2, 1.0), (4, 1.0)], duration=1.0 + delay, damping=damping,
+                   gyro_sign=gyro)  # fmt: skip
+    i = int(np.argmin(np.abs(sim.t - (1.0 + delay))))
+    x = np.concatenate([sim.velocity_body[i], sim.omega_body[i], sim.quaternion_bg[i], sim.position_ned[i],
+                        sim.motor_speed[i]])  # fmt: skip
+    x[6:10] /= np.linalg.norm(x[6:10])
+    return x
+
+
+def test_same_ocp_twice_gives_identical_numbers():
+    """Two solves of one OCP (continuation in the initial state, several IPOPT stages) are bit-for-bit equal,
+    with and without the wall-time safety net: every stage is capped by iterations, never by time."""
+    from ocp import solve_triple_failure
+
+    x0 = _double_failure_state("physical")
+    kw = {"failed": (2, 3, 4), "damping": 0.0019, "x0": x0, "horizon": 1.0, "quick": True, "strategy": "state"}
+    a = solve_triple_failure("minnie", **kw)
+    b = solve_triple_failure("minnie", time_budget=3600.0, **kw)
+    assert a.meta["success"] and a.meta["iterations_total"] > 20  # a real multi-stage solve
+    np.testing.assert_array_equal(a.state, b.state)
+    np.testing.assert_array_equal(a.duty, b.duty)
+    assert a.meta["iterations_total"] == b.meta["iterations_total"]
+
+
+def test_lqr_rollout_is_dynamically_consistent_and_reaches_the_relaxed_hover():
+    """The LQR first guess uses the transcription's own integrator: zero shooting defects (to rounding), and
+    from the double-failure relaxed hover it ends in the triple-failure relaxed hover (both signs)."""
+    from ocp.nlp import OcpNlp
+    from ocp.problem import make_problem
+    from ocp.warmstart import lqr_guess
+
+    for gyro in ("physical", "paper"):
+        pb = make_problem(load_vehicle("minnie"), failed=(2, 3, 4), horizon=6.0, damping=0.0019, gyro_sign=gyro,
+                          x0=_double_failure_state(gyro), intervals_per_rev=8.0)  # fmt: skip
+        nlp = OcpNlp(pb)
+        x, u, info = lqr_guess(nlp)
+        assert info["reached"], gyro
+        # the open-loop rollout of the same duties reproduces the states (rounding only, rtol 1e-9)
+        np.testing.assert_allclose(nlp.rollout(u), x, rtol=1e-9, atol=1e-9)
+        np.testing.assert_array_equal(u[1:], 0.0)
+
+
+SPINNING = [("delay", d) for d in (0.5, 1.0, 1.5, 2.0)] + [("double", g) for g in (1e-3, 0.0019, 0.003)]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("gyro", ["physical", "paper"])
+@pytest.mark.parametrize("kind,value", SPINNING)
+def test_spinning_state_converges_from_scratch_and_validates(gyro, kind, value):
+    """From every spinning state of the report (third failure 0.5-2 s after the double failure under the
+    passive controller; the double-failure relaxed hover at three dampings) the quick OCP converges with no
+    stored guess and passes the fine re-simulation check."""
+    from ocp import solve_triple_failure
+    from relaxhover.equilibrium import solve_equilibrium
+
+    if kind == "double":
+        damping = value
+        x0 = solve_equilibrium(load_vehicle("minnie"), failed=(2, 4), gyro_sign=gyro, damping=value).plant_state()
+    else:
+        damping, x0 = 0.0019, _delayed_state(gyro, value)
+    res = solve_triple_failure("minnie", failed=(2, 3, 4), gyro_sign=gyro, damping=damping, x0=x0, quick=True)
+    assert res.meta["success"] and res.meta["passed"]
+    assert res.meta["initialization"]["strategy"] != "stored"
+    assert 0.0 <= res.max_altitude_loss < 20.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("gyro", ["physical", "paper"])
+def test_second_vehicle_converges_from_its_double_failure_hover(gyro):
+    """minnie-heavy (mass and inertia +20 %, nothing tuned on it): the quick OCP from its (2, 4) relaxed hover."""
+    from ocp import solve_triple_failure
+    from relaxhover.equilibrium import solve_equilibrium
+
+    veh = load_vehicle("minnie-heavy")
+    x0 = solve_equilibrium(veh, failed=(2, 4), gyro_sign=gyro, damping=0.0019).plant_state()
+    res = solve_triple_failure(veh, failed=(2, 3, 4), gyro_sign=gyro, damping=0.0019, x0=x0, quick=True)
+    assert res.meta["success"] and res.meta["passed"]
