@@ -76,6 +76,8 @@ class ReportConfig:
         Third-failure delays, s (None: the default sweep for ``quick``).
     gammas : tuple of float or None
         Damping values of the spin-rate sweep (None: default).
+    ocp_starts : int
+        Independent starts per OCP (:func:`ocp.solve_triple_failure` ``starts``).
     """
 
     vehicle: str = "minnie"
@@ -90,6 +92,7 @@ class ReportConfig:
     gammas: tuple | None = None
     failed_double: tuple = (2, 4)
     failed_triple: tuple = (2, 3, 4)
+    ocp_starts: int = 1
 
     def resolved_delays(self) -> tuple:
         if self.delays is not None:
@@ -117,6 +120,8 @@ class ReportConfig:
         for s in self.gyro_signs:
             if s not in ("physical", "paper"):
                 raise InputError(f"gyro sign {s!r}: choose physical or paper")
+        if int(self.ocp_starts) < 1:
+            raise InputError(f"--ocp-starts must be >= 1, got {self.ocp_starts}")
         if self.workers is not None and self.workers < 1:
             raise InputError(f"--workers must be >= 1, got {self.workers}")
         if not (self.damping >= 0 and math.isfinite(self.damping)):
@@ -187,7 +192,7 @@ def build_plan(cfg: ReportConfig, vehicle) -> _Plan:
                 vd,
             )  # fmt: skip
             ocp_args = {"failed": list(cfg.failed_triple), "gyro_sign": g, "damping": cfg.damping, "quick": cfg.quick,
-                        "time_budget": cfg.ocp_time_budget_s}  # fmt: skip
+                        "time_budget": cfg.ocp_time_budget_s, "delay": d, "starts": int(cfg.ocp_starts)}  # fmt: skip
             if d > 0:
                 ocp_args["x0_from"] = {"key": s.key, "time": t1 + d}
                 plan.add(f"ocp_{d:.2f}_{g}", "ocp", {"kind": "ocp", "args": ocp_args}, vd, deps=[s.name])
@@ -398,6 +403,8 @@ def compute_summary(cfg: ReportConfig, vehicle, plan: _Plan) -> dict:
                 "initialization": init.get("strategy") if isinstance(init, dict) else init,
                 "starts_agreeing": res.meta.get("starts_agreeing"),
                 "starts": res.meta.get("starts"),
+                "starts_converged": res.meta.get("starts_converged"),
+                "starts_spread": res.meta.get("starts_spread"),
             }
 
         def lqr_metrics(name, g=g):

@@ -256,7 +256,10 @@ def _markdown(cfg, veh, summary, figures) -> str:
                 continue
             lines.append(f"- {g}, delay {d} s: loss {_fmt(o['max_altitude_loss'])} m, status {o['status']}, "
                          f"{o['iterations']} iterations, {_fmt(o['wall_time_s'], 1)} s, initialization: "
-                         f"{o['initialization']} (a local optimum)")  # fmt: skip
+                         f"{o['initialization']} (a local optimum; {o.get('starts_agreeing')} of "
+                         f"{o.get('starts_converged')} converged starts agree"
+                         + (f", spread {_fmt(o['starts_spread'], 3)} m" if o.get("starts_spread") is not None else "")
+                         + ")")  # fmt: skip
     lines += ["", f"Result files: `results/*.npz` (+ `.meta.json`); all numbers: `summary.json`. "
               f"Total wall time {_fmt(summary['timing']['total_wall_s'], 1)} s.", ""]  # fmt: skip
     return "\n".join(lines)

@@ -139,6 +139,8 @@ def _ocp(veh, args, path, cache_dir):
             x0=x0,
             quick=bool(args.get("quick", False)),
             time_budget=args.get("time_budget"),
+            starts=int(args.get("starts", 1)),
+            progress=_terminal_progress(f"ocp {args['gyro_sign']} d={args.get('delay', 0.0):.2f} s"),
         )
     except SolverError as exc:  # an honest "no optimum found" result, shown as such in the report
         save_npz(path, {"converged": np.array(False)}, {"converged": False, "error": " ".join(str(exc).split())})
@@ -162,6 +164,22 @@ def _lqr(veh, args, path, cache_dir):
     res = run_closed_loop(plant, ctrl, duration=float(args["duration"]), x0=x0, jit=True,
                           failures=[f"{m}@0" for m in args["failed"]])  # fmt: skip
     res.to_npz(path)
+
+
+def _terminal_progress(name):
+    """One updating stderr line per IPOPT iteration (stage, iteration, objective, infeasibility) on a terminal;
+    None (no output) otherwise."""
+    import sys
+
+    if not sys.stderr.isatty():
+        return None
+
+    def show(msg):
+        if " iter " in msg:
+            sys.stderr.write("\r" + f"  {name}: {msg}"[:118].ljust(118))
+            sys.stderr.flush()
+
+    return show
 
 
 def _state_at(sim, time: float, n_rotors: int) -> np.ndarray:

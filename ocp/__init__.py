@@ -324,6 +324,7 @@ def solve_triple_failure(
                 n_run = 2  # auto: a stored guess that does not converge here falls back to the from-scratch strategy
         i += 1
     ok = [r for r in runs if r["sol"] is not None and r["sol"].success]
+    nlp_first = nlp
     if not ok:
         msg = "no start converged: " + "; ".join(r.get("error", r["strategy"]) for r in runs)
         last = next((r["last"] for r in runs if r.get("last") is not None), None)
@@ -428,6 +429,8 @@ def solve_triple_failure(
         "starts": len(runs),
         "starts_converged": len(ok),
         "starts_agreeing": len(agree),
+        # spread of the converged starts' max altitude losses (on the grid of the first solve), m
+        "starts_spread": float(np.ptp([nlp_first.max_altitude_loss(r["sol"].x) for r in ok])),
         "optimality": "local optimum (IPOPT first-order KKT point of a non-convex NLP)",
     }
     from relaxhover.io import versions

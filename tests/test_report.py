@@ -129,3 +129,16 @@ def test_simultaneous_benchmark_overlay_for_the_paper_sign(serial_report):
     passive = row["passive_loss_after_last_failure"]
     assert 0 < row["optimal_loss"] < passive
     assert row["ratio"] == pytest.approx(passive / row["optimal_loss"])
+
+
+def test_delay_sweep_has_lqr_and_optimal_survival_columns(serial_report):
+    """Every delay has a failure-aware LQR run next to the passive and the optimal one, and the headline gives
+    each controller's smallest survived delay (None where it survives none of the sweep)."""
+    out, summary = serial_report
+    sw = summary["delay_sweep"]["paper"]
+    assert len(sw["lqr_lost"]) == len(sw["lqr_loss_after_third"]) == len(sw["delay"])
+    ok_opt = [d for d, o in zip(sw["delay"], sw["optimal_loss"], strict=True) if o is not None]
+    assert sw["smallest_survived_delay_optimal"] == (min(ok_opt) if ok_opt else None)
+    ok_lqr = [d for d, lost in zip(sw["delay"], sw["lqr_lost"], strict=True) if not lost]
+    assert sw["smallest_survived_delay_lqr"] == (min(ok_lqr) if ok_lqr else None)
+    assert "failure-aware LQR" in (out / "report.md").read_text()

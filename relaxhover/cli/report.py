@@ -24,6 +24,9 @@ def register(sub):
     p.add_argument("--quick", action="store_true", help="coarser sweeps, shorter runs, quick OCP settings (CI-sized)")
     p.add_argument("--workers", type=int, default=None, metavar="N", help="worker processes (default: CPU count)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.add_argument("--ocp-starts", type=int, default=1, metavar="K",
+                   help="independent starts per OCP (different first guesses; the report gives the best, how many "
+                   "agree and their spread; default 1)")
     p.set_defaults(func=run)
     return p
 
@@ -33,13 +36,21 @@ def run(args) -> int:
 
     from analysis.report import ReportConfig, ReportError, run_report
 
-    cfg = ReportConfig(vehicle=args.vehicle, out=args.out, quick=args.quick, workers=args.workers, quiet=args.quiet)
+    cfg = ReportConfig(vehicle=args.vehicle, out=args.out, quick=args.quick, workers=args.workers, quiet=args.quiet,
+                       ocp_starts=args.ocp_starts)
     try:
         summary = run_report(cfg)
     except ReportError as exc:
         print(f"relaxhover report: error: {exc}", file=sys.stderr)
         return 1
     if not args.quiet:
+        for g, sw in summary["delay_sweep"].items():
+            def fmt(v):
+                return "none of the sweep" if v is None else f"{v:g} s"
+
+            print(f"smallest survived third-failure delay, {g}: passive {fmt(sw['smallest_survived_delay'])}, "
+                  f"LQR {fmt(sw.get('smallest_survived_delay_lqr'))}, "
+                  f"optimal {fmt(sw.get('smallest_survived_delay_optimal'))}")
         for row in summary["metrics_table"]:
             if row["scenario"] == "triple":
                 print(
