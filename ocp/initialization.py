@@ -335,17 +335,31 @@ PULSE_PENALTIES = (10.0, 100.0)
 
 
 def solve_pulse(nlp: OcpNlp, candidate, ipopt=None, progress=None, label="[pulse]"):
-    """From a spin-up profile of :func:`ocp.pulse.pulse_candidates`: its rollout as the first guess, soft
-    stages with terminal weights :data:`PULSE_PENALTIES` (each warm-started from the last), then the hard
-    problem. The soft stages walk the typically 50-150 m fall of the rollout down to a few metres with the
-    terminal conditions met, so the hard stage starts almost feasible."""
+    """From a spin-up profile of :func:`ocp.pulse.pulse_candidates`: the first guess is the profile up to a
+    switch instant and the closed-loop LQR after it (:func:`ocp.warmstart.pulse_then_lqr`), then one soft
+    stage and the hard problem. If no switch instant ends in the relaxed hover: the profile's open-loop
+    rollout, soft stages with terminal weights :data:`PULSE_PENALTIES` (each warm-started from the last; they
+    walk the typically 50-150 m fall of the rollout down to a few metres with the terminal conditions met),
+    then the hard problem."""
     from .pulse import sample_on_grid
+    from .warmstart import pulse_then_lqr
 
     gu = sample_on_grid(candidate, nlp.problem, nlp.nu)
-    s, stages = _soft_then_hard(nlp, nlp.rollout(gu), gu, PULSE_PENALTIES, (3000, 1000), name="pulse", label=label,
-                                ipopt=ipopt, progress=progress)
+    gx, info = nlp.rollout(gu), {"reached": False}
+    try:  # the LQR after the pulse phase: a guess that ends in the relaxed hover, so one soft stage suffices
+        lx, lu, info = pulse_then_lqr(nlp, gu)
+    except SolverError:  # no LQR design for this failure set
+        lx = None
+    if lx is not None:
+        _log(progress, f"{label} pulse then LQR from t = {info['switch_time_s']:.2f} s reaches the relaxed hover "
+                       f"(loss {info['max_altitude_loss']:.2f} m)")
+        gx, gu = lx, lu
+        pens, its = PULSE_PENALTIES[:1], (3000,)
+    else:
+        pens, its = PULSE_PENALTIES, (3000, 1000)
+    s, stages = _soft_then_hard(nlp, gx, gu, pens, its, name="pulse", label=label, ipopt=ipopt, progress=progress)
     stages[-1]["pulse"] = {"family": candidate["family"], "rate_error": candidate["rate_error"],
-                           "params": candidate["params"]}
+                           "params": candidate["params"], "lqr_after_pulse": info}
     return s, stages
 
 

@@ -25,10 +25,12 @@ from relaxhover.errors import InputError, SolverError
 from .nlp import OcpNlp
 from .transcription import rk4_interval
 
-__all__ = ["TAIL_S", "closed_loop_rollout", "lqr_controller", "lqr_guess"]
+__all__ = ["TAIL_S", "SWITCH_SPIN_FRACTION", "closed_loop_rollout", "lqr_controller", "lqr_guess", "pulse_then_lqr"]
 
 #: The rollout must stay in the target relaxed-hover regime over this final part of the horizon, s.
 TAIL_S = 1.0
+#: :func:`pulse_then_lqr` tries switch instants where |Omega| >= this fraction of the relaxed-hover spin rate.
+SWITCH_SPIN_FRACTION = 0.5
 
 
 def lqr_controller(nlp: OcpNlp):
@@ -45,6 +47,9 @@ def lqr_controller(nlp: OcpNlp):
 def closed_loop_rollout(nlp: OcpNlp, law: ca.Function, s_ref, x0=None):
     """States ``(nx, N+1)`` and duties ``(nu, N)`` of ``u_k = law(x_k, s_ref)`` held over each interval.
 
+    ``s_ref=None`` uses the current position as the reference (``law(x_k, s_k)``): no position error, the law
+    then only damps the velocity (used after a spin-up that has already fallen far).
+
     Parameters
     ----------
     nlp : OcpNlp
@@ -59,12 +64,13 @@ def closed_loop_rollout(nlp: OcpNlp, law: ca.Function, s_ref, x0=None):
     x0 = pb.x0 if x0 is None else np.asarray(x0, float)
     x = ca.SX.sym("x", pb.plant.nx)
     s = ca.SX.sym("s", 3)
-    u = law(x, s)
+    u = law(x, x[pb.plant.layout.position_ned] if s_ref is None else s)
     ub = ca.DM(nlp.failed_duty_bound()[:, 0])  # failed rotors exactly 0
     u = ca.fmin(u, ub)
     xn = rk4_interval(pb.plant.f, x, u, pb.h, pb.substeps)
     roll = ca.Function("lqr_rollout_step", [x, s], [xn, u]).mapaccum("lqr_rollout", pb.intervals)
-    xs, us = roll(x0, ca.repmat(ca.DM(np.asarray(s_ref, float)), 1, pb.intervals))
+    s_val = np.zeros(3) if s_ref is None else np.asarray(s_ref, float)
+    xs, us = roll(x0, ca.repmat(ca.DM(s_val), 1, pb.intervals))
     return np.hstack([x0[:, None], np.array(xs)]), np.array(us)
 
 
@@ -88,3 +94,43 @@ def lqr_guess(nlp: OcpNlp, controller=None):
     info = {"reached": ok, "max_altitude_loss": nlp.max_altitude_loss(x) if ok else None,
             "terminal_ratio": float(np.max(np.abs(r) / pb.tolerance_vector()))}  # fmt: skip
     return x, u, info
+
+
+def pulse_then_lqr(nlp: OcpNlp, u_open, controller=None, max_switches: int = 24):
+    """Open-loop spin-up duty ``u_open (nu, N)`` (e.g. a pulse profile, :mod:`ocp.pulse`), then the LQR.
+
+    From rest the LQR alone does not spin the vehicle up; an open-loop pulse does but leaves it tumbling
+    with a tilted axis. This guess holds ``u_open`` up to a switch instant ``t_k`` and the closed-loop LQR
+    (reference: the current position, so that it only damps the velocity) after it. Up to ``max_switches`` instants, evenly spread over those
+    where |Omega| >= :data:`SWITCH_SPIN_FRACTION` |Omega_eq|, are tried; of the rollouts that end in the
+    relaxed hover (:func:`lqr_guess`'s rule) the one with the least max altitude loss is returned.
+
+    Returns
+    -------
+    x, u : ndarray or None
+        The guess (None if no switch instant works).
+    info : dict
+        ``reached``, ``switch_time_s``, ``max_altitude_loss`` (m), ``tried``.
+    """
+    pb = nlp.problem
+    ctrl = lqr_controller(nlp) if controller is None else controller
+    x_ol = nlp.rollout(u_open)
+    spin = np.linalg.norm(x_ol[pb.plant.layout.omega_body], axis=0)
+    n_tail = max(1, int(np.ceil(TAIL_S / pb.h)))
+    cand = np.flatnonzero((spin[: pb.intervals - n_tail] >= SWITCH_SPIN_FRACTION * pb.equilibrium.spin_rate)
+                          & np.all(np.isfinite(x_ol[:, : pb.intervals - n_tail]), axis=0))  # fmt: skip
+    if cand.size > max_switches:
+        cand = cand[np.linspace(0, cand.size - 1, max_switches).round().astype(int)]
+    best = (None, None, {"reached": False, "switch_time_s": None, "max_altitude_loss": None, "tried": int(cand.size)})
+    for k in cand:
+        xk = x_ol[:, k]
+        xc, uc = closed_loop_rollout(nlp, ctrl.law_with_reference, None, x0=xk)
+        x = np.hstack([x_ol[:, :k], xc[:, : pb.intervals - k + 1]])
+        u = np.hstack([u_open[:, :k], uc[:, : pb.intervals - k]])
+        if not (np.all(np.isfinite(x)) and np.all(ctrl.near_target(x[:, -n_tail:].T))):
+            continue
+        loss = nlp.max_altitude_loss(x)
+        if best[2]["max_altitude_loss"] is None or loss < best[2]["max_altitude_loss"]:
+            best = (x, u, {"reached": True, "switch_time_s": float(nlp.t[k]), "max_altitude_loss": loss,
+                           "tried": int(cand.size)})  # fmt: skip
+    return best
