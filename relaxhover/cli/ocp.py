@@ -30,17 +30,18 @@ def register(subparsers):
     p.add_argument("--objective", default="max-altitude-loss",
                    choices=("max-altitude-loss", "altitude-integral", "position-integral"))
     p.add_argument("--strategy", default="auto",
-                   choices=("auto", "stored", "direct", "pulse", "homotopy", "state", "delay"),
-                   help="initialization: stored warm start of an earlier optimum, direct (rollout guess), pulse "
-                   "(searched spin-up duty profile), homotopy (rates-only spin-up continued in the gyro factor "
-                   "from the paper sign; slow, try with a long --horizon), continuation in the initial state or "
-                   "in the failure time (auto: stored, else state continuation for a spinning initial state, else pulse)")
+                   choices=("auto", "stored", "lqr", "direct", "pulse", "homotopy", "state", "delay"),
+                   help="initialization: stored warm start of an earlier optimum, lqr (closed-loop rollout of the "
+                   "relaxed-hover LQR), direct (constant-duty rollout), pulse (searched spin-up duty profile, then "
+                   "the LQR), homotopy (rates-only spin-up continued in the gyro factor from the paper sign; slow, "
+                   "try with a long --horizon), continuation in the initial state or in the failure time (auto: "
+                   "stored, else lqr then state for a spinning initial state, else pulse)")
     p.add_argument("--x0", default=None, metavar="FILE",
                    help="initial plant state (.npy with 13+n numbers, or .npz with key 'state'; e.g. the state "
                    "at a delayed failure); default: the healthy hover trim")
     p.add_argument("--starts", type=int, default=1, metavar="K",
-                   help="independent starts to compare local optima: different spin-up profiles with pulse, then "
-                   "the other strategies (default 1)")
+                   help="independent starts to compare local optima, each from a different first guess: different "
+                   "spin-up profiles with pulse, then the other strategies in the auto order (default 1)")
     p.add_argument("--quick", action="store_true", help="coarsest admissible resolution (fast, for CI)")
     p.add_argument("--no-jit", action="store_true", help="run the CasADi VM instead of gcc-compiled code")
     p.add_argument("--time-budget", type=float, default=1800.0, metavar="S",
@@ -140,5 +141,7 @@ def run(args) -> int:
             f"{m['status']} in {m['iterations']} it ({m['iterations_total']} incl. continuation), "
             f"{m['wall_time_s']:.1f} s; strategy {m['initialization']['strategy']}; re-simulation "
             f"{'passed' if m['passed'] else 'FAILED'} (terminal ratio {m['resim_terminal_ratio']:.2f})"
+            + (f"; {m['starts_agreeing']} of {m['starts_converged']} converged starts agree (spread "
+               f"{m['starts_spread']:.3f} m)" if m["starts"] > 1 else "")
         )
     return 0
