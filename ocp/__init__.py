@@ -8,15 +8,12 @@ with nonlinear optimal control as a benchmark").
 Public API: :func:`solve_triple_failure` -> :class:`OcpResult`. The relaxhover library never imports
 this package; only the ``relaxhover ocp`` CLI subcommand does.
 
-Status (minnie, development runs): from a state that already spins (a delayed third failure, e.g. in
-the relaxed hover of the double failure 2+4, or the paper Fig. 7 state at the third failure) the
-optimum converges in 10-30 s and loses no altitude (the passive controller loses 2.0 m from the Fig. 7
-state). From the non-spinning hover trim (the simultaneous failure) the ``pulse`` strategy converges for
-the paper gyro sign (5.24 m at Gamma = 1e-3, 3.94 m at Gamma = 0.0019, a few minutes from scratch,
-~15 s from the bundled warm start); for the physical sign its search finds no spin-up profile and no
-optimum is known; the ``homotopy`` strategy (:mod:`ocp.spinup`) stalls near gyro factor -0.3 with the 6 s
-horizon (``docs/ocp-from-hover.md``). A non-converged solve raises :class:`OcpSolverError`,
-never a result.
+Initialization (:data:`AUTO_RULE`): from a state that already spins (a delayed third failure), the
+closed-loop rollout of the failure-aware relaxed-hover LQR (:mod:`ocp.warmstart`), else the continuation in
+the initial state; from rest, a searched spin-up pulse followed by the LQR (:mod:`ocp.pulse`). Every IPOPT
+stage is capped by iterations; the wall-time limit is only a safety net that raises. A non-converged solve
+raises :class:`OcpSolverError`, never a result. Measured convergence and timings: ``docs/ocp.md``; the
+from-hover case with the physical gyro sign: ``docs/ocp-from-hover.md``.
 """
 
 from __future__ import annotations

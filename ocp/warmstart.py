@@ -101,9 +101,10 @@ def pulse_then_lqr(nlp: OcpNlp, u_open, controller=None, max_switches: int = 24)
 
     From rest the LQR alone does not spin the vehicle up; an open-loop pulse does but leaves it tumbling
     with a tilted axis. This guess holds ``u_open`` up to a switch instant ``t_k`` and the closed-loop LQR
-    (reference: the current position, so that it only damps the velocity) after it. Up to ``max_switches`` instants, evenly spread over those
-    where |Omega| >= :data:`SWITCH_SPIN_FRACTION` |Omega_eq|, are tried; of the rollouts that end in the
-    relaxed hover (:func:`lqr_guess`'s rule) the one with the least max altitude loss is returned.
+    after it, with the current position as the reference (it only damps the velocity). Up to
+    ``max_switches`` instants, evenly spread over those where |Omega| >= :data:`SWITCH_SPIN_FRACTION`
+    |Omega_eq|, are tried; of the rollouts that end in the relaxed hover (:func:`lqr_guess`'s rule) the
+    one with the least max altitude loss is returned.
 
     Returns
     -------
