@@ -1,6 +1,6 @@
 """Where a single-rotor spin-up can start: the basin of a quasi-static spin-up law (rates subsystem).
 
-Why the physical-sign spin-up from hover is hard (``docs/ocp-from-hover.md``, "Session 4") is a statement
+Why the physical-sign spin-up from hover is hard (``docs/ocp-from-hover.md``, "The rotor resonance") is a statement
 about the body rates alone: they and the rotor speeds form a closed subsystem
 (:func:`relaxhover.plant.rotational_dynamics`). This module measures it with a simple feedback law, run
 in closed loop on that subsystem for a grid of initial rates:

@@ -348,7 +348,8 @@ def steady_spin_family(
     max_points : int
         Per direction from the relaxed hover (four times that for the branch through rest).
     omega_max : float
-        Stop a branch when ``|Omega|`` exceeds this, rad/s.
+        Stop the branch through the relaxed hover when ``|Omega|`` exceeds this, rad/s (the branch through
+        rest runs to ``duty_max``).
 
     Returns
     -------
@@ -377,7 +378,7 @@ def steady_spin_family(
     k_target = len(down) - 1 - int(np.sum(~keep[: len(down) - 1]))
     pts = pts[keep]
     n0 = len(pts)
-    rest = np.array(_continue(sub, np.zeros(4), +1.0, scale, step, 4 * max_points, w_max, omega_max))
+    rest = np.array(_continue(sub, np.zeros(4), +1.0, scale, step, 4 * max_points, w_max, math.inf))
     rest = rest[(rest[:, 3] >= 0) & (rest[:, 3] <= w_max)]
     pts = np.vstack([pts, rest])
     branch = np.r_[np.zeros(n0, int), np.ones(len(rest), int)]

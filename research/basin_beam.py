@@ -36,6 +36,13 @@ def main():
     ap.add_argument("--n-test", type=int, default=300)
     ap.add_argument("--duration", type=float, default=15.0)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument(
+        "--score",
+        choices=("basin", "yaw"),
+        default="basin",
+        help="basin: distance to the nearest deep basin sample; yaw: most negative r",
+    )
+    ap.add_argument("--pq-bound", type=float, default=None, help="prune children with |p| or |q| above, rad/s")
     ap.add_argument("--out", default="/tmp/basin_beam.json")
     a = ap.parse_args()
     t0 = time.time()
@@ -75,15 +82,18 @@ def main():
         xn = np.array(maps[m](np.repeat(xs, lv.size, axis=1), np.tile(lv, xs.shape[1])[None, :]))
         parent, level = np.repeat(np.arange(xs.shape[1]), lv.size), np.tile(np.arange(lv.size), xs.shape[1])
         fin = np.all(np.isfinite(xn), axis=0)
+        if a.pq_bound is not None:
+            fin &= (np.abs(xn[0]) <= a.pq_bound) & (np.abs(xn[1]) <= a.pq_bound)
         xn, parent, level = xn[:, fin], parent[fin], level[fin]
         dist = np.min(np.linalg.norm(xn[:3, :, None] - samples.T[:, None, :], axis=0), axis=1)
         dist = dist + np.abs(xn[3] - tgt[3]) / 100.0
+        score = dist if a.score == "basin" else xn[2]
         key = np.floor(xn / cells[:, None]).astype(np.int64)
-        order = np.lexsort((dist, *key[::-1]))
+        order = np.lexsort((score, *key[::-1]))
         kk = key[:, order]
         first = np.r_[True, np.any(kk[:, 1:] != kk[:, :-1], axis=0)]
         sel = order[first]
-        sel = sel[np.argsort(dist[sel], kind="stable")]
+        sel = sel[np.argsort(score[sel], kind="stable")]
         if sel.size > a.width:
             h = a.width // 2
             sel = np.r_[sel[:h], np.sort(sel[h + rng.choice(sel.size - h, a.width - h, replace=False)])]

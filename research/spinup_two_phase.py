@@ -138,6 +138,8 @@ def main():
     ap.add_argument("--targets", type=int, default=3)
     ap.add_argument("--out", default="/tmp/spinup_two_phase.json")
     ap.add_argument("--mode", choices=("target", "hold"), default="target")
+    ap.add_argument("--warm", default=None, help="basin_beam.py JSON: its most negative-r path is one more start")
+    ap.add_argument("--box", type=float, default=None, help="hard terminal box half-width on p, q, r (rad/s)")
     ap.add_argument("--t2", type=float, default=10.0)
     a = ap.parse_args()
     t0 = time.time()
@@ -202,10 +204,22 @@ def main():
         return
     for T in [float(s) for s in a.horizons.split(",")]:
         n = int(round(T / 0.02))
+        warm = None
+        if a.warm:
+            with open(a.warm) as fh:
+                lg = [e for e in json.load(fh)["log"] if e["t"] <= T + 1e-9]
+            if lg:
+                e = min(lg, key=lambda e: e["best"][2])
+                k = int(round(e.get("hold", 0.04) / 0.02))
+                warm = np.r_[np.repeat(e["best_duty"], k), np.full(n, a.duty)][:n]
         for tgt in samples[: a.targets]:
-            for s in range(a.starts):
-                u0 = np.clip(rng.uniform(0, 1, n) if s else np.full(n, 0.15), 0, 1)
-                r = phase1(sub, x0, tgt, T, u0=u0)
+            for s in range(a.starts + (warm is not None)):
+                if s == a.starts:
+                    u0 = warm
+                else:
+                    u0 = np.clip(rng.uniform(0, 1, n) if s else np.full(n, 0.15), 0, 1)
+                box = None if a.box is None else [a.box, a.box, a.box, 1000.0]
+                r = phase1(sub, x0, tgt, T, u0=u0, box=box)
                 xT = r["x"][:, -1]
                 err = xT - tgt
                 results.append(
