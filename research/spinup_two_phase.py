@@ -139,6 +139,12 @@ def main():
     ap.add_argument("--out", default="/tmp/spinup_two_phase.json")
     ap.add_argument("--mode", choices=("target", "hold"), default="target")
     ap.add_argument("--warm", default=None, help="basin_beam.py JSON: its most negative-r path is one more start")
+    ap.add_argument(
+        "--warm-key",
+        choices=("r", "dist"),
+        default="r",
+        help="which beam path: the most negative r, or the closest to a basin sample",
+    )
     ap.add_argument("--box", type=float, default=None, help="hard terminal box half-width on p, q, r (rad/s)")
     ap.add_argument("--t2", type=float, default=10.0)
     a = ap.parse_args()
@@ -209,7 +215,7 @@ def main():
             with open(a.warm) as fh:
                 lg = [e for e in json.load(fh)["log"] if e["t"] <= T + 1e-9]
             if lg:
-                e = min(lg, key=lambda e: e["best"][2])
+                e = min(lg, key=lambda e: e["best"][2] if a.warm_key == "r" else e["best_dist"])
                 k = int(round(e.get("hold", 0.04) / 0.02))
                 warm = np.r_[np.repeat(e["best_duty"], k), np.full(n, a.duty)][:n]
         for tgt in samples[: a.targets]:
