@@ -981,11 +981,13 @@ def _markdown(s: dict, figs) -> str:
         )
     rb = s.get("rest_branch")
     if rb is not None:
-        lines.append(f"The branch of steady spins through rest reaches duty {rb['duty_max']:.2f}"
-                     f"{' and is stable all the way' if rb['all_stable'] else ''}: a flat spin, |Omega| up to "
-                     f"{rb['omega_max']:.0f} rad/s, with r only between {rb['r_range'][0]:.1f} and "
-                     f"{rb['r_range'][1]:.1f} rad/s. Slow duty changes from rest follow it, not the relaxed-hover "
-                     "branch.")  # fmt: skip
+        r_lo, r_hi = (round(v, 1) + 0.0 for v in rb["r_range"])
+        lines.append(
+            f"The branch of steady spins through rest reaches duty {rb['duty_max']:.2f}"
+            f"{' and is stable all the way' if rb['all_stable'] else ''}: a flat spin, |Omega| up to "
+            f"{rb['omega_max']:.0f} rad/s, with r only between {r_lo:.1f} and {r_hi:.1f} rad/s. Slow duty "
+            "changes from rest follow it, not the relaxed-hover branch."
+        )
     lines += [
         "",
         "| duty | steady r [rad/s] | converges from r0 <= (p0 = q0 = 0) | (p0, q0 at the steady values) "
