@@ -138,19 +138,25 @@ def table_main(argv):
     ap.add_argument("--default", action="store_true", help="default grid instead of --quick")
     ap.add_argument("--starts", type=int, default=1)
     ap.add_argument("--only", default=None, help="only cases whose name contains this")
+    ap.add_argument("--cases", default=None, help="comma-separated case indices, in this order")
+    ap.add_argument("--budget", type=float, default=900.0, help="wall-time safety net per solve, s")
     ap.add_argument("--jsonl", default=None, help="append rows to this file (and print the table of it)")
     ap.add_argument("--case", type=int, default=None, help=argparse.SUPPRESS)  # one case in this process
     args = ap.parse_args(argv)
     cases = table_cases(tuple(args.signs.split(",")))
     if args.case is not None:
-        print(json.dumps(run_case(cases[args.case], quick=not args.default, starts=args.starts)), flush=True)
+        row = run_case(cases[args.case], quick=not args.default, starts=args.starts, time_budget=args.budget)
+        print(json.dumps(row), flush=True)
         return
     rows = []
-    for i, c in enumerate(cases):
+    order = range(len(cases)) if args.cases is None else [int(i) for i in args.cases.split(",")]
+    for i in order:
+        c = cases[i]
         if args.only and args.only not in c[0]:
             continue
         # one process per case: one solve at a time, its CPU time measured alone
-        cmd = [sys.executable, __file__, "table", "--signs", args.signs, "--starts", str(args.starts), "--case", str(i)]
+        cmd = [sys.executable, __file__, "table", "--signs", args.signs, "--starts", str(args.starts),
+               "--budget", str(args.budget), "--case", str(i)]  # fmt: skip
         if args.default:
             cmd.append("--default")
         out = subprocess.run(cmd, capture_output=True, text=True)
