@@ -180,7 +180,12 @@ DELAY_SCHEDULE = (3.0, 2.5, 2.0, 1.6, 1.2, 0.9, 0.65, 0.45, 0.3, 0.2, 0.12, 0.06
 STATE_SCHEDULE = (1.0, 0.8, 0.6, 0.45, 0.35, 0.27, 0.22, 0.18, 0.15, 0.12, 0.09, 0.06, 0.04, 0.02, 0.0)
 
 
-def bisecting_continuation(schedule, solve_stage, *, name, min_step, on_stage=None, initial=None, stages=None):
+#: Deterministic cap of a whole continuation: total IPOPT iterations over all its stages.
+CONTINUATION_MAX_ITER = 2500
+
+
+def bisecting_continuation(schedule, solve_stage, *, name, min_step, on_stage=None, initial=None, stages=None,
+                           max_iter=CONTINUATION_MAX_ITER):  # fmt: skip
     """Drive a continuation over the decreasing parameter values ``schedule`` (ending at the real problem).
 
     ``solve_stage(value, current) -> NlpSolution`` solves one stage warm-started from the last converged
@@ -188,7 +193,8 @@ def bisecting_continuation(schedule, solve_stage, *, name, min_step, on_stage=No
     and the failed one, down to steps of ``min_step``. Every stage is capped by IPOPT iterations only, so
     the path (and the result) does not depend on the machine load. ``initial = (value, NlpSolution)``
     resumes from a converged stage. Returns the converged solution of the last value; raises SolverError
-    (carrying ``.last`` and the caller's stage records ``stages``) when the step gets too small.
+    (carrying ``.last`` and the caller's stage records ``stages``) when the step gets too small or the stages
+    together have used more than ``max_iter`` IPOPT iterations.
     """
     stages = [] if stages is None else stages
     sched = [float(v) for v in schedule]
@@ -212,6 +218,10 @@ def bisecting_continuation(schedule, solve_stage, *, name, min_step, on_stage=No
                 raise _fail(f"{name} continuation stopped at {value:.4g} ({s.status}); last converged {prev}", s,
                             stages)
             sched.insert(i, 0.5 * (prev + value))
+        used = sum(int(st.get("iterations", 0)) for st in stages)
+        if used > max_iter and i < len(sched):
+            raise _fail(f"{name} continuation stopped after {used} IPOPT iterations (cap {max_iter}) at "
+                        f"{value:.4g}; last converged {prev}", s, stages)  # fmt: skip
     return cur
 
 
