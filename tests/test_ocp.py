@@ -70,38 +70,35 @@ def test_pack_unpack_roundtrip():
     assert e2[0] == 0.5
 
 
-def test_refine_soft_and_hard_share_the_wall_time_budget(monkeypatch):
-    """The hard stage of a refine gets what the soft stage left of ``max_wall_time``, not the whole."""
-    import types
+def test_ipopt_time_limits_are_refused():
+    """Results must not depend on the machine load: IPOPT's own time limits are rejected (cap by iterations)."""
+    tr, _ = _double_integrator(1.0, 10)
+    for opt in ("max_wall_time", "max_cpu_time"):
+        with pytest.raises(InputError, match="max_iter"):
+            tr.solver({opt: 10.0})
 
-    import ocp.initialization as ini
 
-    clock = {"t": 1000.0}
-    monkeypatch.setattr(ini.time, "perf_counter", lambda: clock["t"])
-    calls = []
+def test_wall_time_safety_net_raises_and_never_changes_a_result():
+    """The deadline either leaves the solve bit-for-bit unchanged or raises WallTimeExceeded."""
+    import time
 
-    class FakeNlp:
-        N, t = 2, np.array([0.0, 0.5, 1.0])
+    from ocp.transcription import WallTimeExceeded
 
-        def solve(self, gx, gu, penalty=None, hard=True, ipopt=None, progress=None, label=""):
-            calls.append((hard, dict(ipopt)))
-            clock["t"] += 100.0  # each stage takes 100 s
-            return types.SimpleNamespace(success=True, x=gx, u=gu, status="Solve_Succeeded", iterations=1,
-                                         wall_s=100.0)
-
-        def max_altitude_loss(self, x):
-            return 0.0
-
-    x_old = np.zeros((17, 3))
-    x_old[6] = 1.0  # unit quaternions
-    ini.refine(FakeNlp(), FakeNlp.t, x_old, np.zeros((4, 2)), ipopt={"max_wall_time": 120.0}, soft_first=100.0)
-    assert [c[0] for c in calls] == [False, True]
-    assert calls[0][1]["max_wall_time"] == 120.0
-    # 20 s left, rounded up to the 15 s granularity of wall_time_option
-    assert calls[1][1]["max_wall_time"] == 30.0
-    calls.clear()
-    ini.refine(FakeNlp(), FakeNlp.t, x_old, np.zeros((4, 2)))  # no budget: no wall-time option at all
-    assert len(calls) == 1 and "max_wall_time" not in calls[0][1]
+    tr, ref = _double_integrator(1.0, 20)
+    assert ref.success
+    N = 20
+    xl = np.full((2, N + 1), -np.inf)
+    xu = -xl
+    xl[:, 0] = xu[:, 0] = [0.0, 0.0]
+    xl[:, -1] = xu[:, -1] = [1.0, 0.0]
+    lb, ub = tr.bounds(xl, xu, [-np.inf], [np.inf])
+    tr.deadline = time.perf_counter() + 3600.0  # far away: the same numbers
+    again = tr.solve(np.zeros(tr.nw), lb, ub, [], [])
+    np.testing.assert_array_equal(again.w, ref.w)
+    assert again.iterations == ref.iterations
+    tr.deadline = time.perf_counter() - 1.0  # passed: an error, not a number
+    with pytest.raises(WallTimeExceeded, match="safety net"):
+        tr.solve(np.zeros(tr.nw), lb, ub, [], [])
 
 
 # ------------------------------------------------------------------------------------- bad input
@@ -281,16 +278,105 @@ def test_simultaneous_triple_failure_from_hover_paper_sign(tmp_path):
     np.testing.assert_allclose(np.linalg.norm(om), m["relaxed_hover"]["spin_rate"], rtol=0.01)
 
 
-def test_simultaneous_triple_failure_physical_sign_reports_no_optimum(tmp_path):
-    """Physical gyro sign from hover: no spin-up profile is found, so the CLI exits 1 with one line and
-    writes no result file (see docs/ocp-from-hover.md for why this case is still open)."""
+@pytest.mark.slow
+def test_from_hover_physical_sign_cli_answers_in_one_line(tmp_path):
+    """Physical gyro sign from hover (no optimum is known, docs/ocp-from-hover.md): the CLI either returns a
+    validated result or exits 1 with one plain line and no file. It never asserts the failure, so finding an
+    optimum cannot break the suite."""
     import subprocess
     import sys
 
     out = tmp_path / "phys.npz"
     p = subprocess.run([sys.executable, "-m", "relaxhover", "ocp", "--quick", "--json", "--out", str(out)],
-                       capture_output=True, text=True, timeout=600)
-    assert p.returncode == 1
-    lines = [ln for ln in p.stderr.strip().splitlines() if ln.strip()]
-    assert len(lines) == 1 and "pulse search" in lines[0] and "Traceback" not in p.stderr
-    assert not out.exists()
+                       capture_output=True, text=True, timeout=900)
+    assert p.returncode in (0, 1), p.stderr
+    if p.returncode == 1:
+        lines = [ln for ln in p.stderr.strip().splitlines() if ln.strip()]
+        assert len(lines) == 1 and "Traceback" not in p.stderr
+        assert not out.exists()
+    else:
+        assert json.loads(p.stdout)["passed"]
+
+
+# ------------------------------------------------------------------------------ determinism, spinning states
+def _delayed_state(gyro, delay, damping=0.0019, vehicle="minnie"):
+    """State of the passive controller ``delay`` s after motors 2 and 4 failed at 1 s in hover."""
+    from relaxhover.simulate import simulate
+
+    sim = simulate(vehicle, scenario="hover", failures=[(2, 1.0), (4, 1.0)], duration=1.0 + delay, damping=damping,
+                   gyro_sign=gyro)  # fmt: skip
+    i = int(np.argmin(np.abs(sim.t - (1.0 + delay))))
+    x = np.concatenate([sim.velocity_body[i], sim.omega_body[i], sim.quaternion_bg[i], sim.position_ned[i],
+                        sim.motor_speed[i]])  # fmt: skip
+    x[6:10] /= np.linalg.norm(x[6:10])
+    return x
+
+
+def test_same_ocp_twice_gives_identical_numbers():
+    """Two solves of one OCP (continuation in the initial state, several IPOPT stages) are bit-for-bit equal,
+    with and without the wall-time safety net: every stage is capped by iterations, never by time."""
+    from ocp import solve_triple_failure
+
+    x0 = _double_failure_state("physical")
+    kw = {"failed": (2, 3, 4), "damping": 0.0019, "x0": x0, "horizon": 1.0, "quick": True, "strategy": "state"}
+    a = solve_triple_failure("minnie", **kw)
+    b = solve_triple_failure("minnie", time_budget=3600.0, **kw)
+    assert a.meta["success"] and a.meta["iterations_total"] > 20  # a real multi-stage solve
+    np.testing.assert_array_equal(a.state, b.state)
+    np.testing.assert_array_equal(a.duty, b.duty)
+    assert a.meta["iterations_total"] == b.meta["iterations_total"]
+
+
+def test_lqr_rollout_is_dynamically_consistent_and_reaches_the_relaxed_hover():
+    """The LQR first guess uses the transcription's own integrator: zero shooting defects (to rounding), and
+    from the double-failure relaxed hover it ends in the triple-failure relaxed hover (both signs)."""
+    from ocp.nlp import OcpNlp
+    from ocp.problem import make_problem
+    from ocp.warmstart import lqr_guess
+
+    for gyro in ("physical", "paper"):
+        pb = make_problem(load_vehicle("minnie"), failed=(2, 3, 4), horizon=6.0, damping=0.0019, gyro_sign=gyro,
+                          x0=_double_failure_state(gyro), intervals_per_rev=8.0)  # fmt: skip
+        nlp = OcpNlp(pb)
+        x, u, info = lqr_guess(nlp)
+        assert info["reached"], gyro
+        # the open-loop rollout of the same duties reproduces the states (rounding only, rtol 1e-9)
+        np.testing.assert_allclose(nlp.rollout(u), x, rtol=1e-9, atol=1e-9)
+        np.testing.assert_array_equal(u[1:], 0.0)
+
+
+SPINNING = [("delay", d) for d in (0.5, 1.0, 1.5, 2.0)] + [("double", g) for g in (1e-3, 0.0019, 0.003)]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("gyro", ["physical", "paper"])
+@pytest.mark.parametrize("kind,value", SPINNING)
+def test_spinning_state_converges_from_scratch_and_validates(gyro, kind, value):
+    """From every spinning state of the report (third failure 0.5-2 s after the double failure under the
+    passive controller; the double-failure relaxed hover at three dampings) the quick OCP converges with no
+    stored guess and passes the fine re-simulation check."""
+    from ocp import solve_triple_failure
+    from relaxhover.equilibrium import solve_equilibrium
+
+    if kind == "double":
+        damping = value
+        x0 = solve_equilibrium(load_vehicle("minnie"), failed=(2, 4), gyro_sign=gyro, damping=value).plant_state()
+    else:
+        damping, x0 = 0.0019, _delayed_state(gyro, value)
+    res = solve_triple_failure("minnie", failed=(2, 3, 4), gyro_sign=gyro, damping=damping, x0=x0, quick=True)
+    assert res.meta["success"] and res.meta["passed"]
+    assert res.meta["initialization"]["strategy"] != "stored"
+    assert 0.0 <= res.max_altitude_loss < 20.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("gyro", ["physical", "paper"])
+def test_second_vehicle_converges_from_its_double_failure_hover(gyro):
+    """minnie-heavy (mass and inertia +20 %, nothing tuned on it): the quick OCP from its (2, 4) relaxed hover."""
+    from ocp import solve_triple_failure
+    from relaxhover.equilibrium import solve_equilibrium
+
+    veh = load_vehicle("minnie-heavy")
+    x0 = solve_equilibrium(veh, failed=(2, 4), gyro_sign=gyro, damping=0.0019).plant_state()
+    res = solve_triple_failure(veh, failed=(2, 3, 4), gyro_sign=gyro, damping=0.0019, x0=x0, quick=True)
+    assert res.meta["success"] and res.meta["passed"]

@@ -31,6 +31,7 @@ SUBCOMMANDS = (
     "report",
     "sweep",
     "export_controller",
+    "spinup",
 )
 
 
