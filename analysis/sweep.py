@@ -16,7 +16,8 @@ Dimensions (:data:`DIMENSIONS`; each has a base value and may be varied on a gri
 ``gyro_sign``
     ``physical`` (rigid-body law, default) or ``paper`` (the sign behind the published figures).
 ``controller``
-    A name of :data:`CONTROLLERS` (``passive``: the INDI + WLS controller of the paper).
+    A name of :data:`CONTROLLERS` (``passive``: the INDI + WLS controller of the paper; ``lqr``: the
+    failure-aware relaxed-hover LQR, one design per failure phase).
 ``gyro_range``, ``gyro_noise``, ``gyro_bias``, ``gyro_delay``, ``accel_range``, ``accel_noise``
     Sensors between plant and controller (:class:`relaxhover.sensors.SensorConfig`): gyro range deg/s
     (base 2000: the controller sees clipped rates; ``none`` = no clipping), gyro white noise rad/s per
@@ -112,6 +113,7 @@ class Dimension:
 #: ``failed`` is the final failure set (1-based motors). Resolved lazily (no CasADi import here).
 CONTROLLERS: dict = {
     "passive": "analysis.sweep_run:passive_controller",
+    "lqr": "analysis.sweep_run:lqr_controller",
 }
 
 DIMENSIONS: dict[str, Dimension] = {

@@ -101,16 +101,20 @@ class SweepContext:
     threads: int | None = None
 
 
-def passive_controller(vehicle, *, failed=(), gyro_sign="physical"):
-    """Select the passive INDI + WLS controller of the paper (failure-agnostic: ``failed``, ``gyro_sign`` unused)."""
+def passive_controller(vehicle, *, failures=(), gyro_sign="physical"):
+    """Select the passive INDI + WLS controller of the paper (failure-agnostic: ``failures``, ``gyro_sign`` unused)."""
     return "passive"
 
 
-def lqr_controller(vehicle, *, failed=(), gyro_sign="physical"):
-    """Build the failure-aware LQR of :mod:`relaxhover.control.lqr` holding the relaxed hover of ``failed``."""
-    from relaxhover.control import LqrController
+def lqr_controller(vehicle, *, failures=(), gyro_sign="physical"):
+    """Build the failure-aware LQR scheduled over the failure phases of the run.
 
-    return LqrController(vehicle=vehicle, failed=tuple(failed), gyro_sign=gyro_sign)
+    :class:`relaxhover.control.ScheduledLqrController`: one relaxed-hover LQR per failure set, switching at
+    the failure times of ``failures`` (ideal failure detection); the healthy static hover before them.
+    """
+    from relaxhover.control import ScheduledLqrController
+
+    return ScheduledLqrController(vehicle, failures=tuple(failures), gyro_sign=gyro_sign)
 
 
 def controller_factory(name: str):
@@ -126,14 +130,14 @@ def controller_factory(name: str):
     return getattr(importlib.import_module(mod), attr)
 
 
-def _controller(ctx: SweepContext, name: str, gamma: tuple, gyro_sign: str, failed: tuple):
+def _controller(ctx: SweepContext, name: str, gamma: tuple, gyro_sign: str, failures: tuple):
     """One controller object per configuration and process (the batch groups runs by controller identity)."""
-    key = (name, gamma, gyro_sign, failed, id(ctx.vehicle))
+    key = (name, gamma, gyro_sign, repr(failures) if name != "passive" else None, id(ctx.vehicle))
     if key not in _CONTROLLERS:
         if len(_CONTROLLERS) > 32:
             _CONTROLLERS.clear()
         _CONTROLLERS[key] = controller_factory(name)(
-            ctx.vehicle.with_damping(gamma), failed=failed, gyro_sign=gyro_sign
+            ctx.vehicle.with_damping(gamma), failures=failures, gyro_sign=gyro_sign
         )
     return _CONTROLLERS[key]
 
@@ -180,7 +184,6 @@ def run_specs(ctx: SweepContext, points) -> list:
         fails = tuple(MotorFailure(int(m), t1) for m in ctx.double_motors) + (
             MotorFailure(int(ctx.third_motor), t1 + float(p["delay"])),
         )
-        failed = tuple(sorted(f.motor for f in fails))
         specs.append(
             RunSpec(
                 failures=fails,
@@ -189,7 +192,7 @@ def run_specs(ctx: SweepContext, points) -> list:
                 sensors=sensor_config(p),
                 seed=int(pt.seed),
                 param_scale=param_scale(pt.factors),
-                controller=_controller(ctx, p["controller"], gamma, p["gyro_sign"], failed),
+                controller=_controller(ctx, p["controller"], gamma, p["gyro_sign"], fails),
             )
         )
     return specs

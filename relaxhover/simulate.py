@@ -58,6 +58,7 @@ from .scenarios import StickSchedule, get_scenario
 from .sensors import SensorConfig, noise_block
 
 __all__ = [
+    "CONTROLLERS",
     "SimulationResult",
     "simulate",
     "run_closed_loop",
@@ -75,6 +76,10 @@ log = logging.getLogger(__name__)
 # In-process cache of passive controllers per configuration in simulate().
 _CACHE_SIZE = 8
 _BUILDS: OrderedDict = OrderedDict()
+
+#: Controllers :func:`simulate` builds by name: the passive INDI/WLS controller of the paper, and the
+#: failure-aware relaxed-hover LQR scheduled over the failure phases.
+CONTROLLERS = ("passive", "lqr")
 
 
 def _cache_get(cache: OrderedDict, key, make):
@@ -502,8 +507,11 @@ def simulate(
     param_scale : mapping, optional
         Relative factors of the true plant parameters (names of :data:`relaxhover.batch.PARAM_ALIASES` or
         :data:`relaxhover.plant.PARAMETER_FACTORS`); the controller keeps the nominal vehicle.
-    controller : "passive" or controller object
-        An object with ``Ts``, ``nxc``, ``step``, ``diag_names`` and ``initial_state``.
+    controller : {"passive", "lqr"} or controller object
+        ``"passive"``: the INDI/WLS controller of the paper (it does not know the failures); ``"lqr"``: the
+        failure-aware relaxed-hover LQR (:class:`relaxhover.control.ScheduledLqrController`, one design per
+        failure phase, switching at the failure times; sticks are ignored, it holds its start position);
+        or any object with ``Ts``, ``nxc``, ``step``, ``diag_names`` and ``initial_state``.
     record_every : int
         Record every n-th controller sample (the summary always uses all samples).
 
@@ -512,7 +520,7 @@ def simulate(
     SimulationResult
         With ``meta`` holding all options, the vehicle, versions and the summary metrics.
     """
-    from .control import PassiveController
+    from .control import PassiveController, ScheduledLqrController
     from .vehicle import load_vehicle
 
     sc = get_scenario(scenario)
@@ -533,10 +541,19 @@ def simulate(
         metric_range = sensors.gyro_range_deg_s
 
     if isinstance(controller, str):
-        if controller != "passive":
-            raise InputError(f"controller must be 'passive' or a controller object, got {controller!r}")
-        ckey = (json.dumps(to_jsonable(veh.to_dict()), sort_keys=True), repr(controller_params))
-        ctrl = _cache_get(_BUILDS, ckey, lambda: PassiveController(veh, params=controller_params))
+        if controller not in CONTROLLERS:
+            raise InputError(
+                f"controller must be one of {', '.join(CONTROLLERS)} or a controller object, got {controller!r}"
+            )
+        vkey = json.dumps(to_jsonable(veh.to_dict()), sort_keys=True)
+        if controller == "lqr":
+            if controller_params is not None:
+                raise InputError("controller_params apply to the passive controller only, not to 'lqr'")
+            ckey = ("lqr", vkey, gyro_sign, repr(fails))
+            ctrl = _cache_get(_BUILDS, ckey, lambda: ScheduledLqrController(veh, failures=fails, gyro_sign=gyro_sign))
+        else:
+            ckey = ("passive", vkey, repr(controller_params))
+            ctrl = _cache_get(_BUILDS, ckey, lambda: PassiveController(veh, params=controller_params))
     else:
         ctrl = controller
     plant = Plant(veh, gyro_sign=gyro_sign)

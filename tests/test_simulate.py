@@ -18,6 +18,7 @@ from relaxhover.simulate import (
     SimulationResult,
     build_step_function,
     run_closed_loop,
+    simulate,
     substeps_for,
 )
 from relaxhover.trim import hover_trim
@@ -525,3 +526,36 @@ def test_simulate_accepts_a_controller_object(minnie):
     assert np.max(np.abs(r.position_ned)) < 1e-9
     with pytest.raises(InputError, match="controller"):
         simulate(minnie, "hover", duration=0.2, controller="lqr")
+
+
+def test_simulate_lqr_by_name_equals_the_scheduled_controller_object():
+    """``controller="lqr"`` is the failure-scheduled LQR of the run's failures, bit for bit.
+
+    The same controller object passed explicitly gives identical records (invariant: the name only
+    selects the object); the Fig. 7 paper-sign run recovers under it (a behaviour of the design that
+    this checks, stated in docs/lqr.md).
+    """
+    from relaxhover.control import ScheduledLqrController
+    from relaxhover.failures import validate_failures
+    from relaxhover.scenarios import get_scenario
+    from relaxhover.vehicle import load_vehicle
+
+    by_name = simulate(scenario="fig7", gyro_sign="paper", duration=4.0, controller="lqr")
+    sc = get_scenario("fig7")
+    veh = load_vehicle("minnie").with_damping(sc.damping)
+    ctrl = ScheduledLqrController(veh, failures=validate_failures(sc.failures, 4), gyro_sign="paper")
+    by_obj = simulate(scenario="fig7", gyro_sign="paper", duration=4.0, controller=ctrl)
+    np.testing.assert_array_equal(by_name.position_ned, by_obj.position_ned)
+    np.testing.assert_array_equal(by_name.duty_command, by_obj.duty_command)
+    assert by_name.meta["options"]["controller"] == "lqr"
+    assert not by_name.meta["summary"]["lost"]
+
+
+def test_simulate_unknown_controller_name_and_lqr_params_are_input_errors():
+    """A controller name outside CONTROLLERS, or passive-only parameters with ``lqr``: InputError."""
+    from relaxhover.control import ControllerParams
+
+    with pytest.raises(InputError, match="controller must be one of"):
+        simulate(duration=0.1, controller="pid")
+    with pytest.raises(InputError, match="passive controller only"):
+        simulate(duration=0.1, controller="lqr", controller_params=ControllerParams())

@@ -70,7 +70,12 @@ def register(subparsers):
     )
     p.add_argument("--seed", default="0", metavar="INT", help="seed of the sensor noise (default 0)")
     p.add_argument(
-        "--controller", default="passive", choices=["passive"], help="controller (default passive INDI + WLS)"
+        "--controller",
+        default="passive",
+        choices=["passive", "lqr"],
+        help="passive: INDI/WLS of Beyer et al., which does not know the failures (default); lqr: the "
+        "failure-aware relaxed-hover LQR (Mueller & D'Andrea), one design per failure phase, switching at "
+        "the failure times (it ignores the sticks and holds its start position)",
     )
     p.add_argument(
         "--record-every",

@@ -4,7 +4,7 @@ One module per block of the paper's Figs. 3-5: :mod:`.filters` (§M15), :mod:`.p
 :mod:`.lean` (§M17), :mod:`.reference` (§M18), :mod:`.attitude` (§M19), :mod:`.actuator` (§M20),
 :mod:`.effectiveness` (§M21), :mod:`.allocation` (§M22), :mod:`.weighting` (§M23), :mod:`.params`
 (Table 2) and :mod:`.controller` (the assembled CasADi step Function); :mod:`.lqr` is the failure-aware
-relaxed-hover LQR (Mueller & D\'Andrea 2014) with the same interface, :mod:`.lqr_schedule` its switching
+relaxed-hover LQR (Mueller & D'Andrea 2014) with the same interface, :mod:`.lqr_schedule` its switching
 at each rotor failure.
 """
 
