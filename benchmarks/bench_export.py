@@ -8,9 +8,11 @@ Exports the controller (``relaxhover.export.export_controller``, test vectors of
 run), compiles it with gcc at -O2 and -O3, in double and single precision, and replays the 2000 test
 vectors ``--reps`` times through each build (a loop in C; best of the passes). Side by side: the same
 steps in the CasADi VM (``map`` over the vectors, one call). Also prints the object sizes (``size``),
-the work sizes, the SX instruction counts per kind with the share of the unrolled WLS iterations, the
-single-precision accuracy (one step, and the whole closed loop in C) and the Cortex-M4F estimate of
-:mod:`relaxhover.export.cost`. Unless ``--no-docs`` it rewrites the generated block of docs/export.md.
+the work sizes and the stack frames (``gcc -fstack-usage``), the instruction counts per kind in the best
+(1 WLS iteration), typical (mean over the 10 s paper-sign Fig. 7 run) and worst case (the iteration cap)
+with the share of the WLS iterations, the single-precision accuracy (one step, and the whole closed loop
+in C) and the Cortex-M4F estimate of :mod:`relaxhover.export.cost` for the three cases. Unless
+``--no-docs`` it rewrites the generated block of docs/export.md.
 
 Timings are wall-clock on a shared machine and noisy under load; the load average is printed.
 """
@@ -29,17 +31,23 @@ import numpy as np
 
 from relaxhover.control import PassiveController
 from relaxhover.export import (
+    COUNT_KINDS,
+    M4F_DOUBLE,
+    M4F_SINGLE,
     build_harness,
     cortex_m4f_estimate,
     export_controller,
-    op_counts,
+    has_conditionals,
     plant_step_function,
     read_vectors_csv,
     text_size,
+    wls_cost_cases,
     wls_share,
 )
+from relaxhover.export.harness import find_compiler
 from relaxhover.failures import failure_arrays
 from relaxhover.scenarios import get_scenario
+from relaxhover.simulate import simulate
 from relaxhover.trim import hover_trim
 
 DOCS = Path(__file__).resolve().parents[1] / "docs" / "export.md"
@@ -59,6 +67,23 @@ def split(data, s):
 def scaled_dev(c, e):
     """Max |c - e| / (1 + max_k |e|) per column, over all columns."""
     return float(np.max(np.abs(c - e) / (1.0 + np.max(np.abs(e), axis=0))))
+
+
+def stack_frames(src_dir, prefix, real, tmp):
+    """Sum of the stack frames of all functions of ``prefix.c`` (gcc -O2 -fstack-usage), bytes.
+
+    No generated function is recursive and each appears at most once on a call chain, so the sum bounds
+    the deepest chain from above. Returns ``(sum, largest frame, number of functions, all static)``.
+    """
+    import subprocess
+
+    cc = find_compiler()
+    obj = Path(tmp) / f"su_{real}.o"
+    cmd = [cc, "-std=c99", "-O2", "-fstack-usage", f"-D{prefix.upper()}_REAL={real}", f"-I{src_dir}"]
+    subprocess.run([*cmd, "-c", str(Path(src_dir) / f"{prefix}.c"), "-o", str(obj)], check=True, cwd=tmp)
+    rows = [line.split("\t") for line in obj.with_suffix(".su").read_text().splitlines() if line.strip()]
+    sizes = [int(r[1]) for r in rows]
+    return sum(sizes), max(sizes), len(sizes), all(r[2].strip() == "static" for r in rows)
 
 
 def main():
@@ -142,11 +167,15 @@ def main():
             + ", ".join(f"{o} {r} {t:.0f} s" for (o, r), t in builds_s.items())
             + "."
         )
+        w = res.work
+        su = {real: stack_frames(res.out, PREFIX, real, tmp) for real in ("double", "float")}
         say(
             f"Ratio VM / C -O2 double: {us_vm / (1e6 * builds[('-O2', 'double')][1]):.1f}x. "
-            f"Work: {res.work['sz_arg']} argument and {res.work['sz_res']} result pointers, {res.work['sz_iw']} "
-            f"integers, {res.work['sz_w']} reals of work array; {res.work['registers']} real registers held as "
-            f"locals of the step (~{8 * (res.work['registers'] + 3 * s['nx'])} B of stack in double)."
+            f"Work: {w['sz_arg']} argument and {w['sz_res']} result pointers, {w['sz_iw']} integers, "
+            f"{w['sz_w']} reals of work array (on the stack of `{PREFIX}_step`). Stack frames (gcc -O2 "
+            f"-fstack-usage, x86-64, {su['double'][2]} functions): at most {su['double'][0]} B in double and "
+            f"{su['float'][0]} B in float for the whole call chain (sum of all frames; largest frame "
+            f"{su['double'][1]} B / {su['float'][1]} B)."
         )
         say()
 
@@ -165,48 +194,62 @@ def main():
         )
         say()
 
-        ops = op_counts(ctrl.step)
-        share = wls_share(ctrl.vehicle, ctrl.params)
-        say(f"SX instructions of the step: {ops['total']} ({ops['flops']} arithmetic):")
+        # typical WLS iterations: the whole 10 s paper-sign Fig. 7 run of the simulator
+        sim = simulate(args.vehicle, "fig7", gyro_sign="paper")
+        its = np.asarray(sim.wls_iterations, dtype=float)
+        cases = wls_cost_cases(ctrl, its)
+        order = [c for c in ("best", "typical", "worst") if c in cases]
+        share = wls_share(ctrl)
+        early = has_conditionals(ctrl.step)
+        vec_its = diag[:, man["names"]["diag"].index("wls_iterations")]
+        if early:
+            say(
+                f"WLS with early exit (cap {ctrl.wls_max_iter}): the cost depends on the iterations used. Fig. 7 "
+                f"(paper sign, 10 s, {its.size} steps): mean {its.mean():.2f} iterations, at most {int(its.max())}, "
+                f"1 iteration in {100 * np.mean(its == 1):.0f} % of the steps, at the cap in "
+                f"{100 * np.mean(its == ctrl.wls_max_iter):.1f} %; the 2000 test vectors: mean {vec_its.mean():.2f}. "
+                f"The timings above replay the test vectors (their mix of iterations)."
+            )
+        else:
+            say(f"WLS unrolled ({ctrl.wls_max_iter} iterations, branch-free): every step costs the same.")
         say()
-        say("| kind | count | M4F float cycles each | M4F double cycles each |")
-        say("|---|---|---|---|")
-        from relaxhover.export import M4F_DOUBLE, M4F_SINGLE
-
-        for k in (
-            "add",
-            "mul",
-            "div",
-            "sqrt",
-            "abs",
-            "compare",
-            "select",
-            "minmax",
-            "round",
-            "transcendental",
-            "constant",
-            "move",
-            "other",
-        ):
-            say(f"| {k} | {ops[k]} | {M4F_SINGLE[k]} | {M4F_DOUBLE[k]} |")
-        say(f"| (load/store per instruction) | - | {M4F_SINGLE['memory']} | {M4F_DOUBLE['memory']} |")
+        say("Operations executed per step (calls into the nested WLS Functions followed along the path):")
+        say()
+        head = " | ".join(f"{c} ({cases[c]['iterations']:.3g} it.)" for c in order)
+        say(f"| kind | {head} | M4F float cycles each | M4F double cycles each |")
+        say("|---|" + "---|" * len(order) + "---|---|")
+        for k in COUNT_KINDS:
+            vals = " | ".join(f"{cases[c]['counts'][k]:.0f}" for c in order)
+            say(f"| {k} | {vals} | {M4F_SINGLE[k]} | {M4F_DOUBLE[k]} |")
+        tot = " | ".join(f"{cases[c]['counts']['total']:.0f}" for c in order)
+        say(f"| total | {tot} | | |")
+        say(
+            f"| (load/store per computing instruction) | {' | '.join('-' for _ in order)} | {M4F_SINGLE['memory']} "
+            f"| {M4F_DOUBLE['memory']} |"
+        )
         say()
         pct = 100 * share["wls_iterations_total"] / share["total"]
         say(
-            f"WLS: {share['per_iteration']} instructions per unrolled active-set iteration, "
-            f"{share['iterations']} iterations = {share['wls_iterations_total']} ({pct:.0f} % of the step); "
-            f"the rest of the controller and the allocation set-up: {share['rest']}."
+            f"WLS: {share['per_iteration']} operations per active-set iteration"
+            + (" (a nested iteration with its call, conditional and copies)" if early else " (unrolled)")
+            + f"; {share['iterations']} iterations = {share['wls_iterations_total']} ({pct:.0f} % of the worst-case "
+            f"step); the rest of the controller and the allocation set-up: {share['rest']}."
         )
         say()
         say("Cortex-M4F at 168 MHz (estimate from the counts; assumptions in the section above):")
         say()
-        say("| precision | cycles | us per step | share of 2.5 ms | of which WLS iterations |")
-        say("|---|---|---|---|---|")
-        for prec in ("single", "double"):
-            est = cortex_m4f_estimate(ops, prec, period_s=ts)
+        say(
+            "| case | WLS iterations | float: cycles | float: us (share of 2.5 ms) | double: cycles "
+            "| double: us (share) |"
+        )
+        say("|---|---|---|---|---|---|")
+        for c in order:
+            e1 = cortex_m4f_estimate(cases[c]["counts"], "single", period_s=ts)
+            e2 = cortex_m4f_estimate(cases[c]["counts"], "double", period_s=ts)
             say(
-                f"| {prec} | {est['cycles']:.3g} | {est['time_us']:.0f} | {100 * est['fraction_of_period']:.0f} % | "
-                f"~{pct:.0f} % |"
+                f"| {c} | {cases[c]['iterations']:.3g} | {e1['cycles']:.3g} | {e1['time_us']:.0f} "
+                f"({100 * e1['fraction_of_period']:.0f} %) | {e2['cycles']:.3g} | {e2['time_us']:.0f} "
+                f"({100 * e2['fraction_of_period']:.0f} %) |"
             )
         say()
 

@@ -11,9 +11,10 @@ import numpy as np
 import pytest
 
 from relaxhover.cli import main
-from relaxhover.control import PassiveController
+from relaxhover.control import ControllerParams, PassiveController
 from relaxhover.errors import InputError
 from relaxhover.export import (
+    COUNT_KINDS,
     FLOAT_TOLERANCE,
     STRICT_FLAGS,
     build_harness,
@@ -21,13 +22,16 @@ from relaxhover.export import (
     cortex_m4f_estimate,
     export_controller,
     export_function,
+    has_conditionals,
     op_counts,
     plant_states,
     plant_step_function,
     read_vectors_csv,
     remaining_double_literals,
+    step_op_counts,
     undefined_symbols,
     validate_prefix,
+    wls_cost_cases,
 )
 from relaxhover.export.harness import MATH_SYMBOLS, find_compiler
 
@@ -135,15 +139,53 @@ def test_meas_is_what_the_step_reads(ctrl):
 
 
 def test_op_counts_and_estimate(ctrl):
-    """Instruction kinds add up to the Function's count; the estimate follows the table."""
-    c = op_counts(ctrl.step)
-    assert c["total"] == ctrl.step.n_instructions()
-    kinds = sum(v for k, v in c.items() if k not in ("total", "flops"))
-    assert kinds == c["total"]
-    assert c["other"] == 0  # every op kind of the step has a cycle cost
-    single, double = cortex_m4f_estimate(c, "single"), cortex_m4f_estimate(c, "double")
+    """The walk of the early-exit step follows the WLS iterations used; kinds add up; estimate follows the table."""
+    cap = ctrl.wls_max_iter
+    assert ctrl.params.wls_early_exit and has_conditionals(ctrl.step)  # the default allocation
+    counts = {}
+    for k in (1, 2, 3, cap - 1, cap):
+        trace = []
+        c = step_op_counts(ctrl, k, trace)
+        assert sum(c[kind] for kind in COUNT_KINDS) == c["total"]
+        assert c["other"] == 0  # every op kind of the step, its calls and conditionals has a cycle cost
+        # the path: the first iteration is in the step; k - 1 nested iterations, then (below the cap) the
+        # conditional that sees convergence and passes the state through
+        assert trace.count("wls_iteration") == k - 1
+        assert trace.count("wls_keep") == (1 if k < cap else 0)
+        assert c["branch"] == (k if k < cap else cap - 1)
+        counts[k] = c
+    # invariant: every further iteration adds the same operations (the last has no pass-through)
+    for kind in COUNT_KINDS:
+        assert counts[3][kind] - counts[2][kind] == counts[2][kind] - counts[1][kind], kind
+    assert counts[cap]["flops"] - counts[cap - 1]["flops"] == counts[2]["flops"] - counts[1]["flops"] > 0
+    # the step's own instruction list is part of every path: its call node is the only call of the step
+    assert counts[1]["total"] > ctrl.step.n_instructions()
+    # a path that does not match the conditionals is an error, not a number
+    with pytest.raises(ValueError):
+        op_counts(ctrl.step)  # no condition for the first conditional
+    with pytest.raises(ValueError):
+        op_counts(ctrl.step, [True, True])  # one condition too many
+    with pytest.raises(ValueError):
+        step_op_counts(ctrl, cap + 1)
+    # typical: the mean of the counts over the recorded iterations (closed form of the mean)
+    cases = wls_cost_cases(ctrl, [1, 1, 2])
+    assert cases["typical"]["counts"]["total"] == pytest.approx((2 * counts[1]["total"] + counts[2]["total"]) / 3)
+    assert cases["best"]["counts"] == counts[1] and cases["worst"]["counts"] == counts[cap]
+    # the estimate follows the table; the cost grows with the iterations
+    single, double = cortex_m4f_estimate(counts[cap], "single"), cortex_m4f_estimate(counts[cap], "double")
     assert double["cycles"] > 10 * single["cycles"] > 0
     assert single["time_us"] == pytest.approx(single["cycles"] / 168.0)
+    assert cortex_m4f_estimate(counts[1])["cycles"] < cortex_m4f_estimate(counts[2])["cycles"] < single["cycles"]
+
+
+def test_op_counts_of_the_unrolled_step():
+    """With the unrolled WLS the step is one flat instruction list: every path costs the same."""
+    ctrl = PassiveController("minnie", ControllerParams(wls_early_exit=False))
+    assert not has_conditionals(ctrl.step)
+    c = op_counts(ctrl.step)
+    # closed form: a flat SX Function executes each of its instructions once
+    assert c["total"] == ctrl.step.n_instructions() and c["other"] == c["call"] == c["branch"] == c["copy"] == 0
+    assert step_op_counts(ctrl, 1) == step_op_counts(ctrl, ctrl.wls_max_iter) == c
 
 
 def test_export_folder_and_header(exported, ctrl):
@@ -280,8 +322,16 @@ def test_closed_loop_of_the_c_step_reproduces_simulate(ctrl, fig7_plant, h_doubl
     ft, fs = failure_arrays(get_scenario("fig7").failures, ctrl.n)
     n = ref.t.size
     xc0 = ctrl.initial_state(trim.state, trim.duty)
+    # the command's sensor model: the gyro clips at its range (default 2000 deg/s, exceeded in the spin-up);
+    # the harness models that clip and nothing else, so every other sensor effect must be off
+    sens = ref.meta["sensors"]
+    assert sens["gyro_range_deg_s"] == 2000.0 and ref.summary["gyro_saturated_time"] > 0
+    assert sens["gyro_noise"] == 0 and sens["gyro_delay_s"] == 0 and not any(sens["gyro_bias"])
+    assert sens["accel_range_g"] is None and sens["accel_noise"] == 0
     # the whole 10 s loop runs in C: the C step and the simulator's plant (CasADi C code of its Heun step)
-    x_rec, u_rec = h_double.closed_loop(n, trim.state, xc0, np.zeros((n, 4)), ft, fs, ctrl.Ts)
+    x_rec, u_rec = h_double.closed_loop(
+        n, trim.state, xc0, np.zeros((n, 4)), ft, fs, ctrl.Ts, gyro_range_deg_s=sens["gyro_range_deg_s"]
+    )
     # 1e-9: the stated bound; the C loop performs the simulator's IEEE operations, so it is bit for bit
     assert np.max(np.abs(x_rec - plant_states(ref))) <= 1e-9
     assert np.max(np.abs(u_rec - ref.duty_command)) <= 1e-9
@@ -426,3 +476,31 @@ def test_export_of_a_hexarotor(hexarotor, tmp_path):
     )
     cu, cxn, cd = harness.replay(xc, meas, st)
     assert np.max(np.abs(cu - u)) <= 1e-12 and np.max(np.abs(cxn - xn)) <= 1e-12
+
+
+@needs_gcc
+@pytest.mark.slow
+def test_export_of_the_unrolled_allocation(tmp_path):
+    """wls_early_exit = False exports the branch-free unrolled WLS; it compiles, replays and has no calls."""
+    out = tmp_path / "unrolled"
+    params = ControllerParams(wls_early_exit=False)
+    res = export_controller(out, "minnie", params, prefix="unr", scenario="fig7", steps=40, check=False)
+    man = json.loads((out / "export.json").read_text())
+    assert man["wls_early_exit"] is False and man["work"]["sz_w"] == 0
+    # one flat list: the same cost in every case
+    assert man["cost_cases"]["best"]["ops"] == man["cost_cases"]["worst"]["ops"] == res.ops
+    assert "unrolls" in (out / "unr.h").read_text()
+    _, data = read_vectors_csv(out / "test_vectors.csv")
+    xc, meas, st, u, xn, diag = _split(data, res.sizes)
+    harness = build_harness(
+        out,
+        tmp_path / "b",
+        prefix="unr",
+        sizes=res.sizes,
+        meas_index=res.meas_index,
+        flags=("-std=c99", "-O0", "-Wall", "-Wextra", "-Werror"),  # -O0 for build time; same IEEE operations
+    )
+    cu, cxn, cd = harness.replay(xc, meas, st)
+    # same IEEE operations in C and in the CasADi VM: the stated 1e-12 bound (bit for bit in practice)
+    assert np.max(np.abs(cu - u)) <= 1e-12 and np.max(np.abs(cxn - xn)) <= 1e-12 and np.max(np.abs(cd - diag)) <= 1e-12
+    assert set(undefined_symbols(harness.core_object)) <= MATH_SYMBOLS

@@ -88,18 +88,37 @@ def run(args) -> int:
     )
     man = res.manifest
     if args.json:
-        keep = ("prefix", "vehicle", "sizes", "work", "ops", "cortex_m4f", "vectors", "check", "float_tolerance")
+        keep = (
+            "prefix",
+            "vehicle",
+            "sizes",
+            "work",
+            "ops",
+            "cortex_m4f",
+            "cost_cases",
+            "vectors",
+            "check",
+            "float_tolerance",
+        )
         print_json({"out": str(res.out), "files": res.files, **{k: man.get(k) for k in keep}})
         return 0
-    s, m4 = res.sizes, man["cortex_m4f"]
+    s = res.sizes
     print(
         f"relaxhover export-controller: {man['vehicle']} -> {res.out}/ ({', '.join(res.files)})\n"
         f"  {prefix}_step: NX {s['nx']}, NM {s['nm']}, NS {s['ns']}, NU {s['nu']}, ND {s['nd']}; "
-        f"{res.ops['total']} instructions ({res.ops['flops']} arithmetic), every {1e3 * man['ts']:g} ms\n"
-        f"  Cortex-M4F 168 MHz estimate: float {m4['single']['time_us']:.0f} us "
-        f"({100 * m4['single']['fraction_of_period']:.0f} % of the period), double "
-        f"{m4['double']['time_us']:.0f} us ({100 * m4['double']['fraction_of_period']:.0f} %)"
+        f"{res.ops['total']} instructions ({res.ops['flops']} arithmetic) in the worst case, every "
+        f"{1e3 * man['ts']:g} ms"
     )
+    for case in ("best", "typical", "worst"):
+        c = man["cost_cases"].get(case)
+        if c is None:
+            continue
+        m4 = c["cortex_m4f"]
+        print(
+            f"  Cortex-M4F 168 MHz estimate, {case} case ({c['iterations']:.3g} WLS iterations): float "
+            f"{m4['single']['time_us']:.0f} us ({100 * m4['single']['fraction_of_period']:.0f} % of the period), "
+            f"double {m4['double']['time_us']:.0f} us ({100 * m4['double']['fraction_of_period']:.0f} %)"
+        )
     chk = res.check or {}
     for real in ("double", "float"):
         if real in chk:

@@ -5,7 +5,7 @@ plant-state argument reduced to the entries the step actually reads (``meas``, f
 Jacobian sparsity, so it follows the controller if that changes). Every vehicle and controller parameter
 is a literal constant of the SX graph, so the C file needs no parameter input.
 
-CasADi's generated C is used as it is, with four mechanical rewrites that change no operation on
+CasADi's generated C is used as it is, with five mechanical rewrites that change no operation on
 ``double``:
 
 * ``#include <math.h>`` becomes ``#include <tgmath.h>`` (C99 type-generic maths: ``sqrt`` on a ``double``
@@ -13,6 +13,10 @@ CasADi's generated C is used as it is, with four mechanical rewrites that change
 * the few literals CasADi writes inside an expression (``2.*a``) are cast to ``casadi_real`` (exact for
   every literal it emits), so a single-precision build does no double arithmetic;
 * parameters a generated function does not use get a ``(void)`` statement (``-Wextra -Werror`` clean);
+* the calls of CasADi's ``casadi_copy`` helper (vector copies at the interfaces of nested Functions, e.g.
+  the early-exit WLS iterations) are expanded into element-wise assignments and the helper is removed: its
+  loops would otherwise be turned into ``memset``/``memcpy`` calls by an optimizing compiler, a libc
+  dependency beyond ``math.h``;
 * the generated file includes ``NAME.h`` first, which defines the scalar type ``NAME_real``.
 """
 
@@ -82,10 +86,11 @@ class ExportFunction:
     plant_nx: int
 
     def work_sizes(self) -> dict:
-        """CasADi work sizes: ``sz_arg``/``sz_res`` (pointers), ``sz_iw`` (ints), ``sz_w`` (reals).
+        """CasADi work sizes of the Function: ``sz_arg``/``sz_res`` (pointers), ``sz_iw`` (ints), ``sz_w`` (reals).
 
-        ``sz_w`` is the number of real work registers of the Function; the generated C keeps them as
-        local scalars of the step (on the stack), so the work array it asks for is ``sz_w_array``.
+        ``sz_w`` counts the real work registers of the Function and of the Functions it calls; the
+        generated C keeps the scalars of each generated function as local variables, so the work array it
+        asks for (:func:`code_work_sizes`) is smaller.
         """
         fn = self.function
         return {
@@ -154,7 +159,7 @@ _LIT = r"\d+\.\d*(?:e[-+]?\d+)?"
 _LIT_LEFT = re.compile(rf"\(({_LIT})([*/+-])")
 _LIT_RIGHT = re.compile(rf"([*/+-])({_LIT})\)")
 _ASSIGN_LIT = re.compile(rf"^\s*a\d+=-?{_LIT};\s*$")
-_INIT_ROW = re.compile(r"^[-+0-9.e, ]+$")  # rows of a constant array initializer
+_INIT_ROW = re.compile(r"^\{?[-+0-9.e, ]+(?:\};?)?$")  # rows of a constant array initializer ("{0.};")
 _FUNC_DEF = re.compile(r"^(?:static )?[A-Za-z_][\w \*]*?\b(\w+)\(([^()]*)\)\s*\{\s*$")
 
 
@@ -215,6 +220,39 @@ def _void_unused_parameters(src: str) -> str:
     return "\n".join(out)
 
 
+_COPY_CALL = re.compile(r"^(?P<ind>[ \t]*)casadi_copy\((?P<x>[^,;()]+(?:\[\d+\])?), (?P<n>\d+), (?P<y>[^,;()]+)\);$")
+_COPY_DEF = re.compile(r"^void casadi_copy\(.*?^\}\n\n?", re.M | re.S)
+
+
+def _inline_copies(src: str) -> str:
+    """Expand ``casadi_copy(x, n, y);`` (n a literal) into assignments with the helper's semantics.
+
+    ``casadi_copy`` writes ``y[0..n-1]`` from ``x``, or zeros when ``x`` is NULL, and does nothing when
+    ``y`` is NULL. The helper's definition and prefix macro are removed; a call with a non-literal size
+    is unexpected and an error.
+    """
+    out = []
+    for line in src.split("\n"):
+        m = _COPY_CALL.match(line)
+        if not m:
+            out.append(line)
+            continue
+        ind, x, n, y = m.group("ind"), m.group("x").strip(), int(m.group("n")), m.group("y").strip()
+        out.append(f"{ind}if ({y}) {{")
+        out.append(f"{ind}  if ({x}) {{")
+        out += [f"{ind}    ({y})[{i}] = ({x})[{i}];" for i in range(n)]
+        out.append(f"{ind}  }} else {{")
+        out += [f"{ind}    ({y})[{i}] = 0;" for i in range(n)]
+        out.append(f"{ind}  }}")
+        out.append(f"{ind}}}")
+    src = "\n".join(out)
+    src = _COPY_DEF.sub("", src, count=1)
+    src = re.sub(r"^#define casadi_copy CASADI_PREFIX\(copy\)\n", "", src, flags=re.M)
+    if "casadi_copy" in src:
+        raise RuntimeError("unexpected CasADi code: casadi_copy with a size that is not a literal")
+    return src
+
+
 def _one_line_bodies(src: str) -> str:
     # "void f(int mem) {\n}" and "... { return 3;}" -> keep; split "{ body }" on one line into three lines
     return re.sub(r"^([^\n]*\)) \{ ?([^\n{}]*?;) ?\}$", r"\1 {\n  \2\n}", src, flags=re.M)
@@ -256,6 +294,7 @@ def generate_core_source(fn: ca.Function, prefix: str, header: str) -> str:
             raise RuntimeError(f"unexpected CasADi code: it uses {forbidden!r}")
     src = src.replace("#include <math.h>", "#include <tgmath.h>", 1)
     src = _cast_literals(src)
+    src = _inline_copies(src)
     src = _one_line_bodies(src)
     src = _void_unused_parameters(src)
     first = src.find("#ifdef __cplusplus")

@@ -5,10 +5,11 @@ with ctypes. The harness has three entry points, each a loop in C (Python calls 
 
 * ``NAME_replay(n, x_ctrl, meas, sticks, u_cmd, x_ctrl_next, diag)``: ``n`` independent steps on the
   rows of double arrays (converted to ``NAME_real`` per step);
-* ``NAME_sil_run(n, x0, xc0, sticks, fail_time, fail_slew, x_rec, u_rec)``: the closed loop of the C step
-  with the plant of :func:`relaxhover.simulate.build_step_function` (same Heun sub-steps and failure
-  factors, CasADi C code of the plant in ``NAME_plant.c``), recording ``x_k`` and ``u_cmd,k`` as the
-  simulator does;
+* ``NAME_sil_run(n, x0, xc0, sticks, fail_time, fail_slew, ts, gyro_range, x_rec, u_rec)``: the closed
+  loop of the C step with the plant of :func:`relaxhover.simulate.build_step_function` (same Heun
+  sub-steps and failure factors, CasADi C code of the plant in ``NAME_plant.c``), recording ``x_k`` and
+  ``u_cmd,k`` as the simulator does; the body rates the step reads are clipped to ``+-gyro_range``
+  (rad/s, the gyro range of :mod:`relaxhover.sensors`; ``inf`` for none);
 * ``NAME_bench(reps, n, ...)``: ``reps`` passes of the replay, wall time in seconds (``clock_gettime``).
 """
 
@@ -127,19 +128,25 @@ def plant_source(fn: ca.Function) -> str:
         return (Path(tmp) / f"{fn.name()}.c").read_text()
 
 
-def harness_source(prefix: str, meas_index, plant_nx: int, plant_name: str | None) -> str:
-    """C text of the harness (see the module docstring); ``plant_name`` None leaves out ``NAME_sil_run``."""
+def harness_source(prefix: str, meas_index, plant_nx: int, plant_name: str | None, gyro_index=()) -> str:
+    """C text of the harness (see the module docstring); ``plant_name`` None leaves out ``NAME_sil_run``.
+
+    ``gyro_index``: plant-state indices of the body rates (clipped to the gyro range in ``NAME_sil_run``).
+    """
     P = prefix.upper()
     idx = ", ".join(str(int(i)) for i in meas_index)
+    gyro = {int(j) for j in gyro_index}
+    is_gyro = ", ".join("1" if int(j) in gyro else "0" for j in meas_index)
     sil = ""
     if plant_name:
         sil = f"""
 int {plant_name}(const double** arg, double** res, int* iw, double* w, int mem);
 
 static const int meas_index[{P}_NM] = {{{idx}}};
+static const int meas_is_gyro[{P}_NM] = {{{is_gyro}}};
 
 int {prefix}_sil_run(int n, const double* x0, const double* xc0, const double* sticks, const double* ftime,
-                     const double* fslew, double ts, double* x_rec, double* u_rec) {{
+                     const double* fslew, double ts, double gyro_range, double* x_rec, double* u_rec) {{
   double x[{plant_nx}], xn[{plant_nx}], t, ud[{P}_NU];
   {prefix}_real xc[{P}_NX], xcn[{P}_NX], meas[{P}_NM], st[{P}_NS], u[{P}_NU];
   const double* arg[5];
@@ -150,7 +157,11 @@ int {prefix}_sil_run(int n, const double* x0, const double* xc0, const double* s
   for (k = 0; k < n; ++k) {{
     t = (double)k * ts;
     for (i = 0; i < {plant_nx}; ++i) x_rec[k * {plant_nx} + i] = x[i];
-    for (i = 0; i < {P}_NM; ++i) meas[i] = ({prefix}_real)x[meas_index[i]];
+    for (i = 0; i < {P}_NM; ++i) {{
+      double y = x[meas_index[i]];
+      if (meas_is_gyro[i]) y = fmin(fmax(y, -gyro_range), gyro_range); /* the sensor model's clip */
+      meas[i] = ({prefix}_real)y;
+    }}
     for (i = 0; i < {P}_NS; ++i) st[i] = ({prefix}_real)sticks[k * {P}_NS + i];
     if ({prefix}_step(xc, meas, st, u, xcn)) return -1;
     for (i = 0; i < {P}_NU; ++i) u_rec[k * {P}_NU + i] = ud[i] = (double)u[i];
@@ -164,6 +175,7 @@ int {prefix}_sil_run(int n, const double* x0, const double* xc0, const double* s
 }}
 """
     return f"""#define _POSIX_C_SOURCE 199309L
+#include <math.h>
 #include <time.h>
 #include "{prefix}.h"
 
@@ -248,8 +260,13 @@ class CHarness:
         )
         return secs / (reps * n)
 
-    def closed_loop(self, n_steps: int, x0, xc0, sticks, fail_time, fail_slew, ts: float):
-        """Run the closed loop in C (``NAME_sil_run``): recorded plant states ``(n, nx)`` and commands ``(n, nu)``."""
+    def closed_loop(self, n_steps: int, x0, xc0, sticks, fail_time, fail_slew, ts: float, gyro_range_deg_s=None):
+        """Run the closed loop in C (``NAME_sil_run``): recorded plant states ``(n, nx)`` and commands ``(n, nu)``.
+
+        ``gyro_range_deg_s``: the step reads the body rates clipped to this range (the gyro range of
+        :class:`relaxhover.sensors.SensorConfig`, deg/s); None: the true rates.
+        """
+        rg = np.inf if gyro_range_deg_s is None else float(np.deg2rad(gyro_range_deg_s))
         if self.plant_nx is None:
             raise RuntimeError("this harness was built without a plant")
         fn = getattr(self.lib, f"{self.prefix}_sil_run")
@@ -271,6 +288,7 @@ class CHarness:
             _ptr(ft),
             _ptr(fs),
             ctypes.c_double(ts),
+            ctypes.c_double(rg),
             _ptr(x_rec),
             _ptr(u_rec),
         )
@@ -314,7 +332,10 @@ def build_harness(
     _run([exe, *flags, "-fPIC", *defs, "-c", str(export_dir / f"{prefix}.c"), "-o", str(obj)])
     objs = [obj]
     hsrc = build_dir / f"{prefix}_harness.c"
-    hsrc.write_text(harness_source(prefix, meas_index, sizes["plant_nx"], plant.name() if plant else None))
+    from ..plant import StateLayout
+
+    gyro_index = range(sizes["plant_nx"])[StateLayout(sizes["nu"]).omega_body]
+    hsrc.write_text(harness_source(prefix, meas_index, sizes["plant_nx"], plant.name() if plant else None, gyro_index))
     hobj = build_dir / f"{prefix}_harness_{tag}.o"
     _run([exe, "-std=c99", "-O2", "-fPIC", *defs, "-c", str(hsrc), "-o", str(hobj)])
     objs.append(hobj)

@@ -23,7 +23,7 @@ import numpy as np
 from ..errors import InputError
 from ..io import to_jsonable
 from .codegen import code_work_sizes, export_function, generate_core_source, validate_prefix
-from .cost import cortex_m4f_estimate, op_counts
+from .cost import cortex_m4f_estimate, has_conditionals, wls_cost_cases
 from .header import array_docs, header_source, wrapper_source
 from .templates import cmakelists, example_main, makefile
 from .vectors import closed_loop_vectors, write_vectors_csv
@@ -54,7 +54,7 @@ class ExportResult:
         Work sizes of the generated code (``sz_arg``, ``sz_res``, ``sz_iw``, ``sz_w``) and
         ``registers`` (the Function's real work registers, local variables of the step).
     ops : dict
-        :func:`relaxhover.export.op_counts` of the step.
+        :func:`relaxhover.export.op_counts` of the step in its worst case (the WLS iteration cap).
     check : dict or None
         Self-check (compile with the strict flags, ``nm``, replay of the vectors), None if skipped.
     manifest : dict
@@ -143,10 +143,73 @@ def _self_check(folder: Path, prefix: str, tol_float: float) -> dict:
     return out
 
 
+def _cost_text(man: dict) -> str:
+    """Bullets of the export README on work sizes, operation counts and the Cortex-M4F estimate."""
+    s, w, ops = man["sizes"], man["work"], man["ops"]
+    cap = man["wls_iterations"]
+    if w["sz_w"] > 0:
+        work = (
+            f"- Work: {w['sz_arg']} argument and {w['sz_res']} result pointers, {w['sz_iw']} integers and a work\n"
+            f"  array of {w['sz_w']} reals, all on the stack of the step (about "
+            f"{8 * (w['sz_w'] + 3 * s['nx']) + 4 * (w['sz_arg'] + w['sz_res'])} B in double\n"
+            "  with 32-bit pointers, plus the local variables of the generated functions)."
+        )
+    else:
+        work = (
+            f"- Work: {w['sz_arg']} argument and {w['sz_res']} result pointers, {w['sz_iw']} integers, no work\n"
+            f"  array; the {w['registers']} real registers of the step are local variables (stack about\n"
+            f"  {(w['registers'] + 3 * s['nx']) * 8} B in double, half in float)."
+        )
+    kinds = (
+        f"{ops['add']} add/sub, {ops['mul']} mul, {ops['div']} div, {ops['sqrt']} sqrt, {ops['compare']} compare, "
+        f"{ops['select']} select, {ops['minmax']} min/max, {ops['transcendental']} transcendental"
+    )
+    if man.get("wls_early_exit"):
+        cc = man["cost_cases"]
+        typ = cc.get("typical")
+        count = (
+            f"- Data-dependent cost: the WLS allocation stops at convergence (at most {cap} active-set\n"
+            f"  iterations). Worst case ({cap} iterations): {round(ops['total'])} instructions, "
+            f"{round(ops['flops'])} arithmetic\n  ({kinds}); best case (1 iteration): "
+            f"{round(cc['best']['ops']['total'])} instructions"
+            + (
+                f"; the test-vector run used {typ['iterations']:.2f} iterations on average (at most "
+                f"{typ['max_iterations']})."
+                if typ
+                else "."
+            )
+        )
+    else:
+        count = (
+            f"- Fixed cost, no data-dependent branches: {ops['total']} instructions, {ops['flops']} arithmetic\n"
+            f"  ({kinds}); the WLS allocation unrolls {cap} active-set iterations and dominates the count."
+        )
+    rows = []
+    for case in ("best", "typical", "worst"):
+        c = man["cost_cases"].get(case)
+        if c is None:
+            continue
+        m4s, m4d = c["cortex_m4f"]["single"], c["cortex_m4f"]["double"]
+        rows.append(
+            f"| {case} ({c['iterations']:.3g} it.) | {m4s['time_us']:.0f} us ({100 * m4s['fraction_of_period']:.0f} %) "
+            f"| {m4d['time_us']:.0f} us ({100 * m4d['fraction_of_period']:.0f} %) |"
+        )
+    table = "\n".join(
+        [
+            f"- Cortex-M4F at 168 MHz (estimate from the counts, assumptions in relaxhover's docs/export.md; "
+            f"share of the {1e3 * man['ts']:g} ms period):",
+            "",
+            "| WLS iterations | single precision | double precision (software) |",
+            "|---|---|---|",
+            *rows,
+        ]
+    )
+    return "\n".join([work, count, table])
+
+
 def _readme(prefix: str, man: dict) -> str:
     P = prefix.upper()
-    s, w, ops = man["sizes"], man["work"], man["ops"]
-    m4s, m4d = man["cortex_m4f"]["single"], man["cortex_m4f"]["double"]
+    s = man["sizes"]
     chk = man.get("check") or {}
     lines_chk = []
     for real in ("double", "float"):
@@ -196,17 +259,7 @@ for (int i = 0; i < {P}_NX; ++i) xc[i] = {prefix}_x_ctrl_hover[i];   /* start in
 ## Resources and timing
 
 - No dynamic memory, no global mutable state, re-entrant; only `<math.h>`/`<tgmath.h>` functions.
-- Work: {w["sz_arg"]} argument and {w["sz_res"]} result pointers, {w["sz_iw"]} integers, work array of {w["sz_w"]}
-  reals; the {w["registers"]} real registers of the step are local variables (stack about
-  {(w["registers"] + 3 * s["nx"]) * 8} B in double, half in float).
-- Fixed cost, no data-dependent loops: {ops["total"]} instructions, {ops["flops"]} arithmetic
-  ({ops["add"]} add/sub, {ops["mul"]} mul, {ops["div"]} div, {ops["sqrt"]} sqrt, {ops["compare"]} compare,
-  {ops["select"]} select, {ops["minmax"]} min/max, {ops["transcendental"]} transcendental); the WLS
-  allocation unrolls {man["wls_iterations"]} active-set iterations and dominates the count.
-- Cortex-M4F at 168 MHz (estimate from the counts, assumptions in relaxhover's docs/export.md):
-  single precision {m4s["time_us"]:.0f} us per step ({100 * m4s["fraction_of_period"]:.0f} % of the
-  {1e3 * man["ts"]:g} ms period); double precision in software {m4d["time_us"]:.0f} us
-  ({100 * m4d["fraction_of_period"]:.0f} %).
+{_cost_text(man)}
 
 Self-check at export time (strict flags, `nm -u`, replay of the vectors):
 
@@ -230,6 +283,7 @@ the scale being the largest magnitude of that output over the file.
 - Single precision is less exact than the analysed double-precision controller (the adaptive
   weights and the WLS active set amplify rounding); fly the double build where it fits the budget.
 - The WLS allocation stops after {man["wls_iterations"]} iterations; `diag.wls_converged` = 0 flags it.
+  Budget the real-time slot for the worst case above.
 """
 
 
@@ -307,7 +361,8 @@ def export_controller(
             "relaxhover": __version__,
             "wls_iterations": ctrl.wls_max_iter,
             "layout": ctrl.layout,
-            "work": {**code_work, "sz_w": int(ef.function.sz_w())},
+            "work": work,
+            "wls_early_exit": bool(has_conditionals(ef.function)),
             "u_hover": trim.duty,
             "params_source": psrc,
         }
@@ -321,7 +376,17 @@ def export_controller(
         (tmp / "example_main.c").write_text(example_main(prefix, FLOAT_TOLERANCE))
         (tmp / "Makefile").write_text(makefile(prefix))
         (tmp / "CMakeLists.txt").write_text(cmakelists(prefix))
-        ops = op_counts(ctrl.step)
+        its_run = vec.diag[:, list(vec.names["diag"]).index("wls_iterations")]
+        cases = wls_cost_cases(ctrl, its_run)
+        ops = cases["worst"]["counts"]
+        cost_cases = {
+            case: {
+                **{k: v for k, v in c.items() if k != "counts"},
+                "ops": c["counts"],
+                "cortex_m4f": {p: cortex_m4f_estimate(c["counts"], p, period_s=ctrl.Ts) for p in ("single", "double")},
+            }
+            for case, c in cases.items()
+        }
         sizes = {"nx": ef.nx, "nm": ef.nm, "ns": ef.ns, "nu": ef.nu, "nd": ef.nd, "plant_nx": ef.plant_nx}
         man = {
             "kind": "relaxhover.export",
@@ -337,8 +402,10 @@ def export_controller(
             "names": {k: v for k, v in vec.names.items()},
             "work": work,
             "wls_iterations": ctrl.wls_max_iter,
+            "wls_early_exit": bool(has_conditionals(ef.function)),
             "ops": ops,
-            "cortex_m4f": {p: cortex_m4f_estimate(ops, p, period_s=ctrl.Ts) for p in ("single", "double")},
+            "cortex_m4f": cost_cases["worst"]["cortex_m4f"],
+            "cost_cases": cost_cases,
             "vectors": vec.meta,
             "float_tolerance": FLOAT_TOLERANCE,
             "x_ctrl_hover": np.asarray(x_hover).tolist(),
