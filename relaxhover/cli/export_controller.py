@@ -115,7 +115,8 @@ def run(args) -> int:
             continue
         m4 = c["cortex_m4f"]
         print(
-            f"  Cortex-M4F 168 MHz estimate, {case} case ({c['iterations']:.3g} WLS iterations): float "
+            f"  Cortex-M4F 168 MHz estimate, {case} case ({c['iterations']:.3g} WLS iterations"
+            f"{', mean of the test-vector run' if case == 'typical' else ''}): float "
             f"{m4['single']['time_us']:.0f} us ({100 * m4['single']['fraction_of_period']:.0f} % of the period), "
             f"double {m4['double']['time_us']:.0f} us ({100 * m4['double']['fraction_of_period']:.0f} %)"
         )

@@ -190,9 +190,11 @@ def _cost_text(man: dict) -> str:
         if c is None:
             continue
         m4s, m4d = c["cortex_m4f"]["single"], c["cortex_m4f"]["double"]
+        mean = " on average over the test vectors" if case == "typical" else ""
         rows.append(
-            f"| {case} ({c['iterations']:.3g} it.) | {m4s['time_us']:.0f} us ({100 * m4s['fraction_of_period']:.0f} %) "
-            f"| {m4d['time_us']:.0f} us ({100 * m4d['fraction_of_period']:.0f} %) |"
+            f"| {case} ({c['iterations']:.3g}{mean}) | {m4s['time_us']:.0f} us "
+            f"({100 * m4s['fraction_of_period']:.0f} %) | {m4d['time_us']:.0f} us "
+            f"({100 * m4d['fraction_of_period']:.0f} %) |"
         )
     table = "\n".join(
         [
