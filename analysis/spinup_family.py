@@ -797,7 +797,10 @@ def plot_basins(basins: SpinBasins, duty_index: int = 0, r0: float = 0.0, ax=Non
 
 
 def plot_reachable(reach: ReachableYaw, basins: SpinBasins | None = None, family: SpinFamily | None = None, ax=None):
-    """Most negative yaw rate found from rest against time; basin entry levels and the target for reference."""
+    """Most negative yaw rate found from rest against time.
+
+    Dashed: the largest ``r0`` from which each basin of ``basins`` is entered with ``p0 = q0 = 0`` (the basin
+    needs small p, q there, which the unbounded curve does not have); dotted: the relaxed hover's r."""
     ax = _ax(ax)
     ax.plot(reach.t, reach.r_min, "C0-", label="any p, q")
     ax.plot(reach.t, reach.r_min_bounded, "C1-", label=f"|p|, |q| <= {reach.meta['pq_bound']:g} rad/s")
@@ -809,7 +812,7 @@ def plot_reachable(reach: ReachableYaw, basins: SpinBasins | None = None, family
             if np.isfinite(thr):
                 ax.axhline(thr, color="0.5", lw=0.6, ls="--")
                 ax.annotate(
-                    f"basin, duty {basins.duty[d]:.2f}",
+                    f"basin of duty {basins.duty[d]:.2f} from p0 = q0 = 0",
                     (reach.t[-1], thr),
                     fontsize=6,
                     ha="right",
