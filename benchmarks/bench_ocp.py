@@ -107,6 +107,7 @@ def run_case(case, quick=True, starts=1, time_budget=900.0):
                    iterations=m["iterations_total"], strategy=m["initialization"]["strategy"],
                    starts=m["starts"], starts_converged=m["starts_converged"], starts_agreeing=m["starts_agreeing"],
                    losses=[s["max_altitude_loss"] for s in m["initialization"]["starts"]],
+                   start_errors=[s["error"] for s in m["initialization"]["starts"] if s["error"]],
                    intervals=m["intervals"])  # fmt: skip
     except ocp.OcpSolverError as exc:
         row.update(converged=False, error=" ".join(str(exc).split())[:300])

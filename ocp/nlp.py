@@ -154,7 +154,10 @@ class OcpNlp:
             if j not in pb.working:
                 u_lb[j] = 0.0
         u_lb = np.minimum(u_lb, u_ub)
-        lbw, ubw = self.tr.bounds(x_lb, x_ub, u_lb, u_ub, [0.0], [np.inf])
+        # the epigraph variable is free: with a bound s >= 0, a zero-loss optimum (the vehicle need not sink)
+        # makes the bound and many altitude constraints active at once, a degenerate point on which the
+        # hard stage runs to its iteration cap; free, s is max_k (z_k - z_0), slightly negative there
+        lbw, ubw = self.tr.bounds(x_lb, x_ub, u_lb, u_ub, [-np.inf], [np.inf])
         gx = np.array(guess_x, float).copy()
         gx[:, 0] = x0
         iz = self.lay.position_ned.start + 2
