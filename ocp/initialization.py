@@ -1,20 +1,24 @@
 """Initialization strategies for the non-convex failure OCP (continuation with warm starts).
 
-``state``: continuation in the initial state (the probe's strategy):
+``lqr`` (the ``auto`` choice from a spinning state): one soft-penalty stage from the closed-loop rollout
+of the relaxed-hover LQR (:mod:`ocp.warmstart`), then the hard problem; rejected (SolverError, the caller
+falls back) when the rollout does not end in the relaxed hover.
+
+``state``: continuation in the initial state:
 ``x0(alpha)`` blends the relaxed hover (alpha = 1, trivially optimal with zero loss) and the given
 initial state (alpha = 0) (rates, rotor speeds, velocity linearly; attitude by quaternion slerp),
 alpha lowered along :data:`STATE_SCHEDULE`, each stage warm-started (primal and dual) from the last.
 A stage that fails is retried from the last converged one at half the step, down to ``min_step``.
 
 ``direct``: one soft-penalty stage from the open-loop rollout of ``x0`` under the relaxed-hover duty,
-then the hard problem. Works when the initial state already spins (a delayed failure: for minnie's
-paper Fig. 7 state at the third failure it converges in ~1400 iterations), not from the hover.
+then the hard problem. That rollout can end in the fast flat tumble of the one-rotor dynamics (hundreds
+of rad/s, far beyond what the grid resolves), so it is a fallback only.
 
 ``pulse`` (the ``auto`` choice from a non-spinning state): a spin-up duty profile found by the batched
 search of :mod:`ocp.pulse` (a pulse, a coast, full duty, then the relaxed-hover duty; its rollout ends at
-the relaxed-hover rates but falls 50-150 m with a tilted axis) is the first guess; soft stages with
-terminal weights :data:`PULSE_PENALTIES`, each warm-started from the last, then the hard problem
-(:func:`solve_pulse`). For minnie with the paper gyro sign this converges from the hover; with the
+the relaxed-hover rates but falls 50-150 m with a tilted axis), followed by the LQR where that ends in
+the relaxed hover, is the first guess; soft stages, then the hard problem (:func:`solve_pulse`). For
+minnie with the paper gyro sign this converges from the hover; with the
 physical sign the search finds no profile (see ``docs/ocp-from-hover.md``).
 
 ``homotopy`` (:mod:`ocp.spinup`, driven from :mod:`ocp`): the spin-up duty of the rates-only
