@@ -49,8 +49,10 @@ SPIN_FRACTION = 0.2
 PULSE_SAMPLES = 8000
 PULSE_SEED = 0
 PULSE_TRIES = 3
-NO_PULSE_MSG = ("pulse search: none of {n} spin-up duty profiles from this state reaches the relaxed-hover rates "
-                "(try --strategy homotopy with a longer --horizon; see docs/ocp-from-hover.md)")
+NO_PULSE_MSG = "none found: no spin-up duty profile among {n} from this state reaches the relaxed-hover rates"
+#: Appended to :data:`NO_PULSE_MSG` for the physical gyro sign (the reason, docs/ocp-from-hover.md).
+NO_PULSE_PHYSICAL = ("; every spin-up from rest must cross the rotor resonance, where no path into the basin of the "
+                     "relaxed-hover spin is known (relaxhover spinup-evidence, docs/ocp-from-hover.md)")
 
 __all__ = [
     "OcpSolverError",
@@ -91,6 +93,11 @@ class OcpSolverError(SolverError):
         self.result = result
 
 
+def _no_pulse_msg(problem) -> str:
+    msg = NO_PULSE_MSG.format(n=PULSE_SAMPLES)
+    return msg + (NO_PULSE_PHYSICAL if problem.plant.gyro_sign == "physical" else "")
+
+
 def _pulse_search(problem, n_starts, progress, cache) -> list:
     """The pulse candidates of ``problem`` (searched once, kept in ``cache``)."""
     if "candidates" not in cache:
@@ -105,7 +112,7 @@ def _pulse_start(nlp, index, n_starts, progress, cache):
     """Pulse start ``index``: tries candidates index, index + n_starts, ... (PULSE_TRIES of them)."""
     cands = _pulse_search(nlp.problem, n_starts, progress, cache)[index::n_starts][:PULSE_TRIES]
     if not cands:
-        raise SolverError(NO_PULSE_MSG.format(n=PULSE_SAMPLES))
+        raise SolverError(_no_pulse_msg(nlp.problem))
     errors, stages, last = [], [], None
     for k, cand in enumerate(cands):
         try:
@@ -291,7 +298,7 @@ def solve_triple_failure(
     pulse_cache: dict = {}
     # only pulse starts: search first, so that nothing found costs no NLP build (a compile)
     if all(s == "pulse" for s in order[: int(starts)]) and not _pulse_search(pb, n_pulse, progress, pulse_cache):
-        raise OcpSolverError(f"no start converged: {NO_PULSE_MSG.format(n=PULSE_SAMPLES)}")
+        raise OcpSolverError(f"no start converged: {_no_pulse_msg(pb)}")
     t0 = time.perf_counter()
     nlp = OcpNlp(pb, jit=jit)
     build_s = time.perf_counter() - t0
