@@ -245,6 +245,8 @@ def _markdown(cfg, veh, summary, figures) -> str:
         lines += [f"![{name}](figures/{name}.png)", "", f"*{cap}*", ""]
     lines += ["## Relaxed-hover equilibria (vehicle damping)", "", _equilibria_md(summary), "",
               "## Delay sweep", "", _delay_md(summary), ""]  # fmt: skip
+    if summary.get("from_hover_physical_md"):
+        lines += ["## From hover, physical gyro sign", "", summary["from_hover_physical_md"], ""]
     for section in EXTRA_SECTIONS:
         title, body = section(summary, cfg, veh)
         lines += [f"## {title}", "", body, ""]
@@ -293,6 +295,33 @@ def _html(md_text: str, pngs: dict) -> str:
             f"<style>{style}</style></head><body>{''.join(body)}</body></html>\n")  # fmt: skip
 
 
+def _from_hover_physical(cfg, veh, summary, pngs) -> str | None:
+    """Short plain result for the simultaneous failure from hover with the physical sign when no optimum was
+    found, with the spin-up evidence of :func:`analysis.spinup_family.evidence_section` (its figures are
+    added to ``pngs`` as ``spinup_*``). None when the case is not in the report or an optimum exists."""
+    import tempfile
+
+    if "physical" not in cfg.gyro_signs or summary["ocp"]["physical"]["0.00"]["converged"]:
+        return None
+    reason = summary["ocp"]["physical"]["0.00"].get("error") or "no start converged"
+    head = (f"**None found.** No optimal transition from hover into the relaxed hover was found with the physical "
+            f"gyro sign ({reason}).")  # fmt: skip
+    try:
+        from .spinup_family import evidence_section
+
+        with tempfile.TemporaryDirectory() as td:
+            md, figs, ev = evidence_section(td, vehicle=veh, gyro_sign="physical", damping=cfg.damping,
+                                            quick=cfg.quick, failed=tuple(cfg.failed_triple))  # fmt: skip
+            for f in figs:
+                f = Path(f)
+                pngs[f"spinup_{f.stem}"] = f.read_bytes()
+                md = md.replace(f"![{f.name}]({f.name})", f"\n![spinup_{f.stem}](figures/spinup_{f.stem}.png)\n")
+        summary["spinup_evidence"] = ev
+        return head + "\n\nThe evidence (steady-spin family, basins, reachable yaw rate):\n\n" + md
+    except Exception as exc:  # noqa: BLE001 - the evidence is supplementary; say why it is missing
+        return head + f"\n\n(The spin-up evidence could not be computed: {' '.join(str(exc).split())[:200]}.)"
+
+
 def publish(out: Path, cfg, veh, plan, summary, t0):
     """Render everything in memory, then write each file atomically (results, figures, md, html, json)."""
     import ocp
@@ -326,11 +355,13 @@ def publish(out: Path, cfg, veh, plan, summary, t0):
             fig = plot_fig7(res)
             fig.suptitle(f"passive controller, {sc}, {g} gyro sign")
             pngs[f"passive_{sc}_{g}"] = _png(fig)
+    main_figures = list(pngs)
+    summary["from_hover_physical_md"] = _from_hover_physical(cfg, veh, summary, pngs)
     for name, data in pngs.items():
         files[f"figures/{name}.png"] = data
     summary["timing"]["total_wall_s"] = time.perf_counter() - t0
     summary["figures"] = [f"figures/{n}.png" for n in pngs]
-    md = _markdown(cfg, veh, summary, list(pngs))
+    md = _markdown(cfg, veh, summary, main_figures)
     files["report.md"] = md.encode()
     files["report.html"] = _html(md, pngs).encode()
     files["summary.json"] = (json.dumps(to_jsonable(summary), indent=2) + "\n").encode()
