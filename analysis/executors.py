@@ -98,8 +98,11 @@ class ProcessExecutor:
     def __enter__(self):  # noqa: D105 - context manager protocol
         return self
 
-    def __exit__(self, *exc):  # noqa: D105 - closes the executor
-        self.close()
+    def __exit__(self, exc_type, *exc):  # noqa: D105 - closes the executor; stops the workers on an error
+        if exc_type is None:
+            self.close()
+        else:
+            self.terminate()
 
     def _new_pool(self):
         return ProcessPoolExecutor(max_workers=self.workers, mp_context=get_context("spawn"))

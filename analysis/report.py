@@ -30,9 +30,7 @@ import math
 import os
 import sys
 import time
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import asdict, dataclass, field
-from multiprocessing import get_context
 from pathlib import Path
 
 import numpy as np
@@ -65,6 +63,12 @@ class ReportConfig:
         Coarser sweeps, shorter runs and the OCP's ``quick`` settings (CI-sized).
     workers : int or None
         Worker processes (None: the CPU count; 1: run in this process).
+    scheduler : str or None
+        Address of a Dask scheduler (``tcp://HOST:8786``): the tasks and the survivability sweeps run on
+        that cluster (:mod:`analysis.executors`; the task results go through ``out/.cache``, so the
+        workers need the report folder on a shared file system).
+    survival : bool
+        Include the survivability section (:func:`analysis.report_survival.survival_section`).
     quiet : bool
         No progress lines.
     gyro_signs : tuple of str
@@ -84,6 +88,8 @@ class ReportConfig:
     out: str = "relaxhover-report"
     quick: bool = False
     workers: int | None = None
+    scheduler: str | None = None
+    survival: bool = True
     quiet: bool = False
     gyro_signs: tuple = ("physical", "paper")
     damping: float = GAMMA_REPORT
@@ -216,7 +222,7 @@ class _Progress:
             print(f"[{time.perf_counter() - self.t0:7.1f} s] {msg}", file=sys.stderr, flush=True)
 
 
-def _execute(plan: _Plan, cfg: ReportConfig, vehicle, cache_dir: Path, progress: _Progress):
+def _execute(plan: _Plan, cfg: ReportConfig, vehicle, cache_dir: Path, progress: _Progress, executor=None):
     """Run every task (cached ones are skipped), dependencies first; raise ReportError on failure."""
     vd = vehicle.to_dict()
     todo = {}
@@ -249,7 +255,7 @@ def _execute(plan: _Plan, cfg: ReportConfig, vehicle, cache_dir: Path, progress:
         done_count[t.stage] += 1
         progress(f"{t.stage}: {done_count[t.stage]}/{len(by_stage[t.stage])} {t.name} ({seconds:.1f} s)")
 
-    if workers == 1:
+    if workers == 1 and cfg.scheduler is None:
         while todo:
             t = min((t for t in todo.values() if ready(t)), key=priority)
             t0 = time.perf_counter()
@@ -259,29 +265,20 @@ def _execute(plan: _Plan, cfg: ReportConfig, vehicle, cache_dir: Path, progress:
                 raise ReportError(f"task {t.name} failed: {type(exc).__name__}: {_one_line(exc)}") from exc
             finished(t, time.perf_counter() - t0)
         return
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"))
     running: dict = {}
-    try:
-        while todo:
-            for t in sorted((t for t in todo.values() if ready(t) and t.name not in running.values()),
-                            key=priority):  # fmt: skip
-                fut = pool.submit(_timed_task, t.spec, vd, vehicle.source, str(cache_dir))
-                running[fut] = t.name
-            done, _ = wait(list(running), return_when=FIRST_COMPLETED)
-            for fut in done:
-                t = plan.tasks[running.pop(fut)]
-                try:
-                    _, seconds = fut.result()
-                except Exception as exc:  # noqa: BLE001 - reported as one line
-                    raise ReportError(f"task {t.name} failed: {type(exc).__name__}: {_one_line(exc)}") from exc
-                finished(t, seconds)
-    except BaseException:
-        procs = list((getattr(pool, "_processes", None) or {}).values())
-        pool.shutdown(wait=False, cancel_futures=True)
-        for p in procs:
-            p.terminate()
-        raise
-    pool.shutdown(wait=True)
+    while todo:
+        for t in sorted((t for t in todo.values() if ready(t) and t.name not in running.values()),
+                        key=priority):  # fmt: skip
+            fut = executor.submit(_timed_task, t.spec, vd, vehicle.source, str(cache_dir))
+            running[fut] = t.name
+        done, _ = executor.wait_first(list(running))
+        for fut in done:
+            t = plan.tasks[running.pop(fut)]
+            try:
+                _, seconds = fut.result()
+            except Exception as exc:  # noqa: BLE001 - reported as one line
+                raise ReportError(f"task {t.name} failed: {type(exc).__name__}: {_one_line(exc)}") from exc
+            finished(t, seconds)
 
 
 def _timed_task(spec, vd, source, cache_dir):
@@ -505,9 +502,20 @@ def run_report(cfg: ReportConfig) -> dict:
     progress = _Progress(cfg.quiet)
     t0 = time.perf_counter()
     plan = build_plan(cfg, veh)
-    _execute(plan, cfg, veh, cache_dir, progress)
-    progress("computing metrics from the result files")
-    summary = compute_summary(cfg, veh, plan)
+    from .executors import make_executor
+
+    with make_executor(cfg.workers, cfg.scheduler) as executor:
+        _execute(plan, cfg, veh, cache_dir, progress, executor)
+        progress("computing metrics from the result files")
+        summary = compute_summary(cfg, veh, plan)
+        survival = None
+        if cfg.survival:
+            from .report_survival import survival_section
+
+            t_surv = time.perf_counter()
+            progress("survivability: delay x damping maps and a Monte Carlo at the Fig. 7 point")
+            survival = survival_section(out, vehicle=veh, quick=cfg.quick, executor=executor, progress=progress)
+            survival_s = time.perf_counter() - t_surv
     stage_times: dict = {}
     for t in plan.tasks.values():
         st = stage_times.setdefault(t.stage, {"tasks": 0, "computed": 0, "task_seconds": 0.0})
@@ -518,12 +526,16 @@ def run_report(cfg: ReportConfig) -> dict:
     summary["options"].pop("out")
     summary["options"].pop("quiet")
     summary["options"].pop("workers")
+    summary["options"].pop("scheduler")
     summary["vehicle"] = veh.to_dict()
     summary["versions"] = versions()
     summary["timing"] = {"stages": stage_times, "total_wall_s": None, "workers": cfg.workers or os.cpu_count()}
+    if survival is not None:
+        summary["survivability"] = survival.summary
+        summary["timing"]["stages"]["survival"] = {"tasks": 1, "computed": 1, "task_seconds": survival_s}
     summary["files"] = {t.name: f"results/{t.name}.npz" for t in plan.tasks.values()}
     summary["cache_keys"] = {t.name: t.key for t in plan.tasks.values()}
     progress("writing report files")
-    publish(out, cfg, veh, plan, summary, t0)
+    publish(out, cfg, veh, plan, summary, t0, extra=survival)
     progress(f"report written to {out}/ (report.md, report.html, summary.json)")
     return summary

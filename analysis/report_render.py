@@ -250,6 +250,8 @@ def _markdown(cfg, veh, summary, figures) -> str:
     for section in EXTRA_SECTIONS:
         title, body = section(summary, cfg, veh)
         lines += [f"## {title}", "", body, ""]
+    for body in summary.get("extra_sections_md", []):
+        lines += [body.strip(), ""]
     lines += ["## Optimal benchmark (IPOPT)", ""]
     for g, runs in summary["ocp"].items():
         for d, o in runs.items():
@@ -273,7 +275,8 @@ def _html(md_text: str, pngs: dict) -> str:
     for block in md_text.split("\n\n"):
         b = block.strip()
         if b.startswith("!["):
-            name = b[2 : b.index("]")]
+            # the figure is looked up by its file name (alt texts may differ from it)
+            name = Path(b[b.index("](") + 2 : b.index(")", b.index("]("))]).stem
             data = base64.b64encode(pngs[name]).decode()
             body.append(f'<figure><img alt="{name}" title="figures/{name}.png" src="data:image/png;base64,{data}" '
                         f'style="max-width:100%"><figcaption><a href="figures/{name}.png">figures/{name}.png</a>'
@@ -322,8 +325,13 @@ def _from_hover_physical(cfg, veh, summary, pngs) -> str | None:
         return head + f"\n\n(The spin-up evidence could not be computed: {' '.join(str(exc).split())[:200]}.)"
 
 
-def publish(out: Path, cfg, veh, plan, summary, t0):
-    """Render everything in memory, then write each file atomically (results, figures, md, html, json)."""
+def publish(out: Path, cfg, veh, plan, summary, t0, extra=None):
+    """Render everything in memory, then write each file atomically (results, figures, md, html, json).
+
+    ``extra``: an optional section with ``markdown`` (its own ``##`` heading, figure links
+    ``figures/NAME.png``) and ``figures`` (paths of PNGs already written under ``out/figures``), e.g. the
+    survivability section of :func:`analysis.report_survival.survival_section`.
+    """
     import ocp
     from relaxhover.io import atomic_write_bytes, meta_path, to_jsonable
     from relaxhover.plotting import plot_fig7
@@ -357,6 +365,11 @@ def publish(out: Path, cfg, veh, plan, summary, t0):
             pngs[f"passive_{sc}_{g}"] = _png(fig)
     main_figures = list(pngs)
     summary["from_hover_physical_md"] = _from_hover_physical(cfg, veh, summary, pngs)
+    if extra is not None:
+        for f in extra.figures:
+            f = Path(out) / f if not Path(f).is_absolute() else Path(f)
+            pngs[f.stem] = f.read_bytes()
+        summary["extra_sections_md"] = [extra.markdown]
     for name, data in pngs.items():
         files[f"figures/{name}.png"] = data
     summary["timing"]["total_wall_s"] = time.perf_counter() - t0

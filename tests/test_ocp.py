@@ -345,10 +345,12 @@ def test_lqr_rollout_is_dynamically_consistent_and_reaches_the_relaxed_hover():
         np.testing.assert_array_equal(u[1:], 0.0)
 
 
-# the spinning states of the report where the LQR rollout is a guess that ends in the relaxed hover (docs/ocp.md)
-SPINNING = [("physical", "delay", d) for d in (1.5, 2.0)] + [("paper", "delay", d) for d in (0.5, 1.0, 1.5, 2.0)]
-SPINNING += [("physical", "double", g) for g in (1e-3, 0.0019)]
-SPINNING += [("paper", "double", g) for g in (1e-3, 0.0019, 0.003)]
+# spinning states of the report where the LQR rollout is a guess that ends in the relaxed hover: one per kind
+# and sign (about 20-30 s each on 2 cores); `python benchmarks/bench_ocp.py table` solves all of them
+# (every third-failure delay of the report, the (2, 4) relaxed hover at three dampings, both signs) and
+# docs/ocp.md lists the results
+SPINNING = [("physical", "delay", 2.0), ("paper", "delay", 0.5)]
+SPINNING += [("physical", "double", 0.0019), ("paper", "double", 1e-3)]
 
 
 def _spinning_x0(gyro, kind, value):
@@ -376,27 +378,12 @@ def test_spinning_state_converges_from_scratch_and_validates(gyro, kind, value):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("kind,value", [("delay", 0.5), ("delay", 1.0), ("double", 0.003)])
-def test_slow_spin_physical_sign_answers_in_one_line(kind, value):
-    """Physical sign, slow initial spins (third failure 0.5 or 1 s after the double failure, yaw rate -12 / -16
-    rad/s; the (2, 4) relaxed hover at Gamma = 0.003, 13 rad/s), where the LQR does not recover: the solve either
-    returns a validated optimum or raises OcpSolverError with a one-line reason. It never asserts the failure,
-    so finding an optimum here cannot break the suite."""
-    from ocp import OcpSolverError, solve_triple_failure
-
-    damping, x0 = _spinning_x0("physical", kind, value)
-    try:
-        res = solve_triple_failure("minnie", failed=(2, 3, 4), damping=damping, x0=x0, quick=True)
-    except OcpSolverError as exc:
-        assert "\n" not in str(exc) and str(exc)
-    else:
-        assert res.meta["passed"]
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("gyro", ["physical", "paper"])
+@pytest.mark.parametrize("gyro", ["physical"])
 def test_second_vehicle_converges_from_its_double_failure_hover(gyro):
-    """minnie-heavy (mass and inertia +20 %, nothing tuned on it): the quick OCP from its (2, 4) relaxed hover."""
+    """minnie-heavy (mass and inertia +20 %, nothing tuned on it): the quick OCP from its (2, 4) relaxed hover.
+
+    The paper sign (a zero-loss optimum reached by the state continuation, ~3 min) is in
+    ``benchmarks/bench_ocp.py table``."""
     from ocp import solve_triple_failure
     from relaxhover.equilibrium import solve_equilibrium
 

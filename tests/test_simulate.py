@@ -524,8 +524,6 @@ def test_simulate_accepts_a_controller_object(minnie):
     assert r.meta["options"]["controller"] == "OpenLoop" and r.meta["diag_names"] == DIAG
     # the trim duty holds the hover: no motion beyond rounding (0.2 s, open loop, 1e-9 m)
     assert np.max(np.abs(r.position_ned)) < 1e-9
-    with pytest.raises(InputError, match="controller"):
-        simulate(minnie, "hover", duration=0.2, controller="lqr")
 
 
 def test_simulate_lqr_by_name_equals_the_scheduled_controller_object():
