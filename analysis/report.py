@@ -1,4 +1,4 @@
-"""``relaxhover report``: how good is the passive controller compared with the best possible response?
+"""``relaxhover report``: compare the passive controller with the best possible (optimal) response.
 
 Stages (each a set of independent tasks of :mod:`analysis.report_tasks`, run in worker processes):
 
@@ -101,11 +101,25 @@ class ReportConfig:
     ocp_starts: int = 1
 
     def resolved_delays(self) -> tuple:
+        """Return the delays between the two failures of the delayed-failure scenario, s.
+
+        Returns
+        -------
+        tuple of float
+            ``delays`` if given, otherwise the default grid (a short one with ``quick``).
+        """
         if self.delays is not None:
             return tuple(float(d) for d in self.delays)
         return (0.0, 1.0) if self.quick else (0.0, 0.25, 0.5, 1.0, 1.5, 2.0)
 
     def resolved_gammas(self) -> tuple:
+        """Return the rotational damping values Gamma of the gamma stage, N m s/rad.
+
+        Returns
+        -------
+        tuple of float
+            ``gammas`` if given, otherwise a geometric grid from 3e-4 to 6e-3 (8 points with ``quick``, else 25).
+        """
         if self.gammas is not None:
             return tuple(float(g) for g in self.gammas)
         n = 8 if self.quick else 25
@@ -114,7 +128,9 @@ class ReportConfig:
     @property
     def ocp_time_budget_s(self) -> float:
         """Wall-time safety net per OCP, s: reaching it reports the OCP as not converged (with that reason).
-        Every IPOPT stage is capped by iterations, so the report's numbers do not depend on the machine load."""
+
+        Every IPOPT stage is capped by iterations, so the report's numbers do not depend on the machine load.
+        """
         return 900.0 if self.quick else 1800.0
 
     @property
@@ -123,6 +139,19 @@ class ReportConfig:
         return 3.0 if self.quick else 6.0
 
     def validate(self, n_rotors: int):
+        """Check the configuration against a vehicle with ``n_rotors`` rotors.
+
+        Parameters
+        ----------
+        n_rotors : int
+            Rotor count of the vehicle the report runs on.
+
+        Raises
+        ------
+        InputError
+            If a gyro sign, the OCP start count, the worker count, the damping (N m s/rad), a failed motor
+            (1-based) or the delays (s, must include 0) are invalid.
+        """
         for s in self.gyro_signs:
             if s not in ("physical", "paper"):
                 raise InputError(f"gyro sign {s!r}: choose physical or paper")
@@ -304,8 +333,12 @@ def altitude_loss_after(t, z, t_fail) -> float:
 
 
 def settle_time(t, omega, vz, t_fail, spin_eq, rel_tol=0.1, vz_tol=0.5):
-    """Time after ``t_fail`` from which ``||Omega| - spin_eq| <= rel_tol spin_eq`` and ``|vz| <= vz_tol``
-    hold until the end of the run (s), or None if they do not hold at the end."""
+    """Return the settling time after ``t_fail``, s.
+
+    The settling time is the first time after ``t_fail`` from which ``||Omega| - spin_eq| <= rel_tol spin_eq``
+    (body rates in rad/s) and ``|vz| <= vz_tol`` (NED vertical velocity, m/s) hold until the end of the run;
+    None if they do not hold at the end (or ``spin_eq`` is None or not finite).
+    """
     if spin_eq is None or not np.isfinite(spin_eq):
         return None
     spin = np.linalg.norm(omega, axis=1)

@@ -132,7 +132,7 @@ def _fmt(v, nd=2):
 
 
 def metrics_table_md(summary) -> str:
-    """The per-scenario metrics table (Markdown)."""
+    """Render the per-scenario metrics table as Markdown."""
     rows = [
         "| scenario | gyro sign | passive loss [m] | optimal loss [m] | ratio | passive | settle passive [s] | "
         "settle optimal [s] | peak p,q,r passive [deg/s] | > 2000 deg/s |",
@@ -270,7 +270,7 @@ def _markdown(cfg, veh, summary, figures) -> str:
 
 
 def _html(md_text: str, pngs: dict) -> str:
-    """A self-contained HTML page: the Markdown as preformatted sections, figures embedded (base64)."""
+    """Render a self-contained HTML page: the Markdown as preformatted sections, figures embedded (base64)."""
     body = []
     for block in md_text.split("\n\n"):
         b = block.strip()
@@ -299,9 +299,12 @@ def _html(md_text: str, pngs: dict) -> str:
 
 
 def _from_hover_physical(cfg, veh, summary, pngs) -> str | None:
-    """Short plain result for the simultaneous failure from hover with the physical sign when no optimum was
-    found, with the spin-up evidence of :func:`analysis.spinup_family.evidence_section` (its figures are
-    added to ``pngs`` as ``spinup_*``). None when the case is not in the report or an optimum exists."""
+    """Render the simultaneous-failure-from-hover result (physical sign) when no optimum was found.
+
+    A short plain result for the simultaneous failure from hover with the physical sign, with the spin-up
+    evidence of :func:`analysis.spinup_family.evidence_section` (its figures are added to ``pngs`` as
+    ``spinup_*``). None when the case is not in the report or an optimum exists.
+    """
     import tempfile
 
     if "physical" not in cfg.gyro_signs or summary["ocp"]["physical"]["0.00"]["converged"]:

@@ -50,6 +50,7 @@ def task_key(spec: dict, vehicle_dict: dict) -> str:
 
 
 def cache_file(cache_dir, key: str) -> Path:
+    """Return the path of the cached result (``<key>.npz``) of a task in ``cache_dir``."""
     return Path(cache_dir) / f"{key}.npz"
 
 
@@ -149,8 +150,11 @@ def _ocp(veh, args, path, cache_dir):
 
 
 def _lqr(veh, args, path, cache_dir):
-    """The failure-aware relaxed-hover LQR (:mod:`relaxhover.control.lqr`) takes over when the last rotor
-    fails, from the same state as the OCP (the passive run's state at that time, or the hover trim)."""
+    """Run the closed loop in which the failure-aware relaxed-hover LQR takes over at the last failure.
+
+    The LQR of :mod:`relaxhover.control.lqr` takes over when the last rotor fails, from the same state as
+    the OCP (the passive run's state at that time, or the hover trim); the result is written to ``path``.
+    """
     from relaxhover.control import LqrController
     from relaxhover.plant import Plant
     from relaxhover.simulate import SimulationResult, run_closed_loop
@@ -167,8 +171,11 @@ def _lqr(veh, args, path, cache_dir):
 
 
 def _terminal_progress(name):
-    """One updating stderr line per IPOPT iteration (stage, iteration, objective, infeasibility) on a terminal;
-    None (no output) otherwise."""
+    """Return an IPOPT progress callback that updates one stderr line on a terminal.
+
+    The line shows stage, iteration, objective and infeasibility per IPOPT iteration; None (no output) when
+    stderr is not a terminal.
+    """
     import sys
 
     if not sys.stderr.isatty():

@@ -140,6 +140,7 @@ class SpinupBasin:
 
     @classmethod
     def from_npz(cls, path) -> SpinupBasin:
+        """Load a basin written by ``to_npz`` (npz + meta.json) from ``path``."""
         a, meta = load_npz(path)
         return cls(a["r0"], a["pq"], a["phase"], a["spun_up"].astype(bool), a["final_omega"], meta)
 

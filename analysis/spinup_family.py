@@ -189,11 +189,12 @@ class SpinFamily:
         return self.eig.real.max(axis=1) < 0
 
     def at_duty(self, duty: float) -> np.ndarray:
-        """The stable member ``(p, q, r, w)`` with steady duty ``duty`` on the stable branch through the target.
+        """Return the stable member ``(p, q, r, w)`` with steady duty ``duty`` on the stable branch through the target.
 
         Interpolated between stored members, then corrected by Newton's method on the body rates at the
         exact steady rotor speed of ``duty`` (``max |Omega_dot| < FAMILY_TOL``). Raises InputError if
-        ``duty`` is outside that branch, SolverError if the correction fails."""
+        ``duty`` is outside that branch, SolverError if the correction fails.
+        """
         lo, hi = self.stable_branch()
         d, xs = self.duty[lo : hi + 1], self.x[lo : hi + 1]
         order = np.argsort(d)
@@ -212,7 +213,7 @@ class SpinFamily:
         raise SolverError(f"the family member at duty {duty} did not converge (Newton on the body rates)")
 
     def subsystem(self) -> RateSubsystem:
-        """The :class:`RateSubsystem` of this family (vehicle by name if not attached)."""
+        """Return the :class:`RateSubsystem` of this family (vehicle by name if not attached)."""
         m = self.meta
         return rate_subsystem(self.vehicle if self.vehicle is not None else m["vehicle"], m["failed"],
                               m["gyro_sign"], m["damping"])  # fmt: skip
@@ -221,7 +222,8 @@ class SpinFamily:
         """``(x, duty)`` where the stable branch through the relaxed hover loses stability (None if never).
 
         Linear interpolation of the largest eigenvalue real part between the last stable and the first
-        unstable member below the relaxed hover along the curve."""
+        unstable member below the relaxed hover along the curve.
+        """
         lo, _ = self.stable_branch()
         if lo == 0:
             return None
@@ -800,7 +802,8 @@ def plot_reachable(reach: ReachableYaw, basins: SpinBasins | None = None, family
     """Most negative yaw rate found from rest against time.
 
     Dashed: the largest ``r0`` from which each basin of ``basins`` is entered with ``p0 = q0 = 0`` (the basin
-    needs small p, q there, which the unbounded curve does not have); dotted: the relaxed hover's r."""
+    needs small p, q there, which the unbounded curve does not have); dotted: the relaxed hover's r.
+    """
     ax = _ax(ax)
     ax.plot(reach.t, reach.r_min, "C0-", label="any p, q")
     ax.plot(reach.t, reach.r_min_bounded, "C1-", label=f"|p|, |q| <= {reach.meta['pq_bound']:g} rad/s")

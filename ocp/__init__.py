@@ -99,7 +99,7 @@ def _no_pulse_msg(problem) -> str:
 
 
 def _pulse_search(problem, n_starts, progress, cache) -> list:
-    """The pulse candidates of ``problem`` (searched once, kept in ``cache``)."""
+    """Return the pulse candidates of ``problem`` (searched once, kept in ``cache``)."""
     if "candidates" not in cache:
         from .pulse import pulse_candidates
 
@@ -130,8 +130,10 @@ def _pulse_start(nlp, index, n_starts, progress, cache):
 
 
 def _homotopy_start(nlp, progress):
-    """Spin-up duty by the gyro-factor homotopy of the rates-only subsystem (:mod:`ocp.spinup`), then the
-    soft and hard stages of :func:`solve_pulse` from it."""
+    """Solve from a spin-up duty found by the gyro-factor homotopy of the rates-only subsystem.
+
+    The homotopy is :mod:`ocp.spinup`; from its duty run the soft and hard stages of :func:`solve_pulse` from it.
+    """
     from .spinup import gyro_homotopy
 
     stages: list = []

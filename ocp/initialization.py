@@ -295,9 +295,12 @@ def continue_state(nlp: OcpNlp, schedule=STATE_SCHEDULE,
 
 
 def _soft_then_hard(nlp: OcpNlp, gx, gu, penalties, max_iters, *, name, label, ipopt, progress):
-    """Soft stages with terminal weights ``penalties`` (at most ``max_iters`` iterations each; each stage
-    after the first warm-started from the last), then the hard problem. Raises SolverError (``.last``,
-    ``.stages``) at the first failed stage."""
+    """Solve soft stages with terminal weights ``penalties``, then the hard problem.
+
+    Each soft stage runs at most ``max_iters`` iterations; each stage after the first is warm-started from
+    the last. Raises SolverError (``.last``,
+    ``.stages``) at the first failed stage.
+    """
     stages: list = []
     lam = None
     for pen, n_it in zip(penalties, max_iters, strict=True):
@@ -331,7 +334,8 @@ def solve_lqr(nlp: OcpNlp, ipopt=None, progress=None, penalty=10.0, controller=N
     """Soft stage from the closed-loop LQR rollout of ``x0`` (:mod:`ocp.warmstart`), then the hard problem.
 
     Raises SolverError (no result) when the rollout does not end in the relaxed hover (the acceptance rule
-    of :func:`ocp.warmstart.lqr_guess`), so that the caller falls back to another strategy."""
+    of :func:`ocp.warmstart.lqr_guess`), so that the caller falls back to another strategy.
+    """
     from .warmstart import lqr_guess
 
     gx, gu, info = lqr_guess(nlp, controller)
@@ -349,12 +353,15 @@ PULSE_PENALTIES = (10.0, 100.0)
 
 
 def solve_pulse(nlp: OcpNlp, candidate, ipopt=None, progress=None, label="[pulse]"):
-    """From a spin-up profile of :func:`ocp.pulse.pulse_candidates`: the first guess is the profile up to a
+    """Solve the OCP from a spin-up profile of :func:`ocp.pulse.pulse_candidates`.
+
+    The first guess is the profile up to a
     switch instant and the closed-loop LQR after it (:func:`ocp.warmstart.pulse_then_lqr`), then one soft
     stage and the hard problem. If no switch instant ends in the relaxed hover: the profile's open-loop
     rollout, soft stages with terminal weights :data:`PULSE_PENALTIES` (each warm-started from the last; they
     walk the typically 50-150 m fall of the rollout down to a few metres with the terminal conditions met),
-    then the hard problem."""
+    then the hard problem.
+    """
     from .pulse import sample_on_grid
     from .warmstart import pulse_then_lqr
 
@@ -378,8 +385,11 @@ def solve_pulse(nlp: OcpNlp, candidate, ipopt=None, progress=None, label="[pulse
 
 
 def regrid(t_old, x_old, u_old, t_new):
-    """Guess on a new grid from a solution on another: states linearly interpolated (quaternion
-    renormalised), controls sampled zero-order hold at the new interval midpoints."""
+    """Build a guess on the grid ``t_new`` (s) from a solution on the grid ``t_old`` (s).
+
+    States are linearly interpolated (quaternion renormalised), controls sampled zero-order hold at the new
+    interval midpoints.
+    """
     x = np.vstack([np.interp(t_new, t_old, row) for row in x_old])
     lay_q = slice(6, 10)
     x[lay_q] /= np.linalg.norm(x[lay_q], axis=0, keepdims=True)
@@ -392,7 +402,8 @@ def refine(nlp_fine: OcpNlp, t_old, x_old, u_old, ipopt=None, progress=None, sta
     """Solve the (final, hard) problem of ``nlp_fine`` from a solution on another grid.
 
     ``soft_first`` (a terminal weight): first a soft stage from the regridded guess (which is not
-    dynamically consistent on the new grid), then the hard stage from its result."""
+    dynamically consistent on the new grid), then the hard stage from its result.
+    """
     gx, gu = regrid(t_old, x_old, u_old, nlp_fine.t)
     if soft_first is not None:
         so = dict(STAGE_IPOPT, **(ipopt or {}))

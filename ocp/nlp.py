@@ -79,6 +79,7 @@ class OcpNlp:
     # ------------------------------------------------------------------ helpers
     @property
     def t(self) -> np.ndarray:
+        """Grid times ``(N+1,)``, s."""
         return np.linspace(0.0, self.problem.horizon, self.N + 1)
 
     def rollout(self, u: np.ndarray, x0=None) -> np.ndarray:
@@ -177,5 +178,6 @@ class OcpNlp:
                              progress=progress, label=label)
 
     def max_altitude_loss(self, x) -> float:
+        """Return the largest ``z(t) - z(0)`` of the states ``x (nx, N+1)``, m (NED z is down)."""
         iz = self.lay.position_ned.start + 2
         return float(np.max(x[iz] - x[iz, 0]))

@@ -126,10 +126,12 @@ class TripleFailureProblem:
 
     @property
     def vehicle(self) -> Vehicle:
+        """Vehicle of the plant."""
         return self.plant.vehicle
 
     @property
     def h(self) -> float:
+        """Interval length (horizon / intervals), s."""
         return self.horizon / self.intervals
 
     def full_duty(self, u_working):
@@ -141,6 +143,7 @@ class TripleFailureProblem:
 
     @property
     def n_terminal(self) -> int:
+        """Length of the terminal residual: body rates (3), working rotor speeds, spin-axis error (3), vz."""
         return 3 + len(self.working) + 3 + 1
 
     def terminal_residual(self, x, scaled=True):
@@ -162,12 +165,21 @@ class TripleFailureProblem:
         return r
 
     def tolerance_vector(self) -> np.ndarray:
+        """Return the accepted |residual| per terminal condition, in the order of :meth:`terminal_residual`.
+
+        Body rates in rad/s, working rotor speeds in rad/s, NED spin-axis error (unitless), vertical velocity
+        in m/s.
+        """
         t = self.tolerances
         return np.array(
             [t.omega] * 3 + [t.rotor_speed] * len(self.working) + [t.axis] * 3 + [t.vertical_velocity]
         )
 
     def penalty_scale(self) -> np.ndarray:
+        """Return the natural scale per terminal condition of the soft (penalty) form.
+
+        Same order and units as :meth:`tolerance_vector`.
+        """
         s = _PENALTY_SCALE
         return np.array(
             [s["omega"]] * 3 + [s["rotor_speed"]] * len(self.working) + [s["axis"]] * 3 + [s["vertical_velocity"]]

@@ -34,8 +34,11 @@ __all__ = ["PulseCandidate", "pulse_candidates", "sample_on_grid"]
 
 
 class PulseCandidate(dict):
-    """One spin-up profile: ``duty`` ((n_working, N) on the OCP grid), ``dt`` (interval length, s),
-    ``rate_error`` (rad/s, |Omega(T) - Omega_eq|), ``family``, ``params``."""
+    """One spin-up profile of the working rotors.
+
+    Keys: ``duty`` ((n_working, N) on the OCP grid), ``dt`` (interval length, s), ``rate_error`` (rad/s,
+    |Omega(T) - Omega_eq|), ``family``, ``params``.
+    """
 
 
 def _draw(rng, n_steps, dt, n_work, eq_duty, n_segments):

@@ -43,6 +43,7 @@ class OcpResult:
 
     @property
     def layout(self) -> StateLayout:
+        """State layout of the plant (rotor count from the state width)."""
         return StateLayout(self.state.shape[1] - 13)
 
     @property
@@ -53,10 +54,11 @@ class OcpResult:
 
     @property
     def converged(self) -> bool:
+        """Whether the solve succeeded (``meta["success"]``: IPOPT reported success)."""
         return bool(self.meta.get("success", False))
 
     def arrays(self) -> dict:
-        """The npz arrays (``ARRAY_KEYS`` plus ``state`` and, if present, ``resim_state``)."""
+        """Return the npz arrays (``ARRAY_KEYS`` plus ``state`` and, if present, ``resim_state``)."""
         lay = self.layout
         x = self.state
         m = dcm_from_quat_np(x[:, lay.quaternion_bg])

@@ -129,7 +129,8 @@ class RateSpinup:
         """One stage: fit the tail to ``target`` (Omega and working rotor speeds) at gyro factor ``sigma``.
 
         Returns a dict with ``success`` (IPOPT converged), ``status``, ``iterations``, ``wall_s``, ``xr``,
-        ``u`` and ``lam`` (for the next warm start)."""
+        ``u`` and ``lam`` (for the next warm start).
+        """
         tr, N, nr = self.tr, self.N, 4 + self.n
         xr = np.array(xr, float)
         xr[-1] = sigma
@@ -164,7 +165,7 @@ def _target(eq, working) -> np.ndarray:
 
 
 def _truncated(problem: TripleFailureProblem, n: int) -> TripleFailureProblem:
-    """The first ``n`` intervals of ``problem`` (same step ``h``) as a problem of its own."""
+    """Return the first ``n`` intervals of ``problem`` (same step ``h``) as a problem of its own."""
     if n == problem.intervals:
         return problem
     return dataclasses.replace(problem, horizon=n * problem.h, intervals=int(n))

@@ -330,7 +330,7 @@ class Transcription:
 
     # ------------------------------------------------------------------ solving
     def solver(self, ipopt_options: dict | None = None):
-        """The IPOPT nlpsol (cached per option set); every instance carries the iteration monitor."""
+        """Return the IPOPT nlpsol (cached per option set); every instance carries the iteration monitor."""
         opts = {
             "ipopt.linear_solver": "mumps",
             "ipopt.print_level": 0,

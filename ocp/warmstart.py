@@ -34,7 +34,7 @@ SWITCH_SPIN_FRACTION = 0.5
 
 
 def lqr_controller(nlp: OcpNlp):
-    """The relaxed-hover LQR of the problem's failure set, gyro sign and damping."""
+    """Build the relaxed-hover LQR of the problem's failure set, gyro sign and damping."""
     from relaxhover.control import LqrController
 
     pb = nlp.problem

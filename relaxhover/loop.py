@@ -368,9 +368,12 @@ class ChunkRunner:
         return ca.Function(f"loop_chunk{k}", syms, outs, names_in, names_out)
 
     def _block_chunk_fn(self, k: int) -> ca.Function:
-        """``k`` steps from ``ceil(k / JIT_BLOCK)`` compiled blocks; the state after exactly ``k`` steps is
+        """Build a Function of ``k`` steps from ``ceil(k / JIT_BLOCK)`` compiled blocks.
+
+        The state after exactly ``k`` steps is
         taken from the state history (the steps of the last block beyond ``k`` run on repeated inputs and are
-        discarded)."""
+        discarded).
+        """
         st, na, blk = self.step, self.n_accum, self.block
         nb = -(-k // JIT_BLOCK)
         pad = nb * JIT_BLOCK - k

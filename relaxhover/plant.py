@@ -84,14 +84,17 @@ class StateLayout:
 
     @property
     def rotor_speed(self) -> slice:
+        """Slice of the rotor speeds in the state, rad/s (one per rotor)."""
         return slice(13, 13 + self.n_rotors)
 
     @property
     def nx(self) -> int:
+        """State dimension: 13 rigid-body states plus one speed per rotor."""
         return 13 + self.n_rotors
 
     @property
     def names(self) -> list[str]:
+        """State names in order: FRD body velocity, FRD body rates, quaternion, NED position, rotor speeds."""
         return (
             ["u_b", "v_b", "w_b", "p", "q", "r", "q0", "q1", "q2", "q3", "x_ned", "y_ned", "z_ned"]
             + [f"w_rotor{i + 1}" for i in range(self.n_rotors)]
@@ -188,7 +191,8 @@ def rotational_dynamics(vehicle: Vehicle, omega, w, u, gyro_sign: str = "physica
 def steady_duty(vehicle: Vehicle, w):
     """Duty cycle that holds rotor speed ``w`` (rad/s) constant (Eq. 7 with w_dot = 0).
 
-    ``w``: numbers (array, rotors along the first axis; returns an ndarray) or an (n,) CasADi expression."""
+    ``w``: numbers (array, rotors along the first axis; returns an ndarray) or an (n,) CasADi expression.
+    """
     m = vehicle.motor
     d = vehicle.rotors.drag_coefficient
     if isinstance(w, ca.SX | ca.MX):
@@ -229,10 +233,12 @@ class Plant:
 
     @property
     def n_rotors(self) -> int:
+        """Rotor count of the vehicle (failed rotors included)."""
         return self.vehicle.n_rotors
 
     @property
     def nx(self) -> int:
+        """State dimension (see :class:`StateLayout`)."""
         return self.layout.nx
 
     def xdot(self, x, u):

@@ -178,6 +178,13 @@ class SimulationResult:
 
     @classmethod
     def from_npz(cls, path) -> SimulationResult:
+        """Load a result written by ``to_npz`` (npz + meta.json) from ``path``.
+
+        Raises
+        ------
+        InputError
+            If the file lacks an array of a simulation result.
+        """
         arrays, meta = load_npz(path)
         missing = [k for k in NPZ_KEYS if k not in arrays]
         if missing:

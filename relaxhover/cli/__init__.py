@@ -43,7 +43,7 @@ class OneLineParser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The top-level parser with every installed subcommand."""
+    """Build the top-level parser with every installed subcommand."""
     from .. import __version__
 
     parser = OneLineParser(

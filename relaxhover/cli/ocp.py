@@ -15,6 +15,7 @@ __all__ = ["register", "run"]
 
 
 def register(subparsers):
+    """Add the ``ocp`` subcommand and its options to ``subparsers``."""
     p = subparsers.add_parser(
         "ocp",
         help="optimal (IPOPT) transition from hover to the relaxed hover after a simultaneous rotor failure",
@@ -96,6 +97,7 @@ def _load_x0(path):
 
 
 def run(args) -> int:
+    """Run ``relaxhover ocp`` with the parsed ``args``; return the exit code."""
     from .common import vehicle_from_args
 
     veh = vehicle_from_args(args)

@@ -14,6 +14,7 @@ and reused when their inputs and the code are identical."""
 
 
 def register(sub):
+    """Add the ``report`` subcommand and its options to ``sub``."""
     p = sub.add_parser("report", help="optimal-vs-passive comparison report (main job)", description=_HELP)
     p.add_argument(
         "--vehicle", default="minnie", metavar="V", help="bundled vehicle name or TOML path (default: minnie)"
@@ -36,6 +37,7 @@ def register(sub):
 
 
 def run(args) -> int:
+    """Run ``relaxhover report`` with the parsed ``args``; return the exit code."""
     import sys
 
     from analysis.report import ReportConfig, ReportError, run_report

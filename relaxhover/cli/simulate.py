@@ -15,6 +15,7 @@ __all__ = ["register", "run"]
 
 
 def register(subparsers):
+    """Add the ``simulate`` subcommand and its options to ``subparsers``."""
     p = subparsers.add_parser(
         "simulate",
         help="closed-loop simulation with rotor failures (passive INDI + WLS)",
@@ -135,6 +136,7 @@ def _sensors(args):
 
 
 def run(args) -> int:
+    """Run ``relaxhover simulate`` with the parsed ``args``; return the exit code."""
     from ..failures import parse_failure, validate_failures
     from ..scenarios import get_scenario
     from ..vehicle import load_vehicle

@@ -30,6 +30,7 @@ on 2 cores."""
 
 
 def register(sub):
+    """Add the ``spinup-evidence`` subcommand and its options to ``sub``."""
     p = sub.add_parser("spinup-evidence", description=_HELP,
                        help="steady-spin family, basins and reachable yaw rate from rest (PNG, npz, md)")  # fmt: skip
     add_vehicle_args(p)
@@ -45,7 +46,13 @@ def register(sub):
 
 
 def _check_out(out: Path) -> None:
-    """The output folder must be creatable and writable (checked before any work)."""
+    """Check that the output folder is creatable and writable (before any work).
+
+    Raises
+    ------
+    InputError
+        If ``out`` exists and is not a folder, or its nearest existing ancestor is not writable.
+    """
     if out.exists() and not out.is_dir():
         raise InputError(f"--out: {out} exists and is not a folder")
     parent = out if out.exists() else out.parent
@@ -56,6 +63,7 @@ def _check_out(out: Path) -> None:
 
 
 def run(args) -> int:
+    """Run ``relaxhover spinup-evidence`` with the parsed ``args``; return the exit code."""
     from analysis.spinup_family import evidence_section
 
     from ..io import atomic_write_text, to_jsonable

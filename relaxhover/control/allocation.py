@@ -366,14 +366,14 @@ def wls_alloc_sx(B, v, umin, umax, Wv, Wu, ud, gamma, n_iter, tol=EPS, W0=None, 
 
 
 def _is_zero(e) -> bool:
-    """True for a structural/constant zero SX scalar (skipped in sums)."""
+    """Return True for a structural/constant zero SX scalar (skipped in sums)."""
     return isinstance(e, ca.SX) and e.is_zero()
 
 
 def wls_function(
     k: int, m: int, n_iter: int, tol=EPS, name="wls_alloc", opts=None, early_exit=False, warm_start=False
 ) -> ca.Function:
-    """A stand-alone CasADi Function of :func:`wls_solve_sx` (for tests and benchmarks).
+    """Build a stand-alone CasADi Function of :func:`wls_solve_sx` (for tests and benchmarks).
 
     ``opts`` is passed to ``casadi.Function`` (e.g. the jit options). Inputs ``(B[k x m], v[k],
     umin[m], umax[m], Wv[k], Wu[m], ud[m], gamma)`` and, with ``warm_start``, the start working set

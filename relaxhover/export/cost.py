@@ -190,7 +190,7 @@ def _lookup() -> dict:
 
 
 def op_counts(fn: ca.Function, conditions=(), trace: list | None = None) -> dict:
-    """Counts of what one evaluation of ``fn`` executes, by kind (:data:`COUNT_KINDS`, ``total``, ``flops``).
+    """Count what one evaluation of ``fn`` executes, by kind (:data:`COUNT_KINDS`, ``total``, ``flops``).
 
     Parameters
     ----------
@@ -222,7 +222,7 @@ def op_counts(fn: ca.Function, conditions=(), trace: list | None = None) -> dict
 
 
 def has_conditionals(fn: ca.Function) -> bool:
-    """True if evaluating ``fn`` can reach a conditional (``Switch``) Function through its call nodes."""
+    """Return True if evaluating ``fn`` can reach a conditional (``Switch``) Function through its call nodes."""
     seen = set()
 
     def visit(f):
