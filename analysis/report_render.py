@@ -17,8 +17,16 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-__all__ = ["publish", "plot_gamma_sweep", "plot_delay_sweep", "plot_ocp_vs_passive", "metrics_table_md", "survival_md",
-           "EXTRA_SECTIONS", "add_section"]
+__all__ = [
+    "publish",
+    "plot_gamma_sweep",
+    "plot_delay_sweep",
+    "plot_ocp_vs_passive",
+    "metrics_table_md",
+    "survival_md",
+    "EXTRA_SECTIONS",
+    "add_section",
+]
 
 GYRO_RAD_S = math.radians(2000.0)
 
@@ -183,6 +191,7 @@ def survival_md(summary) -> str:
     """Headline table: smallest third-failure delay of the sweep each controller survives, per gyro sign."""
     rows = ["| gyro sign | passive INDI/WLS [s] | failure-aware LQR [s] | optimal (IPOPT) [s] |", "|---|---|---|---|"]
     for g, sw in summary["delay_sweep"].items():
+
         def cell(v):
             return "none in the sweep" if v is None else _fmt(v)
 

@@ -129,14 +129,24 @@ class SpinupBasin:
     def table(self) -> str:
         """Fraction of the (p, q) phases that spin up, rows r0, columns |(p, q)|."""
         head = "r0 [rad/s] \\ |(p,q)| [rad/s] " + " ".join(f"{m:6.1f}" for m in self.pq)
-        rows = [f"{r:28.1f} " + " ".join(f"{f:6.2f}" for f in self.spun_up[i].mean(axis=1))
-                for i, r in enumerate(self.r0)]
+        rows = [
+            f"{r:28.1f} " + " ".join(f"{f:6.2f}" for f in self.spun_up[i].mean(axis=1)) for i, r in enumerate(self.r0)
+        ]
         return "\n".join([head, *rows])
 
     def to_npz(self, path):
         """Write ``path`` (.npz) and its ``.meta.json`` atomically."""
-        return save_npz(path, {"r0": self.r0, "pq": self.pq, "phase": self.phase, "spun_up": self.spun_up,
-                               "final_omega": self.final_omega}, self.meta)
+        return save_npz(
+            path,
+            {
+                "r0": self.r0,
+                "pq": self.pq,
+                "phase": self.phase,
+                "spun_up": self.spun_up,
+                "final_omega": self.final_omega,
+            },
+            self.meta,
+        )
 
     @classmethod
     def from_npz(cls, path) -> SpinupBasin:
@@ -145,9 +155,21 @@ class SpinupBasin:
         return cls(a["r0"], a["pq"], a["phase"], a["spun_up"].astype(bool), a["final_omega"], meta)
 
 
-def spinup_basin(vehicle="minnie", failed=(2, 3, 4), gyro_sign: str = "physical", r0=(-3.0, -6.0, -10.0, -16.0),
-                 pq=(0.0, 10.0, 20.0), phases=8, w0: float = 0.0, amplitude: float = 25.0, tau: float = 0.3,
-                 gain: float = 1e-3, duration: float = 8.0, dt: float = 1e-3, fraction: float = 0.5) -> SpinupBasin:
+def spinup_basin(
+    vehicle="minnie",
+    failed=(2, 3, 4),
+    gyro_sign: str = "physical",
+    r0=(-3.0, -6.0, -10.0, -16.0),
+    pq=(0.0, 10.0, 20.0),
+    phases=8,
+    w0: float = 0.0,
+    amplitude: float = 25.0,
+    tau: float = 0.3,
+    gain: float = 1e-3,
+    duration: float = 8.0,
+    dt: float = 1e-3,
+    fraction: float = 0.5,
+) -> SpinupBasin:
     """Closed-loop run of the quasi-static law (module docstring) from a grid of initial rates.
 
     Parameters
@@ -194,11 +216,10 @@ def spinup_basin(vehicle="minnie", failed=(2, 3, 4), gyro_sign: str = "physical"
     x = ca.SX.sym("x", 4 + n)
 
     def f(x):
-        om, w, wf = x[:3], x[3:3 + n], x[3 + n]
+        om, w, wf = x[:3], x[3 : 3 + n], x[3 + n]
         wq = quasi_static_speed(veh, j, om[2], amplitude, sigma, r_sign)
         wq = ca.if_else(r_sign * om[2] < abs(r_eq), ca.fmin(wq, w_eq), w_eq)
-        duty = ca.fmin(ca.fmax(steady_duty(veh, ca.repmat(wf, n, 1))[j] + gain * (wf - w[j]), m.duty_min),
-                       m.duty_max)
+        duty = ca.fmin(ca.fmax(steady_duty(veh, ca.repmat(wf, n, 1))[j] + gain * (wf - w[j]), m.duty_min), m.duty_max)
         u = ca.vertcat(*[duty if i == j else 0.0 for i in range(n)])
         om_dot, w_dot, _ = rotational_dynamics(veh, om, w, u, sigma=sigma)
         return ca.vertcat(om_dot, w_dot, (wq - wf) / tau)
@@ -209,8 +230,7 @@ def spinup_basin(vehicle="minnie", failed=(2, 3, 4), gyro_sign: str = "physical"
     final = ca.Function("basin_final", [xs], [step.fold(n_steps)(xs)])
     r0 = np.asarray(r0, float)
     pq = np.asarray(pq, float)
-    phase = (np.arange(phases) * 2 * np.pi / phases if np.ndim(phases) == 0
-             else np.asarray(phases, float).ravel())
+    phase = np.arange(phases) * 2 * np.pi / phases if np.ndim(phases) == 0 else np.asarray(phases, float).ravel()
     rr, mm, ph = np.meshgrid(r0, pq, phase, indexing="ij")
     x0 = np.zeros((4 + n, rr.size))
     x0[0], x0[1], x0[2] = (mm * np.cos(ph)).ravel(), (mm * np.sin(ph)).ravel(), rr.ravel()
@@ -218,9 +238,20 @@ def spinup_basin(vehicle="minnie", failed=(2, 3, 4), gyro_sign: str = "physical"
     xf = np.array(final.map(rr.size, "thread", 2)(x0))
     om_f = xf[:3].T.reshape(rr.shape + (3,))
     ok = np.isfinite(om_f).all(axis=-1) & (r_sign * om_f[..., 2] >= fraction * abs(r_eq))
-    meta = {"vehicle": veh.name, "failed": list(failed), "gyro_sign": gyro_sign, "amplitude": amplitude,
-            "tau": tau, "gain": gain, "duration": duration, "dt": dt, "fraction": fraction, "w0": w0,
-            "r_eq": r_eq, "w_eq": w_eq}
+    meta = {
+        "vehicle": veh.name,
+        "failed": list(failed),
+        "gyro_sign": gyro_sign,
+        "amplitude": amplitude,
+        "tau": tau,
+        "gain": gain,
+        "duration": duration,
+        "dt": dt,
+        "fraction": fraction,
+        "w0": w0,
+        "r_eq": r_eq,
+        "w_eq": w_eq,
+    }
     return SpinupBasin(r0, pq, phase, ok, om_f, meta)
 
 

@@ -81,11 +81,18 @@ def initial_state(vehicle, gyro_sign, damping, recipe, first_failure_s=1.0):
     kind, val = recipe
     if kind == "double":
         return solve_equilibrium(veh, failed=(2, 4), gyro_sign=gyro_sign, damping=val).plant_state()
-    sim = simulate(veh, scenario="hover", failures=[(2, first_failure_s), (4, first_failure_s)],
-                   duration=first_failure_s + val, damping=damping, gyro_sign=gyro_sign)
+    sim = simulate(
+        veh,
+        scenario="hover",
+        failures=[(2, first_failure_s), (4, first_failure_s)],
+        duration=first_failure_s + val,
+        damping=damping,
+        gyro_sign=gyro_sign,
+    )
     i = int(np.argmin(np.abs(sim.t - (first_failure_s + val))))
-    x = np.concatenate([sim.velocity_body[i], sim.omega_body[i], sim.quaternion_bg[i], sim.position_ned[i],
-                        sim.motor_speed[i]])
+    x = np.concatenate(
+        [sim.velocity_body[i], sim.omega_body[i], sim.quaternion_bg[i], sim.position_ned[i], sim.motor_speed[i]]
+    )
     x[6:10] /= np.linalg.norm(x[6:10])
     return x
 
@@ -116,16 +123,22 @@ def run_case(case, quick=True, starts=1, time_budget=900.0):
 
 
 def print_table(rows):
-    print(f"{'state':24s} {'sign':8s} {'|W0|':>6s} {'conv':>5s} {'loss m':>8s} {'wall s':>7s} {'cpu s':>7s} "
-          f"{'iter':>5s} {'agree':>6s}  strategy / reason")
+    print(
+        f"{'state':24s} {'sign':8s} {'|W0|':>6s} {'conv':>5s} {'loss m':>8s} {'wall s':>7s} {'cpu s':>7s} "
+        f"{'iter':>5s} {'agree':>6s}  strategy / reason"
+    )
     for r in rows:
         if r["converged"]:
-            print(f"{r['case']:24s} {r['gyro_sign']:8s} {r['spin0']:6.1f} {'yes':>5s} {r['loss']:8.3f} "
-                  f"{r['wall_s']:7.1f} {r['cpu_s']:7.1f} {r['iterations']:5d} "
-                  f"{r['starts_agreeing']:>2d}/{r['starts_converged']:<2d}  {r['strategy']}")
+            print(
+                f"{r['case']:24s} {r['gyro_sign']:8s} {r['spin0']:6.1f} {'yes':>5s} {r['loss']:8.3f} "
+                f"{r['wall_s']:7.1f} {r['cpu_s']:7.1f} {r['iterations']:5d} "
+                f"{r['starts_agreeing']:>2d}/{r['starts_converged']:<2d}  {r['strategy']}"
+            )
         else:
-            print(f"{r['case']:24s} {r['gyro_sign']:8s} {r['spin0']:6.1f} {'no':>5s} {'-':>8s} {r['wall_s']:7.1f} "
-                  f"{r['cpu_s']:7.1f} {'-':>5s} {'-':>6s}  {r['error'][:90]}")
+            print(
+                f"{r['case']:24s} {r['gyro_sign']:8s} {r['spin0']:6.1f} {'no':>5s} {'-':>8s} {r['wall_s']:7.1f} "
+                f"{r['cpu_s']:7.1f} {'-':>5s} {'-':>6s}  {r['error'][:90]}"
+            )
 
 
 def table_main(argv):
@@ -172,8 +185,10 @@ def table_main(argv):
         print_table(rows[-1:])
     print()
     print_table(rows)
-    print("(wall and CPU time per solve include the initial state, the guess and the NLP build; timings "
-          "depend on the machine load)")
+    print(
+        "(wall and CPU time per solve include the initial state, the guess and the NLP build; timings "
+        "depend on the machine load)"
+    )
 
 
 def main():
@@ -191,16 +206,20 @@ def main():
     rows = {}
     if not args.no_timing:
         print("exact-Hessian / Jacobian evaluation of the default NLP (minnie, 6 s):")
-    for jit in (() if args.no_timing else (True, False)):
+    for jit in () if args.no_timing else (True, False):
         n, build, th, tj = _hessian_timing(jit)
         rows[jit] = th
-        print(f"  {'gcc jit' if jit else 'CasADi VM':9s}: N={n}, build {build:6.2f} s, hessian {th * 1e3:7.2f} ms, "
-              f"jacobian {tj * 1e3:7.2f} ms")
+        print(
+            f"  {'gcc jit' if jit else 'CasADi VM':9s}: N={n}, build {build:6.2f} s, hessian {th * 1e3:7.2f} ms, "
+            f"jacobian {tj * 1e3:7.2f} ms"
+        )
     if rows:
         print(f"  VM / jit hessian time ratio: {rows[False] / rows[True]:.1f}")
         print()
-    print(f"{'setting':9s} {'N':>5s} {'build s':>8s} {'solve s':>8s} {'wall s':>8s} {'iter final':>10s} "
-          f"{'iter total':>10s} {'loss m':>8s} status")
+    print(
+        f"{'setting':9s} {'N':>5s} {'build s':>8s} {'solve s':>8s} {'wall s':>8s} {'iter final':>10s} "
+        f"{'iter total':>10s} {'loss m':>8s} status"
+    )
     from relaxhover.equilibrium import solve_equilibrium
 
     x_dbl = solve_equilibrium(load_vehicle("minnie"), failed=(2, 4), gyro_sign=args.gyro_sign).plant_state()
@@ -208,8 +227,14 @@ def main():
         name = "quick" if quick else "default"
         if args.only and args.only != name:
             continue
-        res = ocp.solve_triple_failure("minnie", quick=quick, gyro_sign=args.gyro_sign, x0=x_dbl, horizon=4.0,
-                                       strategy="direct" if args.strategy == "auto" else args.strategy)
+        res = ocp.solve_triple_failure(
+            "minnie",
+            quick=quick,
+            gyro_sign=args.gyro_sign,
+            x0=x_dbl,
+            horizon=4.0,
+            strategy="direct" if args.strategy == "auto" else args.strategy,
+        )
         _row(f"{name}/d", res.meta)
     if args.hover:
         for quick in (True, False):
@@ -217,20 +242,29 @@ def main():
             if args.only and args.only != name:
                 continue
             try:
-                res = ocp.solve_triple_failure("minnie", gyro_sign=args.gyro_sign, strategy=args.strategy,
-                                               quick=quick, time_budget=args.hover_budget)
+                res = ocp.solve_triple_failure(
+                    "minnie",
+                    gyro_sign=args.gyro_sign,
+                    strategy=args.strategy,
+                    quick=quick,
+                    time_budget=args.hover_budget,
+                )
                 _row(f"{name}/h", res.meta)
-                print(f"          (strategy {res.meta['initialization']['strategy']}, RK4 sub-steps "
-                      f"{res.meta['rk4_substeps']}, re-simulation passed: {res.meta['passed']})")
+                print(
+                    f"          (strategy {res.meta['initialization']['strategy']}, RK4 sub-steps "
+                    f"{res.meta['rk4_substeps']}, re-simulation passed: {res.meta['passed']})"
+                )
             except ocp.OcpSolverError as exc:
                 print(f"{name}/h   not converged within {args.hover_budget:.0f} s: {exc}")
     print("(/d: third failure from the double-failure relaxed hover; /h: simultaneous failure from hover)")
 
 
 def _row(name, m):
-    print(f"{name:9s} {m['intervals']:5d} {m['build_time_s']:8.2f} {m['solve_time_s']:8.2f} "
-          f"{m['wall_time_s']:8.2f} {m['iterations']:10d} {m['iterations_total']:10d} "
-          f"{m['max_altitude_loss']:8.3f} {m['status']}")
+    print(
+        f"{name:9s} {m['intervals']:5d} {m['build_time_s']:8.2f} {m['solve_time_s']:8.2f} "
+        f"{m['wall_time_s']:8.2f} {m['iterations']:10d} {m['iterations_total']:10d} "
+        f"{m['max_altitude_loss']:8.3f} {m['status']}"
+    )
 
 
 if __name__ == "__main__":

@@ -30,12 +30,22 @@ def main(argv=None):
             print(f"{path}: not a converged, validated optimum; skipped", file=sys.stderr)
             continue
         veh = load_vehicle(m["vehicle_source"] or m["vehicle"])
-        pb = make_problem(veh, failed=tuple(m["failed"]), horizon=m["horizon"], intervals=m["intervals"],
-                          objective=m["objective"], gyro_sign=m["gyro_sign"], damping=m["damping"],
-                          x0=m["initial_state"], substeps=m["rk4_substeps"])
+        pb = make_problem(
+            veh,
+            failed=tuple(m["failed"]),
+            horizon=m["horizon"],
+            intervals=m["intervals"],
+            objective=m["objective"],
+            gyro_sign=m["gyro_sign"],
+            damping=m["damping"],
+            x0=m["initial_state"],
+            substeps=m["rk4_substeps"],
+        )
         out = store_guess(pb, res.t, res.state.T, res.duty.T, m, folder=args.folder)
-        print(f"{path}: stored {out} (max altitude loss {m['max_altitude_loss']:.3f} m, found by "
-              f"{m['initialization']['strategy']})")
+        print(
+            f"{path}: stored {out} (max altitude loss {m['max_altitude_loss']:.3f} m, found by "
+            f"{m['initialization']['strategy']})"
+        )
 
 
 if __name__ == "__main__":

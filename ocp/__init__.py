@@ -51,8 +51,10 @@ PULSE_SEED = 0
 PULSE_TRIES = 3
 NO_PULSE_MSG = "none found: no spin-up duty profile among {n} from this state reaches the relaxed-hover rates"
 #: Appended to :data:`NO_PULSE_MSG` for the physical gyro sign (the reason, docs/ocp-from-hover.md).
-NO_PULSE_PHYSICAL = ("; every spin-up from rest must cross the rotor resonance, where no path into the basin of the "
-                     "relaxed-hover spin is known (relaxhover spinup-evidence, docs/ocp-from-hover.md)")
+NO_PULSE_PHYSICAL = (
+    "; every spin-up from rest must cross the rotor resonance, where no path into the basin of the "
+    "relaxed-hover spin is known (relaxhover spinup-evidence, docs/ocp-from-hover.md)"
+)
 
 __all__ = [
     "OcpSolverError",
@@ -103,8 +105,9 @@ def _pulse_search(problem, n_starts, progress, cache) -> list:
     if "candidates" not in cache:
         from .pulse import pulse_candidates
 
-        cache["candidates"] = pulse_candidates(problem, samples=PULSE_SAMPLES, seed=PULSE_SEED,
-                                               max_keep=PULSE_TRIES * n_starts, progress=progress)
+        cache["candidates"] = pulse_candidates(
+            problem, samples=PULSE_SAMPLES, seed=PULSE_SEED, max_keep=PULSE_TRIES * n_starts, progress=progress
+        )
     return cache["candidates"]
 
 
@@ -139,8 +142,9 @@ def _homotopy_start(nlp, progress):
     stages: list = []
     left = None if nlp.tr.deadline is None else max(nlp.tr.deadline - time.perf_counter(), 0.0)
     try:
-        cand = gyro_homotopy(nlp.problem, samples=PULSE_SAMPLES, seed=PULSE_SEED, progress=progress,
-                             time_budget=left, stages=stages)
+        cand = gyro_homotopy(
+            nlp.problem, samples=PULSE_SAMPLES, seed=PULSE_SEED, progress=progress, time_budget=left, stages=stages
+        )
     except SolverError as exc:
         exc.stages = stages
         raise
@@ -274,10 +278,19 @@ def solve_triple_failure(
         raise InputError("starts must be >= 1")
     cfg = QUICK if quick else DEFAULTS
     horizon = cfg["horizon"] if horizon is None else horizon
+
     def build(substeps, n_intervals=intervals):
         return make_problem(
-            veh, failed=failed, horizon=horizon, intervals=n_intervals, substeps=substeps, objective=objective,
-            gyro_sign=gyro_sign, damping=damping, x0=x0, intervals_per_rev=cfg["intervals_per_rev"],
+            veh,
+            failed=failed,
+            horizon=horizon,
+            intervals=n_intervals,
+            substeps=substeps,
+            objective=objective,
+            gyro_sign=gyro_sign,
+            damping=damping,
+            x0=x0,
+            intervals_per_rev=cfg["intervals_per_rev"],
         )
 
     pb = build(cfg["substeps"] if substeps is None else int(substeps))
@@ -313,15 +326,26 @@ def solve_triple_failure(
         strat = order[i]
         t1 = time.perf_counter()
         try:
-            sol, stages = _run_strategy(nlp, strat, progress, index=order[:i].count("pulse"), n_starts=n_pulse,
-                                        cache=pulse_cache)
+            sol, stages = _run_strategy(
+                nlp, strat, progress, index=order[:i].count("pulse"), n_starts=n_pulse, cache=pulse_cache
+            )
             runs.append({"strategy": strat, "sol": sol, "stages": stages, "wall_s": time.perf_counter() - t1})
         except WallTimeExceeded as exc:
-            raise OcpSolverError(f"wall-time safety net of {time_budget:g} s reached (start {i + 1}, {strat}): "
-                                 f"{exc}; no result is returned, raise --time-budget") from None
+            raise OcpSolverError(
+                f"wall-time safety net of {time_budget:g} s reached (start {i + 1}, {strat}): "
+                f"{exc}; no result is returned, raise --time-budget"
+            ) from None
         except SolverError as exc:
-            runs.append({"strategy": strat, "sol": None, "error": str(exc), "wall_s": time.perf_counter() - t1,
-                         "last": getattr(exc, "last", None), "stages": getattr(exc, "stages", [])})
+            runs.append(
+                {
+                    "strategy": strat,
+                    "sol": None,
+                    "error": str(exc),
+                    "wall_s": time.perf_counter() - t1,
+                    "last": getattr(exc, "last", None),
+                    "stages": getattr(exc, "stages", []),
+                }
+            )
             if progress is not None:
                 progress(f"start {i + 1} ({strat}) failed: {exc}")
             if auto_spinning and n_run < len(order):
@@ -336,19 +360,28 @@ def solve_triple_failure(
         last = next((r["last"] for r in runs if r.get("last") is not None), None)
         partial = None
         if last is not None:
-            partial = OcpResult(t=nlp.t, state=last.x.T.copy(), duty=last.u.T.copy(), meta={
-                "vehicle": veh.name, "failed": list(pb.failed), "gyro_sign": gyro_sign, "success": False,
-                "status": last.status, "error": msg, "horizon": pb.horizon, "intervals": pb.intervals,
-                "max_altitude_loss": nlp.max_altitude_loss(last.x),
-                "initialization": {"strategy": runs[0]["strategy"], "stages": runs[0].get("stages", [])},
-            })
+            partial = OcpResult(
+                t=nlp.t,
+                state=last.x.T.copy(),
+                duty=last.u.T.copy(),
+                meta={
+                    "vehicle": veh.name,
+                    "failed": list(pb.failed),
+                    "gyro_sign": gyro_sign,
+                    "success": False,
+                    "status": last.status,
+                    "error": msg,
+                    "horizon": pb.horizon,
+                    "intervals": pb.intervals,
+                    "max_altitude_loss": nlp.max_altitude_loss(last.x),
+                    "initialization": {"strategy": runs[0]["strategy"], "stages": runs[0].get("stages", [])},
+                },
+            )
         raise OcpSolverError(msg, partial)
     best = min(ok, key=lambda r: r["sol"].objective)
     sol = best["sol"]
     loss = nlp.max_altitude_loss(sol.x)
-    agree = [
-        r for r in ok if abs(nlp.max_altitude_loss(r["sol"].x) - loss) <= AGREE_ABS + AGREE_REL * abs(loss)
-    ]
+    agree = [r for r in ok if abs(nlp.max_altitude_loss(r["sol"].x) - loss) <= AGREE_ABS + AGREE_REL * abs(loss)]
     # validation-driven refinement: the interval rule uses the terminal spin rate, but the transient may
     # spin faster; if the fine re-simulation disagrees, re-solve on a grid with >= 8 intervals per
     # revolution at the fastest rate of the trajectory (at least doubling), warm-started by regridding.
@@ -358,9 +391,11 @@ def solve_triple_failure(
         rate = float(np.max(np.linalg.norm(sol.x[pb.plant.layout.omega_body], axis=0)))
         n_new = max(2 * pb.intervals, int(np.ceil(8 * pb.horizon * rate / (2 * np.pi))))
         if progress is not None:
-            progress(f"re-simulation check failed (terminal ratio {check['resim_terminal_ratio']:.1f}, loss "
-                     f"{check['resim_max_altitude_loss']:.3f} m vs {nlp.max_altitude_loss(sol.x):.3f} m): "
-                     f"refining to {n_new} intervals")
+            progress(
+                f"re-simulation check failed (terminal ratio {check['resim_terminal_ratio']:.1f}, loss "
+                f"{check['resim_max_altitude_loss']:.3f} m vs {nlp.max_altitude_loss(sol.x):.3f} m): "
+                f"refining to {n_new} intervals"
+            )
         pb2 = build(pb.substeps, n_new)
         nlp2 = OcpNlp(pb2, jit=jit)
         nlp2.tr.deadline = deadline
@@ -368,10 +403,18 @@ def solve_triple_failure(
         try:
             sol2 = refine(nlp2, t_old, sol.x, sol.u, progress=progress, stages=best["stages"])
         except WallTimeExceeded as exc:
-            raise OcpSolverError(f"wall-time safety net of {time_budget:g} s reached (refinement to {n_new} "
-                                 f"intervals): {exc}; no result is returned, raise --time-budget") from None
-        refinements.append({"intervals": n_new, "status": sol2.status, "iterations": sol2.iterations,
-                            "resim_passed_before": bool(check["passed"])})
+            raise OcpSolverError(
+                f"wall-time safety net of {time_budget:g} s reached (refinement to {n_new} "
+                f"intervals): {exc}; no result is returned, raise --time-budget"
+            ) from None
+        refinements.append(
+            {
+                "intervals": n_new,
+                "status": sol2.status,
+                "iterations": sol2.iterations,
+                "resim_passed_before": bool(check["passed"]),
+            }
+        )
         if not sol2.success:
             break
         pb, nlp, sol = pb2, nlp2, sol2
@@ -407,9 +450,11 @@ def solve_triple_failure(
         "regularization": pb.regularization,
         "regularization_value": reg,
         "altitude_weight": pb.altitude_weight,
-        "altitude_term_value": pb.altitude_weight * float(
+        "altitude_term_value": pb.altitude_weight
+        * float(
             np.sum(pb.h * (sol.x[lay.position_ned.start + 2, 1:] - sol.x[lay.position_ned.start + 2, 0]) ** 2)
-            / pb.horizon),
+            / pb.horizon
+        ),
         "max_altitude_loss": loss,
         "refinements": refinements,
         "final_altitude_loss": float(sol.x[lay.position_ned.start + 2, -1] - sol.x[lay.position_ned.start + 2, 0]),
@@ -425,10 +470,14 @@ def solve_triple_failure(
             "strategy": best["strategy"],
             "stages": best["stages"],
             "starts": [
-                {"strategy": r["strategy"], "converged": r["sol"] is not None and r["sol"].success,
-                 "max_altitude_loss": None if r["sol"] is None else nlp.max_altitude_loss(r["sol"].x),
-                 "objective": None if r["sol"] is None else r["sol"].objective, "wall_s": r["wall_s"],
-                 "error": r.get("error")}
+                {
+                    "strategy": r["strategy"],
+                    "converged": r["sol"] is not None and r["sol"].success,
+                    "max_altitude_loss": None if r["sol"] is None else nlp.max_altitude_loss(r["sol"].x),
+                    "objective": None if r["sol"] is None else r["sol"].objective,
+                    "wall_s": r["wall_s"],
+                    "error": r.get("error"),
+                }
                 for r in runs
             ],
         },
@@ -447,13 +496,11 @@ def solve_triple_failure(
         raise OcpSolverError(
             f"converged, but the fine re-simulation disagrees (terminal ratio {meta['resim_terminal_ratio']:.1f}"
             f" > {RESIM_FACTOR:g} or altitude loss {meta['resim_max_altitude_loss']:.3f} m vs {loss:.3f} m) after "
-            f"{len(refinements)} refinement(s)", res)
+            f"{len(refinements)} refinement(s)",
+            res,
+        )
     return res
 
 
 def _residual_names(pb: TripleFailureProblem) -> list:
-    return (
-        ["p", "q", "r"]
-        + [f"w_rotor{j + 1}" for j in pb.working]
-        + ["axis_n", "axis_e", "axis_d", "v_down"]
-    )
+    return ["p", "q", "r"] + [f"w_rotor{j + 1}" for j in pb.working] + ["axis_n", "axis_e", "axis_d", "v_down"]

@@ -51,9 +51,20 @@ from relaxhover.errors import SolverError
 from .nlp import OcpNlp
 from .transcription import NlpSolution
 
-__all__ = ["STRATEGIES", "Stage", "bisecting_continuation", "continue_delay", "continue_state",
-           "solve_direct", "solve_lqr", "solve_pulse", "slerp", "spinup_guess",
-           "regrid", "refine"]
+__all__ = [
+    "STRATEGIES",
+    "Stage",
+    "bisecting_continuation",
+    "continue_delay",
+    "continue_state",
+    "solve_direct",
+    "solve_lqr",
+    "solve_pulse",
+    "slerp",
+    "spinup_guess",
+    "regrid",
+    "refine",
+]
 
 STRATEGIES = ("lqr", "direct", "pulse", "state", "delay")
 #: IPOPT settings of the final stage (the reported optimum).
@@ -72,8 +83,12 @@ STAGE_IPOPT = {
     "acceptable_constr_viol_tol": 1e-7,
     "acceptable_iter": 5,
 }
-WARM = {"warm_start_init_point": "yes", "mu_init": 1e-4, "warm_start_bound_push": 1e-6,
-        "warm_start_mult_bound_push": 1e-6}
+WARM = {
+    "warm_start_init_point": "yes",
+    "mu_init": 1e-4,
+    "warm_start_bound_push": 1e-6,
+    "warm_start_mult_bound_push": 1e-6,
+}
 
 
 class Stage(dict):
@@ -109,8 +124,14 @@ def _log(progress, msg):
 def _record(stages, kind, value, sol: NlpSolution, nlp: OcpNlp, hard):
     stages.append(
         Stage(
-            kind=kind, value=float(value), hard=bool(hard), status=sol.status, success=bool(sol.success),
-            iterations=sol.iterations, wall_s=round(sol.wall_s, 3), objective=sol.objective,
+            kind=kind,
+            value=float(value),
+            hard=bool(hard),
+            status=sol.status,
+            success=bool(sol.success),
+            iterations=sol.iterations,
+            wall_s=round(sol.wall_s, 3),
+            objective=sol.objective,
             max_altitude_loss=nlp.max_altitude_loss(sol.x),
         )
     )
@@ -160,23 +181,23 @@ def spinup_guess(nlp: OcpNlp, t_ramp: float):
     return x, np.clip(u, pb.vehicle.motor.duty_min, pb.vehicle.motor.duty_max)
 
 
-def _solve_pair(nlp, gx, gu, u_ub, x0, ipopt, progress, label, penalty, stages, kind, value, soft_first,
-                lam=None):
+def _solve_pair(nlp, gx, gu, u_ub, x0, ipopt, progress, label, penalty, stages, kind, value, soft_first, lam=None):
     """Soft stage (optional) then hard stage from its result; returns the hard solution."""
     if lam is not None:
         ipopt = dict(ipopt, **WARM)
     if soft_first:
-        s = nlp.solve(gx, gu, penalty=penalty, hard=False, u_ub=u_ub, x0=x0, ipopt=ipopt, progress=progress,
-                      label=label + " soft")
+        s = nlp.solve(
+            gx, gu, penalty=penalty, hard=False, u_ub=u_ub, x0=x0, ipopt=ipopt, progress=progress, label=label + " soft"
+        )
         _record(stages, kind, value, s, nlp, False)
         _log(progress, f"{label} soft: {s.status}, {s.iterations} it, loss {nlp.max_altitude_loss(s.x):.3f} m")
         if s.success:
             gx, gu = s.x, s.u
-    s = nlp.solve(gx, gu, penalty=0.0, hard=True, u_ub=u_ub, x0=x0, ipopt=ipopt, progress=progress,
-                  label=label, lam=lam)
+    s = nlp.solve(
+        gx, gu, penalty=0.0, hard=True, u_ub=u_ub, x0=x0, ipopt=ipopt, progress=progress, label=label, lam=lam
+    )
     _record(stages, kind, value, s, nlp, True)
-    _log(progress, f"{label}: {s.status}, {s.iterations} it, {s.wall_s:.1f} s, loss "
-                   f"{nlp.max_altitude_loss(s.x):.3f} m")
+    _log(progress, f"{label}: {s.status}, {s.iterations} it, {s.wall_s:.1f} s, loss {nlp.max_altitude_loss(s.x):.3f} m")
     return s
 
 
@@ -219,8 +240,9 @@ def bisecting_continuation(schedule, solve_stage, *, name, min_step, on_stage=No
                 on_stage(value, s)
         else:
             if prev is None or (prev - value) / 2 < min_step:
-                raise _fail(f"{name} continuation stopped at {value:.4g} ({s.status}); last converged {prev}", s,
-                            stages)
+                raise _fail(
+                    f"{name} continuation stopped at {value:.4g} ({s.status}); last converged {prev}", s, stages
+                )
             sched.insert(i, 0.5 * (prev + value))
         used = sum(int(st.get("iterations", 0)) for st in stages)
         if used > max_iter and i < len(sched):
@@ -229,8 +251,9 @@ def bisecting_continuation(schedule, solve_stage, *, name, min_step, on_stage=No
     return cur
 
 
-def continue_delay(nlp: OcpNlp, schedule=None, min_step=0.005, ipopt=None, progress=None, penalty=10.0,
-                   on_stage=None, ramp=False):
+def continue_delay(
+    nlp: OcpNlp, schedule=None, min_step=0.005, ipopt=None, progress=None, penalty=10.0, on_stage=None, ramp=False
+):
     """Continuation in the failure time (see module docstring).
 
     Returns
@@ -250,11 +273,26 @@ def continue_delay(nlp: OcpNlp, schedule=None, min_step=0.005, ipopt=None, progr
         if cur is None:
             gx, gu = spinup_guess(nlp, 0.75 * T)
             return _solve_pair(nlp, gx, gu, ub, None, opts, progress, label, penalty, stages, "delay", tf, True)
-        return _solve_pair(nlp, cur.x, cur.u, ub, None, opts, progress, label, penalty, stages, "delay", tf,
-                           False, lam=(cur.lam_g, cur.lam_x))
+        return _solve_pair(
+            nlp,
+            cur.x,
+            cur.u,
+            ub,
+            None,
+            opts,
+            progress,
+            label,
+            penalty,
+            stages,
+            "delay",
+            tf,
+            False,
+            lam=(cur.lam_g, cur.lam_x),
+        )
 
-    sol = bisecting_continuation(sched, stage, name="delay (t_f, s)", min_step=min_step, on_stage=on_stage,
-                                 stages=stages)
+    sol = bisecting_continuation(
+        sched, stage, name="delay (t_f, s)", min_step=min_step, on_stage=on_stage, stages=stages
+    )
     return sol, stages
 
 
@@ -265,8 +303,16 @@ def _blend_state(x_eq, x_target, a, lay):
     return x
 
 
-def continue_state(nlp: OcpNlp, schedule=STATE_SCHEDULE,
-                   min_step=1e-3, ipopt=None, progress=None, penalty=10.0, on_stage=None, initial=None):
+def continue_state(
+    nlp: OcpNlp,
+    schedule=STATE_SCHEDULE,
+    min_step=1e-3,
+    ipopt=None,
+    progress=None,
+    penalty=10.0,
+    on_stage=None,
+    initial=None,
+):
     """Continuation in the initial state from the relaxed hover (alpha = 1) to ``problem.x0`` (alpha = 0).
 
     ``initial = (alpha, NlpSolution)`` resumes from a converged stage (the schedule is cut below alpha).
@@ -286,11 +332,26 @@ def continue_state(nlp: OcpNlp, schedule=STATE_SCHEDULE,
             return _solve_pair(nlp, gx, gu, ub, x0, opts, progress, label, penalty, stages, "state", a, True)
         gx = cur.x.copy()
         gx[:, 0] = x0
-        return _solve_pair(nlp, gx, cur.u, ub, x0, opts, progress, label, penalty, stages, "state", a, False,
-                           lam=(cur.lam_g, cur.lam_x))
+        return _solve_pair(
+            nlp,
+            gx,
+            cur.u,
+            ub,
+            x0,
+            opts,
+            progress,
+            label,
+            penalty,
+            stages,
+            "state",
+            a,
+            False,
+            lam=(cur.lam_g, cur.lam_x),
+        )
 
-    sol = bisecting_continuation(schedule, stage, name="state (alpha)", min_step=min_step, on_stage=on_stage,
-                                 initial=initial, stages=stages)
+    sol = bisecting_continuation(
+        schedule, stage, name="state (alpha)", min_step=min_step, on_stage=on_stage, initial=initial, stages=stages
+    )
     return sol, stages
 
 
@@ -306,11 +367,15 @@ def _soft_then_hard(nlp: OcpNlp, gx, gu, penalties, max_iters, *, name, label, i
     for pen, n_it in zip(penalties, max_iters, strict=True):
         opts = dict(STAGE_IPOPT, **(ipopt or {}))
         opts["max_iter"] = int(n_it)
-        s = nlp.solve(gx, gu, penalty=pen, hard=False, ipopt=opts, progress=progress, label=f"{label} soft {pen:g}",
-                      lam=lam)
+        s = nlp.solve(
+            gx, gu, penalty=pen, hard=False, ipopt=opts, progress=progress, label=f"{label} soft {pen:g}", lam=lam
+        )
         _record(stages, name, pen, s, nlp, False)
-        _log(progress, f"{label} soft {pen:g}: {s.status}, {s.iterations} it, {s.wall_s:.1f} s, loss "
-                       f"{nlp.max_altitude_loss(s.x):.3f} m")
+        _log(
+            progress,
+            f"{label} soft {pen:g}: {s.status}, {s.iterations} it, {s.wall_s:.1f} s, loss "
+            f"{nlp.max_altitude_loss(s.x):.3f} m",
+        )
         if not s.success:
             raise _fail(f"{name} strategy: soft stage (weight {pen:g}) did not converge ({s.status})", s, stages)
         gx, gu, lam = s.x, s.u, (s.lam_g, s.lam_x)
@@ -326,8 +391,9 @@ def _soft_then_hard(nlp: OcpNlp, gx, gu, penalties, max_iters, *, name, label, i
 def solve_direct(nlp: OcpNlp, ipopt=None, progress=None, penalty=10.0):
     """Soft stage from the relaxed-hover-duty rollout of ``x0``, then the hard problem (module docstring)."""
     gx, gu = _first_guess(nlp, nlp.failed_duty_bound())
-    return _soft_then_hard(nlp, gx, gu, (penalty,), (1000,), name="direct", label="[direct]", ipopt=ipopt,
-                           progress=progress)
+    return _soft_then_hard(
+        nlp, gx, gu, (penalty,), (1000,), name="direct", label="[direct]", ipopt=ipopt, progress=progress
+    )
 
 
 def solve_lqr(nlp: OcpNlp, ipopt=None, progress=None, penalty=10.0, controller=None):
@@ -339,12 +405,16 @@ def solve_lqr(nlp: OcpNlp, ipopt=None, progress=None, penalty=10.0, controller=N
     from .warmstart import lqr_guess
 
     gx, gu, info = lqr_guess(nlp, controller)
-    _log(progress, f"[lqr] rollout {'reaches' if info['reached'] else 'does not reach'} the relaxed hover"
-         + (f" (loss {info['max_altitude_loss']:.3f} m)" if info["reached"] else ""))
+    _log(
+        progress,
+        f"[lqr] rollout {'reaches' if info['reached'] else 'does not reach'} the relaxed hover"
+        + (f" (loss {info['max_altitude_loss']:.3f} m)" if info["reached"] else ""),
+    )
     if not info["reached"]:
         raise _fail("lqr strategy: the LQR rollout does not end in the relaxed hover", None, [])
-    s, stages = _soft_then_hard(nlp, gx, gu, (penalty,), (1000,), name="lqr", label="[lqr]", ipopt=ipopt,
-                                progress=progress)
+    s, stages = _soft_then_hard(
+        nlp, gx, gu, (penalty,), (1000,), name="lqr", label="[lqr]", ipopt=ipopt, progress=progress
+    )
     stages[0]["rollout"] = info
     return s, stages
 
@@ -372,15 +442,22 @@ def solve_pulse(nlp: OcpNlp, candidate, ipopt=None, progress=None, label="[pulse
     except SolverError:  # no LQR design for this failure set
         lx = None
     if lx is not None:
-        _log(progress, f"{label} pulse then LQR from t = {info['switch_time_s']:.2f} s reaches the relaxed hover "
-                       f"(loss {info['max_altitude_loss']:.2f} m)")
+        _log(
+            progress,
+            f"{label} pulse then LQR from t = {info['switch_time_s']:.2f} s reaches the relaxed hover "
+            f"(loss {info['max_altitude_loss']:.2f} m)",
+        )
         gx, gu = lx, lu
         pens, its = PULSE_PENALTIES[:1], (3000,)
     else:
         pens, its = PULSE_PENALTIES, (3000, 1000)
     s, stages = _soft_then_hard(nlp, gx, gu, pens, its, name="pulse", label=label, ipopt=ipopt, progress=progress)
-    stages[-1]["pulse"] = {"family": candidate["family"], "rate_error": candidate["rate_error"],
-                           "params": candidate["params"], "lqr_after_pulse": info}
+    stages[-1]["pulse"] = {
+        "family": candidate["family"],
+        "rate_error": candidate["rate_error"],
+        "params": candidate["params"],
+        "lqr_after_pulse": info,
+    }
     return s, stages
 
 
@@ -407,8 +484,15 @@ def refine(nlp_fine: OcpNlp, t_old, x_old, u_old, ipopt=None, progress=None, sta
     gx, gu = regrid(t_old, x_old, u_old, nlp_fine.t)
     if soft_first is not None:
         so = dict(STAGE_IPOPT, **(ipopt or {}))
-        s = nlp_fine.solve(gx, gu, penalty=float(soft_first), hard=False, ipopt=so, progress=progress,
-                           label=f"[refine N={nlp_fine.N} soft]")
+        s = nlp_fine.solve(
+            gx,
+            gu,
+            penalty=float(soft_first),
+            hard=False,
+            ipopt=so,
+            progress=progress,
+            label=f"[refine N={nlp_fine.N} soft]",
+        )
         if stages is not None:
             _record(stages, "refine", nlp_fine.N, s, nlp_fine, False)
         _log(progress, f"[refine N={nlp_fine.N} soft]: {s.status}, {s.iterations} it, {s.wall_s:.1f} s")
@@ -418,6 +502,9 @@ def refine(nlp_fine: OcpNlp, t_old, x_old, u_old, ipopt=None, progress=None, sta
     s = nlp_fine.solve(gx, gu, hard=True, ipopt=opts, progress=progress, label=f"[refine N={nlp_fine.N}]")
     if stages is not None:
         _record(stages, "refine", nlp_fine.N, s, nlp_fine, True)
-    _log(progress, f"[refine N={nlp_fine.N}]: {s.status}, {s.iterations} it, {s.wall_s:.1f} s, loss "
-                   f"{nlp_fine.max_altitude_loss(s.x):.3f} m")
+    _log(
+        progress,
+        f"[refine N={nlp_fine.N}]: {s.status}, {s.iterations} it, {s.wall_s:.1f} s, loss "
+        f"{nlp_fine.max_altitude_loss(s.x):.3f} m",
+    )
     return s

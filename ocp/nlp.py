@@ -70,8 +70,17 @@ class OcpNlp:
         sc = state_scale(self.nu)
         self.n_states_total = self.nx * (self.N + 1)
         self.tr = Transcription(
-            xdot, pb.horizon, pb.intervals, pb.substeps, state_scale(self.nu), cost, constraints,
-            n_extra=1, n_params=3 + self.nx * (self.N + 1), jit=jit, cache_dir=cache_dir,
+            xdot,
+            pb.horizon,
+            pb.intervals,
+            pb.substeps,
+            state_scale(self.nu),
+            cost,
+            constraints,
+            n_extra=1,
+            n_params=3 + self.nx * (self.N + 1),
+            jit=jit,
+            cache_dir=cache_dir,
         )
         self.n_alt = self.N if maxloss else 0
         self._roll = self.tr._fdyn.mapaccum("roll", self.N)
@@ -112,8 +121,23 @@ class OcpNlp:
                 ub[j] = np.where(tk < t_fail - 1e-12, veh.motor.duty_max, 0.0)
         return ub
 
-    def solve(self, guess_x, guess_u, *, loss=None, penalty=0.0, hard=True, u_ub=None, x0=None, lam=None,
-              ipopt=None, progress=None, label="ocp", weight=1.0, prox=None) -> NlpSolution:
+    def solve(
+        self,
+        guess_x,
+        guess_u,
+        *,
+        loss=None,
+        penalty=0.0,
+        hard=True,
+        u_ub=None,
+        x0=None,
+        lam=None,
+        ipopt=None,
+        progress=None,
+        label="ocp",
+        weight=1.0,
+        prox=None,
+    ) -> NlpSolution:
         """Solve one stage.
 
         Parameters
@@ -174,8 +198,9 @@ class OcpNlp:
         else:
             xr = np.asarray(prox[1], float) / state_scale(self.nu)[:, None]
             pp = np.concatenate([[penalty, weight, float(prox[0])], xr.T.ravel()])
-        return self.tr.solve(w0, lbw, ubw, lbg, ubg, p=pp, lam_g0=lg, lam_x0=lx, ipopt_options=ipopt,
-                             progress=progress, label=label)
+        return self.tr.solve(
+            w0, lbw, ubw, lbg, ubg, p=pp, lam_g0=lg, lam_x0=lx, ipopt_options=ipopt, progress=progress, label=label
+        )
 
     def max_altitude_loss(self, x) -> float:
         """Return the largest ``z(t) - z(0)`` of the states ``x (nx, N+1)``, m (NED z is down)."""

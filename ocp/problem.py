@@ -171,9 +171,7 @@ class TripleFailureProblem:
         in m/s.
         """
         t = self.tolerances
-        return np.array(
-            [t.omega] * 3 + [t.rotor_speed] * len(self.working) + [t.axis] * 3 + [t.vertical_velocity]
-        )
+        return np.array([t.omega] * 3 + [t.rotor_speed] * len(self.working) + [t.axis] * 3 + [t.vertical_velocity])
 
     def penalty_scale(self) -> np.ndarray:
         """Return the natural scale per terminal condition of the soft (penalty) form.
@@ -257,8 +255,16 @@ def make_problem(
     if not abs(np.linalg.norm(x0[plant.layout.quaternion_bg]) - 1) < 1e-6:
         raise InputError("initial state: the quaternion must have unit norm")
     return TripleFailureProblem(
-        plant=plant, failed=failed, working=working, horizon=float(horizon), intervals=int(intervals),
-        substeps=int(substeps), objective=objective, x0=x0, equilibrium=eq,
-        regularization=float(regularization), tolerances=tolerances or TerminalTolerances(),
+        plant=plant,
+        failed=failed,
+        working=working,
+        horizon=float(horizon),
+        intervals=int(intervals),
+        substeps=int(substeps),
+        objective=objective,
+        x0=x0,
+        equilibrium=eq,
+        regularization=float(regularization),
+        tolerances=tolerances or TerminalTolerances(),
         altitude_weight=float(altitude_weight) if objective == "max-altitude-loss" else 0.0,
     )

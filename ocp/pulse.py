@@ -62,9 +62,16 @@ def _draw(rng, n_steps, dt, n_work, eq_duty, n_segments):
     return u, fam, {"durations_s": durs.tolist(), "levels": np.asarray(lev).tolist()}
 
 
-def pulse_candidates(problem: TripleFailureProblem, samples: int = 4000, seed: int = 0,
-                     rate_tol: float = 2.0, n_segments: int = 5, jit: bool = True, max_keep: int = 16,
-                     progress=None) -> list:
+def pulse_candidates(
+    problem: TripleFailureProblem,
+    samples: int = 4000,
+    seed: int = 0,
+    rate_tol: float = 2.0,
+    n_segments: int = 5,
+    jit: bool = True,
+    max_keep: int = 16,
+    progress=None,
+) -> list:
     """Search spin-up duty profiles (module docstring); returns up to ``max_keep`` candidates, best first.
 
     Parameters
@@ -102,10 +109,14 @@ def pulse_candidates(problem: TripleFailureProblem, samples: int = 4000, seed: i
     err = np.where(np.isfinite(err), err, np.inf)
     keep = [int(i) for i in np.argsort(err) if err[i] <= rate_tol][:max_keep]
     if progress is not None:
-        progress(f"[pulse search] {samples} profiles from seed {seed}: {int(np.sum(err <= rate_tol))} reach the "
-                 f"relaxed-hover rates within {rate_tol:g} rad/s (best {float(np.min(err)):.2f} rad/s)")
-    return [PulseCandidate(duty=drawn[i][0], dt=dt, rate_error=float(err[i]), family=drawn[i][1], params=drawn[i][2])
-            for i in keep]
+        progress(
+            f"[pulse search] {samples} profiles from seed {seed}: {int(np.sum(err <= rate_tol))} reach the "
+            f"relaxed-hover rates within {rate_tol:g} rad/s (best {float(np.min(err)):.2f} rad/s)"
+        )
+    return [
+        PulseCandidate(duty=drawn[i][0], dt=dt, rate_error=float(err[i]), family=drawn[i][1], params=drawn[i][2])
+        for i in keep
+    ]
 
 
 def sample_on_grid(candidate: PulseCandidate, problem: TripleFailureProblem, n_rotors: int) -> np.ndarray:

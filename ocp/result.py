@@ -85,5 +85,6 @@ class OcpResult:
     def from_npz(cls, path) -> OcpResult:
         """Read a file written by :meth:`to_npz`."""
         arrays, meta = load_npz(path)
-        return cls(t=arrays["t"], state=arrays["state"], duty=arrays["duty"], meta=meta,
-                   resim_state=arrays.get("resim_state"))
+        return cls(
+            t=arrays["t"], state=arrays["state"], duty=arrays["duty"], meta=meta, resim_state=arrays.get("resim_state")
+        )

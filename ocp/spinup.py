@@ -51,8 +51,12 @@ __all__ = ["RateSpinup", "gyro_homotopy", "rate_ode"]
 
 #: IPOPT options of the rates-only stages.
 RATE_IPOPT = {"max_iter": 600, "tol": 1e-8, "acceptable_tol": 1e-6, "acceptable_iter": 10}
-RATE_WARM = {"warm_start_init_point": "yes", "mu_init": 1e-4, "warm_start_bound_push": 1e-6,
-             "warm_start_mult_bound_push": 1e-6}
+RATE_WARM = {
+    "warm_start_init_point": "yes",
+    "mu_init": 1e-4,
+    "warm_start_bound_push": 1e-6,
+    "warm_start_mult_bound_push": 1e-6,
+}
 
 
 def rate_ode(problem: TripleFailureProblem) -> ca.Function:
@@ -66,7 +70,7 @@ def rate_ode(problem: TripleFailureProblem) -> ca.Function:
     n = veh.n_rotors
     xr = ca.SX.sym("xr", 4 + n)
     uw = ca.SX.sym("u", len(problem.working))
-    om_dot, w_dot, _ = rotational_dynamics(veh, xr[0:3], xr[3:3 + n], problem.full_duty(uw), sigma=xr[3 + n])
+    om_dot, w_dot, _ = rotational_dynamics(veh, xr[0:3], xr[3 : 3 + n], problem.full_duty(uw), sigma=xr[3 + n])
     return ca.Function("rate_ode", [xr, uw], [ca.vertcat(om_dot, w_dot, 0)], ["x", "u"], ["xdot"])
 
 
@@ -87,8 +91,9 @@ class RateSpinup:
         Weight ``mu`` of the duty-rate term.
     """
 
-    def __init__(self, problem: TripleFailureProblem, tail_fraction: float = 0.6, smoothing: float = 1e-3,
-                 jit: bool = True):
+    def __init__(
+        self, problem: TripleFailureProblem, tail_fraction: float = 0.6, smoothing: float = 1e-3, jit: bool = True
+    ):
         from .transcription import Transcription
 
         if not 0.0 < tail_fraction < 1.0:
@@ -109,8 +114,7 @@ class RateSpinup:
             reg = sum(ca.sumsqr(U[k + 1] - U[k]) for k in range(N - 1))
             return 100.0 * err / (N + 1 - k_tail) + smoothing * reg
 
-        self.tr = Transcription(rate_ode(pb), pb.horizon, N, pb.substeps, self.scale, cost, n_params=len(rows),
-                                jit=jit)
+        self.tr = Transcription(rate_ode(pb), pb.horizon, N, pb.substeps, self.scale, cost, n_params=len(rows), jit=jit)
         self.duty_bounds = (pb.vehicle.motor.duty_min, pb.vehicle.motor.duty_max)
         self._roll = self.tr._fdyn.mapaccum(N)
 
@@ -122,7 +126,7 @@ class RateSpinup:
 
     def tail_rms(self, xr, target) -> float:
         """RMS of the body-rate error (rad/s) over the fitted tail."""
-        e = xr[0:3, self.k_tail:] - np.asarray(target)[0:3, None]
+        e = xr[0:3, self.k_tail :] - np.asarray(target)[0:3, None]
         return float(np.sqrt(np.mean(e**2)))
 
     def solve(self, sigma: float, target, xr, u, lam=None, ipopt=None) -> dict:
@@ -145,10 +149,18 @@ class RateSpinup:
         if lam is not None:
             opts.update(RATE_WARM)
             kw = {"lam_g0": lam[0], "lam_x0": lam[1]}
-        s = tr.solve(tr.pack(xr, u), lbw, ubw, [], [], p=np.asarray(target, float), ipopt_options=opts,
-                     label="[homotopy]", **kw)
-        return {"success": s.success, "status": s.status, "iterations": s.iterations, "wall_s": s.wall_s,
-                "xr": s.x, "u": s.u, "lam": (s.lam_g, s.lam_x)}
+        s = tr.solve(
+            tr.pack(xr, u), lbw, ubw, [], [], p=np.asarray(target, float), ipopt_options=opts, label="[homotopy]", **kw
+        )
+        return {
+            "success": s.success,
+            "status": s.status,
+            "iterations": s.iterations,
+            "wall_s": s.wall_s,
+            "xr": s.x,
+            "u": s.u,
+            "lam": (s.lam_g, s.lam_x),
+        }
 
 
 def _paper_problem(problem: TripleFailureProblem) -> TripleFailureProblem:
@@ -171,10 +183,20 @@ def _truncated(problem: TripleFailureProblem, n: int) -> TripleFailureProblem:
     return dataclasses.replace(problem, horizon=n * problem.h, intervals=int(n))
 
 
-def gyro_homotopy(problem: TripleFailureProblem, tail_fraction: float = 0.7, rate_tol: float = 1.0,
-                  first_step: float = 0.1, min_step: float = 1.0 / 64, first_horizon: float = 6.0,
-                  horizon_step: float = 2.0, samples: int = 8000, seed: int = 0, progress=None,
-                  time_budget: float | None = None, stages: list | None = None) -> PulseCandidate:
+def gyro_homotopy(
+    problem: TripleFailureProblem,
+    tail_fraction: float = 0.7,
+    rate_tol: float = 1.0,
+    first_step: float = 0.1,
+    min_step: float = 1.0 / 64,
+    first_horizon: float = 6.0,
+    horizon_step: float = 2.0,
+    samples: int = 8000,
+    seed: int = 0,
+    progress=None,
+    time_budget: float | None = None,
+    stages: list | None = None,
+) -> PulseCandidate:
     """Spin-up duty of ``problem`` by the rates-first gyro-factor homotopy (module docstring).
 
     The continuation starts on the first ``first_horizon`` seconds of the problem's grid (a short
@@ -238,17 +260,30 @@ def gyro_homotopy(problem: TripleFailureProblem, tail_fraction: float = 0.7, rat
     def budget():
         # safety net only: stop with an error, never with a different result (stages are capped by max_iter)
         if time_budget is not None and time.perf_counter() - t_start > time_budget:
-            raise WallTimeExceeded(f"homotopy strategy: wall-time safety net of {time_budget:.0f} s reached at "
-                                   f"sigma {cur_sig:+.3f}")
+            raise WallTimeExceeded(
+                f"homotopy strategy: wall-time safety net of {time_budget:.0f} s reached at sigma {cur_sig:+.3f}"
+            )
         return {}
 
     def record(sig, status, ok, it, wall, rms):
-        stages.append({"kind": "gyro", "value": float(sig), "hard": False, "status": status, "success": bool(ok),
-                       "iterations": int(it), "wall_s": round(wall, 3), "tail_rate_rms": float(rms),
-                       "horizon": round(pb.horizon, 4)})
+        stages.append(
+            {
+                "kind": "gyro",
+                "value": float(sig),
+                "hard": False,
+                "status": status,
+                "success": bool(ok),
+                "iterations": int(it),
+                "wall_s": round(wall, 3),
+                "tail_rate_rms": float(rms),
+                "horizon": round(pb.horizon, 4),
+            }
+        )
         if progress is not None:
-            progress(f"[homotopy sigma={sig:+.3f} T={pb.horizon:.2f} s] {status}, {it} it, {wall:.1f} s, "
-                     f"tail rate rms {rms:.3f} rad/s")
+            progress(
+                f"[homotopy sigma={sig:+.3f} T={pb.horizon:.2f} s] {status}, {it} it, {wall:.1f} s, "
+                f"tail rate rms {rms:.3f} rad/s"
+            )
 
     def run(sig, xr, u, lam):
         # a stage is judged by the open-loop rollout of its duty (dynamically consistent by construction),
@@ -294,8 +329,10 @@ def gyro_homotopy(problem: TripleFailureProblem, tail_fraction: float = 0.7, rat
                     if step >= min_step:
                         continue
                     if level == len(ladder) - 1:
-                        raise _Stall(f"profile {k + 1} stalls at gyro factor {sig:+.3f} (last converged "
-                                     f"{cur_sig:+.3f}, tail rate rms {r['tail_rms']:.2f} rad/s)")
+                        raise _Stall(
+                            f"profile {k + 1} stalls at gyro factor {sig:+.3f} (last converged "
+                            f"{cur_sig:+.3f}, tail rate rms {r['tail_rms']:.2f} rad/s)"
+                        )
                 elif level == len(ladder) - 1:
                     break
                 # extend the horizon: the converged duty, then the relaxed-hover duty
@@ -312,21 +349,33 @@ def gyro_homotopy(problem: TripleFailureProblem, tail_fraction: float = 0.7, rat
                 if ok:
                     cur = r
                 elif rms > rate_tol:
-                    raise _Stall(f"profile {k + 1}: extending the horizon to {pb.horizon:.2f} s lost the spin-up "
-                                 f"at gyro factor {cur_sig:+.3f}")
+                    raise _Stall(
+                        f"profile {k + 1}: extending the horizon to {pb.horizon:.2f} s lost the spin-up "
+                        f"at gyro factor {cur_sig:+.3f}"
+                    )
                 step = first_step / 2
         except _Stall as exc:
             stalls.append(str(exc))
             continue
         om_T = cur["xr"][0:3, -1]
         err = float(np.linalg.norm(om_T - np.asarray(problem.equilibrium.omega_body)))
-        return PulseCandidate(duty=cur["u"], dt=problem.h, rate_error=err, family="gyro-homotopy",
-                              params={"sigma_path": [round(s_, 4) for s_ in path], "tail_fraction": tail_fraction,
-                                      "horizons_s": [round(n * h, 3) for n in ladder[: level + 1]],
-                                      "paper_profile": cand["params"]})
-    raise SolverError(f"homotopy strategy: the rates-only spin-up stalls with the rates held from "
-                      f"t = {tail_fraction * problem.horizon:.2f} s ({'; '.join(stalls)}); a longer --horizon "
-                      f"may help")
+        return PulseCandidate(
+            duty=cur["u"],
+            dt=problem.h,
+            rate_error=err,
+            family="gyro-homotopy",
+            params={
+                "sigma_path": [round(s_, 4) for s_ in path],
+                "tail_fraction": tail_fraction,
+                "horizons_s": [round(n * h, 3) for n in ladder[: level + 1]],
+                "paper_profile": cand["params"],
+            },
+        )
+    raise SolverError(
+        f"homotopy strategy: the rates-only spin-up stalls with the rates held from "
+        f"t = {tail_fraction * problem.horizon:.2f} s ({'; '.join(stalls)}); a longer --horizon "
+        f"may help"
+    )
 
 
 class _Stall(Exception):

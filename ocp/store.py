@@ -66,8 +66,10 @@ def store_guess(problem: TripleFailureProblem, t, x, u, meta: dict, folder=None)
     """Write a converged optimum as a guess for later solves of the same problem."""
     folder = Path(folder) if folder is not None else _folders()[0]
     path = folder / f"guess-{problem_key(problem)}.npz"
-    info = {k: meta.get(k) for k in ("vehicle", "failed", "gyro_sign", "horizon", "intervals", "objective",
-                                      "max_altitude_loss", "status")}
+    info = {
+        k: meta.get(k)
+        for k in ("vehicle", "failed", "gyro_sign", "horizon", "intervals", "objective", "max_altitude_loss", "status")
+    }
     info["found_by"] = meta.get("initialization", {}).get("strategy")
     save_npz(path, {"t": np.asarray(t), "x": np.asarray(x), "u": np.asarray(u)}, info)
     return path

@@ -318,14 +318,16 @@ class Transcription:
 
     def bounds(self, x_lb, x_ub, u_lb, u_ub, e_lb=(), e_ub=()):
         """Scaled variable bounds from unscaled ``(nx, N+1)`` state and ``(nu, N)`` control bounds."""
-        lb = self.pack(np.broadcast_to(np.asarray(x_lb, float), (self.N + 1, self.nx)).T
-                       if np.ndim(x_lb) == 1 else x_lb,
-                       np.broadcast_to(np.asarray(u_lb, float), (self.N, self.nu)).T
-                       if np.ndim(u_lb) == 1 else u_lb, e_lb if self.n_extra else None)
-        ub = self.pack(np.broadcast_to(np.asarray(x_ub, float), (self.N + 1, self.nx)).T
-                       if np.ndim(x_ub) == 1 else x_ub,
-                       np.broadcast_to(np.asarray(u_ub, float), (self.N, self.nu)).T
-                       if np.ndim(u_ub) == 1 else u_ub, e_ub if self.n_extra else None)
+        lb = self.pack(
+            np.broadcast_to(np.asarray(x_lb, float), (self.N + 1, self.nx)).T if np.ndim(x_lb) == 1 else x_lb,
+            np.broadcast_to(np.asarray(u_lb, float), (self.N, self.nu)).T if np.ndim(u_lb) == 1 else u_lb,
+            e_lb if self.n_extra else None,
+        )
+        ub = self.pack(
+            np.broadcast_to(np.asarray(x_ub, float), (self.N + 1, self.nx)).T if np.ndim(x_ub) == 1 else x_ub,
+            np.broadcast_to(np.asarray(u_ub, float), (self.N, self.nu)).T if np.ndim(u_ub) == 1 else u_ub,
+            e_ub if self.n_extra else None,
+        )
         return lb, ub
 
     # ------------------------------------------------------------------ solving
@@ -343,8 +345,10 @@ class Transcription:
         }
         opts.update({"ipopt." + k if "." not in k else k: v for k, v in (ipopt_options or {}).items()})
         if "ipopt.max_wall_time" in opts or "ipopt.max_cpu_time" in opts:
-            raise InputError("IPOPT time limits make results depend on the machine load: cap by max_iter, and use "
-                             "Transcription.deadline as the safety net")
+            raise InputError(
+                "IPOPT time limits make results depend on the machine load: cap by max_iter, and use "
+                "Transcription.deadline as the safety net"
+            )
         key = repr(sorted(opts.items()))
         if key not in self._solvers:
             o = dict(opts)
@@ -353,8 +357,20 @@ class Transcription:
             self._solvers[key] = ca.nlpsol("ocp", "ipopt", self._nlp, o)
         return self._solvers[key]
 
-    def solve(self, w0, lbw, ubw, lbg_rest, ubg_rest, p=(), lam_g0=None, lam_x0=None,
-              ipopt_options=None, progress=None, label="ocp") -> NlpSolution:
+    def solve(
+        self,
+        w0,
+        lbw,
+        ubw,
+        lbg_rest,
+        ubg_rest,
+        p=(),
+        lam_g0=None,
+        lam_x0=None,
+        ipopt_options=None,
+        progress=None,
+        label="ocp",
+    ) -> NlpSolution:
         """One IPOPT solve, capped by ``max_iter`` only; the return status is checked (``success``).
 
         Raises
@@ -391,9 +407,17 @@ class Transcription:
         wv = np.array(sol["x"]).ravel()
         x, u, e = self.unpack(wv)
         return NlpSolution(
-            x=x, u=u, extra=e, w=wv, lam_g=np.array(sol["lam_g"]).ravel(), lam_x=np.array(sol["lam_x"]).ravel(),
-            objective=float(sol["f"]), status=status, success=status in IPOPT_SUCCESS,
-            iterations=int(st.get("iter_count", -1)), wall_s=wall,
+            x=x,
+            u=u,
+            extra=e,
+            w=wv,
+            lam_g=np.array(sol["lam_g"]).ravel(),
+            lam_x=np.array(sol["lam_x"]).ravel(),
+            objective=float(sol["f"]),
+            status=status,
+            success=status in IPOPT_SUCCESS,
+            iterations=int(st.get("iter_count", -1)),
+            wall_s=wall,
         )
 
     def defects(self, w) -> np.ndarray:

@@ -54,8 +54,11 @@ def validate(problem: TripleFailureProblem, x_opt: np.ndarray, u: np.ndarray, fi
     xr = resimulate(problem, u, fine)
     err = np.abs(xr - x_opt)
     blocks = {
-        "velocity_body": lay.velocity_body, "omega_body": lay.omega_body, "quaternion_bg": lay.quaternion_bg,
-        "position_ned": lay.position_ned, "rotor_speed": lay.rotor_speed,
+        "velocity_body": lay.velocity_body,
+        "omega_body": lay.omega_body,
+        "quaternion_bg": lay.quaternion_bg,
+        "position_ned": lay.position_ned,
+        "rotor_speed": lay.rotor_speed,
     }
     res_err = {k: float(np.max(err[s])) for k, s in blocks.items()}
     r = problem.terminal_residual_np(xr[:, -1])

@@ -95,10 +95,9 @@ class StateLayout:
     @property
     def names(self) -> list[str]:
         """State names in order: FRD body velocity, FRD body rates, quaternion, NED position, rotor speeds."""
-        return (
-            ["u_b", "v_b", "w_b", "p", "q", "r", "q0", "q1", "q2", "q3", "x_ned", "y_ned", "z_ned"]
-            + [f"w_rotor{i + 1}" for i in range(self.n_rotors)]
-        )
+        return ["u_b", "v_b", "w_b", "p", "q", "r", "q0", "q1", "q2", "q3", "x_ned", "y_ned", "z_ned"] + [
+            f"w_rotor{i + 1}" for i in range(self.n_rotors)
+        ]
 
 
 def rotor_speed_rate(vehicle: Vehicle, w, u):

@@ -289,8 +289,9 @@ def test_stick_shaping_and_tilt_limit():
     g = ca.Function("t", [n], [tilt_limit(p, n)])
     tilt = np.deg2rad(80)
     out = np.array(g([np.sin(tilt) * np.cos(0.4), np.sin(tilt) * np.sin(0.4), -np.cos(tilt)])).ravel()
-    np.testing.assert_allclose(out, [np.sin(p.leanmax) * np.cos(0.4), np.sin(p.leanmax) * np.sin(0.4),
-                                     -np.cos(p.leanmax)], rtol=1e-14)
+    np.testing.assert_allclose(
+        out, [np.sin(p.leanmax) * np.cos(0.4), np.sin(p.leanmax) * np.sin(0.4), -np.cos(p.leanmax)], rtol=1e-14
+    )
     with pytest.raises(InputError, match="4 rotors"):
         PassiveController("minnie", ControllerParams(w_u=(1.0, 1.0)))
 
@@ -330,7 +331,11 @@ def test_low_throttle_gamma_cut(ctrl, minnie):
     trim = hover_trim(minnie)
     xc = ctrl.initial_state(trim.state, trim.duty)
     i = ctrl.diag_names.index("gamma")
-    for thr, expected in ((-1.0, 1000 * (1 - 0.99999999)),  # 1e-5 (cancellation: computed alike)
-                           (-0.7, 1000 * (1 - 0.99999999 * 0.5)), (-0.6, 1000.0), (0.5, 1000.0)):
+    for thr, expected in (
+        (-1.0, 1000 * (1 - 0.99999999)),  # 1e-5 (cancellation: computed alike)
+        (-0.7, 1000 * (1 - 0.99999999 * 0.5)),
+        (-0.6, 1000.0),
+        (0.5, 1000.0),
+    ):
         d = np.array(ctrl.step(xc, trim.state, [0, 0, 0, thr])[2]).ravel()
         np.testing.assert_allclose(d[i], expected, rtol=1e-9)

@@ -161,8 +161,23 @@ def _quick_cli(tmp_path_factory, gyro="physical"):
 
         buf = io.StringIO()
         with contextlib.redirect_stdout(buf):
-            code = main(["ocp", "--quick", "--gyro-sign", gyro, "--horizon", "4", "--x0", str(x0), "--json",
-                         "--out", str(out), "--plot", str(png)])
+            code = main(
+                [
+                    "ocp",
+                    "--quick",
+                    "--gyro-sign",
+                    gyro,
+                    "--horizon",
+                    "4",
+                    "--x0",
+                    str(x0),
+                    "--json",
+                    "--out",
+                    str(out),
+                    "--plot",
+                    str(png),
+                ]
+            )
         _QUICK[gyro] = (code, json.loads(buf.getvalue()) if code == 0 else None, out, png)
     return _QUICK[gyro]
 
@@ -245,11 +260,13 @@ def test_optimum_not_worse_than_passive_controller_after_delayed_third_failure()
     z = sim.position_ned[:, 2]
     passive_loss = float(np.max(z[k:] - z[k]))
     assert passive_loss > 0.5  # the passive controller does lose altitude here (Fig. 7)
-    x0 = np.concatenate([sim.velocity_body[k], sim.omega_body[k], sim.quaternion_bg[k],
-                         np.zeros(3), sim.motor_speed[k]])
+    x0 = np.concatenate(
+        [sim.velocity_body[k], sim.omega_body[k], sim.quaternion_bg[k], np.zeros(3), sim.motor_speed[k]]
+    )
     x0[6:10] /= np.linalg.norm(x0[6:10])
-    res = solve_triple_failure("minnie", failed=(2, 3, 4), gyro_sign="paper", damping=0.0019, x0=x0,
-                               horizon=4.0, quick=True, strategy="direct")
+    res = solve_triple_failure(
+        "minnie", failed=(2, 3, 4), gyro_sign="paper", damping=0.0019, x0=x0, horizon=4.0, quick=True, strategy="direct"
+    )
     assert res.meta["success"] and res.meta["passed"]
     assert res.max_altitude_loss <= passive_loss + 0.03  # 3 cm: the stated accuracy (ocp.validate)
 
@@ -287,8 +304,12 @@ def test_from_hover_physical_sign_cli_answers_in_one_line(tmp_path):
     import sys
 
     out = tmp_path / "phys.npz"
-    p = subprocess.run([sys.executable, "-m", "relaxhover", "ocp", "--quick", "--json", "--out", str(out)],
-                       capture_output=True, text=True, timeout=900)
+    p = subprocess.run(
+        [sys.executable, "-m", "relaxhover", "ocp", "--quick", "--json", "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
     assert p.returncode in (0, 1), p.stderr
     if p.returncode == 1:
         lines = [ln for ln in p.stderr.strip().splitlines() if ln.strip()]

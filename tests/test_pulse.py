@@ -11,8 +11,9 @@ from relaxhover.vehicle import load_vehicle
 
 @pytest.fixture(scope="module")
 def paper_problem():
-    return make_problem(load_vehicle("minnie"), failed=(2, 3, 4), horizon=6.0, gyro_sign="paper",
-                        intervals_per_rev=8, substeps=8)
+    return make_problem(
+        load_vehicle("minnie"), failed=(2, 3, 4), horizon=6.0, gyro_sign="paper", intervals_per_rev=8, substeps=8
+    )
 
 
 def test_candidates_reach_relaxed_hover_rates_on_the_ocp_grid(paper_problem):

@@ -45,8 +45,9 @@ def test_gyro_factor_is_linear_between_the_signs():
     fm = np.array(f(np.r_[xr[:-1], -1.0], u)).ravel()
     for s in (-0.5, 0.0, 0.3):
         a = (1 - s) / 2
-        np.testing.assert_allclose(np.array(f(np.r_[xr[:-1], s], u)).ravel(), (1 - a) * fp + a * fm,
-                                   rtol=1e-12, atol=1e-9)
+        np.testing.assert_allclose(
+            np.array(f(np.r_[xr[:-1], s], u)).ravel(), (1 - a) * fp + a * fm, rtol=1e-12, atol=1e-9
+        )
 
 
 @pytest.mark.slow
@@ -84,7 +85,7 @@ def test_homotopy_duty_spins_the_full_plant_up_to_the_relaxed_hover_rates():
     u[list(pb.working)] = cand["duty"]
     xs = np.array(pb.plant.rk4(pb.h, pb.substeps).mapaccum(pb.intervals)(pb.x0, u))
     k0 = int(round(0.7 * pb.intervals))
-    err = xs[lay.omega_body, k0 - 1:] - np.asarray(pb.equilibrium.omega_body)[:, None]
+    err = xs[lay.omega_body, k0 - 1 :] - np.asarray(pb.equilibrium.omega_body)[:, None]
     assert float(np.sqrt(np.mean(err**2))) <= 1.0
     assert float(np.linalg.norm(err[:, -1])) == pytest.approx(cand["rate_error"], abs=1e-6)
 

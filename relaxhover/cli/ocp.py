@@ -26,33 +26,61 @@ def register(subparsers):
     add_vehicle_args(p)
     p.add_argument("--failed", default="2,3,4", metavar="M,M,..", help="1-based failed motors (default 2,3,4)")
     p.add_argument("--horizon", type=float, default=None, metavar="S", help="horizon in s (default 6)")
-    p.add_argument("--intervals", type=int, default=None, metavar="N",
-                   help="control intervals (default: 10 per revolution at the terminal spin rate; >= 8 required)")
-    p.add_argument("--objective", default="max-altitude-loss",
-                   choices=("max-altitude-loss", "altitude-integral", "position-integral"))
-    p.add_argument("--strategy", default="auto",
-                   choices=("auto", "stored", "lqr", "direct", "pulse", "homotopy", "state", "delay"),
-                   help="initialization: stored warm start of an earlier optimum, lqr (closed-loop rollout of the "
-                   "relaxed-hover LQR), direct (constant-duty rollout), pulse (searched spin-up duty profile, then "
-                   "the LQR), homotopy (rates-only spin-up continued in the gyro factor from the paper sign; slow, "
-                   "try with a long --horizon), continuation in the initial state or in the failure time (auto: "
-                   "stored, else lqr then state for a spinning initial state, else pulse)")
-    p.add_argument("--x0", default=None, metavar="FILE",
-                   help="initial plant state (.npy with 13+n numbers, or .npz with key 'state'; e.g. the state "
-                   "at a delayed failure); default: the healthy hover trim")
-    p.add_argument("--starts", type=int, default=1, metavar="K",
-                   help="independent starts to compare local optima, each from a different first guess: different "
-                   "spin-up profiles with pulse, then the other strategies in the auto order (default 1)")
+    p.add_argument(
+        "--intervals",
+        type=int,
+        default=None,
+        metavar="N",
+        help="control intervals (default: 10 per revolution at the terminal spin rate; >= 8 required)",
+    )
+    p.add_argument(
+        "--objective",
+        default="max-altitude-loss",
+        choices=("max-altitude-loss", "altitude-integral", "position-integral"),
+    )
+    p.add_argument(
+        "--strategy",
+        default="auto",
+        choices=("auto", "stored", "lqr", "direct", "pulse", "homotopy", "state", "delay"),
+        help="initialization: stored warm start of an earlier optimum, lqr (closed-loop rollout of the "
+        "relaxed-hover LQR), direct (constant-duty rollout), pulse (searched spin-up duty profile, then "
+        "the LQR), homotopy (rates-only spin-up continued in the gyro factor from the paper sign; slow, "
+        "try with a long --horizon), continuation in the initial state or in the failure time (auto: "
+        "stored, else lqr then state for a spinning initial state, else pulse)",
+    )
+    p.add_argument(
+        "--x0",
+        default=None,
+        metavar="FILE",
+        help="initial plant state (.npy with 13+n numbers, or .npz with key 'state'; e.g. the state "
+        "at a delayed failure); default: the healthy hover trim",
+    )
+    p.add_argument(
+        "--starts",
+        type=int,
+        default=1,
+        metavar="K",
+        help="independent starts to compare local optima, each from a different first guess: different "
+        "spin-up profiles with pulse, then the other strategies in the auto order (default 1)",
+    )
     p.add_argument("--quick", action="store_true", help="coarsest admissible resolution (fast, for CI)")
     p.add_argument("--no-jit", action="store_true", help="run the CasADi VM instead of gcc-compiled code")
-    p.add_argument("--time-budget", type=float, default=1800.0, metavar="S",
-                   help="wall-time safety net of the whole solve, s (default 1800; reached -> exit 1, no result). "
-                   "Every IPOPT stage is capped by iterations, so a returned result does not depend on the load")
+    p.add_argument(
+        "--time-budget",
+        type=float,
+        default=1800.0,
+        metavar="S",
+        help="wall-time safety net of the whole solve, s (default 1800; reached -> exit 1, no result). "
+        "Every IPOPT stage is capped by iterations, so a returned result does not depend on the load",
+    )
     p.add_argument("--out", default=None, metavar="FILE.npz", help="write the result (+ FILE.meta.json)")
     p.add_argument("--plot", default=None, metavar="FILE.png", help="altitude, rates, rotor speeds, duty")
     p.add_argument("--json", action="store_true", help="print meta.json to stdout (no progress output)")
-    p.add_argument("--keep-failed", action="store_true",
-                   help="write --out even if the solver did not converge (meta.success = false)")
+    p.add_argument(
+        "--keep-failed",
+        action="store_true",
+        help="write --out even if the solver did not converge (meta.success = false)",
+    )
     p.set_defaults(func=run)
 
 
@@ -119,9 +147,19 @@ def run(args) -> int:
     x0 = _load_x0(args.x0) if args.x0 else None
     try:
         res = ocp.solve_triple_failure(
-            veh, failed=failed, horizon=args.horizon, x0=x0, intervals=args.intervals, objective=args.objective,
-            gyro_sign=args.gyro_sign, quick=args.quick, strategy=args.strategy, starts=args.starts,
-            progress=progress, jit=not args.no_jit, time_budget=args.time_budget,
+            veh,
+            failed=failed,
+            horizon=args.horizon,
+            x0=x0,
+            intervals=args.intervals,
+            objective=args.objective,
+            gyro_sign=args.gyro_sign,
+            quick=args.quick,
+            strategy=args.strategy,
+            starts=args.starts,
+            progress=progress,
+            jit=not args.no_jit,
+            time_budget=args.time_budget,
         )
     except ocp.OcpSolverError as exc:
         if args.keep_failed and args.out and exc.result is not None:
@@ -143,7 +181,11 @@ def run(args) -> int:
             f"{m['status']} in {m['iterations']} it ({m['iterations_total']} incl. continuation), "
             f"{m['wall_time_s']:.1f} s; strategy {m['initialization']['strategy']}; re-simulation "
             f"{'passed' if m['passed'] else 'FAILED'} (terminal ratio {m['resim_terminal_ratio']:.2f})"
-            + (f"; {m['starts_agreeing']} of {m['starts_converged']} converged starts agree (spread "
-               f"{m['starts_spread']:.3f} m)" if m["starts"] > 1 else "")
+            + (
+                f"; {m['starts_agreeing']} of {m['starts_converged']} converged starts agree (spread "
+                f"{m['starts_spread']:.3f} m)"
+                if m["starts"] > 1
+                else ""
+            )
         )
     return 0

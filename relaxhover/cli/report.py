@@ -24,14 +24,23 @@ def register(sub):
     )
     p.add_argument("--quick", action="store_true", help="coarser sweeps, shorter runs, quick OCP settings (CI-sized)")
     p.add_argument("--workers", type=int, default=None, metavar="N", help="worker processes (default: CPU count)")
-    p.add_argument("--scheduler", default=None, metavar="ADDR",
-                   help="Dask scheduler address (tcp://HOST:8786): run the tasks and the survivability sweeps on "
-                   "that cluster (pip install -e '.[distributed]'; the workers need DIR on a shared file system)")
+    p.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDR",
+        help="Dask scheduler address (tcp://HOST:8786): run the tasks and the survivability sweeps on "
+        "that cluster (pip install -e '.[distributed]'; the workers need DIR on a shared file system)",
+    )
     p.add_argument("--no-survival", action="store_true", help="leave out the survivability section")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
-    p.add_argument("--ocp-starts", type=int, default=1, metavar="K",
-                   help="independent starts per OCP (different first guesses; the report gives the best, how many "
-                   "agree and their spread; default 1)")
+    p.add_argument(
+        "--ocp-starts",
+        type=int,
+        default=1,
+        metavar="K",
+        help="independent starts per OCP (different first guesses; the report gives the best, how many "
+        "agree and their spread; default 1)",
+    )
     p.set_defaults(func=run)
     return p
 
@@ -42,8 +51,16 @@ def run(args) -> int:
 
     from analysis.report import ReportConfig, ReportError, run_report
 
-    cfg = ReportConfig(vehicle=args.vehicle, out=args.out, quick=args.quick, workers=args.workers, quiet=args.quiet,
-                       ocp_starts=args.ocp_starts, scheduler=args.scheduler, survival=not args.no_survival)
+    cfg = ReportConfig(
+        vehicle=args.vehicle,
+        out=args.out,
+        quick=args.quick,
+        workers=args.workers,
+        quiet=args.quiet,
+        ocp_starts=args.ocp_starts,
+        scheduler=args.scheduler,
+        survival=not args.no_survival,
+    )
     try:
         summary = run_report(cfg)
     except ReportError as exc:
@@ -51,12 +68,15 @@ def run(args) -> int:
         return 1
     if not args.quiet:
         for g, sw in summary["delay_sweep"].items():
+
             def fmt(v):
                 return "none of the sweep" if v is None else f"{v:g} s"
 
-            print(f"smallest survived third-failure delay, {g}: passive {fmt(sw['smallest_survived_delay'])}, "
-                  f"LQR {fmt(sw.get('smallest_survived_delay_lqr'))}, "
-                  f"optimal {fmt(sw.get('smallest_survived_delay_optimal'))}")
+            print(
+                f"smallest survived third-failure delay, {g}: passive {fmt(sw['smallest_survived_delay'])}, "
+                f"LQR {fmt(sw.get('smallest_survived_delay_lqr'))}, "
+                f"optimal {fmt(sw.get('smallest_survived_delay_optimal'))}"
+            )
         for row in summary["metrics_table"]:
             if row["scenario"] == "triple":
                 print(

@@ -120,9 +120,7 @@ class PassiveController:
         for name in ("w_u", "u_trim"):
             val = getattr(self.params, name)
             if isinstance(val, tuple) and len(val) != self.n:
-                raise InputError(
-                    f"controller parameter {name}: {len(val)} entries for a vehicle with {self.n} rotors"
-                )
+                raise InputError(f"controller parameter {name}: {len(val)} entries for a vehicle with {self.n} rotors")
         self.plant_layout = StateLayout(self.n)
         self.effectiveness = control_effectiveness(self.vehicle, self.params.u_trim)
         self.u_trim = np.array(self.effectiveness.u_trim)
@@ -215,8 +213,18 @@ class PassiveController:
         w_v = ca.vertcat(p.w_v[0], p.w_v[1], p.w_v[2], p.w_v[3] + dwz)
         ones = ca.DM.ones(n)
         du, w_set, n_it, conv = wls_solve_sx(
-            g1, dnu_tot, p.u_min - x_ref, p.u_max - x_ref, w_v, p.w_u, p.u_d * ones - x_ref, gamma,
-            self.wls_max_iter, p.wls_lambda_tol, st["wls_w"] if p.wls_warm_start else None, p.wls_early_exit,
+            g1,
+            dnu_tot,
+            p.u_min - x_ref,
+            p.u_max - x_ref,
+            w_v,
+            p.w_u,
+            p.u_d * ones - x_ref,
+            gamma,
+            self.wls_max_iter,
+            p.wls_lambda_tol,
+            st["wls_w"] if p.wls_warm_start else None,
+            p.wls_early_exit,
         )
         if p.wls_warm_start:
             nxt["wls_w"] = w_set  # the final working set starts the next allocation
