@@ -288,7 +288,7 @@ def _summary(smap, smc, cfg, computed, results) -> dict:
             "duration": cfg.duration,
         },
         "computed": computed,
-        "wall_s": {k: r.meta["timing"]["wall_s"] for k, r in results.items()},
+        "timing": {k: r.meta["timing"]["wall_s"] for k, r in results.items()},
         "files": {"map": "survival/map/sweep.csv", "montecarlo": "survival/montecarlo/sweep.csv"},
     }
 
