@@ -1,4 +1,4 @@
-"""Wall time of the comparison report, per stage, for --quick and the full settings (issue 6 targets:
+"""Wall time of the comparison report, per stage, for --quick and the full settings (targets:
 full < 15 min, quick < 3 min on this 2-core machine).
 
     python benchmarks/bench_report.py            # quick and full, fresh output folders
