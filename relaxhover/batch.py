@@ -30,7 +30,7 @@ from .errors import InputError
 from .failures import failure_arrays, parse_failure, validate_failures
 from .io import load_npz, save_npz, to_jsonable, versions
 from .loop import DEFAULT_CHUNK, get_runner, substeps_for
-from .metrics import METRIC_STATE, LossCriteria, metric_state0, summary_from_metric_state
+from .metrics import METRIC_STATE, SUMMARY_KEYS, LossCriteria, metric_state0, summary_from_metric_state
 from .plant import GYRO_SIGNS, PARAM_ALIASES, StateLayout, resolve_param_scale, scaled_vehicle
 from .scenarios import StickSchedule
 from .sensors import SensorConfig, noise_block
@@ -45,20 +45,9 @@ __all__ = [
     "BATCH_KEYS",
 ]
 
-#: Per-run arrays of a :class:`BatchResult` (aligned with the specs).
-BATCH_KEYS = (
-    "max_altitude_loss",
-    "final_altitude_offset",
-    "max_horizontal_deviation",
-    "max_abs_rates",
-    "first_gyro_saturation_time",
-    "gyro_saturated_time",
-    "gyro_range_deg_s",
-    "steady_spin_rate",
-    "lost",
-    "lost_reason",
-    "wls_not_converged_steps",
-)
+#: Per-run arrays of a :class:`BatchResult` (aligned with the specs): the summary metrics of
+#: :func:`relaxhover.metrics.summarize`.
+BATCH_KEYS = SUMMARY_KEYS
 
 
 @dataclass(frozen=True)

@@ -51,6 +51,19 @@ SUMMARY_KEYS = (
 )
 
 
+def no_finite_sample() -> dict:
+    """Return the metrics of a run without a single finite sample (non-finite state from t = 0), all None."""
+    return {
+        "max_altitude_loss": None,
+        "final_altitude_offset": None,
+        "max_horizontal_deviation": None,
+        "max_abs_rates": [None, None, None],
+        "first_gyro_saturation_time": None,
+        "gyro_saturated_time": None,
+        "steady_spin_rate": None,
+    }
+
+
 @dataclass(frozen=True)
 class LossCriteria:
     """Thresholds of the lost criterion (see the module docstring).
@@ -121,15 +134,7 @@ def summarize(result, gyro_range_deg_s: float = 2000.0, criteria: LossCriteria |
 
     out: dict = {"gyro_range_deg_s": float(gyro_range_deg_s)}
     if n_ok == 0:
-        out.update(
-            max_altitude_loss=None,
-            final_altitude_offset=None,
-            max_horizontal_deviation=None,
-            max_abs_rates=[None, None, None],
-            first_gyro_saturation_time=None,
-            gyro_saturated_time=None,
-            steady_spin_rate=None,
-        )
+        out.update(no_finite_sample())
     else:
         dz = pos[:, 2] - pos[0, 2]
         out["max_altitude_loss"] = float(np.max(dz))
@@ -460,15 +465,7 @@ def summary_from_metric_state(state, n_samples, ts, gyro_range_deg_s=2000.0, cri
             best, best_start = length, m["inv_start_t"]
     out: dict = {"gyro_range_deg_s": float(gyro_range_deg_s)}
     if n_ok == 0:
-        out.update(
-            max_altitude_loss=None,
-            final_altitude_offset=None,
-            max_horizontal_deviation=None,
-            max_abs_rates=[None, None, None],
-            first_gyro_saturation_time=None,
-            gyro_saturated_time=None,
-            steady_spin_rate=None,
-        )
+        out.update(no_finite_sample())
     else:
         out["max_altitude_loss"] = float(m["max_dz"])
         out["final_altitude_offset"] = float(-m["last_dz"])
