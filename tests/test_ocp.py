@@ -4,6 +4,7 @@ benchmark (quick), convergence in N, bad input."""
 from __future__ import annotations
 
 import json
+import shutil
 
 import casadi as ca
 import numpy as np
@@ -49,10 +50,13 @@ def test_double_integrator_min_effort_closed_form(T, N):
     np.testing.assert_allclose(sol.x[1], 6 / T**2 * (t - t**2 / T) * c, atol=1e-9)
 
 
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="no C compiler: the jit path cannot be compared")
 def test_transcription_jit_matches_vm():
     """The gcc-compiled interval functions give the same optimum as the CasADi VM (round-off only)."""
     _, a = _double_integrator(1.5, 12, jit=False)
-    _, b = _double_integrator(1.5, 12, jit=True)
+    tr_jit, b = _double_integrator(1.5, 12, jit=True)
+    # the comparison means something only if the interval functions were really compiled
+    assert tr_jit.jit_info["jit"], tr_jit.jit_info
     assert a.success and b.success
     np.testing.assert_allclose(a.u, b.u, atol=1e-10)
 
