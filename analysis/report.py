@@ -131,7 +131,7 @@ class ReportConfig:
 
         Every IPOPT stage is capped by iterations, so the report's numbers do not depend on the machine load.
         """
-        return 300.0 if self.quick else 600.0
+        return 900.0 if self.quick else 1800.0
 
     @property
     def after_last_failure_s(self) -> float:
