@@ -11,6 +11,12 @@ from relaxhover import load_vehicle  # noqa: E402
 
 
 @pytest.fixture(scope="session")
+def minnie():
+    """Return the bundled vehicle minnie (frozen: shared by every test)."""
+    return load_vehicle("minnie")
+
+
+@pytest.fixture(scope="session")
 def hexarotor():
     """A symmetric hexarotor built from minnie's rotors and motors (any-number-of-rotors tests)."""
     minnie = load_vehicle("minnie")

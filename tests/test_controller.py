@@ -7,17 +7,12 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from relaxhover import InputError, Plant, hover_trim, load_vehicle
+from relaxhover import InputError, Plant, hover_trim
 from relaxhover.control import ControllerParams, PassiveController
 from relaxhover.control.allocation import stack_problem
 from relaxhover.control.effectiveness import g1_g2
 from relaxhover.control.reference import quat_from_dcm, yaw_about_thrust_axis
 from relaxhover.frames import dcm_from_quat_np, euler_321_dcm_np
-
-
-@pytest.fixture(scope="module")
-def minnie():
-    return load_vehicle("minnie")
 
 
 @pytest.fixture(scope="module")

@@ -16,15 +16,8 @@ from relaxhover.linearize import (
     tangent_basis,
 )
 from relaxhover.plant import Plant, gyro_factor, steady_duty
-from relaxhover.vehicle import load_vehicle
 
 CASES = [((2, 4), "physical"), ((2, 4), "paper"), ((2, 3, 4), "physical"), ((2, 3, 4), "paper")]
-
-
-@pytest.fixture(scope="module")
-def minnie():
-    """Return the bundled vehicle minnie."""
-    return load_vehicle("minnie")
 
 
 @pytest.fixture(scope="module")

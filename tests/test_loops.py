@@ -19,15 +19,8 @@ from analysis.loops import (
     plant_model,
 )
 from relaxhover.control.params import ControllerParams
-from relaxhover.vehicle import load_vehicle
 
 TS = 0.0025
-
-
-@pytest.fixture(scope="module")
-def minnie():
-    """Return the bundled vehicle minnie."""
-    return load_vehicle("minnie")
 
 
 def _block_poly(sys, names):

@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from relaxhover import load_vehicle
 from relaxhover.control import ErrorLimits, LqrController, LqrDesign, LqrWeights, ScheduledLqrController
 from relaxhover.equilibrium import solve_equilibrium
 from relaxhover.errors import InputError
@@ -18,11 +17,6 @@ from relaxhover.trim import hover_trim
 
 GAMMA = 0.0019  # N m s/rad, the paper's Fig. 7 damping
 SIGNS = ("physical", "paper")
-
-
-@pytest.fixture(scope="module")
-def minnie():
-    return load_vehicle("minnie")
 
 
 @pytest.fixture(scope="module")

@@ -13,7 +13,6 @@ from relaxhover.plant import Plant
 from relaxhover.sensors import STANDARD_GRAVITY, SensorConfig, parse_gyro_range, parse_sensor_noise
 from relaxhover.simulate import build_run_function, build_step_function, run_closed_loop
 from relaxhover.trim import hover_trim
-from relaxhover.vehicle import load_vehicle
 
 TS = 0.0025
 
@@ -35,11 +34,6 @@ class Echo:
 
     def initial_state(self, x, u):
         return np.zeros(1)
-
-
-@pytest.fixture(scope="module")
-def minnie():
-    return load_vehicle("minnie")
 
 
 @pytest.fixture(scope="module")

@@ -47,11 +47,6 @@ class OpenLoop:
 
 
 @pytest.fixture(scope="module")
-def minnie():
-    return load_vehicle("minnie")
-
-
-@pytest.fixture(scope="module")
 def openloop_case(minnie):
     plant = Plant(minnie, damping=0.0019)
     trim = hover_trim(minnie)
@@ -536,7 +531,6 @@ def test_simulate_lqr_by_name_equals_the_scheduled_controller_object():
     from relaxhover.control import ScheduledLqrController
     from relaxhover.failures import validate_failures
     from relaxhover.scenarios import get_scenario
-    from relaxhover.vehicle import load_vehicle
 
     by_name = simulate(scenario="fig7", gyro_sign="paper", duration=4.0, controller="lqr")
     sc = get_scenario("fig7")

@@ -9,13 +9,6 @@ import pytest
 from analysis.stability import ClosedLoopModel, FloquetResult, analyse
 from relaxhover.cli import main
 from relaxhover.control import ControllerParams
-from relaxhover.vehicle import load_vehicle
-
-
-@pytest.fixture(scope="module")
-def minnie():
-    """Return the bundled vehicle minnie."""
-    return load_vehicle("minnie")
 
 
 @pytest.fixture(scope="module")
