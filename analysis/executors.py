@@ -66,8 +66,8 @@ class SerialExecutor:
             fut.set_exception(exc)
         return fut
 
-    def wait_first(self, futures):
-        """``(done, pending)`` sets: every future of this executor is already done."""
+    def wait_first(self, futures, timeout=None):
+        """``(done, pending)`` sets: every future of this executor is already done (``timeout`` unused)."""
         return set(futures), set()
 
     def describe(self) -> dict:
@@ -172,9 +172,9 @@ class ProcessExecutor:
             self._pool = self._new_pool()
         return self._pool.submit(fn, *args)
 
-    def wait_first(self, futures):
-        """Block until at least one of ``futures`` is done; ``(done, pending)`` sets."""
-        return wait(list(futures), return_when=FIRST_COMPLETED)
+    def wait_first(self, futures, timeout=None):
+        """Block until at least one of ``futures`` is done, or ``timeout`` s; ``(done, pending)`` sets."""
+        return wait(list(futures), timeout=timeout, return_when=FIRST_COMPLETED)
 
     def describe(self) -> dict:
         """Kind and size of the executor, for meta.json."""
@@ -252,10 +252,13 @@ class DaskExecutor:
         """Submit one task (for dynamic task graphs) with ``retries``; returns a ``distributed.Future``."""
         return self.client.submit(fn, *args, pure=False, retries=self.retries)
 
-    def wait_first(self, futures):
-        """Block until at least one of ``futures`` is done; ``(done, pending)`` sets."""
+    def wait_first(self, futures, timeout=None):
+        """Block until at least one of ``futures`` is done, or ``timeout`` s; ``(done, pending)`` sets."""
         futures = list(futures)
-        next(iter(self._distributed.as_completed(futures, loop=self.client.loop)))
+        try:
+            next(iter(self._distributed.as_completed(futures, loop=self.client.loop, timeout=timeout)))
+        except TimeoutError:
+            pass
         done = {f for f in futures if f.done()}
         return done, set(futures) - done
 

@@ -28,8 +28,8 @@ from __future__ import annotations
 
 import math
 import os
-import sys
 import time
+from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -37,6 +37,7 @@ import numpy as np
 
 from relaxhover.errors import InputError
 
+from .report_progress import ReportProgress, read_status, status_file
 from .report_tasks import cache_file, run_task, task_key
 
 __all__ = ["ReportConfig", "ReportError", "build_plan", "run_report", "compute_summary", "GAMMA_REPORT"]
@@ -241,17 +242,7 @@ def build_plan(cfg: ReportConfig, vehicle) -> _Plan:
     return plan
 
 
-class _Progress:
-    def __init__(self, quiet: bool):
-        self.quiet = quiet
-        self.t0 = time.perf_counter()
-
-    def __call__(self, msg: str):
-        if not self.quiet:
-            print(f"[{time.perf_counter() - self.t0:7.1f} s] {msg}", file=sys.stderr, flush=True)
-
-
-def _execute(plan: _Plan, cfg: ReportConfig, vehicle, cache_dir: Path, progress: _Progress, executor=None):
+def _execute(plan: _Plan, cfg: ReportConfig, vehicle, cache_dir: Path, progress: ReportProgress, executor=None):
     """Run every task (cached ones are skipped), dependencies first; raise ReportError on failure."""
     vd = vehicle.to_dict()
     todo = {}
@@ -285,22 +276,19 @@ def _execute(plan: _Plan, cfg: ReportConfig, vehicle, cache_dir: Path, progress:
         progress(f"{t.stage}: {done_count[t.stage]}/{len(by_stage[t.stage])} {t.name} ({seconds:.1f} s)")
 
     if workers == 1 and cfg.scheduler is None:
-        while todo:
-            t = min((t for t in todo.values() if ready(t)), key=priority)
-            t0 = time.perf_counter()
-            try:
-                run_task(t.spec, vd, vehicle.source, str(cache_dir))
-            except Exception as exc:  # noqa: BLE001 - reported as one line
-                raise ReportError(f"task {t.name} failed: {type(exc).__name__}: {_one_line(exc)}") from exc
-            finished(t, time.perf_counter() - t0)
-        return
+        # in-process, one task at a time; a thread runs it so that this loop can show its progress
+        executor = _InProcess()
     running: dict = {}
     while todo:
         for t in sorted((t for t in todo.values() if ready(t) and t.name not in running.values()),
                         key=priority):  # fmt: skip
+            if isinstance(executor, _InProcess) and running:
+                break
             fut = executor.submit(_timed_task, t.spec, vd, vehicle.source, str(cache_dir))
             running[fut] = t.name
-        done, _ = executor.wait_first(list(running))
+        done, _ = executor.wait_first(list(running), timeout=POLL_S)
+        if not done:
+            progress.status([_running_status(plan.tasks[n]) for n in running.values()])
         for fut in done:
             t = plan.tasks[running.pop(fut)]
             try:
@@ -308,6 +296,34 @@ def _execute(plan: _Plan, cfg: ReportConfig, vehicle, cache_dir: Path, progress:
             except Exception as exc:  # noqa: BLE001 - reported as one line
                 raise ReportError(f"task {t.name} failed: {type(exc).__name__}: {_one_line(exc)}") from exc
             finished(t, seconds)
+    if isinstance(executor, _InProcess):
+        executor.close()
+
+
+#: Seconds between two looks at the running tasks' status files.
+POLL_S = 1.0
+
+
+class _InProcess:
+    """One task at a time in a thread of this process (the serial report), with ``submit``/``wait_first``."""
+
+    def __init__(self):
+        self._pool = ThreadPoolExecutor(max_workers=1)
+
+    def submit(self, fn, *args):
+        return self._pool.submit(fn, *args)
+
+    def wait_first(self, futures, timeout=None):
+        return wait(list(futures), timeout=timeout, return_when=FIRST_COMPLETED)
+
+    def close(self):
+        self._pool.shutdown()
+
+
+def _running_status(task) -> str:
+    """Latest progress of a running task: its status file (OCP: stage, iteration, objective, infeasibility)."""
+    msg = read_status(status_file(task.path))
+    return msg if msg else task.name
 
 
 def _timed_task(spec, vd, source, cache_dir):
@@ -532,7 +548,7 @@ def run_report(cfg: ReportConfig) -> dict:
     out = Path(cfg.out)
     cache_dir = out / ".cache"
     cache_dir.mkdir(parents=True, exist_ok=True)
-    progress = _Progress(cfg.quiet)
+    progress = ReportProgress(cfg.quiet)
     t0 = time.perf_counter()
     plan = build_plan(cfg, veh)
     from .executors import make_executor

@@ -131,6 +131,9 @@ def _ocp(veh, args, path, cache_dir):
     from relaxhover.errors import SolverError
     from relaxhover.io import save_npz
 
+    from .report_progress import status_file, status_writer
+
+    status = status_file(path)
     try:
         res = ocp.solve_triple_failure(
             veh,
@@ -141,11 +144,13 @@ def _ocp(veh, args, path, cache_dir):
             quick=bool(args.get("quick", False)),
             time_budget=args.get("time_budget"),
             starts=int(args.get("starts", 1)),
-            progress=_terminal_progress(f"ocp {args['gyro_sign']} d={args.get('delay', 0.0):.2f} s"),
+            progress=status_writer(status, f"ocp {args['gyro_sign']} d={args.get('delay', 0.0):.2f} s"),
         )
     except SolverError as exc:  # an honest "no optimum found" result, shown as such in the report
         save_npz(path, {"converged": np.array(False)}, {"converged": False, "error": " ".join(str(exc).split())})
         return
+    finally:
+        status.unlink(missing_ok=True)
     res.to_npz(path)
 
 
@@ -168,25 +173,6 @@ def _lqr(veh, args, path, cache_dir):
     res = run_closed_loop(plant, ctrl, duration=float(args["duration"]), x0=x0, jit=True,
                           failures=[f"{m}@0" for m in args["failed"]])  # fmt: skip
     res.to_npz(path)
-
-
-def _terminal_progress(name):
-    """Return an IPOPT progress callback that updates one stderr line on a terminal.
-
-    The line shows stage, iteration, objective and infeasibility per IPOPT iteration; None (no output) when
-    stderr is not a terminal.
-    """
-    import sys
-
-    if not sys.stderr.isatty():
-        return None
-
-    def show(msg):
-        if " iter " in msg:
-            sys.stderr.write("\r" + f"  {name}: {msg}"[:118].ljust(118))
-            sys.stderr.flush()
-
-    return show
 
 
 def _state_at(sim, time: float, n_rotors: int) -> np.ndarray:

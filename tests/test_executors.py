@@ -158,6 +158,9 @@ def _submit_chain(ex):
     b = ex.submit(_work, 1, 0.0)
     done, pending = ex.wait_first([a, b])
     assert done and not (done & pending)
+    if pending:  # a timeout returns with nothing new done instead of blocking
+        d2, p2 = ex.wait_first(pending, timeout=0.01)
+        assert d2 | p2 == pending and not (d2 & p2)
     while pending:
         _, pending = ex.wait_first(pending)
     c = ex.submit(_work, int(a.result()[0] > b.result()[0]) + 2, 0.0)  # a task that depends on both
