@@ -26,6 +26,8 @@ __all__ = [
     "survival_md",
     "EXTRA_SECTIONS",
     "add_section",
+    "render_html",
+    "figure_caption",
 ]
 
 GYRO_RAD_S = math.radians(2000.0)
@@ -212,6 +214,77 @@ def add_section(fn):
     return fn
 
 
+def _motors(motors) -> str:
+    m = [str(v) for v in motors]
+    return f"motor {m[0]}" if len(m) == 1 else f"motors {', '.join(m[:-1])} and {m[-1]}"
+
+
+def figure_caption(name: str, cfg) -> str:
+    """Say what a figure of the report shows.
+
+    Parameters
+    ----------
+    name : str
+        Figure name (file ``figures/NAME.png``): ``gamma_sweep``, ``delay_sweep``,
+        ``ocp_vs_passive_<sign>`` or ``passive_<scenario>_<sign>`` with scenario ``double``, ``fig7``
+        or ``triple``; or one of the spin-up evidence figures ``spinup_spin_family``,
+        ``spinup_spin_basins``, ``spinup_reachable_yaw``.
+    cfg : analysis.report.ReportConfig
+        The failure sets, the time of the first failure (s) and the damping Gamma (N m s/rad).
+
+    Returns
+    -------
+    str
+        One or two sentences (Markdown inline text).
+
+    Raises
+    ------
+    ValueError
+        ``name`` is not a figure of the report.
+    """
+    dbl, trp = _motors(cfg.failed_double), _motors(cfg.failed_triple)
+    third = _motors([m for m in cfg.failed_triple if m not in cfg.failed_double])
+    t1 = cfg.first_failure_s
+    fixed = {
+        "gamma_sweep": "Relaxed-hover spin rate against the rotational damping Gamma after the double and the triple "
+        "failure, both gyro signs; the red line is the 2000 deg/s gyro range (the paper's flight test lost the "
+        "vehicle when the yaw gyro saturated); dotted: the Gamma of Table 1 and of Fig. 7.",
+        "delay_sweep": f"Altitude loss after the third failure ({third}) against its delay after the double failure "
+        f"({dbl}): passive controller (x: lost) and the optimal response from the state the vehicle is in at the "
+        "third failure.",
+        "spinup_spin_family": "Steady spins of the vehicle on its one working rotor at constant duty: body rates "
+        "r, p, q and the largest eigenvalue real part against the duty; stable solid, unstable dashed, with the "
+        "fold, the loss of stability and the relaxed hover marked.",
+        "spinup_spin_basins": "Initial roll and pitch rates (p0, q0) from which the one-rotor spin converges (green) "
+        "under the constant duty, at four initial yaw rates r0, rotor at its steady speed; star: the steady spin.",
+        "spinup_reachable_yaw": "Most negative yaw rate reached from rest over time by a bounded search over duty "
+        "sequences, with and without a bound on |p|, |q|; dashed: the yaw rate from which each basin is entered, "
+        "dotted: the relaxed hover's yaw rate.",
+    }
+    if name in fixed:
+        return fixed[name]
+    kind, _, sign = name.rpartition("_")
+    gam = f"Gamma = {cfg.damping:g} N m s/rad"
+    if kind == "ocp_vs_passive":
+        return (
+            f"Altitude change, body rates, rotor speeds and applied duty after the simultaneous failure of {trp} "
+            f"from hover, {sign} gyro sign, {gam}: the optimal response (IPOPT, dashed) against the passive "
+            "controller (solid); red lines: the 2000 deg/s gyro range."
+        )
+    scenario = {
+        "passive_double": f"the double failure of {dbl} at {t1:g} s",
+        "passive_fig7": f"the successive triple failure of the paper's Fig. 7 ({dbl} at {t1:g} s, {third} at "
+        f"{t1 + 1.0:g} s)",
+        "passive_triple": f"the simultaneous failure of {trp} at {t1:g} s",
+    }
+    if kind in scenario:
+        return (
+            f"Position (NED), body rates, rotor speeds and duty commands of the passive controller after "
+            f"{scenario[kind]}, {sign} gyro sign, {gam}."
+        )
+    raise ValueError(f"no caption for the report figure {name!r}")
+
+
 def _markdown(cfg, veh, summary, figures) -> str:
     lines = [
         f"# relaxhover report: {veh.name}",
@@ -242,16 +315,9 @@ def _markdown(cfg, veh, summary, figures) -> str:
               survival_md(summary)]  # fmt: skip
     lines += ["", "## Metrics per scenario", "", metrics_table_md(summary), "",
               "Definitions: " + "; ".join(f"*{k}*: {v}" for k, v in summary["definitions"].items()), ""]  # fmt: skip
-    captions = {
-        "gamma": "Relaxed-hover spin rate against the rotational damping; the red line is the 2000 deg/s gyro range "
-        "(the paper's flight test lost the vehicle when the yaw gyro saturated).",
-        "delay": "Altitude loss after the third failure against its delay after the double failure: passive controller "
-        "(x: lost) and the optimal response from the state the vehicle is in at the third failure.",
-    }
     lines += ["## Figures", ""]
     for name in figures:
-        cap = captions.get(name.split("_")[0], name.replace("_", " "))
-        lines += [f"![{name}](figures/{name}.png)", "", f"*{cap}*", ""]
+        lines += [f"![{name}](figures/{name}.png)", "", f"*{figure_caption(name, cfg)}*", ""]
     lines += ["## Relaxed-hover equilibria (vehicle damping)", "", _equilibria_md(summary), "",
               "## Delay sweep", "", _delay_md(summary), ""]  # fmt: skip
     if summary.get("from_hover_physical_md"):
@@ -278,33 +344,94 @@ def _markdown(cfg, veh, summary, figures) -> str:
     return "\n".join(lines)
 
 
-def _html(md_text: str, pngs: dict) -> str:
-    """Render a self-contained HTML page: the Markdown as preformatted sections, figures embedded (base64)."""
-    body = []
-    for block in md_text.split("\n\n"):
-        b = block.strip()
-        if b.startswith("!["):
-            # the figure is looked up by its file name (alt texts may differ from it)
-            name = Path(b[b.index("](") + 2 : b.index(")", b.index("]("))]).stem
-            data = base64.b64encode(pngs[name]).decode()
-            body.append(f'<figure><img alt="{name}" title="figures/{name}.png" src="data:image/png;base64,{data}" '
-                        f'style="max-width:100%"><figcaption><a href="figures/{name}.png">figures/{name}.png</a>'
-                        f"</figcaption></figure>")  # fmt: skip
-        elif b.startswith("#"):
-            level = len(b) - len(b.lstrip("#"))
-            body.append(f"<h{level}>{html.escape(b.lstrip('#').strip())}</h{level}>")
-        elif b.startswith("|"):
-            rows = [r for r in b.splitlines() if not set(r) <= set("|-")]
-            cells = [[html.escape(c.strip()) for c in r.strip("|").split("|")] for r in rows]
-            head = "".join(f"<th>{c}</th>" for c in cells[0])
-            trs = "".join("<tr>" + "".join(f"<td>{c}</td>" for c in r) + "</tr>" for r in cells[1:])
-            body.append(f"<table><thead><tr>{head}</tr></thead><tbody>{trs}</tbody></table>")
-        else:
-            body.append(f"<p>{html.escape(b)}</p>")
-    style = ("body{font-family:sans-serif;max-width:70em;margin:2em auto}table{border-collapse:collapse;"
-             "font-size:0.85em}td,th{border:1px solid #bbb;padding:2px 6px}")  # fmt: skip
-    return (f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>relaxhover report</title>"
-            f"<style>{style}</style></head><body>{''.join(body)}</body></html>\n")  # fmt: skip
+_STYLE = (
+    "body{font-family:sans-serif;max-width:70em;margin:2em auto}table{border-collapse:collapse;"
+    "font-size:0.85em}td,th{border:1px solid #bbb;padding:2px 6px}"
+)
+
+
+def _markdown_parser():
+    """CommonMark with GitHub tables; raw HTML in the text is escaped, never passed through."""
+    from markdown_it import MarkdownIt
+
+    md = MarkdownIt("commonmark", {"html": False}).enable("table")
+
+    def image(renderer, tokens, idx, options, env):
+        tok = tokens[idx]
+        src = tok.attrGet("src") or ""
+        alt = html.escape(renderer.renderInlineAsText(tok.children or [], options, env))
+        data = env.get("pngs", {}).get(Path(src).stem)
+        shown = f"data:image/png;base64,{base64.b64encode(data).decode()}" if data is not None else src
+        return f'<img alt="{alt}" title="{html.escape(src)}" src="{shown}" style="max-width:100%">'
+
+    md.add_render_rule("image", image)
+    return md
+
+
+def _only(inline, first: str, last: str | None = None) -> bool:
+    kids = inline.children or []
+    return bool(kids) and kids[0].type == first and (last is None or kids[-1].type == last)
+
+
+def _figures(tokens) -> list:
+    """Turn a paragraph that starts with an image into ``<figure>``: the image, then a ``<figcaption>``.
+
+    The caption is the rest of that paragraph, or the next paragraph when it is all emphasis
+    (``*caption*`` on its own line after the image), followed by a link to the figure's file.
+    """
+    from markdown_it.token import Token
+
+    out, i = [], 0
+    while i < len(tokens):
+        tok = tokens[i]
+        if not (tok.type == "paragraph_open" and not tok.hidden and _only(tokens[i + 1], "image")):
+            out.append(tok)
+            i += 1
+            continue
+        inline, close = tokens[i + 1], tokens[i + 2]
+        image, rest = inline.children[0], inline.children[1:]
+        while rest and rest[0].type in ("softbreak", "hardbreak"):
+            rest = rest[1:]
+        i += 3
+        if not rest and i + 2 < len(tokens) and tokens[i].type == "paragraph_open":
+            if _only(tokens[i + 1], "em_open", "em_close"):
+                rest = tokens[i + 1].children
+                i += 3
+        src = html.escape(image.attrGet("src") or "")
+        link = f'<a href="{src}">{src}</a>'
+        cap = [Token("html_inline", "", 0, content="<figcaption>"), *rest]
+        cap.append(Token("html_inline", "", 0, content=(f" ({link})" if rest else link) + "</figcaption>"))
+        inline.children = [image, *cap]
+        tok.tag = close.tag = "figure"
+        out += [tok, inline, close]
+    return out
+
+
+def render_html(md_text: str, pngs: dict) -> str:
+    """Render the report's Markdown as one self-contained HTML page.
+
+    Parameters
+    ----------
+    md_text : str
+        The report in CommonMark with GitHub-style tables (``report.md``).
+    pngs : dict
+        PNG bytes by figure name; an image ``figures/NAME.png`` whose ``NAME`` is a key is embedded
+        (base64), any other image stays a link to its file.
+
+    Returns
+    -------
+    str
+        The HTML page: headings, lists, emphasis, tables; every figure in a ``<figure>`` with its
+        caption and a link to its PNG file.
+    """
+    md = _markdown_parser()
+    env = {"pngs": pngs}
+    tokens = _figures(md.parse(md_text, env))
+    body = md.renderer.render(tokens, md.options, env)
+    return (
+        "<!DOCTYPE html><html><head><meta charset='utf-8'><title>relaxhover report</title>"
+        f"<style>{_STYLE}</style></head><body>\n{body}</body></html>\n"
+    )
 
 
 def _from_hover_physical(cfg, veh, summary, pngs) -> str | None:
@@ -330,7 +457,10 @@ def _from_hover_physical(cfg, veh, summary, pngs) -> str | None:
             for f in figs:
                 f = Path(f)
                 pngs[f"spinup_{f.stem}"] = f.read_bytes()
-                md = md.replace(f"![{f.name}]({f.name})", f"\n![spinup_{f.stem}](figures/spinup_{f.stem}.png)\n")
+                name = f"spinup_{f.stem}"
+                md = md.replace(
+                    f"![{f.name}]({f.name})", f"\n![{name}](figures/{name}.png)\n\n*{figure_caption(name, cfg)}*\n"
+                )
         summary["spinup_evidence"] = ev
         return head + "\n\nThe evidence (steady-spin family, basins, reachable yaw rate):\n\n" + md
     except Exception as exc:  # noqa: BLE001 - the evidence is supplementary; say why it is missing
@@ -388,7 +518,7 @@ def publish(out: Path, cfg, veh, plan, summary, t0, extra=None):
     summary["figures"] = [f"figures/{n}.png" for n in pngs]
     md = _markdown(cfg, veh, summary, main_figures)
     files["report.md"] = md.encode()
-    files["report.html"] = _html(md, pngs).encode()
+    files["report.html"] = render_html(md, pngs).encode()
     files["summary.json"] = (json.dumps(to_jsonable(summary), indent=2) + "\n").encode()
     for rel, data in files.items():
         atomic_write_bytes(out / rel, data)

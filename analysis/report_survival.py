@@ -308,6 +308,10 @@ def _markdown(s, cfg) -> str:
         "",
         "![survival maps](figures/survival_maps.png)",
         "",
+        "*Survival of the passive controller over the delay of the third failure (x) and the damping Gamma (y), "
+        "one run of the nominal vehicle per cell (green: survived, red: lost); rows: physical and paper gyro "
+        "sign; columns: ideal gyro and gyro clipping at 2000 deg/s.*",
+        "",
     ]
     for key, tab in s["map"]["survived_by_cell"].items():
         sign, label = key.split("/")
@@ -332,6 +336,9 @@ def _markdown(s, cfg) -> str:
         f"### Monte Carlo at the Fig. 7 point (clipping gyro; true plant perturbed: {unc}; seed {s['config']['seed']})",
         "",
         "![Monte Carlo](figures/survival_montecarlo.png)",
+        "",
+        "*Maximum altitude loss of every Monte-Carlo run at the Fig. 7 point (clipping gyro), sorted, per gyro "
+        "sign (x: lost); dashed red: the altitude loss above which a run counts as lost.*",
         "",
         "| gyro sign | runs | survived | P(survive) | Wilson 95 % | loss q05 / q50 / q95 [m] | lost reasons |",
         "|---|---|---|---|---|---|---|",

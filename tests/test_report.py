@@ -50,6 +50,27 @@ def test_files_exist_and_html_references_figures(serial_report):
     assert not list(out.rglob("*.tmp"))
 
 
+def test_html_page_renders_lists_emphasis_tables_and_captions(serial_report):
+    from test_report_render import HtmlOutline, assert_no_raw_markdown
+
+    out, summary = serial_report
+    page = HtmlOutline((out / "report.html").read_text())
+    headline = page.lists_after["Headline"]
+    assert [h.split()[0] for h in headline] == list(summary["delay_sweep"])  # one item per gyro sign
+    assert all(" gyro sign: simultaneous triple failure: passive " in h for h in headline)
+    assert set(summary["delay_sweep"]) <= set(page.strong)
+    assert set(summary["definitions"]) <= set(page.em)
+    assert page.tables >= 4  # survival, metrics, equilibria, delay sweep (and the survivability maps)
+    assert_no_raw_markdown(page)
+    embedded = [img for img in page.images if img["src"].startswith("data:image/png;base64,")]
+    assert sorted(img["title"] for img in embedded) == sorted(summary["figures"])
+    for fig in summary["figures"]:
+        assert fig in page.links
+    for cap in page.captions:  # every figure says what it shows, then links its file
+        text, _, link = cap.rpartition(" (")
+        assert len(text.split()) >= 12 and link.startswith("figures/"), cap
+
+
 def test_summary_equals_numbers_recomputed_from_npz(serial_report):
     out, _ = serial_report
     summary = json.loads((out / "summary.json").read_text())
