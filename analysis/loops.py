@@ -67,9 +67,8 @@ __all__ = [
     "margins_vs_lag",
     "margins_vs_sensor_filter",
     "with_discrete_margins",
-    "plot_bode",
-    "plot_step",
-    "plot_margin_sweep",
+    "frequency_response",
+    "step_output",
 ]
 
 CHANNELS = ("lean", "yaw")
@@ -359,7 +358,21 @@ def loop_transfer(cfg: LoopConfig, gains=None) -> control.StateSpace:
 
 
 # ---------------------------------------------------------------------------------------------- metrics
-def _freq_resp(sys, w):
+def frequency_response(sys, w):
+    """Evaluate the first input -> first output response of a discrete state-space system on the unit circle.
+
+    Parameters
+    ----------
+    sys : control.StateSpace
+        Discrete system (sample time ``sys.dt``, s).
+    w : float or array_like
+        Frequencies, rad/s (``z = exp(j w dt)``).
+
+    Returns
+    -------
+    numpy.ndarray of complex
+        ``C (z I - A)^-1 B + D`` per frequency.
+    """
     ts = sys.dt
     z = np.exp(1j * np.asarray(w) * ts)
     a, b, c, d = sys.A, sys.B, sys.C, sys.D
@@ -390,28 +403,28 @@ def margins_bisect(loop: control.StateSpace, n_grid: int = 1500) -> dict:
     """
     wn = math.pi / loop.dt
     w = np.geomspace(1e-2, wn * (1 - 1e-9), n_grid)
-    resp = _freq_resp(loop, w)
+    resp = frequency_response(loop, w)
 
     def mag(x):
-        return abs(_freq_resp(loop, x)[0]) - 1.0
+        return abs(frequency_response(loop, x)[0]) - 1.0
 
     def imag(x):
-        return _freq_resp(loop, x)[0].imag
+        return frequency_response(loop, x)[0].imag
 
     pcs, gcs = [], []
     im = resp.imag
     for i in np.nonzero(np.sign(im[:-1]) * np.sign(im[1:]) < 0)[0]:
         x = scipy.optimize.brentq(imag, w[i], w[i + 1], xtol=1e-12)
-        val = _freq_resp(loop, x)[0]
+        val = frequency_response(loop, x)[0]
         if val.real < 0:
             pcs.append((1.0 / abs(val), x))
     mg = np.abs(resp) - 1.0
     for i in np.nonzero(np.sign(mg[:-1]) * np.sign(mg[1:]) < 0)[0]:
         x = scipy.optimize.brentq(mag, w[i], w[i + 1], xtol=1e-12)
-        ph = math.degrees(np.angle(_freq_resp(loop, x)[0]))
+        ph = math.degrees(np.angle(frequency_response(loop, x)[0]))
         marg = (ph + 180.0) % 360.0
         gcs.append((marg - 360.0 if marg > 180.0 else marg, x))
-    nyq = _freq_resp(loop, [wn])[0]  # z = -1: L is real there, a phase crossover if negative
+    nyq = frequency_response(loop, [wn])[0]  # z = -1: L is real there, a phase crossover if negative
     if nyq.real < 0:
         pcs.append((1.0 / abs(nyq), wn))
     gm_up, gm_lo, pm = _classify([g for g, _ in pcs], [p for p, _ in gcs])
@@ -433,10 +446,10 @@ def margins_control(loop: control.StateSpace, n_grid: int = 1500) -> dict:
     z = 1, so its FRD method on a dense grid up to Nyquist is used.)
     """
     w = np.geomspace(1e-2, math.pi / loop.dt * (1 - 1e-9), n_grid)
-    frd = control.frd(_freq_resp(loop, w), w)
+    frd = control.frd(frequency_response(loop, w), w)
     gm, pm, _, wpc, wgc, _ = control.stability_margins(frd, returnall=True)
     gm, pm, wpc, wgc = (list(np.atleast_1d(v)) for v in (gm, pm, wpc, wgc))
-    nyq = _freq_resp(loop, [math.pi / loop.dt])[0]  # the data end at Nyquist, where L is real
+    nyq = frequency_response(loop, [math.pi / loop.dt])[0]  # the data end at Nyquist, where L is real
     if nyq.real < 0:
         gm.append(1.0 / abs(nyq))
         wpc.append(math.pi / loop.dt)
@@ -455,16 +468,16 @@ def bandwidth(sys: control.StateSpace, dbdrop: float = -3.0) -> float:
     """First frequency (rad/s) where |H| drops ``dbdrop`` dB below |H(0)| (discrete SISO), NaN if never."""
     wn = math.pi / sys.dt
     w = np.geomspace(1e-2, wn * (1 - 1e-9), 3000)
-    h0 = abs(_freq_resp(sys, [1e-6])[0])
+    h0 = abs(frequency_response(sys, [1e-6])[0])
     lvl = h0 * 10 ** (dbdrop / 20)
-    mag = np.abs(_freq_resp(sys, w)) - lvl
+    mag = np.abs(frequency_response(sys, w)) - lvl
     idx = np.nonzero(mag < 0)[0]
     if idx.size == 0:
         return math.nan
     i = idx[0]
     if i == 0:
         return float(w[0])
-    return float(scipy.optimize.brentq(lambda x: abs(_freq_resp(sys, x)[0]) - lvl, w[i - 1], w[i], xtol=1e-10))
+    return float(scipy.optimize.brentq(lambda x: abs(frequency_response(sys, x)[0]) - lvl, w[i - 1], w[i], xtol=1e-10))
 
 
 _REFERENCE_STATES = {"lean": ("ref_y", "ref_yd", "d0", "d0d", "d1", "d1d", "d2", "d2d"), "yaw": ("r_ref", "psi_ref")}
@@ -568,8 +581,20 @@ def _db(g):
     return 20.0 * math.log10(g) if np.isfinite(g) and g > 0 else math.inf
 
 
-def _step_output(cfg):
-    return 0 if cfg.channel == "lean" else 1  # lean: y; yaw: r = y_dot
+def step_output(cfg) -> int:
+    """Return the output of :func:`closed_loop` whose command step is analysed: 0 (y) for lean, 1 (r) for yaw.
+
+    Parameters
+    ----------
+    cfg : LoopConfig
+        The loop (its ``channel``).
+
+    Returns
+    -------
+    int
+        Output index (lean: y; yaw: r = y_dot).
+    """
+    return 0 if cfg.channel == "lean" else 1
 
 
 def loop_report(cfg: LoopConfig, gains=None, t_final: float = 2.0) -> LoopReport:
@@ -579,7 +604,7 @@ def loop_report(cfg: LoopConfig, gains=None, t_final: float = 2.0) -> LoopReport
     cl = closed_loop(cfg, gains)
     poles, ref_poles = feedback_poles(cfg, cl)
     rad = float(np.max(np.abs(poles)))
-    h = cl[_step_output(cfg), 0]
+    h = cl[step_output(cfg), 0]
     t = np.arange(0.0, t_final + 0.5 * cfg.ts, cfg.ts)
     # yaw: the psi_ref integrator (pole at z = 1) is cancelled in r_cmd -> r, whose final value is 1
     # (a ramp in psi is tracked with constant error by the type-2 loop); python-control's DC gain
@@ -664,64 +689,3 @@ def _sweep_table(name, values, rows) -> dict:
         "open_loop_unstable": np.array([r.open_loop_unstable for _, r in rows]),
         "bandwidth_rad_s": np.array([r.bandwidth_rad_s for _, r in rows]),
     }
-
-
-# ---------------------------------------------------------------------------------------------- plots
-def plot_bode(cfg: LoopConfig, gains=None, ax=None):
-    """Bode magnitude/phase of the loop transfer at the plant input; ``ax`` = (ax_mag, ax_phase)."""
-    import matplotlib.pyplot as plt
-
-    if ax is None:
-        _, ax = plt.subplots(2, 1, sharex=True, figsize=(6, 5))
-    loop = loop_transfer(cfg, gains)
-    w = np.geomspace(1.0, math.pi / cfg.ts * 0.999, 800)
-    resp = _freq_resp(loop, w)
-    ax[0].semilogx(w, 20 * np.log10(np.abs(resp)), label=cfg.channel)
-    ax[0].axhline(0.0, color="k", lw=0.5)
-    ax[0].set_ylabel("|L| [dB]")
-    ax[1].semilogx(w, np.degrees(np.unwrap(np.angle(resp))), label=cfg.channel)
-    ax[1].axhline(-180.0, color="k", lw=0.5)
-    ax[1].set_ylabel("arg L [deg]")
-    ax[1].set_xlabel("frequency [rad/s]")
-    ax[0].legend()
-    ax[0].set_title(f"loop at the plant input, Ts = {cfg.ts * 1e3:g} ms")
-    return ax
-
-
-def plot_step(cfg: LoopConfig, gains=None, ax=None, t_final: float = 1.0):
-    """Command step response (lean: n_cmd -> y, yaw: r_cmd -> r)."""
-    import matplotlib.pyplot as plt
-
-    if ax is None:
-        _, ax = plt.subplots(figsize=(6, 3.5))
-    cl = closed_loop(cfg, gains)
-    t = np.arange(0.0, t_final + 0.5 * cfg.ts, cfg.ts)
-    out = _step_output(cfg)
-    resp = control.step_response(cl[out, 0], timepts=t)
-    ax.plot(resp.time, np.squeeze(resp.outputs), label=f"{cfg.channel} ({'y' if out == 0 else 'r'})")
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("response to unit command step")
-    ax.grid(True, alpha=0.3)
-    ax.legend()
-    return ax
-
-
-def plot_margin_sweep(sweep: dict, ax=None):
-    """Gain and phase margin over a sweep from :func:`margins_vs_lag` / :func:`margins_vs_sensor_filter`."""
-    import matplotlib.pyplot as plt
-
-    if ax is None:
-        _, ax = plt.subplots(figsize=(6, 3.5))
-    name = "lag" if "lag" in sweep else "omega_sf"
-    x = sweep[name]
-    ok = (sweep["spectral_radius"] < 1) & (sweep["open_loop_unstable"] == 0)
-    gm = np.where(ok, sweep["gain_margin_db"], np.nan)
-    pm = np.where(ok, sweep["phase_margin_deg"], np.nan)
-    ax.plot(x, gm, "o-", label="gain margin (upper) [dB]")
-    ax.plot(x, pm, "s-", label="phase margin [deg]")
-    if not np.all(ok):
-        ax.plot(x[~ok], np.zeros(np.sum(~ok)), "rx", label="unstable (closed or open loop)")
-    ax.set_xlabel("T_h [s]" if name == "lag" else "sensor-filter omega [rad/s]")
-    ax.grid(True, alpha=0.3)
-    ax.legend()
-    return ax

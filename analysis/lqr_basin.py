@@ -40,7 +40,7 @@ from relaxhover.jit import compile_function
 from relaxhover.plant import Plant
 from relaxhover.vehicle import load_vehicle
 
-__all__ = ["LqrBasin", "rollout_function", "rollout", "lqr_basin", "plot_basin", "plot_delays"]
+__all__ = ["LqrBasin", "rollout_function", "rollout", "lqr_basin"]
 
 DEFAULT_R0 = (-60.0, -50.0, -40.0, -30.0, -20.0, -10.0, 0.0, 10.0, 20.0)
 DEFAULT_PQ0 = (-20.0, -10.0, 0.0, 10.0, 20.0)
@@ -482,75 +482,16 @@ def lqr_basin(
     )
 
 
-def plot_basin(result: LqrBasin, ax=None):
-    """Fraction of the ``q0`` values that recover, over the ``(r0, p0)`` grid (image), with the target's r."""
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
-    if ax is None:
-        _, ax = plt.subplots(figsize=(6, 4))
-    frac = np.mean(result.recovered, axis=2).T  # (np, nr)
-    r, p = result.r0, result.p0
-    dr = np.diff(r).min() if r.size > 1 else 1.0
-    dp = np.diff(p).min() if p.size > 1 else 1.0
-    im = ax.imshow(
-        frac,
-        origin="lower",
-        aspect="auto",
-        vmin=0,
-        vmax=1,
-        cmap="viridis",
-        extent=(r[0] - dr / 2, r[-1] + dr / 2, p[0] - dp / 2, p[-1] + dp / 2),
-    )
-    ax.figure.colorbar(im, ax=ax, label=f"fraction of q0 in [{result.q0.min():g}, {result.q0.max():g}] recovered")
-    ax.axvline(result.target_rates[2], color="C3", ls="--", lw=1.5, label="relaxed-hover r")
-    ax.set_xlabel("initial yaw rate r0 [rad/s]")
-    ax.set_ylabel("initial roll rate p0 [rad/s]")
-    ax.set_title(f"LQR basin, failed {tuple(result.meta['failed'])}, {result.gyro_sign} sign")
-    ax.legend(loc="upper right", fontsize=8)
-    return ax
-
-
-def plot_delays(result: LqrBasin, ax=None):
-    """Altitude loss after the third failure against the delay (log scale); recovered (o) or lost (x).
-
-    Two series: the LQR from the passive controller's double-failure state, and the LQR in every phase.
-    """
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
-    if ax is None:
-        _, ax = plt.subplots(figsize=(6, 4))
-    d = result.delays
-    series = [("from the passive double-failure state", result.delay_altitude_loss, result.delay_recovered, "C0")]
-    if result.scheduled_recovered.size:
-        series.append(("LQR in every phase", result.scheduled_altitude_loss, result.scheduled_recovered, "C2"))
-    for label, loss, ok, col in series:
-        shown = np.where(np.isfinite(loss), np.maximum(loss, 1e-3), np.nan)  # log axis: floor 1 mm
-        ax.plot(d, shown, "-", color=col, lw=1, alpha=0.5)
-        ax.plot(d[ok], shown[ok], "o", color=col, label=f"{label}: recovered")
-        ax.plot(d[~ok], shown[~ok], "x", color=col, label=f"{label}: lost")
-    ax.set_xlabel("third-failure delay d [s]")
-    ax.set_yscale("log")
-    ax.set_ylabel("altitude loss [m]")
-    ax.set_title(f"LQR after the third failure, {result.gyro_sign} sign")
-    ax.legend(fontsize=8)
-    return ax
-
-
 def _main(argv=None) -> None:  # pragma: no cover - manual entry point
     import argparse
     import os
     import sys
 
-    import matplotlib
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from relaxhover.plotting import save_png
+
+    from .plots import plot_basin, plot_delays
 
     ap = argparse.ArgumentParser(prog="python -m analysis.lqr_basin", description=__doc__.splitlines()[0])
     ap.add_argument("--vehicle", default="minnie", help="bundled vehicle name or TOML file (default minnie)")
@@ -560,7 +501,8 @@ def _main(argv=None) -> None:  # pragma: no cover - manual entry point
     args = ap.parse_args(argv)
     if args.out and not (os.makedirs(args.out, exist_ok=True) or os.access(args.out, os.W_OK)):
         sys.exit(f"lqr_basin: output folder {args.out} is not writable")
-    fig, ax = plt.subplots(2, 2, figsize=(12, 8))
+    fig = Figure(figsize=(12, 8))
+    ax = fig.subplots(2, 2)
     for k, gs in enumerate(("physical", "paper")):
         try:
             res = lqr_basin(args.vehicle, gyro_sign=gs, damping=args.damping, jit=args.jit, progress=print)
@@ -586,9 +528,7 @@ def _main(argv=None) -> None:  # pragma: no cover - manual entry point
             res.to_npz(os.path.join(args.out, f"lqr_basin_{gs}.npz"))
     if args.out:
         fig.tight_layout()
-        tmp = os.path.join(args.out, ".lqr_basin.png.tmp")
-        fig.savefig(tmp, format="png", dpi=70)
-        os.replace(tmp, os.path.join(args.out, "lqr_basin.png"))
+        save_png(fig, os.path.join(args.out, "lqr_basin.png"), dpi=70)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -1,134 +1,23 @@
-"""Figures, Markdown and HTML of the comparison report (matplotlib Agg; every file written atomically)."""
+"""Markdown and HTML of the comparison report and its figures (PNG via Agg; every file written atomically)."""
 
 from __future__ import annotations
 
 import base64
 import html
-import io
 import json
 import math
 import time
 from pathlib import Path
 
-import matplotlib
-import matplotlib.ticker
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
 __all__ = [
     "publish",
-    "plot_gamma_sweep",
-    "plot_delay_sweep",
-    "plot_ocp_vs_passive",
+    "render_html",
+    "figure_caption",
     "metrics_table_md",
     "survival_md",
     "EXTRA_SECTIONS",
     "add_section",
-    "render_html",
-    "figure_caption",
 ]
-
-GYRO_RAD_S = math.radians(2000.0)
-
-
-def _ax(ax):
-    if ax is None:
-        _, ax = plt.subplots(figsize=(7, 4))
-    return ax
-
-
-def plot_gamma_sweep(summary, ax=None):
-    """Relaxed-hover spin rate against the rotational damping, with the 2000 deg/s gyro range."""
-    ax = _ax(ax)
-    styles = {"physical": "-", "paper": "--"}
-    for g, sets in summary["gamma_sweep"].items():
-        for label, d in sets.items():
-            gam, spin = np.array(d["gamma"]), np.array(d["spin_rate"], dtype=float)
-            ax.plot(gam, spin, styles.get(g, "-"), marker=".", label=f"failed {label}, {g}")
-    gmin = min(min(d["gamma"]) for sets in summary["gamma_sweep"].values() for d in sets.values())
-    ax.axhline(GYRO_RAD_S, color="r", lw=1)
-    ax.text(gmin, GYRO_RAD_S * 1.05, "gyro range 2000 deg/s", color="r", fontsize=8)
-    for gv, name in ((1.0e-3, "Table 1"), (0.0019, "Fig. 7")):
-        ax.axvline(gv, color="0.6", lw=0.8, ls=":")
-        ax.text(gv, GYRO_RAD_S * 3, f" {name}", fontsize=8, rotation=90, va="bottom")
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
-    ax.yaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
-    ax.set_xlabel("rotational damping Gamma [N m s/rad]")
-    ax.set_ylabel("relaxed-hover spin rate |Omega| [rad/s]")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
-    return ax
-
-
-def plot_delay_sweep(summary, ax=None):
-    """Altitude loss after the third failure against its delay: passive (x = lost) and optimal."""
-    ax = _ax(ax)
-    colors = {"physical": "C0", "paper": "C1"}
-    for g, sw in summary["delay_sweep"].items():
-        d = np.array(sw["delay"])
-        p = np.array([v if v is not None and math.isfinite(v) else np.nan for v in sw["passive_loss_after_third"]])
-        lost = np.array(sw["passive_lost"], dtype=bool)
-        c = colors.get(g, "C2")
-        ax.plot(d, p, "-", color=c, alpha=0.5)
-        ax.plot(d[~lost], p[~lost], "o", color=c, label=f"passive, {g} (recovered)")
-        ax.plot(d[lost], np.where(np.isfinite(p[lost]), p[lost], np.nanmax(p) if np.any(np.isfinite(p)) else 1.0), "x",
-                color=c, ms=9, mew=2, label=f"passive, {g} (lost)")  # fmt: skip
-        opt = np.array([np.nan if v is None else v for v in sw["optimal_loss"]], dtype=float)
-        ax.plot(d, opt, "s--", color=c, mfc="none", label=f"optimal (IPOPT), {g}")
-    ax.set_yscale("symlog", linthresh=0.1)
-    ax.set_xlabel("delay of the third failure after the double failure [s]")
-    ax.set_ylabel("max altitude loss after the third failure [m]")
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8)
-    return ax
-
-
-def plot_ocp_vs_passive(ocp_res, sim_res, t_fail, axes=None):
-    """Optimal vs passive after a simultaneous triple failure: altitude, rates, rotor speeds, duty."""
-    if axes is None:
-        _, axes = plt.subplots(4, 1, figsize=(8, 10), sharex=True)
-    ocp_res = ocp_res.arrays() if hasattr(ocp_res, "arrays") else ocp_res
-    ts = sim_res.t - t_fail
-    keep = ts >= -0.2
-    to = ocp_res["t"] - ocp_res["t"][0]
-    z0s = sim_res.position_ned[np.searchsorted(sim_res.t, t_fail - 1e-9), 2]
-    axes[0].plot(ts[keep], -(sim_res.position_ned[keep, 2] - z0s), label="passive INDI/WLS")
-    axes[0].plot(to, -(ocp_res["position_ned"][:, 2] - ocp_res["position_ned"][0, 2]), "--", label="optimal (IPOPT)")
-    axes[0].set_ylabel("altitude change [m]")
-    for i, lab in enumerate("pqr"):
-        axes[1].plot(ts[keep], sim_res.omega_body[keep, i], color=f"C{i}", label=f"{lab} passive")
-        axes[1].plot(to, ocp_res["omega_body"][:, i], "--", color=f"C{i}", label=f"{lab} optimal")
-    axes[1].axhline(GYRO_RAD_S, color="r", lw=0.8)
-    axes[1].axhline(-GYRO_RAD_S, color="r", lw=0.8)
-    axes[1].set_ylabel("body rates [rad/s]")
-    n = sim_res.motor_speed.shape[1]
-    for i in range(n):
-        axes[2].plot(ts[keep], sim_res.motor_speed[keep, i], color=f"C{i}", label=f"motor {i + 1} passive")
-        axes[2].plot(to, ocp_res["motor_speed"][:, i], "--", color=f"C{i}")
-    axes[2].set_ylabel("rotor speed [rad/s]")
-    duty = np.asarray(ocp_res["duty"])
-    for i in range(n):
-        if np.any(np.asarray(sim_res.duty_applied)[keep, i] > 0) or np.any(duty[:, i] > 0):
-            axes[3].plot(ts[keep], sim_res.duty_applied[keep, i], color=f"C{i}", label=f"motor {i + 1} passive")
-            axes[3].step(to[: duty.shape[0]], duty[:, i], "--", where="post", color=f"C{i}",
-                         label=f"motor {i + 1} optimal")  # fmt: skip
-    axes[3].set_ylabel("duty (applied)")
-    axes[3].set_xlabel("time after the failure [s]")
-    for a in axes:
-        a.grid(True, alpha=0.3)
-        a.legend(fontsize=7, ncol=3)
-    return axes
-
-
-def _png(fig) -> bytes:
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
-    plt.close(fig)
-    return buf.getvalue()
 
 
 def _fmt(v, nd=2):
@@ -474,10 +363,14 @@ def publish(out: Path, cfg, veh, plan, summary, t0, extra=None):
     ``figures/NAME.png``) and ``figures`` (paths of PNGs already written under ``out/figures``), e.g. the
     survivability section of :func:`analysis.report_survival.survival_section`.
     """
+    from matplotlib.figure import Figure
+
     import ocp
     from relaxhover.io import atomic_write_bytes, meta_path, to_jsonable
-    from relaxhover.plotting import plot_fig7
+    from relaxhover.plotting import plot_fig7, png_bytes
     from relaxhover.simulate import SimulationResult
+
+    from .plots import plot_delay_sweep, plot_gamma_sweep, plot_ocp_vs_passive
 
     files: dict = {}
     for t in plan.tasks.values():
@@ -486,25 +379,26 @@ def publish(out: Path, cfg, veh, plan, summary, t0, extra=None):
         if meta_path(src).exists():
             files[f"results/{t.name}.meta.json"] = meta_path(src).read_bytes()
     pngs: dict = {}
-    fig, ax = plt.subplots(figsize=(7, 4.5))
-    plot_gamma_sweep(summary, ax=ax)
-    pngs["gamma_sweep"] = _png(fig)
-    fig, ax = plt.subplots(figsize=(7, 4.5))
-    plot_delay_sweep(summary, ax=ax)
-    pngs["delay_sweep"] = _png(fig)
+    fig = Figure(figsize=(7, 4.5))
+    plot_gamma_sweep(summary, ax=fig.subplots())
+    pngs["gamma_sweep"] = png_bytes(fig, dpi=110, tight=True)
+    fig = Figure(figsize=(7, 4.5))
+    plot_delay_sweep(summary, ax=fig.subplots())
+    pngs["delay_sweep"] = png_bytes(fig, dpi=110, tight=True)
     for g in cfg.gyro_signs:
         if summary["ocp"][g]["0.00"]["converged"]:
             sim = SimulationResult.from_npz(plan.tasks[f"sim_triple_{g}"].path)
             opt = ocp.OcpResult.from_npz(plan.tasks[f"ocp_0.00_{g}"].path)
-            fig, axes = plt.subplots(4, 1, figsize=(8, 10), sharex=True)
-            plot_ocp_vs_passive(opt, sim, cfg.first_failure_s, axes=axes)
+            fig = Figure(figsize=(8, 10))
+            plot_ocp_vs_passive(opt, sim, cfg.first_failure_s, axes=fig.subplots(4, 1, sharex=True))
             fig.suptitle(f"simultaneous triple failure {cfg.failed_triple}, {g} gyro sign: optimal vs passive")
-            pngs[f"ocp_vs_passive_{g}"] = _png(fig)
+            pngs[f"ocp_vs_passive_{g}"] = png_bytes(fig, dpi=110, tight=True)
         for sc in ("double", "fig7", "triple"):
             res = SimulationResult.from_npz(plan.tasks[f"sim_{sc}_{g}"].path)
-            fig = plot_fig7(res)
+            fig = Figure(figsize=(10, 7))
+            plot_fig7(res, axes=fig.subplots(2, 2, sharex=True))
             fig.suptitle(f"passive controller, {sc}, {g} gyro sign")
-            pngs[f"passive_{sc}_{g}"] = _png(fig)
+            pngs[f"passive_{sc}_{g}"] = png_bytes(fig, dpi=110, tight=True)
     main_figures = list(pngs)
     summary["from_hover_physical_md"] = _from_hover_physical(cfg, veh, summary, pngs)
     if extra is not None:

@@ -23,9 +23,7 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import numpy as np
-
-__all__ = ["SurvivalConfig", "SurvivalSection", "survival_section", "plot_survival_maps", "plot_montecarlo"]
+__all__ = ["SurvivalConfig", "SurvivalSection", "survival_section"]
 
 FIG7_DELAY_S = 1.0
 FIG7_GAMMA = 0.0019
@@ -118,73 +116,6 @@ def _cells(summary, **match) -> list:
     return [c for c in summary["cells"] if all(c["params"].get(k) == v for k, v in match.items())]
 
 
-def plot_survival_maps(summary, axes=None):
-    """2 x 2 survival maps (rows: gyro sign, columns: ideal / clipping gyro) of the ``map`` study.
-
-    Returns the (2, 2) array of Axes.
-    """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from .survival_plots import plot_survival_map
-
-    if axes is None:
-        _, axes = plt.subplots(2, 2, figsize=(12, 8.5))
-    for i, sign in enumerate(("physical", "paper")):
-        for j, rng in enumerate(("none", 2000.0)):
-            ax = axes[i, j]
-            plot_survival_map(summary, {"gyro_sign": sign, "controller": "passive", "gyro_range": rng}, ax=ax)
-            ax.set_title(
-                f"{sign} gyro sign, {'ideal gyro' if rng == 'none' else 'gyro clips at 2000 deg/s'}", fontsize=9
-            )
-    return axes
-
-
-def plot_montecarlo(result, ax=None):
-    """Max altitude loss of every Monte-Carlo run, sorted, per gyro sign (x = lost), log scale."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    if ax is None:
-        _, ax = plt.subplots(figsize=(7, 4))
-    cols = result.columns
-    for sign, color in (("physical", "C0"), ("paper", "C1")):
-        sel = cols["gyro_sign"] == sign
-        loss = np.where(np.isfinite(cols["max_altitude_loss"][sel]), cols["max_altitude_loss"][sel], np.nan)
-        lost = cols["lost"][sel]
-        order = np.argsort(np.where(np.isnan(loss), np.inf, loss), kind="stable")
-        x = np.arange(order.size) / max(order.size - 1, 1)
-        ax.plot(x, loss[order], "-", color=color, lw=1, label=f"{sign}: {int((~lost).sum())}/{lost.size} survived")
-        ax.plot(x[lost[order]], loss[order][lost[order]], "x", color=color)
-    limit = result.meta["plan"]["criteria"]["max_altitude_loss_m"]
-    ax.axhline(limit, color="r", lw=0.8, ls="--")
-    ax.text(0.0, limit * 1.1, f"lost above {limit:g} m", color="r", fontsize=8)
-    ax.set_yscale("log")
-    ax.set_xlabel("fraction of runs (sorted by altitude loss)")
-    ax.set_ylabel("max altitude loss [m]")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
-    return ax
-
-
-def _save(fig, path: Path) -> Path:
-    import io
-
-    import matplotlib.pyplot as plt
-
-    from relaxhover.io import atomic_write_bytes
-
-    buf = io.BytesIO()
-    fig.tight_layout()
-    fig.savefig(buf, format="png", dpi=100)
-    plt.close(fig)
-    return atomic_write_bytes(path, buf.getvalue())
-
-
 def _fmt_cell(c) -> str:
     if c is None:
         return "-"
@@ -213,11 +144,13 @@ def survival_section(out, vehicle="minnie", *, quick=False, config=None, executo
     -------
     SurvivalSection
     """
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
 
     from relaxhover.io import atomic_write_text
+    from relaxhover.plotting import save_png
 
     from .executors import make_executor
+    from .plots import plot_montecarlo, plot_survival_maps
     from .sweep_results import SweepResult, run_sweep
 
     cfg = config or (SurvivalConfig.quick() if quick else SurvivalConfig())
@@ -243,12 +176,14 @@ def survival_section(out, vehicle="minnie", *, quick=False, config=None, executo
         if own and executor is not None:
             executor.close()
     smap, smc = results["map"].summary, results["montecarlo"].summary
-    fig, axes = plt.subplots(2, 2, figsize=(12, 8.5))
-    plot_survival_maps(smap, axes)
-    figs = [_save(fig, out / "figures" / "survival_maps.png")]
-    fig, ax = plt.subplots(figsize=(7, 4))
-    plot_montecarlo(results["montecarlo"], ax=ax)
-    figs.append(_save(fig, out / "figures" / "survival_montecarlo.png"))
+    fig = Figure(figsize=(12, 8.5))
+    plot_survival_maps(smap, fig.subplots(2, 2))
+    fig.tight_layout()
+    figs = [save_png(fig, out / "figures" / "survival_maps.png", dpi=100)]
+    fig = Figure(figsize=(7, 4))
+    plot_montecarlo(results["montecarlo"], ax=fig.subplots())
+    fig.tight_layout()
+    figs.append(save_png(fig, out / "figures" / "survival_montecarlo.png", dpi=100))
     summary = _summary(smap, smc, cfg, computed, results)
     md = _markdown(summary, cfg)
     return SurvivalSection(md, [str(p.relative_to(out)) for p in figs], summary)

@@ -55,9 +55,6 @@ __all__ = [
     "steady_spin_family",
     "spin_basins",
     "reachable_yaw",
-    "plot_family",
-    "plot_basins",
-    "plot_reachable",
     "evidence_section",
 ]
 
@@ -727,109 +724,6 @@ def reachable_yaw(
 
 
 # --------------------------------------------------------------------------------------------------------
-# plots
-
-
-def _ax(ax, size=(6, 4)):
-    if ax is None:
-        import matplotlib.pyplot as plt
-
-        _, ax = plt.subplots(figsize=size)
-    return ax
-
-
-_QUANTITY = {"p": (0, "p [rad/s]"), "q": (1, "q [rad/s]"), "r": (2, "r [rad/s]"), "w": (3, "rotor speed [rad/s]")}
-
-
-def plot_family(family: SpinFamily, quantity: str = "r", ax=None):
-    """One coordinate of the family (or ``"max_real"``: the largest eigenvalue real part) against duty.
-
-    Stable members solid, unstable dashed; the fold, the loss of stability and the relaxed hover marked.
-    """
-    ax = _ax(ax)
-    if quantity == "max_real":
-        y, label = family.eig.real.max(axis=1), "largest Re(eigenvalue) [1/s]"
-        ax.axhline(0.0, color="k", lw=0.6)
-    elif quantity in _QUANTITY:
-        k, label = _QUANTITY[quantity]
-        y = family.x[:, k]
-    else:
-        raise InputError(f"quantity must be one of max_real, {', '.join(_QUANTITY)}, got {quantity!r}")
-    st = family.stable
-    for b, name, cs, cu in ((0, "relaxed-hover branch", "C0-", "C3--"), (1, "rest branch", "C4-", "C1--")):
-        m = family.branch == b
-        if not m.any():
-            continue
-        d = np.where(m, family.duty, np.nan)
-        if (st & m).any():
-            ax.plot(d, np.where(st & m, y, np.nan), cs, label=f"{name}, stable")
-        if (~st & m).any():
-            ax.plot(d, np.where(~st & m, y, np.nan), cu, label=f"{name}, unstable")
-    if np.isfinite(family.fold_duty):
-        yf = 0.0 if quantity == "max_real" else family.fold[_QUANTITY[quantity][0]]
-        ax.plot(family.fold_duty, yf, "ko", label=f"fold (duty {family.fold_duty:.4f})")
-    lim = family.stability_limit()
-    if lim is not None:
-        yl = 0.0 if quantity == "max_real" else lim[0][_QUANTITY[quantity][0]]
-        ax.plot(lim[1], yl, "C1s", label=f"stability lost (duty {lim[1]:.4f})")
-    k = family.target_index
-    ax.plot(family.duty[k], y[k], "C2*", ms=12, label="relaxed hover")
-    ax.set_xlabel("steady duty")
-    ax.set_ylabel(label)
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=7)
-    return ax
-
-
-def plot_basins(basins: SpinBasins, duty_index: int = 0, r0: float = 0.0, ax=None):
-    """Converged initial ``(q0, p0)`` (rad/s) at one ``r0`` for one member; the member's (p, q) marked."""
-    ax = _ax(ax, (4, 4))
-    i = int(np.argmin(np.abs(basins.r0 - r0)))
-    c = basins.converged[duty_index, i].astype(float)
-    dq = np.diff(basins.q0).mean() if basins.q0.size > 1 else 1.0
-    dp = np.diff(basins.p0).mean() if basins.p0.size > 1 else 1.0
-    ext = (basins.q0[0] - dq / 2, basins.q0[-1] + dq / 2, basins.p0[0] - dp / 2, basins.p0[-1] + dp / 2)
-    ax.imshow(c, origin="lower", extent=ext, cmap="Greens", vmin=0, vmax=1.3, aspect="auto")
-    t = basins.target[duty_index]
-    ax.plot(t[1], t[0], "r*", ms=10)
-    ax.set_title(f"duty {basins.duty[duty_index]:.3f}, r0 = {basins.r0[i]:.0f} rad/s", fontsize=8)
-    ax.set_xlabel("q0 [rad/s]")
-    ax.set_ylabel("p0 [rad/s]")
-    return ax
-
-
-def plot_reachable(reach: ReachableYaw, basins: SpinBasins | None = None, family: SpinFamily | None = None, ax=None):
-    """Most negative yaw rate found from rest against time.
-
-    Dashed: the largest ``r0`` from which each basin of ``basins`` is entered with ``p0 = q0 = 0`` (the basin
-    needs small p, q there, which the unbounded curve does not have); dotted: the relaxed hover's r.
-    """
-    ax = _ax(ax)
-    ax.plot(reach.t, reach.r_min, "C0-", label="any p, q")
-    ax.plot(reach.t, reach.r_min_bounded, "C1-", label=f"|p|, |q| <= {reach.meta['pq_bound']:g} rad/s")
-    if family is not None:
-        ax.axhline(family.x[family.target_index, 2], color="C2", ls=":", label="relaxed hover r")
-    if basins is not None:
-        for d in range(len(basins.duty)):
-            thr = basins.threshold(d)
-            if np.isfinite(thr):
-                ax.axhline(thr, color="0.5", lw=0.6, ls="--")
-                ax.annotate(
-                    f"basin of duty {basins.duty[d]:.2f} from p0 = q0 = 0",
-                    (reach.t[-1], thr),
-                    fontsize=6,
-                    ha="right",
-                    va="bottom",
-                    color="0.4",
-                )
-    ax.set_xlabel("time from rest [s]")
-    ax.set_ylabel("most negative r found [rad/s]")
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=7)
-    return ax
-
-
-# --------------------------------------------------------------------------------------------------------
 # the evidence
 
 
@@ -857,10 +751,11 @@ def evidence_section(
     summary : dict
         Fold, stability limit, basin thresholds, reachable yaw rates (JSON-ready).
     """
-    import matplotlib
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from relaxhover.plotting import save_png
+
+    from .plots import plot_basins, plot_family, plot_reachable
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -888,7 +783,8 @@ def evidence_section(
     bas.to_npz(out / "spin_basins.npz")
     reach.to_npz(out / "reachable_yaw.npz")
     figs = []
-    fig, axs = plt.subplots(1, 4, figsize=(20, 4.5))
+    fig = Figure(figsize=(20, 4.5))
+    axs = fig.subplots(1, 4)
     plot_family(fam, "r", axs[0])
     plot_family(fam, "p", axs[1])
     plot_family(fam, "q", axs[2])
@@ -896,25 +792,20 @@ def evidence_section(
     axs[3].set_ylim(-3, 3)
     fig.suptitle(f"steady-spin family, {fam.meta['vehicle']}, {gyro_sign} sign")
     fig.tight_layout()
-    figs.append(out / "spin_family.png")
-    fig.savefig(figs[-1], dpi=110)
-    plt.close(fig)
+    figs.append(save_png(fig, out / "spin_family.png", dpi=110))
     r_show = [0.0, -4.0, -8.0, -12.0]
-    fig, axs = plt.subplots(1, len(r_show), figsize=(4 * len(r_show), 4))
+    fig = Figure(figsize=(4 * len(r_show), 4))
+    axs = fig.subplots(1, len(r_show))
     d0 = 0
     for ax, rv in zip(axs, r_show, strict=True):
         plot_basins(bas, d0, rv, ax)
     fig.suptitle("initial rates that converge under the constant duty (green), rotor at the steady speed")
     fig.tight_layout()
-    figs.append(out / "spin_basins.png")
-    fig.savefig(figs[-1], dpi=110)
-    plt.close(fig)
-    fig, ax = plt.subplots(figsize=(7, 4))
-    plot_reachable(reach, bas, fam, ax)
+    figs.append(save_png(fig, out / "spin_basins.png", dpi=110))
+    fig = Figure(figsize=(7, 4))
+    plot_reachable(reach, bas, fam, fig.subplots())
     fig.tight_layout()
-    figs.append(out / "reachable_yaw.png")
-    fig.savefig(figs[-1], dpi=110)
-    plt.close(fig)
+    figs.append(save_png(fig, out / "reachable_yaw.png", dpi=110))
     lim = fam.stability_limit()
     thr = [
         {

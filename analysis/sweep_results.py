@@ -364,7 +364,7 @@ def run_sweep(plan, executor=None, out=None, progress="auto", plots: bool = True
             result.to_csv(tmp / "sweep.csv")
             write_json(tmp / "summary.json", result.summary)
             if plots:
-                from .survival_plots import save_heatmaps
+                from .plots import save_heatmaps
 
                 save_heatmaps(result.summary, tmp)
             _commit_output(tmp, Path(out))

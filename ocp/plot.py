@@ -1,4 +1,9 @@
-"""Figures of an :class:`~ocp.result.OcpResult` (matplotlib, Agg-safe; functions take ``ax=``)."""
+"""Figures of an :class:`~ocp.result.OcpResult`.
+
+Plot functions take ``ax=`` (``axes=`` for the four-panel figure) and return it, creating a figure with
+``matplotlib.pyplot.subplots`` when it is None; :func:`save_result` writes a PNG without pyplot (Agg).
+Time is in s after the failure, altitude in m (up positive), rates in rad/s (FRD body frame).
+"""
 
 from __future__ import annotations
 
@@ -6,7 +11,7 @@ import numpy as np
 
 from .result import OcpResult
 
-__all__ = ["plot_altitude", "plot_rates", "plot_rotor_speeds", "plot_duty", "plot_result"]
+__all__ = ["plot_altitude", "plot_rates", "plot_rotor_speeds", "plot_duty", "plot_result", "save_result"]
 
 
 def _ax(ax):
@@ -18,7 +23,20 @@ def _ax(ax):
 
 
 def plot_altitude(res: OcpResult, ax=None):
-    """Altitude ``-(z - z0)`` (m, up positive) of the optimum and of the fine re-simulation."""
+    """Plot the altitude change of the optimum and of its fine re-simulation.
+
+    Parameters
+    ----------
+    res : OcpResult
+        The optimum (time in s, NED position in m).
+    ax : matplotlib.axes.Axes, optional
+        Axes to draw into; a new figure when None.
+
+    Returns
+    -------
+    matplotlib.axes.Axes
+        The axes: ``-(z - z0)`` in m (up positive) against time in s; dotted: the max altitude loss.
+    """
     ax = _ax(ax)
     iz = res.layout.position_ned.start + 2
     ax.plot(res.t, -(res.state[:, iz] - res.state[0, iz]), label="optimum")
@@ -31,7 +49,20 @@ def plot_altitude(res: OcpResult, ax=None):
 
 
 def plot_rates(res: OcpResult, ax=None):
-    """Body rates p, q, r (rad/s, FRD)."""
+    """Plot the body rates p, q, r (FRD) of the optimum.
+
+    Parameters
+    ----------
+    res : OcpResult
+        The optimum (time in s, rates in rad/s).
+    ax : matplotlib.axes.Axes, optional
+        Axes to draw into; a new figure when None.
+
+    Returns
+    -------
+    matplotlib.axes.Axes
+        The axes (rates in rad/s against time in s).
+    """
     ax = _ax(ax)
     om = res.state[:, res.layout.omega_body]
     for i, n in enumerate("pqr"):
@@ -42,7 +73,20 @@ def plot_rates(res: OcpResult, ax=None):
 
 
 def plot_rotor_speeds(res: OcpResult, ax=None):
-    """Rotor speeds (rad/s), motors numbered from 1."""
+    """Plot the rotor speeds of the optimum, motors numbered from 1.
+
+    Parameters
+    ----------
+    res : OcpResult
+        The optimum (time in s, rotor speeds in rad/s).
+    ax : matplotlib.axes.Axes, optional
+        Axes to draw into; a new figure when None.
+
+    Returns
+    -------
+    matplotlib.axes.Axes
+        The axes (rotor speed in rad/s against time in s).
+    """
     ax = _ax(ax)
     w = res.state[:, res.layout.rotor_speed]
     for i in range(w.shape[1]):
@@ -53,7 +97,20 @@ def plot_rotor_speeds(res: OcpResult, ax=None):
 
 
 def plot_duty(res: OcpResult, ax=None):
-    """Duty cycle of the remaining rotor(s), zero-order hold on the control grid."""
+    """Plot the duty cycle of the working rotor(s), zero-order hold on the control grid.
+
+    Parameters
+    ----------
+    res : OcpResult
+        The optimum (time in s, duty 0..1 per control interval).
+    ax : matplotlib.axes.Axes, optional
+        Axes to draw into; a new figure when None.
+
+    Returns
+    -------
+    matplotlib.axes.Axes
+        The axes (dimensionless duty against time in s).
+    """
     ax = _ax(ax)
     failed = set(res.meta.get("failed", []))
     for i in range(res.duty.shape[1]):
@@ -66,14 +123,27 @@ def plot_duty(res: OcpResult, ax=None):
     return ax
 
 
-def plot_result(res: OcpResult, path=None):
-    """Four stacked panels (altitude, rates, rotor speeds, duty); saved as PNG if ``path`` is given."""
-    import matplotlib
+def plot_result(res: OcpResult, axes=None):
+    """Plot four stacked panels: altitude, body rates, rotor speeds and duty, with a title.
 
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
+    Parameters
+    ----------
+    res : OcpResult
+        The optimum.
+    axes : sequence of 4 matplotlib.axes.Axes, optional
+        Axes to draw into (sharing the time axis); a new 8 x 10 in figure when None. The figure gets a
+        tight layout.
 
-    fig, axes = plt.subplots(4, 1, figsize=(8, 10), sharex=True)
+    Returns
+    -------
+    sequence of matplotlib.axes.Axes
+        The four axes (see :func:`plot_altitude`, :func:`plot_rates`, :func:`plot_rotor_speeds`,
+        :func:`plot_duty` for the units).
+    """
+    if axes is None:
+        import matplotlib.pyplot as plt
+
+        _, axes = plt.subplots(4, 1, figsize=(8, 10), sharex=True)
     plot_altitude(res, axes[0])
     plot_rates(res, axes[1])
     plot_rotor_speeds(res, axes[2])
@@ -84,14 +154,29 @@ def plot_result(res: OcpResult, path=None):
         f"max altitude loss {res.max_altitude_loss:.3f} m",
         fontsize="medium",
     )
-    fig.tight_layout()
-    if path is not None:
-        import io
+    axes[0].figure.tight_layout()
+    return axes
 
-        from relaxhover.io import atomic_write_bytes
 
-        buf = io.BytesIO()
-        fig.savefig(buf, format="png", dpi=110)
-        atomic_write_bytes(path, buf.getvalue())
-        plt.close(fig)
-    return fig
+def save_result(res: OcpResult, path):
+    """Draw :func:`plot_result` on a figure of its own and write it atomically as PNG (110 dpi).
+
+    Parameters
+    ----------
+    res : OcpResult
+        The optimum.
+    path : str or Path
+        Output PNG file.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
+    from matplotlib.figure import Figure
+
+    from relaxhover.plotting import save_png
+
+    fig = Figure(figsize=(8, 10))
+    plot_result(res, fig.subplots(4, 1, sharex=True))
+    return save_png(fig, path, dpi=110)

@@ -1,19 +1,21 @@
-"""Figures of a closed-loop run: the four panels of the paper's Fig. 7 (matplotlib, Agg).
+"""Figures of a closed-loop run (the four panels of the paper's Fig. 7) and the PNG writer of the package.
 
-Each panel function takes ``ax=`` (created if None) and returns it; failure times are marked with
-dashed vertical lines labelled with the 1-based motor numbers. Units: m, rad/s, dimensionless duty.
+Plotting convention of relaxhover, ocp and analysis: every plot function takes ``ax=`` (``axes=`` for a
+figure of several panels), draws into it and returns it; when it is None, a new figure is created with
+``matplotlib.pyplot.subplots`` (the user's backend). Functions that write files never use pyplot: they
+draw on a :class:`matplotlib.figure.Figure` of their own and write it with :func:`save_png` (Agg, no
+display, no global figure state). Failure times are marked with dashed vertical lines labelled with
+the 1-based motor numbers. Units: m, rad/s, dimensionless duty; positions in NED, rates in FRD.
 """
 
 from __future__ import annotations
 
-import matplotlib
+import io
+from pathlib import Path
 
-matplotlib.use("Agg")
+import numpy as np
 
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from .io import atomic_write_bytes  # noqa: E402
+from .io import atomic_write_bytes
 
 __all__ = [
     "plot_position",
@@ -24,17 +26,81 @@ __all__ = [
     "mark_failures",
     "plot_fig7",
     "save_fig7",
+    "png_bytes",
+    "save_png",
 ]
 
 
 def _ax(ax):
     if ax is None:
+        import matplotlib.pyplot as plt
+
         _, ax = plt.subplots()
     return ax
 
 
+def png_bytes(fig, *, dpi: float = 110, tight: bool = False) -> bytes:
+    """Render a figure as PNG bytes (Agg) and release it.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        A figure of pyplot (closed afterwards) or a plain ``Figure`` (no backend needed).
+    dpi : float
+        Resolution, dots per inch.
+    tight : bool
+        Crop to the drawn content (``bbox_inches="tight"``).
+
+    Returns
+    -------
+    bytes
+        The PNG file.
+    """
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight" if tight else None)
+    if fig.canvas.manager is not None:  # a pyplot figure: drop it from pyplot's registry
+        import matplotlib.pyplot as plt
+
+        plt.close(fig)
+    return buf.getvalue()
+
+
+def save_png(fig, path, *, dpi: float = 110, tight: bool = False) -> Path:
+    """Write a figure as a PNG file atomically (temporary file, then rename); see :func:`png_bytes`.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+    path : str or Path
+        Output file; its folder is created.
+    dpi : float
+        Resolution, dots per inch.
+    tight : bool
+        Crop to the drawn content.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
+    return atomic_write_bytes(path, png_bytes(fig, dpi=dpi, tight=tight))
+
+
 def mark_failures(ax, result):
-    """Dashed vertical lines at the failure times of ``result`` (from ``meta["failures"]``)."""
+    """Draw dashed vertical lines at the failure times of a run, labelled with the failed motors.
+
+    Parameters
+    ----------
+    ax : matplotlib.axes.Axes
+        Axes whose x axis is time, s.
+    result : relaxhover.simulate.SimulationResult
+        The run; failure times and 1-based motors from ``meta["failures"]``.
+
+    Returns
+    -------
+    matplotlib.axes.Axes
+        ``ax``.
+    """
     by_time: dict[float, list[int]] = {}
     for f in result.meta.get("failures", []):
         by_time.setdefault(float(f["time"]), []).append(int(f["motor"]))
@@ -48,7 +114,20 @@ def mark_failures(ax, result):
 
 
 def plot_position(result, ax=None):
-    """NED position x, y, z (m) versus time (Fig. 7a)."""
+    """Plot the NED position x, y, z versus time (paper Fig. 7a).
+
+    Parameters
+    ----------
+    result : relaxhover.simulate.SimulationResult
+        The run: time ``t`` in s, ``position_ned`` in m.
+    ax : matplotlib.axes.Axes, optional
+        Axes to draw into; a new figure when None.
+
+    Returns
+    -------
+    matplotlib.axes.Axes
+        The axes (time in s, position in m).
+    """
     ax = _ax(ax)
     for i, name in enumerate(("x (North)", "y (East)", "z (Down)")):
         ax.plot(result.t, result.position_ned[:, i], label=name)
@@ -59,7 +138,20 @@ def plot_position(result, ax=None):
 
 
 def plot_rates(result, ax=None):
-    """Body rates p, q, r (rad/s) versus time (Fig. 7b)."""
+    """Plot the body rates p, q, r (FRD) versus time (paper Fig. 7b).
+
+    Parameters
+    ----------
+    result : relaxhover.simulate.SimulationResult
+        The run: time in s, ``omega_body`` in rad/s.
+    ax : matplotlib.axes.Axes, optional
+        Axes to draw into; a new figure when None.
+
+    Returns
+    -------
+    matplotlib.axes.Axes
+        The axes (time in s, rates in rad/s).
+    """
     ax = _ax(ax)
     for i, name in enumerate("pqr"):
         ax.plot(result.t, result.omega_body[:, i], label=name)
@@ -70,7 +162,20 @@ def plot_rates(result, ax=None):
 
 
 def plot_motor_speeds(result, ax=None):
-    """Rotor speeds (rad/s) versus time (Fig. 7c), motors numbered from 1."""
+    """Plot the rotor speeds versus time (paper Fig. 7c), motors numbered from 1.
+
+    Parameters
+    ----------
+    result : relaxhover.simulate.SimulationResult
+        The run: time in s, ``motor_speed`` in rad/s.
+    ax : matplotlib.axes.Axes, optional
+        Axes to draw into; a new figure when None.
+
+    Returns
+    -------
+    matplotlib.axes.Axes
+        The axes (time in s, rotor speed in rad/s).
+    """
     ax = _ax(ax)
     for i in range(result.motor_speed.shape[1]):
         ax.plot(result.t, result.motor_speed[:, i], label=f"motor {i + 1}")
@@ -81,7 +186,20 @@ def plot_motor_speeds(result, ax=None):
 
 
 def plot_duty(result, ax=None):
-    """Commanded duty cycles (controller output before the failure factor) versus time (Fig. 7d)."""
+    """Plot the commanded duty cycles versus time (paper Fig. 7d).
+
+    Parameters
+    ----------
+    result : relaxhover.simulate.SimulationResult
+        The run: time in s, ``duty_command`` (controller output before the failure factor, 0..1).
+    ax : matplotlib.axes.Axes, optional
+        Axes to draw into; a new figure when None.
+
+    Returns
+    -------
+    matplotlib.axes.Axes
+        The axes (time in s, dimensionless duty).
+    """
     ax = _ax(ax)
     for i in range(result.duty_command.shape[1]):
         ax.plot(result.t, result.duty_command[:, i], label=f"u{i + 1}")
@@ -93,7 +211,20 @@ def plot_duty(result, ax=None):
 
 
 def plot_ground_track(result, ax=None):
-    """North versus East (m) of the measured position, equal axes (the square of the paper's Fig. 9)."""
+    """Plot North versus East of the position, equal axes (the square of the paper's Fig. 9).
+
+    Parameters
+    ----------
+    result : relaxhover.simulate.SimulationResult
+        The run: ``position_ned`` in m.
+    ax : matplotlib.axes.Axes, optional
+        Axes to draw into; a new figure when None.
+
+    Returns
+    -------
+    matplotlib.axes.Axes
+        The axes (East in m on x, North in m on y).
+    """
     ax = _ax(ax)
     ax.plot(result.position_ned[:, 1], result.position_ned[:, 0], label="measured")
     ax.plot(result.position_ned[0, 1], result.position_ned[0, 0], "ko", ms=4, label="start")
@@ -104,11 +235,26 @@ def plot_ground_track(result, ax=None):
     return ax
 
 
-def plot_fig7(result, fig=None):
-    """All four panels in a 2x2 figure; returns the figure."""
-    if fig is None:
-        fig = plt.figure(figsize=(10, 7))
-    axes = fig.subplots(2, 2, sharex=True)
+def plot_fig7(result, axes=None):
+    """Plot the four panels of the paper's Fig. 7 (position, rates, rotor speeds, duty) in a 2 x 2 grid.
+
+    Parameters
+    ----------
+    result : relaxhover.simulate.SimulationResult
+        The run (time in s, position in m, rates and rotor speeds in rad/s, duty 0..1).
+    axes : (2, 2) array of matplotlib.axes.Axes, optional
+        Axes to draw into (sharing the time axis); a new 10 x 7 in figure when None. The figure gets a
+        title (vehicle, scenario, gyro sign, Gamma in N m s/rad) and a tight layout.
+
+    Returns
+    -------
+    (2, 2) array of matplotlib.axes.Axes
+        The axes; ``axes[0, 0].figure`` is the figure.
+    """
+    if axes is None:
+        import matplotlib.pyplot as plt
+
+        _, axes = plt.subplots(2, 2, sharex=True, figsize=(10, 7))
     plot_position(result, axes[0, 0])
     plot_rates(result, axes[0, 1])
     plot_motor_speeds(result, axes[1, 0])
@@ -119,17 +265,29 @@ def plot_fig7(result, fig=None):
         f"{meta.get('vehicle', {}).get('name', '')} {opts.get('scenario', '')}: gyro sign "
         f"{meta.get('gyro_sign', '?')}, Gamma {np.round(meta.get('damping', [np.nan])[0], 5)} N m s/rad"
     )
+    fig = axes[0, 0].figure
     fig.suptitle(title.strip())
     fig.tight_layout()
-    return fig
+    return axes
 
 
-def save_fig7(result, path) -> None:
-    """Draw :func:`plot_fig7` and write it atomically as PNG."""
-    import io
+def save_fig7(result, path) -> Path:
+    """Draw :func:`plot_fig7` on a figure of its own and write it atomically as PNG (110 dpi).
 
-    fig = plot_fig7(result)
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110)
-    plt.close(fig)
-    atomic_write_bytes(path, buf.getvalue())
+    Parameters
+    ----------
+    result : relaxhover.simulate.SimulationResult
+        The run.
+    path : str or Path
+        Output PNG file.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(10, 7))
+    plot_fig7(result, fig.subplots(2, 2, sharex=True))
+    return save_png(fig, path, dpi=110)

@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from analysis.lqr_basin import LqrBasin, lqr_basin, plot_basin, plot_delays, rollout, scheduled_delay_sweep
+from analysis.lqr_basin import LqrBasin, lqr_basin, rollout, scheduled_delay_sweep
+from analysis.plots import plot_basin, plot_delays
 from relaxhover.control import LqrController, ScheduledLqrController
 from relaxhover.equilibrium import solve_equilibrium
 from relaxhover.errors import InputError

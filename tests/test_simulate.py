@@ -434,8 +434,9 @@ def test_plot_functions_take_and_return_ax(openloop_case):
         fig, ax = plt.subplots()
         assert fn(r, ax=ax) is ax
         plt.close(fig)
-    fig = plotting.plot_fig7(r)
-    assert len(fig.axes) == 4 and any("fail 2" in t.get_text() for t in fig.axes[0].texts)
+    axes = plotting.plot_fig7(r)
+    fig = axes[0, 0].figure
+    assert axes.shape == (2, 2) and len(fig.axes) == 4 and any("fail 2" in t.get_text() for t in fig.axes[0].texts)
     plt.close(fig)
 
 

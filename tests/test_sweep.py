@@ -358,7 +358,7 @@ def test_cli_help_lists_every_dimension_and_parameter(capsys):
 def test_heat_map_groups_files_and_axes(tmp_path):
     import matplotlib.pyplot as plt
 
-    from analysis.survival_plots import map_axes, map_groups, plot_survival_map, save_heatmaps
+    from analysis.plots import map_axes, map_groups, plot_survival_map, save_heatmaps
 
     summary = {
         "grid": [["gyro_range", [2000.0, "none"]], ["damping_y", [0.001, 0.002]], ["delay", [0.0, 1.0, 2.0]]],

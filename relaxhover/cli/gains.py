@@ -7,7 +7,6 @@ continuous loop and of the discrete loop at Ts = 2.5 ms (``analysis.gains``, ``a
 
 from __future__ import annotations
 
-import io
 import math
 
 from ..errors import InputError
@@ -41,14 +40,6 @@ def register(subparsers):
 
 def _fmt(v, nd=4):
     return "inf" if v == math.inf else ("-inf" if v == -math.inf else f"{v:.{nd}f}")
-
-
-def _save(fig, path):
-    from ..io import atomic_write_bytes
-
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=120, bbox_inches="tight")
-    atomic_write_bytes(path, buf.getvalue())
 
 
 def run(args) -> int:
@@ -126,44 +117,39 @@ def run(args) -> int:
 def _plots(folder, res, vehicle):
     from pathlib import Path
 
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     import numpy as np
+    from matplotlib.figure import Figure
 
-    from analysis.loops import (
-        LoopConfig,
-        margins_vs_lag,
-        margins_vs_sensor_filter,
-        plot_bode,
-        plot_margin_sweep,
-        plot_step,
-    )
+    from analysis.loops import LoopConfig, margins_vs_lag, margins_vs_sensor_filter
+    from analysis.plots import plot_bode, plot_margin_sweep, plot_step
+
+    from ..plotting import save_png
 
     out = Path(folder)
     if out.exists() and not out.is_dir():
         raise InputError(f"--plot: {folder} exists and is not a directory")
     cfgs = {ch: LoopConfig.from_vehicle(vehicle, ch) for ch in ("lean", "yaw")}
     figs = {}
-    fig, ax = plt.subplots(2, 1, sharex=True, figsize=(6.5, 5.5))
+    fig = Figure(figsize=(6.5, 5.5))
+    ax = fig.subplots(2, 1, sharex=True)
     for ch, cfg in cfgs.items():
         plot_bode(cfg, getattr(res, ch), ax=ax)
     figs["bode.png"] = fig
-    fig, ax = plt.subplots(figsize=(6.5, 3.5))
+    fig = Figure(figsize=(6.5, 3.5))
+    ax = fig.subplots()
     for ch, cfg in cfgs.items():
         plot_step(cfg, getattr(res, ch), ax=ax)
     figs["step.png"] = fig
-    fig, ax = plt.subplots(figsize=(6.5, 3.5))
-    plot_margin_sweep(margins_vs_lag(cfgs["lean"], np.linspace(0.015, 0.06, 10)), ax=ax)
+    fig = Figure(figsize=(6.5, 3.5))
+    ax = plot_margin_sweep(margins_vs_lag(cfgs["lean"], np.linspace(0.015, 0.06, 10)), ax=fig.subplots())
     ax.set_title("lean loop: LQR redesigned for each T_h (Table 2 error limits)")
     figs["margins_vs_lag.png"] = fig
-    fig, ax = plt.subplots(figsize=(6.5, 3.5))
+    fig = Figure(figsize=(6.5, 3.5))
     # forward Euler: the controller's u0/motor-model loop is unstable above ~650 rad/s, the filter
     # itself above 2/Ts = 800 rad/s (marked in the plot)
-    plot_margin_sweep(margins_vs_sensor_filter(cfgs["lean"], np.linspace(150.0, 750.0, 13), res.lean), ax=ax)
+    sweep = margins_vs_sensor_filter(cfgs["lean"], np.linspace(150.0, 750.0, 13), res.lean)
+    ax = plot_margin_sweep(sweep, ax=fig.subplots())
     ax.set_title("lean loop: sensor-filter frequency (T_att follows)")
     figs["margins_vs_sensor_filter.png"] = fig
     for name, fig in figs.items():
-        _save(fig, out / name)
-        plt.close(fig)
+        save_png(fig, out / name, dpi=120, tight=True)

@@ -168,9 +168,9 @@ def run(args) -> int:
     if args.out:
         res.to_npz(args.out)
     if args.plot:
-        from ocp.plot import plot_result
+        from ocp.plot import save_result
 
-        plot_result(res, args.plot)
+        save_result(res, args.plot)
     m = res.meta
     if args.json:
         print_json(m)

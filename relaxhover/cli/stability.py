@@ -7,7 +7,6 @@ empty range, bad motor list) exits with code 2 and one line before anything is c
 
 from __future__ import annotations
 
-import io
 import math
 
 import numpy as np
@@ -15,7 +14,7 @@ import numpy as np
 from ..errors import InputError
 from .common import add_vehicle_args, parse_damping, parse_motor_list, print_json, vehicle_from_args
 
-__all__ = ["register", "run", "parse_sweep", "plot_multipliers", "plot_sweep"]
+__all__ = ["register", "run", "parse_sweep"]
 
 _HELP = """Linearise the compiled closed loop (passive INDI + WLS controller and plant) about its steady
 relaxed-hover motion after the given failures and report the Floquet multipliers of one revolution
@@ -76,65 +75,6 @@ def parse_sweep(text: str) -> tuple[str, np.ndarray]:
     return name, np.linspace(start, stop, num)
 
 
-def plot_multipliers(res, ax=None):
-    """Floquet multipliers per revolution in the complex plane with the unit circle."""
-    import matplotlib.pyplot as plt
-
-    if ax is None:
-        _, ax = plt.subplots(figsize=(5, 5))
-    t = np.linspace(0, 2 * np.pi, 400)
-    ax.plot(np.cos(t), np.sin(t), "k-", lw=0.8)
-    mu = np.asarray(res.multipliers)
-    ax.plot(mu.real, mu.imag, "o", ms=4, label="multipliers (per revolution)")
-    nu = np.asarray(res.neutral)
-    ax.plot(nu.real, nu.imag, "x", color="gray", label="neutral (symmetries)")
-    ax.set_aspect("equal")
-    ax.set_xlabel("Re")
-    ax.set_ylabel("Im")
-    fl = ",".join(map(str, res.failed))
-    ax.set_title(
-        f"failed {fl}, {res.gyro_sign} gyro: rho = {res.spectral_radius:.4f} ({'stable' if res.stable else 'unstable'})"
-    )
-    ax.legend(loc="lower left", fontsize=8)
-    return ax
-
-
-def plot_sweep(result: dict, ax=None):
-    """Spectral radius over a sweep; stable values shaded, diverged runs marked."""
-    import matplotlib.pyplot as plt
-
-    if ax is None:
-        _, ax = plt.subplots(figsize=(6.5, 3.8))
-    x, rho = np.asarray(result["values"]), np.asarray(result["spectral_radius"])
-    ax.plot(x, rho, "o-", label="spectral radius per revolution")
-    ax.axhline(1.0, color="k", lw=0.8)
-    stable = np.asarray(result["stable"], dtype=bool)
-    lc = np.asarray(result["limit_cycle_ptp"]) > 0
-    if np.any(lc):
-        ax.plot(x[lc], rho[lc], "s", mfc="none", color="tab:red", label="limit cycle (orbit not attracting)")
-    if np.any(stable):
-        lo = np.nanmin(rho) if np.any(np.isfinite(rho)) else 0.0
-        ax.fill_between(x, min(lo, 0.9), 1, where=stable, color="tab:green", alpha=0.15, step="mid", label="stable")
-    div = np.asarray(result["diverged"])
-    if np.any(div):
-        ax.plot(x[div], np.ones(div.sum()), "rx", label="diverged (no relaxed hover)")
-    ax.axvline(result["nominal_value"], color="gray", ls="--", lw=0.8, label="nominal")
-    ax.set_xlabel(result["parameter"])
-    ax.set_ylabel("max |Floquet multiplier|")
-    fl = ",".join(map(str, result["failed"]))
-    ax.set_title(f"passive controller, failed {fl}, {result['gyro_sign']} gyro, Gamma = {result['damping']:g}")
-    ax.legend(fontsize=8)
-    return ax
-
-
-def _save(fig, path):
-    from ..io import atomic_write_bytes
-
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=120, bbox_inches="tight")
-    atomic_write_bytes(path, buf.getvalue())
-
-
 def run(args) -> int:
     """Run ``relaxhover stability``; return the exit code."""
     from ..control import ControllerParams
@@ -154,12 +94,12 @@ def run(args) -> int:
     if args.plot is not None and not str(args.plot).lower().endswith(".png"):
         raise InputError(f"--plot: expected a .png file name, got {args.plot!r}")
 
-    import matplotlib
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    from analysis.plots import plot_multipliers, plot_sweep
     from analysis.stability import GAMMA_DEFAULT, analyse, apply_parameter, sweep
+
+    from ..plotting import save_png
 
     if sweep_request is not None:
         name, values = sweep_request
@@ -167,10 +107,9 @@ def run(args) -> int:
             apply_parameter(ControllerParams(), GAMMA_DEFAULT if damping is None else damping, name, float(v))
         res = sweep(veh, name, values, failed, args.gyro_sign, damping, settle=args.settle)
         if args.plot:
-            fig, ax = plt.subplots(figsize=(6.5, 3.8))
-            plot_sweep(res, ax=ax)
-            _save(fig, args.plot)
-            plt.close(fig)
+            fig = Figure(figsize=(6.5, 3.8))
+            plot_sweep(res, ax=fig.subplots())
+            save_png(fig, args.plot, dpi=120, tight=True)
         if args.json:
             print_json(res)
             return 0
@@ -199,10 +138,9 @@ def run(args) -> int:
         return 0
     res, _ = analyse(veh, failed, args.gyro_sign, damping, settle=args.settle)
     if args.plot:
-        fig, ax = plt.subplots(figsize=(5, 5))
-        plot_multipliers(res, ax=ax)
-        _save(fig, args.plot)
-        plt.close(fig)
+        fig = Figure(figsize=(5, 5))
+        plot_multipliers(res, ax=fig.subplots())
+        save_png(fig, args.plot, dpi=120, tight=True)
     if args.json:
         print_json(res.to_dict())
         return 0
