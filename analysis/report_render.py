@@ -134,10 +134,11 @@ def figure_caption(name: str, cfg) -> str:
     dbl, trp = _motors(cfg.failed_double), _motors(cfg.failed_triple)
     third = _motors([m for m in cfg.failed_triple if m not in cfg.failed_double])
     t1 = cfg.first_failure_s
+    signs = " and ".join(cfg.gyro_signs) + (" gyro signs" if len(cfg.gyro_signs) > 1 else " gyro sign")
     fixed = {
-        "gamma_sweep": "Relaxed-hover spin rate against the rotational damping Gamma after the double and the triple "
-        "failure, both gyro signs; the red line is the 2000 deg/s gyro range (the paper's flight test lost the "
-        "vehicle when the yaw gyro saturated); dotted: the Gamma of Table 1 and of Fig. 7.",
+        "gamma_sweep": f"Relaxed-hover spin rate against the rotational damping Gamma after the double failure "
+        f"({dbl}) and the triple failure ({trp}), {signs}; the red line is the 2000 deg/s gyro range (the paper's "
+        "flight test lost the vehicle when the yaw gyro saturated); dotted: the Gamma of Table 1 and of Fig. 7.",
         "delay_sweep": f"Altitude loss after the third failure ({third}) against its delay after the double failure "
         f"({dbl}): passive controller (x: lost) and the optimal response from the state the vehicle is in at the "
         "third failure.",

@@ -135,6 +135,9 @@ def test_captions_say_what_the_figure_shows(name):
         assert "passive controller" in cap and "Gamma = 0.0019 N m s/rad" in cap
         motors = "motors 2, 3 and 4" if "_triple_" in name else "motors 2 and 4"
         assert motors in cap
+    if name == "gamma_sweep":
+        assert "physical and paper gyro signs" in cap
+        assert "paper gyro sign;" in figure_caption(name, ReportConfig(gyro_signs=("paper",)))
     if name == "passive_fig7_physical":
         assert "motors 2 and 4 at 1 s, motor 3 at 2 s" in cap
 
