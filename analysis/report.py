@@ -40,9 +40,11 @@ from relaxhover.errors import InputError
 from .report_progress import ReportProgress, read_status, status_file
 from .report_tasks import cache_file, run_task, task_key
 
-__all__ = ["ReportConfig", "ReportError", "build_plan", "run_report", "compute_summary", "GAMMA_REPORT"]
+__all__ = ["ReportConfig", "ReportError", "build_plan", "run_report", "compute_summary", "GAMMA_REPORT", "OCP_GRIDS"]
 
 GAMMA_REPORT = 0.0019  # N m s/rad: the paper's Fig. 7 damping
+#: Resolutions of the report's OCPs (:attr:`ReportConfig.ocp_grid`).
+OCP_GRIDS = ("quick", "default")
 GYRO_RANGE_DEG_S = 2000.0
 
 
@@ -83,6 +85,10 @@ class ReportConfig:
         Damping values of the spin-rate sweep (None: default).
     ocp_starts : int
         Independent starts per OCP (:func:`ocp.solve_triple_failure` ``starts``).
+    ocp_grid : {"quick", "default"}
+        Resolution of the OCPs: ``quick`` (8 intervals per terminal revolution, refined where the fine
+        re-simulation asks for it; the default) or ``default`` (10 per revolution, the default of
+        ``relaxhover ocp``; slower). Every optimum passes the same re-simulation check either way.
     """
 
     vehicle: str = "minnie"
@@ -100,6 +106,7 @@ class ReportConfig:
     failed_double: tuple = (2, 4)
     failed_triple: tuple = (2, 3, 4)
     ocp_starts: int = 1
+    ocp_grid: str = "quick"
 
     def resolved_delays(self) -> tuple:
         """Return the delays between the two failures of the delayed-failure scenario, s.
@@ -156,6 +163,8 @@ class ReportConfig:
         for s in self.gyro_signs:
             if s not in ("physical", "paper"):
                 raise InputError(f"gyro sign {s!r}: choose physical or paper")
+        if self.ocp_grid not in OCP_GRIDS:
+            raise InputError(f"--ocp-grid {self.ocp_grid!r}: choose {' or '.join(OCP_GRIDS)}")
         if int(self.ocp_starts) < 1:
             raise InputError(f"--ocp-starts must be >= 1, got {self.ocp_starts}")
         if self.workers is not None and self.workers < 1:
@@ -227,8 +236,9 @@ def build_plan(cfg: ReportConfig, vehicle) -> _Plan:
                                          "duration": t1 + d + tail, "damping": cfg.damping, "gyro_sign": g}},
                 vd,
             )  # fmt: skip
-            ocp_args = {"failed": list(cfg.failed_triple), "gyro_sign": g, "damping": cfg.damping, "quick": cfg.quick,
-                        "time_budget": cfg.ocp_time_budget_s, "delay": d, "starts": int(cfg.ocp_starts)}  # fmt: skip
+            ocp_args = {"failed": list(cfg.failed_triple), "gyro_sign": g, "damping": cfg.damping,
+                        "quick": cfg.ocp_grid == "quick", "time_budget": cfg.ocp_time_budget_s, "delay": d,
+                        "starts": int(cfg.ocp_starts)}  # fmt: skip
             if d > 0:
                 ocp_args["x0_from"] = {"key": s.key, "time": t1 + d}
                 plan.add(f"ocp_{d:.2f}_{g}", "ocp", {"kind": "ocp", "args": ocp_args}, vd, deps=[s.name])

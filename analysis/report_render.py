@@ -181,7 +181,9 @@ def _markdown(cfg, veh, summary, figures) -> str:
         "",
         f"Passive INDI/WLS fault-tolerant controller (Beyer et al., EuroGNC 2022) against the optimal (IPOPT) "
         f"response, vehicle `{veh.name}`, damping Gamma = {cfg.damping:g} N m s/rad in the closed-loop runs and OCPs, "
-        f"gyro signs: {', '.join(cfg.gyro_signs)}{' (quick settings)' if cfg.quick else ''}.",
+        f"gyro signs: {', '.join(cfg.gyro_signs)}{' (quick settings)' if cfg.quick else ''}; OCPs on the "
+        f"{cfg.ocp_grid} grid ({'8' if cfg.ocp_grid == 'quick' else '10'} intervals per terminal revolution, refined "
+        "where the fine re-simulation asks for it).",
         "",
         "## Headline",
         "",

@@ -41,6 +41,13 @@ def register(sub):
         help="independent starts per OCP (different first guesses; the report gives the best, how many "
         "agree and their spread; default 1)",
     )
+    p.add_argument(
+        "--ocp-grid",
+        choices=("quick", "default"),
+        default="quick",
+        help="resolution of the OCPs: quick (8 intervals per terminal revolution, refined where the fine "
+        "re-simulation asks for it; default) or default (10 per revolution, as relaxhover ocp; slower)",
+    )
     p.set_defaults(func=run)
     return p
 
@@ -58,6 +65,7 @@ def run(args) -> int:
         workers=args.workers,
         quiet=args.quiet,
         ocp_starts=args.ocp_starts,
+        ocp_grid=args.ocp_grid,
         scheduler=args.scheduler,
         survival=not args.no_survival,
     )
