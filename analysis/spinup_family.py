@@ -39,10 +39,10 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from ocp.transcription import rk4_interval
 from relaxhover.equilibrium import solve_equilibrium
 from relaxhover.errors import InputError, SolverError
 from relaxhover.io import load_npz, save_npz
+from relaxhover.jit import rk4_interval
 from relaxhover.plant import gyro_factor, rotational_dynamics, steady_duty
 from relaxhover.vehicle import Vehicle, load_vehicle
 

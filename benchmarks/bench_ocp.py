@@ -40,7 +40,7 @@ def _hessian_timing(jit: bool, reps: int = 10):
     u = np.tile(pb.equilibrium.duty[:, None], (1, pb.intervals))
     w = nlp.tr.pack(nlp.rollout(u), u, [0.0])
     lam = np.random.default_rng(0).normal(size=nlp.tr.ng)
-    hes, jac = nlp.tr._derivs["hess_lag"], nlp.tr._derivs["jac_g"]
+    hes, jac = nlp.tr.hess_lag_function, nlp.tr.jac_g_function
     hes(w, [0.0], 1.0, lam)
     t0 = time.perf_counter()
     for _ in range(reps):

@@ -83,7 +83,7 @@ class OcpNlp:
             cache_dir=cache_dir,
         )
         self.n_alt = self.N if maxloss else 0
-        self._roll = self.tr._fdyn.mapaccum("roll", self.N)
+        self._roll = self.tr.interval_function.mapaccum("roll", self.N)
 
     # ------------------------------------------------------------------ helpers
     @property

@@ -28,6 +28,8 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from relaxhover.jit import compile_function
+
 from .problem import TripleFailureProblem
 
 __all__ = ["PulseCandidate", "pulse_candidates", "sample_on_grid"]
@@ -94,8 +96,6 @@ def pulse_candidates(
     uw = ca.SX.sym("u", n_work)
     step = ca.Function("pulse_step", [x, uw], [pl.rk4(dt, problem.substeps)(x, problem.full_duty(uw))])
     if jit:
-        from relaxhover.simulate import compile_function
-
         step, _ = compile_function(step)
     xs = ca.MX.sym("x", pl.nx)
     us = ca.MX.sym("u", n_work, n_steps)

@@ -2,7 +2,7 @@
 
 The horizon ``[0, T]`` is split into ``N`` equal intervals of length ``h = T/N``. The control is
 piecewise constant; each interval is integrated with ``M`` classical RK4 sub-steps of ``h/M``
-(input held). Decision variables are *scaled* and interleaved per interval::
+(input held; :func:`relaxhover.jit.rk4_interval`). Decision variables are *scaled* and interleaved per interval::
 
     w = [xs_0, u_0, xs_1, u_1, ..., xs_{N-1}, u_{N-1}, xs_N, e]      x = diag(x_scale) xs
 
@@ -11,7 +11,7 @@ objective). The shooting defects are ``F(x_k, u_k)/x_scale - xs_{k+1} = 0``.
 
 Derivatives are exact. The per-interval value, Jacobian and Hessian of ``lambda^T F`` are SX
 functions of one interval (optionally compiled with gcc through
-:func:`relaxhover.simulate.compile_function`, cached by content hash, VM fallback), evaluated for
+:func:`relaxhover.jit.compile_function`, cached by content hash, VM fallback), evaluated for
 all intervals with ``Function.map`` and assembled into the block-diagonal sparse KKT blocks that
 IPOPT receives through the ``jac_g`` / ``hess_lag`` options. Everything else (objective,
 path/terminal constraints, which touch few variables) is one SX function of ``w`` differentiated by
@@ -28,26 +28,15 @@ import casadi as ca
 import numpy as np
 
 from relaxhover.errors import InputError, SolverError
+from relaxhover.jit import compile_function, rk4_interval
 
-__all__ = ["Transcription", "NlpSolution", "WallTimeExceeded", "rk4_interval", "IPOPT_SUCCESS"]
+__all__ = ["Transcription", "NlpSolution", "WallTimeExceeded", "IPOPT_SUCCESS"]
 
 IPOPT_SUCCESS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 
 
 class WallTimeExceeded(SolverError):
     """The wall-time safety net of :meth:`Transcription.solve` stopped IPOPT (never a result)."""
-
-
-def rk4_interval(xdot, x, u, h, substeps: int):
-    """``substeps`` classical RK4 steps of ``h/substeps`` with ``u`` held (symbolic ``h`` allowed)."""
-    dt = h / substeps
-    for _ in range(substeps):
-        k1 = xdot(x, u)
-        k2 = xdot(x + dt / 2 * k1, u)
-        k3 = xdot(x + dt / 2 * k2, u)
-        k4 = xdot(x + dt * k3, u)
-        x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return x
 
 
 @dataclass(frozen=True, eq=False)
@@ -253,6 +242,27 @@ class Transcription:
         self.deadline = None
         self.build_s = time.perf_counter() - t0
 
+    # ------------------------------------------------------------------ public functions
+    @property
+    def interval_function(self) -> ca.Function:
+        """One control interval of the scaled dynamics, ``F(xs[nx], u[nu], h) -> xs_next[nx]``.
+
+        ``xs = x / x_scale``; ``M`` RK4 sub-steps of ``h / M`` with ``u`` held, the function the shooting
+        defects are built from (gcc-compiled when the transcription was built with ``jit``). Use
+        ``interval_function.mapaccum(N)`` for an open-loop rollout on the NLP's own integrator.
+        """
+        return self._fdyn
+
+    @property
+    def jac_g_function(self) -> ca.Function:
+        """IPOPT's constraint Jacobian callback ``jac_g(x=w, p) -> (g, jac_g_x)`` (block-assembled, exact)."""
+        return self._derivs["jac_g"]
+
+    @property
+    def hess_lag_function(self) -> ca.Function:
+        """IPOPT's Hessian callback ``hess_lag(x=w, p, lam_f, lam_g) -> triu_hess_gamma_x_x`` (upper triangle)."""
+        return self._derivs["hess_lag"]
+
     # ------------------------------------------------------------------ construction helpers
     def _interval_functions(self, ode, jit, cache_dir):
         nx, nu = self.nx, self.nu
@@ -275,8 +285,6 @@ class Transcription:
         self._fdyn_sx = fdyn
         info = {"jit": False, "compile_s": 0.0, "cached": True}
         if jit:
-            from relaxhover.simulate import compile_function
-
             out = []
             for fn in (fdyn, fjac, fhes):
                 cf, inf = compile_function(fn, cache_dir=cache_dir, flags=("-O1",))

@@ -21,9 +21,9 @@ import casadi as ca
 import numpy as np
 
 from relaxhover.errors import InputError, SolverError
+from relaxhover.jit import rk4_interval
 
 from .nlp import OcpNlp
-from .transcription import rk4_interval
 
 __all__ = ["TAIL_S", "SWITCH_SPIN_FRACTION", "closed_loop_rollout", "lqr_controller", "lqr_guess", "pulse_then_lqr"]
 

@@ -1,4 +1,8 @@
-"""gcc "jit" for CasADi Functions: C code generation, compilation, content-hash cache, VM fallback.
+"""Low-level CasADi numerics shared by the simulator, the OCP and the analyses: the RK4 step and gcc "jit".
+
+:func:`rk4_interval` is the one classical Runge-Kutta step of the package (input held over the step);
+:meth:`relaxhover.plant.Plant.rk4`, the OCP transcription (:mod:`ocp.transcription`), its warm starts and
+the spin-up analyses all build their step functions from it.
 
 :func:`compile_function` generates C for a Function, compiles it to a shared object with gcc and loads it
 with ``casadi.external``. Builds are cached under ``~/.cache/relaxhover/jit`` (or ``$RELAXHOVER_CACHE/jit``)
@@ -21,7 +25,38 @@ from pathlib import Path
 
 import casadi as ca
 
-__all__ = ["JIT_FLAGS", "compile_function", "default_cache_dir", "branchless_select"]
+__all__ = ["JIT_FLAGS", "compile_function", "default_cache_dir", "branchless_select", "rk4_interval"]
+
+
+def rk4_interval(xdot, x, u, h, substeps: int):
+    """Integrate ``x_dot = xdot(x, u)`` over one interval ``h`` by ``substeps`` classical RK4 steps, ``u`` held.
+
+    Parameters
+    ----------
+    xdot : callable
+        ``xdot(x, u) -> x_dot`` (a CasADi Function or any callable on CasADi/NumPy values).
+    x : casadi.SX or casadi.MX or ndarray
+        State at the start of the interval.
+    u : casadi.SX or casadi.MX or ndarray or None
+        Input, held constant over the interval (passed through to ``xdot``).
+    h : float or casadi.SX
+        Interval length, s (symbolic allowed).
+    substeps : int
+        Number of RK4 steps of ``h / substeps`` each.
+
+    Returns
+    -------
+    same type as ``x``
+        State at the end of the interval.
+    """
+    dt = h / substeps
+    for _ in range(substeps):
+        k1 = xdot(x, u)
+        k2 = xdot(x + dt / 2 * k1, u)
+        k3 = xdot(x + dt / 2 * k2, u)
+        k4 = xdot(x + dt * k3, u)
+        x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return x
 
 
 def default_cache_dir() -> Path:

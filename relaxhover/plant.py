@@ -42,6 +42,7 @@ import numpy as np
 
 from .errors import InputError
 from .frames import dcm_from_quat, quat_rate_matrix
+from .jit import rk4_interval
 from .vehicle import Vehicle
 
 __all__ = [
@@ -276,17 +277,10 @@ class Plant:
         return ca.Function("heun", [x, u], [xk], ["x", "u"], ["x_next"])
 
     def rk4(self, h: float, substeps: int = 1) -> ca.Function:
-        """Classical Runge-Kutta step map ``F(x, u) -> x_next`` (input held), for the OCP."""
+        """Classical Runge-Kutta step map ``F(x, u) -> x_next`` (input held; :func:`relaxhover.jit.rk4_interval`)."""
         x = ca.SX.sym("x", self.nx)
         u = ca.SX.sym("u", self.n_rotors)
-        dt = h / substeps
-        xk = x
-        for _ in range(substeps):
-            k1 = self.xdot(xk, u)
-            k2 = self.xdot(xk + dt / 2 * k1, u)
-            k3 = self.xdot(xk + dt / 2 * k2, u)
-            k4 = self.xdot(xk + dt * k3, u)
-            xk = xk + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        xk = rk4_interval(self.xdot, x, u, h, substeps)
         return ca.Function("rk4", [x, u], [xk], ["x", "u"], ["x_next"])
 
     def thrust_axis_ned(self, x):

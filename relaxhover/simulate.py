@@ -42,7 +42,6 @@ from .errors import InputError
 from .failures import failure_arrays, validate_failures
 from .frames import dcm_from_quat_np
 from .io import load_npz, save_npz, to_jsonable, versions
-from .jit import JIT_FLAGS, compile_function, default_cache_dir
 from .loop import (
     DEFAULT_CHUNK,
     LEGACY_LAYOUT,
@@ -65,9 +64,6 @@ __all__ = [
     "substeps_for",
     "build_step_function",
     "build_run_function",
-    "compile_function",
-    "default_cache_dir",
-    "JIT_FLAGS",
     "NPZ_KEYS",
 ]
 
