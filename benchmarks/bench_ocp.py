@@ -1,7 +1,7 @@
 """Benchmark of the triple-failure OCP: build time, solve time and iterations, default vs --quick.
 
 Run: ``python benchmarks/bench_ocp.py [--gyro-sign physical|paper] [--only quick|default]
-[--strategy auto|stored|pulse|state|delay] [--hover] [--no-timing]``
+[--strategy auto|<a name of ocp.STRATEGIES>] [--hover] [--no-timing]``
 
 Convergence table from every spinning state with no stored guess (``auto``): ``python benchmarks/bench_ocp.py
 table [--signs physical,paper] [--default] [--starts K] [--jsonl rows.jsonl]``: the third failure (motor 3)
@@ -192,10 +192,12 @@ def table_main(argv):
 
 
 def main():
+    from ocp.strategies import AUTO, STRATEGIES
+
     ap = argparse.ArgumentParser()
     ap.add_argument("--gyro-sign", default="physical", choices=("physical", "paper"))
     ap.add_argument("--only", default=None, choices=("quick", "default"))
-    ap.add_argument("--strategy", default="auto", choices=("auto", "stored", "pulse", "state", "delay"))
+    ap.add_argument("--strategy", default=AUTO, choices=(AUTO, *STRATEGIES))
     ap.add_argument("--no-timing", action="store_true", help="skip the Hessian timing comparison")
     ap.add_argument("--hover", action="store_true", help="also try the simultaneous failure from hover")
     ap.add_argument("--hover-budget", type=float, default=900.0, help="time budget of the hover case, s")

@@ -1,7 +1,7 @@
 """Initialization strategies for the non-convex failure OCP (continuation with warm starts).
 
 ``lqr`` (the ``auto`` choice from a spinning state): one soft-penalty stage from the closed-loop rollout
-of the relaxed-hover LQR (:mod:`ocp.warmstart`), then the hard problem; rejected (SolverError, the caller
+of the relaxed-hover LQR (:mod:`ocp.warmstart`), then the hard problem; rejected (OcpSolverError, the caller
 falls back) when the rollout does not end in the relaxed hover.
 
 ``state``: continuation in the initial state:
@@ -16,57 +16,51 @@ of rad/s, far beyond what the grid resolves), so it is a fallback only.
 
 ``pulse`` (the ``auto`` choice from a non-spinning state): a spin-up duty profile found by the batched
 search of :mod:`ocp.pulse` (a pulse, a coast, full duty, then the relaxed-hover duty; its rollout ends at
-the relaxed-hover rates but falls 50-150 m with a tilted axis), followed by the LQR where that ends in
-the relaxed hover, is the first guess; soft stages, then the hard problem (:func:`solve_pulse`). For
-minnie with the paper gyro sign this converges from the hover; with the
-physical sign the search finds no profile (see ``docs/ocp-from-hover.md``).
+the relaxed-hover rates but falls with a tilted axis), followed by the LQR where that ends in the relaxed
+hover, is the first guess; soft stages, then the hard problem (:func:`solve_pulse`). Convergence from
+the hover for each gyro sign: ``docs/ocp.md`` and ``docs/ocp-from-hover.md``.
 
-``homotopy`` (:mod:`ocp.spinup`, driven from :mod:`ocp`): the spin-up duty of the rates-only
-subsystem continued in the gyro factor from the paper sign, then :func:`solve_pulse` from it.
-
-``delay``: continuation in the failure time. Stage ``t_f`` solves the same OCP except that the failed
-rotors keep working (duty in ``[0, duty_max]``, or ramped down from their initial duty with
-``ramp=True``) until ``t_f``; ``t_f`` goes from T (no failure within the horizon; first guess
-:func:`spinup_guess`) to 0 (the real problem).
-
-Observed on minnie (6 s horizon, 8-10 intervals per revolution): both continuations converge stage by
-stage while the initial state still carries some spin, but the optimal altitude loss grows steeply and
-non-monotonically (several local optima) as the initial state approaches the non-spinning hover: the
-state continuation (paper sign) reaches alpha = 0.025 in 50 min with steps of 0.0025, the physical sign
-stalls near alpha = 0.2-0.27. ``delay`` reaches t_f ~ 0.25 s with zero loss (the healthy rotors can climb
-before the failure) and then meets the same steep region.
+:func:`refine` re-solves a solution of one grid on another (the validation-driven refinement and the
+``stored`` warm start of :mod:`ocp.strategies`).
 
 The intermediate stages use :data:`STAGE_IPOPT` (tight feasibility, loose optimality); the final stage
 :data:`FINAL_IPOPT`. The first stage uses a soft terminal penalty, then the hard terminal constraints of
 :mod:`ocp.problem`. Every IPOPT return status is checked; a strategy that cannot reach its final
-stage raises :class:`~relaxhover.errors.SolverError` carrying the last iterate.
+stage raises :class:`~ocp.errors.OcpSolverError` carrying the last iterate and the stage records.
 """
 
 from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
 
 import numpy as np
 
 from relaxhover.errors import SolverError
 
+from .errors import OcpSolverError
 from .nlp import OcpNlp
+from .pulse import PulseCandidate
 from .transcription import NlpSolution
 
 __all__ = [
-    "STRATEGIES",
+    "CONTINUATION_MAX_ITER",
+    "FINAL_IPOPT",
+    "STAGE_IPOPT",
+    "STATE_SCHEDULE",
     "Stage",
     "bisecting_continuation",
-    "continue_delay",
+    "blend_state",
     "continue_state",
     "solve_direct",
     "solve_lqr",
+    "solve_pair",
     "solve_pulse",
     "slerp",
-    "spinup_guess",
     "regrid",
     "refine",
 ]
 
-STRATEGIES = ("lqr", "direct", "pulse", "state", "delay")
 #: IPOPT settings of the final stage (the reported optimum).
 FINAL_IPOPT = {
     "max_iter": 2000,
@@ -91,8 +85,53 @@ WARM = {
 }
 
 
-class Stage(dict):
-    """Record of one continuation stage (JSON-able)."""
+@dataclass
+class Stage:
+    """Record of one IPOPT stage of an initialization strategy (``meta["initialization"]["stages"]``).
+
+    Attributes
+    ----------
+    kind : str
+        Strategy or step that ran the stage (``"lqr"``, ``"state"``, ``"direct"``, ``"pulse"``, ``"refine"``).
+    value : float
+        Its parameter: the continuation value (alpha), the soft terminal weight (0 for the hard stage) or,
+        for ``refine``, the number of intervals.
+    hard : bool
+        Hard terminal constraints (else a soft terminal penalty).
+    status : str
+        IPOPT return status.
+    success : bool
+    iterations : int
+    wall_s : float
+        Wall time of the IPOPT call, s.
+    objective : float
+    max_altitude_loss : float
+        m, of the stage's trajectory.
+    rollout : dict, optional
+        ``lqr``: the acceptance record of the LQR rollout (:func:`ocp.warmstart.lqr_guess`).
+    pulse : dict, optional
+        ``pulse``: the spin-up profile (family, rate error, parameters, LQR after the pulse).
+    found_by : str, optional
+        ``stored``: the strategy that found the stored optimum.
+    """
+
+    kind: str
+    value: float
+    hard: bool
+    status: str
+    success: bool
+    iterations: int
+    wall_s: float
+    objective: float
+    max_altitude_loss: float
+    rollout: dict | None = None
+    pulse: dict | None = None
+    found_by: str | None = None
+
+    def to_json(self) -> dict:
+        """Return the record as a JSON-able dict (the optional fields only when set)."""
+        d = dataclasses.asdict(self)
+        return {k: v for k, v in d.items() if v is not None or k not in ("rollout", "pulse", "found_by")}
 
 
 def slerp(q0, q1, a: float) -> np.ndarray:
@@ -106,14 +145,6 @@ def slerp(q0, q1, a: float) -> np.ndarray:
     if th < 1e-9:
         return q0.copy()
     return (np.sin((1 - a) * th) * q0 + np.sin(a * th) * q1) / np.sin(th)
-
-
-def _fail(msg, sol, stages) -> SolverError:
-    """SolverError carrying the last iterate (``.last``) and the stage records (``.stages``)."""
-    exc = SolverError(msg)
-    exc.last = sol
-    exc.stages = stages
-    return exc
 
 
 def _log(progress, msg):
@@ -148,41 +179,13 @@ def _first_guess(nlp: OcpNlp, u_ub, x0=None):
     return nlp.rollout(u, x0v), u
 
 
-def spinup_guess(nlp: OcpNlp, t_ramp: float):
-    """Smooth, kinematically plausible (not dynamically consistent) guess from ``problem.x0`` to the relaxed hover.
+def solve_pair(nlp, gx, gu, u_ub, x0, ipopt, progress, label, penalty, stages, kind, value, soft_first, lam=None):
+    """Soft stage (optional, ``soft_first``) then hard stage from its result; returns the hard solution.
 
-    A smoothstep ``a(t)`` rises from 0 to 1 over ``[0, t_ramp]``; the body rates are ``a Omega_eq``,
-    the phase of the spin advances by ``|Omega_eq| * int a dt``, the attitude is the slerp from the
-    level attitude (same heading) to the relaxed-hover attitude at that phase, rotor speeds blend from
-    their initial values to the relaxed hover (failed rotors to 0), position stays at the origin.
-    Duties are the steady duties of the guessed rotor speeds.
+    Both stages are recorded in ``stages`` as ``Stage(kind, value, ...)``; ``lam = (lam_g, lam_x)`` warm-starts
+    the stages (primal and dual) with the :data:`WARM` IPOPT options. ``u_ub`` (nu, N) bounds the duty,
+    ``x0`` overrides the initial state.
     """
-    from relaxhover.frames import quat_from_dcm_np
-    from relaxhover.plant import steady_duty
-
-    pb, lay = nlp.problem, nlp.lay
-    eq = pb.equilibrium
-    t = nlp.t
-    a = np.clip(t / t_ramp, 0.0, 1.0)
-    a = a * a * (3 - 2 * a)
-    phase = np.concatenate([[0.0], np.cumsum(0.5 * (a[1:] + a[:-1]) * np.diff(t))]) * eq.spin_rate
-    x = np.zeros((nlp.nx, nlp.N + 1))
-    w0 = pb.x0[lay.rotor_speed]
-    for k in range(nlp.N + 1):
-        xe = eq.plant_state(yaw=-phase[k])
-        c, s_ = np.cos(-phase[k]), np.sin(-phase[k])
-        q_level = quat_from_dcm_np(np.array([[c, -s_, 0.0], [s_, c, 0.0], [0.0, 0.0, 1.0]]).T)
-        x[lay.velocity_body, k] = a[k] * xe[lay.velocity_body]
-        x[lay.omega_body, k] = a[k] * xe[lay.omega_body]
-        x[lay.quaternion_bg, k] = slerp(q_level, xe[lay.quaternion_bg], a[k])
-        x[lay.position_ned, k] = pb.x0[lay.position_ned]
-        x[lay.rotor_speed, k] = (1 - a[k]) * w0 + a[k] * xe[lay.rotor_speed]
-    u = steady_duty(pb.vehicle, x[lay.rotor_speed, :-1].T).T
-    return x, np.clip(u, pb.vehicle.motor.duty_min, pb.vehicle.motor.duty_max)
-
-
-def _solve_pair(nlp, gx, gu, u_ub, x0, ipopt, progress, label, penalty, stages, kind, value, soft_first, lam=None):
-    """Soft stage (optional) then hard stage from its result; returns the hard solution."""
     if lam is not None:
         ipopt = dict(ipopt, **WARM)
     if soft_first:
@@ -201,7 +204,6 @@ def _solve_pair(nlp, gx, gu, u_ub, x0, ipopt, progress, label, penalty, stages, 
     return s
 
 
-DELAY_SCHEDULE = (3.0, 2.5, 2.0, 1.6, 1.2, 0.9, 0.65, 0.45, 0.3, 0.2, 0.12, 0.06, 0.02, 0.0)
 STATE_SCHEDULE = (1.0, 0.8, 0.6, 0.45, 0.35, 0.27, 0.22, 0.18, 0.15, 0.12, 0.09, 0.06, 0.04, 0.02, 0.0)
 
 
@@ -217,9 +219,10 @@ def bisecting_continuation(schedule, solve_stage, *, name, min_step, on_stage=No
     ``current`` (None for the first). A failed stage is retried halfway between the last converged value
     and the failed one, down to steps of ``min_step``. Every stage is capped by IPOPT iterations only, so
     the path (and the result) does not depend on the machine load. ``initial = (value, NlpSolution)``
-    resumes from a converged stage. Returns the converged solution of the last value; raises SolverError
-    (carrying ``.last`` and the caller's stage records ``stages``) when the step gets too small or the stages
-    together have used more than ``max_iter`` IPOPT iterations.
+    resumes from a converged stage. Returns the converged solution of the last value; raises
+    :class:`~ocp.errors.OcpSolverError` (carrying the last iterate and the caller's stage records
+    ``stages``) when the step gets too small or the stages together have used more than ``max_iter``
+    IPOPT iterations.
     """
     stages = [] if stages is None else stages
     sched = [float(v) for v in schedule]
@@ -240,63 +243,25 @@ def bisecting_continuation(schedule, solve_stage, *, name, min_step, on_stage=No
                 on_stage(value, s)
         else:
             if prev is None or (prev - value) / 2 < min_step:
-                raise _fail(
-                    f"{name} continuation stopped at {value:.4g} ({s.status}); last converged {prev}", s, stages
+                raise OcpSolverError(
+                    f"{name} continuation stopped at {value:.4g} ({s.status}); last converged {prev}",
+                    last=s,
+                    stages=stages,
                 )
             sched.insert(i, 0.5 * (prev + value))
-        used = sum(int(st.get("iterations", 0)) for st in stages)
+        used = sum(int(st.iterations) for st in stages)
         if used > max_iter and i < len(sched):
-            raise _fail(f"{name} continuation stopped after {used} IPOPT iterations (cap {max_iter}) at "
-                        f"{value:.4g}; last converged {prev}", s, stages)  # fmt: skip
+            raise OcpSolverError(f"{name} continuation stopped after {used} IPOPT iterations (cap {max_iter}) at "
+                        f"{value:.4g}; last converged {prev}", last=s, stages=stages)  # fmt: skip
     return cur
 
 
-def continue_delay(
-    nlp: OcpNlp, schedule=None, min_step=0.005, ipopt=None, progress=None, penalty=10.0, on_stage=None, ramp=False
-):
-    """Continuation in the failure time (see module docstring).
+def blend_state(x_eq, x_target, a, lay):
+    """Return the initial state of the state continuation at ``a``: ``x_target`` (a = 0) to ``x_eq`` (a = 1).
 
-    Returns
-    -------
-    sol : NlpSolution
-        Converged optimum of the real problem (failure at t = 0).
-    stages : list of Stage
+    Rates, rotor speeds and velocity linearly, the attitude quaternion by :func:`slerp`; the position is
+    the target's. ``lay`` is the plant's :class:`~relaxhover.plant.StateLayout`.
     """
-    stages: list = []
-    T = nlp.problem.horizon
-    sched = [T] + [float(t) for t in (DELAY_SCHEDULE if schedule is None else schedule) if t < T]
-
-    def stage(tf, cur):
-        ub = nlp.failed_duty_bound(t_fail=tf, ramp=ramp)
-        label = f"[delay t_f={tf:.3f} s]"
-        opts = dict(FINAL_IPOPT if tf == 0.0 else STAGE_IPOPT, **(ipopt or {}))
-        if cur is None:
-            gx, gu = spinup_guess(nlp, 0.75 * T)
-            return _solve_pair(nlp, gx, gu, ub, None, opts, progress, label, penalty, stages, "delay", tf, True)
-        return _solve_pair(
-            nlp,
-            cur.x,
-            cur.u,
-            ub,
-            None,
-            opts,
-            progress,
-            label,
-            penalty,
-            stages,
-            "delay",
-            tf,
-            False,
-            lam=(cur.lam_g, cur.lam_x),
-        )
-
-    sol = bisecting_continuation(
-        sched, stage, name="delay (t_f, s)", min_step=min_step, on_stage=on_stage, stages=stages
-    )
-    return sol, stages
-
-
-def _blend_state(x_eq, x_target, a, lay):
     x = (1 - a) * x_target + a * x_eq
     x[lay.quaternion_bg] = slerp(x_target[lay.quaternion_bg], x_eq[lay.quaternion_bg], a)
     x[lay.position_ned] = x_target[lay.position_ned]
@@ -324,15 +289,15 @@ def continue_state(
     ub = nlp.failed_duty_bound()
 
     def stage(a, cur):
-        x0 = _blend_state(x_eq, pb.x0, a, lay)
+        x0 = blend_state(x_eq, pb.x0, a, lay)
         label = f"[state alpha={a:.3f}]"
         opts = dict(FINAL_IPOPT if a == 0.0 else STAGE_IPOPT, **(ipopt or {}))
         if cur is None:
             gx, gu = _first_guess(nlp, ub, x0)
-            return _solve_pair(nlp, gx, gu, ub, x0, opts, progress, label, penalty, stages, "state", a, True)
+            return solve_pair(nlp, gx, gu, ub, x0, opts, progress, label, penalty, stages, "state", a, True)
         gx = cur.x.copy()
         gx[:, 0] = x0
-        return _solve_pair(
+        return solve_pair(
             nlp,
             gx,
             cur.u,
@@ -359,8 +324,7 @@ def _soft_then_hard(nlp: OcpNlp, gx, gu, penalties, max_iters, *, name, label, i
     """Solve soft stages with terminal weights ``penalties``, then the hard problem.
 
     Each soft stage runs at most ``max_iters`` iterations; each stage after the first is warm-started from
-    the last. Raises SolverError (``.last``,
-    ``.stages``) at the first failed stage.
+    the last. Raises :class:`~ocp.errors.OcpSolverError` (``last``, ``stages``) at the first failed stage.
     """
     stages: list = []
     lam = None
@@ -377,14 +341,16 @@ def _soft_then_hard(nlp: OcpNlp, gx, gu, penalties, max_iters, *, name, label, i
             f"{nlp.max_altitude_loss(s.x):.3f} m",
         )
         if not s.success:
-            raise _fail(f"{name} strategy: soft stage (weight {pen:g}) did not converge ({s.status})", s, stages)
+            raise OcpSolverError(
+                f"{name} strategy: soft stage (weight {pen:g}) did not converge ({s.status})", last=s, stages=stages
+            )
         gx, gu, lam = s.x, s.u, (s.lam_g, s.lam_x)
     opts = dict(FINAL_IPOPT, **(ipopt or {}))
     s = nlp.solve(gx, gu, hard=True, ipopt=opts, progress=progress, label=label)
     _record(stages, name, 0.0, s, nlp, True)
     _log(progress, f"{label}: {s.status}, {s.iterations} it, {s.wall_s:.1f} s, loss {nlp.max_altitude_loss(s.x):.3f} m")
     if not s.success:
-        raise _fail(f"{name} strategy: final stage did not converge ({s.status})", s, stages)
+        raise OcpSolverError(f"{name} strategy: final stage did not converge ({s.status})", last=s, stages=stages)
     return s, stages
 
 
@@ -399,7 +365,7 @@ def solve_direct(nlp: OcpNlp, ipopt=None, progress=None, penalty=10.0):
 def solve_lqr(nlp: OcpNlp, ipopt=None, progress=None, penalty=10.0, controller=None):
     """Soft stage from the closed-loop LQR rollout of ``x0`` (:mod:`ocp.warmstart`), then the hard problem.
 
-    Raises SolverError (no result) when the rollout does not end in the relaxed hover (the acceptance rule
+    Raises OcpSolverError (no result) when the rollout does not end in the relaxed hover (the acceptance rule
     of :func:`ocp.warmstart.lqr_guess`), so that the caller falls back to another strategy.
     """
     from .warmstart import lqr_guess
@@ -411,18 +377,18 @@ def solve_lqr(nlp: OcpNlp, ipopt=None, progress=None, penalty=10.0, controller=N
         + (f" (loss {info['max_altitude_loss']:.3f} m)" if info["reached"] else ""),
     )
     if not info["reached"]:
-        raise _fail("lqr strategy: the LQR rollout does not end in the relaxed hover", None, [])
+        raise OcpSolverError("lqr strategy: the LQR rollout does not end in the relaxed hover")
     s, stages = _soft_then_hard(
         nlp, gx, gu, (penalty,), (1000,), name="lqr", label="[lqr]", ipopt=ipopt, progress=progress
     )
-    stages[0]["rollout"] = info
+    stages[0].rollout = info
     return s, stages
 
 
 PULSE_PENALTIES = (10.0, 100.0)
 
 
-def solve_pulse(nlp: OcpNlp, candidate, ipopt=None, progress=None, label="[pulse]"):
+def solve_pulse(nlp: OcpNlp, candidate: PulseCandidate, ipopt=None, progress=None, label="[pulse]"):
     """Solve the OCP from a spin-up profile of :func:`ocp.pulse.pulse_candidates`.
 
     The first guess is the profile up to a
@@ -452,10 +418,10 @@ def solve_pulse(nlp: OcpNlp, candidate, ipopt=None, progress=None, label="[pulse
     else:
         pens, its = PULSE_PENALTIES, (3000, 1000)
     s, stages = _soft_then_hard(nlp, gx, gu, pens, its, name="pulse", label=label, ipopt=ipopt, progress=progress)
-    stages[-1]["pulse"] = {
-        "family": candidate["family"],
-        "rate_error": candidate["rate_error"],
-        "params": candidate["params"],
+    stages[-1].pulse = {
+        "family": candidate.family,
+        "rate_error": candidate.rate_error,
+        "params": candidate.params,
         "lqr_after_pulse": info,
     }
     return s, stages

@@ -7,8 +7,8 @@ rebuild between continuation stages):
 * ``P[0] = W`` (m): weight of the soft terminal penalty ``W * sum((r_i / c_i)^2)`` (``c`` the
   natural scales of :mod:`ocp.problem`); ``W = 0`` in the final, hard-constrained stage.
 * terminal constraints ``|r_i / tol_i| <= 1`` (hard) or unbounded (soft stage);
-* per-interval upper bounds on the *failed* rotors' duty (zero in the real problem; positive
-  before an assumed failure time in the delay continuation of :mod:`ocp.initialization`).
+* per-interval upper bounds on the duty (:meth:`OcpNlp.failed_duty_bound`: zero for the failed rotors in
+  the real problem; a caller may pass others).
 """
 
 from __future__ import annotations
@@ -98,27 +98,12 @@ class OcpNlp:
         xs = np.array(self._roll(x0 / sc[:, 0], u, self.tr.h))
         return np.hstack([x0[:, None], xs * sc])
 
-    def failed_duty_bound(self, t_fail: float | None = None, ramp: bool = False) -> np.ndarray:
-        """Upper duty bounds ``(nu, N)``; failed rotors 0 from ``t_fail`` on (None: from t = 0).
-
-        Before ``t_fail`` a failed rotor may use ``[0, duty_max]`` (``ramp=False``) or, with
-        ``ramp=True``, at most its initial steady duty times ``1 - t/t_fail`` (a ramped failure).
-        """
-        from relaxhover.plant import steady_duty
-
-        veh = self.problem.vehicle
-        ub = np.full((self.nu, self.N), veh.motor.duty_max)
-        tk = self.t[:-1]
-        hold = steady_duty(veh, self.problem.x0[self.lay.rotor_speed])
+    def failed_duty_bound(self) -> np.ndarray:
+        """Upper duty bounds ``(nu, N)``: ``duty_max`` for the working rotors, 0 for the failed ones."""
+        ub = np.full((self.nu, self.N), self.problem.vehicle.motor.duty_max)
         for j in range(self.nu):
-            if j in self.problem.working:
-                continue
-            if t_fail is None or t_fail <= 0:
+            if j not in self.problem.working:
                 ub[j] = 0.0
-            elif ramp:
-                ub[j] = hold[j] * np.clip(1.0 - tk / t_fail, 0.0, 1.0)
-            else:
-                ub[j] = np.where(tk < t_fail - 1e-12, veh.motor.duty_max, 0.0)
         return ub
 
     def solve(

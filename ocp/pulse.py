@@ -25,6 +25,8 @@ The draw is seeded (``seed``), so a search is reproducible.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import casadi as ca
 import numpy as np
 
@@ -35,12 +37,29 @@ from .problem import TripleFailureProblem
 __all__ = ["PulseCandidate", "pulse_candidates", "sample_on_grid"]
 
 
-class PulseCandidate(dict):
+@dataclass(frozen=True, eq=False)
+class PulseCandidate:
     """One spin-up profile of the working rotors.
 
-    Keys: ``duty`` ((n_working, N) on the OCP grid), ``dt`` (interval length, s), ``rate_error`` (rad/s,
-    |Omega(T) - Omega_eq|), ``family``, ``params``.
+    Attributes
+    ----------
+    duty : (n_working, N) ndarray
+        Duty of the working rotors on the OCP grid (piecewise constant).
+    dt : float
+        Interval length, s.
+    rate_error : float
+        ``|Omega(T) - Omega_eq|`` of its rollout, rad/s (body frame).
+    family : str
+        ``"pulse"`` or ``"segments"`` (module docstring).
+    params : dict
+        Segment durations (s) and levels of the draw.
     """
+
+    duty: np.ndarray
+    dt: float
+    rate_error: float
+    family: str
+    params: dict
 
 
 def _draw(rng, n_steps, dt, n_work, eq_duty, n_segments):
@@ -123,5 +142,5 @@ def sample_on_grid(candidate: PulseCandidate, problem: TripleFailureProblem, n_r
     """Duty ``(n_rotors, N)`` of a candidate found on ``problem``'s grid (failed rotors 0)."""
     u = np.zeros((n_rotors, problem.intervals))
     for i, j in enumerate(problem.working):
-        u[j] = candidate["duty"][i]
+        u[j] = candidate.duty[i]
     return u

@@ -132,7 +132,7 @@ def body_wrench(vehicle: Vehicle, omega, w, w_dot, gyro_sign: str = "physical", 
     gyro_sign : {"physical", "paper"}
     sigma : float or casadi symbol, optional
         Overrides the gyro factor of ``gyro_sign`` (-1 physical, +1 paper); intermediate or symbolic
-        values serve the gyro-factor homotopy of :mod:`ocp.spinup`.
+        values allow a continuation in the gyro factor between the two signs.
 
     Returns
     -------
@@ -179,7 +179,7 @@ def rotational_dynamics(vehicle: Vehicle, omega, w, u, gyro_sign: str = "physica
     Notes
     -----
     None of these depend on the attitude, velocity or position: body rates and rotor speeds form a
-    closed subsystem (used by :mod:`ocp.spinup`).
+    closed subsystem (used by :mod:`analysis.spinup_family`).
     """
     w_dot = rotor_speed_rate(vehicle, w, u)
     force, moment = body_wrench(vehicle, omega, w, w_dot, gyro_sign, sigma=sigma)

@@ -140,6 +140,72 @@ def test_cli_bad_input_exit_2(argv, needle, capsys, tmp_path):
     assert not out.exists()
 
 
+# ------------------------------------------------------------------------------ strategies and errors
+def test_cli_offers_exactly_the_registered_strategies(capsys):
+    """--strategy choices and help come from the registry; a removed name is a usage error (exit 2)."""
+    from ocp.strategies import AUTO, FALLBACKS_REST, FALLBACKS_SPINNING, STRATEGIES
+
+    assert set(STRATEGIES) == {"stored", "lqr", "state", "direct", "pulse"}
+    assert set(FALLBACKS_SPINNING) | set(FALLBACKS_REST) <= set(STRATEGIES)
+    for name, s in STRATEGIES.items():
+        assert s.name == name and s.description and callable(s.start)
+    with pytest.raises(SystemExit) as exc:
+        main(["ocp", "--help"])
+    assert exc.value.code == 0
+    flat = "".join(capsys.readouterr().out.split())  # argparse wraps the help; compare without whitespace
+    assert "--strategy{" + ",".join((AUTO, *STRATEGIES)) + "}" in flat
+    for name, s in STRATEGIES.items():
+        assert "".join(f"{name}: {s.description}".split()) in flat
+    for gone in ("homotopy", "delay"):
+        with pytest.raises(SystemExit) as exc:
+            main(["ocp", "--strategy", gone])
+        assert exc.value.code == 2
+    capsys.readouterr()
+
+
+def test_unknown_strategy_is_input_error_before_any_work():
+    from ocp import solve_triple_failure
+
+    with pytest.raises(InputError, match="strategy must be one of auto, stored, lqr"):
+        solve_triple_failure("minnie", strategy="homotopy")
+
+
+def test_failed_continuation_error_carries_the_last_iterate_and_the_stages():
+    """OcpSolverError has the last iterate and the stage records as fields (the real continuation driver)."""
+    from ocp.errors import OcpSolverError
+    from ocp.initialization import Stage, bisecting_continuation
+
+    class _Sol:  # the fields bisecting_continuation reads from an NlpSolution
+        def __init__(self, value, ok):
+            self.value, self.success, self.status = value, ok, "Solve_Succeeded" if ok else "Infeasible"
+
+    stages = []
+
+    def solve_stage(value, cur):
+        s = _Sol(value, value >= 0.5)
+        stages.append(Stage("state", value, True, s.status, s.success, 7, 0.0, 0.0, 0.0))
+        return s
+
+    with pytest.raises(OcpSolverError, match="continuation stopped at") as exc:
+        bisecting_continuation((1.0, 0.5, 0.0), solve_stage, name="test", min_step=0.1, stages=stages)
+    err = exc.value
+    assert err.last is not None and not err.last.success and err.last.value < 0.5
+    assert err.stages is not stages and err.stages == stages and err.result is None
+    # bisection: 1, 0.5 converge; 0 fails, then 0.25 and 0.375 (the step 0.0625 < min_step stops it)
+    assert [st.value for st in err.stages] == [1.0, 0.5, 0.0, 0.25, 0.375]
+
+
+def test_stage_record_is_json_with_optional_fields_only_when_set():
+    from ocp.initialization import Stage
+
+    st = Stage("lqr", 10.0, False, "Solve_Succeeded", True, 62, 1.5, 3.0, 2.34)
+    d = st.to_json()
+    assert list(d) == ["kind", "value", "hard", "status", "success", "iterations", "wall_s", "objective",
+                       "max_altitude_loss"]  # fmt: skip
+    st.rollout = {"reached": True}
+    assert json.loads(json.dumps(st.to_json()))["rollout"] == {"reached": True}
+
+
 # ------------------------------------------------------------------------------ triple failure, quick
 # From the hover trim a from-scratch solve takes minutes (pulse strategy, paper sign only; the physical
 # sign has no known optimum from hover, docs/ocp-from-hover.md); these end-to-end tests therefore start
@@ -230,13 +296,13 @@ def test_triple_failure_converged_in_intervals():
     the control resolution adds the rest, hence 2 cm + 2 % as the stated accuracy of the benchmark value.
     """
     from ocp import solve_triple_failure
-    from ocp.initialization import _blend_state, refine
+    from ocp.initialization import blend_state, refine
     from ocp.nlp import OcpNlp
     from ocp.problem import make_problem
 
     veh = load_vehicle("minnie")
     pb = make_problem(veh, failed=(2, 3, 4), horizon=4.0)
-    x0 = _blend_state(pb.equilibrium.plant_state(), pb.x0, 0.35, pb.plant.layout)
+    x0 = blend_state(pb.equilibrium.plant_state(), pb.x0, 0.35, pb.plant.layout)
     res = solve_triple_failure(veh, x0=x0, horizon=4.0, quick=True, strategy="state")
     assert res.meta["success"] and res.meta["passed"]
     coarse = res.max_altitude_loss

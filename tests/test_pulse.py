@@ -26,7 +26,7 @@ def test_candidates_reach_relaxed_hover_rates_on_the_ocp_grid(paper_problem):
     pb = paper_problem
     cands = pulse_candidates(pb, samples=2000, seed=0)
     assert cands, "paper sign, minnie: the search finds spin-up profiles from hover"
-    errs = [c["rate_error"] for c in cands]
+    errs = [c.rate_error for c in cands]
     assert errs == sorted(errs) and errs[-1] <= 2.0
     nlp = OcpNlp(pb)
     for c in cands[:3]:
@@ -36,7 +36,7 @@ def test_candidates_reach_relaxed_hover_rates_on_the_ocp_grid(paper_problem):
         x = nlp.rollout(u)
         om = x[pb.plant.layout.omega_body, -1]
         err = float(np.linalg.norm(om - pb.equilibrium.omega_body))
-        np.testing.assert_allclose(err, c["rate_error"], atol=1e-6)
+        np.testing.assert_allclose(err, c.rate_error, atol=1e-6)
         # the profile ends at the relaxed-hover duty of the remaining rotor
         np.testing.assert_allclose(u[0, -1], pb.equilibrium.duty[0], rtol=0, atol=1e-12)
 
@@ -44,9 +44,9 @@ def test_candidates_reach_relaxed_hover_rates_on_the_ocp_grid(paper_problem):
 def test_search_is_reproducible(paper_problem):
     a = pulse_candidates(paper_problem, samples=500, seed=7)
     b = pulse_candidates(paper_problem, samples=500, seed=7)
-    assert [c["rate_error"] for c in a] == [c["rate_error"] for c in b]
+    assert [c.rate_error for c in a] == [c.rate_error for c in b]
     for ca_, cb in zip(a, b, strict=True):
-        np.testing.assert_array_equal(ca_["duty"], cb["duty"])
+        np.testing.assert_array_equal(ca_.duty, cb.duty)
 
 
 def test_hover_with_constant_relaxed_hover_duty_is_not_a_candidate(paper_problem):

@@ -1,7 +1,8 @@
 """``relaxhover ocp``: optimal benchmark trajectory for a simultaneous rotor failure (IPOPT).
 
-Thin layer over :func:`ocp.solve_triple_failure` (the ``ocp`` package is imported lazily here; the
-relaxhover library itself never imports it).
+Thin layer over :func:`ocp.solve_triple_failure`. The ``ocp`` package is imported inside the functions
+(the CLI is the composition root, ``docs/architecture.md``); the ``--strategy`` choices and their help come
+from the registry :data:`ocp.strategies.STRATEGIES`.
 """
 
 from __future__ import annotations
@@ -38,16 +39,9 @@ def register(subparsers):
         default="max-altitude-loss",
         choices=("max-altitude-loss", "altitude-integral", "position-integral"),
     )
-    p.add_argument(
-        "--strategy",
-        default="auto",
-        choices=("auto", "stored", "lqr", "direct", "pulse", "homotopy", "state", "delay"),
-        help="initialization: stored warm start of an earlier optimum, lqr (closed-loop rollout of the "
-        "relaxed-hover LQR), direct (constant-duty rollout), pulse (searched spin-up duty profile, then "
-        "the LQR), homotopy (rates-only spin-up continued in the gyro factor from the paper sign; slow, "
-        "try with a long --horizon), continuation in the initial state or in the failure time (auto: "
-        "stored, else lqr then state for a spinning initial state, else pulse)",
-    )
+    from ocp.strategies import AUTO, STRATEGIES, strategy_help  # the registry of initialization strategies
+
+    p.add_argument("--strategy", default=AUTO, choices=(AUTO, *STRATEGIES), help=strategy_help())
     p.add_argument(
         "--x0",
         default=None,

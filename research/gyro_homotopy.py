@@ -1,4 +1,13 @@
-"""Rates-first spin-up, continued in the rotor gyro factor (the ``homotopy`` initialization strategy).
+"""Rates-first spin-up, continued in the rotor gyro factor (exploratory; not part of the package).
+
+This was the ``homotopy`` initialization strategy of ``relaxhover ocp``. It never reached the physical
+gyro sign from rest (numbers below and in ``docs/ocp-from-hover.md``), so it left the product.
+
+Run (from the repository root)::
+
+    python research/gyro_homotopy.py check                         # the rate subsystem is the plant's
+    python research/gyro_homotopy.py run --gyro-sign physical --horizon 6 --out homotopy.json
+    python research/gyro_homotopy.py run --gyro-sign paper --solve   # then the OCP from its duty
 
 The body-rate dynamics of the plant (Euler's equations with the rotor wrench, paper Eqs. 7-9) do not
 depend on the attitude, velocity or position: the body rates ``Omega_b`` (FRD, rad/s) and the rotor speeds
@@ -10,8 +19,8 @@ the full OCP (it typically falls tens of metres with a tilted spin axis; the sof
 
 From the hover the spin-up is hard for the **physical** gyro sign (``docs/ocp-from-hover.md``: the rotor's
 gyroscopic moment cancels the body precession at a yaw rate the spin-up must cross) and the pulse search
-of :mod:`ocp.pulse` finds no profile, while for the **paper** sign it does. :func:`gyro_homotopy` connects
-the two:
+of :mod:`ocp.pulse` finds no profile, while for the **paper** sign it does. :func:`gyro_homotopy` tries to
+connect the two:
 
 1. a pulse profile of the same problem with the paper sign (gyro factor ``sigma = +1``);
 2. the rates-only least-squares problem on the OCP grid (multiple shooting, exact Hessian, IPOPT):
@@ -22,7 +31,7 @@ the two:
    (primal and dual) from the last; a stage is accepted when the open-loop rollout of its duty holds the
    body rates within ``rate_tol`` (rms) of the target over the tail, else it is retried at half the step,
    down to ``min_step``; then the horizon grows (see :func:`gyro_homotopy`);
-4. the final duty becomes a :class:`~ocp.pulse.PulseCandidate` for ``solve_pulse``.
+4. the final duty becomes a :class:`~ocp.pulse.PulseCandidate` for :func:`ocp.initialization.solve_pulse`.
 
 Measured on minnie (physical sign, hover, rotor 1 left, step 10 ms, 4 RK4 sub-steps): the continuation
 passes ``sigma = -0.1`` with a 4 s horizon (tail from 2 s) and fails at -0.2; with 8 s (tail from 4.8 s)
@@ -34,20 +43,19 @@ almost off, then a full-duty burst). This module on the quick OCP grid (14 ms, 8
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
+import json
 import time
 
 import casadi as ca
 import numpy as np
 
+from ocp.problem import TripleFailureProblem, make_problem, state_scale
+from ocp.pulse import PulseCandidate, pulse_candidates
+from ocp.transcription import Transcription, WallTimeExceeded
 from relaxhover.errors import SolverError
 from relaxhover.plant import Plant, gyro_factor, rotational_dynamics
-
-from .problem import TripleFailureProblem, state_scale
-from .pulse import PulseCandidate
-from .transcription import WallTimeExceeded
-
-__all__ = ["RateSpinup", "gyro_homotopy", "rate_ode"]
 
 #: IPOPT options of the rates-only stages.
 RATE_IPOPT = {"max_iter": 600, "tol": 1e-8, "acceptable_tol": 1e-6, "acceptable_iter": 10}
@@ -94,8 +102,6 @@ class RateSpinup:
     def __init__(
         self, problem: TripleFailureProblem, tail_fraction: float = 0.6, smoothing: float = 1e-3, jit: bool = True
     ):
-        from .transcription import Transcription
-
         if not 0.0 < tail_fraction < 1.0:
             raise ValueError("tail_fraction must be in (0, 1)")
         self.problem = pb = problem
@@ -116,7 +122,7 @@ class RateSpinup:
 
         self.tr = Transcription(rate_ode(pb), pb.horizon, N, pb.substeps, self.scale, cost, n_params=len(rows), jit=jit)
         self.duty_bounds = (pb.vehicle.motor.duty_min, pb.vehicle.motor.duty_max)
-        self._roll = self.tr._fdyn.mapaccum(N)
+        self._roll = self.tr.interval_function.mapaccum(N)
 
     def rollout(self, u, sigma: float) -> np.ndarray:
         """Rate-subsystem trajectory ``(4+n, N+1)`` (last row sigma) under the working duties ``u`` (m, N)."""
@@ -227,7 +233,8 @@ def gyro_homotopy(
     -------
     PulseCandidate
         ``duty`` (working rotors, on the OCP grid), ``family="gyro-homotopy"``, ``rate_error`` (rad/s,
-        |Omega(T) - Omega_eq|), ``params`` (the sigma path and the horizons used).
+        |Omega(T) - Omega_eq|), ``params`` (the sigma path and the horizons used); a guess for
+        :func:`ocp.initialization.solve_pulse`.
 
     Raises
     ------
@@ -235,8 +242,6 @@ def gyro_homotopy(
         No paper-sign pulse profile, or the continuation from every profile (up to 3) stalls at the full
         horizon (the message says at which sigma).
     """
-    from .pulse import pulse_candidates
-
     stages = [] if stages is None else stages
     t_start = time.perf_counter()
     sigma_end = gyro_factor(problem.plant.gyro_sign)
@@ -300,7 +305,7 @@ def gyro_homotopy(
     for k, cand in enumerate(cands):  # each paper-sign profile in turn until one walk reaches sigma_end
         level, pb, rs = 0, _truncated(problem, ladder[0]), rs0
         cur_sig = 1.0
-        u0 = np.asarray(cand["duty"], float)
+        u0 = np.asarray(cand.duty, float)
         xr0 = rs.rollout(u0, 1.0)
         rms0 = rs.tail_rms(xr0, t_paper)
         cur = None
@@ -368,7 +373,7 @@ def gyro_homotopy(
                 "sigma_path": [round(s_, 4) for s_ in path],
                 "tail_fraction": tail_fraction,
                 "horizons_s": [round(n * h, 3) for n in ladder[: level + 1]],
-                "paper_profile": cand["params"],
+                "paper_profile": cand.params,
             },
         )
     raise SolverError(
@@ -380,3 +385,107 @@ def gyro_homotopy(
 
 class _Stall(Exception):
     """One profile's walk in the gyro factor stopped (message: where)."""
+
+
+# ------------------------------------------------------------------ checks (were tests of the package)
+def check(vehicle="minnie") -> dict:
+    """Invariants of the rate subsystem; raises AssertionError when one fails, returns the worst errors.
+
+    1. ``rate_ode`` at sigma = -1 / +1 reproduces the full plant's body-rate and rotor-speed derivatives
+       (they do not depend on attitude, velocity or position);
+    2. the gyro moment is linear in sigma: ``f(sigma) = (1 - a) f(+1) + a f(-1)``, ``a = (1 - sigma) / 2``;
+    3. the rates-only rollout on the OCP grid is the rate part of the full plant's rollout (same RK4, h).
+    """
+    from relaxhover.vehicle import load_vehicle
+
+    veh = load_vehicle(vehicle)
+    out = {}
+    worst = 0.0
+    for sign, sigma in (("physical", -1.0), ("paper", 1.0)):
+        pb = make_problem(veh, horizon=2.0, gyro_sign=sign)
+        lay = Plant(veh, sign).layout
+        f_full, f_rate = Plant(veh, sign).f, rate_ode(pb)
+        rng = np.random.default_rng(3)
+        for _ in range(5):
+            x = rng.normal(size=lay.nx)
+            x[lay.quaternion_bg] /= np.linalg.norm(x[lay.quaternion_bg])
+            x[lay.omega_body] *= 60.0
+            x[lay.rotor_speed] = rng.uniform(0, 3000, veh.n_rotors)
+            uw = rng.uniform(0, 1, len(pb.working))
+            u = np.zeros(veh.n_rotors)
+            u[list(pb.working)] = uw
+            full = np.array(f_full(x, u)).ravel()
+            xr = np.concatenate([x[lay.omega_body], x[lay.rotor_speed], [sigma]])
+            rate = np.array(f_rate(xr, uw)).ravel()
+            want = np.concatenate([full[lay.omega_body], full[lay.rotor_speed], [0.0]])
+            np.testing.assert_allclose(rate, want, rtol=1e-12, atol=1e-9)
+            worst = max(worst, float(np.max(np.abs(rate - want))))
+    out["rate_ode_vs_plant"] = worst
+    pb = make_problem(veh, horizon=2.0)
+    f = rate_ode(pb)
+    xr = np.array([20.0, -35.0, -12.0, 2100.0, 300.0, 250.0, 280.0, 0.0])
+    u = np.array([0.7])
+    fp = np.array(f(np.r_[xr[:-1], 1.0], u)).ravel()
+    fm = np.array(f(np.r_[xr[:-1], -1.0], u)).ravel()
+    for s_ in (-0.5, 0.0, 0.3):
+        a = (1 - s_) / 2
+        np.testing.assert_allclose(
+            np.array(f(np.r_[xr[:-1], s_], u)).ravel(), (1 - a) * fp + a * fm, rtol=1e-12, atol=1e-9
+        )
+    pb = make_problem(veh, horizon=1.0, substeps=4, gyro_sign="physical")
+    rs = RateSpinup(pb, jit=False)
+    N = pb.intervals
+    u = np.where(np.arange(N) < N // 3, 1.0, 0.3)[None, :]
+    xr = rs.rollout(u, -1.0)
+    lay = pb.plant.layout
+    uf = np.zeros((veh.n_rotors, N))
+    uf[list(pb.working)] = u
+    xs = np.array(pb.plant.rk4(pb.h, pb.substeps).mapaccum(N)(pb.x0, uf))
+    assert np.abs(xs[lay.omega_body]).max() > 50.0  # it does tumble
+    np.testing.assert_allclose(xr[0:3, 1:], xs[lay.omega_body], rtol=1e-9, atol=1e-7)
+    out["rate_rollout_vs_plant"] = float(np.max(np.abs(xr[0:3, 1:] - xs[lay.omega_body])))
+    return out
+
+
+def main(argv=None):
+    """Command line (module docstring)."""
+    ap = argparse.ArgumentParser(description="rates-first spin-up continued in the gyro factor")
+    ap.add_argument("mode", choices=("check", "run"))
+    ap.add_argument("--gyro-sign", default="physical", choices=("physical", "paper"))
+    ap.add_argument("--damping", type=float, default=None)
+    ap.add_argument("--horizon", type=float, default=6.0)
+    ap.add_argument("--tail-fraction", type=float, default=0.7)
+    ap.add_argument("--min-step", type=float, default=1.0 / 64)
+    ap.add_argument("--solve", action="store_true", help="then solve the OCP from the duty (soft, hard stages)")
+    ap.add_argument("--out", default="/tmp/gyro_homotopy.json")
+    a = ap.parse_args(argv)
+    if a.mode == "check":
+        print(json.dumps(check(), indent=1))
+        return
+    from relaxhover.vehicle import load_vehicle
+
+    t0 = time.time()
+    pb = make_problem(load_vehicle("minnie"), horizon=a.horizon, substeps=2, gyro_sign=a.gyro_sign,
+                      damping=a.damping, intervals_per_rev=8)  # fmt: skip
+    stages = []
+    row = {"gyro_sign": a.gyro_sign, "damping": a.damping, "horizon": a.horizon}
+    try:
+        cand = gyro_homotopy(pb, tail_fraction=a.tail_fraction, min_step=a.min_step, stages=stages, progress=print)
+        row.update(found=True, rate_error=cand.rate_error, params=cand.params)
+        if a.solve:
+            from ocp.initialization import solve_pulse
+            from ocp.nlp import OcpNlp
+
+            nlp = OcpNlp(pb)
+            sol, st = solve_pulse(nlp, cand, progress=print, label="[homotopy]")
+            row.update(ocp_status=sol.status, max_altitude_loss=nlp.max_altitude_loss(sol.x))
+    except SolverError as exc:
+        row.update(found=False, error=str(exc))
+    row.update(stages=stages, wall_s=time.time() - t0)
+    with open(a.out, "w") as fh:
+        json.dump(row, fh, indent=1)
+    print(f"wrote {a.out}: {'found' if row['found'] else row['error']}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,458 @@
+"""The failure-OCP benchmark end to end: :func:`solve_triple_failure`.
+
+One call runs five steps, each a function of this module:
+
+1. build the problem (:func:`_build_problem`): resolution, RK4 sub-steps (more from rest), initial state;
+2. plan the starts (:func:`_plan_starts`): the strategy order of :mod:`ocp.strategies` (``auto`` rule,
+   fallbacks, ``--starts K``);
+3. run them (:func:`_run_starts`) on one NLP, capped by iterations, with the wall-time safety net;
+4. refine the best (:func:`_refine_until_valid`): re-solve on a finer grid while the fine re-simulation
+   (:mod:`ocp.validate`) disagrees;
+5. write the metadata (:func:`_result_meta`) and return the :class:`~ocp.result.OcpResult`.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from relaxhover.errors import InputError, SolverError
+
+from .errors import OcpSolverError
+from .initialization import refine
+from .nlp import OcpNlp
+from .problem import TripleFailureProblem, make_problem
+from .result import OcpResult
+from .strategies import (
+    AUTO,
+    FALLBACKS_REST,
+    FALLBACKS_SPINNING,
+    STRATEGIES,
+    PulseSearch,
+    StartContext,
+    is_spinning,
+    no_pulse_message,
+)
+from .transcription import NlpSolution, WallTimeExceeded
+from .validate import RESIM_FACTOR, validate
+
+__all__ = ["AGREE_ABS", "AGREE_REL", "DEFAULTS", "FROM_REST_SUBSTEPS", "QUICK", "solve_triple_failure"]
+
+#: Default settings: 6 s horizon, 10 intervals per terminal revolution, 2 RK4 sub-steps.
+DEFAULTS = {"horizon": 6.0, "intervals_per_rev": 10.0, "substeps": 2}
+#: RK4 sub-steps per interval when the initial state does not spin: the spin-up tumble of a triple failure
+#: from hover reaches ~150 rad/s for ~0.5 s (minnie), where 2 sub-steps of a 16 ms interval turn the body by
+#: 1.1 rad per step and the attitude (hence the altitude) is wrong by tens of metres; 8 sub-steps (0.28 rad)
+#: agree with 64 to 0.3 % in the altitude loss.
+FROM_REST_SUBSTEPS = 8
+#: ``quick``: the same problem at the coarsest resolution the rule allows (8 intervals per revolution).
+QUICK = {"horizon": 6.0, "intervals_per_rev": 8.0, "substeps": 2}
+#: Two starts agree if their max altitude losses differ by less than this (m) ...
+AGREE_ABS = 0.03
+#: ... plus this fraction of the loss (the stated accuracy of a benchmark value, see ocp.validate).
+AGREE_REL = 0.02
+
+
+# ------------------------------------------------------------------ 1. the problem
+def _build_problem(veh, cfg, substeps, build):
+    """Return ``(problem, spinning)``: the requested substeps, else 2 (spinning) or FROM_REST_SUBSTEPS."""
+    pb = build(cfg["substeps"] if substeps is None else int(substeps))
+    spinning = is_spinning(pb)
+    if substeps is None and not spinning:
+        pb = build(FROM_REST_SUBSTEPS)
+    return pb, spinning
+
+
+# ------------------------------------------------------------------ 2. the starts
+@dataclass
+class _Plan:
+    """The ordered starts of one call.
+
+    ``order`` lists strategy names (``pulse`` repeated for ``n_pulse`` different profiles); the first
+    ``n_run`` run. ``replace_failed``: auto from a spinning state, a failed start is replaced by the next
+    in ``order``; ``stored_fallback``: auto with a stored guess, a stored start that fails falls back to the
+    from-scratch strategy.
+    """
+
+    order: list
+    n_run: int
+    n_pulse: int
+    replace_failed: bool
+    stored_fallback: bool
+
+
+def _plan_starts(pb: TripleFailureProblem, strategy: str, starts: int, spinning: bool) -> _Plan:
+    """Order the starts: the chosen strategy first (``auto``: :mod:`ocp.strategies`), then the others."""
+    from .store import find_guess
+
+    scratch = "lqr" if spinning else "pulse"  # the from-scratch choice of auto (AUTO_RULE)
+    has_guess = find_guess(pb) is not None
+    stored_fallback = strategy == AUTO and has_guess
+    replace_failed = strategy == AUTO and spinning
+    if strategy == AUTO:
+        strategy = "stored" if has_guess else scratch
+    # pulse starts use different spin-up profiles
+    n_pulse = int(starts) if strategy == "pulse" else 1
+    fallbacks = FALLBACKS_SPINNING if spinning else FALLBACKS_REST
+    rest = ("stored", scratch) + tuple(s for s in fallbacks if s != scratch)
+    order = [strategy] * n_pulse + [s for s in rest if s != strategy and (s != "stored" or has_guess)]
+    return _Plan(order, min(int(starts), len(order)), n_pulse, replace_failed, stored_fallback)
+
+
+# ------------------------------------------------------------------ 3. running them
+@dataclass
+class _Run:
+    """One start: its strategy, the converged solution (or None and the error), stages and wall time."""
+
+    strategy: str
+    sol: NlpSolution | None
+    stages: list
+    wall_s: float
+    error: str | None = None
+    last: NlpSolution | None = None
+
+    @property
+    def converged(self) -> bool:
+        return self.sol is not None and self.sol.success
+
+
+@dataclass
+class _Timer:
+    """Wall-time bookkeeping of one call (the safety net and the meta times)."""
+
+    t_all: float
+    time_budget: float | None
+    deadline: float | None = field(init=False)
+
+    def __post_init__(self):
+        self.deadline = None if self.time_budget is None else self.t_all + float(self.time_budget)
+
+    def exceeded(self, where: str, exc: Exception) -> OcpSolverError:
+        return OcpSolverError(
+            f"wall-time safety net of {self.time_budget:g} s reached ({where}): {exc}; no result is returned, "
+            "raise --time-budget"
+        )
+
+
+def _run_starts(nlp: OcpNlp, plan: _Plan, pulse: PulseSearch, progress, timer: _Timer) -> list[_Run]:
+    """Run the planned starts on ``nlp``; a wall-time stop raises, never picks a result."""
+    runs = []
+    n_run = plan.n_run
+    i = 0
+    while i < n_run:
+        strat = plan.order[i]
+        ctx = StartContext(progress=progress, pulse_index=plan.order[:i].count("pulse"), pulse=pulse)
+        t1 = time.perf_counter()
+        try:
+            sol, stages = STRATEGIES[strat].start(nlp, ctx)
+            runs.append(_Run(strat, sol, stages, time.perf_counter() - t1))
+        except WallTimeExceeded as exc:
+            raise timer.exceeded(f"start {i + 1}, {strat}", exc) from None
+        except SolverError as exc:
+            last, stages = (exc.last, exc.stages) if isinstance(exc, OcpSolverError) else (None, [])
+            runs.append(_Run(strat, None, stages, time.perf_counter() - t1, error=str(exc), last=last))
+            if progress is not None:
+                progress(f"start {i + 1} ({strat}) failed: {exc}")
+            if plan.replace_failed and n_run < len(plan.order):
+                n_run += 1  # auto, spinning x0: the next fallback takes the failed start's place
+            elif i == 0 and plan.stored_fallback and n_run == 1 and len(plan.order) > 1:
+                n_run = 2  # auto: a stored guess that does not converge here falls back to the from-scratch strategy
+        i += 1
+    return runs
+
+
+def _no_start_converged(runs, nlp: OcpNlp, pb: TripleFailureProblem, veh, gyro_sign) -> OcpSolverError:
+    """Return the error when no start converged; ``result`` holds the first start's last iterate, if any."""
+    msg = "no start converged: " + "; ".join(r.error or r.strategy for r in runs)
+    last = next((r.last for r in runs if r.last is not None), None)
+    partial = None
+    if last is not None:
+        partial = OcpResult(
+            t=nlp.t,
+            state=last.x.T.copy(),
+            duty=last.u.T.copy(),
+            meta={
+                "vehicle": veh.name,
+                "failed": list(pb.failed),
+                "gyro_sign": gyro_sign,
+                "success": False,
+                "status": last.status,
+                "error": msg,
+                "horizon": pb.horizon,
+                "intervals": pb.intervals,
+                "max_altitude_loss": nlp.max_altitude_loss(last.x),
+                "initialization": {
+                    "strategy": runs[0].strategy,
+                    "stages": [s.to_json() for s in runs[0].stages],
+                },
+            },
+        )
+    return OcpSolverError(msg, partial, last=last, stages=runs[0].stages)
+
+
+# ------------------------------------------------------------------ 4. refinement
+def _refine_until_valid(pb, nlp, sol, best: _Run, build, jit, validate_fine, max_refine, progress, timer):
+    """Re-solve on finer grids while the fine re-simulation disagrees; return ``(pb, nlp, sol, check, refinements)``.
+
+    The interval rule uses the terminal spin rate, but the transient may spin faster: the new grid has
+    >= 8 intervals per revolution at the fastest body rate of the trajectory (at least twice the
+    intervals), warm-started by regridding; its stages are appended to ``best.stages``.
+    """
+    check = validate(pb, sol.x, sol.u, fine=validate_fine)
+    refinements = []
+    while not check["passed"] and len(refinements) < max_refine:
+        rate = float(np.max(np.linalg.norm(sol.x[pb.plant.layout.omega_body], axis=0)))
+        n_new = max(2 * pb.intervals, int(np.ceil(8 * pb.horizon * rate / (2 * np.pi))))
+        if progress is not None:
+            progress(
+                f"re-simulation check failed (terminal ratio {check['resim_terminal_ratio']:.1f}, loss "
+                f"{check['resim_max_altitude_loss']:.3f} m vs {nlp.max_altitude_loss(sol.x):.3f} m): "
+                f"refining to {n_new} intervals"
+            )
+        pb2 = build(pb.substeps, n_new)
+        nlp2 = OcpNlp(pb2, jit=jit)
+        nlp2.tr.deadline = timer.deadline
+        try:
+            sol2 = refine(nlp2, nlp.t, sol.x, sol.u, progress=progress, stages=best.stages)
+        except WallTimeExceeded as exc:
+            raise timer.exceeded(f"refinement to {n_new} intervals", exc) from None
+        refinements.append(
+            {
+                "intervals": n_new,
+                "status": sol2.status,
+                "iterations": sol2.iterations,
+                "resim_passed_before": bool(check["passed"]),
+            }
+        )
+        if not sol2.success:
+            break
+        pb, nlp, sol = pb2, nlp2, sol2
+        check = validate(pb, sol.x, sol.u, fine=validate_fine)
+    return pb, nlp, sol, check, refinements
+
+
+# ------------------------------------------------------------------ 5. metadata
+def _residual_names(pb: TripleFailureProblem) -> list:
+    return ["p", "q", "r"] + [f"w_rotor{j + 1}" for j in pb.working] + ["axis_n", "axis_e", "axis_d", "v_down"]
+
+
+def _result_meta(pb, nlp, nlp_first, sol, check, refinements, best, runs, ok, agree, veh, settings, times) -> dict:
+    """Return the ``meta.json`` of a converged call (``check`` without its states)."""
+    r_end = pb.terminal_residual_np(sol.x[:, -1])
+    lay = pb.plant.layout
+    iz = lay.position_ned.start + 2
+    reg = pb.regularization * float(np.sum(np.diff(sol.u[list(pb.working)], axis=1) ** 2))
+    meta = {
+        "problem": "simultaneous rotor failure, optimal transition to the relaxed hover",
+        "vehicle": veh.name,
+        "vehicle_source": veh.source,
+        "failed": list(pb.failed),
+        "gyro_sign": settings["gyro_sign"],
+        "damping": pb.vehicle.rotational_damping.tolist(),
+        "objective": settings["objective"],
+        "horizon": pb.horizon,
+        "intervals": pb.intervals,
+        "rk4_substeps": pb.substeps,
+        "intervals_per_revolution": pb.intervals * 2 * np.pi / (pb.horizon * pb.equilibrium.spin_rate),
+        "quick": bool(settings["quick"]),
+        "status": sol.status,
+        "success": bool(sol.success),
+        "iterations": int(best.stages[-1].iterations),
+        "iterations_total": int(sum(s.iterations for s in best.stages)),
+        "wall_time_s": time.perf_counter() - times["t_all"],
+        "build_time_s": times["build_s"],
+        "solve_time_s": best.wall_s,
+        "jit": nlp.tr.jit_info,
+        "objective_value": sol.objective,
+        "regularization": pb.regularization,
+        "regularization_value": reg,
+        "altitude_weight": pb.altitude_weight,
+        "altitude_term_value": pb.altitude_weight
+        * float(np.sum(pb.h * (sol.x[iz, 1:] - sol.x[iz, 0]) ** 2) / pb.horizon),
+        "max_altitude_loss": nlp.max_altitude_loss(sol.x),
+        "refinements": refinements,
+        "final_altitude_loss": float(sol.x[iz, -1] - sol.x[iz, 0]),
+        "terminal_residual": r_end.tolist(),
+        "terminal_residual_names": _residual_names(pb),
+        "terminal_tolerance": pb.tolerance_vector().tolist(),
+        "terminal_ratio": float(np.max(np.abs(r_end) / pb.tolerance_vector())),
+        "max_shooting_defect": float(np.max(np.abs(nlp.tr.defects(sol.w)[: nlp.nx * nlp.N]))),
+        **check,
+        "relaxed_hover": pb.equilibrium.to_json(),
+        "initial_state": pb.x0.tolist(),
+        "initialization": {
+            "strategy": best.strategy,
+            "stages": [s.to_json() for s in best.stages],
+            "starts": [
+                {
+                    "strategy": r.strategy,
+                    "converged": r.converged,
+                    "max_altitude_loss": None if r.sol is None else nlp.max_altitude_loss(r.sol.x),
+                    "objective": None if r.sol is None else r.sol.objective,
+                    "wall_s": r.wall_s,
+                    "error": r.error,
+                }
+                for r in runs
+            ],
+        },
+        "starts": len(runs),
+        "starts_converged": len(ok),
+        "starts_agreeing": len(agree),
+        # spread of the converged starts' max altitude losses (on the grid of the first solve), m
+        "starts_spread": float(np.ptp([nlp_first.max_altitude_loss(r.sol.x) for r in ok])),
+        "optimality": "local optimum (IPOPT first-order KKT point of a non-convex NLP)",
+    }
+    from relaxhover.io import versions
+
+    meta["versions"] = versions()
+    return meta
+
+
+# ------------------------------------------------------------------ the call
+def solve_triple_failure(
+    vehicle,
+    failed=(2, 3, 4),
+    horizon: float | None = None,
+    intervals: int | None = None,
+    objective: str = "max-altitude-loss",
+    gyro_sign: str = "physical",
+    damping=None,
+    x0=None,
+    quick: bool = False,
+    strategy: str = "auto",
+    starts: int = 1,
+    progress: Callable[[str], None] | None = None,
+    jit: bool = True,
+    time_budget: float | None = None,
+    validate_fine: int = 32,
+    max_refine: int = 2,
+    substeps: int | None = None,
+) -> OcpResult:
+    """Optimal response to rotors ``failed`` failing at t = 0 (see :mod:`ocp.problem` for the OCP).
+
+    Parameters
+    ----------
+    vehicle : Vehicle or str
+        Vehicle or bundled vehicle name.
+    failed : tuple of int
+        1-based motor numbers that fail at t = 0 (duty 0, they spin down through Eq. 7).
+    horizon : float, optional
+        Fixed horizon T, s (default 6 s).
+    intervals : int, optional
+        Control intervals (default: 10 per revolution at the terminal spin rate, 8 with ``quick``);
+        fewer than 8 per revolution raise :class:`InputError`.
+    objective : {"max-altitude-loss", "altitude-integral", "position-integral"}
+        What the optimum minimizes.
+    gyro_sign : {"physical", "paper"}
+        Sign of the rotor gyroscopic moment (``docs/model.md``).
+    damping : float or 3 floats, optional
+        Rotational damping override, N m s/rad.
+    x0 : array, optional
+        Initial plant state (default: healthy hover trim), e.g. the state at a delayed failure.
+    quick : bool
+        Coarsest admissible resolution (CI).
+    strategy : str
+        ``"auto"`` (the rule :data:`ocp.strategies.AUTO_RULE`) or a name of
+        :data:`ocp.strategies.STRATEGIES` (``stored``, ``lqr``, ``state``, ``direct``, ``pulse``; each
+        described there). ``auto`` = stored (falling back to the from-scratch choice if it does not
+        converge), else ``lqr`` and its fallbacks from a spinning state, else ``pulse``.
+    starts : int
+        Number of independent starts (with ``pulse``: that many different spin-up profiles, then the
+        other strategies; otherwise the given strategy, then the others);
+        ``meta["starts_agreeing"]`` counts those whose max altitude loss agrees with the best
+        to ``AGREE_ABS + AGREE_REL * loss``. The reported optimum is the best converged start.
+    progress : callable, optional
+        Receives one-line progress messages (one per IPOPT iteration and per stage).
+    jit : bool
+        Compile the interval functions with gcc (cached), VM fallback.
+    time_budget : float, optional
+        Wall-time safety net of the whole call, s: when it is reached the call raises
+        :class:`OcpSolverError` (no result, no fallback to another start). Every IPOPT stage is capped by
+        iterations only, so a call that returns gives the same numbers on an idle or a loaded machine.
+    validate_fine : int
+        RK4 sub-steps per interval of the validating re-simulation.
+    max_refine : int
+        If the re-simulation check fails, re-solve up to this many times on a finer grid (>= 8 intervals
+        per revolution at the fastest body rate of the trajectory, at least twice the intervals).
+    substeps : int, optional
+        RK4 sub-steps per control interval (default 2, :data:`FROM_REST_SUBSTEPS` when the initial state
+        does not spin).
+
+    Returns
+    -------
+    OcpResult
+        The converged, validated optimum; ``meta`` records settings, strategy, stages and checks.
+
+    Raises
+    ------
+    InputError
+        Bad input (no remaining rotor, horizon <= 0, too few intervals, unknown strategy, ...).
+    OcpSolverError
+        No start converged (``result`` holds the last iterate if any), or the converged optimum fails
+        the re-simulation check even after ``max_refine`` refinements (``result`` holds it).
+    """
+    from relaxhover.vehicle import load_vehicle
+
+    timer = _Timer(time.perf_counter(), time_budget)
+    veh = load_vehicle(vehicle)
+    if strategy != AUTO and strategy not in STRATEGIES:
+        raise InputError(f"strategy must be one of {', '.join((AUTO, *STRATEGIES))}, got {strategy!r}")
+    if int(starts) < 1:
+        raise InputError("starts must be >= 1")
+    cfg = QUICK if quick else DEFAULTS
+    horizon = cfg["horizon"] if horizon is None else horizon
+
+    def build(n_substeps, n_intervals=intervals):
+        return make_problem(
+            veh,
+            failed=failed,
+            horizon=horizon,
+            intervals=n_intervals,
+            substeps=n_substeps,
+            objective=objective,
+            gyro_sign=gyro_sign,
+            damping=damping,
+            x0=x0,
+            intervals_per_rev=cfg["intervals_per_rev"],
+        )
+
+    pb, spinning = _build_problem(veh, cfg, substeps, build)
+    plan = _plan_starts(pb, strategy, starts, spinning)
+    pulse = PulseSearch(pb, plan.n_pulse, progress)
+    # only pulse starts: search first, so that nothing found costs no NLP build (a compile)
+    if all(s == "pulse" for s in plan.order[: int(starts)]) and not pulse.candidates():
+        raise OcpSolverError(f"no start converged: {no_pulse_message(pb)}")
+    t0 = time.perf_counter()
+    nlp = OcpNlp(pb, jit=jit)
+    build_s = time.perf_counter() - t0
+    nlp.tr.deadline = timer.deadline
+    runs = _run_starts(nlp, plan, pulse, progress, timer)
+    ok = [r for r in runs if r.converged]
+    if not ok:
+        raise _no_start_converged(runs, nlp, pb, veh, gyro_sign)
+    best = min(ok, key=lambda r: r.sol.objective)
+    loss0 = nlp.max_altitude_loss(best.sol.x)
+    agree = [r for r in ok if abs(nlp.max_altitude_loss(r.sol.x) - loss0) <= AGREE_ABS + AGREE_REL * abs(loss0)]
+    nlp_first = nlp
+    pb, nlp, sol, check, refinements = _refine_until_valid(
+        pb, nlp, best.sol, best, build, jit, validate_fine, max_refine, progress, timer
+    )
+    resim = check.pop("states")
+    settings = {"gyro_sign": gyro_sign, "objective": objective, "quick": quick}
+    times = {"t_all": timer.t_all, "build_s": build_s}
+    meta = _result_meta(pb, nlp, nlp_first, sol, check, refinements, best, runs, ok, agree, veh, settings, times)
+    res = OcpResult(t=nlp.t, state=sol.x.T.copy(), duty=sol.u.T.copy(), meta=meta, resim_state=resim.T.copy())
+    if not meta["passed"]:
+        loss = meta["max_altitude_loss"]
+        raise OcpSolverError(
+            f"converged, but the fine re-simulation disagrees (terminal ratio {meta['resim_terminal_ratio']:.1f}"
+            f" > {RESIM_FACTOR:g} or altitude loss {meta['resim_max_altitude_loss']:.3f} m vs {loss:.3f} m) after "
+            f"{len(refinements)} refinement(s)",
+            res,
+            last=sol,
+            stages=best.stages,
+        )
+    return res

@@ -1,0 +1,249 @@
+"""The initialization strategies of the failure OCP: one interface, one registry, the ``auto`` rule.
+
+Every strategy is a :class:`Strategy`: a name, a one-line description and ``start(nlp, context)``, which
+solves the NLP :class:`~ocp.nlp.OcpNlp` from its own first guess and returns ``(NlpSolution, [Stage])``,
+or raises :class:`~ocp.errors.OcpSolverError` (with the last iterate and the stage records) when it does
+not converge. :data:`STRATEGIES` lists them (the CLI's ``--strategy`` choices and help are generated from
+it); ``auto`` is not a strategy but the rule :data:`AUTO_RULE` that picks and orders them:
+
+1. ``stored`` if a stored optimum of the same problem exists (:mod:`ocp.store`);
+2. a spinning initial state (``|Omega_0| >= SPIN_FRACTION |Omega_eq|``): ``lqr`` (the closed-loop rollout
+   of the relaxed-hover LQR, if it ends in the relaxed hover), then :data:`FALLBACKS_SPINNING` in that
+   order, a failed start replaced by the next one. (An open-loop rollout under a constant duty from a
+   spinning state can end in the fast flat tumble of the one-rotor dynamics, hundreds of rad/s, where the
+   grid has two intervals per revolution and IPOPT stalls; ``state`` never leaves the rates the grid
+   resolves.)
+3. otherwise (from rest): ``pulse``, then :data:`FALLBACKS_REST` (used by ``--starts K``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from relaxhover.errors import SolverError
+
+from .errors import OcpSolverError
+from .initialization import continue_state, refine, solve_direct, solve_lqr, solve_pulse
+from .nlp import OcpNlp
+from .problem import TripleFailureProblem
+from .pulse import PulseCandidate, pulse_candidates
+from .transcription import WallTimeExceeded
+
+__all__ = [
+    "AUTO",
+    "AUTO_RULE",
+    "FALLBACKS_REST",
+    "FALLBACKS_SPINNING",
+    "NO_PULSE_MSG",
+    "NO_PULSE_PHYSICAL",
+    "PULSE_SAMPLES",
+    "PULSE_SEED",
+    "PULSE_TRIES",
+    "SPIN_FRACTION",
+    "STRATEGIES",
+    "PulseSearch",
+    "StartContext",
+    "Strategy",
+    "is_spinning",
+    "no_pulse_message",
+    "strategy_help",
+]
+
+#: Pulse search (:mod:`ocp.pulse`): profiles drawn, seed, and candidates tried per pulse start.
+PULSE_SAMPLES = 8000
+PULSE_SEED = 0
+PULSE_TRIES = 3
+NO_PULSE_MSG = "none found: no spin-up duty profile among {n} from this state reaches the relaxed-hover rates"
+#: Appended to :data:`NO_PULSE_MSG` for the physical gyro sign (the reason, docs/ocp-from-hover.md).
+NO_PULSE_PHYSICAL = (
+    "; every spin-up from rest must cross the rotor resonance, where no path into the basin of the "
+    "relaxed-hover spin is known (relaxhover spinup-evidence, docs/ocp-from-hover.md)"
+)
+#: An initial state spins if ``|Omega_0| >= SPIN_FRACTION * |Omega_eq|`` (the relaxed hover's spin rate).
+SPIN_FRACTION = 0.2
+
+
+def no_pulse_message(problem: TripleFailureProblem) -> str:
+    """Return the one-line reason why no pulse start exists for ``problem`` (with the physics for the physical sign)."""
+    msg = NO_PULSE_MSG.format(n=PULSE_SAMPLES)
+    return msg + (NO_PULSE_PHYSICAL if problem.plant.gyro_sign == "physical" else "")
+
+
+def is_spinning(problem: TripleFailureProblem) -> bool:
+    """Whether the initial state of ``problem`` spins (:data:`SPIN_FRACTION` of the relaxed-hover rate)."""
+    rate = float(np.linalg.norm(problem.x0[problem.plant.layout.omega_body]))
+    return rate >= SPIN_FRACTION * problem.equilibrium.spin_rate
+
+
+class PulseSearch:
+    """The pulse candidates of one problem, searched once (:func:`ocp.pulse.pulse_candidates`) and shared.
+
+    Parameters
+    ----------
+    problem : TripleFailureProblem
+    n_starts : int
+        Pulse starts of the plan: start ``i`` tries candidates ``i, i + n_starts, ...``
+        (:data:`PULSE_TRIES` of them), so that the starts use different profiles.
+    progress : callable, optional
+        Receives the search's one-line summary.
+    """
+
+    def __init__(self, problem: TripleFailureProblem, n_starts: int = 1, progress=None):
+        self.problem, self.n_starts, self.progress = problem, int(n_starts), progress
+        self._found: list | None = None
+
+    def candidates(self) -> list[PulseCandidate]:
+        """All kept candidates, best first (the search runs on the first call)."""
+        if self._found is None:
+            self._found = pulse_candidates(
+                self.problem,
+                samples=PULSE_SAMPLES,
+                seed=PULSE_SEED,
+                max_keep=PULSE_TRIES * self.n_starts,
+                progress=self.progress,
+            )
+        return self._found
+
+    def for_start(self, index: int) -> list[PulseCandidate]:
+        """Return the candidates pulse start ``index`` (0-based among the pulse starts) tries, in order."""
+        return self.candidates()[index :: self.n_starts][:PULSE_TRIES]
+
+
+@dataclass
+class StartContext:
+    """What a strategy's ``start`` gets besides the NLP.
+
+    Attributes
+    ----------
+    progress : callable or None
+        Receives one-line progress messages.
+    pulse_index : int
+        Number of ``pulse`` starts that ran before this one (selects the spin-up profiles).
+    pulse : PulseSearch or None
+        The shared pulse search of the problem (``pulse`` only).
+    """
+
+    progress: Callable[[str], None] | None = None
+    pulse_index: int = 0
+    pulse: PulseSearch | None = field(default=None)
+
+
+@dataclass(frozen=True)
+class Strategy:
+    """One initialization strategy: ``start(nlp, context) -> (NlpSolution, list of Stage)``.
+
+    Attributes
+    ----------
+    name : str
+        The ``--strategy`` value.
+    description : str
+        One line for ``--help`` and the docs.
+    start : callable
+        ``start(nlp: OcpNlp, context: StartContext)``; raises :class:`~ocp.errors.OcpSolverError` when it
+        does not converge, :class:`~ocp.transcription.WallTimeExceeded` when the safety net is reached.
+    """
+
+    name: str
+    description: str
+    start: Callable[[OcpNlp, StartContext], tuple]
+
+
+def _start_stored(nlp: OcpNlp, ctx: StartContext):
+    from .store import find_guess
+
+    g = find_guess(nlp.problem)
+    if g is None:
+        raise OcpSolverError("no stored guess for this problem")
+    stages: list = []
+    same_grid = len(g[0]) == nlp.N + 1 and np.allclose(g[0], nlp.t)
+    sol = refine(nlp, g[0], g[1], g[2], progress=ctx.progress, stages=stages, soft_first=None if same_grid else 100.0)
+    stages[-1].found_by = g[3].get("found_by")
+    if not sol.success:
+        raise OcpSolverError(
+            f"final stage from the stored guess did not converge ({sol.status})", last=sol, stages=stages
+        )
+    return sol, stages
+
+
+def _start_lqr(nlp: OcpNlp, ctx: StartContext):
+    return solve_lqr(nlp, progress=ctx.progress)
+
+
+def _start_state(nlp: OcpNlp, ctx: StartContext):
+    return continue_state(nlp, progress=ctx.progress)
+
+
+def _start_direct(nlp: OcpNlp, ctx: StartContext):
+    return solve_direct(nlp, progress=ctx.progress)
+
+
+def _start_pulse(nlp: OcpNlp, ctx: StartContext):
+    """Pulse start ``ctx.pulse_index``: its candidates in turn (:meth:`PulseSearch.for_start`)."""
+    search = ctx.pulse if ctx.pulse is not None else PulseSearch(nlp.problem, progress=ctx.progress)
+    cands = search.for_start(ctx.pulse_index)
+    if not cands:
+        raise OcpSolverError(no_pulse_message(nlp.problem))
+    errors, stages, last = [], [], None
+    for k, cand in enumerate(cands):
+        try:
+            sol, st = solve_pulse(nlp, cand, progress=ctx.progress, label=f"[pulse {ctx.pulse_index + 1}.{k + 1}]")
+            return sol, stages + st
+        except WallTimeExceeded:
+            raise
+        except OcpSolverError as exc:
+            errors.append(str(exc))
+            stages += exc.stages
+            last = exc.last
+        except SolverError as exc:  # IPOPT aborted (no iterate)
+            errors.append(str(exc))
+            last = None
+    raise OcpSolverError("; ".join(errors), last=last, stages=stages)
+
+
+#: The registry: every initialization strategy, by ``--strategy`` name (plus ``auto``, the rule).
+STRATEGIES: dict[str, Strategy] = {
+    s.name: s
+    for s in (
+        Strategy(
+            "stored",
+            "warm start from a stored optimum of the same problem (ocp/data; soft then hard stage if its grid differs)",
+            _start_stored,
+        ),
+        Strategy(
+            "lqr",
+            "closed-loop rollout of the failure-aware relaxed-hover LQR (rejected unless it ends in the relaxed "
+            "hover), soft then hard stage",
+            _start_lqr,
+        ),
+        Strategy(
+            "state",
+            "continuation in the initial state from the relaxed hover (slower, every stage from a feasible neighbour)",
+            _start_state,
+        ),
+        Strategy("direct", "open-loop rollout under the relaxed-hover duty, soft then hard stage", _start_direct),
+        Strategy(
+            "pulse",
+            "searched spin-up duty profile (then the LQR where that reaches the relaxed hover), soft then "
+            "hard stages; the from-rest choice",
+            _start_pulse,
+        ),
+    )
+}
+#: Name of the rule that picks the strategies (:data:`AUTO_RULE`).
+AUTO = "auto"
+AUTO_RULE = "stored, else lqr then state (spinning x0), else pulse"
+#: ``auto`` from a spinning state: after ``lqr``, these in order (a failed start is replaced by the next).
+FALLBACKS_SPINNING = ("state", "direct", "pulse")
+#: ``auto`` from rest: after ``pulse``, these in order (further starts of ``--starts K``).
+FALLBACKS_REST = ("lqr", "state", "direct")
+if not set(FALLBACKS_SPINNING + FALLBACKS_REST) <= set(STRATEGIES):  # pragma: no cover - a wiring error
+    raise RuntimeError("ocp.strategies: a fallback is not a registered strategy")
+
+
+def strategy_help() -> str:
+    """One paragraph for ``--strategy``: every registered strategy with its description, then ``auto``."""
+    items = "; ".join(f"{s.name}: {s.description}" for s in STRATEGIES.values())
+    return f"initialization. {items}; {AUTO} (default): {AUTO_RULE}"
