@@ -57,8 +57,12 @@ AGREE_REL = 0.02
 
 
 # ------------------------------------------------------------------ 1. the problem
-def _build_problem(veh, cfg, substeps, build):
-    """Return ``(problem, spinning)``: the requested substeps, else 2 (spinning) or FROM_REST_SUBSTEPS."""
+def _build_problem(cfg: dict, substeps: int | None, build) -> tuple[TripleFailureProblem, bool]:
+    """Return ``(problem, spinning)`` built by ``build(substeps)``.
+
+    RK4 sub-steps: ``substeps`` if given, else ``cfg["substeps"]`` from a spinning initial state and
+    :data:`FROM_REST_SUBSTEPS` from rest (the spin-up tumble needs the finer step).
+    """
     pb = build(cfg["substeps"] if substeps is None else int(substeps))
     spinning = is_spinning(pb)
     if substeps is None and not spinning:
@@ -116,6 +120,7 @@ class _Run:
 
     @property
     def converged(self) -> bool:
+        """Whether the start returned a solution with an IPOPT success status."""
         return self.sol is not None and self.sol.success
 
 
@@ -131,6 +136,7 @@ class _Timer:
         self.deadline = None if self.time_budget is None else self.t_all + float(self.time_budget)
 
     def exceeded(self, where: str, exc: Exception) -> OcpSolverError:
+        """Return the error of a wall-time stop at ``where`` (no result, no fallback)."""
         return OcpSolverError(
             f"wall-time safety net of {self.time_budget:g} s reached ({where}): {exc}; no result is returned, "
             "raise --time-budget"
@@ -419,7 +425,7 @@ def solve_triple_failure(
             intervals_per_rev=cfg["intervals_per_rev"],
         )
 
-    pb, spinning = _build_problem(veh, cfg, substeps, build)
+    pb, spinning = _build_problem(cfg, substeps, build)
     plan = _plan_starts(pb, strategy, starts, spinning)
     pulse = PulseSearch(pb, plan.n_pulse, progress)
     # only pulse starts: search first, so that nothing found costs no NLP build (a compile)
