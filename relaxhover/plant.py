@@ -42,6 +42,7 @@ import numpy as np
 
 from .errors import InputError
 from .frames import dcm_from_quat, quat_rate_matrix
+from .jit import rk4_interval
 from .vehicle import Vehicle
 
 __all__ = [
@@ -131,7 +132,7 @@ def body_wrench(vehicle: Vehicle, omega, w, w_dot, gyro_sign: str = "physical", 
     gyro_sign : {"physical", "paper"}
     sigma : float or casadi symbol, optional
         Overrides the gyro factor of ``gyro_sign`` (-1 physical, +1 paper); intermediate or symbolic
-        values serve the gyro-factor homotopy of :mod:`ocp.spinup`.
+        values allow a continuation in the gyro factor between the two signs.
 
     Returns
     -------
@@ -178,7 +179,7 @@ def rotational_dynamics(vehicle: Vehicle, omega, w, u, gyro_sign: str = "physica
     Notes
     -----
     None of these depend on the attitude, velocity or position: body rates and rotor speeds form a
-    closed subsystem (used by :mod:`ocp.spinup`).
+    closed subsystem (used by :mod:`analysis.spinup_family`).
     """
     w_dot = rotor_speed_rate(vehicle, w, u)
     force, moment = body_wrench(vehicle, omega, w, w_dot, gyro_sign, sigma=sigma)
@@ -276,17 +277,10 @@ class Plant:
         return ca.Function("heun", [x, u], [xk], ["x", "u"], ["x_next"])
 
     def rk4(self, h: float, substeps: int = 1) -> ca.Function:
-        """Classical Runge-Kutta step map ``F(x, u) -> x_next`` (input held), for the OCP."""
+        """Classical Runge-Kutta step map ``F(x, u) -> x_next`` (input held; :func:`relaxhover.jit.rk4_interval`)."""
         x = ca.SX.sym("x", self.nx)
         u = ca.SX.sym("u", self.n_rotors)
-        dt = h / substeps
-        xk = x
-        for _ in range(substeps):
-            k1 = self.xdot(xk, u)
-            k2 = self.xdot(xk + dt / 2 * k1, u)
-            k3 = self.xdot(xk + dt / 2 * k2, u)
-            k4 = self.xdot(xk + dt * k3, u)
-            xk = xk + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        xk = rk4_interval(self.xdot, x, u, h, substeps)
         return ca.Function("rk4", [x, u], [xk], ["x", "u"], ["x_next"])
 
     def thrust_axis_ned(self, x):
