@@ -328,7 +328,7 @@ def _from_hover_physical(cfg, veh, summary, pngs) -> str | None:
     """Render the simultaneous-failure-from-hover result (physical sign) when no optimum was found.
 
     A short plain result for the simultaneous failure from hover with the physical sign, with the spin-up
-    evidence of :func:`analysis.spinup_family.evidence_section` (its figures are added to ``pngs`` as
+    evidence of :func:`analysis.spinup_evidence.evidence_section` (its figures are added to ``pngs`` as
     ``spinup_*``). None when the case is not in the report or an optimum exists.
     """
     import tempfile
@@ -339,7 +339,7 @@ def _from_hover_physical(cfg, veh, summary, pngs) -> str | None:
     head = (f"**None found.** No optimal transition from hover into the relaxed hover was found with the physical "
             f"gyro sign ({reason}).")  # fmt: skip
     try:
-        from .spinup_family import evidence_section
+        from .spinup_evidence import evidence_section
 
         with tempfile.TemporaryDirectory() as td:
             md, figs, ev = evidence_section(td, vehicle=veh, gyro_sign="physical", damping=cfg.damping,

@@ -1,4 +1,4 @@
-"""The one-rotor steady-spin family, its fold and stability, its basins, and the yaw rate reachable from rest.
+"""The rates subsystem of one working rotor and its steady-spin family: continuation, fold and stability.
 
 With one working rotor ``j`` the body rates ``Omega_b = (p, q, r)`` (FRD, rad/s) and the rotor speed
 ``w`` (rad/s) form a closed subsystem ``x = (p, q, r, w)`` with the duty ``u`` as input
@@ -16,25 +16,22 @@ weight. At constant duty the Jacobian of the subsystem is block triangular (``w_
 ``Omega``), so its eigenvalues are those of ``dOmega_dot/dOmega`` and the motor pole ``dw_dot/dw < 0``; a
 **fold** of the curve in ``w`` (hence in duty) is where ``dOmega_dot/dOmega`` is singular.
 
+* :class:`RateSubsystem` / :func:`rate_subsystem`: the subsystem as CasADi Functions, its steady duty and
+  speed, and its RK4 hold step (:meth:`RateSubsystem.hold_step`, shared by the basins and the beam search).
 * :func:`steady_spin_family`: pseudo-arclength continuation of the curve from the relaxed hover, down in
   duty through the fold and along the branch beyond it, and up to ``duty_max``; the eigenvalues at every
   point; the fold refined by Newton's method on ``[G = 0, det(dG/dOmega) = 0]``.
-* :func:`spin_basins`: which initial rates ``(p0, q0, r0)`` (rotor at the steady speed) converge to a stable
-  point of the family under its constant duty: one CasADi ``fold`` over time, ``map`` over the grid.
-* :func:`reachable_yaw`: a bounded beam search from rest (hover rotor speed, zero rates) over piecewise-
-  constant duty levels: the most negative yaw rate found against time, optionally with ``|p|, |q|``
-  bounded. A beam search is a lower bound on what is reachable, not a proof of what is not.
-* :func:`evidence_section`: all three, plots and a markdown summary, for reports and
-  ``relaxhover spinup-evidence``.
 
-The physics is described in ``docs/ocp-from-hover.md``.
+Built on it: the basins of the family's stable members (:mod:`analysis.spin_basins`), the yaw rate
+reachable from rest (:mod:`analysis.spin_reach`) and the evidence section of reports and
+``relaxhover spinup-evidence`` (:mod:`analysis.spinup_evidence`). The physics is described in
+``docs/ocp-from-hover.md``.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -47,15 +44,11 @@ from relaxhover.plant import gyro_factor, rotational_dynamics, steady_duty
 from relaxhover.vehicle import Vehicle, load_vehicle
 
 __all__ = [
+    "FAMILY_TOL",
     "RateSubsystem",
     "SpinFamily",
-    "SpinBasins",
-    "ReachableYaw",
     "rate_subsystem",
     "steady_spin_family",
-    "spin_basins",
-    "reachable_yaw",
-    "evidence_section",
 ]
 
 #: Accepted max ``|Omega_dot|`` (rad/s^2) of a point on the family.
@@ -103,6 +96,31 @@ class RateSubsystem:
         """``F(x[4], u) -> x`` after ``dt`` s of RK4 (``substeps`` steps, duty held)."""
         x, u = ca.SX.sym("x", 4), ca.SX.sym("u")
         return ca.Function("rate_step", [x, u], [rk4_interval(lambda a, b: self.f(a, b), x, u, dt, substeps)])
+
+    def hold_step(self, hold: float, dt: float, jit: bool = False) -> ca.Function:
+        """RK4 map over ``hold`` seconds (steps of at most ``dt``), duty held: ``F(x[4], u) -> x``.
+
+        Parameters
+        ----------
+        hold : float
+            Duration of the held duty, s.
+        dt : float
+            Largest RK4 step, s (``ceil(hold / dt)`` steps of ``hold / n``).
+        jit : bool
+            Compile with gcc (:func:`relaxhover.jit.compile_function`, CasADi VM fallback).
+
+        Returns
+        -------
+        casadi.Function
+            ``F(x[4], u) -> x``: rates (FRD, rad/s) and rotor speed (rad/s) after ``hold`` s at duty ``u``.
+        """
+        n = max(1, int(math.ceil(hold / dt - 1e-9)))
+        fn = self.step(hold, n)
+        if not jit:
+            return fn
+        from relaxhover.jit import compile_function
+
+        return compile_function(fn)[0]
 
 
 def rate_subsystem(vehicle="minnie", failed=(2, 3, 4), gyro_sign="physical", damping=None) -> RateSubsystem:
@@ -412,501 +430,3 @@ def steady_spin_family(
         "target_omega": list(eq.omega_body),
     }
     return SpinFamily(pts, duty, eig, res, branch, fold, fold_duty, k_target, meta, veh)
-
-
-def _compiled(fn: ca.Function, jit: bool) -> ca.Function:
-    if not jit:
-        return fn
-    from relaxhover.jit import compile_function
-
-    return compile_function(fn)[0]
-
-
-def _hold_step(sub: RateSubsystem, hold: float, dt: float) -> ca.Function:
-    """RK4 map over ``hold`` seconds (steps of at most ``dt``), duty held: ``F(x[4], u) -> x``."""
-    n = max(1, int(math.ceil(hold / dt - 1e-9)))
-    return sub.step(hold, n)
-
-
-# --------------------------------------------------------------------------------------------------------
-# basins
-
-
-@dataclasses.dataclass
-class SpinBasins:
-    """Result of :func:`spin_basins`: ``converged[d, i, j, k]`` for ``duty[d]``, ``r0[i]``, ``p0[j]``, ``q0[k]``.
-
-    Attributes
-    ----------
-    duty : (D,) ndarray
-    target : (D, 4) ndarray
-        The stable family member ``(p, q, r, w)`` of each duty (rad/s).
-    r0, p0, q0 : ndarray
-        Initial body rates of the grid, rad/s (FRD); the rotor starts at the member's speed.
-    converged : (D, R, P, Q) bool ndarray
-        ``|Omega(T) - Omega*| < tol``.
-    distance : (D, R, P, Q) ndarray
-        ``|Omega(T) - Omega*|``, rad/s.
-    meta : dict
-    """
-
-    duty: np.ndarray
-    target: np.ndarray
-    r0: np.ndarray
-    p0: np.ndarray
-    q0: np.ndarray
-    converged: np.ndarray
-    distance: np.ndarray
-    meta: dict
-
-    def threshold(self, d: int, p0: float = 0.0, q0: float = 0.0) -> float:
-        """Largest ``r0`` of the grid from which every ``r0' <= r0`` converges at ``(p0, q0)`` (NaN if none)."""
-        j = int(np.argmin(np.abs(self.p0 - p0)))
-        k = int(np.argmin(np.abs(self.q0 - q0)))
-        ok = self.converged[d, :, j, k]
-        order = np.argsort(self.r0)
-        best = math.nan
-        for i in order:
-            if not ok[i]:
-                break
-            best = float(self.r0[i])
-        return best
-
-    def samples(self, d: int) -> np.ndarray:
-        """Converged grid points of duty index ``d`` as ``(p0, q0, r0, w0)`` rows."""
-        rr, pp, qq = np.meshgrid(self.r0, self.p0, self.q0, indexing="ij")
-        m = self.converged[d]
-        return np.column_stack([pp[m], qq[m], rr[m], np.full(int(m.sum()), self.target[d, 3])])
-
-    def to_npz(self, path):
-        """Write ``path`` (.npz) and its ``.meta.json`` atomically."""
-        return save_npz(
-            path,
-            {
-                "duty": self.duty,
-                "target": self.target,
-                "r0": self.r0,
-                "p0": self.p0,
-                "q0": self.q0,
-                "converged": self.converged,
-                "distance": self.distance,
-            },
-            self.meta,
-        )
-
-    @classmethod
-    def from_npz(cls, path) -> SpinBasins:
-        """Read a file written by :meth:`to_npz`."""
-        a, meta = load_npz(path)
-        return cls(a["duty"], a["target"], a["r0"], a["p0"], a["q0"], a["converged"].astype(bool), a["distance"], meta)
-
-
-def spin_basins(
-    family: SpinFamily,
-    duties=(0.14, 0.2, 0.3, 0.45),
-    r0=None,
-    p0=None,
-    q0=None,
-    duration: float = 15.0,
-    dt: float = 2e-3,
-    tol: float = 1.0,
-    jit: bool = True,
-) -> SpinBasins:
-    """Basins of stable family members under their constant duty, on a grid of initial rates.
-
-    Each run starts at ``(p0, q0, r0)`` with the rotor at the member's steady speed and holds the member's
-    duty for ``duration`` s (RK4, step ``dt``): one CasADi ``fold`` over time, ``map`` over the grid (two
-    threads). A run converged when its final body rates are within ``tol`` (rad/s) of the member's. This
-    is conservative: a run still approaching slowly counts as not converged.
-
-    Parameters
-    ----------
-    family : SpinFamily
-    duties : sequence of float
-        Steady duties of the members (on the stable branch); the relaxed hover's duty is added.
-    r0, p0, q0 : sequences of float, optional
-        Grid of initial rates, rad/s. Defaults: r0 in [-30, 0] step 1, p0 = q0 in {-20, -10, 0, 10, 20}.
-    duration, dt, tol : float
-    jit : bool
-        Compile the time step with gcc (VM fallback).
-    """
-    if duration <= 0 or dt <= 0 or tol <= 0:
-        raise InputError("duration, dt and tol must be positive")
-    sub = family.subsystem()
-    duties = sorted(set(float(d) for d in duties) | {float(family.meta["target_duty"])})
-    targets = np.array([family.at_duty(d) for d in duties])
-    r0 = np.linspace(-30.0, 0.0, 31) if r0 is None else np.asarray(r0, float)
-    p0 = np.linspace(-20.0, 20.0, 5) if p0 is None else np.asarray(p0, float)
-    q0 = np.linspace(-20.0, 20.0, 5) if q0 is None else np.asarray(q0, float)
-    hold = 0.1
-    step = _compiled(_hold_step(sub, hold, dt), jit)
-    n_hold = int(round(duration / hold))
-    xs, us = ca.MX.sym("x", 4), ca.MX.sym("u")
-    fin = ca.Function("basin_run", [xs, us], [step.fold(n_hold)(xs, ca.repmat(us, 1, n_hold))])
-    rr, pp, qq = np.meshgrid(r0, p0, q0, indexing="ij")
-    x0, u0 = [], []
-    for d, tgt in zip(duties, targets, strict=True):
-        x0.append(np.vstack([pp.ravel(), qq.ravel(), rr.ravel(), np.full(rr.size, tgt[3])]))
-        u0.append(np.full(rr.size, d))
-    x0, u0 = np.hstack(x0), np.concatenate(u0)
-    xf = np.array(fin.map(x0.shape[1], "thread", 2)(x0, u0[None, :]))
-    shape = (len(duties), *rr.shape)
-    dist = np.linalg.norm(xf[:3].T.reshape(shape + (3,)) - targets[:, None, None, None, :3], axis=-1)
-    dist = np.where(np.isfinite(dist), dist, np.inf)
-    meta = dict(family.meta, duration=duration, dt=dt, tol=tol)
-    return SpinBasins(np.array(duties), targets, r0, p0, q0, dist < tol, dist, meta)
-
-
-# --------------------------------------------------------------------------------------------------------
-# reachable yaw rate
-
-
-@dataclasses.dataclass
-class ReachableYaw:
-    """Result of :func:`reachable_yaw`: the most negative yaw rate found from rest against time.
-
-    Attributes
-    ----------
-    t : (K,) ndarray
-        Times, s.
-    r_min : (K,) ndarray
-        Most negative yaw rate of the beam at each time, no bound on p, q (rad/s).
-    r_min_bounded : (K,) ndarray
-        The same with ``|p|, |q| <= pq_bound`` along the whole path (rad/s).
-    best_state, best_state_bounded : (K, 4) ndarray
-        ``(p, q, r, w)`` of those states.
-    meta : dict
-    """
-
-    t: np.ndarray
-    r_min: np.ndarray
-    r_min_bounded: np.ndarray
-    best_state: np.ndarray
-    best_state_bounded: np.ndarray
-    meta: dict
-
-    def at(self, t: float) -> tuple[float, float]:
-        """``(r_min, r_min_bounded)`` at the grid time closest to ``t`` (s)."""
-        k = int(np.argmin(np.abs(self.t - t)))
-        return float(self.r_min[k]), float(self.r_min_bounded[k])
-
-    def to_npz(self, path):
-        """Write ``path`` (.npz) and its ``.meta.json`` atomically."""
-        return save_npz(
-            path,
-            {
-                "t": self.t,
-                "r_min": self.r_min,
-                "r_min_bounded": self.r_min_bounded,
-                "best_state": self.best_state,
-                "best_state_bounded": self.best_state_bounded,
-            },
-            self.meta,
-        )
-
-    @classmethod
-    def from_npz(cls, path) -> ReachableYaw:
-        """Read a file written by :meth:`to_npz`."""
-        a, meta = load_npz(path)
-        return cls(a["t"], a["r_min"], a["r_min_bounded"], a["best_state"], a["best_state_bounded"], meta)
-
-
-def _beam(step, x0, levels, n_steps, width, cells, r_sign, pq_bound, seed):
-    """Beam search: per step every kept state x every duty level; one state per cell, best ``r_sign r``."""
-    rng = np.random.default_rng(seed)
-    xs = x0[:, None]
-    r_best, x_best = [], []
-    lv = np.asarray(levels, float)
-    mapped = {}
-    for _ in range(n_steps):
-        m = xs.shape[1] * lv.size
-        if m not in mapped:
-            mapped[m] = step.map(m, "thread", 2)
-        xn = np.array(mapped[m](np.repeat(xs, lv.size, axis=1), np.tile(lv, xs.shape[1])[None, :]))
-        ok = np.all(np.isfinite(xn), axis=0)
-        if pq_bound is not None:
-            ok &= (np.abs(xn[0]) <= pq_bound) & (np.abs(xn[1]) <= pq_bound)
-        xn = xn[:, ok]
-        if xn.shape[1] == 0:
-            r_best.append(math.nan)
-            x_best.append(np.full(4, np.nan))
-            break
-        key = np.floor(xn / cells[:, None]).astype(np.int64)
-        score = -r_sign * xn[2]
-        order = np.lexsort((score, *key[::-1]))
-        kk = key[:, order]
-        first = np.r_[True, np.any(kk[:, 1:] != kk[:, :-1], axis=0)]
-        xn = xn[:, order[first]]
-        xn = xn[:, np.argsort(-r_sign * xn[2], kind="stable")]
-        r_best.append(float(xn[2, 0]))
-        x_best.append(xn[:, 0].copy())
-        if xn.shape[1] > width:  # half the most negative r, half a seeded random draw of the other cells
-            k = width // 2
-            rest = k + rng.choice(xn.shape[1] - k, width - k, replace=False)
-            xn = xn[:, np.r_[np.arange(k), np.sort(rest)]]
-        xs = xn
-    return np.array(r_best), np.array(x_best)
-
-
-def reachable_yaw(
-    vehicle="minnie",
-    failed=(2, 3, 4),
-    gyro_sign="physical",
-    damping=None,
-    horizon=10.0,
-    hold=0.04,
-    levels=8,
-    width=1000,
-    pq_bound=30.0,
-    dt=2e-3,
-    w0=None,
-    seed=0,
-    jit=True,
-) -> ReachableYaw:
-    """Most negative yaw rate reachable from rest found by a bounded beam search (module docstring).
-
-    From ``p = q = r = 0`` and the working rotor at ``w0`` (default: the hover speed of the intact
-    vehicle, every rotor carrying ``m g / n``), each step holds one of ``levels`` evenly spaced duties in
-    ``[duty_min, duty_max]`` for ``hold`` s. Of all children, one per cell of size
-    ``(10, 10, 1, 100)`` in ``(p, q, r, w)`` is kept (the most negative r); of those the ``width / 2``
-    most negative and a random draw (seeded: deterministic) of ``width / 2`` others go on. The search runs
-    twice: without a bound on ``p, q`` and with ``|p|, |q| <= pq_bound``.
-    "Most negative" is along the sign of the relaxed hover's yaw rate. The result bounds the reachable set
-    from inside only.
-
-    Parameters
-    ----------
-    vehicle, failed, gyro_sign, damping : see :func:`rate_subsystem`
-    horizon, hold, dt : float
-        Search length, duty hold and RK4 step, s.
-    levels, width : int
-    pq_bound : float
-        rad/s.
-    w0 : float, optional
-        Initial rotor speed, rad/s.
-    seed : int
-        Seed of the random half of the beam.
-    jit : bool
-    """
-    if horizon <= 0 or hold <= 0 or dt <= 0 or levels < 2 or width < 1 or not pq_bound > 0:
-        raise InputError("horizon, hold, dt, pq_bound must be positive, levels >= 2 and width >= 1")
-    sub = rate_subsystem(vehicle, failed, gyro_sign, damping)
-    veh = sub.vehicle
-    eq = solve_equilibrium(veh, failed=sub.failed, gyro_sign=gyro_sign)
-    r_sign = float(np.sign(eq.omega_body[2])) if eq.exists and eq.omega_body[2] != 0 else -1.0
-    if w0 is None:
-        w0 = math.sqrt(veh.mass * veh.gravity / veh.n_rotors / float(veh.rotors.thrust_coefficient[sub.working]))
-    step = _compiled(_hold_step(sub, hold, dt), jit)
-    lv = np.linspace(veh.motor.duty_min, veh.motor.duty_max, int(levels))
-    n_steps = int(round(horizon / hold))
-    cells = np.array([10.0, 10.0, 1.0, 100.0])
-    x0 = np.array([0.0, 0.0, 0.0, float(w0)])
-    r1, x1 = _beam(step, x0, lv, n_steps, int(width), cells, r_sign, None, seed)
-    r2, x2 = _beam(step, x0, lv, n_steps, int(width), cells, r_sign, float(pq_bound), seed)
-    t = hold * np.arange(1, n_steps + 1)
-    pad = lambda a, shape: np.concatenate([a, np.full((n_steps - len(a),) + shape, np.nan)])  # noqa: E731
-    meta = {
-        "vehicle": veh.name,
-        "failed": list(sub.failed),
-        "gyro_sign": gyro_sign,
-        "damping": list(np.asarray(veh.rotational_damping, float)),
-        "horizon": horizon,
-        "hold": hold,
-        "levels": int(levels),
-        "width": int(width),
-        "pq_bound": pq_bound,
-        "dt": dt,
-        "w0": float(w0),
-        "r_sign": r_sign,
-        "seed": int(seed),
-    }
-    return ReachableYaw(t, pad(r1, ()), pad(r2, ()), pad(x1, (4,)), pad(x2, (4,)), meta)
-
-
-# --------------------------------------------------------------------------------------------------------
-# the evidence
-
-
-def evidence_section(
-    out_dir, vehicle="minnie", gyro_sign="physical", damping=None, quick=False, *, failed=(2, 3, 4), jit=True
-):
-    """Compute the family, basins and reachable yaw rate; write npz + PNG files; return markdown.
-
-    Parameters
-    ----------
-    out_dir : path
-        Folder for ``spin_family.npz``, ``spin_basins.npz``, ``reachable_yaw.npz`` and the PNGs (created).
-    vehicle, gyro_sign, damping : see :func:`rate_subsystem`
-    quick : bool
-        Coarser basin grid and a narrower beam.
-    failed : tuple of int
-        1-based failed motors (all but one).
-    jit : bool
-
-    Returns
-    -------
-    markdown : str
-        A findings section (tables refer to the figures by file name).
-    figures : list of pathlib.Path
-    summary : dict
-        Fold, stability limit, basin thresholds, reachable yaw rates (JSON-ready).
-    """
-    from matplotlib.figure import Figure
-
-    from relaxhover.plotting import save_png
-
-    from .plots import plot_basins, plot_family, plot_reachable
-
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    fam = steady_spin_family(vehicle, failed, gyro_sign, damping)
-    lo, hi = fam.stable_branch()
-    d_lo = float(fam.duty[lo])
-    duties = [d for d in (0.14, 0.2, 0.3, 0.45) if fam.duty[lo : hi + 1].min() <= d <= fam.duty[lo : hi + 1].max()]
-    if quick:
-        bas = spin_basins(
-            fam,
-            duties,
-            r0=np.linspace(-30, 0, 16),
-            p0=np.linspace(-30, 30, 7),
-            q0=np.linspace(-30, 30, 7),
-            duration=12.0,
-            jit=jit,
-        )
-        reach = reachable_yaw(vehicle, failed, gyro_sign, fam.meta["damping"], horizon=10.0, width=300, jit=jit)
-    else:
-        bas = spin_basins(
-            fam, duties, r0=np.linspace(-30, 0, 31), p0=np.linspace(-30, 30, 13), q0=np.linspace(-30, 30, 13), jit=jit
-        )
-        reach = reachable_yaw(vehicle, failed, gyro_sign, fam.meta["damping"], horizon=10.0, width=1000, jit=jit)
-    fam.to_npz(out / "spin_family.npz")
-    bas.to_npz(out / "spin_basins.npz")
-    reach.to_npz(out / "reachable_yaw.npz")
-    figs = []
-    fig = Figure(figsize=(20, 4.5))
-    axs = fig.subplots(1, 4)
-    plot_family(fam, "r", axs[0])
-    plot_family(fam, "p", axs[1])
-    plot_family(fam, "q", axs[2])
-    plot_family(fam, "max_real", axs[3])
-    axs[3].set_ylim(-3, 3)
-    fig.suptitle(f"steady-spin family, {fam.meta['vehicle']}, {gyro_sign} sign")
-    fig.tight_layout()
-    figs.append(save_png(fig, out / "spin_family.png", dpi=110))
-    r_show = [0.0, -4.0, -8.0, -12.0]
-    fig = Figure(figsize=(4 * len(r_show), 4))
-    axs = fig.subplots(1, len(r_show))
-    d0 = 0
-    for ax, rv in zip(axs, r_show, strict=True):
-        plot_basins(bas, d0, rv, ax)
-    fig.suptitle("initial rates that converge under the constant duty (green), rotor at the steady speed")
-    fig.tight_layout()
-    figs.append(save_png(fig, out / "spin_basins.png", dpi=110))
-    fig = Figure(figsize=(7, 4))
-    plot_reachable(reach, bas, fam, fig.subplots())
-    fig.tight_layout()
-    figs.append(save_png(fig, out / "reachable_yaw.png", dpi=110))
-    lim = fam.stability_limit()
-    thr = [
-        {
-            "duty": float(bas.duty[d]),
-            "r": float(bas.target[d, 2]),
-            "w": float(bas.target[d, 3]),
-            "r0_pq0": bas.threshold(d),
-            "r0_pq_steady": bas.threshold(d, bas.target[d, 0], bas.target[d, 1]),
-            "fraction": float(bas.converged[d].mean()),
-        }
-        for d in range(len(bas.duty))
-    ]
-    times = [t for t in (1.0, 2.0, 5.0, 10.0) if t <= reach.t[-1] + 1e-9]
-    summary = {
-        "vehicle": fam.meta["vehicle"],
-        "gyro_sign": gyro_sign,
-        "damping": fam.meta["damping"],
-        "target": {"omega": fam.meta["target_omega"], "duty": fam.meta["target_duty"]},
-        "fold": None
-        if not np.isfinite(fam.fold_duty)
-        else {
-            "p": float(fam.fold[0]),
-            "q": float(fam.fold[1]),
-            "r": float(fam.fold[2]),
-            "w": float(fam.fold[3]),
-            "duty": fam.fold_duty,
-        },
-        "stability_limit": None if lim is None else {"r": float(lim[0][2]), "w": float(lim[0][3]), "duty": lim[1]},
-        "stable_duty_range": [d_lo, float(fam.duty[hi])],
-        "rest_branch": _rest_summary(fam),
-        "basins": thr,
-        "reachable": [{"t": t, "r_any": reach.at(t)[0], "r_bounded": reach.at(t)[1]} for t in times],
-        "pq_bound": reach.meta["pq_bound"],
-        "quick": bool(quick),
-    }
-    md = _markdown(summary, [f.name for f in figs])
-    return md, figs, summary
-
-
-def _rest_summary(fam: SpinFamily):
-    m = fam.branch == 1
-    if not m.any():
-        return None
-    st = fam.stable[m]
-    return {"duty_max": float(fam.duty[m].max()), "all_stable": bool(st.all()),
-            "r_range": [float(fam.x[m, 2].min()), float(fam.x[m, 2].max())],
-            "omega_max": float(np.linalg.norm(fam.x[m, :3], axis=1).max())}  # fmt: skip
-
-
-def _markdown(s: dict, figs) -> str:
-    lines = [
-        f"### One-rotor steady spins ({s['vehicle']}, {s['gyro_sign']} gyro sign, "
-        f"Gamma = {s['damping'][2]:g} N m s/rad)",
-        "",
-    ]
-    f = s["fold"]
-    if f is None:
-        lines.append("The steady-spin family has no fold in duty between the relaxed hover and rest.")
-    else:
-        lines.append(
-            f"The steady-spin family folds at duty {f['duty']:.4f} (r = {f['r']:.2f} rad/s, "
-            f"w = {f['w']:.1f} rad/s, p = {f['p']:.2f} rad/s)."
-        )
-    if s["stability_limit"] is not None:
-        lm = s["stability_limit"]
-        lines.append(
-            f"It is stable from the relaxed hover (duty {s['target']['duty']:.3f}) down to duty "
-            f"{lm['duty']:.4f} (r = {lm['r']:.2f} rad/s, w = {lm['w']:.0f} rad/s), where it loses "
-            "stability; no quasi-static duty ramp connects rest to the relaxed hover."
-        )
-    rb = s.get("rest_branch")
-    if rb is not None:
-        r_lo, r_hi = (round(v, 1) + 0.0 for v in rb["r_range"])
-        lines.append(
-            f"The branch of steady spins through rest reaches duty {rb['duty_max']:.2f}"
-            f"{' and is stable all the way' if rb['all_stable'] else ''}: a flat spin, |Omega| up to "
-            f"{rb['omega_max']:.0f} rad/s, with r only between {r_lo:.1f} and {r_hi:.1f} rad/s. Slow duty "
-            "changes from rest follow it, not the relaxed-hover branch."
-        )
-    lines += [
-        "",
-        "| duty | steady r [rad/s] | converges from r0 <= (p0 = q0 = 0) | (p0, q0 at the steady values) "
-        "| share of the grid |",
-        "|---|---|---|---|---|",
-    ]
-    for b in s["basins"]:
-        lines.append(
-            f"| {b['duty']:.3f} | {b['r']:.1f} | {b['r0_pq0']:.0f} | {b['r0_pq_steady']:.0f} | "
-            f"{100 * b['fraction']:.0f} % |"
-        )
-    lines += [
-        "",
-        f"| horizon from rest | most negative r found, any p, q | with abs(p), abs(q) <= {s['pq_bound']:g} |",
-        "|---|---|---|",
-    ]
-    for r in s["reachable"]:
-        lines.append(f"| {r['t']:g} s | {r['r_any']:.1f} | {r['r_bounded']:.1f} |")
-    lines += [
-        "",
-        "Reachable yaw rates come from a bounded beam search: they bound the reachable set from inside only.",
-        "",
-    ]
-    lines += [f"![{n}]({n})" for n in figs]
-    return "\n".join(lines) + "\n"

@@ -1,4 +1,4 @@
-"""Tests of analysis.spinup_family: the one-rotor steady-spin family, its fold, eigenvalues, basins, beam search."""
+"""Tests of analysis.spinup_family: the rates subsystem, the one-rotor steady-spin family, its fold, eigenvalues."""
 
 import numpy as np
 import pytest
@@ -7,12 +7,8 @@ from scipy.integrate import solve_ivp
 
 from analysis.spinup_family import (
     FAMILY_TOL,
-    ReachableYaw,
-    SpinBasins,
     SpinFamily,
     rate_subsystem,
-    reachable_yaw,
-    spin_basins,
     steady_spin_family,
 )
 from relaxhover.equilibrium import solve_equilibrium
@@ -138,87 +134,3 @@ def test_bad_input():
         rate_subsystem("minnie", (2, 3), "physical")
     with pytest.raises(InputError):
         rate_subsystem("minnie", (2, 3, 5), "physical")
-
-
-def test_basins_member_converges_and_matches_scipy(fam, sub, tmp_path):
-    b = spin_basins(fam, duties=(0.2,), r0=[-14.0], p0=[0.0], q0=[0.0], duration=6.0, jit=False)
-    assert b.duty.tolist() == pytest.approx([0.2, fam.meta["target_duty"]])
-    # invariant: the member's own rates (rotor at its speed) converge
-    m = b.target[0]
-    b2 = spin_basins(fam, duties=(0.2,), r0=[m[2]], p0=[m[0]], q0=[m[1]], duration=1.0, jit=False)
-    assert b2.converged[0].all() and b2.distance[0].max() < 1e-6
-    # oracle: the RK4 run (2 ms steps) against scipy's DOP853 from the same initial state
-    x0 = np.array([0.0, 0.0, -14.0, m[3]])
-    sol = solve_ivp(lambda t, x: _f(sub, x, 0.2), (0, 6.0), x0, rtol=1e-10, atol=1e-10, method="DOP853")
-    d_scipy = np.linalg.norm(sol.y[:3, -1] - m[:3])
-    # RK4 global error at 2 ms on rates ~10-30 rad/s is ~1e-6 rad/s
-    assert_allclose(b.distance[0, 0, 0, 0], d_scipy, atol=1e-4)
-    b.to_npz(tmp_path / "b.npz")
-    c = SpinBasins.from_npz(tmp_path / "b.npz")
-    assert (c.converged == b.converged).all()
-    assert_allclose(c.distance, b.distance, rtol=0, atol=0)
-
-
-def test_reachable_first_step_is_brute_force(sub, tmp_path):
-    r = reachable_yaw(
-        "minnie", (2, 3, 4), "physical", 1e-3, horizon=0.08, hold=0.04, levels=4, width=20, dt=5e-4, jit=False
-    )
-    w0 = r.meta["w0"]
-    # first step: the beam holds every duty level; the most negative r is the best over the 4 levels
-    best = np.inf
-    for u in np.linspace(0, 1, 4):
-        s = solve_ivp(lambda t, x, u=u: _f(sub, x, u), (0, 0.04), [0, 0, 0, w0], rtol=1e-11, atol=1e-11)
-        best = min(best, s.y[2, -1])
-    # RK4 at 0.5 ms against an adaptive reference: the duty step excites the motor pole (~ -40 1/s) and the
-    # rotor's reaction torque (w_dot up to 1.5e5 rad/s^2); at 2 ms the error is 4e-7 rad/s, at 0.5 ms
-    # (h^4) about 2e-9 rad/s
-    assert_allclose(r.r_min[0], best, atol=1e-8)
-    assert_allclose(r.best_state[:, 2], r.r_min, rtol=0, atol=0)
-    assert (np.abs(r.best_state_bounded[:, :2]) <= r.meta["pq_bound"]).all()
-    r.to_npz(tmp_path / "r.npz")
-    q = ReachableYaw.from_npz(tmp_path / "r.npz")
-    assert_allclose(q.r_min, r.r_min, rtol=0, atol=0)
-
-
-@pytest.mark.parametrize(
-    "argv",
-    [
-        ["spinup-evidence", "--failed", "2,3"],
-        ["spinup-evidence", "--failed", "2,3,9"],
-        ["spinup-evidence", "--damping", "-1"],
-        ["spinup-evidence", "--gyro-sign", "other"],
-    ],
-)
-def test_cli_bad_input_exit_2_one_line(capsys, argv, tmp_path):
-    from relaxhover.cli import main
-
-    with pytest.raises(SystemExit) as exc_info:
-        raise SystemExit(main([*argv, "--out", str(tmp_path / "ev")]))
-    assert exc_info.value.code == 2
-    _, err = capsys.readouterr()
-    assert len(err.strip().splitlines()) == 1 and "error" in err
-    assert not (tmp_path / "ev").exists()  # nothing written before the input is checked
-
-
-def test_cli_out_is_a_file(capsys, tmp_path):
-    from relaxhover.cli import main
-
-    f = tmp_path / "file"
-    f.write_text("x")
-    assert main(["spinup-evidence", "--out", str(f)]) == 2
-    assert "--out" in capsys.readouterr().err
-
-
-@pytest.mark.slow
-def test_cli_quick_writes_everything(capsys, tmp_path):
-    from relaxhover.cli import main
-
-    out = tmp_path / "ev"
-    assert main(["spinup-evidence", "--quick", "--damping", "1e-3", "--out", str(out)]) == 0
-    names = {p.name for p in out.iterdir()}
-    for stem in ("spin_family", "spin_basins", "reachable_yaw"):
-        assert {f"{stem}.npz", f"{stem}.meta.json", f"{stem}.png"} <= names
-    assert {"summary.md", "summary.json"} <= names
-    assert not [n for n in names if n.startswith(".spinup-")]  # the temporary folder is gone
-    fam = SpinFamily.from_npz(out / "spin_family.npz")
-    assert fam.residual.max() < FAMILY_TOL

@@ -1,4 +1,4 @@
-"""Figures of the one-rotor spin-up evidence (:mod:`analysis.spinup_family`).
+"""Figures of the one-rotor spin-up evidence (:mod:`analysis.spinup_evidence`).
 
 The steady-spin family against duty, the basins of the constant-duty spins and the reachable yaw rate
 from rest. Rates in rad/s (FRD body frame), rotor speed in rad/s, duty dimensionless, time in s.
@@ -87,7 +87,7 @@ def plot_basins(basins, duty_index: int = 0, r0: float = 0.0, ax=None):
 
     Parameters
     ----------
-    basins : analysis.spinup_family.SpinBasins
+    basins : analysis.spin_basins.SpinBasins
         Convergence over the grid of initial rates (rad/s) for each duty of the family.
     duty_index : int
         Which member (index into ``basins.duty``).
@@ -122,9 +122,9 @@ def plot_reachable(reach, basins=None, family=None, ax=None):
 
     Parameters
     ----------
-    reach : analysis.spinup_family.ReachableYaw
+    reach : analysis.spin_reach.ReachableYaw
         Beam-search result: time in s, most negative r in rad/s (any p, q and with bounded p, q).
-    basins : analysis.spinup_family.SpinBasins, optional
+    basins : analysis.spin_basins.SpinBasins, optional
         Dashed: the largest ``r0`` (rad/s) from which each basin is entered with ``p0 = q0 = 0`` (the
         basin needs small p, q there, which the unbounded curve does not have).
     family : analysis.spinup_family.SpinFamily, optional

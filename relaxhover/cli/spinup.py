@@ -1,6 +1,6 @@
 """``relaxhover spinup-evidence``: the one-rotor steady-spin family, its basins and the yaw rate reachable from rest.
 
-Thin layer over :func:`analysis.spinup_family.evidence_section`. Writes, into ``--out``: ``spin_family.npz``,
+Thin layer over :func:`analysis.spinup_evidence.evidence_section`. Writes, into ``--out``: ``spin_family.npz``,
 ``spin_basins.npz``, ``reachable_yaw.npz`` (each with its ``.meta.json``), three PNGs, ``summary.md`` and
 ``summary.json``. Everything is computed in a temporary folder next to ``--out`` and moved in at the end,
 so a failed run leaves no partial output.
@@ -64,7 +64,7 @@ def _check_out(out: Path) -> None:
 
 def run(args) -> int:
     """Run ``relaxhover spinup-evidence`` with the parsed ``args``; return the exit code."""
-    from analysis.spinup_family import evidence_section
+    from analysis.spinup_evidence import evidence_section
 
     from ..io import atomic_write_text, to_jsonable
     from ..vehicle import load_vehicle
