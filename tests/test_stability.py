@@ -6,7 +6,9 @@ import math
 import numpy as np
 import pytest
 
-from analysis.stability import ClosedLoopModel, FloquetResult, analyse
+from analysis.closed_loop_model import ClosedLoopModel
+from analysis.floquet import FloquetResult
+from analysis.stability import analyse
 from relaxhover.cli import main
 from relaxhover.control import ControllerParams
 

@@ -1,4 +1,7 @@
-"""Figures of the Floquet stability analysis (:mod:`analysis.stability`): multipliers and sweeps."""
+"""Figures of the Floquet stability analysis: multipliers and sweeps.
+
+Multipliers of :func:`analysis.floquet.floquet`, sweeps of :func:`analysis.stability.sweep`.
+"""
 
 from __future__ import annotations
 
@@ -12,7 +15,7 @@ def plot_multipliers(res, ax=None):
 
     Parameters
     ----------
-    res : analysis.stability.FloquetResult
+    res : analysis.floquet.FloquetResult
         The analysis: ``multipliers`` and the ``neutral`` ones of the symmetries (dimensionless, per
         revolution of the spin), spectral radius, failed motors, gyro sign.
     ax : matplotlib.axes.Axes, optional

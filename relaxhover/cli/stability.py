@@ -96,8 +96,9 @@ def run(args) -> int:
 
     from matplotlib.figure import Figure
 
+    from analysis.closed_loop_model import GAMMA_DEFAULT
     from analysis.plots import plot_multipliers, plot_sweep
-    from analysis.stability import GAMMA_DEFAULT, analyse, apply_parameter, sweep
+    from analysis.stability import analyse, apply_parameter, sweep
 
     from ..plotting import save_png
 
