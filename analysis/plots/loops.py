@@ -1,4 +1,6 @@
-"""Figures of the discrete inner loops (:mod:`analysis.loops`): Bode plot, command step, margin sweeps.
+"""Figures of the discrete inner loops: Bode plot, command step, margin sweeps.
+
+The loop models of :mod:`analysis.loop_model`, the metrics of :mod:`analysis.loops`.
 
 Frequencies in rad/s, time in s, gain in dB, phase in deg.
 """
@@ -10,7 +12,8 @@ import math
 import control
 import numpy as np
 
-from ..loops import closed_loop, frequency_response, loop_transfer, step_output
+from ..loop_model import closed_loop, loop_transfer, step_output
+from ..loops import frequency_response
 
 __all__ = ["plot_bode", "plot_step", "plot_margin_sweep"]
 
@@ -20,7 +23,7 @@ def plot_bode(cfg, gains=None, ax=None):
 
     Parameters
     ----------
-    cfg : analysis.loops.LoopConfig
+    cfg : analysis.loop_model.LoopConfig
         The loop (channel, sample time ``ts`` in s).
     gains : array_like of 3, optional
         Feedback gains; default those of ``cfg``.
@@ -56,7 +59,7 @@ def plot_step(cfg, gains=None, ax=None, t_final: float = 1.0):
 
     Parameters
     ----------
-    cfg : analysis.loops.LoopConfig
+    cfg : analysis.loop_model.LoopConfig
         The loop (channel, sample time ``ts`` in s).
     gains : array_like of 3, optional
         Feedback gains; default those of ``cfg``.

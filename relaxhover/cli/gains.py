@@ -120,7 +120,8 @@ def _plots(folder, res, vehicle):
     import numpy as np
     from matplotlib.figure import Figure
 
-    from analysis.loops import LoopConfig, margins_vs_lag, margins_vs_sensor_filter
+    from analysis.loop_model import LoopConfig
+    from analysis.loops import margins_vs_lag, margins_vs_sensor_filter
     from analysis.plots import plot_bode, plot_margin_sweep, plot_step
 
     from ..plotting import save_png
