@@ -134,3 +134,12 @@ def test_bad_input():
         rate_subsystem("minnie", (2, 3), "physical")
     with pytest.raises(InputError):
         rate_subsystem("minnie", (2, 3, 5), "physical")
+
+
+def test_hold_step_is_the_rk4_step(sub):
+    x, u = np.array([1.0, -2.0, -10.0, 500.0]), 0.3
+    # ceil(hold / dt) steps of hold / n; an integer ratio does not add a step (exact: the same expression)
+    for hold, dt, n in ((0.1, 0.025, 4), (0.1, 0.03, 4), (0.04, 0.05, 1)):
+        a = np.asarray(sub.hold_step(hold, dt)(x, u), float)
+        b = np.asarray(sub.step(hold, n)(x, u), float)
+        assert_allclose(a, b, rtol=0, atol=0)
