@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from relaxhover.errors import SolverError
 
-__all__ = ["OcpSolverError"]
+__all__ = ["NoGuessError", "OcpSolverError"]
 
 
 class OcpSolverError(SolverError):
@@ -37,3 +37,13 @@ class OcpSolverError(SolverError):
         self.result = result
         self.last = last
         self.stages = list(stages)
+
+
+class NoGuessError(OcpSolverError):
+    """A start whose first guess was rejected before any NLP solve.
+
+    Raised when the guess cannot lead to the relaxed hover: the LQR rollout does not end in it, or no
+    searched spin-up profile reaches its rates. The ``auto`` rule of :mod:`ocp.strategies` uses the
+    difference: a start that fails this way says something about the initial state, one that fails in
+    IPOPT only about the guess.
+    """

@@ -38,7 +38,7 @@ import numpy as np
 
 from relaxhover.errors import SolverError
 
-from .errors import OcpSolverError
+from .errors import NoGuessError, OcpSolverError
 from .nlp import OcpNlp
 from .pulse import PulseCandidate
 from .transcription import NlpSolution
@@ -377,7 +377,7 @@ def solve_lqr(nlp: OcpNlp, ipopt=None, progress=None, penalty=10.0, controller=N
         + (f" (loss {info['max_altitude_loss']:.3f} m)" if info["reached"] else ""),
     )
     if not info["reached"]:
-        raise OcpSolverError("lqr strategy: the LQR rollout does not end in the relaxed hover")
+        raise NoGuessError("lqr strategy: the LQR rollout does not end in the relaxed hover")
     s, stages = _soft_then_hard(
         nlp, gx, gu, (penalty,), (1000,), name="lqr", label="[lqr]", ipopt=ipopt, progress=progress
     )

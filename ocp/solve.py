@@ -21,7 +21,7 @@ import numpy as np
 
 from relaxhover.errors import InputError, SolverError
 
-from .errors import OcpSolverError
+from .errors import NoGuessError, OcpSolverError
 from .initialization import refine
 from .nlp import OcpNlp
 from .problem import TripleFailureProblem, make_problem
@@ -106,6 +106,20 @@ def _plan_starts(pb: TripleFailureProblem, strategy: str, starts: int, spinning:
     return _Plan(order, min(int(starts), len(order)), n_pulse, replace_failed, stored_fallback)
 
 
+def _aligned_with_stored(pb: TripleFailureProblem, build) -> TripleFailureProblem:
+    """Return ``pb`` on the coarsest grid of at least its intervals whose nodes include the stored optimum's.
+
+    A stored optimum is bang-bang in places: regridded onto nodes that do not include its own, its switches
+    fall inside intervals and IPOPT has to move them (hundreds of iterations, and another local optimum);
+    on ``k`` times its intervals every switch stays a node and the hard stage starts next to a solution.
+    """
+    from .store import find_guess
+
+    n_stored = len(find_guess(pb)[0]) - 1
+    n = int(np.ceil(pb.intervals / n_stored)) * n_stored
+    return pb if n == pb.intervals else build(pb.substeps, n)
+
+
 # ------------------------------------------------------------------ 3. running them
 @dataclass
 class _Run:
@@ -162,7 +176,13 @@ def _run_starts(nlp: OcpNlp, plan: _Plan, pulse: PulseSearch, progress, timer: _
             runs.append(_Run(strat, None, stages, time.perf_counter() - t1, error=str(exc), last=last))
             if progress is not None:
                 progress(f"start {i + 1} ({strat}) failed: {exc}")
-            if plan.replace_failed and n_run < len(plan.order):
+            if plan.replace_failed and strat == "lqr" and isinstance(exc, NoGuessError):
+                # auto, spinning x0 the LQR does not recover from: the spin-up search decides (AUTO_RULE); the
+                # continuations from the relaxed hover do not reach such a state (docs/ocp.md)
+                plan.order = plan.order[: i + 1] + ["pulse"] + [s for s in plan.order[i + 1 :] if s != "pulse"]
+                plan.replace_failed = False
+                n_run = max(n_run, i + 2)
+            elif plan.replace_failed and n_run < len(plan.order):
                 n_run += 1  # auto, spinning x0: the next fallback takes the failed start's place
             elif i == 0 and plan.stored_fallback and n_run == 1 and len(plan.order) > 1:
                 n_run = 2  # auto: a stored guess that does not converge here falls back to the from-scratch strategy
@@ -427,6 +447,8 @@ def solve_triple_failure(
 
     pb, spinning = _build_problem(cfg, substeps, build)
     plan = _plan_starts(pb, strategy, starts, spinning)
+    if plan.order[0] == "stored" and intervals is None:
+        pb = _aligned_with_stored(pb, build)
     pulse = PulseSearch(pb, plan.n_pulse, progress)
     # only pulse starts: search first, so that nothing found costs no NLP build (a compile)
     if all(s == "pulse" for s in plan.order[: int(starts)]) and not pulse.candidates():

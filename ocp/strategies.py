@@ -7,12 +7,14 @@ not converge. :data:`STRATEGIES` lists them (the CLI's ``--strategy`` choices an
 it); ``auto`` is not a strategy but the rule :data:`AUTO_RULE` that picks and orders them:
 
 1. ``stored`` if a stored optimum of the same problem exists (:mod:`ocp.store`);
-2. a spinning initial state (``|Omega_0| >= SPIN_FRACTION |Omega_eq|``): ``lqr`` (the closed-loop rollout
-   of the relaxed-hover LQR, if it ends in the relaxed hover), then :data:`FALLBACKS_SPINNING` in that
-   order, a failed start replaced by the next one. (An open-loop rollout under a constant duty from a
-   spinning state can end in the fast flat tumble of the one-rotor dynamics, hundreds of rad/s, where the
-   grid has two intervals per revolution and IPOPT stalls; ``state`` never leaves the rates the grid
-   resolves.)
+2. a spinning initial state (``|Omega_0| >= SPIN_FRACTION |Omega_eq|``): ``lqr``, the closed-loop rollout
+   of the relaxed-hover LQR. If it ends in the relaxed hover and a stage fails in IPOPT, the next of
+   :data:`FALLBACKS_SPINNING` takes its place (``state`` never leaves the rates the grid resolves; an
+   open-loop rollout under a constant duty from a spinning state can end in the fast flat tumble of the
+   one-rotor dynamics, hundreds of rad/s, where the grid has two intervals per revolution and IPOPT
+   stalls). If the rollout does not end in the relaxed hover, ``pulse`` decides: a searched spin-up profile
+   from that state, or "none found" (:data:`NO_START_SPINNING`) when no profile reaches the relaxed-hover
+   rates. (From such slow spins the continuations from the relaxed hover stall; docs/ocp.md.)
 3. otherwise (from rest): ``pulse``, then :data:`FALLBACKS_REST` (used by ``--starts K``).
 """
 
@@ -25,7 +27,7 @@ import numpy as np
 
 from relaxhover.errors import SolverError
 
-from .errors import OcpSolverError
+from .errors import NoGuessError, OcpSolverError
 from .initialization import continue_state, refine, solve_direct, solve_lqr, solve_pulse
 from .nlp import OcpNlp
 from .problem import TripleFailureProblem
@@ -39,6 +41,8 @@ __all__ = [
     "FALLBACKS_SPINNING",
     "NO_PULSE_MSG",
     "NO_PULSE_PHYSICAL",
+    "NO_START_SPINNING",
+    "NO_START_SPINNING_PHYSICAL",
     "PULSE_SAMPLES",
     "PULSE_SEED",
     "PULSE_TRIES",
@@ -62,12 +66,25 @@ NO_PULSE_PHYSICAL = (
     "; every spin-up from rest must cross the rotor resonance, where no path into the basin of the "
     "relaxed-hover spin is known (relaxhover spinup-evidence, docs/ocp-from-hover.md)"
 )
+#: The reason when, from a spinning state, neither the LQR rollout nor a spin-up profile reaches the relaxed hover.
+NO_START_SPINNING = (
+    "none found: neither the relaxed-hover LQR nor any of {n} spin-up duty profiles from this state reaches "
+    "the relaxed hover"
+)
+#: Appended to :data:`NO_START_SPINNING` for the physical gyro sign (the evidence, docs/ocp.md).
+NO_START_SPINNING_PHYSICAL = (
+    "; the spin left once the failed rotor has stopped is below the rotor resonance, where, as from rest, no path "
+    "into the basin of the relaxed-hover spin is known (docs/ocp.md)"
+)
 #: An initial state spins if ``|Omega_0| >= SPIN_FRACTION * |Omega_eq|`` (the relaxed hover's spin rate).
 SPIN_FRACTION = 0.2
 
 
 def no_pulse_message(problem: TripleFailureProblem) -> str:
     """Return the one-line reason why no pulse start exists for ``problem`` (with the physics for the physical sign)."""
+    if is_spinning(problem):
+        msg = NO_START_SPINNING.format(n=PULSE_SAMPLES)
+        return msg + (NO_START_SPINNING_PHYSICAL if problem.plant.gyro_sign == "physical" else "")
     msg = NO_PULSE_MSG.format(n=PULSE_SAMPLES)
     return msg + (NO_PULSE_PHYSICAL if problem.plant.gyro_sign == "physical" else "")
 
@@ -158,8 +175,10 @@ def _start_stored(nlp: OcpNlp, ctx: StartContext):
     if g is None:
         raise OcpSolverError("no stored guess for this problem")
     stages: list = []
-    same_grid = len(g[0]) == nlp.N + 1 and np.allclose(g[0], nlp.t)
-    sol = refine(nlp, g[0], g[1], g[2], progress=ctx.progress, stages=stages, soft_first=None if same_grid else 100.0)
+    n_old = len(g[0]) - 1
+    k = nlp.N // n_old if nlp.N % n_old == 0 else 0
+    aligned = k > 0 and np.allclose(nlp.t[::k], g[0])  # the stored nodes are nodes of this grid
+    sol = refine(nlp, g[0], g[1], g[2], progress=ctx.progress, stages=stages, soft_first=None if aligned else 100.0)
     stages[-1].found_by = g[3].get("found_by")
     if not sol.success:
         raise OcpSolverError(
@@ -185,7 +204,7 @@ def _start_pulse(nlp: OcpNlp, ctx: StartContext):
     search = ctx.pulse if ctx.pulse is not None else PulseSearch(nlp.problem, progress=ctx.progress)
     cands = search.for_start(ctx.pulse_index)
     if not cands:
-        raise OcpSolverError(no_pulse_message(nlp.problem))
+        raise NoGuessError(no_pulse_message(nlp.problem))
     errors, stages, last = [], [], None
     for k, cand in enumerate(cands):
         try:
@@ -209,7 +228,8 @@ STRATEGIES: dict[str, Strategy] = {
     for s in (
         Strategy(
             "stored",
-            "warm start from a stored optimum of the same problem (ocp/data; soft then hard stage if its grid differs)",
+            "warm start from a stored optimum of the same problem (ocp/data), on a grid that contains its nodes "
+            "(soft then hard stage if --intervals gives another grid)",
             _start_stored,
         ),
         Strategy(
@@ -234,7 +254,10 @@ STRATEGIES: dict[str, Strategy] = {
 }
 #: Name of the rule that picks the strategies (:data:`AUTO_RULE`).
 AUTO = "auto"
-AUTO_RULE = "stored, else lqr then state (spinning x0), else pulse"
+AUTO_RULE = (
+    "stored, else lqr (spinning x0; then state, direct, pulse; pulse alone if the LQR rollout misses the "
+    "relaxed hover), else pulse"
+)
 #: ``auto`` from a spinning state: after ``lqr``, these in order (a failed start is replaced by the next).
 FALLBACKS_SPINNING = ("state", "direct", "pulse")
 #: ``auto`` from rest: after ``pulse``, these in order (further starts of ``--starts K``).
