@@ -1,6 +1,6 @@
 """Figures of the comparison report: spin rate over damping, the delay sweep, optimal against passive.
 
-Inputs are the report's ``summary.json`` content (:func:`analysis.report.compute_summary`) and its result
+Inputs are the report's ``summary.json`` content (:func:`analysis.report_summary.compute_summary`) and its result
 files. Units: s, m, rad/s, N m s/rad.
 """
 
