@@ -343,12 +343,12 @@ def test_optimum_not_worse_than_passive_controller_after_delayed_third_failure()
 
 # ------------------------------------------------------------------------------ from hover (simultaneous)
 @pytest.mark.slow
-def test_simultaneous_triple_failure_from_hover_paper_sign(tmp_path):
-    """Motors 2, 3, 4 fail in hover (paper gyro sign, Gamma = 0.0019): the benchmark converges, validates
-    (16x finer RK4 re-simulation within 3 cm + 2 % and RESIM_FACTOR x the terminal tolerances) and loses a
-    few metres. The solve starts from the bundled warm start (found by the pulse strategy, recorded), so
-    this checks that the stored optimum is still a converged optimum of today's model; the pulse strategy
-    from scratch (~4 min) is exercised by benchmarks/bench_ocp.py --hover and tests/test_pulse.py."""
+def test_stored_from_hover_optimum_reconverges_paper_sign(tmp_path):
+    """Motors 2, 3, 4 fail in hover (paper gyro sign, Gamma = 0.0019): the bundled optimum (found from scratch
+    by the pulse strategy, recorded) is still a converged optimum of today's model on its own grid: the hard
+    stage re-converges from it, validates (16x finer RK4 re-simulation within 3 cm + 2 % and RESIM_FACTOR x
+    the terminal tolerances) and loses a few metres. This is not a from-scratch solve; that one is
+    ``test_from_hover_paper_sign_from_scratch`` below."""
     from ocp import solve_triple_failure
 
     res = solve_triple_failure("minnie", gyro_sign="paper", damping=0.0019, quick=True, time_budget=300)
@@ -442,6 +442,9 @@ def test_lqr_rollout_is_dynamically_consistent_and_reaches_the_relaxed_hover():
 # docs/ocp.md lists the results
 SPINNING = [("physical", "delay", 2.0), ("paper", "delay", 0.5)]
 SPINNING += [("physical", "double", 0.0019), ("paper", "double", 1e-3)]
+# the slow physical-sign spins (third failure 0.5 s and 1 s after the double failure, the (2, 4) relaxed hover
+# at Gamma = 0.003): the LQR rollout misses the relaxed hover there and the pulse search decides in seconds
+SLOW_SPINS = [("physical", "delay", 0.5), ("physical", "delay", 1.0), ("physical", "double", 0.003)]
 
 
 def _spinning_x0(gyro, kind, value):
@@ -466,6 +469,43 @@ def test_spinning_state_converges_from_scratch_and_validates(gyro, kind, value):
     assert res.meta["success"] and res.meta["passed"]
     assert res.meta["initialization"]["strategy"] != "stored"
     assert 0.0 <= res.max_altitude_loss < 20.0
+
+
+@pytest.mark.parametrize("gyro,kind,value", SLOW_SPINS)
+def test_slow_spin_answers_quickly_and_honestly(gyro, kind, value):
+    """From a slow physical-sign spin the auto rule gives a validated optimum or one plain "none found" line.
+
+    It never asserts which (finding an optimum must not break the suite), only the rule: when the LQR
+    rollout misses the relaxed hover, the pulse search decides and no continuation from the relaxed hover
+    runs; a returned result passed the re-simulation check."""
+    from ocp import OcpSolverError, solve_triple_failure
+
+    damping, x0 = _spinning_x0(gyro, kind, value)
+    log = []
+    try:
+        res = solve_triple_failure("minnie", gyro_sign=gyro, damping=damping, x0=x0, quick=True, progress=log.append)
+    except OcpSolverError as exc:
+        msg = str(exc)
+        assert "\n" not in msg and msg.startswith("no start converged")
+        assert "none found" in msg or "did not converge" in msg
+    else:
+        assert res.meta["success"] and res.meta["passed"]
+    if any("[lqr] rollout does not reach" in m for m in log):
+        assert any(m.startswith("[pulse search]") for m in log)
+        assert not any(m.startswith("[state") or m.startswith("[direct") for m in log)
+
+
+@pytest.mark.slow
+def test_from_hover_paper_sign_from_scratch():
+    """The paper-sign benchmark from hover with no stored guess (``strategy="pulse"``, the quick grid): the
+    pulse search, the soft and hard stages converge to a validated optimum of a few metres."""
+    from ocp import solve_triple_failure
+
+    res = solve_triple_failure("minnie", gyro_sign="paper", damping=0.0019, quick=True, strategy="pulse")
+    m = res.meta
+    assert m["success"] and m["passed"]
+    assert m["initialization"]["strategy"] == "pulse" and m["rk4_substeps"] == 8
+    assert 1.0 < m["max_altitude_loss"] < 10.0
 
 
 @pytest.mark.slow
