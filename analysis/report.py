@@ -298,7 +298,7 @@ def _execute(plan: _Plan, cfg: ReportConfig, vehicle, cache_dir: Path, progress:
             running[fut] = t.name
         done, _ = executor.wait_first(list(running), timeout=POLL_S)
         if not done:
-            progress.status([_running_status(plan.tasks[n]) for n in running.values()])
+            progress.status(_running_status([plan.tasks[n] for n in running.values()]))
         for fut in done:
             t = plan.tasks[running.pop(fut)]
             try:
@@ -330,10 +330,15 @@ class _InProcess:
         self._pool.shutdown()
 
 
-def _running_status(task) -> str:
-    """Latest progress of a running task: its status file (OCP: stage, iteration, objective, infeasibility)."""
-    msg = read_status(status_file(task.path))
-    return msg if msg else task.name
+def _running_status(tasks) -> list:
+    """Return what the submitted tasks are doing, one entry per reporting task.
+
+    The latest line of each task that reports (OCP: stage, IPOPT iteration, objective, infeasibility; from
+    its status file), then how many others are queued or run silently.
+    """
+    parts = [msg for msg in (read_status(status_file(t.path)) for t in tasks) if msg]
+    others = len(tasks) - len(parts)
+    return parts + ([f"{others} other task(s) queued or running"] if others else [])
 
 
 def _timed_task(spec, vd, source, cache_dir):

@@ -156,7 +156,13 @@ def table_main(argv):
     ap.add_argument("--budget", type=float, default=900.0, help="wall-time safety net per solve, s")
     ap.add_argument("--jsonl", default=None, help="append rows to this file (and print the table of it)")
     ap.add_argument("--case", type=int, default=None, help=argparse.SUPPRESS)  # one case in this process
+    ap.add_argument("--markdown", default=None, metavar="ROWS.jsonl",
+                    help="print the docs/ocp.md table of earlier rows (no solve)")  # fmt: skip
     args = ap.parse_args(argv)
+    if args.markdown:
+        with open(args.markdown) as f:
+            print(markdown_table([json.loads(ln) for ln in f if ln.strip()]))
+        return
     cases = table_cases(tuple(args.signs.split(",")))
     if args.case is not None:
         row = run_case(cases[args.case], quick=not args.default, starts=args.starts, time_budget=args.budget)
@@ -189,6 +195,30 @@ def table_main(argv):
         "(wall and CPU time per solve include the initial state, the guess and the NLP build; timings "
         "depend on the machine load)"
     )
+
+
+def markdown_table(rows) -> str:
+    """The convergence table of docs/ocp.md from ``table`` rows (one line per state)."""
+    out = [
+        "| state (motor 3 fails) | gyro sign | abs(Omega_0) [rad/s] | converged | optimal loss [m] | wall [s] "
+        "| CPU [s] | iterations | starts agreeing | first guess (intervals) / reason |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        head = f"| {r['case']} | {r['gyro_sign']} | {r['spin0']:.1f} |"
+        times = f" {r['wall_s']:.0f} | {r['cpu_s']:.0f} |"
+        if r["converged"]:
+            ok = "yes, re-simulation passed" if r.get("passed") else "yes, re-simulation FAILED"
+            out.append(
+                f"{head} {ok} | {r['loss']:.3f} |{times} {r['iterations']} | "
+                f"{r['starts_agreeing']}/{r['starts_converged']} | {r['strategy']} ({r['intervals']}) |"
+            )
+        else:
+            reason = r["error"].replace("no start converged: ", "").replace("|", "/")
+            if "none found" in reason:  # the answer, without the physics sentence the docs give below the table
+                reason = reason[reason.index("none found") :].split(";")[0]
+            out.append(f"{head} no | - |{times} - | - | {reason} |")
+    return "\n".join(out)
 
 
 def main():

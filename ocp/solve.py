@@ -454,6 +454,8 @@ def solve_triple_failure(
     if all(s == "pulse" for s in plan.order[: int(starts)]) and not pulse.candidates():
         raise OcpSolverError(f"no start converged: {no_pulse_message(pb)}")
     t0 = time.perf_counter()
+    if progress is not None:
+        progress(f"[build] NLP on {pb.intervals} intervals{' (gcc compile on first use)' if jit else ''}")
     nlp = OcpNlp(pb, jit=jit)
     build_s = time.perf_counter() - t0
     nlp.tr.deadline = timer.deadline
