@@ -320,11 +320,13 @@ def continue_state(
     return sol, stages
 
 
-def _soft_then_hard(nlp: OcpNlp, gx, gu, penalties, max_iters, *, name, label, ipopt, progress):
+def _soft_then_hard(nlp: OcpNlp, gx, gu, penalties, max_iters, *, name, label, ipopt, progress, warm_hard=False):
     """Solve soft stages with terminal weights ``penalties``, then the hard problem.
 
     Each soft stage runs at most ``max_iters`` iterations; each stage after the first is warm-started from
-    the last. Raises :class:`~ocp.errors.OcpSolverError` (``last``, ``stages``) at the first failed stage.
+    the last. ``warm_hard``: the hard stage too, primal-dual (:data:`WARM`: the last soft stage's multipliers
+    and a small initial barrier), for a last soft stage that already meets the terminal conditions. Raises
+    :class:`~ocp.errors.OcpSolverError` (``last``, ``stages``) at the first failed stage.
     """
     stages: list = []
     lam = None
@@ -345,8 +347,8 @@ def _soft_then_hard(nlp: OcpNlp, gx, gu, penalties, max_iters, *, name, label, i
                 f"{name} strategy: soft stage (weight {pen:g}) did not converge ({s.status})", last=s, stages=stages
             )
         gx, gu, lam = s.x, s.u, (s.lam_g, s.lam_x)
-    opts = dict(FINAL_IPOPT, **(ipopt or {}))
-    s = nlp.solve(gx, gu, hard=True, ipopt=opts, progress=progress, label=label)
+    opts = dict(FINAL_IPOPT, **(WARM if warm_hard and lam is not None else {}), **(ipopt or {}))
+    s = nlp.solve(gx, gu, hard=True, ipopt=opts, progress=progress, label=label, lam=lam if warm_hard else None)
     _record(stages, name, 0.0, s, nlp, True)
     _log(progress, f"{label}: {s.status}, {s.iterations} it, {s.wall_s:.1f} s, loss {nlp.max_altitude_loss(s.x):.3f} m")
     if not s.success:
@@ -382,6 +384,43 @@ def solve_lqr(nlp: OcpNlp, ipopt=None, progress=None, penalty=10.0, controller=N
         nlp, gx, gu, (penalty,), (1000,), name="lqr", label="[lqr]", ipopt=ipopt, progress=progress
     )
     stages[0].rollout = info
+    return s, stages
+
+
+#: Soft-stage terminal weights of the beam strategy (each warm-started from the last; the last one meets the
+#: terminal conditions to ~1e-8 of their tolerances, so the hard stage is warm-started from it).
+BEAM_PENALTIES = (10.0, 100.0, 1000.0)
+
+
+def solve_beam(nlp: OcpNlp, ipopt=None, progress=None, controller=None):
+    """Solve the OCP from the beam-search guess of :mod:`ocp.beam` (held duties, then the LQR).
+
+    Raises :class:`~ocp.errors.NoGuessError` when no searched state is one the LQR recovers from; otherwise
+    soft stages with weights :data:`BEAM_PENALTIES` and the warm-started hard stage.
+    """
+    from .beam import beam_guess, beam_search
+    from .warmstart import lqr_controller
+
+    try:
+        ctrl = lqr_controller(nlp) if controller is None else controller
+    except SolverError as exc:
+        raise NoGuessError(f"beam strategy: {exc}") from None
+    cand = beam_search(nlp, ctrl, jit=nlp.tr.jit_info["jit"])
+    if cand is None:
+        raise NoGuessError(
+            "beam strategy: none of the held-duty sequences searched from this state reaches a state the "
+            "relaxed-hover LQR recovers from"
+        )
+    _log(
+        progress,
+        f"[beam] {cand.passed} of {cand.tested} searched states recovered by the LQR; guess: holds to "
+        f"t = {cand.k0 * nlp.problem.h:.2f} s, then the LQR (loss {cand.max_altitude_loss:.2f} m)",
+    )
+    gx, gu = beam_guess(nlp, cand, ctrl)
+    s, stages = _soft_then_hard(nlp, gx, gu, BEAM_PENALTIES, (1000,) * len(BEAM_PENALTIES), name="beam",
+                                label="[beam]", ipopt=ipopt, progress=progress, warm_hard=True)  # fmt: skip
+    stages[0].rollout = {"switch_time_s": cand.k0 * nlp.problem.h, "max_altitude_loss": cand.max_altitude_loss,
+                         "tested": cand.tested, "passed": cand.passed}  # fmt: skip
     return s, stages
 
 

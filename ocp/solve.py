@@ -77,8 +77,8 @@ class _Plan:
 
     ``order`` lists strategy names (``pulse`` repeated for ``n_pulse`` different profiles); the first
     ``n_run`` run. ``replace_failed``: auto from a spinning state, a failed start is replaced by the next
-    in ``order``; ``stored_fallback``: auto with a stored guess, a stored start that fails falls back to the
-    from-scratch strategy.
+    in ``order`` (up to index ``replace_limit``); ``stored_fallback``: auto with a stored guess, a stored
+    start that fails falls back to the from-scratch strategy.
     """
 
     order: list
@@ -86,6 +86,7 @@ class _Plan:
     n_pulse: int
     replace_failed: bool
     stored_fallback: bool
+    replace_limit: int = 1 << 30
 
 
 def _plan_starts(pb: TripleFailureProblem, strategy: str, starts: int, spinning: bool) -> _Plan:
@@ -177,12 +178,13 @@ def _run_starts(nlp: OcpNlp, plan: _Plan, pulse: PulseSearch, progress, timer: _
             if progress is not None:
                 progress(f"start {i + 1} ({strat}) failed: {exc}")
             if plan.replace_failed and strat == "lqr" and isinstance(exc, NoGuessError):
-                # auto, spinning x0 the LQR does not recover from: the spin-up search decides (AUTO_RULE); the
+                # auto, spinning x0 the LQR does not recover from: the searches decide (AUTO_RULE); the
                 # continuations from the relaxed hover do not reach such a state (docs/ocp.md)
-                plan.order = plan.order[: i + 1] + ["pulse"] + [s for s in plan.order[i + 1 :] if s != "pulse"]
-                plan.replace_failed = False
+                searches = ["beam", "pulse"]
+                plan.order = plan.order[: i + 1] + searches + [s for s in plan.order[i + 1 :] if s not in searches]
+                plan.replace_limit = i + 1 + len(searches)
                 n_run = max(n_run, i + 2)
-            elif plan.replace_failed and n_run < len(plan.order):
+            elif plan.replace_failed and n_run < min(len(plan.order), plan.replace_limit):
                 n_run += 1  # auto, spinning x0: the next fallback takes the failed start's place
             elif i == 0 and plan.stored_fallback and n_run == 1 and len(plan.order) > 1:
                 n_run = 2  # auto: a stored guess that does not converge here falls back to the from-scratch strategy

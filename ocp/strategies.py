@@ -12,9 +12,10 @@ it); ``auto`` is not a strategy but the rule :data:`AUTO_RULE` that picks and or
    :data:`FALLBACKS_SPINNING` takes its place (``state`` never leaves the rates the grid resolves; an
    open-loop rollout under a constant duty from a spinning state can end in the fast flat tumble of the
    one-rotor dynamics, hundreds of rad/s, where the grid has two intervals per revolution and IPOPT
-   stalls). If the rollout does not end in the relaxed hover, ``pulse`` decides: a searched spin-up profile
-   from that state, or "none found" (:data:`NO_START_SPINNING`) when no profile reaches the relaxed-hover
-   rates. (From such slow spins the continuations from the relaxed hover stall; docs/ocp.md.)
+   stalls). If the rollout does not end in the relaxed hover, the searches decide: ``beam`` (held duties
+   with small roll and pitch rates until the LQR recovers), then ``pulse`` (a searched spin-up profile);
+   "none found" (:data:`NO_START_SPINNING`) when neither finds a guess. (From such slow spins the
+   continuations from the relaxed hover stall; docs/ocp.md.)
 3. otherwise (from rest): ``pulse``, then :data:`FALLBACKS_REST` (used by ``--starts K``).
 """
 
@@ -28,7 +29,7 @@ import numpy as np
 from relaxhover.errors import SolverError
 
 from .errors import NoGuessError, OcpSolverError
-from .initialization import continue_state, refine, solve_direct, solve_lqr, solve_pulse
+from .initialization import continue_state, refine, solve_beam, solve_direct, solve_lqr, solve_pulse
 from .nlp import OcpNlp
 from .problem import TripleFailureProblem
 from .pulse import PulseCandidate, pulse_candidates
@@ -68,13 +69,13 @@ NO_PULSE_PHYSICAL = (
 )
 #: The reason when, from a spinning state, neither the LQR rollout nor a spin-up profile reaches the relaxed hover.
 NO_START_SPINNING = (
-    "none found: neither the relaxed-hover LQR nor any of {n} spin-up duty profiles from this state reaches "
-    "the relaxed hover"
+    "none found: neither the relaxed-hover LQR, the beam search nor any of {n} spin-up duty profiles from this "
+    "state reaches the relaxed hover"
 )
 #: Appended to :data:`NO_START_SPINNING` for the physical gyro sign (the evidence, docs/ocp.md).
 NO_START_SPINNING_PHYSICAL = (
-    "; the spin left once the failed rotor has stopped is below the rotor resonance, where, as from rest, no path "
-    "into the basin of the relaxed-hover spin is known (docs/ocp.md)"
+    "; the spin left once the failed rotor has stopped is close to the rotor resonance, from where, as from rest, "
+    "no path into the basin of the relaxed-hover spin is known (docs/ocp.md)"
 )
 #: An initial state spins if ``|Omega_0| >= SPIN_FRACTION * |Omega_eq|`` (the relaxed hover's spin rate).
 SPIN_FRACTION = 0.2
@@ -191,6 +192,10 @@ def _start_lqr(nlp: OcpNlp, ctx: StartContext):
     return solve_lqr(nlp, progress=ctx.progress)
 
 
+def _start_beam(nlp: OcpNlp, ctx: StartContext):
+    return solve_beam(nlp, progress=ctx.progress)
+
+
 def _start_state(nlp: OcpNlp, ctx: StartContext):
     return continue_state(nlp, progress=ctx.progress)
 
@@ -239,6 +244,12 @@ STRATEGIES: dict[str, Strategy] = {
             _start_lqr,
         ),
         Strategy(
+            "beam",
+            "beam search of held duties with small roll/pitch rates until the relaxed-hover LQR recovers, then "
+            "the LQR; soft stages and a warm-started hard stage (rejected if no searched state is recovered)",
+            _start_beam,
+        ),
+        Strategy(
             "state",
             "continuation in the initial state from the relaxed hover (slower, every stage from a feasible neighbour)",
             _start_state,
@@ -255,11 +266,11 @@ STRATEGIES: dict[str, Strategy] = {
 #: Name of the rule that picks the strategies (:data:`AUTO_RULE`).
 AUTO = "auto"
 AUTO_RULE = (
-    "stored, else lqr (spinning x0; then state, direct, pulse; pulse alone if the LQR rollout misses the "
+    "stored, else lqr (spinning x0; then state, direct, pulse; beam then pulse if the LQR rollout misses the "
     "relaxed hover), else pulse"
 )
 #: ``auto`` from a spinning state: after ``lqr``, these in order (a failed start is replaced by the next).
-FALLBACKS_SPINNING = ("state", "direct", "pulse")
+FALLBACKS_SPINNING = ("state", "direct", "pulse", "beam")
 #: ``auto`` from rest: after ``pulse``, these in order (further starts of ``--starts K``).
 FALLBACKS_REST = ("lqr", "state", "direct")
 if not set(FALLBACKS_SPINNING + FALLBACKS_REST) <= set(STRATEGIES):  # pragma: no cover - a wiring error

@@ -443,8 +443,10 @@ def test_lqr_rollout_is_dynamically_consistent_and_reaches_the_relaxed_hover():
 SPINNING = [("physical", "delay", 2.0), ("paper", "delay", 0.5)]
 SPINNING += [("physical", "double", 0.0019), ("paper", "double", 1e-3)]
 # the slow physical-sign spins (third failure 0.5 s and 1 s after the double failure, the (2, 4) relaxed hover
-# at Gamma = 0.003): the LQR rollout misses the relaxed hover there and the pulse search decides in seconds
-SLOW_SPINS = [("physical", "delay", 0.5), ("physical", "delay", 1.0), ("physical", "double", 0.003)]
+# at Gamma = 0.003): the LQR rollout misses the relaxed hover there and the searches decide (beam, pulse);
+# from d = 1 s the beam guess converges (about 2 min on 2 cores: slow), from the others neither search finds one
+SLOW_SPINS = [("physical", "delay", 0.5), pytest.param("physical", "delay", 1.0, marks=pytest.mark.slow)]
+SLOW_SPINS += [("physical", "double", 0.003)]
 
 
 def _spinning_x0(gyro, kind, value):
@@ -476,8 +478,8 @@ def test_slow_spin_answers_quickly_and_honestly(gyro, kind, value):
     """From a slow physical-sign spin the auto rule gives a validated optimum or one plain "none found" line.
 
     It never asserts which (finding an optimum must not break the suite), only the rule: when the LQR
-    rollout misses the relaxed hover, the pulse search decides and no continuation from the relaxed hover
-    runs; a returned result passed the re-simulation check."""
+    rollout misses the relaxed hover, the beam and pulse searches decide and no continuation from the
+    relaxed hover runs; a returned result passed the re-simulation check."""
     from ocp import OcpSolverError, solve_triple_failure
 
     damping, x0 = _spinning_x0(gyro, kind, value)
@@ -491,7 +493,7 @@ def test_slow_spin_answers_quickly_and_honestly(gyro, kind, value):
     else:
         assert res.meta["success"] and res.meta["passed"]
     if any("[lqr] rollout does not reach" in m for m in log):
-        assert any(m.startswith("[pulse search]") for m in log)
+        assert any(m.startswith("[beam]") or "beam strategy" in m for m in log)
         assert not any(m.startswith("[state") or m.startswith("[direct") for m in log)
 
 
