@@ -145,7 +145,7 @@ def test_cli_offers_exactly_the_registered_strategies(capsys):
     """--strategy choices and help come from the registry; a removed name is a usage error (exit 2)."""
     from ocp.strategies import AUTO, FALLBACKS_REST, FALLBACKS_SPINNING, STRATEGIES
 
-    assert set(STRATEGIES) == {"stored", "lqr", "state", "direct", "pulse"}
+    assert set(STRATEGIES) == {"stored", "lqr", "beam", "state", "direct", "pulse"}
     assert set(FALLBACKS_SPINNING) | set(FALLBACKS_REST) <= set(STRATEGIES)
     for name, s in STRATEGIES.items():
         assert s.name == name and s.description and callable(s.start)
