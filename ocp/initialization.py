@@ -387,9 +387,10 @@ def solve_lqr(nlp: OcpNlp, ipopt=None, progress=None, penalty=10.0, controller=N
     return s, stages
 
 
-#: Soft-stage terminal weights of the beam strategy (each warm-started from the last; the last one meets the
-#: terminal conditions to ~1e-8 of their tolerances, so the hard stage is warm-started from it).
-BEAM_PENALTIES = (10.0, 100.0, 1000.0)
+#: Soft-stage terminal weights of the beam strategy (each warm-started from the last); the hard stage is
+#: warm-started primal-dual from the last one (cold, it drifts away from a point that already meets the
+#: terminal conditions and runs into its iteration cap; docs/ocp.md).
+BEAM_PENALTIES = (10.0, 100.0)
 
 
 def solve_beam(nlp: OcpNlp, ipopt=None, progress=None, controller=None):

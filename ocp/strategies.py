@@ -74,8 +74,8 @@ NO_START_SPINNING = (
 )
 #: Appended to :data:`NO_START_SPINNING` for the physical gyro sign (the evidence, docs/ocp.md).
 NO_START_SPINNING_PHYSICAL = (
-    "; the spin left once the failed rotor has stopped is close to the rotor resonance, from where, as from rest, "
-    "no path into the basin of the relaxed-hover spin is known (docs/ocp.md)"
+    "; once the failed rotor has stopped, the spin left is too slow: as from rest, no searched path from it "
+    "reaches the basin of the relaxed-hover spin without a tumble the LQR cannot recover from (docs/ocp.md)"
 )
 #: An initial state spins if ``|Omega_0| >= SPIN_FRACTION * |Omega_eq|`` (the relaxed hover's spin rate).
 SPIN_FRACTION = 0.2
