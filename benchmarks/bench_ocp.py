@@ -117,7 +117,7 @@ def run_case(case, quick=True, starts=1, time_budget=900.0):
                    start_errors=[s["error"] for s in m["initialization"]["starts"] if s["error"]],
                    intervals=m["intervals"])  # fmt: skip
     except ocp.OcpSolverError as exc:
-        row.update(converged=False, error=" ".join(str(exc).split())[:300])
+        row.update(converged=False, error=" ".join(str(exc).split())[:1000])
     row.update(wall_s=time.perf_counter() - t0, cpu_s=time.process_time() - c0)
     return row
 
