@@ -347,8 +347,10 @@ def test_stored_from_hover_optimum_reconverges_paper_sign(tmp_path):
     """Motors 2, 3, 4 fail in hover (paper gyro sign, Gamma = 0.0019): the bundled optimum (found from scratch
     by the pulse strategy, recorded) is still a converged optimum of today's model on its own grid: the hard
     stage re-converges from it, validates (16x finer RK4 re-simulation within 3 cm + 2 % and RESIM_FACTOR x
-    the terminal tolerances) and loses a few metres. This is not a from-scratch solve; that one is
-    ``test_from_hover_paper_sign_from_scratch`` below."""
+    the terminal tolerances) and loses a few metres. This is not a from-scratch solve: from scratch (the pulse
+    search, two soft stages and the hard stage; about 5 min on 2 cores, 3.94 m) is more than CI affords and
+    is run by ``python benchmarks/bench_ocp.py --hover --strategy pulse --only quick``; the pulse search
+    itself is tested in tests/test_pulse.py."""
     from ocp import solve_triple_failure
 
     res = solve_triple_failure("minnie", gyro_sign="paper", damping=0.0019, quick=True, time_budget=300)
@@ -495,19 +497,6 @@ def test_slow_spin_answers_quickly_and_honestly(gyro, kind, value):
     if any("[lqr] rollout does not reach" in m for m in log):
         assert any(m.startswith("[beam]") or "beam strategy" in m for m in log)
         assert not any(m.startswith("[state") or m.startswith("[direct") for m in log)
-
-
-@pytest.mark.slow
-def test_from_hover_paper_sign_from_scratch():
-    """The paper-sign benchmark from hover with no stored guess (``strategy="pulse"``, the quick grid): the
-    pulse search, the soft and hard stages converge to a validated optimum of a few metres."""
-    from ocp import solve_triple_failure
-
-    res = solve_triple_failure("minnie", gyro_sign="paper", damping=0.0019, quick=True, strategy="pulse")
-    m = res.meta
-    assert m["success"] and m["passed"]
-    assert m["initialization"]["strategy"] == "pulse" and m["rk4_substeps"] == 8
-    assert 1.0 < m["max_altitude_loss"] < 10.0
 
 
 @pytest.mark.slow
