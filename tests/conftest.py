@@ -30,3 +30,19 @@ def hexarotor():
         inertia=np.full(6, 2.6e-6),
     )
     return dataclasses.replace(minnie, name="hex", rotors=rot, mass=0.8)
+
+
+@pytest.fixture(scope="session")
+def fam():
+    """The one-rotor steady-spin family of minnie (failed 2, 3, 4; physical sign; Gamma = 1e-3)."""
+    from analysis.spinup_family import steady_spin_family
+
+    return steady_spin_family("minnie", (2, 3, 4), "physical", 1e-3)
+
+
+@pytest.fixture(scope="session")
+def sub():
+    """The rates subsystem of the same case (``analysis.spinup_family.rate_subsystem``)."""
+    from analysis.spinup_family import rate_subsystem
+
+    return rate_subsystem("minnie", (2, 3, 4), "physical", 1e-3)

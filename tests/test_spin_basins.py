@@ -6,17 +6,6 @@ from numpy.testing import assert_allclose
 from scipy.integrate import solve_ivp
 
 from analysis.spin_basins import SpinBasins, spin_basins
-from analysis.spinup_family import rate_subsystem, steady_spin_family
-
-
-@pytest.fixture(scope="module")
-def fam():
-    return steady_spin_family("minnie", (2, 3, 4), "physical", 1e-3)
-
-
-@pytest.fixture(scope="module")
-def sub():
-    return rate_subsystem("minnie", (2, 3, 4), "physical", 1e-3)
 
 
 def _f(sub, x, u):

@@ -1,17 +1,10 @@
 """Tests of analysis.spin_reach: the beam search for the yaw rate reachable from rest."""
 
 import numpy as np
-import pytest
 from numpy.testing import assert_allclose
 from scipy.integrate import solve_ivp
 
 from analysis.spin_reach import ReachableYaw, reachable_yaw
-from analysis.spinup_family import rate_subsystem
-
-
-@pytest.fixture(scope="module")
-def sub():
-    return rate_subsystem("minnie", (2, 3, 4), "physical", 1e-3)
 
 
 def _f(sub, x, u):

@@ -16,16 +16,6 @@ from relaxhover.errors import InputError
 from relaxhover.vehicle import load_vehicle
 
 
-@pytest.fixture(scope="module")
-def fam():
-    return steady_spin_family("minnie", (2, 3, 4), "physical", 1e-3)
-
-
-@pytest.fixture(scope="module")
-def sub():
-    return rate_subsystem("minnie", (2, 3, 4), "physical", 1e-3)
-
-
 def _f(sub, x, u):
     return np.asarray(sub.f(x, u), float).ravel()
 
