@@ -9,17 +9,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from relaxhover.plotting import axes_or_new
+
 from .result import OcpResult
 
 __all__ = ["plot_altitude", "plot_rates", "plot_rotor_speeds", "plot_duty", "plot_result", "save_result"]
-
-
-def _ax(ax):
-    if ax is None:
-        import matplotlib.pyplot as plt
-
-        _, ax = plt.subplots()
-    return ax
 
 
 def plot_altitude(res: OcpResult, ax=None):
@@ -37,7 +31,7 @@ def plot_altitude(res: OcpResult, ax=None):
     matplotlib.axes.Axes
         The axes: ``-(z - z0)`` in m (up positive) against time in s; dotted: the max altitude loss.
     """
-    ax = _ax(ax)
+    ax = axes_or_new(ax)
     iz = res.layout.position_ned.start + 2
     ax.plot(res.t, -(res.state[:, iz] - res.state[0, iz]), label="optimum")
     if res.resim_state is not None:
@@ -63,7 +57,7 @@ def plot_rates(res: OcpResult, ax=None):
     matplotlib.axes.Axes
         The axes (rates in rad/s against time in s).
     """
-    ax = _ax(ax)
+    ax = axes_or_new(ax)
     om = res.state[:, res.layout.omega_body]
     for i, n in enumerate("pqr"):
         ax.plot(res.t, om[:, i], label=n)
@@ -87,7 +81,7 @@ def plot_rotor_speeds(res: OcpResult, ax=None):
     matplotlib.axes.Axes
         The axes (rotor speed in rad/s against time in s).
     """
-    ax = _ax(ax)
+    ax = axes_or_new(ax)
     w = res.state[:, res.layout.rotor_speed]
     for i in range(w.shape[1]):
         ax.plot(res.t, w[:, i], label=f"motor {i + 1}")
@@ -111,7 +105,7 @@ def plot_duty(res: OcpResult, ax=None):
     matplotlib.axes.Axes
         The axes (dimensionless duty against time in s).
     """
-    ax = _ax(ax)
+    ax = axes_or_new(ax)
     failed = set(res.meta.get("failed", []))
     for i in range(res.duty.shape[1]):
         if i + 1 in failed:

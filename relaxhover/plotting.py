@@ -18,6 +18,7 @@ import numpy as np
 from .io import atomic_write_bytes
 
 __all__ = [
+    "axes_or_new",
     "plot_position",
     "plot_rates",
     "plot_motor_speeds",
@@ -31,11 +32,16 @@ __all__ = [
 ]
 
 
-def _ax(ax):
+def axes_or_new(ax=None, figsize=None):
+    """Return ``ax``, or the axes of a new pyplot figure of ``figsize`` (inches) when ``ax`` is None.
+
+    The one place where the plot functions of relaxhover, ocp and analysis create a figure for a caller that
+    passed no axes; writers of files draw on a ``matplotlib.figure.Figure`` of their own instead.
+    """
     if ax is None:
         import matplotlib.pyplot as plt
 
-        _, ax = plt.subplots()
+        _, ax = plt.subplots(figsize=figsize)
     return ax
 
 
@@ -128,7 +134,7 @@ def plot_position(result, ax=None):
     matplotlib.axes.Axes
         The axes (time in s, position in m).
     """
-    ax = _ax(ax)
+    ax = axes_or_new(ax)
     for i, name in enumerate(("x (North)", "y (East)", "z (Down)")):
         ax.plot(result.t, result.position_ned[:, i], label=name)
     ax.set_xlabel("t [s]")
@@ -152,7 +158,7 @@ def plot_rates(result, ax=None):
     matplotlib.axes.Axes
         The axes (time in s, rates in rad/s).
     """
-    ax = _ax(ax)
+    ax = axes_or_new(ax)
     for i, name in enumerate("pqr"):
         ax.plot(result.t, result.omega_body[:, i], label=name)
     ax.set_xlabel("t [s]")
@@ -176,7 +182,7 @@ def plot_motor_speeds(result, ax=None):
     matplotlib.axes.Axes
         The axes (time in s, rotor speed in rad/s).
     """
-    ax = _ax(ax)
+    ax = axes_or_new(ax)
     for i in range(result.motor_speed.shape[1]):
         ax.plot(result.t, result.motor_speed[:, i], label=f"motor {i + 1}")
     ax.set_xlabel("t [s]")
@@ -200,7 +206,7 @@ def plot_duty(result, ax=None):
     matplotlib.axes.Axes
         The axes (time in s, dimensionless duty).
     """
-    ax = _ax(ax)
+    ax = axes_or_new(ax)
     for i in range(result.duty_command.shape[1]):
         ax.plot(result.t, result.duty_command[:, i], label=f"u{i + 1}")
     ax.set_xlabel("t [s]")
@@ -225,7 +231,7 @@ def plot_ground_track(result, ax=None):
     matplotlib.axes.Axes
         The axes (East in m on x, North in m on y).
     """
-    ax = _ax(ax)
+    ax = axes_or_new(ax)
     ax.plot(result.position_ned[:, 1], result.position_ned[:, 0], label="measured")
     ax.plot(result.position_ned[0, 1], result.position_ned[0, 0], "ko", ms=4, label="start")
     ax.set_xlabel("East [m]")

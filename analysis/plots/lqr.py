@@ -7,15 +7,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from relaxhover.plotting import axes_or_new
+
 __all__ = ["plot_basin", "plot_delays"]
-
-
-def _ax(ax):
-    if ax is None:
-        import matplotlib.pyplot as plt
-
-        _, ax = plt.subplots(figsize=(6, 4))
-    return ax
 
 
 def plot_basin(result, ax=None):
@@ -34,7 +28,7 @@ def plot_basin(result, ax=None):
         Image over initial yaw rate r0 (x, rad/s) and roll rate p0 (y, rad/s); dashed: the relaxed
         hover's yaw rate.
     """
-    ax = _ax(ax)
+    ax = axes_or_new(ax, (6, 4))
     frac = np.mean(result.recovered, axis=2).T  # (np, nr)
     r, p = result.r0, result.p0
     dr = np.diff(r).min() if r.size > 1 else 1.0
@@ -75,7 +69,7 @@ def plot_delays(result, ax=None):
     matplotlib.axes.Axes
         Altitude loss in m (log, floored at 1 mm) against the delay in s.
     """
-    ax = _ax(ax)
+    ax = axes_or_new(ax, (6, 4))
     d = result.delays
     series = [("from the passive double-failure state", result.delay_altitude_loss, result.delay_recovered, "C0")]
     if result.scheduled_recovered.size:

@@ -10,18 +10,12 @@ import math
 
 import numpy as np
 
+from relaxhover.plotting import axes_or_new
+
 __all__ = ["GYRO_RANGE_RAD_S", "plot_gamma_sweep", "plot_delay_sweep", "plot_ocp_vs_passive"]
 
 #: The 2000 deg/s range of the vehicle's gyro, rad/s (drawn as a red line).
 GYRO_RANGE_RAD_S = math.radians(2000.0)
-
-
-def _ax(ax):
-    if ax is None:
-        import matplotlib.pyplot as plt
-
-        _, ax = plt.subplots(figsize=(7, 4))
-    return ax
 
 
 def plot_gamma_sweep(summary, ax=None):
@@ -43,7 +37,7 @@ def plot_gamma_sweep(summary, ax=None):
     """
     import matplotlib.ticker
 
-    ax = _ax(ax)
+    ax = axes_or_new(ax, (7, 4))
     styles = {"physical": "-", "paper": "--"}
     for g, sets in summary["gamma_sweep"].items():
         for label, d in sets.items():
@@ -83,7 +77,7 @@ def plot_delay_sweep(summary, ax=None):
     matplotlib.axes.Axes
         The axes: max altitude loss in m (symmetric log, linear below 0.1 m) against the delay in s.
     """
-    ax = _ax(ax)
+    ax = axes_or_new(ax, (7, 4))
     colors = {"physical": "C0", "paper": "C1"}
     for g, sw in summary["delay_sweep"].items():
         d = np.array(sw["delay"])

@@ -9,18 +9,11 @@ from __future__ import annotations
 import numpy as np
 
 from relaxhover.errors import InputError
+from relaxhover.plotting import axes_or_new
 
 __all__ = ["plot_family", "plot_basins", "plot_reachable"]
 
 _QUANTITY = {"p": (0, "p [rad/s]"), "q": (1, "q [rad/s]"), "r": (2, "r [rad/s]"), "w": (3, "rotor speed [rad/s]")}
-
-
-def _ax(ax, size=(6, 4)):
-    if ax is None:
-        import matplotlib.pyplot as plt
-
-        _, ax = plt.subplots(figsize=size)
-    return ax
 
 
 def plot_family(family, quantity: str = "r", ax=None):
@@ -47,7 +40,7 @@ def plot_family(family, quantity: str = "r", ax=None):
     InputError
         Unknown ``quantity``.
     """
-    ax = _ax(ax)
+    ax = axes_or_new(ax, (6, 4))
     if quantity == "max_real":
         y, label = family.eig.real.max(axis=1), "largest Re(eigenvalue) [1/s]"
         ax.axhline(0.0, color="k", lw=0.6)
@@ -102,7 +95,7 @@ def plot_basins(basins, duty_index: int = 0, r0: float = 0.0, ax=None):
         Image over q0 (x, rad/s) and p0 (y, rad/s), green where the spin converges; red star: the
         member's steady (q, p).
     """
-    ax = _ax(ax, (4, 4))
+    ax = axes_or_new(ax, (4, 4))
     i = int(np.argmin(np.abs(basins.r0 - r0)))
     c = basins.converged[duty_index, i].astype(float)
     dq = np.diff(basins.q0).mean() if basins.q0.size > 1 else 1.0
@@ -137,7 +130,7 @@ def plot_reachable(reach, basins=None, family=None, ax=None):
     matplotlib.axes.Axes
         The axes (r in rad/s against the time from rest in s).
     """
-    ax = _ax(ax)
+    ax = axes_or_new(ax, (6, 4))
     ax.plot(reach.t, reach.r_min, "C0-", label="any p, q")
     ax.plot(reach.t, reach.r_min_bounded, "C1-", label=f"|p|, |q| <= {reach.meta['pq_bound']:g} rad/s")
     if family is not None:
