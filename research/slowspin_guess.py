@@ -18,10 +18,16 @@ The guess, on the OCP's own grid and integrator (piecewise-constant duty, ``subs
 
 A batch of such schedules is rolled out in one mapped CasADi call; a schedule is accepted when the
 rollout is in the target regime over the last second (:meth:`LqrController.near_target`, the acceptance
-rule of ``ocp.warmstart``), and the accepted one with the least max altitude loss is the guess. The OCP
-is then solved from it with public APIs: one soft stage (terminal weight 10) and the hard stage
-(``OcpNlp.solve``), the fine re-simulation check (``ocp.validate.validate``) and, where it fails, the
-same validation-driven refinement as ``ocp.solve_triple_failure`` (``ocp.initialization.refine``).
+rule of ``ocp.warmstart``), and the accepted one with the least max altitude loss is the guess.
+
+Also here: :func:`pulse_lqr_search` (random pulses of up to ``t_max``, then the LQR), :func:`lqr_limit_scan` (the
+LQR with other ``ErrorLimits``) and :func:`beam_then_lqr` (a beam search over held duties, every kept state
+tested by the LQR; :func:`beam_guess` turns the best passing state into a first guess). The OCP is solved from
+a guess with public APIs (:func:`solve_from_guess`): soft stages with the given terminal weights (each warm from
+the last), the hard stage (optionally warm-started primal-dual), the fine re-simulation check
+(``ocp.validate.validate``) and, where it fails, the validation-driven refinement of
+``ocp.solve_triple_failure`` (``ocp.initialization.refine``). Findings: only the beam search found a
+recoverable state (from the delay 1 s state; solved with soft weights 10, 100, 1000 and a warm hard stage).
 
 Run from the repository root, e.g.
 ``python research/slowspin_guess.py --case "delay 0.5 s" --search-only`` or

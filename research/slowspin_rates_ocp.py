@@ -18,6 +18,10 @@ zero (below 0.1 rad/s) means the rates can be brought to the relaxed hover and t
 spin-up for the full OCP; a clearly positive minimum from every start is evidence (not proof) that no
 feasible point of the OCP exists on that horizon.
 
+Outcome: neither the least-squares form nor the continuation (``--continuation``) is reliable here: from the
+delay 1.5 s state, where the relaxed-hover LQR recovers, the least-squares starts end in flat-spin local minima
+(51-214 rad/s) and the continuation stalls at alpha = 0.125, so their failures are no evidence.
+
 Run from the repository root, e.g. ``python research/slowspin_rates_ocp.py --case "delay 0.5 s" --horizons 6,10``.
 """
 
