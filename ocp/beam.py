@@ -31,7 +31,7 @@ import numpy as np
 from relaxhover.jit import compile_function, rk4_interval
 
 from .nlp import OcpNlp
-from .warmstart import TAIL_S, closed_loop_rollout
+from .warmstart import closed_loop_rollout, closed_loop_step, tail_intervals
 
 __all__ = ["BEAM_DEFAULTS", "BeamCandidate", "beam_search", "beam_guess"]
 
@@ -80,10 +80,9 @@ def _hold_function(nlp: OcpNlp, hold_k: int) -> ca.Function:
 
 
 def _lqr_step(nlp: OcpNlp, controller) -> ca.Function:
-    pb = nlp.problem
-    x = ca.SX.sym("x", pb.plant.nx)
-    u = ca.fmin(controller.law_with_reference(x, x[pb.plant.layout.position_ned]), ca.DM(nlp.failed_duty_bound()[:, 0]))
-    return ca.Function("beam_lqr", [x], [rk4_interval(pb.plant.f, x, u, pb.h, pb.substeps)])
+    x = ca.SX.sym("x", nlp.problem.plant.nx)
+    step = closed_loop_step(nlp, controller.law_with_reference, current_position=True)
+    return ca.Function("beam_lqr", [x], [step(x, ca.DM.zeros(3))[0]])
 
 
 def beam_search(nlp: OcpNlp, controller, jit: bool = True, **settings) -> BeamCandidate | None:
@@ -116,7 +115,7 @@ def beam_search(nlp: OcpNlp, controller, jit: bool = True, **settings) -> BeamCa
     ip, iq, ir = lay.omega_body.start, lay.omega_body.start + 1, lay.omega_body.start + 2
     iz, iw = lay.position_ned.start + 2, lay.rotor_speed.start + pb.working[0]
     z0 = pb.x0[iz]
-    n_tail = max(1, int(np.ceil(TAIL_S / pb.h)))
+    n_tail = tail_intervals(pb)
     k_every = max(1, int(round(float(cfg["test_every"]) / (hold_k * pb.h))))
     xs, zmax, hist = pb.x0[:, None], np.zeros(1), np.zeros((0, 1))
     mapped: dict = {}

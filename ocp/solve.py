@@ -87,6 +87,7 @@ class _Plan:
     replace_failed: bool
     stored_fallback: bool
     replace_limit: int = 1 << 30
+    stored_intervals: int | None = None
 
 
 def _plan_starts(pb: TripleFailureProblem, strategy: str, starts: int, spinning: bool) -> _Plan:
@@ -94,7 +95,8 @@ def _plan_starts(pb: TripleFailureProblem, strategy: str, starts: int, spinning:
     from .store import find_guess
 
     scratch = "lqr" if spinning else "pulse"  # the from-scratch choice of auto (AUTO_RULE)
-    has_guess = find_guess(pb) is not None
+    guess = find_guess(pb)
+    has_guess = guess is not None
     stored_fallback = strategy == AUTO and has_guess
     replace_failed = strategy == AUTO and spinning
     if strategy == AUTO:
@@ -104,19 +106,19 @@ def _plan_starts(pb: TripleFailureProblem, strategy: str, starts: int, spinning:
     fallbacks = FALLBACKS_SPINNING if spinning else FALLBACKS_REST
     rest = ("stored", scratch) + tuple(s for s in fallbacks if s != scratch)
     order = [strategy] * n_pulse + [s for s in rest if s != strategy and (s != "stored" or has_guess)]
-    return _Plan(order, min(int(starts), len(order)), n_pulse, replace_failed, stored_fallback)
+    n_stored = len(guess[0]) - 1 if has_guess else None
+    return _Plan(order, min(int(starts), len(order)), n_pulse, replace_failed, stored_fallback,
+                 stored_intervals=n_stored)  # fmt: skip
 
 
-def _aligned_with_stored(pb: TripleFailureProblem, build) -> TripleFailureProblem:
+def _aligned_with_stored(pb: TripleFailureProblem, n_stored: int, build) -> TripleFailureProblem:
     """Return ``pb`` on the coarsest grid of at least its intervals whose nodes include the stored optimum's.
 
-    A stored optimum is bang-bang in places: regridded onto nodes that do not include its own, its switches
-    fall inside intervals and IPOPT has to move them (hundreds of iterations, and another local optimum);
-    on ``k`` times its intervals every switch stays a node and the hard stage starts next to a solution.
+    A stored optimum (``n_stored`` intervals) is bang-bang in places: regridded onto nodes that do not
+    include its own, its switches fall inside intervals and IPOPT has to move them (hundreds of iterations,
+    and another local optimum); on ``k`` times its intervals every switch stays a node and the hard stage
+    starts next to a solution.
     """
-    from .store import find_guess
-
-    n_stored = len(find_guess(pb)[0]) - 1
     n = int(np.ceil(pb.intervals / n_stored)) * n_stored
     return pb if n == pb.intervals else build(pb.substeps, n)
 
@@ -450,7 +452,7 @@ def solve_triple_failure(
     pb, spinning = _build_problem(cfg, substeps, build)
     plan = _plan_starts(pb, strategy, starts, spinning)
     if plan.order[0] == "stored" and intervals is None:
-        pb = _aligned_with_stored(pb, build)
+        pb = _aligned_with_stored(pb, plan.stored_intervals, build)
     pulse = PulseSearch(pb, plan.n_pulse, progress)
     # only pulse starts: search first, so that nothing found costs no NLP build (a compile)
     if all(s == "pulse" for s in plan.order[: int(starts)]) and not pulse.candidates():

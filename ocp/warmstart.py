@@ -25,7 +25,16 @@ from relaxhover.jit import rk4_interval
 
 from .nlp import OcpNlp
 
-__all__ = ["TAIL_S", "SWITCH_SPIN_FRACTION", "closed_loop_rollout", "lqr_controller", "lqr_guess", "pulse_then_lqr"]
+__all__ = [
+    "TAIL_S",
+    "SWITCH_SPIN_FRACTION",
+    "closed_loop_rollout",
+    "closed_loop_step",
+    "lqr_controller",
+    "lqr_guess",
+    "pulse_then_lqr",
+    "tail_intervals",
+]
 
 #: The rollout must stay in the target relaxed-hover regime over this final part of the horizon, s.
 TAIL_S = 1.0
@@ -42,6 +51,24 @@ def lqr_controller(nlp: OcpNlp):
         return LqrController(vehicle=pb.vehicle, failed=pb.failed, gyro_sign=pb.plant.gyro_sign)
     except InputError as exc:  # no controllable design for this failure set: not a guess, a fallback
         raise SolverError(f"lqr strategy: no LQR design ({exc})") from None
+
+
+def tail_intervals(problem) -> int:
+    """OCP intervals in the last :data:`TAIL_S` of the horizon (at least one), over which a rollout is judged."""
+    return max(1, int(np.ceil(TAIL_S / problem.h)))
+
+
+def closed_loop_step(nlp: OcpNlp, law: ca.Function, current_position: bool = False) -> ca.Function:
+    """One OCP interval of ``u = law(x, s)`` held: ``(x, s) -> (x_next, u)``, failed rotors exactly 0.
+
+    ``current_position``: the law's reference is the state's own NED position and ``s`` is ignored.
+    """
+    pb = nlp.problem
+    x = ca.SX.sym("x", pb.plant.nx)
+    s = ca.SX.sym("s", 3)
+    u = law(x, x[pb.plant.layout.position_ned] if current_position else s)
+    u = ca.fmin(u, ca.DM(nlp.failed_duty_bound()[:, 0]))
+    return ca.Function("lqr_rollout_step", [x, s], [rk4_interval(pb.plant.f, x, u, pb.h, pb.substeps), u])
 
 
 def closed_loop_rollout(nlp: OcpNlp, law: ca.Function, s_ref, x0=None):
@@ -62,13 +89,7 @@ def closed_loop_rollout(nlp: OcpNlp, law: ca.Function, s_ref, x0=None):
     """
     pb = nlp.problem
     x0 = pb.x0 if x0 is None else np.asarray(x0, float)
-    x = ca.SX.sym("x", pb.plant.nx)
-    s = ca.SX.sym("s", 3)
-    u = law(x, x[pb.plant.layout.position_ned] if s_ref is None else s)
-    ub = ca.DM(nlp.failed_duty_bound()[:, 0])  # failed rotors exactly 0
-    u = ca.fmin(u, ub)
-    xn = rk4_interval(pb.plant.f, x, u, pb.h, pb.substeps)
-    roll = ca.Function("lqr_rollout_step", [x, s], [xn, u]).mapaccum("lqr_rollout", pb.intervals)
+    roll = closed_loop_step(nlp, law, current_position=s_ref is None).mapaccum("lqr_rollout", pb.intervals)
     s_val = np.zeros(3) if s_ref is None else np.asarray(s_ref, float)
     xs, us = roll(x0, ca.repmat(ca.DM(s_val), 1, pb.intervals))
     return np.hstack([x0[:, None], np.array(xs)]), np.array(us)
@@ -88,7 +109,7 @@ def lqr_guess(nlp: OcpNlp, controller=None):
     pb = nlp.problem
     ctrl = lqr_controller(nlp) if controller is None else controller
     x, u = closed_loop_rollout(nlp, ctrl.law_with_reference, ctrl.initial_state(pb.x0))
-    n_tail = max(1, int(np.ceil(TAIL_S / pb.h)))
+    n_tail = tail_intervals(pb)
     ok = bool(np.all(np.isfinite(x)) and np.all(ctrl.near_target(x[:, -n_tail:].T)))
     r = pb.terminal_residual_np(x[:, -1]) if np.all(np.isfinite(x[:, -1])) else np.full(pb.n_terminal, np.inf)
     info = {"reached": ok, "max_altitude_loss": nlp.max_altitude_loss(x) if ok else None,
@@ -117,7 +138,7 @@ def pulse_then_lqr(nlp: OcpNlp, u_open, controller=None, max_switches: int = 24)
     ctrl = lqr_controller(nlp) if controller is None else controller
     x_ol = nlp.rollout(u_open)
     spin = np.linalg.norm(x_ol[pb.plant.layout.omega_body], axis=0)
-    n_tail = max(1, int(np.ceil(TAIL_S / pb.h)))
+    n_tail = tail_intervals(pb)
     cand = np.flatnonzero((spin[: pb.intervals - n_tail] >= SWITCH_SPIN_FRACTION * pb.equilibrium.spin_rate)
                           & np.all(np.isfinite(x_ol[:, : pb.intervals - n_tail]), axis=0))  # fmt: skip
     if cand.size > max_switches:
