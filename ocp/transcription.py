@@ -193,9 +193,9 @@ class Transcription:
         xs_last = w[N * nb : N * nb + nx]
         xs_next = ca.horzcat(xs[:, 1:], xs_last)
         hcol = ca.DM.ones(1, N) * self.h
-        # the NLP graph uses the (differentiable) SX interval map; IPOPT's derivative callbacks
-        # below use the compiled versions
-        g_dyn = ca.vec(self._fdyn_sx.map(N)(xs, us, hcol) - xs_next)
+        # the constraint values use the compiled interval map too: IPOPT's derivatives come from the
+        # jac_g / hess_lag callbacks below, so the NLP graph itself is never differentiated
+        g_dyn = ca.vec(self._fdyn.map(N)(xs, us, hcol) - xs_next)
 
         # ---- the rest (objective + other constraints) as one SX function of w
         ws = ca.SX.sym("w", self.nw)
@@ -218,11 +218,12 @@ class Transcription:
         self.ng = int(g.shape[0])
 
         # ---- Jacobian of g: block-diagonal interval Jacobians, -I for xs_{k+1}, rest Jacobian
-        _, jb = self._fjac.map(N)(xs, us, hcol)
+        xn, jb = self._fjac.map(N)(xs, us, hcol)
         jblocks = ca.diagcat(*ca.horzsplit(jb, nb))
         j_dyn = ca.horzcat(jblocks, ca.MX(nx * N, nx + self.n_extra)) + ca.DM(self._shift_pattern())
         jac = ca.vertcat(j_dyn, self._rest_jac(w, p))
-        jac_fun = ca.Function("jac_g", [w, p], [g, jac], ["x", "p"], ["g", "jac_g_x"])
+        g_jac = ca.vertcat(ca.vec(xn - xs_next), g_rest)  # the same values as g, from the Jacobian call
+        jac_fun = ca.Function("jac_g", [w, p], [g_jac, jac], ["x", "p"], ["g", "jac_g_x"])
 
         # ---- Hessian of the Lagrangian (upper triangle)
         lf = ca.MX.sym("lam_f")
@@ -287,7 +288,9 @@ class Transcription:
         if jit:
             out = []
             for fn in (fdyn, fjac, fhes):
-                cf, inf = compile_function(fn, cache_dir=cache_dir, flags=("-O1",))
+                # the defects' values use the compiled interval map inside the NLP graph, which CasADi
+                # differentiates once when it builds the solver: that one carries its Jacobian
+                cf, inf = compile_function(fn, cache_dir=cache_dir, flags=("-O1",), with_jacobian=fn is fdyn)
                 out.append(cf)
                 info["jit"] = bool(inf["jit"])
                 info["compile_s"] += inf["compile_s"]

@@ -120,11 +120,16 @@ def _cpu_id() -> str:
     return platform.machine() + platform.processor()
 
 
-def compile_function(fn: ca.Function, cache_dir=None, cc: str | None = None, flags=JIT_FLAGS):
+def compile_function(
+    fn: ca.Function, cache_dir=None, cc: str | None = None, flags=JIT_FLAGS, with_jacobian: bool = False
+):
     """Compile ``fn`` to C with gcc and load it as a CasADi external, cached by content hash.
 
     Returns ``(function, info)`` with ``info = {"jit": bool, "cached": bool, "compile_s": float, "path"}``.
     Without a compiler (or if compilation fails) warns and returns ``fn`` itself (VM fallback).
+
+    With ``with_jacobian`` the library also holds ``fn.jacobian()``, so that the external can be used in
+    an expression that CasADi differentiates (an external without derivatives cannot be).
     """
     cc = cc or os.environ.get("CC") or "gcc"
     exe = shutil.which(cc)
@@ -135,6 +140,8 @@ def compile_function(fn: ca.Function, cache_dir=None, cc: str | None = None, fla
     hasher = hashlib.sha256()
     hasher.update(fn.serialize().encode())
     hasher.update(f"{ca.__version__}|{exe}|{' '.join(flags)}|{_cpu_id()}|{_CODEGEN_TAG}".encode())
+    if with_jacobian:
+        hasher.update(b"|with-jacobian")
     key = hasher.hexdigest()[:20]
     cache = Path(cache_dir) if cache_dir is not None else default_cache_dir()
     name = f"{fn.name()}_{key}"
@@ -147,6 +154,8 @@ def compile_function(fn: ca.Function, cache_dir=None, cc: str | None = None, fla
             with tempfile.TemporaryDirectory(dir=cache) as tmp:
                 cg = ca.CodeGenerator(f"{name}.c", {"with_header": False})
                 cg.add(fn)
+                if with_jacobian:
+                    cg.add(fn.jacobian())
                 cg.generate(tmp + os.sep)
                 c_file = Path(tmp) / f"{name}.c"
                 c_file.write_text(branchless_select(c_file.read_text()))
