@@ -193,8 +193,7 @@ class Transcription:
         xs_last = w[N * nb : N * nb + nx]
         xs_next = ca.horzcat(xs[:, 1:], xs_last)
         hcol = ca.DM.ones(1, N) * self.h
-        # the constraint values use the compiled interval map too: IPOPT's derivatives come from the
-        # jac_g / hess_lag callbacks below, so the NLP graph itself is never differentiated
+        # the compiled interval map (IPOPT's derivatives come from the jac_g / hess_lag callbacks below)
         g_dyn = ca.vec(self._fdyn.map(N)(xs, us, hcol) - xs_next)
 
         # ---- the rest (objective + other constraints) as one SX function of w
@@ -218,12 +217,12 @@ class Transcription:
         self.ng = int(g.shape[0])
 
         # ---- Jacobian of g: block-diagonal interval Jacobians, -I for xs_{k+1}, rest Jacobian
-        xn, jb = self._fjac.map(N)(xs, us, hcol)
-        jblocks = ca.diagcat(*ca.horzsplit(jb, nb))
+        jx, ju, _ = self._fdyn.jacobian().map(N)(xs, us, hcol, ca.MX(nx, N))
+        jx, ju = ca.horzsplit(jx, nx), ca.horzsplit(ju, nu)
+        jblocks = ca.diagcat(*[ca.horzcat(jx[k], ju[k]) for k in range(N)])
         j_dyn = ca.horzcat(jblocks, ca.MX(nx * N, nx + self.n_extra)) + ca.DM(self._shift_pattern())
         jac = ca.vertcat(j_dyn, self._rest_jac(w, p))
-        g_jac = ca.vertcat(ca.vec(xn - xs_next), g_rest)  # the same values as g, from the Jacobian call
-        jac_fun = ca.Function("jac_g", [w, p], [g_jac, jac], ["x", "p"], ["g", "jac_g_x"])
+        jac_fun = ca.Function("jac_g", [w, p], [g, jac], ["x", "p"], ["g", "jac_g_x"])
 
         # ---- Hessian of the Lagrangian (upper triangle)
         lf = ca.MX.sym("lam_f")
@@ -255,6 +254,11 @@ class Transcription:
         return self._fdyn
 
     @property
+    def constraint_function(self) -> ca.Function:
+        """The constraint values as IPOPT's ``g`` callback evaluates them, ``g(w, p) -> [defects; rest]``."""
+        return ca.Function("g", [self._nlp["x"], self._nlp["p"]], [self._nlp["g"]])
+
+    @property
     def jac_g_function(self) -> ca.Function:
         """IPOPT's constraint Jacobian callback ``jac_g(x=w, p) -> (g, jac_g_x)`` (block-assembled, exact)."""
         return self._derivs["jac_g"]
@@ -278,25 +282,22 @@ class Transcription:
 
         xn = rk4_interval(xdot, xs * sc, u, h, self.M) / sc
         z = ca.vertcat(xs, u)
-        jac = ca.jacobian(xn, z)
         hes = ca.triu(ca.hessian(ca.dot(lam, xn), z)[0])
         fdyn = ca.Function("ocp_dyn", [xs, u, h], [xn])
-        fjac = ca.Function("ocp_jac", [xs, u, h], [xn, jac])
         fhes = ca.Function("ocp_hes", [xs, u, h, lam], [hes])
-        self._fdyn_sx = fdyn
         info = {"jit": False, "compile_s": 0.0, "cached": True}
         if jit:
             out = []
-            for fn in (fdyn, fjac, fhes):
-                # the defects' values use the compiled interval map inside the NLP graph, which CasADi
-                # differentiates once when it builds the solver: that one carries its Jacobian
+            for fn in (fdyn, fhes):
+                # the interval map is part of the NLP graph, which CasADi differentiates once when it builds
+                # the solver: its library also holds its Jacobian (the one the jac_g callback uses)
                 cf, inf = compile_function(fn, cache_dir=cache_dir, flags=("-O1",), with_jacobian=fn is fdyn)
                 out.append(cf)
                 info["jit"] = bool(inf["jit"])
                 info["compile_s"] += inf["compile_s"]
                 info["cached"] = info["cached"] and bool(inf["cached"])
-            fdyn, fjac, fhes = out
-        self._fdyn, self._fjac, self._fhes = fdyn, fjac, fhes
+            fdyn, fhes = out
+        self._fdyn, self._fhes = fdyn, fhes
         return info
 
     def _shift_pattern(self) -> ca.DM:

@@ -50,7 +50,10 @@ def test_double_integrator_min_effort_closed_form(T, N):
     np.testing.assert_allclose(sol.x[1], 6 / T**2 * (t - t**2 / T) * c, atol=1e-9)
 
 
-@pytest.mark.skipif(shutil.which("gcc") is None, reason="no C compiler: the jit path cannot be compared")
+_NEEDS_GCC = pytest.mark.skipif(shutil.which("gcc") is None, reason="no C compiler: the jit path cannot be compared")
+
+
+@_NEEDS_GCC
 def test_transcription_jit_matches_vm():
     """The gcc-compiled interval functions give the same optimum as the CasADi VM (round-off only)."""
     _, a = _double_integrator(1.5, 12, jit=False)
@@ -59,6 +62,53 @@ def test_transcription_jit_matches_vm():
     assert tr_jit.jit_info["jit"], tr_jit.jit_info
     assert a.success and b.success
     np.testing.assert_allclose(a.u, b.u, atol=1e-10)
+
+
+@pytest.mark.parametrize("jit", [False, pytest.param(True, marks=_NEEDS_GCC)])
+def test_assembled_derivatives_match_casadi_ad_of_the_expanded_nlp(jit):
+    """The block-assembled g, jac_g and Hessian of the Lagrangian equal CasADi's AD of the same NLP.
+
+    Oracle: the NLP written out as one SX expression (every RK4 sub-step inline) and differentiated by
+    CasADi as a whole. A nonlinear ODE with a cross term, a terminal constraint and random multipliers, so
+    that every block of both matrices is nonzero. Tolerance 1e-12 relative: the two differ by the order
+    of floating-point operations only.
+    """
+    from relaxhover.jit import rk4_interval
+
+    x = ca.SX.sym("x", 3)
+    u = ca.SX.sym("u", 2)
+    ode = ca.Function("nl", [x, u], [ca.vertcat(x[1] * x[2], ca.sin(x[0]) + u[0] * x[1], u[1] * x[0] ** 2)])
+    N, M, sc = 6, 2, np.array([2.0, 0.5, 3.0])
+
+    def cost(X, U, E, P, h):
+        return sum(h * ca.sumsqr(uk) for uk in U) + P[0] * ca.sumsqr(X[-1]) + E[0] ** 2
+
+    def cons(X, U, E, P, h):
+        return ca.vertcat(X[-1][0] * X[-1][1] - E[0])
+
+    tr = Transcription(ode, 1.2, N, M, sc, cost, cons, n_extra=1, n_params=1, jit=jit)
+    # oracle: the same NLP as one SX expression of w
+    w = ca.SX.sym("w", tr.nw)
+    nb = 5
+    X = [w[k * nb : k * nb + 3] * sc for k in range(N)] + [w[N * nb : N * nb + 3] * sc]
+    U = [w[k * nb + 3 : (k + 1) * nb] for k in range(N)]
+    E = w[N * nb + 3 :]
+    p = ca.SX.sym("p", 1)
+    defects = [rk4_interval(lambda a, b: ode(a, b), X[k], U[k], tr.h, M) / sc - X[k + 1] / sc for k in range(N)]
+    g = ca.vertcat(*defects, cons(X, U, E, p, tr.h))
+    f = cost(X, U, E, p, tr.h)
+    lf, lg = ca.SX.sym("lf"), ca.SX.sym("lg", g.shape[0])
+    ref = ca.Function("ref", [w, p, lf, lg], [g, ca.jacobian(g, w), ca.triu(ca.hessian(lf * f + ca.dot(lg, g), w)[0])])
+    rng = np.random.default_rng(3)
+    wv, pv, lgv = rng.normal(size=tr.nw), [0.7], rng.normal(size=g.shape[0])
+    g_ref, j_ref, h_ref = (np.array(ca.densify(v)) for v in ref(wv, pv, 1.3, lgv))
+    g_tr, j_tr = (np.array(ca.densify(v)) for v in tr.jac_g_function(wv, pv))
+    h_tr = np.array(ca.densify(tr.hess_lag_function(wv, pv, 1.3, lgv)))
+    for a, b in ((g_tr, g_ref), (j_tr, j_ref), (h_tr, h_ref)):
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12 * np.max(np.abs(b)))
+    # and the NLP's own constraint values (the solver's g) are the same
+    g_nlp = np.array(tr.constraint_function(wv, pv))
+    np.testing.assert_allclose(g_nlp, g_ref, rtol=1e-12, atol=1e-12 * np.max(np.abs(g_ref)))
 
 
 def test_pack_unpack_roundtrip():
