@@ -40,6 +40,7 @@ from relaxhover.errors import SolverError
 
 from .errors import NoGuessError, OcpSolverError
 from .nlp import OcpNlp
+from .problem import state_scale
 from .pulse import PulseCandidate
 from .transcription import NlpSolution
 
@@ -56,6 +57,7 @@ __all__ = [
     "solve_lqr",
     "solve_pair",
     "solve_pulse",
+    "subdivide",
     "slerp",
     "regrid",
     "refine",
@@ -481,13 +483,41 @@ def regrid(t_old, x_old, u_old, t_new):
     return x, u_old[:, idx]
 
 
+def subdivide(nlp_fine: OcpNlp, x_old, u_old):
+    """Guess on a grid of ``k`` times the intervals of a solution ``(x_old (nx, N+1), u_old (nu, N))``.
+
+    Each old interval is split into ``k`` with its control held, and its old start state is integrated
+    across them on the fine grid's own integrator, so that the guess has no shooting defect inside an old
+    interval and, at the old nodes, only the difference of the two integrators' steps. (A linear
+    interpolation of the states instead leaves a defect at every new node, and IPOPT spends hundreds of
+    iterations removing it.)
+    """
+    n_old = u_old.shape[1]
+    k = nlp_fine.N // n_old
+    if k * n_old != nlp_fine.N:
+        raise ValueError(f"{nlp_fine.N} intervals are not a multiple of {n_old}")
+    scale = state_scale(nlp_fine.nu)[:, None]
+    step = nlp_fine.tr.interval_function.map(n_old)
+    x = np.empty((nlp_fine.nx, nlp_fine.N + 1))
+    x[:, ::k] = x_old
+    for j in range(1, k):
+        x[:, j::k] = np.array(step(x[:, j - 1 : -1 : k] / scale, u_old, nlp_fine.tr.h)) * scale
+    return x, np.repeat(u_old, k, axis=1)
+
+
 def refine(nlp_fine: OcpNlp, t_old, x_old, u_old, ipopt=None, progress=None, stages=None, soft_first=None):
     """Solve the (final, hard) problem of ``nlp_fine`` from a solution on another grid.
 
-    ``soft_first`` (a terminal weight): first a soft stage from the regridded guess (which is not
-    dynamically consistent on the new grid), then the hard stage from its result.
+    On the same horizon with a multiple of the old intervals the guess is :func:`subdivide`'s, else
+    :func:`regrid`'s. ``soft_first`` (a terminal weight): first a soft stage from the guess, then the hard
+    stage from its result.
     """
-    gx, gu = regrid(t_old, x_old, u_old, nlp_fine.t)
+    n_old = np.shape(u_old)[1]
+    aligned = nlp_fine.N % n_old == 0 and np.isclose(t_old[-1], nlp_fine.t[-1]) and len(t_old) == n_old + 1
+    if aligned:
+        gx, gu = subdivide(nlp_fine, np.asarray(x_old, float), np.asarray(u_old, float))
+    else:
+        gx, gu = regrid(t_old, x_old, u_old, nlp_fine.t)
     if soft_first is not None:
         so = dict(STAGE_IPOPT, **(ipopt or {}))
         s = nlp_fine.solve(
