@@ -47,6 +47,8 @@ from .transcription import NlpSolution
 __all__ = [
     "CONTINUATION_MAX_ITER",
     "FINAL_IPOPT",
+    "LQR_FIRST_MAX_ITER",
+    "MONOTONE",
     "STAGE_IPOPT",
     "STATE_SCHEDULE",
     "Stage",
@@ -79,6 +81,14 @@ STAGE_IPOPT = {
     "acceptable_constr_viol_tol": 1e-7,
     "acceptable_iter": 5,
 }
+#: Soft-stage barrier of the LQR strategy's second attempt. From an LQR rollout that already holds the
+#: altitude (a zero-loss optimum) IPOPT's adaptive barrier can drop mu to ~1e-7 within a few iterations and
+#: then crawl at step sizes ~1e-2 to the cap, in the soft stage or in the hard stage after it; from the
+#: soft point of a monotone barrier started at 1e-3 both converge (docs/ocp.md).
+MONOTONE = {"mu_strategy": "monotone", "mu_init": 1e-3}
+#: Iteration caps (soft, hard) of the LQR strategy's first attempt (adaptive barrier); a stage that reaches
+#: its cap starts the second attempt from the same rollout (:data:`MONOTONE`, caps 1000 and 2000).
+LQR_FIRST_MAX_ITER = (400, 600)
 WARM = {
     "warm_start_init_point": "yes",
     "mu_init": 1e-4,
@@ -322,18 +332,34 @@ def continue_state(
     return sol, stages
 
 
-def _soft_then_hard(nlp: OcpNlp, gx, gu, penalties, max_iters, *, name, label, ipopt, progress, warm_hard=False):
+def _soft_then_hard(
+    nlp: OcpNlp,
+    gx,
+    gu,
+    penalties,
+    max_iters,
+    *,
+    name,
+    label,
+    ipopt,
+    progress,
+    warm_hard=False,
+    soft_ipopt=None,
+    hard_max_iter=None,
+):
     """Solve soft stages with terminal weights ``penalties``, then the hard problem.
 
-    Each soft stage runs at most ``max_iters`` iterations; each stage after the first is warm-started from
-    the last. ``warm_hard``: the hard stage too, primal-dual (:data:`WARM`: the last soft stage's multipliers
-    and a small initial barrier), for a last soft stage that already meets the terminal conditions. Raises
-    :class:`~ocp.errors.OcpSolverError` (``last``, ``stages``) at the first failed stage.
+    Each soft stage runs at most ``max_iters`` iterations (with the extra IPOPT options ``soft_ipopt``);
+    each stage after the first is warm-started from the last. ``warm_hard``: the hard stage too,
+    primal-dual (:data:`WARM`: the last soft stage's multipliers and a small initial barrier), for a last
+    soft stage that already meets the terminal conditions; ``hard_max_iter`` caps it (default
+    :data:`FINAL_IPOPT`'s). Raises :class:`~ocp.errors.OcpSolverError` (``last``, ``stages``) at the first
+    failed stage.
     """
     stages: list = []
     lam = None
     for pen, n_it in zip(penalties, max_iters, strict=True):
-        opts = dict(STAGE_IPOPT, **(ipopt or {}))
+        opts = dict(STAGE_IPOPT, **(soft_ipopt or {}), **(ipopt or {}))
         opts["max_iter"] = int(n_it)
         s = nlp.solve(
             gx, gu, penalty=pen, hard=False, ipopt=opts, progress=progress, label=f"{label} soft {pen:g}", lam=lam
@@ -350,6 +376,8 @@ def _soft_then_hard(nlp: OcpNlp, gx, gu, penalties, max_iters, *, name, label, i
             )
         gx, gu, lam = s.x, s.u, (s.lam_g, s.lam_x)
     opts = dict(FINAL_IPOPT, **(WARM if warm_hard and lam is not None else {}), **(ipopt or {}))
+    if hard_max_iter is not None:
+        opts["max_iter"] = int(hard_max_iter)
     s = nlp.solve(gx, gu, hard=True, ipopt=opts, progress=progress, label=label, lam=lam if warm_hard else None)
     _record(stages, name, 0.0, s, nlp, True)
     _log(progress, f"{label}: {s.status}, {s.iterations} it, {s.wall_s:.1f} s, loss {nlp.max_altitude_loss(s.x):.3f} m")
@@ -369,6 +397,10 @@ def solve_direct(nlp: OcpNlp, ipopt=None, progress=None, penalty=10.0):
 def solve_lqr(nlp: OcpNlp, ipopt=None, progress=None, penalty=10.0, controller=None):
     """Soft stage from the closed-loop LQR rollout of ``x0`` (:mod:`ocp.warmstart`), then the hard problem.
 
+    Two attempts from the same rollout: the first with IPOPT's adaptive barrier and the caps
+    :data:`LQR_FIRST_MAX_ITER`; if one of its stages reaches its cap, the second with the soft stage's
+    barrier :data:`MONOTONE`. Both are recorded in the stages.
+
     Raises OcpSolverError (no result) when the rollout does not end in the relaxed hover (the acceptance rule
     of :func:`ocp.warmstart.lqr_guess`), so that the caller falls back to another strategy.
     """
@@ -382,9 +414,17 @@ def solve_lqr(nlp: OcpNlp, ipopt=None, progress=None, penalty=10.0, controller=N
     )
     if not info["reached"]:
         raise NoGuessError("lqr strategy: the LQR rollout does not end in the relaxed hover")
-    s, stages = _soft_then_hard(
-        nlp, gx, gu, (penalty,), (1000,), name="lqr", label="[lqr]", ipopt=ipopt, progress=progress
-    )
+    common = dict(name="lqr", label="[lqr]", ipopt=ipopt, progress=progress)
+    try:
+        s, stages = _soft_then_hard(
+            nlp, gx, gu, (penalty,), (LQR_FIRST_MAX_ITER[0],), hard_max_iter=LQR_FIRST_MAX_ITER[1], **common
+        )
+    except OcpSolverError as exc:
+        if exc.last is None or exc.last.status != "Maximum_Iterations_Exceeded":
+            raise
+        _log(progress, "[lqr] again from the rollout, with a monotone barrier in the soft stage")
+        s, stages = _soft_then_hard(nlp, gx, gu, (penalty,), (1000,), soft_ipopt=MONOTONE, **common)
+        stages = exc.stages + stages
     stages[0].rollout = info
     return s, stages
 
