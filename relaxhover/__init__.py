@@ -19,7 +19,14 @@ The name ``relaxhover.simulate`` (and ``relaxhover.linearize``) is the function;
 those modules from the modules themselves, e.g. ``from relaxhover.simulate import build_run_function``.
 """
 
-from .equilibrium import Equilibrium, solve_equilibrium
+import os
+
+# One BLAS thread unless the user asks for more (set before CasADi's bundled OpenBLAS loads): the KKT
+# systems of the OCPs are too small for threads to pay (same wall time, ~1.6x the CPU time on 2 cores),
+# and the report runs several solves side by side.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+from .equilibrium import Equilibrium, solve_equilibrium  # noqa: E402
 from .errors import InputError, SolverError
 from .linearize import Linearization, linearize
 from .plant import GYRO_SIGNS, Plant, StateLayout
