@@ -470,6 +470,40 @@ def test_same_ocp_twice_gives_identical_numbers():
     assert a.meta["iterations_total"] == b.meta["iterations_total"]
 
 
+def test_subdivided_guess_has_no_defect_inside_an_old_interval():
+    """A solution subdivided onto three times the intervals keeps its controls and nodes, has no shooting
+    defect inside an old interval (the new nodes are integrated, rounding only) and, at the old nodes, only
+    the difference of one RK4 step of h against three of h/3: far below what a linear interpolation of the
+    states leaves (the guess ``refine`` uses for a grid that is not a multiple)."""
+    from ocp.initialization import blend_state, regrid, subdivide
+    from ocp.nlp import OcpNlp
+    from ocp.problem import make_problem
+
+    veh = load_vehicle("minnie")
+    pb = make_problem(veh, failed=(2, 3, 4), horizon=2.0, intervals=150)
+    x0 = blend_state(pb.equilibrium.plant_state(), pb.x0, 0.5, pb.plant.layout)  # half-way to the spin
+    coarse = OcpNlp(make_problem(veh, failed=(2, 3, 4), horizon=2.0, intervals=150, x0=x0))
+    fine = OcpNlp(make_problem(veh, failed=(2, 3, 4), horizon=2.0, intervals=450, x0=x0))
+    u = np.tile(pb.equilibrium.duty[:, None], (1, 150))
+    x = coarse.rollout(u)  # dynamically consistent on the coarse grid
+    xs, us = subdivide(fine, x, u)
+    np.testing.assert_array_equal(xs[:, ::3], x)
+    for j in range(3):
+        np.testing.assert_array_equal(us[:, j::3], u)
+
+    def defects(gx, gu):
+        g = np.array(fine.tr.constraint_function(fine.tr.pack(gx, gu, [0.0]), np.zeros(fine.tr.n_params)))
+        return np.abs(g[: fine.nx * 450].reshape(150, 3, fine.nx))  # [old interval, third, scaled state]
+
+    d = defects(xs, us)
+    assert np.max(d[:, :2]) < 1e-12  # inside an old interval: the same integrator, rounding only
+    d_interp = defects(*regrid(coarse.t, x, u, fine.t))
+    # half-way into the spin the three-step integration error is ~3e-3 of the interpolation's defect
+    assert np.max(d[:, 2]) < 1e-2 * np.max(d_interp)
+    with pytest.raises(ValueError, match="multiple"):
+        subdivide(OcpNlp(make_problem(veh, failed=(2, 3, 4), horizon=2.0, intervals=449, x0=x0)), x, u)
+
+
 def test_lqr_rollout_is_dynamically_consistent_and_reaches_the_relaxed_hover():
     """The LQR first guess uses the transcription's own integrator: zero shooting defects (to rounding), and
     from the double-failure relaxed hover it ends in the triple-failure relaxed hover (both signs)."""
