@@ -8,8 +8,8 @@ table [--signs physical,paper] [--default] [--starts K] [--jsonl rows.jsonl]``: 
 0.25-2 s after the double failure (2, 4) under the passive controller (the report's delay sweep), the (2, 4)
 relaxed hover at Gamma = 1e-3, 0.0019, 0.003, and the same on ``minnie-heavy``; one process per solve.
 
-Also measures, side by side in the same run, one exact-Hessian evaluation of the default NLP with the
-gcc-compiled interval functions and with the CasADi VM (the ratio is what the jit buys).
+Also measures, side by side in the same run, one exact-Hessian and one constraint evaluation of the default
+NLP with the gcc-compiled interval functions and with the CasADi VM (the ratios are what the jit buys).
 Target: the default problem solved in under 2 minutes on a 2-core machine.
 
 Cases: ``/d``, the triple failure at a delayed third failure (motors 2, 4 failed earlier, vehicle in their
@@ -50,7 +50,14 @@ def _hessian_timing(jit: bool, reps: int = 10):
     for _ in range(reps):
         jac(w, [0.0])
     tj = (time.perf_counter() - t0) / reps
-    return pb.intervals, build, th, tj
+    g = nlp.tr.constraint_function
+    p = np.zeros(nlp.tr.n_params)
+    g(w, p)
+    t0 = time.perf_counter()
+    for _ in range(reps):
+        g(w, p)
+    tg = (time.perf_counter() - t0) / reps
+    return pb.intervals, build, th, tj, tg
 
 
 # ------------------------------------------------------------------ convergence table (spinning states)
@@ -237,16 +244,17 @@ def main():
 
     rows = {}
     if not args.no_timing:
-        print("exact-Hessian / Jacobian evaluation of the default NLP (minnie, 6 s):")
+        print("exact-Hessian / Jacobian / constraint evaluation of the default NLP (minnie, 6 s):")
     for jit in () if args.no_timing else (True, False):
-        n, build, th, tj = _hessian_timing(jit)
-        rows[jit] = th
+        n, build, th, tj, tg = _hessian_timing(jit)
+        rows[jit] = (th, tg)
         print(
             f"  {'gcc jit' if jit else 'CasADi VM':9s}: N={n}, build {build:6.2f} s, hessian {th * 1e3:7.2f} ms, "
-            f"jacobian {tj * 1e3:7.2f} ms"
+            f"jacobian {tj * 1e3:7.2f} ms, constraints {tg * 1e3:7.2f} ms"
         )
     if rows:
-        print(f"  VM / jit hessian time ratio: {rows[False] / rows[True]:.1f}")
+        print(f"  VM / jit time ratio: hessian {rows[False][0] / rows[True][0]:.1f}, constraints "
+              f"{rows[False][1] / rows[True][1]:.1f}")  # fmt: skip
         print()
     print(
         f"{'setting':9s} {'N':>5s} {'build s':>8s} {'solve s':>8s} {'wall s':>8s} {'iter final':>10s} "
