@@ -47,6 +47,7 @@ from .transcription import NlpSolution
 __all__ = [
     "CONTINUATION_MAX_ITER",
     "FINAL_IPOPT",
+    "LQR_FIRST_MAX_ITER",
     "MONOTONE",
     "STAGE_IPOPT",
     "STATE_SCHEDULE",
@@ -80,11 +81,14 @@ STAGE_IPOPT = {
     "acceptable_constr_viol_tol": 1e-7,
     "acceptable_iter": 5,
 }
-#: Soft-stage barrier of the LQR strategy. From an LQR rollout that already holds the altitude (a zero-loss
-#: optimum) IPOPT's adaptive barrier can drop mu to ~1e-7 within a few iterations and then crawl at step
-#: sizes ~1e-2 to the cap, in the soft stage or in the hard stage after it; from the soft point of a
-#: monotone barrier started at 1e-3 both converge (docs/ocp.md, "Zero-loss optima").
+#: Soft-stage barrier of the LQR strategy's second attempt. From an LQR rollout that already holds the
+#: altitude (a zero-loss optimum) IPOPT's adaptive barrier can drop mu to ~1e-7 within a few iterations and
+#: then crawl at step sizes ~1e-2 to the cap, in the soft stage or in the hard stage after it; from the
+#: soft point of a monotone barrier started at 1e-3 both converge (docs/ocp.md, "Zero-loss optima").
 MONOTONE = {"mu_strategy": "monotone", "mu_init": 1e-3}
+#: Iteration caps (soft, hard) of the LQR strategy's first attempt (adaptive barrier); a stage that reaches
+#: its cap starts the second attempt from the same rollout (:data:`MONOTONE`, caps 1000 and 2000).
+LQR_FIRST_MAX_ITER = (400, 1000)
 WARM = {
     "warm_start_init_point": "yes",
     "mu_init": 1e-4,
@@ -393,9 +397,9 @@ def solve_direct(nlp: OcpNlp, ipopt=None, progress=None, penalty=10.0):
 def solve_lqr(nlp: OcpNlp, ipopt=None, progress=None, penalty=10.0, controller=None):
     """Soft stage from the closed-loop LQR rollout of ``x0`` (:mod:`ocp.warmstart`), then the hard problem.
 
-    The soft stage uses the monotone barrier :data:`MONOTONE`; if a stage reaches its iteration cap, both
-    stages run once more from the same rollout with IPOPT's adaptive barrier. Both attempts are recorded in
-    the stages.
+    Two attempts from the same rollout: the first with IPOPT's adaptive barrier and the caps
+    :data:`LQR_FIRST_MAX_ITER`; if one of its stages reaches its cap, the second with the soft stage's
+    barrier :data:`MONOTONE`. Both are recorded in the stages.
 
     Raises OcpSolverError (no result) when the rollout does not end in the relaxed hover (the acceptance rule
     of :func:`ocp.warmstart.lqr_guess`), so that the caller falls back to another strategy.
@@ -412,12 +416,14 @@ def solve_lqr(nlp: OcpNlp, ipopt=None, progress=None, penalty=10.0, controller=N
         raise NoGuessError("lqr strategy: the LQR rollout does not end in the relaxed hover")
     common = dict(name="lqr", label="[lqr]", ipopt=ipopt, progress=progress)
     try:
-        s, stages = _soft_then_hard(nlp, gx, gu, (penalty,), (1000,), soft_ipopt=MONOTONE, **common)
+        s, stages = _soft_then_hard(
+            nlp, gx, gu, (penalty,), (LQR_FIRST_MAX_ITER[0],), hard_max_iter=LQR_FIRST_MAX_ITER[1], **common
+        )
     except OcpSolverError as exc:
         if exc.last is None or exc.last.status != "Maximum_Iterations_Exceeded":
             raise
-        _log(progress, "[lqr] again from the rollout, with the adaptive barrier in the soft stage")
-        s, stages = _soft_then_hard(nlp, gx, gu, (penalty,), (1000,), **common)
+        _log(progress, "[lqr] again from the rollout, with a monotone barrier in the soft stage")
+        s, stages = _soft_then_hard(nlp, gx, gu, (penalty,), (1000,), soft_ipopt=MONOTONE, **common)
         stages = exc.stages + stages
     stages[0].rollout = info
     return s, stages
