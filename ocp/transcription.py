@@ -217,7 +217,7 @@ class Transcription:
         self.ng = int(g.shape[0])
 
         # ---- Jacobian of g: block-diagonal interval Jacobians, -I for xs_{k+1}, rest Jacobian
-        jx, ju, _ = self._fdyn.jacobian().map(N)(xs, us, hcol, ca.MX(nx, N))
+        jx, ju, _ = self._fjac.map(N)(xs, us, hcol, ca.MX(nx, N))
         jx, ju = ca.horzsplit(jx, nx), ca.horzsplit(ju, nu)
         jblocks = ca.diagcat(*[ca.horzcat(jx[k], ju[k]) for k in range(N)])
         j_dyn = ca.horzcat(jblocks, ca.MX(nx * N, nx + self.n_extra)) + ca.DM(self._shift_pattern())
@@ -282,22 +282,28 @@ class Transcription:
 
         xn = rk4_interval(xdot, xs * sc, u, h, self.M) / sc
         z = ca.vertcat(xs, u)
+        jac = ca.jacobian(xn, z)
         hes = ca.triu(ca.hessian(ca.dot(lam, xn), z)[0])
         fdyn = ca.Function("ocp_dyn", [xs, u, h], [xn])
+        # the Jacobian in CasADi's signature of fdyn.jacobian(): inputs, then the (empty) nominal output
+        fjac = ca.Function(
+            "jac_ocp_dyn",
+            [xs, u, h, ca.SX.sym("out", ca.Sparsity(nx, 1))],
+            [jac[:, :nx], jac[:, nx:], ca.jacobian(xn, h)],
+        )
         fhes = ca.Function("ocp_hes", [xs, u, h, lam], [hes])
         info = {"jit": False, "compile_s": 0.0, "cached": True}
         if jit:
-            out = []
-            for fn in (fdyn, fhes):
-                # the interval map is part of the NLP graph, which CasADi differentiates once when it builds
-                # the solver: its library also holds its Jacobian (the one the jac_g callback uses)
-                cf, inf = compile_function(fn, cache_dir=cache_dir, flags=("-O1",), with_jacobian=fn is fdyn)
-                out.append(cf)
-                info["jit"] = bool(inf["jit"])
-                info["compile_s"] += inf["compile_s"]
-                info["cached"] = info["cached"] and bool(inf["cached"])
-            fdyn, fhes = out
-        self._fdyn, self._fhes = fdyn, fhes
+            # the interval map is part of the NLP graph, which CasADi differentiates once when it builds the
+            # solver: its library also holds its Jacobian (the one the jac_g callback uses)
+            fdyn, inf_d = compile_function(fdyn, cache_dir=cache_dir, flags=("-O1",), jacobian=fjac)
+            fhes, inf_h = compile_function(fhes, cache_dir=cache_dir, flags=("-O1",))
+            info["jit"] = bool(inf_d["jit"] and inf_h["jit"])
+            info["compile_s"] = inf_d["compile_s"] + inf_h["compile_s"]
+            info["cached"] = bool(inf_d["cached"] and inf_h["cached"])
+            if inf_d["jit"]:
+                fjac = fdyn.jacobian()
+        self._fdyn, self._fjac, self._fhes = fdyn, fjac, fhes
         return info
 
     def _shift_pattern(self) -> ca.DM:

@@ -121,15 +121,17 @@ def _cpu_id() -> str:
 
 
 def compile_function(
-    fn: ca.Function, cache_dir=None, cc: str | None = None, flags=JIT_FLAGS, with_jacobian: bool = False
+    fn: ca.Function, cache_dir=None, cc: str | None = None, flags=JIT_FLAGS, jacobian: ca.Function | None = None
 ):
     """Compile ``fn`` to C with gcc and load it as a CasADi external, cached by content hash.
 
     Returns ``(function, info)`` with ``info = {"jit": bool, "cached": bool, "compile_s": float, "path"}``.
     Without a compiler (or if compilation fails) warns and returns ``fn`` itself (VM fallback).
 
-    With ``with_jacobian`` the library also holds ``fn.jacobian()``, so that the external can be used in
-    an expression that CasADi differentiates (an external without derivatives cannot be).
+    ``jacobian``: the Jacobian of ``fn`` in CasADi's signature (``fn.jacobian()``'s inputs and outputs),
+    named ``jac_<name>``; compiled into the same library, it is the external's ``jacobian()``, so that the
+    external can be used in an expression that CasADi differentiates (an external without derivatives
+    cannot be).
     """
     cc = cc or os.environ.get("CC") or "gcc"
     exe = shutil.which(cc)
@@ -140,8 +142,10 @@ def compile_function(
     hasher = hashlib.sha256()
     hasher.update(fn.serialize().encode())
     hasher.update(f"{ca.__version__}|{exe}|{' '.join(flags)}|{_cpu_id()}|{_CODEGEN_TAG}".encode())
-    if with_jacobian:
-        hasher.update(b"|with-jacobian")
+    if jacobian is not None:
+        if jacobian.name() != f"jac_{fn.name()}":
+            raise ValueError(f"the Jacobian of {fn.name()!r} must be named 'jac_{fn.name()}', got {jacobian.name()!r}")
+        hasher.update(jacobian.serialize().encode())
     key = hasher.hexdigest()[:20]
     cache = Path(cache_dir) if cache_dir is not None else default_cache_dir()
     name = f"{fn.name()}_{key}"
@@ -154,8 +158,8 @@ def compile_function(
             with tempfile.TemporaryDirectory(dir=cache) as tmp:
                 cg = ca.CodeGenerator(f"{name}.c", {"with_header": False})
                 cg.add(fn)
-                if with_jacobian:
-                    cg.add(fn.jacobian())
+                if jacobian is not None:
+                    cg.add(jacobian)
                 cg.generate(tmp + os.sep)
                 c_file = Path(tmp) / f"{name}.c"
                 c_file.write_text(branchless_select(c_file.read_text()))
