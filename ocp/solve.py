@@ -228,16 +228,15 @@ def _refine_until_valid(pb, nlp, sol, best: _Run, build, jit, validate_fine, max
     """Re-solve on finer grids while the fine re-simulation disagrees; return ``(pb, nlp, sol, check, refinements)``.
 
     The interval rule uses the terminal spin rate, but the transient may spin faster: the new grid has
-    >= 8 intervals per revolution at the fastest body rate of the trajectory and a multiple (>= 2) of the
-    intervals, warm-started by subdividing the solution (:func:`ocp.initialization.subdivide`); its stages
-    are appended to ``best.stages``.
+    >= 8 intervals per revolution at the fastest body rate of the trajectory (at least twice the
+    intervals), warm-started by :func:`ocp.initialization.refine` (the solution subdivided where the new
+    grid is a multiple of the old, else interpolated); its stages are appended to ``best.stages``.
     """
     check = validate(pb, sol.x, sol.u, fine=validate_fine)
     refinements = []
     while not check["passed"] and len(refinements) < max_refine:
         rate = float(np.max(np.linalg.norm(sol.x[pb.plant.layout.omega_body], axis=0)))
-        n_rate = int(np.ceil(8 * pb.horizon * rate / (2 * np.pi)))
-        n_new = pb.intervals * max(2, -(-n_rate // pb.intervals))
+        n_new = max(2 * pb.intervals, int(np.ceil(8 * pb.horizon * rate / (2 * np.pi))))
         if progress is not None:
             progress(
                 f"re-simulation check failed (terminal ratio {check['resim_terminal_ratio']:.1f}, loss "

@@ -528,6 +528,8 @@ def test_lqr_rollout_is_dynamically_consistent_and_reaches_the_relaxed_hover():
 # docs/ocp.md lists the results
 SPINNING = [("physical", "delay", 2.0), ("paper", "delay", 0.5)]
 SPINNING += [("physical", "double", 0.0019), ("paper", "double", 1e-3)]
+# a zero-loss optimum whose first LQR attempt reaches its soft-stage cap: the second attempt carries it
+SPINNING += [("physical", "double", 1e-3)]
 # the slow physical-sign spins (third failure 0.5 s and 1 s after the double failure, the (2, 4) relaxed hover
 # at Gamma = 0.003): the LQR rollout misses the relaxed hover there and the searches decide (beam, pulse);
 # from d = 1 s the beam guess converges (about 2 min on 2 cores: slow), from the others neither search finds one
