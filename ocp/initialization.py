@@ -60,6 +60,7 @@ __all__ = [
     "solve_pair",
     "solve_pulse",
     "subdivide",
+    "subdivision_factor",
     "slerp",
     "regrid",
     "refine",
@@ -523,6 +524,16 @@ def regrid(t_old, x_old, u_old, t_new):
     return x, u_old[:, idx]
 
 
+def subdivision_factor(t_old, t_new) -> int:
+    """Return ``k`` if the grid ``t_new`` (s) splits every interval of ``t_old`` (s) into ``k``, else 0.
+
+    That is: ``t_new`` has ``k`` times the intervals and its every ``k``-th node is a node of ``t_old``.
+    """
+    n_old, n_new = len(t_old) - 1, len(t_new) - 1
+    k = n_new // n_old if n_old > 0 and n_new % n_old == 0 else 0
+    return k if k > 0 and np.allclose(np.asarray(t_new)[::k], t_old) else 0
+
+
 def subdivide(nlp_fine: OcpNlp, x_old, u_old):
     """Guess on a grid of ``k`` times the intervals of a solution ``(x_old (nx, N+1), u_old (nu, N))``.
 
@@ -548,13 +559,11 @@ def subdivide(nlp_fine: OcpNlp, x_old, u_old):
 def refine(nlp_fine: OcpNlp, t_old, x_old, u_old, ipopt=None, progress=None, stages=None, soft_first=None):
     """Solve the (final, hard) problem of ``nlp_fine`` from a solution on another grid.
 
-    On the same horizon with a multiple of the old intervals the guess is :func:`subdivide`'s, else
+    Where the new grid subdivides the old (:func:`subdivision_factor`) the guess is :func:`subdivide`'s, else
     :func:`regrid`'s. ``soft_first`` (a terminal weight): first a soft stage from the guess, then the hard
     stage from its result.
     """
-    n_old = np.shape(u_old)[1]
-    aligned = nlp_fine.N % n_old == 0 and np.isclose(t_old[-1], nlp_fine.t[-1]) and len(t_old) == n_old + 1
-    if aligned:
+    if subdivision_factor(t_old, nlp_fine.t):
         gx, gu = subdivide(nlp_fine, np.asarray(x_old, float), np.asarray(u_old, float))
     else:
         gx, gu = regrid(t_old, x_old, u_old, nlp_fine.t)

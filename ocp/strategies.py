@@ -29,7 +29,15 @@ import numpy as np
 from relaxhover.errors import SolverError
 
 from .errors import NoGuessError, OcpSolverError
-from .initialization import continue_state, refine, solve_beam, solve_direct, solve_lqr, solve_pulse
+from .initialization import (
+    continue_state,
+    refine,
+    solve_beam,
+    solve_direct,
+    solve_lqr,
+    solve_pulse,
+    subdivision_factor,
+)
 from .nlp import OcpNlp
 from .problem import TripleFailureProblem
 from .pulse import PulseCandidate, pulse_candidates
@@ -176,9 +184,7 @@ def _start_stored(nlp: OcpNlp, ctx: StartContext):
     if g is None:
         raise OcpSolverError("no stored guess for this problem")
     stages: list = []
-    n_old = len(g[0]) - 1
-    k = nlp.N // n_old if nlp.N % n_old == 0 else 0
-    aligned = k > 0 and np.allclose(nlp.t[::k], g[0])  # the stored nodes are nodes of this grid
+    aligned = subdivision_factor(g[0], nlp.t) > 0  # the stored nodes are nodes of this grid
     sol = refine(nlp, g[0], g[1], g[2], progress=ctx.progress, stages=stages, soft_first=None if aligned else 100.0)
     stages[-1].found_by = g[3].get("found_by")
     if not sol.success:
