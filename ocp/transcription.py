@@ -28,7 +28,9 @@ import casadi as ca
 import numpy as np
 
 from relaxhover.errors import InputError, SolverError
-from relaxhover.jit import compile_function, rk4_interval
+from relaxhover.jit import compile_function
+
+from .interval import interval_functions
 
 __all__ = ["Transcription", "NlpSolution", "WallTimeExceeded", "IPOPT_SUCCESS"]
 
@@ -270,28 +272,7 @@ class Transcription:
 
     # ------------------------------------------------------------------ construction helpers
     def _interval_functions(self, ode, jit, cache_dir):
-        nx, nu = self.nx, self.nu
-        xs = ca.SX.sym("xs", nx)
-        u = ca.SX.sym("u", nu)
-        h = ca.SX.sym("h")
-        lam = ca.SX.sym("lam", nx)
-        sc = ca.DM(self.x_scale)
-
-        def xdot(x, uu):
-            return ode(x, uu)
-
-        xn = rk4_interval(xdot, xs * sc, u, h, self.M) / sc
-        z = ca.vertcat(xs, u)
-        jac = ca.jacobian(xn, z)
-        hes = ca.triu(ca.hessian(ca.dot(lam, xn), z)[0])
-        fdyn = ca.Function("ocp_dyn", [xs, u, h], [xn])
-        # the Jacobian in CasADi's signature of fdyn.jacobian(): inputs, then the (empty) nominal output
-        fjac = ca.Function(
-            "jac_ocp_dyn",
-            [xs, u, h, ca.SX.sym("out", ca.Sparsity(nx, 1))],
-            [jac[:, :nx], jac[:, nx:], ca.jacobian(xn, h)],
-        )
-        fhes = ca.Function("ocp_hes", [xs, u, h, lam], [hes])
+        fdyn, fjac, fhes = interval_functions(ode, self.x_scale, self.M)
         info = {"jit": False, "compile_s": 0.0, "cached": True}
         if jit:
             # the interval map is part of the NLP graph, which CasADi differentiates once when it builds the

@@ -64,9 +64,13 @@ def test_transcription_jit_matches_vm():
     np.testing.assert_allclose(a.u, b.u, atol=1e-10)
 
 
+@pytest.mark.parametrize("substeps", [2, 3])
 @pytest.mark.parametrize("jit", [False, pytest.param(True, marks=_NEEDS_GCC)])
-def test_assembled_derivatives_match_casadi_ad_of_the_expanded_nlp(jit):
+def test_assembled_derivatives_match_casadi_ad_of_the_expanded_nlp(jit, substeps):
     """The block-assembled g, jac_g and Hessian of the Lagrangian equal CasADi's AD of the same NLP.
+
+    Two RK4 sub-steps build the interval derivatives as one flat expression, three by the chain rule
+    through the sub-steps (:mod:`ocp.interval`); both must equal the oracle.
 
     Oracle: the NLP written out as one SX expression (every RK4 sub-step inline) and differentiated by
     CasADi as a whole. A nonlinear ODE with a cross term, a terminal constraint and random multipliers, so
@@ -78,7 +82,7 @@ def test_assembled_derivatives_match_casadi_ad_of_the_expanded_nlp(jit):
     x = ca.SX.sym("x", 3)
     u = ca.SX.sym("u", 2)
     ode = ca.Function("nl", [x, u], [ca.vertcat(x[1] * x[2], ca.sin(x[0]) + u[0] * x[1], u[1] * x[0] ** 2)])
-    N, M, sc = 6, 2, np.array([2.0, 0.5, 3.0])
+    N, M, sc = 6, substeps, np.array([2.0, 0.5, 3.0])
 
     def cost(X, U, E, P, h):
         return sum(h * ca.sumsqr(uk) for uk in U) + P[0] * ca.sumsqr(X[-1]) + E[0] ** 2
