@@ -9,7 +9,9 @@ table [--signs physical,paper] [--default] [--starts K] [--jsonl rows.jsonl]``: 
 relaxed hover at Gamma = 1e-3, 0.0019, 0.003, and the same on ``minnie-heavy``; one process per solve.
 
 Also measures, side by side in the same run, one exact-Hessian and one constraint evaluation of the default
-NLP with the gcc-compiled interval functions and with the CasADi VM (the ratios are what the jit buys).
+NLP with the gcc-compiled interval functions and with the CasADi VM (the ratios are what the jit buys), and
+the interval Jacobian and Hessian built flat or by the sub-step chain rule (:mod:`ocp.interval`) for 2 and 8
+RK4 sub-steps.
 Target: the default problem solved in under 2 minutes on a 2-core machine.
 
 Cases: ``/d``, the triple failure at a delayed third failure (motors 2, 4 failed earlier, vehicle in their
@@ -58,6 +60,34 @@ def _hessian_timing(jit: bool, reps: int = 10):
         g(w, p)
     tg = (time.perf_counter() - t0) / reps
     return pb.intervals, build, th, tj, tg
+
+
+def _interval_method_timing(substeps: int, intervals: int = 313, reps: int = 10):
+    """Compile time and mapped evaluation time of the interval Jacobian and Hessian, flat vs sub-step."""
+    from ocp.interval import interval_functions
+    from relaxhover.jit import compile_function
+    from relaxhover.plant import Plant
+    from relaxhover.vehicle import load_vehicle
+
+    plant = Plant(load_vehicle("minnie"))
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(plant.nx, intervals)) * 0.3
+    u = rng.uniform(size=(plant.n_rotors, intervals))
+    lam = rng.normal(size=(plant.nx, intervals))
+    out = {}
+    for method in ("flat", "substep"):
+        _, jac, hes = interval_functions(plant.f, np.ones(plant.nx), substeps, method=method)
+        row = []
+        for fn, last in ((jac, np.zeros_like(x)), (hes, lam)):
+            fn, info = compile_function(fn, flags=("-O1",))
+            mapped = fn.map(intervals)
+            mapped(x, u, 0.02, last)
+            t0 = time.perf_counter()
+            for _ in range(reps):
+                mapped(x, u, 0.02, last)
+            row.append(((time.perf_counter() - t0) / reps, None if info["cached"] else info["compile_s"]))
+        out[method] = row
+    return out
 
 
 # ------------------------------------------------------------------ convergence table (spinning states)
@@ -255,6 +285,20 @@ def main():
     if rows:
         print(f"  VM / jit time ratio: hessian {rows[False][0] / rows[True][0]:.1f}, constraints "
               f"{rows[False][1] / rows[True][1]:.1f}")  # fmt: skip
+        print()
+    if not args.no_timing:
+        print("interval derivatives, flat SX vs chain rule through the RK4 sub-steps (gcc, 313 intervals):")
+    for m in () if args.no_timing else (2, 8):
+        t = _interval_method_timing(m)
+
+        def cell(v):
+            return f"{v[0] * 1e3:7.2f} ms (compile {'cached' if v[1] is None else f'{v[1]:.1f} s'})"
+
+        for method in ("flat", "substep"):
+            print(f"  M={m} {method:7s}: jacobian {cell(t[method][0])}, hessian {cell(t[method][1])}")
+        print(f"  M={m} flat / substep time ratio: jacobian {t['flat'][0][0] / t['substep'][0][0]:.2f}, hessian "
+              f"{t['flat'][1][0] / t['substep'][1][0]:.2f}")  # fmt: skip
+    if not args.no_timing:
         print()
     print(
         f"{'setting':9s} {'N':>5s} {'build s':>8s} {'solve s':>8s} {'wall s':>8s} {'iter final':>10s} "

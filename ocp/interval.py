@@ -20,7 +20,8 @@ built one of two ways, with the same values (to round-off):
   an MX function that calls one SX function per sub-step quantity. The flat Hessian of 8 sub-steps is a
   single straight-line function of ~460 000 operations; compiled, it runs several times slower per operation
   than the sub-step function called 8 times, and takes minutes instead of seconds to compile
-  (``benchmarks/bench_ocp.py`` prints both).
+  (``benchmarks/bench_ocp.py`` prints both). In the CasADi VM the flat functions are the faster ones, so the
+  transcription uses ``substep`` only when it compiles them.
 """
 
 from __future__ import annotations

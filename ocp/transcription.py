@@ -272,7 +272,8 @@ class Transcription:
 
     # ------------------------------------------------------------------ construction helpers
     def _interval_functions(self, ode, jit, cache_dir):
-        fdyn, fjac, fhes = interval_functions(ode, self.x_scale, self.M)
+        # the sub-step chain rule pays off compiled; the VM evaluates the flat expressions faster
+        fdyn, fjac, fhes = interval_functions(ode, self.x_scale, self.M, method=None if jit else "flat")
         info = {"jit": False, "compile_s": 0.0, "cached": True}
         if jit:
             # the interval map is part of the NLP graph, which CasADi differentiates once when it builds the
