@@ -424,7 +424,7 @@ def solve_lqr(nlp: OcpNlp, ipopt=None, progress=None, penalty=10.0, controller=N
         if exc.last is None or exc.last.status != "Maximum_Iterations_Exceeded":
             raise
         _log(progress, "[lqr] again from the rollout, with a monotone barrier in the soft stage")
-        s, stages = _soft_then_hard(nlp, gx, gu, (penalty,), (1000,), soft_ipopt=MONOTONE, **common)
+        s, stages = _soft_then_hard(nlp, gx, gu, (penalty,), (1000,), soft_ipopt=MONOTONE, warm_hard=True, **common)
         stages = exc.stages + stages
     stages[0].rollout = info
     return s, stages
@@ -471,7 +471,7 @@ def solve_beam(nlp: OcpNlp, ipopt=None, progress=None, controller=None):
 PULSE_PENALTIES = (10.0, 100.0)
 
 
-def solve_pulse(nlp: OcpNlp, candidate: PulseCandidate, ipopt=None, progress=None, label="[pulse]"):
+def solve_pulse(nlp: OcpNlp, candidate: PulseCandidate, ipopt=None, progress=None, label="[pulse]", after_lqr=None):
     """Solve the OCP from a spin-up profile of :func:`ocp.pulse.pulse_candidates`.
 
     The first guess is the profile up to a
@@ -479,17 +479,21 @@ def solve_pulse(nlp: OcpNlp, candidate: PulseCandidate, ipopt=None, progress=Non
     stage and the hard problem. If no switch instant ends in the relaxed hover: the profile's open-loop
     rollout, soft stages with terminal weights :data:`PULSE_PENALTIES` (each warm-started from the last; they
     walk the typically 50-150 m fall of the rollout down to a few metres with the terminal conditions met),
-    then the hard problem.
+    then the hard problem. ``after_lqr``: the result of :func:`ocp.warmstart.pulse_then_lqr` for this
+    candidate, if already computed.
     """
     from .pulse import sample_on_grid
     from .warmstart import pulse_then_lqr
 
     gu = sample_on_grid(candidate, nlp.problem, nlp.nu)
     gx, info = nlp.rollout(gu), {"reached": False}
-    try:  # the LQR after the pulse phase: a guess that ends in the relaxed hover, so one soft stage suffices
-        lx, lu, info = pulse_then_lqr(nlp, gu)
-    except SolverError:  # no LQR design for this failure set
-        lx = None
+    if after_lqr is not None:
+        lx, lu, info = after_lqr
+    else:
+        try:  # the LQR after the pulse phase: a guess that ends in the relaxed hover, so one soft stage suffices
+            lx, lu, info = pulse_then_lqr(nlp, gu)
+        except SolverError:  # no LQR design for this failure set
+            lx = None
     if lx is not None:
         _log(
             progress,

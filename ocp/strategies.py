@@ -54,6 +54,7 @@ __all__ = [
     "NO_START_SPINNING_PHYSICAL",
     "PULSE_SAMPLES",
     "PULSE_SEED",
+    "PULSE_POOL",
     "PULSE_TRIES",
     "SPIN_FRACTION",
     "STRATEGIES",
@@ -69,6 +70,9 @@ __all__ = [
 PULSE_SAMPLES = 8000
 PULSE_SEED = 0
 PULSE_TRIES = 3
+#: Candidates kept by the search (at least :data:`PULSE_TRIES` per start), among which the ranking of
+#: :class:`PulseSearch` looks for pulse-then-LQR guesses that reach the relaxed hover.
+PULSE_POOL = 16
 NO_PULSE_MSG = "none found: no spin-up duty profile among {n} from this state reaches the relaxed-hover rates"
 #: Appended to :data:`NO_PULSE_MSG` for the physical gyro sign (the reason, docs/ocp-from-hover.md).
 NO_PULSE_PHYSICAL = (
@@ -111,15 +115,25 @@ class PulseSearch:
     ----------
     problem : TripleFailureProblem
     n_starts : int
-        Pulse starts of the plan: start ``i`` tries candidates ``i, i + n_starts, ...``
+        Pulse starts of the plan: start ``i`` tries ranked candidates ``i, i + n_starts, ...``
         (:data:`PULSE_TRIES` of them), so that the starts use different profiles.
     progress : callable, optional
         Receives the search's one-line summary.
+
+    Notes
+    -----
+    The ranking (:meth:`for_start` with an NLP): candidates whose pulse-then-LQR guess
+    (:func:`ocp.warmstart.pulse_then_lqr`) ends in the relaxed hover come first, each group in the search's
+    order (final rate error). Such a guess needs one soft stage; an open-loop spin-up ends with a tilted
+    spin axis and needs two, which from rest can take a thousand iterations more (docs/ocp.md). The
+    pulse-then-LQR guesses are computed lazily, in the search's order, until every start has its
+    :data:`PULSE_TRIES` candidates that reach, or the :data:`PULSE_POOL` kept candidates are used up.
     """
 
     def __init__(self, problem: TripleFailureProblem, n_starts: int = 1, progress=None):
         self.problem, self.n_starts, self.progress = problem, int(n_starts), progress
         self._found: list | None = None
+        self._after: dict = {}  # candidate index -> pulse-then-LQR guess (x, u, info), x None if it misses
 
     def candidates(self) -> list[PulseCandidate]:
         """All kept candidates, best first (the search runs on the first call)."""
@@ -128,14 +142,37 @@ class PulseSearch:
                 self.problem,
                 samples=PULSE_SAMPLES,
                 seed=PULSE_SEED,
-                max_keep=PULSE_TRIES * self.n_starts,
+                max_keep=max(PULSE_POOL, PULSE_TRIES * self.n_starts),
                 progress=self.progress,
             )
         return self._found
 
-    def for_start(self, index: int) -> list[PulseCandidate]:
-        """Return the candidates pulse start ``index`` (0-based among the pulse starts) tries, in order."""
-        return self.candidates()[index :: self.n_starts][:PULSE_TRIES]
+    def _ranked(self, nlp: OcpNlp) -> list[int]:
+        from .pulse import sample_on_grid
+        from .warmstart import pulse_then_lqr
+
+        cands = self.candidates()
+        need = PULSE_TRIES * self.n_starts
+        for i, c in enumerate(cands):
+            if sum(self._after[j][0] is not None for j in self._after) >= need:
+                break
+            if i not in self._after:
+                try:
+                    self._after[i] = pulse_then_lqr(nlp, sample_on_grid(c, nlp.problem, nlp.nu))
+                except SolverError:  # no LQR design for this failure set: every candidate open loop
+                    self._after.update({j: (None, None, {"reached": False}) for j in range(len(cands))})
+        reach = [i for i in range(len(cands)) if i in self._after and self._after[i][0] is not None]
+        return reach + [i for i in range(len(cands)) if i not in reach]
+
+    def for_start(self, index: int, nlp: OcpNlp | None = None) -> list[tuple[PulseCandidate, tuple | None]]:
+        """Return ``(candidate, pulse-then-LQR guess or None)`` pulse start ``index`` (0-based) tries, in order.
+
+        With ``nlp`` the candidates are ranked (class notes) and the guess is the one the ranking computed
+        (None where it was not computed); without, the search's order and no guesses.
+        """
+        order = self._ranked(nlp) if nlp is not None else list(range(len(self.candidates())))
+        picked = order[index :: self.n_starts][:PULSE_TRIES]
+        return [(self.candidates()[i], self._after.get(i)) for i in picked]
 
 
 @dataclass
@@ -213,13 +250,14 @@ def _start_direct(nlp: OcpNlp, ctx: StartContext):
 def _start_pulse(nlp: OcpNlp, ctx: StartContext):
     """Pulse start ``ctx.pulse_index``: its candidates in turn (:meth:`PulseSearch.for_start`)."""
     search = ctx.pulse if ctx.pulse is not None else PulseSearch(nlp.problem, progress=ctx.progress)
-    cands = search.for_start(ctx.pulse_index)
+    cands = search.for_start(ctx.pulse_index, nlp)
     if not cands:
         raise NoGuessError(no_pulse_message(nlp.problem))
     errors, stages, last = [], [], None
-    for k, cand in enumerate(cands):
+    for k, (cand, after) in enumerate(cands):
         try:
-            sol, st = solve_pulse(nlp, cand, progress=ctx.progress, label=f"[pulse {ctx.pulse_index + 1}.{k + 1}]")
+            label = f"[pulse {ctx.pulse_index + 1}.{k + 1}]"
+            sol, st = solve_pulse(nlp, cand, progress=ctx.progress, label=label, after_lqr=after)
             return sol, stages + st
         except WallTimeExceeded:
             raise
