@@ -1,7 +1,7 @@
 """Benchmark of the triple-failure OCP: build time, solve time and iterations, default vs --quick.
 
 Run: ``python benchmarks/bench_ocp.py [--gyro-sign physical|paper] [--only quick|default]
-[--strategy auto|<a name of ocp.STRATEGIES>] [--hover] [--no-timing]``
+[--strategy auto|<a name of ocp.STRATEGIES>] [--hover] [--no-timing | --timing-only]``
 
 Convergence table from every spinning state with no stored guess (``auto``): ``python benchmarks/bench_ocp.py
 table [--signs physical,paper] [--default] [--starts K] [--jsonl rows.jsonl]``: the third failure (motor 3)
@@ -266,6 +266,7 @@ def main():
     ap.add_argument("--only", default=None, choices=("quick", "default"))
     ap.add_argument("--strategy", default=AUTO, choices=(AUTO, *STRATEGIES))
     ap.add_argument("--no-timing", action="store_true", help="skip the Hessian timing comparison")
+    ap.add_argument("--timing-only", action="store_true", help="only the evaluation timings, no solve")
     ap.add_argument("--hover", action="store_true", help="also try the simultaneous failure from hover")
     ap.add_argument("--hover-budget", type=float, default=900.0, help="time budget of the hover case, s")
     args = ap.parse_args()
@@ -300,6 +301,8 @@ def main():
               f"{t['flat'][1][0] / t['substep'][1][0]:.2f}")  # fmt: skip
     if not args.no_timing:
         print()
+    if args.timing_only:
+        return
     print(
         f"{'setting':9s} {'N':>5s} {'build s':>8s} {'solve s':>8s} {'wall s':>8s} {'iter final':>10s} "
         f"{'iter total':>10s} {'loss m':>8s} status"
