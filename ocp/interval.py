@@ -17,11 +17,11 @@ built one of two ways, with the same values (to round-off):
       d^2 (lambda^T F) / d(xs, u)^2 = sum_j T_j^T  [d^2 (mu_{j+1}^T phi) / d(y, u)^2](y_j, u)  T_j,
       T_j = [S_j; 0 I]
 
-  an MX function that calls one SX function per sub-step quantity. The flat Hessian of 8 sub-steps is a
-  single straight-line function of ~460 000 operations; compiled, it runs several times slower per operation
-  than the sub-step function called 8 times, and takes minutes instead of seconds to compile
-  (``benchmarks/bench_ocp.py`` prints both). In the CasADi VM the flat functions are the faster ones, so the
-  transcription uses ``substep`` only when it compiles them.
+  an MX function that calls one SX function per sub-step quantity. The flat Hessian of many sub-steps is
+  one long straight-line function; compiled, it runs slower per operation than the small sub-step function
+  called ``M`` times, and takes far longer to compile (``benchmarks/bench_ocp.py`` prints both, docs/ocp.md).
+  In the CasADi VM the flat functions are the faster ones: the transcription uses ``substep`` only when it
+  is built with ``jit``.
 """
 
 from __future__ import annotations
