@@ -400,7 +400,8 @@ def solve_lqr(nlp: OcpNlp, ipopt=None, progress=None, penalty=10.0, controller=N
 
     Two attempts from the same rollout: the first with IPOPT's adaptive barrier and the caps
     :data:`LQR_FIRST_MAX_ITER`; if one of its stages reaches its cap, the second with the soft stage's
-    barrier :data:`MONOTONE`. Both are recorded in the stages.
+    barrier :data:`MONOTONE` and the hard stage warm-started primal-dual from the soft one (:data:`WARM`).
+    Both are recorded in the stages.
 
     Raises OcpSolverError (no result) when the rollout does not end in the relaxed hover (the acceptance rule
     of :func:`ocp.warmstart.lqr_guess`), so that the caller falls back to another strategy.
