@@ -9,7 +9,8 @@ Public API: :func:`solve_triple_failure` (:mod:`ocp.solve`) -> :class:`OcpResult
 converge raises :class:`OcpSolverError`, never a result. The package builds on ``relaxhover`` only; the
 ``relaxhover ocp`` subcommand and ``analysis`` use it (``docs/architecture.md``).
 
-Modules: :mod:`ocp.problem` (the OCP), :mod:`ocp.transcription` and :mod:`ocp.nlp` (the NLP),
+Modules: :mod:`ocp.problem` (the OCP), :mod:`ocp.interval` (one control interval and its exact
+derivatives), :mod:`ocp.transcription` and :mod:`ocp.nlp` (the NLP),
 :mod:`ocp.strategies` (the initialization strategies and the ``auto`` rule :data:`AUTO_RULE`),
 :mod:`ocp.initialization`, :mod:`ocp.warmstart`, :mod:`ocp.pulse` and :mod:`ocp.store` (first guesses),
 :mod:`ocp.validate` (fine re-simulation), :mod:`ocp.result`, :mod:`ocp.plot`. Every IPOPT stage is capped
