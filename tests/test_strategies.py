@@ -55,3 +55,18 @@ def test_without_an_nlp_the_search_order_is_kept(monkeypatch, reaching):
     search, _, calls = _search(5, reaching, monkeypatch)
     assert [(int(c.duty[0, 0]), g) for c, g in search.for_start(0)] == [(0, None), (1, None), (2, None)]
     assert calls == []
+
+
+def test_without_an_lqr_design_every_candidate_is_tried_open_loop_in_search_order(monkeypatch):
+    """A failure set with no LQR design: the search order, each candidate marked as having no guess."""
+    from relaxhover.errors import SolverError
+
+    search, nlp, _ = _search(6, set(), monkeypatch)
+
+    def no_design(nlp, u):
+        raise SolverError("lqr strategy: no LQR design")
+
+    monkeypatch.setattr(ocp.warmstart, "pulse_then_lqr", no_design)
+    tried = search.for_start(0, nlp)
+    assert [int(c.duty[0, 0]) for c, _ in tried] == [0, 1, 2]
+    assert all(g[0] is None and not g[2]["reached"] for _, g in tried)
