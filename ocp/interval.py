@@ -37,14 +37,10 @@ __all__ = ["FLAT_MAX_SUBSTEPS", "interval_functions"]
 FLAT_MAX_SUBSTEPS = 2
 
 
-def _flat(ode, x_scale, substeps: int):
-    nx, nu = ode.size1_in(0), ode.size1_in(1)
-    xs = ca.SX.sym("xs", nx)
-    u = ca.SX.sym("u", nu)
-    h = ca.SX.sym("h")
+def _flat(xs, u, h, xn):
+    """Jacobian and Hessian functions of the SX interval expression ``xn(xs, u, h)`` by CasADi's AD."""
+    nx = xs.shape[0]
     lam = ca.SX.sym("lam", nx)
-    sc = ca.DM(x_scale)
-    xn = rk4_interval(ode, xs * sc, u, h, substeps) / sc
     z = ca.vertcat(xs, u)
     jac = ca.jacobian(xn, z)
     fjac = ca.Function(
@@ -124,6 +120,7 @@ def interval_functions(ode: ca.Function, x_scale, substeps: int, method: str | N
     nx, nu = ode.size1_in(0), ode.size1_in(1)
     xs, u, h = ca.SX.sym("xs", nx), ca.SX.sym("u", nu), ca.SX.sym("h")
     sc = ca.DM(x_scale)
-    fdyn = ca.Function("ocp_dyn", [xs, u, h], [rk4_interval(ode, xs * sc, u, h, substeps) / sc])
-    fjac, fhes = (_flat if method == "flat" else _by_substep)(ode, x_scale, substeps)
+    xn = rk4_interval(ode, xs * sc, u, h, substeps) / sc
+    fdyn = ca.Function("ocp_dyn", [xs, u, h], [xn])
+    fjac, fhes = _flat(xs, u, h, xn) if method == "flat" else _by_substep(ode, x_scale, substeps)
     return fdyn, fjac, fhes
