@@ -419,14 +419,7 @@ def solve_lqr(nlp: OcpNlp, ipopt=None, progress=None, penalty=10.0, controller=N
     common = dict(name="lqr", label="[lqr]", ipopt=ipopt, progress=progress)
     try:
         s, stages = _soft_then_hard(
-            nlp,
-            gx,
-            gu,
-            (penalty,),
-            (LQR_FIRST_MAX_ITER[0],),
-            hard_max_iter=LQR_FIRST_MAX_ITER[1],
-            warm_hard=True,
-            **common,
+            nlp, gx, gu, (penalty,), (LQR_FIRST_MAX_ITER[0],), hard_max_iter=LQR_FIRST_MAX_ITER[1], **common
         )
     except OcpSolverError as exc:
         if exc.last is None or exc.last.status != "Maximum_Iterations_Exceeded":
