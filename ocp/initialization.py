@@ -69,10 +69,7 @@ __all__ = [
 #: IPOPT settings of the final stage (the reported optimum).
 FINAL_IPOPT = {
     "max_iter": 2000,
-    "tol": 1e-6,
-    "acceptable_tol": 1e-5,
-    "acceptable_constr_viol_tol": 1e-8,
-    "acceptable_iter": 10,
+    "tol": 1e-4,
 }
 #: Intermediate continuation stages only need a good warm start: looser optimality, tight feasibility.
 STAGE_IPOPT = {
