@@ -66,10 +66,14 @@ __all__ = [
     "refine",
 ]
 
-#: IPOPT settings of the final stage (the reported optimum).
+#: IPOPT settings of the final stage (the reported optimum): scaled KKT error and constraint violation
+#: (shooting defects in scaled units, terminal residuals in tolerance units) at most 1e-4. A tighter
+#: tolerance spends its iterations on the flat secondary terms of a zero-loss optimum, not on the loss
+#: (docs/ocp.md, "Final tolerance").
 FINAL_IPOPT = {
     "max_iter": 2000,
     "tol": 1e-4,
+    "constr_viol_tol": 1e-4,
 }
 #: Intermediate continuation stages only need a good warm start: looser optimality, tight feasibility.
 STAGE_IPOPT = {

@@ -10,6 +10,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
+from ocp.initialization import FINAL_IPOPT
 from ocp.transcription import Transcription
 from relaxhover.cli import main
 from relaxhover.errors import InputError
@@ -318,11 +319,12 @@ def test_quick_triple_failure_converges_and_validates(gyro, tmp_path_factory):
     assert meta["success"] and meta["status"] in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
     assert meta["gyro_sign"] == gyro and meta["failed"] == [2, 3, 4]
     assert meta["intervals"] * 2 * np.pi / (meta["horizon"] * meta["relaxed_hover"]["spin_rate"]) >= 8 - 1e-9
-    # terminal relaxed hover on the optimiser's own trajectory: within the stated tolerances (IPOPT's
-    # constraint violation tolerance 1e-8 on the tolerance-scaled residual adds nothing visible)
-    assert meta["terminal_ratio"] <= 1.0 + 1e-6
-    # shooting defects closed (scaled units)
-    assert meta["max_shooting_defect"] < 1e-6
+    # terminal relaxed hover on the optimiser's own trajectory: within the stated tolerances, up to the final
+    # stage's constraint violation tolerance on the tolerance-scaled residual
+    viol = FINAL_IPOPT["constr_viol_tol"]
+    assert meta["terminal_ratio"] <= 1.0 + viol
+    # shooting defects closed (scaled units) to the same tolerance
+    assert meta["max_shooting_defect"] <= viol
     # re-simulation at 16x finer RK4 steps: terminal conditions within RESIM_FACTOR x tolerance and the
     # same altitude loss (3 cm + 2 %), see ocp.validate
     assert meta["passed"], (meta["resim_terminal_ratio"], meta["resim_max_altitude_loss"])
@@ -410,7 +412,8 @@ def test_stored_from_hover_optimum_reconverges_paper_sign(tmp_path):
     res = solve_triple_failure("minnie", gyro_sign="paper", damping=0.0019, quick=True, time_budget=300)
     m = res.meta
     assert m["success"] and m["passed"], (m["status"], m["resim_terminal_ratio"])
-    assert m["terminal_ratio"] <= 1.0 + 1e-6 and m["max_shooting_defect"] < 1e-6
+    viol = FINAL_IPOPT["constr_viol_tol"]  # the final stage's constraint violation tolerance
+    assert m["terminal_ratio"] <= 1.0 + viol and m["max_shooting_defect"] <= viol
     assert m["initialization"]["strategy"] == "stored"
     assert m["initialization"]["stages"][-1]["found_by"] == "pulse"
     assert m["rk4_substeps"] == 8  # from a non-spinning state (the spin-up tumble reaches ~150 rad/s)
