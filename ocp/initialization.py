@@ -74,6 +74,7 @@ FINAL_IPOPT = {
     "max_iter": 2000,
     "tol": 1e-4,
     "constr_viol_tol": 1e-4,
+    "acceptable_constr_viol_tol": 1e-4,  # an "acceptable" exit (IPOPT's) keeps the same feasibility
 }
 #: Intermediate continuation stages only need a good warm start: looser optimality, tight feasibility.
 STAGE_IPOPT = {
