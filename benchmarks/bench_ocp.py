@@ -90,6 +90,22 @@ def _interval_method_timing(substeps: int, intervals: int = 313, reps: int = 10)
     return out
 
 
+def _print_interval_method_timing():
+    """Print :func:`_interval_method_timing` for 2 and 8 sub-steps, with the flat / sub-step ratios."""
+
+    def cell(v):
+        return f"{v[0] * 1e3:7.2f} ms (compile {'cached' if v[1] is None else f'{v[1]:.1f} s'})"
+
+    print("interval derivatives, flat SX vs chain rule through the RK4 sub-steps (gcc, 313 intervals):")
+    for m in (2, 8):
+        t = _interval_method_timing(m)
+        for method in ("flat", "substep"):
+            print(f"  M={m} {method:7s}: jacobian {cell(t[method][0])}, hessian {cell(t[method][1])}")
+        print(f"  M={m} flat / substep time ratio: jacobian {t['flat'][0][0] / t['substep'][0][0]:.2f}, hessian "
+              f"{t['flat'][1][0] / t['substep'][1][0]:.2f}")  # fmt: skip
+    print()
+
+
 # ------------------------------------------------------------------ convergence table (spinning states)
 TABLE_DELAYS = (0.25, 0.5, 1.0, 1.5, 2.0)
 TABLE_GAMMAS = (1e-3, 0.0019, 0.003)
@@ -288,19 +304,7 @@ def main():
               f"{rows[False][1] / rows[True][1]:.1f}")  # fmt: skip
         print()
     if not args.no_timing:
-        print("interval derivatives, flat SX vs chain rule through the RK4 sub-steps (gcc, 313 intervals):")
-    for m in () if args.no_timing else (2, 8):
-        t = _interval_method_timing(m)
-
-        def cell(v):
-            return f"{v[0] * 1e3:7.2f} ms (compile {'cached' if v[1] is None else f'{v[1]:.1f} s'})"
-
-        for method in ("flat", "substep"):
-            print(f"  M={m} {method:7s}: jacobian {cell(t[method][0])}, hessian {cell(t[method][1])}")
-        print(f"  M={m} flat / substep time ratio: jacobian {t['flat'][0][0] / t['substep'][0][0]:.2f}, hessian "
-              f"{t['flat'][1][0] / t['substep'][1][0]:.2f}")  # fmt: skip
-    if not args.no_timing:
-        print()
+        _print_interval_method_timing()
     if args.timing_only:
         return
     print(
