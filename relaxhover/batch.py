@@ -1,11 +1,11 @@
 """Many closed-loop runs in one mapped CasADi call per chunk: the scenario batch behind sweeps.
 
 A run is a :class:`RunSpec` (failures, damping, gyro sign, sensors, noise seed, relative uncertainty of the
-TRUE plant, controller). :func:`run_batch` groups the runs by structure (sensor structure and controller;
-the gyro sign, damping, failure times and plant factors are numeric inputs) and evaluates every group
-chunk by chunk with one ``Function.map`` call over its runs (:class:`relaxhover.loop.ChunkRunner`). No
-full time history is stored: the summary metrics of :func:`relaxhover.metrics.summarize` are accumulated
-from each chunk's records (:class:`relaxhover.metrics.StreamingSummary`).
+TRUE plant, controller). :func:`run_batch` groups the runs by structure (sensor structure, controller and the
+failure modes of the motors; the gyro sign, damping, failure times and plant factors are numeric inputs)
+and evaluates every group chunk by chunk with one ``Function.map`` call over its runs
+(:class:`relaxhover.loop.ChunkRunner`). No full time history is stored: the summary metrics of
+:func:`relaxhover.metrics.summarize` are accumulated from each chunk's records (:class:`relaxhover.metrics.StreamingSummary`).
 
 Every run is evaluated by the same compiled code whatever the batch size and thread count, so its
 numbers do not depend on the batch it is in (run i of 1000 equals run i alone, bit for bit), nor on the
@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InputError
-from .failures import failure_arrays, parse_failure, validate_failures
+from .failures import failure_arrays, failure_modes, parse_failure, validate_failures
 from .io import load_npz, save_npz, to_jsonable, versions
 from .loop import DEFAULT_CHUNK, get_runner, substeps_for
 from .metrics import METRIC_STATE, SUMMARY_KEYS, LossCriteria, metric_state0, summary_from_metric_state
@@ -338,7 +338,7 @@ def run_batch(
             ctrl = s.controller
         ts = float(ctrl.Ts)
         m = substeps_for(plant_rate, ts)
-        key = (id(ctrl), s.sensors.structure(plant_rate), m)
+        key = (id(ctrl), s.sensors.structure(plant_rate), m, failure_modes(s.failures, veh.n_rotors))
         groups.setdefault(key, (ctrl, m, []))[2].append(i)
 
     sched = sticks if sticks is not None else StickSchedule.zero()
@@ -357,7 +357,7 @@ def run_batch(
     for key, ctrl, m, idx, ts, n_rec in plan:
         t0 = time.perf_counter()
         runner, sensors, pplant, info = get_runner(
-            veh, ctrl, m, key[1], records="metrics", jit=jit, cache_dir=cache_dir, chunk=chunk
+            veh, ctrl, m, key[1], records="metrics", jit=jit, cache_dir=cache_dir, chunk=chunk, failure_modes=key[3]
         )
         timing["build_s"] += time.perf_counter() - t0 - info["compile_s_now"]
         timing["compile_s"] += info["compile_s_now"]

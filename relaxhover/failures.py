@@ -15,6 +15,20 @@ first plant sample ``t_j >= T_i``, i.e. within one plant step. A slew of 0.2 /s 
 in 5 s (the paper's "slow" run). The simulator samples ``f_i`` at the start of every plant step and holds
 it over that step (the plant input is piecewise constant on the plant grid).
 
+What a failed rotor does is its **failure mode** (docs/model.md §M11):
+
+* ``brake`` (default): the duty is cut and the motor terminals stay connected, so back-EMF brakes the
+  rotor (paper Eq. 7 with ``u = 0``); the braking torque reacts on the body.
+* ``coast``: the ESC lets go: no motor torque at all, the rotor slows on its drag and the bearing friction
+  only, and nothing but that friction reacts on the body.
+* ``prop-loss``: the propeller comes off at the failure instant: thrust, drag torque and the propeller's
+  share of the rotor inertia vanish (the bell keeps ``rotors.bell_inertia``), the motor keeps receiving the
+  commanded duty. Always abrupt.
+
+In the plant a failed rotor gets three per-rotor factors of the failure factor ``f``: the duty factor
+(``f^2`` for brake and coast, 1 for prop-loss), the motor-torque factor (``f^2`` for coast, else 1) and the
+attached-propeller fraction (``f^2`` for prop-loss, else 1; :func:`failure_effects`).
+
 Times are in seconds, slews in 1/s; motor numbers are 1-based.
 """
 
@@ -31,6 +45,11 @@ import numpy as np
 from .errors import InputError
 
 __all__ = [
+    "FAILURE_MODES",
+    "DEFAULT_FAILURE_MODE",
+    "parse_failure_mode",
+    "failure_modes",
+    "failure_effects",
     "ABRUPT_SLEW",
     "TIME_EPS",
     "MotorFailure",
@@ -48,7 +67,19 @@ TIME_EPS = 1.0e-9
 #: "Never fails" is encoded as a failure time far beyond any run with slew 0 (f stays 1).
 _NEVER_TIME = 1.0e9
 
-_FAIL_RE = re.compile(r"^\s*([^@:\s]+)\s*@\s*([^@:\s]+)\s*(?::\s*([^@:\s]+)\s*)?$")
+_FAIL_RE = re.compile(r"^\s*([^@:\s]+)\s*@\s*([^@:\s]+)\s*((?::\s*[^@:\s]+\s*){0,2})$")
+
+#: What a failed rotor does (module docstring); ``brake`` is the model of the paper's simulation.
+FAILURE_MODES = ("brake", "coast", "prop-loss")
+DEFAULT_FAILURE_MODE = "brake"
+
+
+def parse_failure_mode(mode) -> str:
+    """Validate a failure-mode name (``brake``, ``coast`` or ``prop-loss``; ``prop_loss`` is accepted)."""
+    text = str(mode).strip().lower().replace("_", "-")
+    if text not in FAILURE_MODES:
+        raise InputError(f"failure mode must be one of {', '.join(FAILURE_MODES)}, got {mode!r}")
+    return text
 
 
 @dataclass(frozen=True)
@@ -63,14 +94,18 @@ class MotorFailure:
         Failure time T, s (>= 0, relative to the start of the run).
     slew : float or None
         Falling slew of the failure factor, 1/s (> 0); ``None`` = abrupt (one plant step).
+    mode : {"brake", "coast", "prop-loss"}
+        What the failed rotor does (module docstring); ``prop-loss`` is always abrupt.
     """
 
     motor: int
     time: float
     slew: float | None = None
+    mode: str = DEFAULT_FAILURE_MODE
 
     def __post_init__(self):
-        """Validate motor number, time and slew."""
+        """Validate motor number, time, slew and mode."""
+        object.__setattr__(self, "mode", parse_failure_mode(self.mode))
         if isinstance(self.motor, bool) or not isinstance(self.motor, int | np.integer):
             raise InputError(f"failure: motor must be an integer motor number, got {self.motor!r}")
         if not (isinstance(self.time, int | float) and math.isfinite(self.time)) or self.time < 0:
@@ -79,6 +114,8 @@ class MotorFailure:
             not isinstance(self.slew, int | float) or not math.isfinite(self.slew) or self.slew <= 0
         ):
             raise InputError(f"failure of motor {self.motor}: slew must be finite and > 0, got {self.slew!r}")
+        if self.mode == "prop-loss" and self.slew is not None:
+            raise InputError(f"failure of motor {self.motor}: a propeller loss is abrupt (no slew)")
 
     @property
     def abrupt(self) -> bool:
@@ -86,44 +123,68 @@ class MotorFailure:
         return self.slew is None
 
     def to_dict(self) -> dict:
-        """Return ``{"motor", "time", "slew"}`` (slew None when abrupt)."""
-        return {"motor": int(self.motor), "time": float(self.time), "slew": self.slew}
+        """Return ``{"motor", "time", "slew", "mode"}`` (slew None when abrupt)."""
+        return {"motor": int(self.motor), "time": float(self.time), "slew": self.slew, "mode": self.mode}
 
     def __str__(self) -> str:
-        """Return the ``M@T[:SLEW]`` form accepted by :func:`parse_failure`."""
-        return f"{self.motor}@{self.time:g}" + ("" if self.slew is None else f":{self.slew:g}")
+        """Return the ``M@T[:SLEW][:MODE]`` form accepted by :func:`parse_failure` (the brake mode unwritten)."""
+        text = f"{self.motor}@{self.time:g}" + ("" if self.slew is None else f":{self.slew:g}")
+        return text if self.mode == DEFAULT_FAILURE_MODE else f"{text}:{self.mode}"
 
 
-def parse_failure(text: str) -> MotorFailure:
-    """Parse the CLI form ``M@T`` (abrupt) or ``M@T:SLEW`` into a :class:`MotorFailure`.
+def parse_failure(text: str, default_mode: str = DEFAULT_FAILURE_MODE) -> MotorFailure:
+    """Parse the CLI form ``M@T[:SLEW][:MODE]`` into a :class:`MotorFailure`.
 
-    Examples: ``"3@2.0"`` fails motor 3 abruptly at 2 s; ``"3@2.0:0.2"`` ramps its failure factor down
-    at 0.2 /s from 2 s on. The motor number is checked against a vehicle by :func:`validate_failures`.
+    Parameters
+    ----------
+    text : str
+        ``"3@2.0"`` fails motor 3 abruptly at 2 s; ``"3@2.0:0.2"`` ramps its failure factor down at 0.2 /s
+        from 2 s on; ``"3@2.0:coast"`` and ``"3@2.0:0.2:coast"`` name the failure mode too. The motor number
+        is checked against a vehicle by :func:`validate_failures`.
+    default_mode : str
+        Mode of a failure that names none (``brake`` unless a ``--failure-mode`` default says otherwise).
     """
     m = _FAIL_RE.match(str(text))
     if not m:
-        raise InputError(f"--fail: expected M@T or M@T:SLEW (e.g. 3@2.0 or 3@2.0:0.2), got {text!r}")
+        raise InputError(
+            f"--fail: expected M@T[:SLEW][:MODE] (e.g. 3@2.0, 3@2.0:0.2 or 3@2.0:coast), got {text!r}"
+        )
     try:
         motor = int(m.group(1))
     except ValueError:
         raise InputError(f"--fail {text}: {m.group(1)!r} is not a motor number") from None
     try:
         t = float(m.group(2))
-        slew = None if m.group(3) is None else float(m.group(3))
     except ValueError:
-        raise InputError(f"--fail {text}: time and slew must be numbers") from None
+        raise InputError(f"--fail {text}: the failure time must be a number") from None
+    slew, mode = None, None
+    for part in [p.strip() for p in m.group(3).split(":")[1:]]:
+        try:
+            value = float(part)
+        except ValueError:
+            if mode is not None:
+                raise InputError(f"--fail {text}: more than one failure mode") from None
+            if part.lower().replace("_", "-") not in FAILURE_MODES:
+                raise InputError(
+                    f"--fail {text}: {part!r} is neither a slew nor a failure mode ({', '.join(FAILURE_MODES)})"
+                ) from None
+            mode = parse_failure_mode(part)
+            continue
+        if slew is not None or mode is not None:
+            raise InputError(f"--fail {text}: expected M@T[:SLEW][:MODE] (the slew before the mode)")
+        slew = value
     if not math.isfinite(t) or t < 0:
         raise InputError(f"--fail {text}: failure time must be a finite number >= 0 s")
     if slew is not None and (not math.isfinite(slew) or slew <= 0):
         raise InputError(f"--fail {text}: slew must be finite and > 0 (1/s); omit it for an abrupt failure")
-    return MotorFailure(motor, t, slew)
+    return MotorFailure(motor, t, slew, mode or parse_failure_mode(default_mode))
 
 
 def validate_failures(failures: Iterable, n_rotors: int) -> tuple[MotorFailure, ...]:
     """Check motor numbers against the vehicle and reject a motor listed twice.
 
-    Accepts :class:`MotorFailure` objects, ``"M@T[:S]"`` strings, or ``(motor, time[, slew])`` tuples.
-    Returns the failures sorted by time, then motor.
+    Accepts :class:`MotorFailure` objects, ``"M@T[:S][:MODE]"`` strings, or ``(motor, time[, slew[, mode]])``
+    tuples. Returns the failures sorted by time, then motor.
     """
     out = []
     seen = set()
@@ -134,7 +195,9 @@ def validate_failures(failures: Iterable, n_rotors: int) -> tuple[MotorFailure, 
             try:
                 f = MotorFailure(*f)
             except TypeError:
-                raise InputError(f"failure: expected 'M@T[:S]' or (motor, time[, slew]), got {f!r}") from None
+                raise InputError(
+                    f"failure: expected 'M@T[:S][:MODE]' or (motor, time[, slew[, mode]]), got {f!r}"
+                ) from None
         if not 1 <= int(f.motor) <= n_rotors:
             raise InputError(f"failure: unknown motor {f.motor} (the vehicle has motors 1..{n_rotors})")
         if f.motor in seen:
@@ -156,6 +219,44 @@ def failure_arrays(failures: Iterable[MotorFailure], n_rotors: int) -> tuple[np.
         times[f.motor - 1] = f.time
         slews[f.motor - 1] = ABRUPT_SLEW if f.slew is None else f.slew
     return times, slews
+
+
+def failure_modes(failures: Iterable[MotorFailure], n_rotors: int) -> tuple[str, ...]:
+    """Per-motor failure modes (0-based motor index; ``brake`` for a motor that never fails).
+
+    The tuple is a structural key: runs whose modes are all ``brake`` use the plant expressions of paper
+    Eq. 7 unchanged.
+    """
+    modes = [DEFAULT_FAILURE_MODE] * n_rotors
+    for f in validate_failures(failures, n_rotors):
+        modes[f.motor - 1] = f.mode
+    return tuple(modes)
+
+
+def failure_effects(modes, factor):
+    """Per-rotor duty factor, motor-torque factor and attached-propeller fraction of the failure factor.
+
+    Parameters
+    ----------
+    modes : sequence of str
+        Per-motor failure mode (:func:`failure_modes`).
+    factor : casadi or array, (n,)
+        Failure factors ``f_i`` in [0, 1] (1 = healthy).
+
+    Returns
+    -------
+    duty, torque, attached : list of n expressions or None
+        ``None`` entries mean 1 (no operation is inserted, so an all-brake vehicle keeps the expressions of
+        paper Eq. 7 bit for bit): brake ``(f^2, None, None)``, coast ``(f^2, f^2, None)``, prop-loss
+        ``(None, None, f^2)``.
+    """
+    duty, torque, attached = [], [], []
+    for i, mode in enumerate(modes):
+        f2 = factor[i] ** 2
+        duty.append(None if mode == "prop-loss" else f2)
+        torque.append(f2 if mode == "coast" else None)
+        attached.append(f2 if mode == "prop-loss" else None)
+    return duty, torque, attached
 
 
 def failure_factor_expr(t, times, slews):

@@ -5,6 +5,9 @@ One controller step of ``Ts`` (see :mod:`relaxhover.simulate` for the timing) as
     loop_step(xc[nxc], x[nx], xs[nxs], t, sticks[4], fail_time[n], fail_slew[n], theta[nt], sens_par[8],
               noise[nn]) -> (xc_next, x_next, xs_next, rec)
 
+The failure modes of the motors (brake, coast, prop-loss; docs/model.md §M11) are part of the plant's
+structure (:class:`relaxhover.plant.ParametricPlant`), like the sensor structure: one step per combination.
+
 ``xs`` is the sensor state and ``theta`` the plant parameters of :class:`relaxhover.plant.ParametricPlant`
 (gyro factor, damping, relative factors); the controller sees the measured state of
 :class:`relaxhover.sensors.SensorModel`. ``rec`` holds the records of step k: ``"full"`` =
@@ -188,22 +191,23 @@ def build_loop_step(plant: ParametricPlant, controller, substeps: int, sensors: 
     par = sym("sens_par", sensors.n_par)
     noise = sym("noise", max(1, sensors.n_noise))
     xm = sym("xm", len(METRIC_STATE)) if records == "metrics" else None
-    f_spec = plant.specific_force(x, theta) if sensors.accel else None
+    # failure factors of the plant steps (sampled at each step's start, held over it); the plant takes them
+    # itself when a failure mode other than brake changes its equations (docs/model.md §M11)
+    facs = [failure_factor_expr(t + j * h, ftime, fslew) for j in range(substeps)]
+    fac0 = facs[0]
+    modal = plant.mode_dependent
+    f_spec = plant.specific_force(x, theta, fac0 if modal else None) if sensors.accel else None
     x_meas, d_next, om_meas = sensors.measure(x, xs, par, noise, f_spec)
     u_cmd, xc_next, diag = controller.step(xc, x_meas, sticks)
     xj = x
-    fac0 = None
     om_sample = x[lay.omega_body] if sensors.sample_substep == 0 else None
-    for j in range(substeps):
-        fac = failure_factor_expr(t + j * h, ftime, fslew)
-        if j == 0:
-            fac0 = fac
-        xj = plant.heun_expr(xj, u_cmd * fac**2, theta, h)
+    for j, fac in enumerate(facs):
+        xj = plant.heun_expr(xj, plant.applied_duty(u_cmd, fac), theta, h, fac if modal else None)
         if j + 1 == sensors.sample_substep:
             om_sample = xj[lay.omega_body]
     xs_next = sensors.next_state(xs, om_sample, par, noise, d_next)
     if records == "full":
-        rec = ca.vertcat(x, u_cmd, u_cmd * fac0**2, fac0, diag, om_meas)
+        rec = ca.vertcat(x, u_cmd, plant.applied_duty(u_cmd, fac0), fac0, diag, om_meas)
     elif records in ("light", "metrics"):
         names = list(getattr(controller, "diag_names", []))
         conv = diag[names.index("wls_converged")] if "wls_converged" in names else 1.0
@@ -501,14 +505,25 @@ _RUNNERS_SIZE = 8
 
 
 def get_runner(
-    vehicle, controller, substeps, sensor_structure, *, records="full", jit=False, cache_dir=None, chunk=DEFAULT_CHUNK
+    vehicle,
+    controller,
+    substeps,
+    sensor_structure,
+    *,
+    records="full",
+    jit=False,
+    cache_dir=None,
+    chunk=DEFAULT_CHUNK,
+    failure_modes=None,
 ):
     """Return the cached ``(ChunkRunner, SensorModel, ParametricPlant, info)`` of one configuration.
 
     The key is the nominal vehicle (without its damping, a numeric input), the controller object, the plant
-    substeps, the sensor structure, the record kind, jit and the chunk size; never the duration.
+    substeps, the sensor structure, the record kind, jit, the chunk size and the per-motor failure modes
+    (:func:`relaxhover.failures.failure_modes`; None = all ``brake``); never the duration.
     ``info["compile_s_now"]`` is the gcc time spent in this call (0 when cached).
     """
+    pplant = ParametricPlant(vehicle, failure_modes)
     vdict = vehicle.to_dict()
     vdict.pop("rotational_damping", None)
     key = (
@@ -520,6 +535,7 @@ def get_runner(
         bool(jit),
         str(cache_dir),
         int(chunk),
+        pplant.failure_modes,
     )
     if key in _RUNNERS:
         _RUNNERS.move_to_end(key)
@@ -527,7 +543,6 @@ def get_runner(
         info = dict(entry[1].info, compile_s_now=0.0, reused_in_process=True)
         info["cached"] = info["cached"] or info["jit"]
         return entry[1], entry[2], entry[3], info
-    pplant = ParametricPlant(vehicle)
     sensors = SensorModel(sensor_structure, StateLayout(vehicle.n_rotors), float(controller.Ts), int(substeps))
     step = build_loop_step(pplant, controller, int(substeps), sensors, records=records)
     layout = METRICS_LAYOUT if records == "metrics" else LOOP_LAYOUT

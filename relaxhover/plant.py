@@ -54,6 +54,7 @@ __all__ = [
     "body_wrench",
     "rotational_dynamics",
     "steady_duty",
+    "effective_rotor_inertia",
     "PARAMETER_FACTORS",
     "PARAM_ALIASES",
     "resolve_param_scale",
@@ -101,8 +102,33 @@ class StateLayout:
         ]
 
 
-def rotor_speed_rate(vehicle: Vehicle, w, u):
+def _times(a, factors):
+    """Multiply ``a`` element-wise by the given factors (``None`` = 1: no operation, the same expression)."""
+    if factors is None or all(f is None for f in factors):
+        return a
+    return ca.vertcat(*[a[i] if f is None else a[i] * f for i, f in enumerate(factors)])
+
+
+def effective_rotor_inertia(vehicle: Vehicle, attached=None):
+    """Rotor inertia about the spin axis, kg m^2: ``J_b + a (J - J_b)`` per rotor with attached fraction ``a``.
+
+    ``attached``: per-rotor fraction of the propeller still on the motor (failure mode ``prop-loss``,
+    :func:`relaxhover.failures.failure_effects`); ``None`` entries are 1 (``J`` itself).
+    """
+    j = ca.DM(vehicle.rotors.inertia)
+    if attached is None or all(a is None for a in attached):
+        return j
+    jb = vehicle.rotors.bell_inertia
+    full = vehicle.rotors.inertia
+    return ca.vertcat(*[j[i] if a is None else jb[i] + a * (full[i] - jb[i]) for i, a in enumerate(attached)])
+
+
+def rotor_speed_rate(vehicle: Vehicle, w, u, torque=None, attached=None):
     """Rotor acceleration ``w_dot`` (rad/s^2) from the DC-motor law, paper Eq. (7).
+
+    ``J_i w_dot_i = c_i (K_T/R)(u_i V_bat - K_T w_i) - a_i d_i w_i^2 - b_f w_i`` with the motor-torque factor
+    ``c_i`` and the attached-propeller fraction ``a_i`` of a failed rotor (docs/model.md §M11; both 1 for a
+    working rotor) and the bearing friction ``b_f`` (``motor.friction``, usually 0).
 
     Parameters
     ----------
@@ -110,17 +136,22 @@ def rotor_speed_rate(vehicle: Vehicle, w, u):
     w : casadi or array, (n,)
         Rotor speeds, rad/s.
     u : casadi or array, (n,)
-        Duty cycles.
+        Duty cycles applied to the motors.
+    torque, attached : sequence of n expressions or None, optional
+        ``c_i`` and ``a_i`` (:func:`relaxhover.failures.failure_effects`); ``None`` = 1 everywhere.
     """
     m, r = vehicle.motor, vehicle.rotors
     kt, res, vb = m.torque_constant, m.resistance, m.battery_voltage
-    j = ca.DM(r.inertia)
+    j = effective_rotor_inertia(vehicle, attached)
     d = ca.DM(r.drag_coefficient)
-    tau = d * w**2
-    return (kt / res) * (u * vb - kt * w) / j - tau / j
+    tau = _times(d * w**2, attached)
+    rate = _times((kt / res) * (u * vb - kt * w), torque) / j - tau / j
+    if m.friction:
+        rate = rate - m.friction * w / j
+    return rate
 
 
-def body_wrench(vehicle: Vehicle, omega, w, w_dot, gyro_sign: str = "physical", sigma=None):
+def body_wrench(vehicle: Vehicle, omega, w, w_dot, gyro_sign: str = "physical", sigma=None, attached=None):
     """Rotor force and moment plus rotational damping in the body frame (paper Eqs. 8-9).
 
     Parameters
@@ -133,6 +164,9 @@ def body_wrench(vehicle: Vehicle, omega, w, w_dot, gyro_sign: str = "physical", 
     sigma : float or casadi symbol, optional
         Overrides the gyro factor of ``gyro_sign`` (-1 physical, +1 paper); intermediate or symbolic
         values allow a continuation in the gyro factor between the two signs.
+    attached : sequence of n expressions or None, optional
+        Attached-propeller fraction per rotor (failure mode ``prop-loss``): thrust, drag and the
+        propeller's inertia scale with it; ``None`` = 1 everywhere.
 
     Returns
     -------
@@ -144,10 +178,10 @@ def body_wrench(vehicle: Vehicle, omega, w, w_dot, gyro_sign: str = "physical", 
     pos = ca.DM(r.position)
     k = ca.DM(r.thrust_coefficient)
     d = ca.DM(r.drag_coefficient)
-    j = ca.DM(r.inertia)
+    j = effective_rotor_inertia(vehicle, attached)
     s = ca.DM(r.spin)
-    thrust = k * w**2
-    tau = d * w**2
+    thrust = _times(k * w**2, attached)
+    tau = _times(d * w**2, attached)
     total = ca.sum1(thrust)
     force = -total * E_Z
     # sum_i r_i x (-T_i e_z) = (-y_i T_i, x_i T_i, 0)
@@ -159,7 +193,9 @@ def body_wrench(vehicle: Vehicle, omega, w, w_dot, gyro_sign: str = "physical", 
     return force, moment
 
 
-def rotational_dynamics(vehicle: Vehicle, omega, w, u, gyro_sign: str = "physical", sigma=None):
+def rotational_dynamics(
+    vehicle: Vehicle, omega, w, u, gyro_sign: str = "physical", sigma=None, torque=None, attached=None
+):
     """Euler's equations with the rotor wrench, and the motor law (paper Eqs. 7-9).
 
     Parameters
@@ -167,8 +203,9 @@ def rotational_dynamics(vehicle: Vehicle, omega, w, u, gyro_sign: str = "physica
     vehicle : Vehicle
     omega : (3,) body rates, rad/s (FRD)
     w : (n,) rotor speeds, rad/s
-    u : (n,) duty cycles
+    u : (n,) duty cycles applied to the motors
     gyro_sign, sigma : see :func:`body_wrench`
+    torque, attached : per-rotor failure factors, see :func:`rotor_speed_rate`
 
     Returns
     -------
@@ -179,10 +216,10 @@ def rotational_dynamics(vehicle: Vehicle, omega, w, u, gyro_sign: str = "physica
     Notes
     -----
     None of these depend on the attitude, velocity or position: body rates and rotor speeds form a
-    closed subsystem (used by :mod:`analysis.spinup_family`).
+    closed subsystem (used by :mod:`analysis.spinup_family` and :mod:`analysis.certificate`).
     """
-    w_dot = rotor_speed_rate(vehicle, w, u)
-    force, moment = body_wrench(vehicle, omega, w, w_dot, gyro_sign, sigma=sigma)
+    w_dot = rotor_speed_rate(vehicle, w, u, torque, attached)
+    force, moment = body_wrench(vehicle, omega, w, w_dot, gyro_sign, sigma=sigma, attached=attached)
     inertia = ca.DM(vehicle.inertia)
     omega_dot = ca.solve(inertia, moment - ca.cross(omega, ca.mtimes(inertia, omega)))
     return omega_dot, w_dot, force
@@ -199,6 +236,10 @@ def steady_duty(vehicle: Vehicle, w):
         d = ca.DM(d)
     else:
         w = np.asarray(w, dtype=float)
+    if m.friction:
+        return (m.torque_constant * w + m.resistance * (d * w**2 + m.friction * w) / m.torque_constant) / (
+            m.battery_voltage
+        )
     return (m.torque_constant * w + m.resistance * d * w**2 / m.torque_constant) / m.battery_voltage
 
 
@@ -212,21 +253,36 @@ class Plant:
         Sign of the rotor gyroscopic moment (docs/model.md §M4).
     damping : float or 3 floats, optional
         Overrides ``vehicle.rotational_damping`` (N m s/rad) without editing the file.
+    failed_modes : mapping motor -> mode, optional
+        Rotors that are failed throughout (1-based motor number -> ``brake``, ``coast`` or ``prop-loss``,
+        docs/model.md §M11): a coasting rotor has no motor torque, a rotor that lost its propeller no thrust
+        and drag and only its bell's inertia. Their duty is the caller's (0 for a failed motor). Default:
+        every rotor healthy.
 
     Attributes
     ----------
     f : casadi.Function
         ``f(x[13+n], u[n]) -> xdot``.
     layout : StateLayout
+    failed_modes : tuple
+        Per rotor (0-based), the failure mode or None for a healthy rotor.
     """
 
-    def __init__(self, vehicle: Vehicle, gyro_sign: str = "physical", damping=None):
+    def __init__(self, vehicle: Vehicle, gyro_sign: str = "physical", damping=None, failed_modes=None):
+        from .failures import parse_failure_mode
+
         gyro_factor(gyro_sign)
         if damping is not None:
             vehicle = vehicle.with_damping(damping)
         self.vehicle = vehicle
         self.gyro_sign = gyro_sign
         self.layout = StateLayout(vehicle.n_rotors)
+        modes = [None] * vehicle.n_rotors
+        for motor, mode in dict(failed_modes or {}).items():
+            if not 1 <= int(motor) <= vehicle.n_rotors:
+                raise InputError(f"failed motor {motor}: the vehicle has motors 1..{vehicle.n_rotors}")
+            modes[int(motor) - 1] = parse_failure_mode(mode)
+        self.failed_modes = tuple(modes)
         x = ca.SX.sym("x", self.layout.nx)
         u = ca.SX.sym("u", self.n_rotors)
         self.f = ca.Function("f", [x, u], [self.xdot(x, u)], ["x", "u"], ["xdot"])
@@ -248,7 +304,9 @@ class Plant:
         om = x[lay.omega_body]
         q = x[lay.quaternion_bg]
         w = x[lay.rotor_speed]
-        om_dot, w_dot, force = rotational_dynamics(veh, om, w, u, self.gyro_sign)
+        torque = [0.0 if m == "coast" else None for m in self.failed_modes]
+        attached = [0.0 if m == "prop-loss" else None for m in self.failed_modes]
+        om_dot, w_dot, force = rotational_dynamics(veh, om, w, u, self.gyro_sign, torque=torque, attached=attached)
         m_bg = dcm_from_quat(q)
         v_dot = force / veh.mass + ca.mtimes(m_bg, ca.vertcat(0, 0, veh.gravity)) - ca.cross(om, v)
         qn = q / ca.norm_2(q)
@@ -382,6 +440,7 @@ def scaled_vehicle(vehicle: Vehicle, factors=None, damping=None) -> Vehicle:
         thrust_coefficient=frozen(r.thrust_coefficient * f["thrust_coefficient"]),
         drag_coefficient=frozen(r.drag_coefficient * f["drag_coefficient"]),
         inertia=frozen(r.inertia * f["rotor_inertia"]),
+        bell_inertia=frozen(r.bell_inertia * f["rotor_inertia"]),
     )
     motor = dataclasses.replace(
         m,
@@ -411,13 +470,39 @@ class ParametricPlant:
     ----------
     vehicle : Vehicle
         Nominal vehicle.
+    failure_modes : tuple of str, optional
+        Per-motor failure mode (:func:`relaxhover.failures.failure_modes`), a structural choice: with every
+        motor ``brake`` (the default) the failure factors act through the duty alone (the caller applies
+        ``u f^2``, paper Eq. 7 unchanged); otherwise :meth:`xdot` takes the failure factors and applies the
+        duty factor, motor-torque factor and attached-propeller fraction of
+        :func:`relaxhover.failures.failure_effects`.
     """
 
     n_theta = 4 + len(PARAMETER_FACTORS)
 
-    def __init__(self, vehicle: Vehicle):
+    def __init__(self, vehicle: Vehicle, failure_modes=None):
+        from .failures import DEFAULT_FAILURE_MODE, parse_failure_mode
+
         self.vehicle = vehicle
         self.layout = StateLayout(vehicle.n_rotors)
+        modes = failure_modes or (DEFAULT_FAILURE_MODE,) * vehicle.n_rotors
+        if len(modes) != vehicle.n_rotors:
+            raise InputError(f"failure_modes needs one mode per rotor ({vehicle.n_rotors}), got {len(modes)}")
+        self.failure_modes = tuple(parse_failure_mode(m) for m in modes)
+
+    @property
+    def mode_dependent(self) -> bool:
+        """True if some rotor's failure mode is not ``brake`` (the plant then takes the failure factors)."""
+        return any(m != "brake" for m in self.failure_modes)
+
+    def applied_duty(self, u_cmd, factor):
+        """Duty at the motors for the commanded duty and the failure factors (``u f^2``; ``u`` after prop-loss)."""
+        if not self.mode_dependent:
+            return u_cmd * factor**2
+        from .failures import failure_effects
+
+        duty, _, _ = failure_effects(self.failure_modes, factor)
+        return _times(u_cmd, duty)
 
     @property
     def n_rotors(self) -> int:
@@ -438,9 +523,21 @@ class ParametricPlant:
         f.update({k: float(v) for k, v in dict(factors or {}).items()})
         return np.array([sigma, *veh.rotational_damping, *(f[k] for k in PARAMETER_FACTORS)])
 
-    def xdot(self, x, u, theta):
-        """Symbolic state derivative with parameters ``theta`` (SX or MX)."""
+    def xdot(self, x, u, theta, factor=None):
+        """Symbolic state derivative with parameters ``theta`` (SX or MX).
+
+        ``u`` is the duty at the motors (:meth:`applied_duty`); ``factor`` the failure factors, needed when
+        :attr:`mode_dependent` (coast: motor torque times ``f^2``; prop-loss: thrust, drag and the propeller's
+        inertia times ``f^2``).
+        """
         veh, lay = self.vehicle, self.layout
+        torque = attached = None
+        if self.mode_dependent:
+            from .failures import failure_effects
+
+            if factor is None:
+                raise ValueError("this plant's failure modes need the failure factors")
+            _, torque, attached = failure_effects(self.failure_modes, factor)
         fac = {name: theta[4 + i] for i, name in enumerate(PARAMETER_FACTORS)}
         sigma, gamma = theta[0], theta[1:4]
         v = x[lay.velocity_body]
@@ -452,19 +549,22 @@ class ParametricPlant:
         res = m.resistance * fac["resistance"]
         vb = m.battery_voltage * fac["battery_voltage"]
         f_k, f_d, f_j = fac["thrust_coefficient"], fac["drag_coefficient"], fac["rotor_inertia"]
-        j_nom, d_nom, k_nom = ca.DM(r.inertia), ca.DM(r.drag_coefficient), ca.DM(r.thrust_coefficient)
+        d_nom, k_nom = ca.DM(r.drag_coefficient), ca.DM(r.thrust_coefficient)
         # motor law, paper Eq. (7) (as rotor_speed_rate)
-        j = j_nom * f_j
-        w_dot = (kt / res) * (u * vb - kt * w) / j - d_nom * f_d * w**2 / j
+        j_rot = effective_rotor_inertia(veh, attached)
+        j = j_rot * f_j
+        w_dot = _times((kt / res) * (u * vb - kt * w), torque) / j - _times(d_nom * f_d * w**2, attached) / j
+        if m.friction:
+            w_dot = w_dot - m.friction * w / j
         # wrench, paper Eqs. (8)-(9) (as body_wrench); the factors multiply the nominal sums (SX folds the
         # constants of the nominal sums, so this keeps them identical)
         pos = ca.DM(r.position)
         s = ca.DM(r.spin)
-        thrust = k_nom * w**2
+        thrust = _times(k_nom * w**2, attached)
         force = -(f_k * ca.sum1(thrust)) * E_Z
         m_thrust = f_k * ca.vertcat(-ca.dot(pos[:, 1], thrust), ca.dot(pos[:, 0], thrust), 0)
-        yaw = -(f_d * ca.dot(s, d_nom * w**2)) - f_j * ca.dot(s * j_nom, w_dot)
-        h = f_j * ca.dot(s * j_nom, w) * E_Z
+        yaw = -(f_d * ca.dot(s, _times(d_nom * w**2, attached))) - f_j * ca.dot(s * j_rot, w_dot)
+        h = f_j * ca.dot(s * j_rot, w) * E_Z
         moment = m_thrust + yaw * E_Z + sigma * ca.cross(om, h) - gamma * om
         dsq = ca.sqrt(ca.vertcat(fac["inertia_x"], fac["inertia_y"], fac["inertia_z"]))
         # I' = D I D: I' om = D (I (D om)), I'^-1 b = D^-1 I^-1 (D^-1 b) (exact for D = 1)
@@ -479,23 +579,31 @@ class ParametricPlant:
         s_dot = ca.mtimes(m_bg.T, v)
         return ca.vertcat(v_dot, om_dot, q_dot, s_dot, w_dot)
 
-    def specific_force(self, x, theta):
+    def specific_force(self, x, theta, factor=None):
         """Specific force ``F_b / m`` (m/s^2, FRD), symbolic.
 
         The rotor force over the mass: what an accelerometer at the CG measures (body aerodynamics are not
-        modelled).
+        modelled). ``factor``: the failure factors, needed when :attr:`mode_dependent` (a lost propeller
+        gives no thrust).
         """
         veh, lay = self.vehicle, self.layout
+        attached = None
+        if self.mode_dependent:
+            from .failures import failure_effects
+
+            if factor is None:
+                raise ValueError("this plant's failure modes need the failure factors")
+            _, _, attached = failure_effects(self.failure_modes, factor)
         f_k = theta[4 + PARAMETER_FACTORS.index("thrust_coefficient")]
         f_m = theta[4 + PARAMETER_FACTORS.index("mass")]
         w = x[lay.rotor_speed]
-        force = -(f_k * ca.sum1(ca.DM(veh.rotors.thrust_coefficient) * w**2)) * E_Z
+        force = -(f_k * ca.sum1(_times(ca.DM(veh.rotors.thrust_coefficient) * w**2, attached))) * E_Z
         return force / (veh.mass * f_m)
 
     #: rad/s: rotor speeds below this are set to 0 after a step (see :meth:`heun_expr`).
     rotor_speed_floor = 1e-100
 
-    def heun_expr(self, x, u, theta, h: float):
+    def heun_expr(self, x, u, theta, h: float, factor=None):
         """One explicit Heun (ode2) step of ``h`` seconds as an expression (input held).
 
         A failed rotor spins down exponentially; its speed would underflow into subnormal numbers after
@@ -504,8 +612,8 @@ class ParametricPlant:
         (physically zero) are therefore set to exactly 0. Their thrust and torque (below 1e-200 N) vanish
         against those of the working rotors in double precision, so the other states are unchanged.
         """
-        k1 = self.xdot(x, u, theta)
-        k2 = self.xdot(x + h * k1, u, theta)
+        k1 = self.xdot(x, u, theta, factor)
+        k2 = self.xdot(x + h * k1, u, theta, factor)
         xn = x + 0.5 * h * (k1 + k2)
         lay = self.layout
         w = xn[lay.rotor_speed]

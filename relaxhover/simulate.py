@@ -37,7 +37,7 @@ import casadi as ca
 import numpy as np
 
 from .errors import InputError
-from .failures import failure_arrays, validate_failures
+from .failures import failure_arrays, failure_modes, parse_failure, parse_failure_mode, validate_failures
 from .frames import dcm_from_quat_np
 from .io import to_jsonable, versions
 from .loop import (
@@ -184,8 +184,11 @@ def run_closed_loop(
         raise InputError(f"seed must be a non-negative integer, got {seed!r}")
     factors = resolve_param_scale(param_scale or {})
     true_vehicle = scaled_vehicle(plant.vehicle, factors)
-    if step_function is not None and (not sens.is_ideal or factors):
-        raise InputError("a prebuilt step_function supports ideal sensors and the nominal plant only")
+    modes = failure_modes(fails, n)
+    if step_function is not None and (not sens.is_ideal or factors or any(m != "brake" for m in modes)):
+        raise InputError(
+            "a prebuilt step_function supports ideal sensors, the nominal plant and braking failures only"
+        )
     if x0 is None or u_trim is None:
         trim = hover_trim(true_vehicle)
         x0 = trim.state if x0 is None else x0
@@ -233,6 +236,7 @@ def run_closed_loop(
             jit=jit,
             cache_dir=cache_dir,
             chunk=chunk,
+            failure_modes=modes,
         )
         info = dict(info, compile_s=info.pop("compile_s_now"))
         theta = pplant.theta(plant.gyro_sign, None, factors)
@@ -371,6 +375,7 @@ def simulate(
     param_scale=None,
     controller="passive",
     record_every: int = 1,
+    failure_mode: str | None = None,
 ) -> SimulationResult:
     """Closed-loop run of a controller (default the passive INDI/WLS controller) on the plant.
 
@@ -382,7 +387,7 @@ def simulate(
         ``hover``, ``double``, ``fig7``, ``triple-simultaneous`` or ``square``
         (:mod:`relaxhover.scenarios`): default failures, damping, duration and sticks.
     failures : iterable, optional
-        Replaces the scenario's failures (``[]`` = none); MotorFailure, ``"M@T[:SLEW]"`` or tuples.
+        Replaces the scenario's failures (``[]`` = none); MotorFailure, ``"M@T[:SLEW][:MODE]"`` or tuples.
     duration : float, optional
         s; default the scenario's.
     damping : float or 3 floats, optional
@@ -416,6 +421,9 @@ def simulate(
         or any object with ``Ts``, ``nxc``, ``step``, ``diag_names`` and ``initial_state``.
     record_every : int
         Record every n-th controller sample (the summary always uses all samples).
+    failure_mode : {"brake", "coast", "prop-loss"}, optional
+        Mode of the scenario's failures and of failure strings that name none (docs/model.md §M11); None =
+        ``brake``. MotorFailure objects keep their own mode.
 
     Returns
     -------
@@ -431,6 +439,12 @@ def simulate(
     if gamma is not None:
         veh = veh.with_damping(gamma)
     fails = sc.failures if failures is None else tuple(failures)
+    if failure_mode is not None:
+        mode = parse_failure_mode(failure_mode)
+        if failures is None:
+            fails = [dataclasses.replace(f, mode=mode) for f in fails]
+        else:
+            fails = [parse_failure(f, mode) if isinstance(f, str) else f for f in fails]
     fails = validate_failures(fails, veh.n_rotors)
     dur = sc.duration if duration is None else duration
     sched = sticks if sticks is not None else sc.sticks
@@ -485,6 +499,7 @@ def simulate(
             "options": {
                 "scenario": sc.name,
                 "failures": [str(f) for f in fails],
+                "failure_modes": sorted({f.mode for f in fails}),
                 "duration": float(dur),
                 "damping": None if gamma is None else np.atleast_1d(gamma).tolist(),
                 "gyro_sign": gyro_sign,

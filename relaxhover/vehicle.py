@@ -25,12 +25,17 @@ import numpy as np
 
 from .errors import InputError
 
-__all__ = ["Rotors", "Motor", "Vehicle", "load_vehicle", "bundled_vehicles", "parse_vehicle"]
+__all__ = ["BELL_INERTIA_SHARE", "Rotors", "Motor", "Vehicle", "load_vehicle", "bundled_vehicles", "parse_vehicle"]
 
 _TOP_KEYS = {"name", "description", "mass", "gravity", "inertia", "rotational_damping", "rotors", "motor"}
 _TOP_REQUIRED = _TOP_KEYS - {"description"}
-_ROTOR_KEYS = {"position", "spin", "thrust_coefficient", "drag_coefficient", "inertia"}
-_MOTOR_KEYS = {"torque_constant", "resistance", "battery_voltage", "duty_min", "duty_max"}
+_ROTOR_KEYS = {"position", "spin", "thrust_coefficient", "drag_coefficient", "inertia", "bell_inertia"}
+_ROTOR_REQUIRED = _ROTOR_KEYS - {"bell_inertia"}
+_MOTOR_KEYS = {"torque_constant", "resistance", "battery_voltage", "duty_min", "duty_max", "friction"}
+_MOTOR_REQUIRED = _MOTOR_KEYS - {"friction"}
+#: Share of ``rotors.inertia`` that stays with the motor when the propeller is lost (``bell_inertia`` default):
+#: a 5-inch-class propeller (about 4 g over 127 mm) on a 22xx motor bell (about 12 g at 12.5 mm radius).
+BELL_INERTIA_SHARE = 0.25
 
 
 def _frozen(a) -> np.ndarray:
@@ -55,6 +60,10 @@ class Rotors:
         d in tau = d w^2, N m/(rad/s)^2.
     inertia : (n,) ndarray
         J, rotor + bell inertia about the spin axis, kg m^2.
+    bell_inertia : (n,) ndarray
+        J_b, the part of ``inertia`` that stays on the motor when the propeller is lost (failure mode
+        ``prop-loss``, docs/model.md §M11), kg m^2, ``0 < J_b <= J``; default
+        :data:`BELL_INERTIA_SHARE` times ``inertia``.
     """
 
     position: np.ndarray
@@ -62,6 +71,12 @@ class Rotors:
     thrust_coefficient: np.ndarray
     drag_coefficient: np.ndarray
     inertia: np.ndarray
+    bell_inertia: np.ndarray = None
+
+    def __post_init__(self):
+        """Fill the default bell inertia (:data:`BELL_INERTIA_SHARE` of ``inertia``)."""
+        if self.bell_inertia is None:
+            object.__setattr__(self, "bell_inertia", _frozen(BELL_INERTIA_SHARE * np.asarray(self.inertia)))
 
     @property
     def count(self) -> int:
@@ -83,6 +98,10 @@ class Motor:
         V_bat, V.
     duty_min, duty_max : float
         Admissible duty-cycle range, dimensionless, 0 <= duty_min < duty_max <= 1.
+    friction : float
+        b_f, viscous bearing friction between rotor and body, N m s/rad (>= 0, default 0: paper Eq. 7 has
+        none). It loads every rotor, ``J w_dot = M - tau - b_f w``; a coasting rotor (failure mode ``coast``)
+        slows on drag and this friction alone.
     """
 
     torque_constant: float
@@ -90,6 +109,7 @@ class Motor:
     battery_voltage: float
     duty_min: float
     duty_max: float
+    friction: float = 0.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -161,6 +181,7 @@ class Vehicle:
                 "thrust_coefficient": r.thrust_coefficient.tolist(),
                 "drag_coefficient": r.drag_coefficient.tolist(),
                 "inertia": r.inertia.tolist(),
+                "bell_inertia": r.bell_inertia.tolist(),
             },
             "motor": dataclasses.asdict(m),
         }
@@ -227,10 +248,10 @@ def parse_vehicle(text: str, source: str = "<string>") -> Vehicle:
                 fail(prefix + key, "missing")
 
     check_keys(data, _TOP_KEYS, _TOP_REQUIRED, "")
-    for tname, keys in (("rotors", _ROTOR_KEYS), ("motor", _MOTOR_KEYS)):
+    for tname, keys, required in (("rotors", _ROTOR_KEYS, _ROTOR_REQUIRED), ("motor", _MOTOR_KEYS, _MOTOR_REQUIRED)):
         if not isinstance(data[tname], dict):
             fail(tname, "must be a table")
-        check_keys(data[tname], keys, keys, tname + ".")
+        check_keys(data[tname], keys, required, tname + ".")
 
     def number(field, value, *, positive=False, nonneg=False):
         if isinstance(value, bool) or not isinstance(value, int | float):
@@ -289,6 +310,11 @@ def parse_vehicle(text: str, source: str = "<string>") -> Vehicle:
     k = per_rotor("rotors.thrust_coefficient", rot["thrust_coefficient"])
     d = per_rotor("rotors.drag_coefficient", rot["drag_coefficient"])
     jr = per_rotor("rotors.inertia", rot["inertia"])
+    jb = BELL_INERTIA_SHARE * jr
+    if "bell_inertia" in rot:
+        jb = per_rotor("rotors.bell_inertia", rot["bell_inertia"])
+        if np.any(jb > jr):
+            fail("rotors.bell_inertia", "must not exceed rotors.inertia (the bell is part of the rotor)")
 
     mot = data["motor"]
     kt = number("motor.torque_constant", mot["torque_constant"], positive=True)
@@ -300,6 +326,7 @@ def parse_vehicle(text: str, source: str = "<string>") -> Vehicle:
         fail("motor.duty_max", f"must be <= 1, got {dmax:g}")
     if dmin >= dmax:
         fail("motor.duty_min", f"must be smaller than duty_max ({dmin:g} >= {dmax:g})")
+    friction = number("motor.friction", mot.get("friction", 0.0), nonneg=True)
 
     return Vehicle(
         name=name.strip(),
@@ -314,7 +341,10 @@ def parse_vehicle(text: str, source: str = "<string>") -> Vehicle:
             thrust_coefficient=_frozen(k),
             drag_coefficient=_frozen(d),
             inertia=_frozen(jr),
+            bell_inertia=_frozen(jb),
         ),
-        motor=Motor(torque_constant=kt, resistance=res, battery_voltage=vbat, duty_min=dmin, duty_max=dmax),
+        motor=Motor(
+            torque_constant=kt, resistance=res, battery_voltage=vbat, duty_min=dmin, duty_max=dmax, friction=friction
+        ),
         source=source,
     )

@@ -135,7 +135,7 @@ def test_records_and_npz_roundtrip(openloop_case, tmp_path):
     back = SimulationResult.from_npz(path)
     for k in NPZ_KEYS:
         np.testing.assert_array_equal(getattr(back, k), getattr(r, k))
-    assert back.meta["failures"] == [{"motor": 4, "time": 0.05, "slew": None}]
+    assert back.meta["failures"] == [{"motor": 4, "time": 0.05, "slew": None, "mode": "brake"}]
     with np.load(path) as z:
         assert set(NPZ_KEYS) <= set(z.files)
 
