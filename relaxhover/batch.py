@@ -5,7 +5,8 @@ TRUE plant, controller). :func:`run_batch` groups the runs by structure (sensor 
 failure modes of the motors; the gyro sign, damping, failure times and plant factors are numeric inputs)
 and evaluates every group chunk by chunk with one ``Function.map`` call over its runs
 (:class:`relaxhover.loop.ChunkRunner`). No full time history is stored: the summary metrics of
-:func:`relaxhover.metrics.summarize` are accumulated from each chunk's records (:class:`relaxhover.metrics.StreamingSummary`).
+:func:`relaxhover.metrics.summarize` are accumulated from each chunk's records
+(:class:`relaxhover.metrics.StreamingSummary`).
 
 Every run is evaluated by the same compiled code whatever the batch size and thread count, so its
 numbers do not depend on the batch it is in (run i of 1000 equals run i alone, bit for bit), nor on the
