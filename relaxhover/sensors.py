@@ -26,27 +26,51 @@ and ``V_Kb,m = V_Kb + M_bg d_k``: the accelerometer error (clipping at ``accel_r
 m/s^2, white noise of ``accel_noise`` m/s^2 per sample) enters the measured acceleration one for one and
 fades out of the velocity with the blending time constant ``tau_a`` (``accel_blend_s``).
 
+Attitude estimator (``attitude``): ``"ideal"`` passes the true attitude ``q_bg``; ``"complementary"``
+replaces it by the estimate ``q_hat`` of an explicit complementary filter on the unit quaternions
+(Mahony, Hamel and Pflimlin 2008), run at the controller rate from the gyro reading ``y_k`` (as the
+controller receives it: bias, noise, clipping, delay) and the measured specific force ``f_m,k`` (noise and
+clipping of the accelerometer model above)::
+
+    v_m   = -f_m,k / |f_m,k|                 measured "down" (body, unit; 0 if f_m,k = 0)
+    v_hat = M_bg(q_hat_k) [0, 0, 1]^T        estimated "down" (body)
+    w_mes = v_m x v_hat                      rad, tilt correction direction
+    w_k   = y_k - b_hat_k + k_P w_mes        rad/s
+    q_hat_k+1 = normalise(q_hat_k (x) [cos(|w_k| Ts / 2), sin(|w_k| Ts / 2) w_k / |w_k|])
+    b_hat_k+1 = b_hat_k - Ts k_I w_mes
+
+with the gains ``k_P`` (``attitude_gain``, rad/s, default 1) and ``k_I`` (``attitude_integral_gain``,
+rad/s^2, default 0: no bias state). The rotation increment is the exact integral of the held rate ``w_k``
+over ``Ts``. ``q_hat_0`` is the true initial attitude, ``b_hat_0 = 0``. The controller reads the
+estimate (``M_bg(q_hat_k)``) and the NED velocity of the velocity model above, unchanged: the body
+velocity of the measured state is ``M_bg(q_hat_k) (M_bg^T V_Kb + d_k)``. Without body aerodynamics the
+specific force is along body ``-z``, so ``v_m = [0, 0, 1]`` and the correction pulls the estimate toward
+"body z vertical" with the time constant ``1 / k_P`` (small tilts): a spinning vehicle whose spin axis,
+not its body z axis, is vertical is estimated with a tilt error.
+
 Noise is deterministic: the standard normals ``n_k, m_k`` of a run come from
 ``numpy.random.default_rng(seed)``, drawn in time order, gyro axes first (:func:`noise_block`).
 With every effect off (:meth:`SensorConfig.ideal`) the measured state is the true state and the closed
-loop is the one without sensors, bit for bit.
+loop is the one without sensors, bit for bit; ``attitude="ideal"`` leaves every other setting's numbers
+as they are without the estimator.
 """
 
 from __future__ import annotations
 
 import math
 import re
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 import casadi as ca
 import numpy as np
 
 from .errors import InputError
-from .frames import dcm_from_quat
+from .frames import dcm_from_quat, quat_rate_matrix
 from .plant import StateLayout
 
 __all__ = [
     "STANDARD_GRAVITY",
+    "ATTITUDE_ESTIMATORS",
     "SensorConfig",
     "SensorModel",
     "parse_gyro_range",
@@ -56,6 +80,8 @@ __all__ = [
 
 #: m/s^2, the unit "g" of the accelerometer range.
 STANDARD_GRAVITY = 9.80665
+#: Attitude sources of :attr:`SensorConfig.attitude`: the true attitude, or the complementary filter.
+ATTITUDE_ESTIMATORS = ("ideal", "complementary")
 
 
 def _finite(value, name, *, positive=False, nonneg=False) -> float:
@@ -89,6 +115,14 @@ class SensorConfig:
         Accelerometer white noise, m/s^2 standard deviation per controller sample (default 0).
     accel_blend_s : float
         Time constant of the velocity complementary filter, s (default 0.5).
+    attitude : {"ideal", "complementary"}
+        Attitude the controller reads: the true ``q_bg`` (default) or the complementary-filter estimate.
+    attitude_gain : float
+        Accelerometer correction gain ``k_P`` of the complementary filter, rad/s (default 1.0: time
+        constant 1 s for small tilts); 0 = gyro integration only. Unused with ``attitude="ideal"``.
+    attitude_integral_gain : float
+        Integral (gyro-bias) gain ``k_I`` of the complementary filter, rad/s^2 (default 0: no bias
+        estimate). Unused with ``attitude="ideal"``.
     """
 
     gyro_range_deg_s: float | None = 2000.0
@@ -98,6 +132,9 @@ class SensorConfig:
     accel_range_g: float | None = None
     accel_noise: float = 0.0
     accel_blend_s: float = 0.5
+    attitude: str = "ideal"
+    attitude_gain: float = 1.0
+    attitude_integral_gain: float = 0.0
 
     def __post_init__(self):
         """Validate the settings (InputError on bad input)."""
@@ -109,6 +146,16 @@ class SensorConfig:
         object.__setattr__(self, "accel_noise", _finite(self.accel_noise, "accel noise", nonneg=True))
         object.__setattr__(self, "gyro_delay_s", _finite(self.gyro_delay_s, "gyro delay", nonneg=True))
         object.__setattr__(self, "accel_blend_s", _finite(self.accel_blend_s, "accel blend time", positive=True))
+        if self.attitude not in ATTITUDE_ESTIMATORS:
+            raise InputError(
+                f"sensor setting attitude: expected one of {', '.join(ATTITUDE_ESTIMATORS)}, got {self.attitude!r}"
+            )
+        object.__setattr__(self, "attitude_gain", _finite(self.attitude_gain, "attitude gain", nonneg=True))
+        object.__setattr__(
+            self,
+            "attitude_integral_gain",
+            _finite(self.attitude_integral_gain, "attitude integral gain", nonneg=True),
+        )
         try:
             bias = np.atleast_1d(np.asarray(self.gyro_bias, dtype=float))
             bias = np.repeat(bias, 3) if bias.shape == (1,) else bias
@@ -125,8 +172,11 @@ class SensorConfig:
 
     @property
     def is_ideal(self) -> bool:
-        """True if the measured state equals the true state."""
-        return self == SensorConfig.ideal()
+        """True if the measured state equals the true state (the estimator gains count only when it is on)."""
+        ideal = SensorConfig.ideal()
+        if self.attitude == "ideal":
+            ideal = replace(ideal, attitude_gain=self.attitude_gain, attitude_integral_gain=self.attitude_integral_gain)
+        return self == ideal
 
     def delay_substeps(self, plant_rate: float) -> int:
         """Gyro delay in plant steps of ``1/plant_rate`` s (InputError if not an integer multiple)."""
@@ -147,6 +197,8 @@ class SensorConfig:
             self.accel_range_g is not None or self.accel_noise > 0,
             self.accel_range_g is not None,
             self.accel_noise > 0,
+            self.attitude == "complementary",
+            self.attitude == "complementary" and self.attitude_integral_gain > 0,
         )
 
     def to_dict(self) -> dict:
@@ -209,29 +261,46 @@ class SensorModel:
     Attributes
     ----------
     nxs : int
-        Sensor state size (>= 1; a zero placeholder when nothing is carried).
+        Sensor state size (>= 1; a zero placeholder when nothing is carried). Layout: the gyro buffer
+        (``3 * buffer_len``, oldest sample first), the velocity error ``d`` (3, NED, m/s; with an
+        accelerometer error), the attitude estimate ``q_hat`` (4, scalar first; with the complementary
+        filter) and its gyro-bias estimate ``b_hat`` (3, rad/s, FRD; with ``k_I > 0``).
     n_noise : int
         Standard normals per controller step (gyro axes, then accelerometer axes).
     n_par : int
-        Size of the numeric parameter vector (:meth:`parameters`).
+        Size of the numeric parameter vector (:meth:`parameters`): 8, plus ``k_P, k_I`` with the
+        complementary filter.
     sample_substep : int
         Plant step index within a controller step at which the gyro buffer is filled.
+    accel : bool
+        The loop must pass the true specific force to :meth:`measure` (accelerometer error or attitude
+        estimator).
+    attitude : bool
+        The complementary attitude filter is on.
     """
 
     def __init__(self, structure: tuple, layout: StateLayout, ts: float, substeps: int):
-        self.structure = tuple(structure)
-        (self.clip_g, self.noise_g, self.bias_g, delay, self.accel, self.clip_a, self.noise_a) = self.structure
+        structure = tuple(structure)
+        if len(structure) == 7:  # a structure without the attitude entries: the true attitude
+            structure = (*structure, False, False)
+        self.structure = structure
+        (self.clip_g, self.noise_g, self.bias_g, delay, self.vel_filter, self.clip_a, self.noise_a) = structure[:7]
+        self.attitude, self.attitude_bias = bool(structure[7]), bool(structure[8])
+        self.accel = bool(self.vel_filter or self.attitude)
         self.layout = layout
         self.ts = float(ts)
         self.substeps = int(substeps)
         q, r = divmod(int(delay), self.substeps)
         self.buffer_len = q + (1 if r else 0)
         self.sample_substep = (self.substeps - r) % self.substeps
-        self._n_state = 3 * self.buffer_len + (3 if self.accel else 0)
+        self._off_d = 3 * self.buffer_len
+        self._off_q = self._off_d + (3 if self.vel_filter else 0)
+        self._off_b = self._off_q + (4 if self.attitude else 0)
+        self._n_state = self._off_b + (3 if self.attitude_bias else 0)
         self.nxs = max(1, self._n_state)
         self.n_noise = (3 if self.noise_g else 0) + (3 if self.noise_a else 0)
-        # parameters: [R_g rad/s, sigma_g, b(3), R_a m/s^2, sigma_a, a]
-        self.n_par = 8
+        # parameters: [R_g rad/s, sigma_g, b(3), R_a m/s^2, sigma_a, a] (+ [k_P rad/s, k_I rad/s^2])
+        self.n_par = 8 + (2 if self.attitude else 0)
 
     @property
     def is_ideal(self) -> bool:
@@ -243,13 +312,17 @@ class SensorModel:
         rg = np.deg2rad(cfg.gyro_range_deg_s) if cfg.gyro_range_deg_s is not None else np.inf
         ra = cfg.accel_range_g * STANDARD_GRAVITY if cfg.accel_range_g is not None else np.inf
         alpha = math.exp(-self.ts / cfg.accel_blend_s)
-        return np.array([rg, cfg.gyro_noise, *cfg.gyro_bias, ra, cfg.accel_noise, alpha])
+        par = [rg, cfg.gyro_noise, *cfg.gyro_bias, ra, cfg.accel_noise, alpha]
+        if self.attitude:
+            par += [cfg.attitude_gain, cfg.attitude_integral_gain]
+        return np.array(par)
 
     def initial_state(self, x0, par) -> np.ndarray:
         """Sensor state at t = 0.
 
         The gyro buffer holds the reading of the initial rate (bias and range applied, no noise), the
-        velocity error is 0.
+        velocity error is 0, the attitude estimate is the true initial attitude (normalised) and the
+        bias estimate 0.
 
         Parameters
         ----------
@@ -262,7 +335,13 @@ class SensorModel:
             y0 = y0 + par[2:5]
         if self.clip_g:
             y0 = np.minimum(np.maximum(y0, -par[0]), par[0])
-        xs = np.concatenate([np.tile(y0, self.buffer_len), np.zeros(3 if self.accel else 0)])
+        parts = [np.tile(y0, self.buffer_len), np.zeros(3 if self.vel_filter else 0)]
+        if self.attitude:
+            q0 = x0[self.layout.quaternion_bg]
+            parts.append(q0 / np.linalg.norm(q0))
+        if self.attitude_bias:
+            parts.append(np.zeros(3))
+        xs = np.concatenate(parts)
         return xs if xs.size else np.zeros(1)
 
     def gyro_sample(self, omega, par, noise):
@@ -276,6 +355,37 @@ class SensorModel:
             y = ca.fmin(ca.fmax(y, -par[0]), par[0])
         return y
 
+    def attitude_step(self, q_hat, b_hat, omega_meas, f_meas, par):
+        """One complementary-filter step (module docstring): ``(q_hat_k+1, b_hat_k+1, w_mes)``.
+
+        Parameters
+        ----------
+        q_hat : (4,) attitude estimate ``q_bg`` at ``t_k`` (scalar first)
+        b_hat : (3,) or None, gyro-bias estimate, rad/s, FRD (None without the integral term)
+        omega_meas : (3,) gyro reading ``y_k``, rad/s, FRD
+        f_meas : (3,) measured specific force ``f_m,k``, m/s^2, FRD
+        par : (n_par,) parameters; ``par[8] = k_P`` (rad/s), ``par[9] = k_I`` (rad/s^2)
+
+        Returns
+        -------
+        q_next : (4,) estimate at ``t_k+1`` (unit norm)
+        b_next : (3,) or None
+        w_mes : (3,) the correction direction ``v_m x v_hat`` (dimensionless, |w_mes| = sin of the tilt error)
+        """
+        v_hat = dcm_from_quat(q_hat)[:, 2]
+        v_m = -f_meas / ca.fmax(ca.norm_2(f_meas), 1e-9)
+        w_mes = ca.cross(v_m, v_hat)
+        w = omega_meas + par[8] * w_mes
+        b_next = None
+        if self.attitude_bias:
+            w = w - b_hat
+            b_next = b_hat - self.ts * par[9] * w_mes
+        theta = self.ts * w
+        ang = ca.norm_2(theta)
+        ang_s = ca.fmax(ang, 1e-30)  # sin(a/2)/a -> 1/2 as a -> 0; theta = 0 gives the identity exactly
+        p = ca.cos(ang / 2) * q_hat + (ca.sin(ang_s / 2) / ang_s) * ca.mtimes(quat_rate_matrix(theta), q_hat)
+        return p / ca.norm_2(p), b_next, w_mes
+
     def measure(self, x, xs, par, noise, specific_force):
         """Measured state at ``t_k`` (before this step's buffer update).
 
@@ -284,12 +394,15 @@ class SensorModel:
         x : (nx,) true plant state at ``t_k``
         xs : (nxs,) sensor state
         par : (n_par,) parameters, noise : (n_noise or 1,) standard normals of step k
-        specific_force : (3,) true specific force ``F_b / m`` at ``t_k``, m/s^2, FRD
+        specific_force : (3,) true specific force ``F_b / m`` at ``t_k``, m/s^2, FRD (used if :attr:`accel`)
 
         Returns
         -------
         x_meas : (nx,) measured state
-        accel_next : (3,) or None, the new velocity error ``d_k`` (NED, m/s)
+        carry : (nxs - 3 buffer_len,) or None
+            The sensor-state entries after the gyro buffer for step k+1, computed at ``t_k``: the new
+            velocity error ``d_k`` (NED, m/s), the attitude estimate ``q_hat_k+1`` and bias estimate
+            ``b_hat_k+1`` (those that exist); passed on to :meth:`next_state`.
         omega_meas : (3,) gyro reading fed to the controller
         """
         lay = self.layout
@@ -298,36 +411,52 @@ class SensorModel:
         else:
             om_m = self.gyro_sample(x[lay.omega_body], par, noise)
         v_b = x[lay.velocity_body]
-        d_next = None
+        carry = []
+        f_m = specific_force
         if self.accel:
-            m_bg = dcm_from_quat(x[lay.quaternion_bg])
-            f_m = specific_force
             if self.noise_a:
                 k0 = 3 if self.noise_g else 0
                 f_m = f_m + par[6] * noise[k0 : k0 + 3]
             if self.clip_a:
                 f_m = ca.fmin(ca.fmax(f_m, -par[5]), par[5])
+        d_next = None
+        if self.vel_filter:
+            m_bg = dcm_from_quat(x[lay.quaternion_bg])
             e_g = ca.mtimes(m_bg.T, f_m - specific_force)
-            d_prev = xs[3 * self.buffer_len : 3 * self.buffer_len + 3]
+            d_prev = xs[self._off_d : self._off_d + 3]
             d_next = par[7] * d_prev + self.ts * e_g
             v_b = v_b + ca.mtimes(m_bg, d_next)
-        parts = []
-        if self.accel:
-            parts.append(v_b)
+            carry.append(d_next)
+        q_meas = x[lay.quaternion_bg]
+        if self.attitude:
+            q_hat = xs[self._off_q : self._off_q + 4]
+            b_hat = xs[self._off_b : self._off_b + 3] if self.attitude_bias else None
+            q_next, b_next, _ = self.attitude_step(q_hat, b_hat, om_m, f_m, par)
+            carry.append(q_next)
+            if b_next is not None:
+                carry.append(b_next)
+            # the controller turns the body velocity into NED with the estimate: keep its NED velocity
+            m_bg = dcm_from_quat(x[lay.quaternion_bg])
+            v_ned = ca.mtimes(m_bg.T, x[lay.velocity_body])
+            if d_next is not None:
+                v_ned = v_ned + d_next
+            v_b = ca.mtimes(dcm_from_quat(q_hat), v_ned)
+            q_meas = q_hat
+        parts = [v_b, om_m]
+        if self.attitude:
+            parts += [q_meas, x[lay.quaternion_bg.stop :]]
         else:
-            parts.append(x[lay.velocity_body])
-        parts.append(om_m)
-        parts.append(x[lay.omega_body.stop :])
+            parts.append(x[lay.omega_body.stop :])
         changed = self.clip_g or self.noise_g or self.bias_g or self.buffer_len or self.accel
         x_meas = ca.vertcat(*parts) if changed else x
-        return x_meas, d_next, om_m
+        return x_meas, (ca.vertcat(*carry) if carry else None), om_m
 
-    def next_state(self, xs, omega_sampled, par, noise, d_next):
-        """Sensor state after step k: buffer shifted with the new gyro sample, velocity error ``d_k``."""
+    def next_state(self, xs, omega_sampled, par, noise, carry):
+        """Sensor state after step k: buffer shifted with the new gyro sample, then ``carry`` of :meth:`measure`."""
         parts = []
         if self.buffer_len:
             parts.append(xs[3 : 3 * self.buffer_len])
             parts.append(self.gyro_sample(omega_sampled, par, noise))
-        if self.accel:
-            parts.append(d_next)
+        if carry is not None:
+            parts.append(carry)
         return ca.vertcat(*parts) if parts else xs

@@ -1,5 +1,8 @@
 """Sensors in the loop: ideal sensors reproduce the sensor-free loop bit for bit, gyro clipping, noise, bias
-and delay against their closed forms, the accelerometer path, and input validation."""
+and delay against their closed forms, the accelerometer path, the attitude estimator (closed forms, its bias
+in a spin, its drift with a clipping gyro, its wiring in the loop), and input validation."""
+
+from dataclasses import replace
 
 import casadi as ca
 import numpy as np
@@ -7,10 +10,10 @@ import pytest
 
 from relaxhover.errors import InputError
 from relaxhover.failures import failure_arrays, validate_failures
-from relaxhover.frames import dcm_from_quat, dcm_from_quat_np
+from relaxhover.frames import dcm_from_quat, dcm_from_quat_np, quat_from_dcm_np
 from relaxhover.loop import call_buffered
-from relaxhover.plant import Plant
-from relaxhover.sensors import STANDARD_GRAVITY, SensorConfig, parse_gyro_range, parse_sensor_noise
+from relaxhover.plant import Plant, StateLayout
+from relaxhover.sensors import STANDARD_GRAVITY, SensorConfig, SensorModel, parse_gyro_range, parse_sensor_noise
 from relaxhover.simulate import build_run_function, build_step_function, run_closed_loop
 from relaxhover.trim import hover_trim
 
@@ -195,3 +198,234 @@ def test_stopped_rotor_speed_floor_keeps_the_other_states_bitwise(minnie):
     assert differ.any() and np.max(np.abs(old.motor_speed[differ])) < 1e-100
     assert np.all(new.motor_speed[-1, 1:] == 0.0)
     assert 0 < np.max(old.motor_speed[-1, 1:]) < np.finfo(float).tiny  # subnormal in the old loop
+
+
+# ------------------------------------------------------------------------------ attitude estimator
+
+
+def _estimator(cfg, n_steps):
+    """``n_steps`` complementary-filter steps of :class:`SensorModel` at a held true state: ``(xs0, y, f)
+    -> xs`` after every step (columns), with the gyro reading ``y`` (rad/s) and specific force ``f``
+    (m/s^2, FRD) held; plus the model and its parameters."""
+    sm = SensorModel(cfg.structure(1200.0), StateLayout(4), TS, 3)
+    par = sm.parameters(cfg)
+    q = ca.SX.sym("q", 4)
+    y = ca.SX.sym("y", 3)
+    f = ca.SX.sym("f", 3)
+    q_next, _, _ = sm.attitude_step(q, None, y, f, par)
+    step = ca.Function("att_step", [q, y, f], [q_next])
+
+    def run(q0, y_val, f_val):
+        out = step.mapaccum(n_steps)(q0, np.tile(y_val, (n_steps, 1)).T, np.tile(f_val, (n_steps, 1)).T)
+        return np.asarray(out).T
+
+    return run, sm, par
+
+
+def _quat_mul(a, b):
+    """Hamilton product ``a (x) b`` (scalar first), NumPy."""
+    a0, av, b0, bv = a[0], np.asarray(a[1:]), b[0], np.asarray(b[1:])
+    return np.concatenate([[a0 * b0 - av @ bv], a0 * bv + b0 * av + np.cross(av, bv)])
+
+
+def _quat_exp(w, t):
+    """``exp(w t / 2)``: the unit quaternion of a rotation by ``|w| t`` about ``w`` (body rates, rad/s)."""
+    n = np.linalg.norm(w)
+    if n == 0:
+        return np.array([1.0, 0.0, 0.0, 0.0])
+    return np.concatenate([[np.cos(n * t / 2)], np.sin(n * t / 2) * np.asarray(w) / n])
+
+
+def _angle(qa, qb):
+    """Rotation angle between unit quaternions (rad), rows."""
+    return 2 * np.arccos(np.clip(np.abs(np.sum(qa * qb, axis=-1)), 0, 1))
+
+
+def _down_tilt(q):
+    """Angle between the estimated "down" ``M_bg(q) [0, 0, 1]`` and body z (rad): the tilt of body z."""
+    return np.arccos(np.clip(dcm_from_quat_np(q)[..., 2, 2], -1, 1))
+
+
+def _q_with_down(v):
+    """A quaternion ``q_bg`` whose NED down direction in body axes ``M_bg [0, 0, 1]`` is the unit vector ``v``."""
+    v = np.asarray(v, float) / np.linalg.norm(v)
+    ax = np.cross([0.0, 0.0, 1.0], v)
+    ang = np.arctan2(np.linalg.norm(ax), v[2])
+    k = np.array([[0, -ax[2], ax[1]], [ax[2], 0, -ax[0]], [-ax[1], ax[0], 0]]) / np.linalg.norm(ax)
+    return quat_from_dcm_np(np.eye(3) + np.sin(ang) * k + (1 - np.cos(ang)) * k @ k)
+
+
+G_DOWN = np.array([0.0, 0.0, -9.81])  # m/s^2: the specific force of a level, unaccelerated vehicle (body -z)
+
+
+def test_attitude_ideal_is_todays_structure_and_numbers(spin_case):
+    """attitude="ideal" (any gains) keeps the sensor structure, the parameter vector and every recorded number
+    of the same sensors without the estimator; the complementary filter adds its state and two parameters."""
+    plant, ctrl, _ = spin_case
+    base = SensorConfig(gyro_range_deg_s=30.0, accel_noise=0.05)
+    same = SensorConfig(gyro_range_deg_s=30.0, accel_noise=0.05, attitude="ideal", attitude_gain=3.0)
+    assert same.structure(1200.0) == base.structure(1200.0)
+    assert SensorConfig(gyro_range_deg_s=None, attitude_gain=3.0).is_ideal
+    assert not SensorConfig(gyro_range_deg_s=None, attitude="complementary").is_ideal
+    sm = SensorModel(base.structure(1200.0), StateLayout(4), TS, 3)
+    assert sm.n_par == 8 and sm.nxs == 3 and not sm.attitude
+    sm_c = SensorModel(replace(base, attitude="complementary").structure(1200.0), StateLayout(4), TS, 3)
+    assert sm_c.n_par == 10 and sm_c.nxs == 3 + 4
+    a = run_closed_loop(plant, ctrl, duration=0.5, sensors=base, seed=3)
+    b = run_closed_loop(plant, ctrl, duration=0.5, sensors=same, seed=3)
+    for key in ("omega_body", "quaternion_bg", "omega_measured", "controller_diag"):
+        np.testing.assert_array_equal(getattr(a, key), getattr(b, key), err_msg=key)
+
+
+def test_attitude_estimator_without_rotation_keeps_the_attitude():
+    """Ideal gyro, no rotation, specific force along body -z of a level vehicle: the correction is exactly 0
+    and a level (or yawed) estimate stays the true attitude bit for bit; a tilted vehicle at rest with its
+    static specific force -g M_bg e_z stays within rounding of the renormalisation (1e-15)."""
+    run, _, _ = _estimator(SensorConfig(gyro_range_deg_s=None, attitude="complementary"), 400)
+    level = np.array([1.0, 0.0, 0.0, 0.0])
+    np.testing.assert_array_equal(run(level, np.zeros(3), G_DOWN), np.tile(level, (400, 1)))
+    yawed = _quat_exp([0, 0, 1.0], 2.0)
+    out = run(yawed, np.zeros(3), G_DOWN)
+    np.testing.assert_allclose(out, np.tile(yawed, (400, 1)), rtol=0, atol=1e-15)
+    tilted = _quat_mul(_quat_exp([0.3, -0.8, 0.2], 0.6), yawed)
+    f_static = -9.81 * dcm_from_quat_np(tilted)[:, 2]
+    np.testing.assert_allclose(run(tilted, np.zeros(3), f_static), np.tile(tilted, (400, 1)), rtol=0, atol=1e-15)
+
+
+def test_attitude_estimator_integrates_a_constant_rate_in_closed_form():
+    """Gain 0 (gyro integration only), constant rate w: q_hat(t_k) = q_0 (x) exp(w t_k / 2) (each step is the
+    exact integral of the held rate); the same with gain 1 for a level vehicle spinning about body z (the
+    correction is 0). Tolerance 1e-12: the rounding of 2000 renormalised products (~2000 eps)."""
+    n = 2000
+    t = np.arange(1, n + 1) * TS
+    q0 = _quat_exp([0.2, 1.0, -0.4], 0.7)
+    w = np.array([3.0, -7.0, 11.0])
+    run, _, _ = _estimator(SensorConfig(gyro_range_deg_s=None, attitude="complementary", attitude_gain=0.0), n)
+    ref = np.array([_quat_mul(q0, _quat_exp(w, tk)) for tk in t])
+    np.testing.assert_allclose(run(q0, w, G_DOWN), ref, rtol=0, atol=1e-12)
+    run1, _, _ = _estimator(SensorConfig(gyro_range_deg_s=None, attitude="complementary", attitude_gain=1.0), n)
+    spin = np.array([0.0, 0.0, 40.0])
+    ref = np.array([_quat_exp(spin, tk) for tk in t])
+    np.testing.assert_allclose(run1(np.array([1.0, 0, 0, 0]), spin, G_DOWN), ref, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("gain", [1.0, 2.0])
+def test_accelerometer_correction_levels_body_z_with_the_gain_time_constant(gain):
+    """No rotation, specific force along body -z (no body aerodynamics: always so in this model), estimate
+    tilted by theta_0 = 40 deg: its tilt obeys theta_{k+1} = theta_k - k_P Ts sin(theta_k) exactly (a rotation
+    by k_P Ts sin(theta) about v_m x v_hat) and converges to body z vertical like the continuous filter,
+    tan(theta/2) = tan(theta_0/2) exp(-k_P t), time constant 1/k_P. Forward Euler in the correction: the
+    difference is at most about theta_0 k_P Ts / (2e) (linear case), so atol = theta_0 k_P Ts / 2."""
+    n = int(round(5.0 / gain / TS))  # five time constants
+    t = np.arange(1, n + 1) * TS
+    th0 = np.deg2rad(40.0)
+    q0 = _quat_mul(_quat_exp(np.array([1.0, 1.0, 0.0]) / np.sqrt(2), th0), _quat_exp([0, 0, 1.0], 0.9))
+    assert _down_tilt(q0) == pytest.approx(th0, abs=1e-14)
+    run, _, _ = _estimator(SensorConfig(gyro_range_deg_s=None, attitude="complementary", attitude_gain=gain), n)
+    tilt = _down_tilt(run(q0, np.zeros(3), G_DOWN))
+    rec = [th0]
+    for _ in range(n):
+        rec.append(rec[-1] - gain * TS * np.sin(rec[-1]))
+    np.testing.assert_allclose(tilt, rec[1:], rtol=0, atol=1e-12)
+    cont = 2 * np.arctan(np.tan(th0 / 2) * np.exp(-gain * t))
+    np.testing.assert_allclose(tilt, cont, rtol=0, atol=th0 * gain * TS / 2)
+    i_tau = int(round(1.0 / gain / TS)) - 1  # t = 1/k_P
+    assert tilt[i_tau] == pytest.approx(2 * np.arctan(np.tan(th0 / 2) / np.e), abs=th0 * gain * TS / 2)
+    assert tilt[-1] < th0 * np.exp(-5) * 1.2
+
+
+@pytest.mark.parametrize("clip", [False, True])
+def test_accelerometer_bias_of_a_spinning_vehicle(clip):
+    """Relaxed hover: constant body rate Omega at beta = 29 deg from body z, the spin axis vertical (true down
+    = Omega/|Omega|), the specific force along body -z. The correction pulls toward "body z vertical", but the
+    spin averages it: the estimated down settles at the angle sin(beta) sqrt(k_P^2 + dr^2) / |y| from the true
+    one (first order in k_P/|y|; dr = clipped-away body-z rate, y the gyro reading), not at beta. Neglected
+    terms are of relative order (k_P/|y|)^2 and (dr/|y|)^2 < 1e-3: rtol 2e-3."""
+    beta, spin, gain = np.deg2rad(29.0), 41.0, 1.0
+    omega = spin * np.array([np.sin(beta), 0.0, np.cos(beta)])
+    rng = 2000.0 if clip else None
+    lim = np.deg2rad(2000.0)
+    y = np.clip(omega, -lim, lim) if clip else omega
+    dr = omega[2] - y[2]
+    assert (dr > 0.9) == clip  # 2000 deg/s clips the 35.9 rad/s body-z rate by 0.95 rad/s
+    run, _, _ = _estimator(SensorConfig(gyro_range_deg_s=rng, attitude="complementary", attitude_gain=gain), 8000)
+    down = omega / spin
+    out = run(_q_with_down(down), y, G_DOWN)
+    err = np.arccos(np.clip(dcm_from_quat_np(out[-400:])[:, :, 2] @ down, -1, 1))  # last second
+    expected = np.sin(beta) * np.hypot(gain, dr) / np.linalg.norm(y)
+    np.testing.assert_allclose(err, expected, rtol=2e-3)
+    assert expected < 0.02 < beta  # rad: about 1 deg, against the 29 deg tilt of body z
+
+
+def test_clipping_gyro_makes_the_estimate_drift():
+    """A level vehicle spinning at 50 rad/s about body z through a 2000 deg/s gyro: the accelerometer sees
+    no error (level) and cannot correct the heading, so the estimate's error is the clipped-away rate
+    integrated, (50 - R_g) t mod 2 pi, growing in steps of (50 - R_g) Ts (rounding of 2000 steps: 1e-10)."""
+    n = 400
+    t = np.arange(1, n + 1) * TS
+    spin = np.array([0.0, 0.0, 50.0])
+    lim = np.deg2rad(2000.0)
+    run, _, _ = _estimator(SensorConfig(attitude="complementary"), n)
+    est = run(np.array([1.0, 0, 0, 0]), np.clip(spin, -lim, lim), G_DOWN)
+    truth = np.array([_quat_exp(spin, tk) for tk in t])
+    err = _angle(est, truth)
+    drift = np.mod((50.0 - lim) * t + np.pi, 2 * np.pi) - np.pi
+    np.testing.assert_allclose(err, np.abs(drift), rtol=0, atol=1e-10)
+    first = t < np.pi / (50.0 - lim)
+    assert np.all(np.diff(err[first]) > 0) and err[first][-1] > 3.0
+
+
+class EchoAttitude(Echo):
+    """:class:`Echo` that also echoes the attitude quaternion of the state it is given (``diag[7:11]``)."""
+
+    diag_names = [*Echo.diag_names, "q0_m", "q1_m", "q2_m", "q3_m"]
+
+    def __init__(self, u, nx=17):
+        xc = ca.SX.sym("xc", 1)
+        x = ca.SX.sym("x", nx)
+        s = ca.SX.sym("s", 4)
+        v_g = ca.mtimes(dcm_from_quat(x[6:10]).T, x[0:3])
+        self.step = ca.Function("ctrl_step", [xc, x, s], [ca.DM(u), xc + 1, ca.vertcat(x[3:6], v_g, 1, x[6:10])])
+
+
+@pytest.mark.parametrize("accel", [False, True])
+def test_controller_reads_the_estimate_in_the_loop(spin_case, minnie, accel):
+    """In the closed loop (open-loop spin case, rates up to several rad/s, gyro clipping at 30 deg/s): the
+    controller's quaternion is the filter of the module docstring, recomputed here in NumPy from the recorded
+    gyro readings and the specific force of the recorded rotor speeds (Hamilton product, started at the true
+    attitude); its NED velocity stays that of the velocity model; the plant is unaffected (open loop).
+    Tolerances: two implementations of the same operations, 200 steps (1e-12)."""
+    plant, _, ideal = spin_case
+    trim = hover_trim(minnie)
+    ctrl = EchoAttitude(trim.duty * np.array([1.08, 0.95, 1.06, 0.93]))
+    extra = dict(accel_range_g=0.5) if accel else {}
+    cfg = SensorConfig(gyro_range_deg_s=30.0, attitude="complementary", attitude_gain=2.0, **extra)
+    r = run_closed_loop(plant, ctrl, duration=0.5, sensors=cfg)
+    np.testing.assert_array_equal(r.omega_body, ideal.omega_body)
+    k = minnie.rotors.thrust_coefficient
+    f = np.zeros((len(r.t), 3))
+    f[:, 2] = -np.sum(k * r.motor_speed**2, axis=1) / minnie.mass
+    if accel:
+        f = np.clip(f, -0.5 * STANDARD_GRAVITY, 0.5 * STANDARD_GRAVITY)
+    q = r.quaternion_bg[0] / np.linalg.norm(r.quaternion_bg[0])
+    est = []
+    for i in range(len(r.t)):
+        est.append(q)
+        v_hat = dcm_from_quat_np(q)[:, 2]
+        w = r.omega_measured[i] + 2.0 * np.cross(-f[i] / np.linalg.norm(f[i]), v_hat)
+        q = _quat_mul(q, _quat_exp(w, TS))
+        q = q / np.linalg.norm(q)
+    est = np.array(est)
+    np.testing.assert_allclose(r.controller_diag[:, 7:11], est, rtol=0, atol=1e-12)
+    assert np.max(_angle(est, r.quaternion_bg)) > 0.1  # rad: the clipped rates make the estimate wrong
+    plain = run_closed_loop(plant, ctrl, duration=0.5, sensors=replace(cfg, attitude="ideal"))
+    np.testing.assert_allclose(r.controller_diag[:, 3:6], plain.controller_diag[:, 3:6], rtol=0, atol=1e-12)
+
+
+def test_attitude_input_errors():
+    with pytest.raises(InputError, match="attitude"):
+        SensorConfig(attitude="kalman")
+    with pytest.raises(InputError, match="attitude gain"):
+        SensorConfig(attitude="complementary", attitude_gain=-1.0)
+    with pytest.raises(InputError, match="attitude integral gain"):
+        SensorConfig(attitude_integral_gain=float("inf"))
