@@ -429,3 +429,19 @@ def test_attitude_input_errors():
         SensorConfig(attitude="complementary", attitude_gain=-1.0)
     with pytest.raises(InputError, match="attitude integral gain"):
         SensorConfig(attitude_integral_gain=float("inf"))
+
+
+def test_simulate_cli_attitude_options():
+    """``relaxhover simulate --attitude complementary --attitude-gain K`` builds the filter's SensorConfig; the
+    gain alone (attitude ideal) changes nothing, so an unclipped gyro stays the ideal sensor set (None)."""
+    from relaxhover.cli import build_parser
+    from relaxhover.cli.simulate import _sensors
+
+    parser = build_parser()
+    cfg = _sensors(parser.parse_args(["simulate", "--attitude", "complementary", "--attitude-gain", "2"]))
+    assert cfg == SensorConfig(attitude="complementary", attitude_gain=2.0)
+    assert _sensors(parser.parse_args(["simulate"])) == SensorConfig()
+    assert _sensors(parser.parse_args(["simulate", "--gyro-range", "none", "--attitude-gain", "2"])) is None
+    for bad in ("fast", "-1"):
+        with pytest.raises(InputError, match="attitude"):
+            _sensors(parser.parse_args(["simulate", "--attitude", "complementary", "--attitude-gain", bad]))

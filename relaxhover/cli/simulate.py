@@ -69,6 +69,19 @@ def register(subparsers):
         metavar="G|none",
         help="accelerometer range in units of 9.80665 m/s^2 (default none = no clipping)",
     )
+    p.add_argument(
+        "--attitude",
+        default="ideal",
+        choices=["ideal", "complementary"],
+        help="attitude the controller reads: ideal = the true attitude (default); complementary = the estimate "
+        "of a complementary filter integrating the gyro readings, corrected by the accelerometer",
+    )
+    p.add_argument(
+        "--attitude-gain",
+        default=None,
+        metavar="RAD_S",
+        help="accelerometer correction gain of the complementary filter, rad/s (default 1; 0 = gyro only)",
+    )
     p.add_argument("--seed", default="0", metavar="INT", help="seed of the sensor noise (default 0)")
     p.add_argument(
         "--controller",
@@ -130,6 +143,12 @@ def _sensors(args):
             kw["gyro_delay_s"] = float(args.gyro_delay)
         except ValueError:
             raise InputError(f"--gyro-delay: expected seconds, got {args.gyro_delay!r}") from None
+    kw["attitude"] = args.attitude
+    if args.attitude_gain is not None:
+        try:
+            kw["attitude_gain"] = float(args.attitude_gain)
+        except ValueError:
+            raise InputError(f"--attitude-gain: expected rad/s, got {args.attitude_gain!r}") from None
     cfg = SensorConfig(gyro_range_deg_s=gyro, accel_range_g=accel, **kw)
     cfg.delay_substeps(_positive(args.plant_rate, "--plant-rate"))
     return None if cfg.is_ideal else cfg
@@ -248,4 +267,6 @@ def _sensor_text(cfg) -> str:
         parts.append(f"accel clips at {cfg['accel_range_g']:g} g")
     if cfg["accel_noise"]:
         parts.append(f"accel noise {cfg['accel_noise']:g} m/s^2")
+    if cfg.get("attitude") == "complementary":
+        parts.append(f"attitude from a complementary filter (gain {cfg['attitude_gain']:g} rad/s)")
     return ", ".join(parts)
