@@ -15,6 +15,9 @@ Dimensions (:data:`DIMENSIONS`; each has a base value and may be varied on a gri
     is ``-diag(Gamma) Omega_b``, paper Eq. 9).
 ``gyro_sign``
     ``physical`` (rigid-body law, default) or ``paper`` (the sign behind the published figures).
+``failure_mode``
+    What every failed rotor does (docs/model.md §M11): ``brake`` (duty cut, back-EMF braking; default),
+    ``coast`` (no motor torque) or ``prop-loss`` (the propeller comes off).
 ``controller``
     A name of :data:`CONTROLLERS` (``passive``: the INDI + WLS controller of the paper; ``lqr``: the
     failure-aware relaxed-hover LQR, one design per failure phase).
@@ -48,6 +51,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from relaxhover.errors import InputError
+from relaxhover.failures import FAILURE_MODES
 from relaxhover.metrics import LossCriteria
 from relaxhover.scenarios import SCENARIOS
 
@@ -125,6 +129,7 @@ DIMENSIONS: dict[str, Dimension] = {
         Dimension("damping_y", "N m s/rad", "rotational damping Gamma about the FRD y axis"),
         Dimension("damping_z", "N m s/rad", "rotational damping Gamma about the FRD z axis"),
         Dimension("gyro_sign", "", "sign of the rotor gyroscopic moment", choices=("physical", "paper")),
+        Dimension("failure_mode", "", "what a failed rotor does", choices=FAILURE_MODES),
         Dimension("controller", "", "controller", choices=tuple(CONTROLLERS)),
         Dimension("gyro_range", "deg/s", "gyro measurement range (none: no clipping)", none_ok=True, sensor=True),
         Dimension("gyro_noise", "rad/s", "gyro white-noise standard deviation per sample", sensor=True),
@@ -162,6 +167,7 @@ def _base_values() -> dict:
         "damping_y": float(_FIG7.damping),
         "damping_z": float(_FIG7.damping),
         "gyro_sign": "physical",
+        "failure_mode": "brake",
         "controller": "passive",
         "gyro_range": 2000.0,
         "gyro_noise": 0.0,

@@ -43,6 +43,7 @@ PARAM_COLUMNS = (
     "damping_y",
     "damping_z",
     "gyro_sign",
+    "failure_mode",
     "controller",
     "gyro_range",
     "gyro_noise",
@@ -52,7 +53,7 @@ PARAM_COLUMNS = (
     "accel_noise",
 )
 _INT_COLUMNS = ("run", "cell", "sample", "seed")
-_STR_COLUMNS = ("gyro_sign", "controller", "lost_kind", "lost_reason")
+_STR_COLUMNS = ("gyro_sign", "failure_mode", "controller", "lost_kind", "lost_reason")
 _BOOL_COLUMNS = ("lost",)
 
 

@@ -181,8 +181,9 @@ def run_specs(ctx: SweepContext, points) -> list:
     for pt in points:
         p = pt.params
         gamma = (float(p["damping_x"]), float(p["damping_y"]), float(p["damping_z"]))
-        fails = tuple(MotorFailure(int(m), t1) for m in ctx.double_motors) + (
-            MotorFailure(int(ctx.third_motor), t1 + float(p["delay"])),
+        mode = p.get("failure_mode", "brake")
+        fails = tuple(MotorFailure(int(m), t1, mode=mode) for m in ctx.double_motors) + (
+            MotorFailure(int(ctx.third_motor), t1 + float(p["delay"]), mode=mode),
         )
         specs.append(
             RunSpec(

@@ -5,7 +5,9 @@ Problem (all SI, NED/FRD as in :mod:`relaxhover.plant`)::
     minimise    J(x, u)   (objective, below)  +  rho * sum_k |u_{k+1} - u_k|^2   (working rotors)
     subject to  x_dot = f(x, u)                 relaxhover plant, paper Eqs. 1-9, motor dynamics Eq. 7
                 x(0)  = x0                      healthy hover trim, or any given state
-                u_i(t) = 0                      failed rotors (duty 0 from t = 0, spin down by Eq. 7)
+                u_i(t) = 0                      failed rotors (duty 0 from t = 0; in their failure mode,
+                                                docs/model.md §M11: brake -> back-EMF braking by Eq. 7,
+                                                coast -> no motor torque, prop-loss -> only the bell spins)
                 duty_min <= u_j(t) <= duty_max  working rotors
                 |r(x(T))_i| <= tol_i            terminal relaxed hover (below)
 
@@ -109,6 +111,8 @@ class TripleFailureProblem:
         Terminal relaxed hover.
     regularization : float
     tolerances : TerminalTolerances
+    failure_mode : str
+        What the failed rotors do from t = 0 (``brake``, ``coast`` or ``prop-loss``, docs/model.md §M11).
     """
 
     plant: Plant
@@ -123,6 +127,7 @@ class TripleFailureProblem:
     regularization: float = 1e-4
     tolerances: TerminalTolerances = field(default_factory=TerminalTolerances)
     altitude_weight: float = 0.0
+    failure_mode: str = "brake"
 
     @property
     def vehicle(self) -> Vehicle:
@@ -202,6 +207,7 @@ def make_problem(
     tolerances: TerminalTolerances | None = None,
     intervals_per_rev: float = 10.0,
     altitude_weight: float = 0.01,
+    failure_mode: str = "brake",
 ) -> TripleFailureProblem:
     """Validate the inputs and assemble a :class:`TripleFailureProblem`.
 
@@ -214,6 +220,7 @@ def make_problem(
         resolution rule, unknown objective, bad initial state, or no relaxed hover exists.
     """
     from relaxhover.equilibrium import solve_equilibrium
+    from relaxhover.failures import parse_failure_mode
     from relaxhover.trim import hover_trim
 
     n = vehicle.n_rotors
@@ -235,7 +242,8 @@ def make_problem(
         raise InputError(f"altitude_weight must be >= 0, got {altitude_weight}")
     if not regularization >= 0:
         raise InputError(f"regularization must be >= 0, got {regularization}")
-    plant = Plant(vehicle, gyro_sign=gyro_sign, damping=damping)
+    failure_mode = parse_failure_mode(failure_mode)
+    plant = Plant(vehicle, gyro_sign=gyro_sign, damping=damping, failed_modes=dict.fromkeys(failed, failure_mode))
     eq = solve_equilibrium(plant.vehicle, failed=failed, gyro_sign=gyro_sign)
     if not eq.exists or not eq.feasible:
         raise InputError(f"no feasible relaxed hover for failed motors {list(failed)} ({vehicle.name}, {gyro_sign})")
@@ -267,4 +275,5 @@ def make_problem(
         regularization=float(regularization),
         tolerances=tolerances or TerminalTolerances(),
         altitude_weight=float(altitude_weight) if objective == "max-altitude-loss" else 0.0,
+        failure_mode=failure_mode,
     )

@@ -207,6 +207,7 @@ def _no_start_converged(runs, nlp: OcpNlp, pb: TripleFailureProblem, veh, gyro_s
             meta={
                 "vehicle": veh.name,
                 "failed": list(pb.failed),
+                "failure_mode": pb.failure_mode,
                 "gyro_sign": gyro_sign,
                 "success": False,
                 "status": last.status,
@@ -281,6 +282,7 @@ def _result_meta(pb, nlp, nlp_first, sol, check, refinements, best, runs, ok, ag
         "vehicle": veh.name,
         "vehicle_source": veh.source,
         "failed": list(pb.failed),
+        "failure_mode": pb.failure_mode,
         "gyro_sign": settings["gyro_sign"],
         "damping": pb.vehicle.rotational_damping.tolist(),
         "objective": settings["objective"],
@@ -361,6 +363,7 @@ def solve_triple_failure(
     validate_fine: int = 32,
     max_refine: int = 2,
     substeps: int | None = None,
+    failure_mode: str = "brake",
 ) -> OcpResult:
     """Optimal response to rotors ``failed`` failing at t = 0 (see :mod:`ocp.problem` for the OCP).
 
@@ -369,7 +372,7 @@ def solve_triple_failure(
     vehicle : Vehicle or str
         Vehicle or bundled vehicle name.
     failed : tuple of int
-        1-based motor numbers that fail at t = 0 (duty 0, they spin down through Eq. 7).
+        1-based motor numbers that fail at t = 0 (duty 0; they spin down in their ``failure_mode``).
     horizon : float, optional
         Fixed horizon T, s (default 6 s).
     intervals : int, optional
@@ -411,6 +414,9 @@ def solve_triple_failure(
     substeps : int, optional
         RK4 sub-steps per control interval (default 2, :data:`FROM_REST_SUBSTEPS` when the initial state
         does not spin).
+    failure_mode : {"brake", "coast", "prop-loss"}
+        What the failed rotors do (docs/model.md §M11): back-EMF braking (default), coasting on their drag
+        with no motor torque, or a lost propeller (only the motor bell spins, braked at duty 0).
 
     Returns
     -------
@@ -448,6 +454,7 @@ def solve_triple_failure(
             damping=damping,
             x0=x0,
             intervals_per_rev=cfg["intervals_per_rev"],
+            failure_mode=failure_mode,
         )
 
     pb, spinning = _build_problem(cfg, substeps, build)

@@ -30,10 +30,19 @@ DATA_DIR = Path(__file__).resolve().parent / "data"
 
 
 def problem_key(problem: TripleFailureProblem) -> str:
-    """Hash of everything that defines the continuous problem (not its resolution)."""
+    """Hash of everything that defines the continuous problem (not its resolution).
+
+    Vehicle fields that cannot change the problem (the bell inertia unless a propeller is lost, a zero bearing
+    friction) and the default failure mode ``brake`` are left out, so keys of braking failures stay those of
+    vehicle files without these fields.
+    """
     veh = problem.vehicle.to_dict()
     for k in ("name", "description", "source"):
         veh.pop(k, None)
+    if problem.failure_mode != "prop-loss":
+        veh["rotors"].pop("bell_inertia", None)
+    if not veh["motor"].get("friction"):
+        veh["motor"].pop("friction", None)
     spec = {
         "vehicle": veh,
         "failed": list(problem.failed),
@@ -43,6 +52,8 @@ def problem_key(problem: TripleFailureProblem) -> str:
         "objective": problem.objective,
         "regularization": problem.regularization,
     }
+    if problem.failure_mode != "brake":
+        spec["failure_mode"] = problem.failure_mode
     return hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()[:16]
 
 

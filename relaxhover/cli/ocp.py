@@ -26,6 +26,13 @@ def register(subparsers):
     )
     add_vehicle_args(p)
     p.add_argument("--failed", default="2,3,4", metavar="M,M,..", help="1-based failed motors (default 2,3,4)")
+    p.add_argument(
+        "--failure-mode",
+        default="brake",
+        choices=["brake", "coast", "prop-loss"],
+        help="what the failed rotors do from t = 0: brake (duty 0, back-EMF brakes them; default), coast (no "
+        "motor torque, they slow on their drag) or prop-loss (the propellers are gone, the bells brake)",
+    )
     p.add_argument("--horizon", type=float, default=None, metavar="S", help="horizon in s (default 6)")
     p.add_argument(
         "--intervals",
@@ -154,6 +161,7 @@ def run(args) -> int:
             progress=progress,
             jit=not args.no_jit,
             time_budget=args.time_budget,
+            failure_mode=args.failure_mode,
         )
     except ocp.OcpSolverError as exc:
         if args.keep_failed and args.out and exc.result is not None:
@@ -170,7 +178,8 @@ def run(args) -> int:
         print_json(m)
     else:
         print(
-            f"{m['vehicle']} motors {','.join(map(str, m['failed']))} fail at t=0 ({m['gyro_sign']} gyro): "
+            f"{m['vehicle']} motors {','.join(map(str, m['failed']))} fail at t=0 ({m['failure_mode']}, "
+            f"{m['gyro_sign']} gyro): "
             f"max altitude loss {m['max_altitude_loss']:.3f} m over {m['horizon']:g} s, {m['intervals']} intervals; "
             f"{m['status']} in {m['iterations']} it ({m['iterations_total']} incl. continuation), "
             f"{m['wall_time_s']:.1f} s; strategy {m['initialization']['strategy']}; re-simulation "
