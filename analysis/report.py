@@ -39,7 +39,7 @@ from relaxhover.errors import InputError
 
 from .report_progress import ReportProgress, read_status, status_file
 from .report_summary import compute_summary
-from .report_tasks import cache_file, run_task, task_key
+from .report_tasks import cache_file, mode_suffix, run_task, task_key
 
 __all__ = ["ReportConfig", "ReportError", "build_plan", "run_report", "GAMMA_REPORT", "OCP_GRIDS"]
 
@@ -89,6 +89,9 @@ class ReportConfig:
         Resolution of the OCPs: ``quick`` (8 intervals per terminal revolution, refined where the fine
         re-simulation asks for it; the default) or ``default`` (10 per revolution, the default of
         ``relaxhover ocp``; slower). Every optimum passes the same re-simulation check either way.
+    failure_modes : tuple of str or None
+        Failure modes of the delay sweep with the physical gyro sign (docs/model.md §M11); the paper's sign
+        reproduces the paper, whose rotors brake. None: all three (``brake`` only with ``quick``).
     """
 
     vehicle: str = "minnie"
@@ -107,6 +110,30 @@ class ReportConfig:
     failed_triple: tuple = (2, 3, 4)
     ocp_starts: int = 1
     ocp_grid: str = "quick"
+    failure_modes: tuple | None = None
+
+    def resolved_failure_modes(self, gyro_sign: str) -> tuple:
+        """Return the failure modes of the delay sweep for ``gyro_sign`` (``brake`` first).
+
+        Parameters
+        ----------
+        gyro_sign : {"physical", "paper"}
+
+        Returns
+        -------
+        tuple of str
+            ``("brake",)`` for the paper's sign; for the physical sign :attr:`failure_modes`, by default
+            all of :data:`relaxhover.failures.FAILURE_MODES` (``brake`` alone with ``quick``).
+        """
+        from relaxhover.failures import FAILURE_MODES, parse_failure_mode
+
+        if gyro_sign != "physical":
+            return ("brake",)
+        modes = self.failure_modes
+        if modes is None:
+            modes = ("brake",) if self.quick else FAILURE_MODES
+        modes = tuple(dict.fromkeys(parse_failure_mode(m) for m in modes))
+        return ("brake", *[m for m in modes if m != "brake"])
 
     def resolved_delays(self) -> tuple:
         """Return the delays between the two failures of the delayed-failure scenario, s.
@@ -203,8 +230,8 @@ class _Plan:
         return t
 
 
-def _fails(motors, t):
-    return [[int(m), float(t)] for m in motors]
+def _fails(motors, t, mode="brake"):
+    return [[int(m), float(t)] if mode == "brake" else [int(m), float(t), None, mode] for m in motors]
 
 
 def build_plan(cfg: ReportConfig, vehicle) -> _Plan:
@@ -228,27 +255,27 @@ def build_plan(cfg: ReportConfig, vehicle) -> _Plan:
         sim(f"sim_double_{g}", _fails(cfg.failed_double, t1), t1 + tail)
         sim(f"sim_fig7_{g}", _fails(cfg.failed_double, t1) + _fails(third, t1 + 1.0), t1 + 1.0 + tail)
         sim(f"sim_triple_{g}", _fails(cfg.failed_triple, t1), t1 + tail)
-        for d in cfg.resolved_delays():
-            s = plan.add(
-                f"delay_{d:.2f}_{g}",
-                "delay",
-                {"kind": "sim", "args": {"failures": _fails(cfg.failed_double, t1) + _fails(third, t1 + d),
-                                         "duration": t1 + d + tail, "damping": cfg.damping, "gyro_sign": g}},
-                vd,
-            )  # fmt: skip
-            ocp_args = {"failed": list(cfg.failed_triple), "gyro_sign": g, "damping": cfg.damping,
-                        "quick": cfg.ocp_grid == "quick", "time_budget": cfg.ocp_time_budget_s, "delay": d,
-                        "starts": int(cfg.ocp_starts)}  # fmt: skip
-            if d > 0:
-                ocp_args["x0_from"] = {"key": s.key, "time": t1 + d}
-                plan.add(f"ocp_{d:.2f}_{g}", "ocp", {"kind": "ocp", "args": ocp_args}, vd, deps=[s.name])
-            else:  # d = 0: all three fail in hover, the OCP starts in the hover trim (the benchmark)
-                plan.add(f"ocp_{d:.2f}_{g}", "ocp", {"kind": "ocp", "args": ocp_args}, vd)
-            # the failure-aware LQR takes over at the third failure, from the same state as the OCP
-            lqr_args = {"failed": list(cfg.failed_triple), "gyro_sign": g, "damping": cfg.damping, "duration": tail}
-            if d > 0:
-                lqr_args["x0_from"] = {"key": s.key, "time": t1 + d}
-            plan.add(f"lqr_{d:.2f}_{g}", "lqr", {"kind": "lqr", "args": lqr_args}, vd, deps=[s.name] if d > 0 else ())
+        for mode in cfg.resolved_failure_modes(g):
+            sfx = mode_suffix(mode)
+            for d in cfg.resolved_delays():
+                fails = _fails(cfg.failed_double, t1, mode) + _fails(third, t1 + d, mode)
+                sargs = {"failures": fails, "duration": t1 + d + tail, "damping": cfg.damping, "gyro_sign": g}
+                s = plan.add(f"delay_{d:.2f}_{g}{sfx}", "delay", {"kind": "sim", "args": sargs}, vd)
+                ocp_args = {"failed": list(cfg.failed_triple), "gyro_sign": g, "damping": cfg.damping,
+                            "quick": cfg.ocp_grid == "quick", "time_budget": cfg.ocp_time_budget_s, "delay": d,
+                            "starts": int(cfg.ocp_starts)}  # fmt: skip
+                lqr_args = {"failed": list(cfg.failed_triple), "gyro_sign": g, "damping": cfg.damping,
+                            "duration": tail}  # fmt: skip
+                if mode != "brake":
+                    ocp_args["failure_mode"] = lqr_args["failure_mode"] = mode
+                deps = ()
+                if d > 0:  # the OCP and the LQR start from the passive run's state at the third failure
+                    ocp_args["x0_from"] = lqr_args["x0_from"] = {"key": s.key, "time": t1 + d}
+                    deps = (s.name,)
+                # d = 0: all three fail in hover, the OCP starts in the hover trim (the benchmark)
+                plan.add(f"ocp_{d:.2f}_{g}{sfx}", "ocp", {"kind": "ocp", "args": ocp_args}, vd, deps=deps)
+                # the failure-aware LQR takes over at the third failure, from the same state as the OCP
+                plan.add(f"lqr_{d:.2f}_{g}{sfx}", "lqr", {"kind": "lqr", "args": lqr_args}, vd, deps=deps)
     return plan
 
 

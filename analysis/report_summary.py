@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-__all__ = ["GYRO_RANGE_DEG_S", "altitude_loss_after", "settle_time", "compute_summary"]
+__all__ = ["GYRO_RANGE_DEG_S", "altitude_loss_after", "settle_time", "delay_sweep", "compute_summary"]
 
 #: Gyro range of the report's metrics, deg/s (the range the paper names for its flight test).
 GYRO_RANGE_DEG_S = 2000.0
@@ -49,6 +49,65 @@ def _peak_deg_s(omega) -> list:
     return np.degrees(np.max(np.abs(omega), axis=0)).tolist()
 
 
+def delay_sweep(cfg, suffix: str, passive_metrics, ocp_metrics, lqr_metrics, g: str) -> tuple[dict, dict]:
+    """Return the delay sweep of one gyro sign and failure mode and its OCP metrics per delay.
+
+    Parameters
+    ----------
+    cfg : analysis.report.ReportConfig
+    suffix : str
+        Task-name suffix of the failure mode (:func:`analysis.report.mode_suffix`).
+    passive_metrics, ocp_metrics, lqr_metrics : callable
+        Metrics of a task by name (``passive_metrics(name, t_fail, failed)``).
+    g : str
+        Gyro sign.
+
+    Returns
+    -------
+    sweep : dict
+        Per delay (s): passive and LQR loss after the third failure (m) and lost, the optimal loss (m), and the
+        smallest survived delays.
+    ocps : dict
+        OCP metrics by delay (``"0.25"``).
+    """
+    delays = cfg.resolved_delays()
+    sweep = {"delay": list(delays), "passive_loss_after_third": [], "passive_lost": [], "optimal_loss": [],
+             "lqr_loss_after_third": [], "lqr_lost": []}  # fmt: skip
+    ocps = {}
+    for d in delays:
+        pm = passive_metrics(f"delay_{d:.2f}_{g}{suffix}", cfg.first_failure_s + d, cfg.failed_triple)
+        om = ocp_metrics(f"ocp_{d:.2f}_{g}{suffix}")
+        ocps[f"{d:.2f}"] = om
+        sweep["passive_loss_after_third"].append(pm["altitude_loss_after_last_failure"])
+        sweep["passive_lost"].append(pm["lost"])
+        sweep["optimal_loss"].append(om["max_altitude_loss"])
+        lm = lqr_metrics(f"lqr_{d:.2f}_{g}{suffix}")
+        sweep["lqr_loss_after_third"].append(lm["altitude_loss_after_last_failure"])
+        sweep["lqr_lost"].append(lm["lost"])
+    # sanity of optimality: the optimum from the passive state at the third failure loses no more altitude
+    # than the passive controller does from there (checked where the passive controller recovers)
+    sweep["optimum_not_worse_than_passive"] = [
+        None if (lost or o is None) else bool(o <= p + 1e-6)
+        for p, lost, o in zip(sweep["passive_loss_after_third"], sweep["passive_lost"], sweep["optimal_loss"],
+                              strict=True)
+    ]  # fmt: skip
+    survived = [d for d, lost in zip(delays, sweep["passive_lost"], strict=True) if not lost]
+    sweep["smallest_survived_delay"] = min(survived) if survived else None
+    always = None
+    for d, lost in sorted(zip(delays, sweep["passive_lost"], strict=True), reverse=True):
+        if lost:
+            break
+        always = d
+    sweep["survives_all_delays_from"] = always
+    # headline: smallest delay of the sweep at which each controller survives the third failure (the
+    # optimum "survives" where a validated optimum exists: it reaches the relaxed hover within the horizon)
+    ok_lqr = [d for d, lost in zip(delays, sweep["lqr_lost"], strict=True) if not lost]
+    ok_opt = [d for d, o in zip(delays, sweep["optimal_loss"], strict=True) if o is not None]
+    sweep["smallest_survived_delay_lqr"] = min(ok_lqr) if ok_lqr else None
+    sweep["smallest_survived_delay_optimal"] = min(ok_opt) if ok_opt else None
+    return sweep, ocps
+
+
 def compute_summary(cfg, vehicle, plan) -> dict:
     """Every number of the report, recomputed from the result files of ``plan``.
 
@@ -71,7 +130,10 @@ def compute_summary(cfg, vehicle, plan) -> dict:
     from relaxhover.simulate import SimulationResult
 
     tasks = plan.tasks
-    out = {"equilibria": {}, "gamma_sweep": {}, "passive": {}, "delay_sweep": {}, "ocp": {}, "metrics_table": []}
+    from .report_tasks import mode_suffix
+
+    out = {"equilibria": {}, "gamma_sweep": {}, "passive": {}, "delay_sweep": {}, "ocp": {}, "metrics_table": [],
+           "delay_sweep_modes": {}, "ocp_modes": {}}  # fmt: skip
     eq_cache = {}
 
     def spin_eq(failed, g):
@@ -151,42 +213,14 @@ def compute_summary(cfg, vehicle, plan) -> dict:
                     "lost": bool(s["lost"]), "lost_reason": s["lost_reason"]}  # fmt: skip
 
         out["passive"][g] = {sc: passive_metrics(f"sim_{sc}_{g}", third_t[sc], final_set[sc]) for sc in third_t}
-        delays = cfg.resolved_delays()
-        sweep = {"delay": list(delays), "passive_loss_after_third": [], "passive_lost": [], "optimal_loss": [],
-                 "lqr_loss_after_third": [], "lqr_lost": []}  # fmt: skip
-        out["ocp"][g] = {}
-        for d in delays:
-            pm = passive_metrics(f"delay_{d:.2f}_{g}", cfg.first_failure_s + d, cfg.failed_triple)
-            om = ocp_metrics(f"ocp_{d:.2f}_{g}")
-            out["ocp"][g][f"{d:.2f}"] = om
-            sweep["passive_loss_after_third"].append(pm["altitude_loss_after_last_failure"])
-            sweep["passive_lost"].append(pm["lost"])
-            sweep["optimal_loss"].append(om["max_altitude_loss"])
-            lm = lqr_metrics(f"lqr_{d:.2f}_{g}")
-            sweep["lqr_loss_after_third"].append(lm["altitude_loss_after_last_failure"])
-            sweep["lqr_lost"].append(lm["lost"])
-        # sanity of optimality: the optimum from the passive state at the third failure loses no more altitude
-        # than the passive controller does from there (checked where the passive controller recovers)
-        sweep["optimum_not_worse_than_passive"] = [
-            None if (lost or o is None) else bool(o <= p + 1e-6)
-            for p, lost, o in zip(sweep["passive_loss_after_third"], sweep["passive_lost"], sweep["optimal_loss"],
-                                  strict=True)
-        ]  # fmt: skip
-        survived = [d for d, lost in zip(delays, sweep["passive_lost"], strict=True) if not lost]
-        sweep["smallest_survived_delay"] = min(survived) if survived else None
-        always = None
-        for d, lost in sorted(zip(delays, sweep["passive_lost"], strict=True), reverse=True):
-            if lost:
-                break
-            always = d
-        sweep["survives_all_delays_from"] = always
-        # headline: smallest delay of the sweep at which each controller survives the third failure (the
-        # optimum "survives" where a validated optimum exists: it reaches the relaxed hover within the horizon)
-        ok_lqr = [d for d, lost in zip(delays, sweep["lqr_lost"], strict=True) if not lost]
-        ok_opt = [d for d, o in zip(delays, sweep["optimal_loss"], strict=True) if o is not None]
-        sweep["smallest_survived_delay_lqr"] = min(ok_lqr) if ok_lqr else None
-        sweep["smallest_survived_delay_optimal"] = min(ok_opt) if ok_opt else None
-        out["delay_sweep"][g] = sweep
+        out["delay_sweep_modes"][g] = {}
+        out["ocp_modes"][g] = {}
+        for mode in cfg.resolved_failure_modes(g):
+            sweep, ocps = delay_sweep(cfg, mode_suffix(mode), passive_metrics, ocp_metrics, lqr_metrics, g)
+            out["delay_sweep_modes"][g][mode] = sweep
+            out["ocp_modes"][g][mode] = ocps
+        out["delay_sweep"][g] = out["delay_sweep_modes"][g]["brake"]
+        out["ocp"][g] = out["ocp_modes"][g]["brake"]
         dbl, trp = ",".join(map(str, cfg.failed_double)), ",".join(map(str, cfg.failed_triple))
         rest = ",".join(str(m) for m in cfg.failed_triple if m not in cfg.failed_double)
         rows = (

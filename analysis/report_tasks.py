@@ -20,12 +20,17 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["task_key", "code_fingerprint", "run_task", "cache_file", "TASK_KINDS"]
+__all__ = ["task_key", "code_fingerprint", "run_task", "cache_file", "TASK_KINDS", "mode_suffix"]
 
 TASK_KINDS = ("equilibria", "gamma_sweep", "sim", "ocp", "lqr")
 
 
 @cache
+def mode_suffix(mode: str) -> str:
+    """Return the task-name suffix of a failure mode: none for ``brake`` (braking task names stay stable)."""
+    return "" if mode == "brake" else "_" + mode.replace("-", "")
+
+
 def code_fingerprint() -> str:
     """SHA-256 over the source files of the relaxhover, ocp and analysis packages."""
     import analysis
@@ -145,6 +150,7 @@ def _ocp(veh, args, path, cache_dir):
             time_budget=args.get("time_budget"),
             starts=int(args.get("starts", 1)),
             progress=status_writer(status, f"ocp {args['gyro_sign']} d={args.get('delay', 0.0):.2f} s"),
+            failure_mode=args.get("failure_mode", "brake"),
         )
     except SolverError as exc:  # an honest "no optimum found" result, shown as such in the report
         save_npz(path, {"converged": np.array(False)}, {"converged": False, "error": " ".join(str(exc).split())})
@@ -170,8 +176,9 @@ def _lqr(veh, args, path, cache_dir):
         x0 = _state_at(src, float(args["x0_from"]["time"]), veh.n_rotors)
     plant = Plant(veh, gyro_sign=args["gyro_sign"], damping=args["damping"])
     ctrl = LqrController(vehicle=plant.vehicle, failed=tuple(args["failed"]), gyro_sign=args["gyro_sign"])
+    mode = args.get("failure_mode", "brake")
     res = run_closed_loop(plant, ctrl, duration=float(args["duration"]), x0=x0, jit=True,
-                          failures=[f"{m}@0" for m in args["failed"]])  # fmt: skip
+                          failures=[f"{m}@0:{mode}" for m in args["failed"]])  # fmt: skip
     res.to_npz(path)
 
 
