@@ -34,9 +34,18 @@ def register(subparsers):
         "--fail",
         action="append",
         default=None,
-        metavar="M@T[:SLEW]",
-        help="fail motor M (1-based) at T s, abruptly or with the failure factor falling at SLEW 1/s; "
-        "repeatable; replaces the scenario's failures",
+        metavar="M@T[:SLEW][:MODE]",
+        help="fail motor M (1-based) at T s, abruptly or with the failure factor falling at SLEW 1/s, in failure "
+        "mode MODE (brake, coast or prop-loss; default --failure-mode); repeatable; replaces the scenario's "
+        "failures",
+    )
+    p.add_argument(
+        "--failure-mode",
+        default="brake",
+        choices=["brake", "coast", "prop-loss"],
+        help="what a failed rotor does, for the scenario's failures and every --fail that names no mode: brake "
+        "(duty cut, back-EMF brakes it; default), coast (no motor torque, it slows on its drag) or prop-loss "
+        "(the propeller comes off: no thrust or drag, the bell keeps spinning on the commanded duty)",
     )
     p.add_argument("--duration", default=None, metavar="S", help="run length in s (default: the scenario's)")
     p.add_argument(
@@ -165,7 +174,7 @@ def run(args) -> int:
     damping = parse_damping(args.damping)
     failures = None
     if args.fail is not None:
-        failures = validate_failures([parse_failure(f) for f in args.fail], vehicle.n_rotors)
+        failures = validate_failures([parse_failure(f, args.failure_mode) for f in args.fail], vehicle.n_rotors)
     else:
         validate_failures(scenario.failures, vehicle.n_rotors)
     duration = None if args.duration is None else _positive(args.duration, "--duration")
@@ -194,6 +203,7 @@ def run(args) -> int:
         seed=seed,
         controller=args.controller,
         record_every=record_every,
+        failure_mode=args.failure_mode,
     )
     if args.out:
         res.to_npz(args.out)
@@ -226,7 +236,7 @@ def _human(res, vname) -> str:
     lines = [
         f"relaxhover simulate: {vname}, scenario {o['scenario']}, {o['duration']:g} s, gyro sign {o['gyro_sign']}, "
         f"Gamma {damp} N m s/rad, plant {o['plant_rate']:g} Hz",
-        f"  failures (motor@time[:slew]): {fails}",
+        f"  failures (motor@time[:slew][:mode]; mode brake unless named): {fails}",
         f"  outcome: {status}",
         f"  max altitude loss {_fmt(s['max_altitude_loss'], 'm')}, final altitude offset "
         f"{_fmt(s['final_altitude_offset'], 'm')}, max horizontal deviation {_fmt(s['max_horizontal_deviation'], 'm')}",
