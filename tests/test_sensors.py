@@ -445,3 +445,32 @@ def test_simulate_cli_attitude_options():
     for bad in ("fast", "-1"):
         with pytest.raises(InputError, match="attitude"):
             _sensors(parser.parse_args(["simulate", "--attitude", "complementary", "--attitude-gain", bad]))
+
+
+def test_integral_gain_estimates_the_roll_pitch_gyro_bias():
+    """A level vehicle at rest, gyro bias b, k_P = 1 rad/s, k_I = k_P^2/4 (critically damped tilt error
+    theta'' + k_P theta' + k_I theta = 0, double pole -0.5/s): after 40 s the bias estimate equals b about
+    body x and y and the tilt error is gone (bound 0.03 t exp(-t/2) ~ 3e-9 rad, atol 1e-6); the heading is
+    not observable from the accelerometer, so b_hat_z stays exactly 0. Run through SensorModel.measure and
+    next_state, i.e. with the sensor-state layout of the loop (q_hat, then b_hat)."""
+    bias = np.array([0.02, -0.03, 0.01])
+    cfg = SensorConfig(
+        gyro_range_deg_s=None, gyro_bias=tuple(bias), attitude="complementary", attitude_integral_gain=0.25
+    )
+    sm = SensorModel(cfg.structure(1200.0), StateLayout(4), TS, 3)
+    par = sm.parameters(cfg)
+    assert sm.nxs == 7 and sm.n_par == 10
+    x = ca.SX.sym("x", 17)
+    xs = ca.SX.sym("xs", sm.nxs)
+    _, carry, _ = sm.measure(x, xs, par, ca.DM.zeros(1), ca.DM(G_DOWN))
+    step = ca.Function("sens_step", [xs, x], [sm.next_state(xs, x[3:6], par, ca.DM.zeros(1), carry)])
+    x0 = np.zeros(17)
+    x0[6] = 1.0
+    xs0 = sm.initial_state(x0, par)
+    np.testing.assert_array_equal(xs0, [1, 0, 0, 0, 0, 0, 0])
+    n = int(round(40.0 / TS))
+    out = np.asarray(step.mapaccum(n)(xs0, np.tile(x0, (n, 1)).T)).T
+    np.testing.assert_allclose(out[-1, 4:6], bias[:2], rtol=0, atol=1e-6)
+    assert np.all(out[:, 6] == 0.0)
+    assert _down_tilt(out[-1, 0:4]) < 1e-6
+    assert np.max(_down_tilt(out[:, 0:4])) > 0.01  # rad: the bias tilts the estimate before it is learnt
