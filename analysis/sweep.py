@@ -26,6 +26,10 @@ Dimensions (:data:`DIMENSIONS`; each has a base value and may be varied on a gri
     (base 2000: the controller sees clipped rates; ``none`` = no clipping), gyro white noise rad/s per
     controller sample, gyro bias rad/s (all axes), gyro transport delay s (a multiple of the plant step),
     accelerometer range in g (base none) and noise m/s^2 per sample. Base: only the 2000 deg/s clipping.
+``attitude``, ``attitude_gain``
+    The attitude the controller reads: ``ideal`` (the true attitude, base) or ``complementary`` (the
+    complementary filter of :mod:`relaxhover.sensors` on the measured rates and specific force), and that
+    filter's gain in rad/s (base 1).
 
 Monte Carlo
 -----------
@@ -139,6 +143,8 @@ DIMENSIONS: dict[str, Dimension] = {
             "accel_range", "g", "accelerometer range, 9.80665 m/s^2 (none: no clipping)", none_ok=True, sensor=True
         ),
         Dimension("accel_noise", "m/s^2", "accelerometer white-noise standard deviation per sample", sensor=True),
+        Dimension("attitude", "", "attitude the controller reads", choices=("ideal", "complementary"), sensor=True),
+        Dimension("attitude_gain", "rad/s", "gain of the complementary attitude filter", sensor=True),
     )
 }
 SENSOR_DIMENSIONS = tuple(n for n, d in DIMENSIONS.items() if d.sensor)
@@ -175,6 +181,8 @@ def _base_values() -> dict:
         "gyro_delay": 0.0,
         "accel_range": math.inf,
         "accel_noise": 0.0,
+        "attitude": "ideal",
+        "attitude_gain": 1.0,
     }
 
 

@@ -51,9 +51,11 @@ PARAM_COLUMNS = (
     "gyro_delay",
     "accel_range",
     "accel_noise",
+    "attitude",
+    "attitude_gain",
 )
 _INT_COLUMNS = ("run", "cell", "sample", "seed")
-_STR_COLUMNS = ("gyro_sign", "failure_mode", "controller", "lost_kind", "lost_reason")
+_STR_COLUMNS = ("gyro_sign", "failure_mode", "controller", "attitude", "lost_kind", "lost_reason")
 _BOOL_COLUMNS = ("lost",)
 
 

@@ -156,6 +156,8 @@ def sensor_config(params: dict):
         gyro_delay_s=float(params["gyro_delay"]),
         accel_range_g=rng(params["accel_range"]),
         accel_noise=float(params["accel_noise"]),
+        attitude=str(params.get("attitude", "ideal")),
+        attitude_gain=float(params.get("attitude_gain", 1.0)),
     )
 
 

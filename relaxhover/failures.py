@@ -146,9 +146,7 @@ def parse_failure(text: str, default_mode: str = DEFAULT_FAILURE_MODE) -> MotorF
     """
     m = _FAIL_RE.match(str(text))
     if not m:
-        raise InputError(
-            f"--fail: expected M@T[:SLEW][:MODE] (e.g. 3@2.0, 3@2.0:0.2 or 3@2.0:coast), got {text!r}"
-        )
+        raise InputError(f"--fail: expected M@T[:SLEW][:MODE] (e.g. 3@2.0, 3@2.0:0.2 or 3@2.0:coast), got {text!r}")
     try:
         motor = int(m.group(1))
     except ValueError:

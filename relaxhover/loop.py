@@ -2,16 +2,16 @@
 
 One controller step of ``Ts`` (see :mod:`relaxhover.simulate` for the timing) as one CasADi Function::
 
-    loop_step(xc[nxc], x[nx], xs[nxs], t, sticks[4], fail_time[n], fail_slew[n], theta[nt], sens_par[8],
+    loop_step(xc[nxc], x[nx], xs[nxs], t, sticks[4], fail_time[n], fail_slew[n], theta[nt], sens_par[np],
               noise[nn]) -> (xc_next, x_next, xs_next, rec)
 
 The failure modes of the motors (brake, coast, prop-loss; docs/model.md §M11) are part of the plant's
 structure (:class:`relaxhover.plant.ParametricPlant`), like the sensor structure: one step per combination.
 
-``xs`` is the sensor state and ``theta`` the plant parameters of :class:`relaxhover.plant.ParametricPlant`
-(gyro factor, damping, relative factors); the controller sees the measured state of
-:class:`relaxhover.sensors.SensorModel`. ``rec`` holds the records of step k: ``"full"`` =
-``[x_k, u_cmd, u_applied, f(t_k), diag, omega_meas]``, ``"light"`` = ``[x_k, wls_converged]``.
+``xs`` is the sensor state, ``sens_par`` its parameters (``SensorModel.n_par`` of them) and ``theta`` the
+plant parameters of :class:`relaxhover.plant.ParametricPlant` (gyro factor, damping, relative factors); the
+controller sees the measured state of :class:`relaxhover.sensors.SensorModel`. ``rec`` holds the records of
+step k: ``"full"`` = ``[x_k, u_cmd, u_applied, f(t_k), diag, omega_meas]``, ``"light"`` = ``[x_k, wls_converged]``.
 
 Cost linear in the duration
 ---------------------------

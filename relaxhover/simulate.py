@@ -186,9 +186,7 @@ def run_closed_loop(
     true_vehicle = scaled_vehicle(plant.vehicle, factors)
     modes = failure_modes(fails, n)
     if step_function is not None and (not sens.is_ideal or factors or any(m != "brake" for m in modes)):
-        raise InputError(
-            "a prebuilt step_function supports ideal sensors, the nominal plant and braking failures only"
-        )
+        raise InputError("a prebuilt step_function supports ideal sensors, the nominal plant and braking failures only")
     if x0 is None or u_trim is None:
         trim = hover_trim(true_vehicle)
         x0 = trim.state if x0 is None else x0

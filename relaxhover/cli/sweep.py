@@ -18,8 +18,9 @@ DIR/summary.json (survival probability with its 95 % Wilson interval and altitud
 cell) and heat maps DIR/survival_<sign>_<controller>.png."""
 
 _EPILOG = """dimensions for --vary and --set: delay (s), damping, damping_x, damping_y, damping_z (N m s/rad),
-gyro_sign (physical, paper), controller (passive), gyro_range (deg/s or none), gyro_noise (rad/s),
-gyro_bias (rad/s), gyro_delay (s), accel_range (g or none), accel_noise (m/s^2).
+gyro_sign (physical, paper), failure_mode (brake, coast, prop-loss), controller (passive, lqr),
+gyro_range (deg/s or none), gyro_noise (rad/s), gyro_bias (rad/s), gyro_delay (s), accel_range (g or none),
+accel_noise (m/s^2), attitude (ideal, complementary), attitude_gain (rad/s).
 --uncertainty parameters (relative standard deviation, normal truncated at 3 sigma): mass, inertia,
 k, d, rotor_inertia, torque_constant, resistance, battery_voltage.
 example: relaxhover sweep --vary delay=0:2:9 --vary damping=0.001:0.003:5 --samples 50
