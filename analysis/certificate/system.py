@@ -103,6 +103,11 @@ class RateSystem:
         return x
 
     @property
+    def target_radius(self) -> float:
+        """Radius of the target ball in scaled units (:data:`TARGET_FRACTION` of ``|Omega*|`` and ``w*``)."""
+        return TARGET_FRACTION
+
+    @property
     def target_states(self) -> tuple:
         """States in the target distance: the rates and the working rotor (the failed rotors are free)."""
         return (0, 1, 2, 2 + self.working)
