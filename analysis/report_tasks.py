@@ -25,12 +25,12 @@ __all__ = ["task_key", "code_fingerprint", "run_task", "cache_file", "TASK_KINDS
 TASK_KINDS = ("equilibria", "gamma_sweep", "sim", "ocp", "lqr")
 
 
-@cache
 def mode_suffix(mode: str) -> str:
     """Return the task-name suffix of a failure mode: none for ``brake`` (braking task names stay stable)."""
     return "" if mode == "brake" else "_" + mode.replace("-", "")
 
 
+@cache
 def code_fingerprint() -> str:
     """SHA-256 over the source files of the relaxhover, ocp and analysis packages."""
     import analysis
