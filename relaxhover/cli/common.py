@@ -13,6 +13,7 @@ __all__ = [
     "parse_motor_list",
     "parse_damping",
     "print_json",
+    "load_state",
 ]
 
 
@@ -96,3 +97,29 @@ def print_json(obj, stream=None):
     from ..io import to_jsonable
 
     print(json.dumps(to_jsonable(obj), indent=2), file=stream or sys.stdout)
+
+
+def load_state(path, option="--x0"):
+    """Read a state vector from ``.npy`` or ``.npz`` (key ``state``); one-line InputError if it cannot be read.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file; a 2-D array gives its first row.
+    option : str
+        The option named in the error message.
+    """
+    import numpy as np
+
+    try:
+        if str(path).endswith(".npz"):
+            with np.load(path, allow_pickle=False) as z:
+                if "state" not in z.files:
+                    raise InputError(f"{option} {path}: no array 'state' in the file")
+                arr = z["state"]
+        else:
+            arr = np.load(path, allow_pickle=False)
+    except (OSError, ValueError) as exc:
+        raise InputError(f"{option} {path}: cannot read: {exc}") from None
+    arr = np.asarray(arr, dtype=float)
+    return arr[0] if arr.ndim == 2 else arr
