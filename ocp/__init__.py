@@ -13,8 +13,11 @@ Modules: :mod:`ocp.problem` (the OCP), :mod:`ocp.interval` (one control interval
 derivatives), :mod:`ocp.transcription` and :mod:`ocp.nlp` (the NLP),
 :mod:`ocp.strategies` (the initialization strategies and the ``auto`` rule :data:`AUTO_RULE`),
 :mod:`ocp.initialization`, :mod:`ocp.warmstart`, :mod:`ocp.pulse` and :mod:`ocp.store` (first guesses),
-:mod:`ocp.validate` (fine re-simulation), :mod:`ocp.result`, :mod:`ocp.plot`. Every IPOPT stage is capped
-by iterations; the wall-time limit is only a safety net that raises. Measured convergence and timings:
+:mod:`ocp.validate` (fine re-simulation), :mod:`ocp.accuracy` (the bias of the secondary objective terms and
+the stated uncertainty of the loss, ``meta["accuracy"]``), :mod:`ocp.parallel` (the starts as tasks on an
+executor), :mod:`ocp.result` (and :func:`format_loss`, the loss rounded to its accuracy), :mod:`ocp.plot`.
+Every IPOPT stage is capped by iterations; the wall-time limit is only a safety net that raises. Measured
+convergence and timings:
 ``docs/ocp.md``; the from-hover case with the physical gyro sign: ``docs/ocp-from-hover.md``.
 """
 
@@ -22,7 +25,7 @@ from __future__ import annotations
 
 from .errors import OcpSolverError
 from .problem import OBJECTIVES, TerminalTolerances, TripleFailureProblem, make_problem
-from .result import OcpResult
+from .result import OcpResult, format_loss
 from .solve import DEFAULTS, QUICK, solve_triple_failure
 from .strategies import AUTO_RULE, FALLBACKS_REST, FALLBACKS_SPINNING, STRATEGIES, Strategy
 
@@ -36,6 +39,7 @@ __all__ = [
     "QUICK",
     "DEFAULTS",
     "OcpResult",
+    "format_loss",
     "Strategy",
     "TerminalTolerances",
     "TripleFailureProblem",

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
+from decimal import ROUND_HALF_UP, Decimal
 
 import numpy as np
 
@@ -10,7 +12,7 @@ from relaxhover.frames import dcm_from_quat_np
 from relaxhover.io import load_npz, save_npz
 from relaxhover.plant import StateLayout
 
-__all__ = ["OcpResult", "ARRAY_KEYS"]
+__all__ = ["OcpResult", "ARRAY_KEYS", "format_at", "format_loss", "loss_decimals"]
 
 ARRAY_KEYS = ("t", "position_ned", "velocity_ned", "omega_body", "quaternion_bg", "motor_speed", "duty")
 
@@ -88,3 +90,65 @@ class OcpResult:
         return cls(
             t=arrays["t"], state=arrays["state"], duty=arrays["duty"], meta=meta, resim_state=arrays.get("resim_state")
         )
+
+
+def _decimal(value) -> Decimal:
+    """Return the shortest decimal that reads back as the float ``value`` (0.03 is 0.03, not 0.0299...)."""
+    return Decimal(repr(float(value)))
+
+
+def loss_decimals(uncertainty: float) -> int:
+    """Decimal places of a loss stated with ``uncertainty`` (m); negative: rounded to tens, hundreds, ...
+
+    The rule (docs/ocp.md, "Accuracy of the optimal loss"): the uncertainty keeps two significant digits if its
+    first significant digit is 1 and one otherwise (0.139 -> 0.14, 0.03 -> 0.03, 3.5 -> 4, 35 -> 40); the loss is
+    rounded to the same decimal place.
+
+    Raises
+    ------
+    ValueError
+        ``uncertainty`` is not a finite positive number.
+    """
+    try:
+        ok = math.isfinite(float(uncertainty)) and float(uncertainty) > 0
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:
+        raise ValueError(f"an uncertainty must be a finite positive number, got {uncertainty!r}")
+    u = _decimal(uncertainty)
+    e = u.adjusted()  # power of ten of the first significant digit
+    first = int(u.scaleb(-e))
+    return (2 if first == 1 else 1) - 1 - e
+
+
+def _rounded(value, decimals: int) -> Decimal:
+    r = _decimal(value).quantize(Decimal(1).scaleb(-decimals), rounding=ROUND_HALF_UP)
+    return abs(r) if r == 0 else r  # no "-0.00"
+
+
+def _text(r: Decimal, decimals: int) -> str:
+    return f"{r:.{decimals}f}" if decimals > 0 else str(int(r))
+
+
+def format_loss(loss: float, uncertainty: float, unit: str = "m", pm: str = "+-") -> str:
+    """``"5.46 +- 0.14 m"``: a loss with its uncertainty, both rounded to the accuracy (:func:`loss_decimals`).
+
+    Both numbers are rounded half up (174.98 +- 3.5 -> ``"175 +- 4 m"``; 0.0 +- 0.03 -> ``"0.00 +- 0.03 m"``);
+    a loss that rounds to zero is written without a sign. ``pm`` is the separator (``"±"`` in a report),
+    ``unit`` follows after a space (empty: none).
+
+    Raises
+    ------
+    ValueError
+        ``uncertainty`` is not a finite positive number, or ``loss`` is not finite.
+    """
+    if not math.isfinite(float(loss)):
+        raise ValueError(f"a loss must be finite, got {loss!r}")
+    d = loss_decimals(uncertainty)
+    text = f"{_text(_rounded(loss, d), d)} {pm} {_text(_rounded(uncertainty, d), d)}"
+    return f"{text} {unit}" if unit else text
+
+
+def format_at(value: float, decimals: int) -> str:
+    """``value`` rounded half up to ``decimals`` places (:func:`loss_decimals`), e.g. the parts of an uncertainty."""
+    return _text(_rounded(value, decimals), decimals)

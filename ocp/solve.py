@@ -4,11 +4,13 @@ One call runs five steps, each a function of this module:
 
 1. build the problem (:func:`_build_problem`): resolution, RK4 sub-steps (more from rest), initial state;
 2. plan the starts (:func:`_plan_starts`): the strategy order of :mod:`ocp.strategies` (``auto`` rule,
-   fallbacks, ``--starts K``);
-3. run them (:func:`_run_starts`) on one NLP, capped by iterations, with the wall-time safety net;
+   fallbacks, ``--starts K``; ``from_scratch`` leaves the stored optimum out);
+3. run them (:func:`_run_starts`), capped by iterations, with the wall-time safety net: on one NLP in this
+   process, or as tasks on an ``executor`` (:mod:`ocp.parallel`, the same numbers); the best is the least loss;
 4. refine the best (:func:`_refine_until_valid`): re-solve on a finer grid while the fine re-simulation
    (:mod:`ocp.validate`) disagrees;
-5. write the metadata (:func:`_result_meta`) and return the :class:`~ocp.result.OcpResult`.
+5. measure the accuracy of the loss (:func:`_accuracy`, :mod:`ocp.accuracy`: the pure-loss stage and the
+   stated uncertainty), write the metadata (:func:`_result_meta`) and return the :class:`~ocp.result.OcpResult`.
 """
 
 from __future__ import annotations
@@ -19,9 +21,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from relaxhover.errors import InputError, SolverError
+from relaxhover.errors import InputError
 
-from .errors import NoGuessError, OcpSolverError
+from .errors import OcpSolverError
 from .initialization import refine
 from .nlp import OcpNlp
 from .problem import TripleFailureProblem, make_problem
@@ -39,7 +41,7 @@ from .strategies import (
 from .transcription import NlpSolution, WallTimeExceeded
 from .validate import RESIM_FACTOR, validate
 
-__all__ = ["AGREE_ABS", "AGREE_REL", "DEFAULTS", "FROM_REST_SUBSTEPS", "QUICK", "solve_triple_failure"]
+__all__ = ["AGREE_ABS", "AGREE_REL", "DEFAULTS", "FROM_REST_SUBSTEPS", "QUICK", "TIE_M", "solve_triple_failure"]
 
 #: Default settings: 6 s horizon, 10 intervals per terminal revolution, 2 RK4 sub-steps.
 DEFAULTS = {"horizon": 6.0, "intervals_per_rev": 10.0, "substeps": 2}
@@ -54,6 +56,8 @@ QUICK = {"horizon": 6.0, "intervals_per_rev": 8.0, "substeps": 2}
 AGREE_ABS = 0.03
 #: ... plus this fraction of the loss (the stated accuracy of a benchmark value, see ocp.validate).
 AGREE_REL = 0.02
+#: Converged starts whose losses differ by less than this (m) tie; the earliest start in the plan wins.
+TIE_M = 1e-6
 
 
 # ------------------------------------------------------------------ 1. the problem
@@ -90,12 +94,15 @@ class _Plan:
     stored_intervals: int | None = None
 
 
-def _plan_starts(pb: TripleFailureProblem, strategy: str, starts: int, spinning: bool) -> _Plan:
-    """Order the starts: the chosen strategy first (``auto``: :mod:`ocp.strategies`), then the others."""
+def _plan_starts(pb: TripleFailureProblem, strategy: str, starts: int, spinning: bool, use_stored=True) -> _Plan:
+    """Order the starts: the chosen strategy first (``auto``: :mod:`ocp.strategies`), then the others.
+
+    ``use_stored=False`` (``from_scratch``): the stored optimum of :mod:`ocp.store` is not a start.
+    """
     from .store import find_guess
 
     scratch = "lqr" if spinning else "pulse"  # the from-scratch choice of auto (AUTO_RULE)
-    guess = find_guess(pb)
+    guess = find_guess(pb) if use_stored else None
     has_guess = guess is not None
     stored_fallback = strategy == AUTO and has_guess
     replace_failed = strategy == AUTO and spinning
@@ -160,26 +167,31 @@ class _Timer:
         )
 
 
-def _run_starts(nlp: OcpNlp, plan: _Plan, pulse: PulseSearch, progress, timer: _Timer) -> list[_Run]:
-    """Run the planned starts on ``nlp``; a wall-time stop raises, never picks a result."""
+def _as_run(out) -> _Run:
+    """Return the :class:`_Run` of a :class:`~ocp.parallel.StartOutcome`."""
+    return _Run(out.strategy, out.sol, out.stages, out.wall_s, error=out.error, last=out.last)
+
+
+def _run_starts(plan: _Plan, outcome, progress, timer: _Timer) -> list[_Run]:
+    """Run the planned starts in plan order; ``outcome(i, strategy, pulse_index)`` runs (or fetches) start ``i``.
+
+    The rule that replaces a failed start reads the outcomes in plan order, so which starts run, and what they
+    return, does not depend on where they ran or in which order they finished. A wall-time stop raises, never
+    picks a result.
+    """
     runs = []
     n_run = plan.n_run
     i = 0
     while i < n_run:
         strat = plan.order[i]
-        ctx = StartContext(progress=progress, pulse_index=plan.order[:i].count("pulse"), pulse=pulse)
-        t1 = time.perf_counter()
-        try:
-            sol, stages = STRATEGIES[strat].start(nlp, ctx)
-            runs.append(_Run(strat, sol, stages, time.perf_counter() - t1))
-        except WallTimeExceeded as exc:
-            raise timer.exceeded(f"start {i + 1}, {strat}", exc) from None
-        except SolverError as exc:
-            last, stages = (exc.last, exc.stages) if isinstance(exc, OcpSolverError) else (None, [])
-            runs.append(_Run(strat, None, stages, time.perf_counter() - t1, error=str(exc), last=last))
+        out = outcome(i, strat, plan.order[:i].count("pulse"))
+        if out.kind == "walltime":
+            raise timer.exceeded(f"start {i + 1}, {strat}", out.error)
+        runs.append(_as_run(out))
+        if out.kind != "ok":
             if progress is not None:
-                progress(f"start {i + 1} ({strat}) failed: {exc}")
-            if plan.replace_failed and strat == "lqr" and isinstance(exc, NoGuessError):
+                progress(f"start {i + 1} ({strat}) failed: {out.error}")
+            if plan.replace_failed and strat == "lqr" and out.kind == "no_guess":
                 # auto, spinning x0 the LQR does not recover from: the searches decide (AUTO_RULE); the
                 # continuations from the relaxed hover do not reach such a state (docs/ocp.md)
                 searches = ["beam", "pulse"]
@@ -192,6 +204,57 @@ def _run_starts(nlp: OcpNlp, plan: _Plan, pulse: PulseSearch, progress, timer: _
                 n_run = 2  # auto: a stored guess that does not converge here falls back to the from-scratch strategy
         i += 1
     return runs
+
+
+def _serial_outcomes(nlp: OcpNlp, pulse: PulseSearch, progress):
+    """Outcome provider of :func:`_run_starts`: every start in this process, on the one NLP ``nlp``."""
+    from .parallel import attempt_start
+
+    def outcome(i, strat, pulse_index):
+        return attempt_start(nlp, strat, StartContext(progress=progress, pulse_index=pulse_index, pulse=pulse))
+
+    return outcome
+
+
+class _ParallelOutcomes:
+    """Outcome provider of :func:`_run_starts` on an executor (``submit(fn, *args) -> future``).
+
+    A start is the task :func:`ocp.parallel.run_start` of ``(spec, strategy, pulse_index)``; :meth:`prefetch`
+    submits the starts the plan will certainly run, the others are submitted when the plan asks for them.
+    """
+
+    def __init__(self, executor, spec, timer: _Timer, echo: bool):
+        self.executor, self.spec, self.echo = executor, spec, echo
+        self.deadline_epoch = None if timer.deadline is None else time.time() + (timer.deadline - time.perf_counter())
+        self.futures: dict = {}
+
+    def _submit(self, i, strat, pulse_index):
+        from .parallel import run_start
+
+        key = (strat, pulse_index)
+        if key not in self.futures:
+            echo = f"[start {i + 1} {strat}]" if self.echo else None
+            args = (self.spec, strat, pulse_index, self.deadline_epoch, echo)
+            self.futures[key] = self.executor.submit(run_start, *args)
+        return self.futures[key]
+
+    def prefetch(self, plan: _Plan):
+        for i in range(plan.n_run):
+            self._submit(i, plan.order[i], plan.order[:i].count("pulse"))
+
+    def __call__(self, i, strat, pulse_index):
+        return self._submit(i, strat, pulse_index).result()
+
+    def cancel(self):
+        for f in self.futures.values():
+            f.cancel()
+
+
+def _best_run(ok: list[_Run], nlp: OcpNlp) -> _Run:
+    """Return the converged start with the least max altitude loss (ties within :data:`TIE_M`: the earliest)."""
+    losses = [nlp.max_altitude_loss(r.sol.x) for r in ok]
+    least = min(losses)
+    return next(r for r, v in zip(ok, losses, strict=True) if v <= least + TIE_M)
 
 
 def _no_start_converged(runs, nlp: OcpNlp, pb: TripleFailureProblem, veh, gyro_sign) -> OcpSolverError:
@@ -271,7 +334,8 @@ def _residual_names(pb: TripleFailureProblem) -> list:
     return ["p", "q", "r"] + [f"w_rotor{j + 1}" for j in pb.working] + ["axis_n", "axis_e", "axis_d", "v_down"]
 
 
-def _result_meta(pb, nlp, nlp_first, sol, check, refinements, best, runs, ok, agree, veh, settings, times) -> dict:
+def _result_meta(pb, nlp, nlp_first, sol, check, refinements, best, runs, ok, agree, veh, settings, times,
+                 accuracy) -> dict:  # fmt: skip
     """Return the ``meta.json`` of a converged call (``check`` without its states)."""
     r_end = pb.terminal_residual_np(sol.x[:, -1])
     lay = pb.plant.layout
@@ -326,6 +390,7 @@ def _result_meta(pb, nlp, nlp_first, sol, check, refinements, best, runs, ok, ag
                     "max_altitude_loss": None if r.sol is None else nlp.max_altitude_loss(r.sol.x),
                     "objective": None if r.sol is None else r.sol.objective,
                     "wall_s": r.wall_s,
+                    "iterations_total": int(sum(st.iterations for st in r.stages)),
                     "error": r.error,
                 }
                 for r in runs
@@ -336,7 +401,11 @@ def _result_meta(pb, nlp, nlp_first, sol, check, refinements, best, runs, ok, ag
         "starts_agreeing": len(agree),
         # spread of the converged starts' max altitude losses (on the grid of the first solve), m
         "starts_spread": float(np.ptp([nlp_first.max_altitude_loss(r.sol.x) for r in ok])),
+        "best_start": runs.index(best) + 1,
+        "from_scratch": bool(settings["from_scratch"]),
+        "start_executor": settings["executor"],
         "optimality": "local optimum (IPOPT first-order KKT point of a non-convex NLP)",
+        "accuracy": accuracy,
     }
     from relaxhover.io import versions
 
@@ -364,6 +433,10 @@ def solve_triple_failure(
     max_refine: int = 2,
     substeps: int | None = None,
     failure_mode: str = "brake",
+    from_scratch: bool = False,
+    executor=None,
+    measure_bias: bool = True,
+    echo_starts: bool = False,
 ) -> OcpResult:
     """Optimal response to rotors ``failed`` failing at t = 0 (see :mod:`ocp.problem` for the OCP).
 
@@ -397,7 +470,8 @@ def solve_triple_failure(
         Number of independent starts (with ``pulse``: that many different spin-up profiles, then the
         other strategies; otherwise the given strategy, then the others);
         ``meta["starts_agreeing"]`` counts those whose max altitude loss agrees with the best
-        to ``AGREE_ABS + AGREE_REL * loss``. The reported optimum is the best converged start.
+        to ``AGREE_ABS + AGREE_REL * loss``. The reported optimum is the converged start with the least max
+        altitude loss (ties within :data:`TIE_M`: the earliest start; ``meta["best_start"]``, 1-based).
     progress : callable, optional
         Receives one-line progress messages (one per IPOPT iteration and per stage).
     jit : bool
@@ -417,6 +491,18 @@ def solve_triple_failure(
     failure_mode : {"brake", "coast", "prop-loss"}
         What the failed rotors do (docs/model.md §M11): back-EMF braking (default), coasting on their drag
         with no motor torque, or a lost propeller (only the motor bell spins, braked at duty 0).
+    from_scratch : bool
+        Do not use a stored optimum (:mod:`ocp.store`) as a start: ``auto`` plans the from-scratch strategies.
+    executor : optional
+        Run the starts as tasks on it (:mod:`ocp.parallel`; anything with ``submit(fn, *args)`` returning a
+        future, e.g. :func:`ocp.parallel.process_pool`). The numbers do not depend on it: each start is a
+        function of the problem and its place in the plan, the outcomes are read in plan order, and the best
+        is the least loss (ties within :data:`TIE_M`: the earliest start). Default: in this process.
+    measure_bias : bool
+        Measure the bias of the secondary objective terms with the pure-loss stage
+        (:func:`ocp.accuracy.pure_loss_stage`); ``meta["accuracy"]`` has the result either way.
+    echo_starts : bool
+        With an ``executor``: the workers write their starts' progress lines to their stderr.
 
     Returns
     -------
@@ -458,34 +544,62 @@ def solve_triple_failure(
         )
 
     pb, spinning = _build_problem(cfg, substeps, build)
-    plan = _plan_starts(pb, strategy, starts, spinning)
+    if from_scratch and strategy == "stored":
+        raise InputError("--from-scratch excludes --strategy stored")
+    plan = _plan_starts(pb, strategy, starts, spinning, use_stored=not from_scratch)
     if plan.order[0] == "stored" and intervals is None:
         pb = _aligned_with_stored(pb, plan.stored_intervals, build)
     pulse = PulseSearch(pb, plan.n_pulse, progress)
     # only pulse starts: search first, so that nothing found costs no NLP build (a compile)
     if all(s == "pulse" for s in plan.order[: int(starts)]) and not pulse.candidates():
         raise OcpSolverError(f"no start converged: {no_pulse_message(pb)}")
+    parallel = None
+    if executor is not None:
+        from .parallel import StartSpec
+
+        spec = StartSpec(
+            vehicle=veh,
+            problem=dict(failed=pb.failed, horizon=pb.horizon, intervals=pb.intervals, substeps=pb.substeps,
+                         objective=objective, gyro_sign=gyro_sign, damping=damping, x0=pb.x0,
+                         intervals_per_rev=cfg["intervals_per_rev"], failure_mode=failure_mode),
+            n_pulse=plan.n_pulse,
+            pulse_candidates=pulse._found,
+            jit=jit,
+        )  # fmt: skip
+        parallel = _ParallelOutcomes(executor, spec, timer, echo_starts)
+        parallel.prefetch(plan)
     t0 = time.perf_counter()
     if progress is not None:
         progress(f"[build] NLP on {pb.intervals} intervals{' (gcc compile on first use)' if jit else ''}")
     nlp = OcpNlp(pb, jit=jit)
     build_s = time.perf_counter() - t0
     nlp.tr.deadline = timer.deadline
-    runs = _run_starts(nlp, plan, pulse, progress, timer)
+    try:
+        outcome = _serial_outcomes(nlp, pulse, progress) if parallel is None else parallel
+        runs = _run_starts(plan, outcome, progress, timer)
+    finally:
+        if parallel is not None:
+            parallel.cancel()
     ok = [r for r in runs if r.converged]
     if not ok:
         raise _no_start_converged(runs, nlp, pb, veh, gyro_sign)
-    best = min(ok, key=lambda r: r.sol.objective)
+    best = _best_run(ok, nlp)
     loss0 = nlp.max_altitude_loss(best.sol.x)
-    agree = [r for r in ok if abs(nlp.max_altitude_loss(r.sol.x) - loss0) <= AGREE_ABS + AGREE_REL * abs(loss0)]
+    start_losses = [nlp.max_altitude_loss(r.sol.x) for r in ok]
+    agree = [r for r, v in zip(ok, start_losses, strict=True) if abs(v - loss0) <= AGREE_ABS + AGREE_REL * abs(loss0)]
     nlp_first = nlp
     pb, nlp, sol, check, refinements = _refine_until_valid(
         pb, nlp, best.sol, best, build, jit, validate_fine, max_refine, progress, timer
     )
     resim = check.pop("states")
-    settings = {"gyro_sign": gyro_sign, "objective": objective, "quick": quick}
+    accuracy = None
+    if check["passed"]:
+        accuracy = _accuracy(pb, nlp, sol, check, start_losses, jit, measure_bias, progress, timer)
+    settings = {"gyro_sign": gyro_sign, "objective": objective, "quick": quick, "from_scratch": from_scratch,
+                "executor": None if executor is None else _describe(executor)}  # fmt: skip
     times = {"t_all": timer.t_all, "build_s": build_s}
-    meta = _result_meta(pb, nlp, nlp_first, sol, check, refinements, best, runs, ok, agree, veh, settings, times)
+    meta = _result_meta(pb, nlp, nlp_first, sol, check, refinements, best, runs, ok, agree, veh, settings, times,
+                        accuracy)  # fmt: skip
     res = OcpResult(t=nlp.t, state=sol.x.T.copy(), duty=sol.u.T.copy(), meta=meta, resim_state=resim.T.copy())
     if not meta["passed"]:
         loss = meta["max_altitude_loss"]
@@ -498,3 +612,26 @@ def solve_triple_failure(
             stages=best.stages,
         )
     return res
+
+
+def _describe(executor) -> dict:
+    """Kind and size of a start executor, for meta.json (``describe()`` if it has one)."""
+    if hasattr(executor, "describe"):
+        return executor.describe()
+    return {"kind": type(executor).__name__, "workers": getattr(executor, "_max_workers", None)}
+
+
+def _accuracy(pb, nlp, sol, check, start_losses, jit, measure_bias, progress, timer) -> dict:
+    """Return the ``accuracy`` block of a validated optimum (:mod:`ocp.accuracy`), with the pure-loss stage."""
+    from .accuracy import accuracy_block, pure_loss_stage, secondary_terms
+
+    if measure_bias:
+        try:
+            pure = pure_loss_stage(pb, sol, jit=jit, deadline=timer.deadline, progress=progress)
+        except WallTimeExceeded as exc:
+            raise timer.exceeded("pure-loss stage", exc) from None
+    else:
+        pure = {"converged": False, "reason": "not run (measure_bias=False)"}
+    loss = nlp.max_altitude_loss(sol.x)
+    return accuracy_block(loss, check["resim_max_altitude_loss"], start_losses, secondary_terms(pb, sol.x, sol.u),
+                          pure)  # fmt: skip

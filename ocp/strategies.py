@@ -119,6 +119,9 @@ class PulseSearch:
         (:data:`PULSE_TRIES` of them), so that the starts use different profiles.
     progress : callable, optional
         Receives the search's one-line summary.
+    candidates : list of PulseCandidate, optional
+        The result of an earlier search of the same problem (the workers of the parallel starts get the
+        caller's, :mod:`ocp.parallel`); the search does not run again.
 
     Notes
     -----
@@ -130,9 +133,9 @@ class PulseSearch:
     :data:`PULSE_TRIES` candidates that reach, or the :data:`PULSE_POOL` kept candidates are used up.
     """
 
-    def __init__(self, problem: TripleFailureProblem, n_starts: int = 1, progress=None):
+    def __init__(self, problem: TripleFailureProblem, n_starts: int = 1, progress=None, candidates=None):
         self.problem, self.n_starts, self.progress = problem, int(n_starts), progress
-        self._found: list | None = None
+        self._found: list | None = None if candidates is None else list(candidates)
         self._after: dict = {}  # candidate index -> pulse-then-LQR guess (x, u, info), x None if it misses
 
     def candidates(self) -> list[PulseCandidate]:

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from ocp.initialization import FINAL_IPOPT
+from ocp.result import format_loss
 from ocp.transcription import Transcription
 from relaxhover.cli import main
 from relaxhover.errors import InputError
@@ -330,6 +331,15 @@ def test_quick_triple_failure_converges_and_validates(gyro, tmp_path_factory):
     assert meta["passed"], (meta["resim_terminal_ratio"], meta["resim_max_altitude_loss"])
     assert meta["resim_terminal_ratio"] <= RESIM_FACTOR
     assert 0.0 <= meta["max_altitude_loss"] < 50.0
+    # the accuracy of the loss (ocp.accuracy): re-simulated within its tolerance, the pure-loss stage measured the
+    # secondary terms' bias (within its bounds: non-negative up to the tolerances), one stated uncertainty
+    acc = meta["accuracy"]
+    assert acc["loss_m"] == meta["max_altitude_loss"]
+    assert acc["resim_difference_m"] <= acc["resim_tolerance_m"]
+    assert acc["pure_stage"]["converged"] and acc["pure_stage"]["within_bounds"], acc["pure_stage"]
+    assert acc["secondary_bias_m"] >= -1e-4
+    assert acc["starts_spread_m"] is None  # one start
+    assert acc["loss_text"] == format_loss(acc["loss_m"], acc["uncertainty_m"])
     res = OcpResult.from_npz(out)
     for key in ("t", "position_ned", "velocity_ned", "omega_body", "quaternion_bg", "motor_speed", "duty"):
         assert key in res.arrays()
@@ -401,14 +411,17 @@ def test_optimum_not_worse_than_passive_controller_after_delayed_third_failure()
 @pytest.mark.slow
 def test_stored_from_hover_optimum_reconverges_paper_sign(tmp_path):
     """Motors 2, 3, 4 fail in hover (paper gyro sign, Gamma = 0.0019): the bundled optimum (found from scratch
-    by the pulse strategy, recorded) is still a converged optimum of today's model on its own grid: the hard
-    stage re-converges from it, validates (16x finer RK4 re-simulation within 3 cm + 2 % and RESIM_FACTOR x
-    the terminal tolerances) and loses a few metres. This is not a from-scratch solve: from scratch (the pulse
-    search, two soft stages and the hard stage; about 5 min on 2 cores, 3.94 m) is more than CI affords and
-    is run by ``python benchmarks/bench_ocp.py --hover --strategy pulse --only quick``; the pulse search
-    itself is tested in tests/test_pulse.py."""
+    by the pulse strategy of an earlier version, recorded) is still a converged optimum of today's model on its
+    own grid: the hard stage re-converges from it, validates (16x finer RK4 re-simulation within 3 cm + 2 % and
+    RESIM_FACTOR x the terminal tolerances) and loses what it recorded, within the stated uncertainty. This is
+    not a from-scratch solve (``test_from_hover_from_scratch_one_start`` is; the multi-start headline of
+    docs/ocp.md is more than CI affords); the pulse search itself is tested in tests/test_pulse.py."""
     from ocp import solve_triple_failure
+    from ocp.problem import make_problem
+    from ocp.store import find_guess
 
+    stored = find_guess(make_problem(load_vehicle("minnie"), gyro_sign="paper", damping=0.0019, substeps=8))
+    assert stored is not None
     res = solve_triple_failure("minnie", gyro_sign="paper", damping=0.0019, quick=True, time_budget=300)
     m = res.meta
     assert m["success"] and m["passed"], (m["status"], m["resim_terminal_ratio"])
@@ -417,11 +430,36 @@ def test_stored_from_hover_optimum_reconverges_paper_sign(tmp_path):
     assert m["initialization"]["strategy"] == "stored"
     assert m["initialization"]["stages"][-1]["found_by"] == "pulse"
     assert m["rk4_substeps"] == 8  # from a non-spinning state (the spin-up tumble reaches ~150 rad/s)
-    assert 1.0 < m["max_altitude_loss"] < 10.0
-    # it ends in the relaxed hover: spin rate and thrust axis (vertical) from the re-simulated state
+    acc = m["accuracy"]
+    assert abs(m["max_altitude_loss"] - stored[3]["max_altitude_loss"]) <= acc["uncertainty_m"]
+    assert acc["pure_stage"]["converged"] and acc["pure_stage"]["within_bounds"] and acc["secondary_bias_m"] >= -1e-4
     # it ends in the relaxed hover: the re-simulated final spin rate within 1 % of the equilibrium's
     om = res.resim_state[-1, res.layout.omega_body]
     np.testing.assert_allclose(np.linalg.norm(om), m["relaxed_hover"]["spin_rate"], rtol=0.01)
+
+
+@pytest.mark.slow
+def test_from_hover_from_scratch_one_start(tmp_path):
+    """The from-scratch from-hover solve (paper sign, Gamma = 0.0019, the first ranked pulse profile) through the
+    CLI with a worker process: no stored start, it validates, and the line states the loss with its accuracy
+    (about 2 min on 2 cores; the multi-start headline of docs/ocp.md runs ``--starts 4``)."""
+    import contextlib
+    import io
+
+    out = tmp_path / "h.npz"
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        code = main(["ocp", "--gyro-sign", "paper", "--damping", "0.0019", "--quick", "--from-scratch", "--workers",
+                     "2", "--out", str(out)])  # fmt: skip
+    assert code == 0
+    from ocp import OcpResult
+
+    m = OcpResult.from_npz(out).meta
+    assert m["from_scratch"] and m["initialization"]["strategy"] == "pulse" and m["passed"]
+    assert m["start_executor"]["workers"] == 2
+    line = buf.getvalue().strip().splitlines()[-1]
+    assert f"max altitude loss {m['accuracy']['loss_text']} (re-simulation " in line
+    assert "starts spread -" in line
 
 
 @pytest.mark.slow

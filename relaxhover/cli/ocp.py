@@ -12,7 +12,7 @@ import sys
 from ..errors import InputError
 from .common import add_vehicle_args, parse_damping, parse_motor_list, print_json
 
-__all__ = ["register", "run"]
+__all__ = ["register", "run", "summary_text"]
 
 
 def register(subparsers):
@@ -64,6 +64,31 @@ def register(subparsers):
         help="independent starts to compare local optima, each from a different first guess: different "
         "spin-up profiles with pulse, then the other strategies in the auto order (default 1)",
     )
+    p.add_argument(
+        "--from-scratch",
+        action="store_true",
+        help="do not start from a bundled or stored optimum (ocp/data, $RELAXHOVER_OCP_GUESSES): plan the starts "
+        "as without one",
+    )
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=1,
+        metavar="N",
+        help="run the --starts on N local worker processes (default 1: in this process); the numbers do not "
+        "depend on N",
+    )
+    p.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDR",
+        help="run the --starts on a Dask cluster (tcp://HOST:8786; needs relaxhover[distributed]) instead",
+    )
+    p.add_argument(
+        "--no-bias-stage",
+        action="store_true",
+        help="skip the stage that measures the bias of the secondary objective terms (docs/ocp.md, accuracy)",
+    )
     p.add_argument("--quick", action="store_true", help="coarsest admissible resolution (fast, for CI)")
     p.add_argument("--no-jit", action="store_true", help="run the CasADi VM instead of gcc-compiled code")
     p.add_argument(
@@ -97,6 +122,10 @@ def _check_args(args, n_rotors):
         raise InputError(f"--intervals must be >= 1, got {args.intervals}")
     if args.starts < 1:
         raise InputError("--starts must be >= 1")
+    if args.workers < 1:
+        raise InputError(f"--workers must be >= 1, got {args.workers}")
+    if args.from_scratch and args.strategy == "stored":
+        raise InputError("--from-scratch excludes --strategy stored")
     if args.time_budget is not None and not args.time_budget > 0:
         raise InputError(f"--time-budget must be > 0 s, got {args.time_budget:g}")
     for opt in ("out",):
@@ -146,6 +175,11 @@ def run(args) -> int:
             sys.stderr.flush()
 
     x0 = _load_x0(args.x0) if args.x0 else None
+    executor = None
+    if args.scheduler is not None or args.workers > 1:
+        from analysis.executors import make_executor
+
+        executor = make_executor(workers=args.workers, scheduler=args.scheduler)
     try:
         res = ocp.solve_triple_failure(
             veh,
@@ -162,33 +196,64 @@ def run(args) -> int:
             jit=not args.no_jit,
             time_budget=args.time_budget,
             failure_mode=args.failure_mode,
+            from_scratch=args.from_scratch,
+            executor=executor,
+            measure_bias=not args.no_bias_stage,
+            echo_starts=not args.json,
         )
     except ocp.OcpSolverError as exc:
         if args.keep_failed and args.out and exc.result is not None:
             exc.result.to_npz(args.out)
         raise
+    finally:
+        if executor is not None:
+            executor.close()
     if args.out:
         res.to_npz(args.out)
     if args.plot:
         from ocp.plot import save_result
 
         save_result(res, args.plot)
-    m = res.meta
     if args.json:
-        print_json(m)
+        print_json(res.meta)
     else:
-        print(
-            f"{m['vehicle']} motors {','.join(map(str, m['failed']))} fail at t=0 ({m['failure_mode']}, "
-            f"{m['gyro_sign']} gyro): "
-            f"max altitude loss {m['max_altitude_loss']:.3f} m over {m['horizon']:g} s, {m['intervals']} intervals; "
-            f"{m['status']} in {m['iterations']} it ({m['iterations_total']} incl. continuation), "
-            f"{m['wall_time_s']:.1f} s; strategy {m['initialization']['strategy']}; re-simulation "
-            f"{'passed' if m['passed'] else 'FAILED'} (terminal ratio {m['resim_terminal_ratio']:.2f})"
-            + (
-                f"; {m['starts_agreeing']} of {m['starts_converged']} converged starts agree (spread "
-                f"{m['starts_spread']:.3f} m)"
-                if m["starts"] > 1
-                else ""
-            )
-        )
+        print(summary_text(res.meta))
     return 0
+
+
+def _at(value, digits):
+    from ocp.result import format_at
+
+    return "-" if value is None else format_at(value, digits) + " m"
+
+
+def summary_text(m: dict) -> str:
+    """Return what ``relaxhover ocp`` prints for a result's ``meta``: each start's loss (``--starts``), one line.
+
+    Losses are written to the decimal place of their accuracy (``meta["accuracy"]``, docs/ocp.md), never more.
+    """
+    acc = m["accuracy"]
+    d = acc["digits"]
+    lines = []
+    if m["starts"] > 1:
+        for i, s in enumerate(m["initialization"]["starts"]):
+            what = _at(s["max_altitude_loss"], d) if s["converged"] else f"not converged ({s['error']})"
+            best = " (best)" if i + 1 == m.get("best_start") else ""
+            lines.append(
+                f"start {i + 1} {s['strategy']}: {what}{best}, {s['iterations_total']} it, {s['wall_s']:.0f} s"
+            )
+    if acc["secondary_bias_m"] is not None:
+        sec = _at(abs(acc["secondary_bias_m"]), d)
+    else:
+        sec = f"not measured, <= {_at(acc['secondary_bias_bound_m'], d)} assumed"
+    lines.append(
+        f"{m['vehicle']} motors {','.join(map(str, m['failed']))} fail at t=0 ({m['failure_mode']}, "
+        f"{m['gyro_sign']} gyro): max altitude loss {acc['loss_text']} (re-simulation "
+        f"{_at(acc['resim_difference_m'], d)}, starts spread {_at(acc['starts_spread_m'], d)}, secondary terms "
+        f"{sec}) over {m['horizon']:g} s, {m['intervals']} intervals; {m['status']} in {m['iterations']} it "
+        f"({m['iterations_total']} incl. continuation), {m['wall_time_s']:.1f} s; strategy "
+        f"{m['initialization']['strategy']}; re-simulation {'passed' if m['passed'] else 'FAILED'} (terminal ratio "
+        f"{m['resim_terminal_ratio']:.2f})"
+        + (f"; {m['starts_agreeing']} of {m['starts_converged']} converged starts agree" if m["starts"] > 1 else "")
+    )
+    return "\n".join(lines)
