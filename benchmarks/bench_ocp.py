@@ -168,29 +168,39 @@ def run_case(case, quick=True, starts=1, time_budget=900.0):
                    starts=m["starts"], starts_converged=m["starts_converged"], starts_agreeing=m["starts_agreeing"],
                    losses=[s["max_altitude_loss"] for s in m["initialization"]["starts"]],
                    start_errors=[s["error"] for s in m["initialization"]["starts"] if s["error"]],
-                   intervals=m["intervals"])  # fmt: skip
+                   intervals=m["intervals"], accuracy={k: v for k, v in m["accuracy"].items() if k != "pure_stage"},
+                   pure_stage=m["accuracy"]["pure_stage"])  # fmt: skip
     except ocp.OcpSolverError as exc:
         row.update(converged=False, error=" ".join(str(exc).split())[:1000])
     row.update(wall_s=time.perf_counter() - t0, cpu_s=time.process_time() - c0)
     return row
 
 
+def _bias(acc) -> str:
+    """The measured secondary-term bias (m, 2 significant digits), or why it was not measured."""
+    if acc["secondary_bias_m"] is None:
+        return f"not measured (<= {acc['secondary_bias_bound_m']:.2g} assumed)"
+    return f"{acc['secondary_bias_m']:.2g}"
+
+
 def print_table(rows):
     print(
-        f"{'state':24s} {'sign':8s} {'|W0|':>6s} {'conv':>5s} {'loss m':>8s} {'wall s':>7s} {'cpu s':>7s} "
-        f"{'iter':>5s} {'agree':>6s}  strategy / reason"
+        f"{'state':24s} {'sign':8s} {'|W0|':>6s} {'conv':>5s} {'loss':>16s} {'resim dm':>9s} {'bias m':>9s} "
+        f"{'pure it':>7s} {'wall s':>7s} {'cpu s':>7s} {'iter':>5s} {'agree':>6s}  strategy / reason"
     )
     for r in rows:
         if r["converged"]:
+            acc = r["accuracy"]
             print(
-                f"{r['case']:24s} {r['gyro_sign']:8s} {r['spin0']:6.1f} {'yes':>5s} {r['loss']:8.3f} "
+                f"{r['case']:24s} {r['gyro_sign']:8s} {r['spin0']:6.1f} {'yes':>5s} {acc['loss_text']:>16s} "
+                f"{acc['resim_difference_m']:9.2g} {_bias(acc):>9s} {r['pure_stage']['iterations']:7d} "
                 f"{r['wall_s']:7.1f} {r['cpu_s']:7.1f} {r['iterations']:5d} "
-                f"{r['starts_agreeing']:>2d}/{r['starts_converged']:<2d}  {r['strategy']}"
+                f"{r['starts_agreeing']:>2d}/{r['starts_converged']:<2d}  {r['strategy']} (loss {r['loss']:.4f} m)"
             )
         else:
             print(
-                f"{r['case']:24s} {r['gyro_sign']:8s} {r['spin0']:6.1f} {'no':>5s} {'-':>8s} {r['wall_s']:7.1f} "
-                f"{r['cpu_s']:7.1f} {'-':>5s} {'-':>6s}  {r['error'][:90]}"
+                f"{r['case']:24s} {r['gyro_sign']:8s} {r['spin0']:6.1f} {'no':>5s} {'-':>16s} {'-':>9s} {'-':>9s} "
+                f"{'-':>7s} {r['wall_s']:7.1f} {r['cpu_s']:7.1f} {'-':>5s} {'-':>6s}  {r['error'][:90]}"
             )
 
 
@@ -253,24 +263,27 @@ def table_main(argv):
 def markdown_table(rows) -> str:
     """The convergence table of docs/ocp.md from ``table`` rows (one line per state)."""
     out = [
-        "| state (motor 3 fails) | gyro sign | abs(Omega_0) [rad/s] | converged | optimal loss [m] | wall [s] "
-        "| CPU [s] | iterations | starts agreeing | first guess (intervals) / reason |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| state (motor 3 fails) | gyro sign | abs(Omega_0) [rad/s] | converged | optimal loss | re-simulation "
+        "difference [m] | secondary bias [m] | wall [s] | CPU [s] | iterations | starts agreeing | first guess "
+        "(intervals) / reason |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         head = f"| {r['case']} | {r['gyro_sign']} | {r['spin0']:.1f} |"
         times = f" {r['wall_s']:.0f} | {r['cpu_s']:.0f} |"
         if r["converged"]:
             ok = "yes, re-simulation passed" if r.get("passed") else "yes, re-simulation FAILED"
+            acc = r["accuracy"]
             out.append(
-                f"{head} {ok} | {r['loss']:.3f} |{times} {r['iterations']} | "
-                f"{r['starts_agreeing']}/{r['starts_converged']} | {r['strategy']} ({r['intervals']}) |"
+                f"{head} {ok} | {acc['loss_text']} | {acc['resim_difference_m']:.1g} | {_bias(acc)} |{times} "
+                f"{r['iterations']} | {r['starts_agreeing']}/{r['starts_converged']} | {r['strategy']} "
+                f"({r['intervals']}) |"
             )
         else:
             reason = r["error"].replace("no start converged: ", "").replace("|", "/")
             if "none found" in reason:  # the answer, without the physics sentence the docs give below the table
                 reason = reason[reason.index("none found") :].split(";")[0]
-            out.append(f"{head} no | - |{times} - | - | {reason} |")
+            out.append(f"{head} no | - | - | - |{times} - | - | {reason} |")
     return "\n".join(out)
 
 
