@@ -276,6 +276,10 @@ def build_plan(cfg: ReportConfig, vehicle) -> _Plan:
                 plan.add(f"ocp_{d:.2f}_{g}{sfx}", "ocp", {"kind": "ocp", "args": ocp_args}, vd, deps=deps)
                 # the failure-aware LQR takes over at the third failure, from the same state as the OCP
                 plan.add(f"lqr_{d:.2f}_{g}{sfx}", "lqr", {"kind": "lqr", "args": lqr_args}, vd, deps=deps)
+                # a stored no-recovery certificate of that state, checked rigorously
+                cert_args = {k: v for k, v in ocp_args.items() if k in ("failed", "gyro_sign", "damping", "x0_from")}
+                cert_args["failure_mode"] = mode
+                plan.add(f"certify_{d:.2f}_{g}{sfx}", "certify", {"kind": "certify", "args": cert_args}, vd, deps=deps)
     return plan
 
 
@@ -298,7 +302,7 @@ def _execute(plan: _Plan, cfg: ReportConfig, vehicle, cache_dir: Path, progress:
     # long tasks first: the delay runs the OCPs start from (fractions of a second), then the OCPs (those from
     # a delayed failure first: they converge and may refine, the from-hover ones end at their budget), then
     # the other simulations
-    order = {"delay": 0, "ocp": 1, "lqr": 2, "passive": 3, "gamma": 4, "equilibria": 5}
+    order = {"delay": 0, "ocp": 1, "certify": 2, "lqr": 3, "passive": 4, "gamma": 5, "equilibria": 6}
 
     def priority(t):
         return (order[t.stage], "x0_from" not in t.spec.get("args", {}), t.name)

@@ -33,17 +33,18 @@ def _fmt(v, nd=2):
 def metrics_table_md(summary) -> str:
     """Render the per-scenario metrics table as Markdown."""
     rows = [
-        "| scenario | gyro sign | passive loss [m] | optimal loss [m] | ratio | passive | settle passive [s] | "
-        "settle optimal [s] | peak p,q,r passive [deg/s] | > 2000 deg/s |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| scenario | gyro sign | passive loss [m] | passive | best possible response | ratio | settle passive [s] | "
+        "peak p,q,r passive [deg/s] | > 2000 deg/s |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in summary["metrics_table"]:
         peak = ", ".join(f"{v:.0f}" for v in r["passive_peak_rates_deg_s"])
+        best = (r.get("best_response") or {}).get("text", "-")
+        ratio = "-" if r["ratio"] is None else f"{r['ratio']:.2g}"
         rows.append(
             f"| {r['label']} | {r['gyro_sign']} | {_fmt(r['passive_loss_after_last_failure'])} | "
-            f"{_fmt(r['optimal_loss'])} | {_fmt(r['ratio'], 1)} | {'lost' if r['passive_lost'] else 'recovered'} | "
-            f"{_fmt(r['passive_settle_time'])} | {_fmt(r['optimal_settle_time'])} | {peak} | "
-            f"{_fmt(r['passive_above_gyro_range'])} |"
+            f"{'lost' if r['passive_lost'] else 'recovered'} | {best} | {ratio} | "
+            f"{_fmt(r['passive_settle_time'])} | {peak} | {_fmt(r['passive_above_gyro_range'])} |"
         )
     return "\n".join(rows)
 
@@ -65,29 +66,47 @@ def _equilibria_md(summary) -> str:
 
 
 def _delay_md(summary) -> str:
-    rows = ["| delay [s] | gyro sign | passive loss after 3rd failure [m] | passive | LQR loss [m] | LQR | "
-            "optimal loss [m] |", "|---|---|---|---|---|---|---|"]  # fmt: skip
-    for g, sw in summary["delay_sweep"].items():
-        lq = sw.get("lqr_loss_after_third") or [None] * len(sw["delay"])
-        ll = sw.get("lqr_lost") or [None] * len(sw["delay"])
-        for d, p, lost, lql, lqlost, o in zip(sw["delay"], sw["passive_loss_after_third"], sw["passive_lost"], lq, ll,
-                                              sw["optimal_loss"], strict=True):  # fmt: skip
-            lqs = "-" if lqlost is None else ("lost" if lqlost else "recovered")
-            rows.append(f"| {d:.2f} | {g} | {_fmt(p)} | {'lost' if lost else 'recovered'} | {_fmt(lql)} | {lqs} | "
-                        f"{_fmt(o) if o is not None else 'none found'} |")  # fmt: skip
+    rows = ["| delay [s] | gyro sign | failure mode | passive loss after 3rd failure [m] | passive | LQR loss [m] | "
+            "LQR | best possible response |", "|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    modes = summary.get("delay_sweep_modes") or {g: {"brake": sw} for g, sw in summary["delay_sweep"].items()}
+    for g, by_mode in modes.items():
+        for mode, sw in by_mode.items():
+            lq = sw.get("lqr_loss_after_third") or [None] * len(sw["delay"])
+            ll = sw.get("lqr_lost") or [None] * len(sw["delay"])
+            verdicts = sw.get("verdicts") or [None] * len(sw["delay"])
+            for d, p, lost, lql, lqlost, v in zip(sw["delay"], sw["passive_loss_after_third"], sw["passive_lost"],
+                                                  lq, ll, verdicts, strict=True):  # fmt: skip
+                lqs = "-" if lqlost is None else ("lost" if lqlost else "recovered")
+                rows.append(f"| {d:.2f} | {g} | {mode} | {_fmt(p)} | {'lost' if lost else 'recovered'} | {_fmt(lql)} | "
+                            f"{lqs} | {v['text'] if v else '-'} |")  # fmt: skip
     return "\n".join(rows)
 
 
+def bracket_text(bracket: dict) -> str:
+    """Say what is known of the smallest third-failure delay the best possible response survives."""
+    lo, hi = bracket.get("certified_lost_up_to"), bracket.get("optimum_from")
+    parts = []
+    if lo is not None:
+        parts.append(f"certified lost up to {_fmt(lo)} s")
+    if hi is not None:
+        parts.append(f"optimum found from {_fmt(hi)} s")
+    return "; ".join(parts) if parts else "not bracketed (no optimum and no certificate at the ends of the sweep)"
+
+
 def survival_md(summary) -> str:
-    """Headline table: smallest third-failure delay of the sweep each controller survives, per gyro sign."""
-    rows = ["| gyro sign | passive INDI/WLS [s] | failure-aware LQR [s] | optimal (IPOPT) [s] |", "|---|---|---|---|"]
-    for g, sw in summary["delay_sweep"].items():
+    """Headline table: smallest third-failure delay of the sweep each controller survives, per gyro sign and mode."""
+    rows = ["| gyro sign | failure mode | passive INDI/WLS [s] | failure-aware LQR [s] | best possible response |",
+            "|---|---|---|---|---|"]  # fmt: skip
+    modes = summary.get("delay_sweep_modes") or {g: {"brake": sw} for g, sw in summary["delay_sweep"].items()}
+    for g, by_mode in modes.items():
+        for mode, sw in by_mode.items():
 
-        def cell(v):
-            return "none in the sweep" if v is None else _fmt(v)
+            def cell(v):
+                return "none in the sweep" if v is None else _fmt(v)
 
-        rows.append(f"| {g} | {cell(sw['smallest_survived_delay'])} | {cell(sw.get('smallest_survived_delay_lqr'))} | "
-                    f"{cell(sw.get('smallest_survived_delay_optimal'))} |")  # fmt: skip
+            best = bracket_text(sw["optimal_bracket"]) if "optimal_bracket" in sw else "-"
+            rows.append(f"| {g} | {mode} | {cell(sw['smallest_survived_delay'])} | "
+                        f"{cell(sw.get('smallest_survived_delay_lqr'))} | {best} |")  # fmt: skip
     return "\n".join(rows)
 
 
@@ -189,13 +208,12 @@ def _markdown(cfg, veh, summary, figures) -> str:
         "",
     ]
     for g, sw in summary["delay_sweep"].items():
-        o = summary["ocp"][g].get("0.00", {})
         trip = next(r for r in summary["metrics_table"] if r["scenario"] == "triple" and r["gyro_sign"] == g)
+        best = (trip.get("best_response") or {}).get("text", "-")
         lines.append(
-            f"- **{g}** gyro sign: simultaneous triple failure: passive "
+            f"- **{g}** gyro sign (failure mode brake): simultaneous triple failure: passive "
             f"{'lost' if trip['passive_lost'] else 'recovered'} "
-            f"(altitude loss {_fmt(trip['passive_loss_after_last_failure'])} m), "
-            + (f"optimum {_fmt(o.get('max_altitude_loss'))} m; " if o.get("converged") else "no optimum found; ")
+            f"(altitude loss {_fmt(trip['passive_loss_after_last_failure'])} m), best possible response: {best}; "
             + (f"smallest delay of the third failure the passive controller survives in the sweep: "
                f"{_fmt(sw['smallest_survived_delay'])} s (survives every delay from "
                f"{_fmt(sw['survives_all_delays_from'])} s)." if sw["smallest_survived_delay"] is not None else
@@ -203,7 +221,9 @@ def _markdown(cfg, veh, summary, figures) -> str:
                f"({', '.join(_fmt(d) for d in sw['delay'])} s).")
         )  # fmt: skip
     lines += ["", "Smallest delay of the third failure (after the double failure) that each controller survives; "
-              "the LQR and the optimum take over at the third failure from the passive controller's state:", "",
+              "the LQR and the optimum take over at the third failure from the passive controller's state. For the "
+              "best possible response the delay is bracketed: certified lost (no duty signal recovers, "
+              "docs/certificate.md) up to one delay, an optimum found from another:", "",
               survival_md(summary)]  # fmt: skip
     lines += ["", "## Metrics per scenario", "", metrics_table_md(summary), "",
               "Definitions: " + "; ".join(f"*{k}*: {v}" for k, v in summary["definitions"].items()), ""]  # fmt: skip
@@ -219,18 +239,28 @@ def _markdown(cfg, veh, summary, figures) -> str:
         lines += [f"## {title}", "", body, ""]
     for body in summary.get("extra_sections_md", []):
         lines += [body.strip(), ""]
-    lines += ["## Optimal benchmark (IPOPT)", ""]
-    for g, runs in summary["ocp"].items():
-        for d, o in runs.items():
-            if not o["converged"]:
-                lines.append(f"- {g}, delay {d} s: **no optimum found** ({o['error']})")
-                continue
-            lines.append(f"- {g}, delay {d} s: loss {_fmt(o['max_altitude_loss'])} m, status {o['status']}, "
-                         f"{o['iterations']} iterations, {_fmt(o['wall_time_s'], 1)} s, initialization: "
-                         f"{o['initialization']} (a local optimum; {o.get('starts_agreeing')} of "
-                         f"{o.get('starts_converged')} converged starts agree"
-                         + (f", spread {_fmt(o['starts_spread'], 3)} m" if o.get("starts_spread") is not None else "")
-                         + ")")  # fmt: skip
+    lines += ["## Optimal benchmark (IPOPT) and certificates", ""]
+    modes = summary.get("ocp_modes") or {g: {"brake": runs} for g, runs in summary["ocp"].items()}
+    for g, by_mode in modes.items():
+        for mode, runs in by_mode.items():
+            sw = summary["delay_sweep_modes"][g][mode] if "delay_sweep_modes" in summary else {}
+            verdicts = dict(zip((f"{d:.2f}" for d in sw.get("delay", [])), sw.get("verdicts", []), strict=True))
+            for d, o in runs.items():
+                v = verdicts.get(d) or {}
+                head = f"- {g}, {mode}, delay {d} s: "
+                if not o["converged"]:
+                    lines.append(head + f"**{v.get('text', 'no optimum found')}** ({v.get('reason') or o['error']})")
+                    continue
+                acc = o.get("accuracy") or {}
+                lines.append(head + f"{v.get('text', 'loss ' + _fmt(o['max_altitude_loss']) + ' m')}, status "
+                             f"{o['status']}, {o['iterations']} iterations, {_fmt(o['wall_time_s'], 1)} s, "
+                             f"initialization: {o['initialization']} (a local optimum; {o.get('starts_agreeing')} of "
+                             f"{o.get('starts_converged')} converged starts agree"
+                             + (f", spread {_fmt(o['starts_spread'], 3)} m" if o.get("starts_spread") is not None
+                                else "")
+                             + (f"; re-simulation {_fmt(acc.get('resim_difference_m'), 3)} m, secondary terms "
+                                f"{_fmt(acc.get('secondary_bias_m'), 3)} m" if acc else "")
+                             + ")")  # fmt: skip
     lines += ["", f"Result files: `results/*.npz` (+ `.meta.json`); all numbers: `summary.json`. "
               f"Total wall time {_fmt(summary['timing']['total_wall_s'], 1)} s.", ""]  # fmt: skip
     return "\n".join(lines)

@@ -11,7 +11,16 @@ import math
 
 import numpy as np
 
-__all__ = ["GYRO_RANGE_DEG_S", "altitude_loss_after", "settle_time", "delay_sweep", "compute_summary"]
+__all__ = [
+    "GYRO_RANGE_DEG_S",
+    "VERDICTS",
+    "altitude_loss_after",
+    "settle_time",
+    "verdict",
+    "delay_bracket",
+    "delay_sweep",
+    "compute_summary",
+]
 
 #: Gyro range of the report's metrics, deg/s (the range the paper names for its flight test).
 GYRO_RANGE_DEG_S = 2000.0
@@ -49,7 +58,9 @@ def _peak_deg_s(omega) -> list:
     return np.degrees(np.max(np.abs(omega), axis=0)).tolist()
 
 
-def delay_sweep(cfg, suffix: str, passive_metrics, ocp_metrics, lqr_metrics, g: str) -> tuple[dict, dict]:
+def delay_sweep(
+    cfg, suffix: str, passive_metrics, ocp_metrics, lqr_metrics, g: str, certify_metrics
+) -> tuple[dict, dict]:
     """Return the delay sweep of one gyro sign and failure mode and its OCP metrics per delay.
 
     Parameters
@@ -57,7 +68,7 @@ def delay_sweep(cfg, suffix: str, passive_metrics, ocp_metrics, lqr_metrics, g: 
     cfg : analysis.report.ReportConfig
     suffix : str
         Task-name suffix of the failure mode (:func:`analysis.report.mode_suffix`).
-    passive_metrics, ocp_metrics, lqr_metrics : callable
+    passive_metrics, ocp_metrics, lqr_metrics, certify_metrics : callable
         Metrics of a task by name (``passive_metrics(name, t_fail, failed)``).
     g : str
         Gyro sign.
@@ -65,14 +76,15 @@ def delay_sweep(cfg, suffix: str, passive_metrics, ocp_metrics, lqr_metrics, g: 
     Returns
     -------
     sweep : dict
-        Per delay (s): passive and LQR loss after the third failure (m) and lost, the optimal loss (m), and the
-        smallest survived delays.
+        Per delay (s): passive and LQR loss after the third failure (m) and lost, the optimal loss (m), the
+        verdict on the best possible response (:func:`verdict`), the smallest survived delays and the bracket
+        of the smallest delay the best response survives.
     ocps : dict
         OCP metrics by delay (``"0.25"``).
     """
     delays = cfg.resolved_delays()
     sweep = {"delay": list(delays), "passive_loss_after_third": [], "passive_lost": [], "optimal_loss": [],
-             "lqr_loss_after_third": [], "lqr_lost": []}  # fmt: skip
+             "lqr_loss_after_third": [], "lqr_lost": [], "verdicts": []}  # fmt: skip
     ocps = {}
     for d in delays:
         pm = passive_metrics(f"delay_{d:.2f}_{g}{suffix}", cfg.first_failure_s + d, cfg.failed_triple)
@@ -84,6 +96,7 @@ def delay_sweep(cfg, suffix: str, passive_metrics, ocp_metrics, lqr_metrics, g: 
         lm = lqr_metrics(f"lqr_{d:.2f}_{g}{suffix}")
         sweep["lqr_loss_after_third"].append(lm["altitude_loss_after_last_failure"])
         sweep["lqr_lost"].append(lm["lost"])
+        sweep["verdicts"].append(verdict(om, certify_metrics(f"certify_{d:.2f}_{g}{suffix}")))
     # sanity of optimality: the optimum from the passive state at the third failure loses no more altitude
     # than the passive controller does from there (checked where the passive controller recovers)
     sweep["optimum_not_worse_than_passive"] = [
@@ -105,7 +118,71 @@ def delay_sweep(cfg, suffix: str, passive_metrics, ocp_metrics, lqr_metrics, g: 
     ok_opt = [d for d, o in zip(delays, sweep["optimal_loss"], strict=True) if o is not None]
     sweep["smallest_survived_delay_lqr"] = min(ok_lqr) if ok_lqr else None
     sweep["smallest_survived_delay_optimal"] = min(ok_opt) if ok_opt else None
+    sweep["optimal_bracket"] = delay_bracket(delays, [v["verdict"] for v in sweep["verdicts"]])
     return sweep, ocps
+
+
+#: The three answers about the best possible response from a state (docs/certificate.md).
+VERDICTS = ("optimum", "certified", "none found")
+
+
+def verdict(ocp_metrics: dict, certify_metrics: dict) -> dict:
+    """Return the verdict on the best response from one state: an optimum, a certificate, or neither.
+
+    Parameters
+    ----------
+    ocp_metrics : dict
+        The OCP's metrics (``converged``, ``max_altitude_loss`` in m, ``uncertainty`` in m, ``loss_text``).
+    certify_metrics : dict
+        The certificate check (``certified``, ``reason``, ``verification``).
+
+    Returns
+    -------
+    dict
+        ``verdict`` (one of :data:`VERDICTS`), ``text`` (what the report prints), ``loss`` and ``uncertainty``
+        (m, for an optimum), ``reason``.
+    """
+    if ocp_metrics.get("converged"):
+        text = ocp_metrics.get("loss_text") or f"{ocp_metrics['max_altitude_loss']:.2f} m"
+        return {"verdict": "optimum", "text": f"optimum {text}", "loss": ocp_metrics["max_altitude_loss"],
+                "uncertainty": ocp_metrics.get("uncertainty"), "reason": None}  # fmt: skip
+    if certify_metrics.get("certified"):
+        return {"verdict": "certified", "text": "no recovery exists (certified within the model, any duty signal, "
+                "any horizon)", "loss": None, "uncertainty": None, "reason": certify_metrics.get("reason")}  # fmt: skip
+    why = "; ".join(r for r in (ocp_metrics.get("error"), certify_metrics.get("reason")) if r)
+    return {"verdict": "none found", "text": "none found (not certified)", "loss": None, "uncertainty": None,
+            "reason": why or None}  # fmt: skip
+
+
+def delay_bracket(delays, verdicts) -> dict:
+    """Bracket the smallest third-failure delay the best response survives.
+
+    Parameters
+    ----------
+    delays : sequence of float
+        s, ascending or not.
+    verdicts : sequence of str
+        :data:`VERDICTS` per delay.
+
+    Returns
+    -------
+    dict
+        ``certified_lost_up_to``: the largest delay up to which every delay of the sweep is certified lost
+        (None if the smallest is not); ``optimum_from``: the smallest delay from which every delay has an optimum
+        (None if the largest has none). Between the two, nothing is known.
+    """
+    pairs = sorted(zip((float(d) for d in delays), verdicts, strict=True))
+    lo = None
+    for d, v in pairs:
+        if v != "certified":
+            break
+        lo = d
+    hi = None
+    for d, v in reversed(pairs):
+        if v != "optimum":
+            break
+        hi = d
+    return {"certified_lost_up_to": lo, "optimum_from": hi}
 
 
 def compute_summary(cfg, vehicle, plan) -> dict:
@@ -124,6 +201,7 @@ def compute_summary(cfg, vehicle, plan) -> dict:
         The content of ``summary.json`` without the options, versions and timing.
     """
     import ocp
+    from ocp.result import format_loss
     from relaxhover.equilibrium import solve_equilibrium
     from relaxhover.io import load_npz
     from relaxhover.metrics import summarize
@@ -180,19 +258,22 @@ def compute_summary(cfg, vehicle, plan) -> dict:
             arr0, meta0 = load_npz(tasks[name].path)
             if meta0.get("converged") is False:
                 return {"converged": False, "error": meta0.get("error"), "max_altitude_loss": None,
-                        "settle_time": None, "peak_rates_deg_s": None, "status": "not converged",
+                        "uncertainty": None, "loss_text": None, "peak_rates_deg_s": None, "status": "not converged",
                         "iterations": None, "wall_time_s": None, "initialization": None, "horizon": None,
                         "intervals": None, "starts_agreeing": None, "starts": None}  # fmt: skip
             res = ocp.OcpResult.from_npz(tasks[name].path)
             arr = res.arrays()
             z = arr["position_ned"][:, 2]
             init = res.meta.get("initialization") or {}
+            loss = float(max(0.0, np.max(z - z[0])))
+            acc = res.meta.get("accuracy") or {}
+            unc = acc.get("uncertainty_m")
             return {
                 "converged": True,
-                "max_altitude_loss": float(max(0.0, np.max(z - z[0]))),
-                "settle_time": settle_time(
-                    arr["t"], arr["omega_body"], arr["velocity_ned"][:, 2], 0.0, spin_eq(cfg.failed_triple, g)
-                ),
+                "max_altitude_loss": loss,
+                "uncertainty": unc,
+                "loss_text": format_loss(loss, unc) if unc else None,
+                "accuracy": acc or None,
                 "peak_rates_deg_s": _peak_deg_s(arr["omega_body"]),
                 "horizon": float(arr["t"][-1] - arr["t"][0]),
                 "intervals": res.meta.get("intervals"),
@@ -206,6 +287,10 @@ def compute_summary(cfg, vehicle, plan) -> dict:
                 "starts_spread": res.meta.get("starts_spread"),
             }
 
+        def certify_metrics(name):
+            arr0, meta0 = load_npz(tasks[name].path)
+            return {k: meta0.get(k) for k in ("certified", "verdict", "reason", "degree", "verification", "timing")}
+
         def lqr_metrics(name, g=g):
             res = SimulationResult.from_npz(tasks[name].path)
             s = summarize(res, gyro_range_deg_s=GYRO_RANGE_DEG_S)
@@ -216,7 +301,9 @@ def compute_summary(cfg, vehicle, plan) -> dict:
         out["delay_sweep_modes"][g] = {}
         out["ocp_modes"][g] = {}
         for mode in cfg.resolved_failure_modes(g):
-            sweep, ocps = delay_sweep(cfg, mode_suffix(mode), passive_metrics, ocp_metrics, lqr_metrics, g)
+            sweep, ocps = delay_sweep(
+                cfg, mode_suffix(mode), passive_metrics, ocp_metrics, lqr_metrics, g, certify_metrics
+            )
             out["delay_sweep_modes"][g][mode] = sweep
             out["ocp_modes"][g][mode] = ocps
         out["delay_sweep"][g] = out["delay_sweep_modes"][g]["brake"]
@@ -228,17 +315,22 @@ def compute_summary(cfg, vehicle, plan) -> dict:
             ("fig7", f"Fig. 7: {dbl}, then {rest} after 1 s", "1.00"),
             ("triple", f"simultaneous {trp}", "0.00"),
         )
+        sweep = out["delay_sweep"][g]
         for sc, label, okey in rows:
             pm = out["passive"][g][sc]
             opt = out["ocp"][g].get(okey) if okey else None
             oloss = opt["max_altitude_loss"] if opt else None
             ploss = pm["altitude_loss_after_last_failure"]
+            best = None
+            if okey is not None and float(okey) in sweep["delay"]:
+                best = sweep["verdicts"][sweep["delay"].index(float(okey))]
             out["metrics_table"].append({
                 "scenario": sc, "label": label, "gyro_sign": g,
                 "passive_loss_after_last_failure": ploss, "optimal_loss": oloss,
+                "optimal_uncertainty": opt.get("uncertainty") if opt else None,
+                "best_response": best,
                 "ratio": (ploss / oloss) if (oloss is not None and oloss >= 1e-3 and math.isfinite(ploss)) else None,
                 "passive_lost": pm["lost"], "passive_settle_time": pm["settle_time"],
-                "optimal_settle_time": opt["settle_time"] if opt else None,
                 "passive_peak_rates_deg_s": pm["peak_rates_deg_s"],
                 "optimal_peak_rates_deg_s": opt["peak_rates_deg_s"] if opt else None,
                 "passive_above_gyro_range": bool(max(pm["peak_rates_deg_s"]) > GYRO_RANGE_DEG_S),
@@ -246,7 +338,13 @@ def compute_summary(cfg, vehicle, plan) -> dict:
     out["definitions"] = {
         "altitude_loss_after_last_failure": "max over t >= t_f of z(t) - z(t_f), m (NED z down)",
         "settle_time": "s after the last failure from which |Omega| stays within 10 % of the relaxed-hover spin rate "
-        "and |v_z| < 0.5 m/s until the end of the run",
+        "and |v_z| < 0.5 m/s until the end of the run (passive runs only: the optimum's tail is shaped by the "
+        "secondary terms of its objective, so its settling time is not a property of the optimum)",
+        "optimal loss": "the validated IPOPT optimum from the state at the last failure, +- its uncertainty "
+        "(re-simulation tolerance + measured bias of the secondary objective terms + spread of the starts, "
+        "docs/ocp.md)",
+        "certified": "no duty signal of the working rotor brings the rates within 20 % of the relaxed hover's, "
+        "proven by a barrier certificate checked rigorously (docs/certificate.md)",
         "ratio": "passive / optimal altitude loss after the last failure (None if the optimum loses < 1 mm)",
         "gyro_range_deg_s": GYRO_RANGE_DEG_S,
     }

@@ -22,7 +22,7 @@ import numpy as np
 
 __all__ = ["task_key", "code_fingerprint", "run_task", "cache_file", "TASK_KINDS", "mode_suffix"]
 
-TASK_KINDS = ("equilibria", "gamma_sweep", "sim", "ocp", "lqr")
+TASK_KINDS = ("equilibria", "gamma_sweep", "sim", "ocp", "lqr", "certify")
 
 
 def mode_suffix(mode: str) -> str:
@@ -81,6 +81,8 @@ def run_task(spec: dict, vehicle_dict: dict, vehicle_source: str, cache_dir: str
         _ocp(veh, args, path, cache_dir)
     elif kind == "lqr":
         _lqr(veh, args, path, cache_dir)
+    elif kind == "certify":
+        _certify(veh, args, path, cache_dir)
     else:  # pragma: no cover - specs are built by analysis.report
         raise ValueError(f"unknown task kind {kind!r}")
     return str(path)
@@ -180,6 +182,32 @@ def _lqr(veh, args, path, cache_dir):
     res = run_closed_loop(plant, ctrl, duration=float(args["duration"]), x0=x0, jit=True,
                           failures=[f"{m}@0:{mode}" for m in args["failed"]])  # fmt: skip
     res.to_npz(path)
+
+
+def _certify(veh, args, path, cache_dir):
+    """Check the stored no-recovery certificate of the state at the third failure, rigorously.
+
+    No barrier is searched here (``relaxhover certify`` does that and stores the file); the answer is
+    "certified" only if a stored certificate of exactly this state passes the rigorous check.
+    """
+    from analysis.certificate import certify
+    from relaxhover.io import save_npz
+    from relaxhover.simulate import SimulationResult
+
+    x0 = None
+    if args.get("x0_from") is not None:
+        src = SimulationResult.from_npz(cache_file(cache_dir, args["x0_from"]["key"]))
+        x0 = _state_at(src, float(args["x0_from"]["time"]), veh.n_rotors)
+    res = certify(
+        veh,
+        failed=tuple(args["failed"]),
+        gyro_sign=args["gyro_sign"],
+        damping=args["damping"],
+        failure_mode=args.get("failure_mode", "brake"),
+        x0=x0,
+        search=False,
+    )
+    save_npz(path, {"certified": np.array(res.certified)}, res.to_dict())
 
 
 def _state_at(sim, time: float, n_rotors: int) -> np.ndarray:
