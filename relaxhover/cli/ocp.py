@@ -10,7 +10,7 @@ from __future__ import annotations
 import sys
 
 from ..errors import InputError
-from .common import add_vehicle_args, parse_damping, parse_motor_list, print_json
+from .common import add_vehicle_args, load_state, parse_damping, parse_motor_list, print_json
 
 __all__ = ["register", "run", "summary_text"]
 
@@ -137,23 +137,6 @@ def _check_args(args, n_rotors):
     return failed
 
 
-def _load_x0(path):
-    import numpy as np
-
-    try:
-        if str(path).endswith(".npz"):
-            with np.load(path, allow_pickle=False) as z:
-                if "state" not in z.files:
-                    raise InputError(f"--x0 {path}: no array 'state' in the file")
-                arr = z["state"]
-        else:
-            arr = np.load(path, allow_pickle=False)
-    except (OSError, ValueError) as exc:
-        raise InputError(f"--x0 {path}: cannot read: {exc}") from None
-    arr = np.asarray(arr, dtype=float)
-    return arr[0] if arr.ndim == 2 else arr
-
-
 def run(args) -> int:
     """Run ``relaxhover ocp`` with the parsed ``args``; return the exit code."""
     from .common import vehicle_from_args
@@ -174,7 +157,7 @@ def run(args) -> int:
                 sys.stderr.write(("\r" if tty else "") + msg + "\n")
             sys.stderr.flush()
 
-    x0 = _load_x0(args.x0) if args.x0 else None
+    x0 = load_state(args.x0) if args.x0 else None
     executor = None
     if args.scheduler is not None or args.workers > 1:
         from analysis.executors import make_executor
