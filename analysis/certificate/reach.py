@@ -417,7 +417,7 @@ def backward_reachable_set(
     damping=None,
     failure_mode: str = "brake",
     start=None,
-    horizon: float = 3.0,
+    horizon: float = 2.0,
     grid=60,
     box=((-150.0, 150.0), (-80.0, 460.0), (-120.0, 80.0)),
     accel_limit=(8000.0, 4000.0, 3000.0),
