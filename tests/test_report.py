@@ -58,7 +58,8 @@ def test_html_page_renders_lists_emphasis_tables_and_captions(serial_report):
     page = HtmlOutline((out / "report.html").read_text())
     headline = page.lists_after["Headline"]
     assert [h.split()[0] for h in headline] == list(summary["delay_sweep"])  # one item per gyro sign
-    assert all(" gyro sign: simultaneous triple failure: passive " in h for h in headline)
+    assert all(" gyro sign (failure mode brake): simultaneous triple failure: passive " in h for h in headline)
+    assert all("best possible response: " in h for h in headline)
     assert set(summary["delay_sweep"]) <= set(page.strong)
     assert set(summary["definitions"]) <= set(page.em)
     assert page.tables >= 4  # survival, metrics, equilibria, delay sweep (and the survivability maps)
