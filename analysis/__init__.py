@@ -28,11 +28,16 @@ sweep, sweep_run, sweep_stats, sweep_results, executors
 report, report_tasks, report_summary, report_render, report_survival, report_progress, report_readme
     The optimal-vs-passive comparison report: its task plan, the tasks, the numbers, the Markdown/HTML
     pages, the survivability section, the progress line and the README block.
+certificate
+    No-recovery certificates: the polynomial rates subsystem after a failure, the sum-of-squares search for a
+    barrier, the independent rigorous checker of the certificate file, and the labelled numerical evidence of a
+    Hamilton-Jacobi backward-reachable set (docs/certificate.md).
 plots
     Every figure of the package (functions take ``ax=`` or ``axes=`` and return them).
 """
 
 __all__ = [
+    "certificate",
     "closed_loop_model",
     "executors",
     "floquet",
