@@ -132,7 +132,8 @@ def verdict(ocp_metrics: dict, certify_metrics: dict) -> dict:
     Parameters
     ----------
     ocp_metrics : dict
-        The OCP's metrics (``converged``, ``max_altitude_loss`` in m, ``uncertainty`` in m, ``loss_text``).
+        The OCP's metrics (``converged``, ``max_altitude_loss`` in m, ``uncertainty`` in m, ``loss_text``,
+        ``initialization``: ``"stored"`` marks a bundled optimum that the solve re-converged and validated).
     certify_metrics : dict
         The certificate check (``certified``, ``reason``, ``verification``).
 
@@ -144,6 +145,8 @@ def verdict(ocp_metrics: dict, certify_metrics: dict) -> dict:
     """
     if ocp_metrics.get("converged"):
         text = ocp_metrics.get("loss_text") or f"{ocp_metrics['max_altitude_loss']:.2f} m"
+        if ocp_metrics.get("initialization") == "stored":  # a bundled optimum, re-converged and validated
+            text += " (stored optimum)"
         return {"verdict": "optimum", "text": f"optimum {text}", "loss": ocp_metrics["max_altitude_loss"],
                 "uncertainty": ocp_metrics.get("uncertainty"), "reason": None}  # fmt: skip
     if certify_metrics.get("certified"):
