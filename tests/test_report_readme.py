@@ -81,3 +81,39 @@ def test_project_readme_has_the_markers():
 
     text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
     assert text.count(BEGIN) == 1 and text.count(END) == 1
+
+
+def _scratch_meta(tmp_path, from_scratch=True):
+    meta = {
+        "from_scratch": from_scratch, "vehicle": "minnie", "failed": [2, 3, 4], "gyro_sign": "paper",
+        "damping": [0.0019] * 3, "quick": True, "failure_mode": "brake", "starts": 3, "starts_converged": 2,
+        "accuracy": {"loss_text": "4.2 +- 1.3 m", "digits": 1},
+        "initialization": {"starts": [{"max_altitude_loss": 5.4}, {"max_altitude_loss": None},
+                                      {"max_altitude_loss": 4.196}]},
+        "versions": {"relaxhover": "9.9", "casadi": "3.8.2"},
+    }  # fmt: skip
+    path = tmp_path / "hover.meta.json"
+    path.write_text(json.dumps(meta))
+    return path
+
+
+def test_scratch_block_states_the_command_and_every_start(tmp_path):
+    from analysis.report_readme import scratch_block
+
+    block = scratch_block(_scratch_meta(tmp_path))
+    assert "`relaxhover ocp --gyro-sign paper --damping 0.0019 --quick --from-scratch --starts 3`" in block
+    assert "best of 3 deterministic starts **4.2 +- 1.3 m**" in block
+    assert "start losses 5.4, -, 4.2 m; 2 converged" in block
+    with pytest.raises(InputError, match="not a from-scratch run"):
+        scratch_block(_scratch_meta(tmp_path, from_scratch=False))
+
+
+def test_update_fills_both_blocks(report_dir, tmp_path):
+    from analysis.report_readme import BEGIN_SCRATCH, END_SCRATCH
+
+    readme = tmp_path / "README.md"
+    readme.write_text(f"top\n{BEGIN}\nold\n{END}\nmiddle\n{BEGIN_SCRATCH}\nold\n{END_SCRATCH}\nend\n")
+    assert update_readme(report_dir, readme, _scratch_meta(tmp_path))
+    text = readme.read_text()
+    assert "old" not in text and "best of 3 deterministic starts" in text and "optimum 3.94 m" in text
+    assert text.startswith("top\n") and "\nmiddle\n" in text and text.endswith("end\n")
