@@ -2,8 +2,16 @@
 
 usage: python research/reach/run_case.py CASE EXIT HORIZON GRID
 """
-import json, sys, pathlib
-import matplotlib; matplotlib.use("Agg"); import matplotlib.pyplot as plt
+
+import json
+import pathlib
+import sys
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+
 from analysis.certificate.reach import backward_reachable_set, plot_reach
 
 CASES = {
@@ -19,12 +27,24 @@ res = backward_reachable_set(**CASES[case], exit=exit_, horizon=horizon, grid=gr
 tag = f"{case}_{exit_}_{horizon:g}_{grid}"
 res.to_npz(f"/tmp/reach/{tag}.npz")
 fig, axs = plt.subplots(1, 3, figsize=(16, 5))
-for ax, pl in zip(axs, ["pq", "qr", "pr"]):
+for ax, pl in zip(axs, ["pq", "qr", "pr"], strict=True):
     plot_reach(res, ax=ax, plane=pl)
-fig.tight_layout(); fig.savefig(f"/tmp/reach/{tag}.png", dpi=70)
-row = dict(case=case, exit=exit_, horizon=horizon, shape=res.shape, spacing=res.meta["spacing"], v0=res.value_at_start,
-           outside=res.outside, exterior_reached=res.meta["exterior_reached"], wall=round(res.wall_time, 1),
-           start=res.start.round(2).tolist(), origin=res.meta["start_origin"], verdict=res.verdict)
+fig.tight_layout()
+fig.savefig(f"/tmp/reach/{tag}.png", dpi=70)
+row = dict(
+    case=case,
+    exit=exit_,
+    horizon=horizon,
+    shape=res.shape,
+    spacing=res.meta["spacing"],
+    v0=res.value_at_start,
+    outside=res.outside,
+    exterior_reached=res.meta["exterior_reached"],
+    wall=round(res.wall_time, 1),
+    start=res.start.round(2).tolist(),
+    origin=res.meta["start_origin"],
+    verdict=res.verdict,
+)
 with open(pathlib.Path(__file__).with_name("results.jsonl"), "a") as f:
     f.write(json.dumps(row) + "\n")
 print(json.dumps(row))
