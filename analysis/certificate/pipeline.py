@@ -260,7 +260,8 @@ def certify(
             "search": search,
             "versions": versions(),
         }
-        doc = certificate_document(system, start, domain, found.barrier, found.multipliers, provenance)
+        used = found.domain if found.domain is not None else domain
+        doc = certificate_document(system, start, used, found.barrier, found.multipliers, provenance)
     say("[verify] rigorous branch and bound over the domain")
     t2 = time.perf_counter()
     kw = {} if max_boxes is None else {"max_boxes": int(max_boxes)}

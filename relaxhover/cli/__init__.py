@@ -32,6 +32,7 @@ SUBCOMMANDS = (
     "sweep",
     "export_controller",
     "spinup",
+    "certify",
 )
 
 
