@@ -185,6 +185,7 @@ def certify(
     from_failed=None,
     degree: int = 4,
     max_boxes: int | None = None,
+    iterations: int | None = None,
     use_stored: bool = True,
     search: bool = True,
     progress=None,
@@ -207,6 +208,9 @@ def certify(
         Degree of the barrier polynomial (even, 2 to 8).
     max_boxes : int, optional
         Cap of the rigorous branch and bound per condition (default of :func:`verify_certificate`).
+    iterations : int, optional
+        Cap of the sum-of-squares iterations of the search (default of
+        :class:`analysis.certificate.sos.SearchSettings`).
     use_stored : bool
         Check a stored certificate of the same problem first (it is verified like a new one).
     search : bool
@@ -245,7 +249,7 @@ def certify(
 
         say(f"[search] sum-of-squares barrier of degree {degree}")
         t1 = time.perf_counter()
-        found = search_barrier(system, start, domain, degree, progress=say)
+        found = search_barrier(system, start, domain, degree, progress=say, iterations=iterations)
         timing["search_s"] = time.perf_counter() - t1
         search = found.summary()
         if not found.ok:

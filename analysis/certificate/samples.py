@@ -162,7 +162,7 @@ def witness_search(
     x0,
     rng,
     count: int = 400,
-    rounds: int = 3,
+    rounds: int = 8,
     elite: int = 20,
     horizon: float = 8.0,
     dt: float = 1e-3,
@@ -172,7 +172,8 @@ def witness_search(
 
     Round 0 draws ``count`` sequences (:func:`duty_schedules`); each further round takes the ``elite`` closest,
     keeps each one's prefix up to a random time before its closest approach and redraws the rest (``count``
-    children in all). The closest sequence is re-simulated with ``dt / 2``: it is a witness if it still enters.
+    children in all). The closest sequence of all rounds is re-simulated with ``dt / 2``: it is a witness if it
+    still enters.
     """
     field = QuadraticField(system)
     steps = int(round(horizon / dt))
@@ -181,6 +182,9 @@ def witness_search(
     x = rk4(field, np.tile(np.asarray(x0, dtype=float), (count, 1)), duties, dt, record_every)
     dist = _distance(system, x)
     kept = [x[::5].reshape(-1, system.n)]
+    closest = np.nanmin(dist, axis=0)
+    k = int(np.nanargmin(closest))
+    best_duty, best_dist = duties[:, k].copy(), float(closest[k])
     for _ in range(rounds):
         best = np.argsort(np.nanmin(dist, axis=0))[:elite]
         parents = best[rng.integers(0, len(best), count)]
@@ -193,10 +197,12 @@ def witness_search(
         x = rk4(field, np.tile(np.asarray(x0, dtype=float), (count, 1)), duties, dt, record_every)
         dist = _distance(system, x)
         kept.append(x[::5].reshape(-1, system.n))
-    closest = np.nanmin(dist, axis=0)
-    k = int(np.nanargmin(closest))
+        closest = np.nanmin(dist, axis=0)
+        k = int(np.nanargmin(closest))
+        if closest[k] < best_dist:
+            best_duty, best_dist = duties[:, k].copy(), float(closest[k])
     fine = rk4(
-        field, np.asarray(x0, dtype=float)[None], np.repeat(duties[:, k : k + 1], 2, axis=0), dt / 2, 2 * record_every
+        field, np.asarray(x0, dtype=float)[None], np.repeat(best_duty[:, None], 2, axis=0), dt / 2, 2 * record_every
     )
     fd = _distance(system, fine)[:, 0]
     found = bool(np.nanmin(fd) <= system.target_radius)

@@ -88,7 +88,7 @@ class SearchSettings:
     """
 
     witness_count: int = 400
-    witness_rounds: int = 3
+    witness_rounds: int = 8
     horizon: float = 8.0
     dt: float = 1e-3
     backward_count: int = 3000

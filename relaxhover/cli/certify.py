@@ -60,6 +60,12 @@ def register(sub):
         metavar="N",
         help="cap of the rigorous branch and bound per condition (boxes; default the checker's)",
     )
+    p.add_argument(
+        "--iterations",
+        default=None,
+        metavar="N",
+        help="cap of the sum-of-squares iterations of the search (default 40)",
+    )
     p.add_argument("--no-stored", action="store_true", help="search anew even where a stored certificate exists")
     p.add_argument(
         "--evidence",
@@ -106,6 +112,9 @@ def run(args) -> int:
     max_boxes = None if args.max_boxes is None else _int(args.max_boxes, "--max-boxes")
     if max_boxes is not None and max_boxes < 1:
         raise InputError("--max-boxes must be >= 1")
+    iterations = None if args.iterations is None else _int(args.iterations, "--iterations")
+    if iterations is not None and iterations < 1:
+        raise InputError("--iterations must be >= 1")
 
     import sys
 
@@ -123,6 +132,7 @@ def run(args) -> int:
         from_failed=from_failed,
         degree=degree,
         max_boxes=max_boxes,
+        iterations=iterations,
         use_stored=not args.no_stored,
         progress=progress,
     )
