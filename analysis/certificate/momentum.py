@@ -45,6 +45,7 @@ __all__ = [
     "box_polynomials",
     "funnel_margin",
     "funnel_domain",
+    "tube_polynomials",
 ]
 
 #: Relative size (to the largest input entry) below which an input entry outside the working rotor's row is rounding.
@@ -375,11 +376,77 @@ def funnel_margin(coords: MomentumCoordinates, g: Polynomial, duties) -> float:
     return float(eps.value) if ok else float("-inf")
 
 
-def funnel_domain(coords: MomentumCoordinates, g: Polynomial, gain: float, box_margin: float = 0.05) -> Domain:
+def _own_row(coords: MomentumCoordinates, slot: int):
+    """Coefficients by power of a failed rotor's speed equation if it depends on its own speed only, else None."""
+    if coords.input[slot].terms:
+        return None
+    row = {}
+    for e, c in coords.drift[slot].terms.items():
+        if any(e[k] for k in range(coords.n) if k != slot):
+            return None
+        row[e[slot]] = c
+    return row
+
+
+def _same_row(a: dict, b: dict) -> bool:
+    """Equal coefficients up to the rounding of the substitution (the checker proves the tubes exactly)."""
+    if a.keys() != b.keys():
+        return False
+    return all(abs(a[k] - b[k]) <= 1e-12 * max(abs(a[k]), abs(b[k])) for k in a)
+
+
+def tube_polynomials(coords: MomentumCoordinates, z0, width: float) -> tuple[list, list]:
+    """Tubes ``width^2 - (s_i - s_j)^2 >= 0`` between failed rotors that spin down identically.
+
+    Two failed rotors whose scaled speed equations are the same polynomial of their own speed and that start at
+    the same scaled speed keep equal speeds for all time (uniqueness of solutions). The tube around that
+    diagonal is forward invariant: on its face ``d/dt (s_i - s_j)^2 = 2 (s_i - s_j) (phi(s_i) - phi(s_j))``, which
+    is negative where ``phi`` decreases (braking and drag), so the tube's polynomial grows. The checker proves it
+    like every other face. Consecutive rotors of a group are paired (``|s_i - s_k| <= 2 width`` follows).
+
+    Parameters
+    ----------
+    coords : MomentumCoordinates
+    z0 : (n,) array
+        The start in ``z``.
+    width : float
+        ``width`` in scaled speed (fraction of the top of the range).
+
+    Returns
+    -------
+    polynomials : list of Polynomial
+        The tubes in ``z``.
+    pairs : list of tuple of int
+        The 1-based motor numbers of each tube.
+    """
+    n = coords.n
+    slots = list(coords.failed_slots)
+    motors = [m for m in coords.system.failed]
+    rows = {k: _own_row(coords, k) for k in slots}
+    polys, pairs, used = [], [], set()
+    for a, ka in enumerate(slots):
+        if rows[ka] is None:
+            continue
+        for b in range(a + 1, len(slots)):
+            kb = slots[b]
+            if kb in used or rows[kb] is None or not _same_row(rows[ka], rows[kb]) or abs(z0[ka] - z0[kb]) > 1e-12:
+                continue
+            d = Polynomial.variable(n, ka) - Polynomial.variable(n, kb)
+            polys.append(Polynomial.constant(n, width**2) - d * d)
+            pairs.append((motors[a], motors[b]))
+            used.add(kb)
+            break
+    return polys, pairs
+
+
+def funnel_domain(
+    coords: MomentumCoordinates, g: Polynomial, gain: float, box_margin: float = 0.05, tubes=(), tube_pairs=()
+) -> Domain:
     """Return the funnel as an :class:`analysis.certificate.system.Domain` in ``y`` with an SI bounding box.
 
     The rates box contains the projection of the funnel (within the ball ``|L| <= R``) with a relative margin
-    ``box_margin``, so its faces miss the domain; the rotor ranges are ``[0, top_i]``.
+    ``box_margin``, so its faces miss the domain; the rotor ranges are ``[0, top_i]``. ``tubes`` (polynomials in
+    ``z``, :func:`tube_polynomials`) and their motor pairs join the domain.
     """
     sysm = coords.system
     inv_i = np.linalg.inv(np.asarray(sysm.vehicle.inertia, dtype=float))
@@ -397,4 +464,10 @@ def funnel_domain(coords: MomentumCoordinates, g: Polynomial, gain: float, box_m
         f"rotors ({failed}) have stopped, and their decay keeps the funnel invariant while they spin); working rotor "
         f"speed in [0, {coords.tops[sysm.working - 1]:.6g}] rad/s; failed rotors (duty 0) below their start speeds"
     )
-    return Domain([coords.poly_to_y(g)], box, notes)
+    if tube_pairs:
+        notes += (
+            "; tubes |w_i / top_i - w_k / top_k| <= width for the failed rotors "
+            + ", ".join(f"({i}, {k})" for i, k in tube_pairs)
+            + " (equal start speeds and identical spin-down: the speeds stay equal)"
+        )
+    return Domain([coords.poly_to_y(g), *(coords.poly_to_y(t) for t in tubes)], box, notes)

@@ -42,6 +42,7 @@ from .momentum import (
     funnel_margin,
     funnel_polynomial,
     momentum_coordinates,
+    tube_polynomials,
 )
 from .polynomial import Polynomial
 from .samples import backward_samples, separator, witness_search
@@ -81,6 +82,8 @@ class SearchSettings:
         Momentum radius ``(1 + ball_margin)`` times the smallest invariant one.
     funnel_slack : float
         ``g(start)`` of the funnel.
+    tube_width : float
+        Half-width of the tubes around equal spin-down of identical failed rotors (scaled speed).
     lift_fractions : tuple of float
         Candidates ``c sum_i s_i(0)`` (so ``B(start) = -1 + fraction``).
     lift_samples : int
@@ -101,6 +104,7 @@ class SearchSettings:
     speed_margin: float = 0.01
     ball_margin: float = 0.05
     funnel_slack: float = 0.1
+    tube_width: float = 0.05
     lift_fractions: tuple = (0.05, 0.1, 0.2, 0.3, 0.45, 0.6)
     lift_samples: int = 60000
 
@@ -218,7 +222,11 @@ def _domain_setup(system, start, domain, cfg, say):
                 f"(R = {radius:.3g} N m s) is not proven invariant (SOS face margin {margin:.3g}; the failed rotors "
                 "decay too slowly for their moments)"
             )
-        return (coords, [g], funnel_domain(coords, g, gain), z0, info), None
+        tubes, pairs = tube_polynomials(coords, z0, cfg.tube_width)
+        if pairs:
+            info["tubes"] = {"pairs": pairs, "width": cfg.tube_width}
+            say(f"[search] tubes of width {cfg.tube_width:g} around equal spin-down of motors {pairs}")
+        return (coords, [g], tubes, funnel_domain(coords, g, gain, tubes=tubes, tube_pairs=pairs), z0, info), None
     # no invariant momentum ball (paper gyro sign): the energy domain that was passed in
     tops = np.asarray(domain.box[3:, 1], dtype=float)
     probe = momentum_coordinates(system, 1.0, tops)
@@ -229,7 +237,7 @@ def _domain_setup(system, start, domain, cfg, say):
     gs = [coords.poly_to_z(g) for g in domain.polynomials]
     info |= {"kind": "energy ellipsoid (no momentum ball is invariant)", "radius": radius}
     say("[search] no invariant momentum ball: the energy ellipsoid is the domain")
-    return (coords, gs, domain, coords.to_z(y0)[0], info), None
+    return (coords, gs, [], domain, coords.to_z(y0)[0], info), None
 
 
 def _seed(coords: MomentumCoordinates, forward_x, backward_x, base4, z0, degree, rng):
@@ -302,13 +310,18 @@ def _improve(prog: BarrierProgram, b0, cfg, say):
     return best, history, None
 
 
-def _domain_samples(coords: MomentumCoordinates, gs, rng, count: int, extra) -> np.ndarray:
-    """Points of the domain in ``z``: random (small failed speeds favoured) plus the reachable ``extra``."""
+def _domain_samples(coords: MomentumCoordinates, gs, rng, count: int, extra, spread=None) -> np.ndarray:
+    """Points of the domain in ``z``: random (small failed speeds favoured) plus the reachable ``extra``.
+
+    With ``spread`` (the tube width) the failed speeds are a shared value plus a perturbation of that size.
+    """
     m = coords.n - 4
     pts = []
     while sum(len(p) for p in pts) < count:
         k = 4 * count
         s = rng.uniform(0, 1, (k, m)) ** rng.choice([1.0, 3.0, 8.0], size=(k, 1))
+        if spread is not None:
+            s = np.clip(s[:, :1] + rng.uniform(-spread, spread, (k, m)), 0.0, 1.0)
         d = rng.normal(size=(k, 3))
         d /= np.linalg.norm(d, axis=1, keepdims=True)
         r = rng.uniform(0, 1, (k, 1)) ** rng.choice([1 / 3, 1.0, 0.05], size=(k, 1))
@@ -348,7 +361,7 @@ def _local_max(poly: Polynomial, starts, gs, bounds) -> float:
     return float(best)
 
 
-def _lift(coords, b4, s4, gs, fields, target_z, z0, cfg, rng, reach, say):
+def _lift(coords, b4, s4, gs, fields, target_z, z0, cfg, rng, reach, say, spread=None):
     """Step 5: the lifted barrier and multipliers in ``z``, its sampled margins, or a failure message."""
     n = coords.n
     bl = coords.lifted(b4)
@@ -357,7 +370,7 @@ def _lift(coords, b4, s4, gs, fields, target_z, z0, cfg, rng, reach, say):
     s0 = float(np.sum(z0[4:]))
     base = [bl.lie_derivative(f) - s * bl for f, s in zip(fields, sl, strict=True)]
     slope = [ssum.lie_derivative(f) - s * ssum for f, s in zip(fields, sl, strict=True)]
-    zs = _domain_samples(coords, gs, rng, cfg.lift_samples, reach)
+    zs = _domain_samples(coords, gs, rng, cfg.lift_samples, reach, spread)
     v0 = [p(zs) for p in base]
     v1 = [p(zs) for p in slope]
     # the target: the ball in the target states, failed rotors anywhere in their ranges
@@ -499,7 +512,7 @@ def search_barrier(
     if setup is None:
         details["status"] = "domain"
         return _done(False, why, details, t0)
-    coords, gs, out_domain, z0, info = setup
+    coords, gs, tubes, out_domain, z0, info = setup
     details["domain"] = info
     duties = (system.duty_min, system.duty_max)
     fields = [coords.field(u) for u in duties]
@@ -548,10 +561,21 @@ def search_barrier(
     t = time.perf_counter()
     reach = coords.to_z(wit.states[:: max(1, len(wit.states) // 5000)] / system.scale)
     reach = reach[np.all(np.abs(reach[:, 3:4]) <= 1, axis=1)]
-    for g in gs:
+    for g in [*gs, *tubes]:
         reach = reach[g(reach) >= 0]
     b7, s7, linfo, why = _lift(
-        coords, b4, s4, [*gs, *box_polynomials(coords)], fields, target_z, z0, cfg, rng, reach, say
+        coords,
+        b4,
+        s4,
+        [*gs, *tubes, *box_polynomials(coords)],
+        fields,
+        target_z,
+        z0,
+        cfg,
+        rng,
+        reach,
+        say,
+        spread=cfg.tube_width if tubes else None,
     )
     times["lift_s"] = time.perf_counter() - t
     details["lift"] = linfo
