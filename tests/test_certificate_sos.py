@@ -141,3 +141,32 @@ def test_target_polynomial_is_positive_exactly_inside_the_target_ball():
     assert_allclose(t(yc[None]), sysm.target_radius**2)
     assert_allclose(t((yc + sysm.target_radius * e)[None]), 0.0, atol=1e-12)
     assert isinstance(t, Polynomial)
+
+
+@pytest.mark.parametrize("mode", FAILURE_MODES)
+def test_tubes_pair_identical_failed_rotors_and_are_invariant_on_their_faces(mode):
+    """From hover all failed rotors spin down alike: tubes (2,3), (3,4); on each face the tube grows (sampled)."""
+    from analysis.certificate.momentum import tube_polynomials
+
+    sysm = rate_system("minnie", damping=0.0019, failure_mode=mode)
+    start = start_state(sysm)
+    tops = np.array([2 * sysm.target_center[3]] + [1.01 * start.x[3 + i] for i in range(1, sysm.n - 3)])
+    coords = momentum_coordinates(sysm, 0.8, tops)
+    z0 = coords.to_z(start.x / sysm.scale)[0]
+    tubes, pairs = tube_polynomials(coords, z0, 0.05)
+    assert pairs == [(2, 3), (3, 4)]
+    rng = np.random.default_rng(9)
+    z = np.concatenate([rng.normal(scale=0.5, size=(4000, 4)), rng.uniform(0, 1, size=(4000, coords.n - 4))], axis=1)
+    for t, (a, b) in zip(tubes, pairs, strict=True):
+        i, k = 4 + sysm.failed.index(a), 4 + sysm.failed.index(b)
+        face = z.copy()
+        face[:, k] = np.clip(face[:, i] + rng.choice([-0.05, 0.05], size=len(z)), 0, 1)
+        face = face[np.abs(np.abs(face[:, i] - face[:, k]) - 0.05) < 1e-12]
+        assert_allclose(t(face), 0.0, atol=1e-12)
+        for u in (sysm.duty_min, sysm.duty_max):
+            assert np.min(t.lie_derivative(coords.field(u))(face)) > 0
+    # unequal start speeds: no tube
+    x0 = start.x.copy()
+    x0[5] *= 0.9
+    z1 = coords.to_z(x0 / sysm.scale)[0]
+    assert tube_polynomials(coords, z1, 0.05)[1] == [(2, 4)]

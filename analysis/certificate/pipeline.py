@@ -269,7 +269,14 @@ def certify(
     say("[verify] rigorous branch and bound over the domain")
     t2 = time.perf_counter()
     kw = {} if max_boxes is None else {"max_boxes": int(max_boxes)}
-    report = verify_certificate(doc, **kw)
+    shown = {"boxes": 0}
+
+    def tick(name, done, pending):
+        if done - shown["boxes"] >= 200_000:
+            shown["boxes"] = done
+            say(f"[verify] {name}: {done} boxes checked, {pending} pending")
+
+    report = verify_certificate(doc, progress=tick if progress else None, **kw)
     timing["verify_s"] = time.perf_counter() - t2
     timing["total_s"] = time.perf_counter() - t0
     rep = report.to_dict()
