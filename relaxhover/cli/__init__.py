@@ -9,6 +9,7 @@ object. Errors: :class:`~relaxhover.errors.InputError` -> one line, exit 2;
 from __future__ import annotations
 
 import argparse
+import functools
 import importlib
 import importlib.util
 import sys
@@ -49,11 +50,15 @@ def build_parser() -> argparse.ArgumentParser:
 
     parser = OneLineParser(
         prog="relaxhover",
+        allow_abbrev=False,
         description="Relaxed-hover equilibria, passive INDI/CA simulation and optimal benchmarks "
         "for multirotors that lose rotors (Beyer et al., EuroGNC 2022).",
     )
     parser.add_argument("--version", action="version", version=f"relaxhover {__version__}")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=OneLineParser)
+    # no abbreviations: `--fail` must not silently mean `--failed`
+    sub = parser.add_subparsers(
+        dest="command", metavar="COMMAND", parser_class=functools.partial(OneLineParser, allow_abbrev=False)
+    )
     for name in SUBCOMMANDS:
         modname = f"{__name__}.{name}"
         if importlib.util.find_spec(modname) is None:

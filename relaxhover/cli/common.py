@@ -17,8 +17,17 @@ __all__ = [
 ]
 
 
-def add_vehicle_args(p, *, damping=True, gyro=True):
-    """Add ``--vehicle``, ``--damping`` and ``--gyro-sign`` to parser ``p``."""
+def add_vehicle_args(p, *, damping=True, gyro=True, scenarios=False):
+    """Add ``--vehicle``, ``--damping`` and ``--gyro-sign`` to parser ``p``.
+
+    Parameters
+    ----------
+    p : argparse.ArgumentParser
+    damping, gyro : bool
+        Add ``--damping`` / ``--gyro-sign``.
+    scenarios : bool
+        The command has scenarios that may set a damping (the help of ``--damping`` says so).
+    """
     p.add_argument(
         "--vehicle",
         default="minnie",
@@ -31,7 +40,11 @@ def add_vehicle_args(p, *, damping=True, gyro=True):
             default=None,
             metavar="G",
             help="rotational damping Gamma in N m s/rad: one value for all axes or Gx,Gy,Gz "
-            "(default: the scenario's where it sets one, else the vehicle file's)",
+            + (
+                "(default: the scenario's where it sets one, else the vehicle file's)"
+                if scenarios
+                else "(default: the vehicle file's)"
+            ),
         )
     if gyro:
         p.add_argument(

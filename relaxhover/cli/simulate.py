@@ -23,7 +23,7 @@ def register(subparsers):
         "failures. Scenarios: hover, double (2,4 @ 1 s), fig7 (2,4 @ 1 s, 3 @ 2 s, Gamma 0.0019), "
         "triple-simultaneous (2,3,4 @ 1 s), square (2,4 @ 1 s, 5 m square by sticks, Gamma 2.898e-3).",
     )
-    add_vehicle_args(p)
+    add_vehicle_args(p, scenarios=True)
     p.add_argument(
         "--scenario",
         default="hover",
