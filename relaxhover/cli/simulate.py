@@ -229,13 +229,16 @@ def _fmt(v, unit, spec=".3f"):
 def _human(res, vname) -> str:
     s, o = res.summary, res.meta["options"]
     fails = ", ".join(o["failures"]) or "none"
-    damp = "vehicle file" if o["damping"] is None else ", ".join(f"{g:g}" for g in o["damping"])
+    used = res.meta.get("damping") if o["damping"] is None else o["damping"]
+    damp = "of the vehicle file" if used is None else ", ".join(f"{g:g}" for g in used) + " N m s/rad"
+    if o["damping"] is None and used is not None:
+        damp += " (the vehicle file's)"
     rates = s["max_abs_rates"]
     sat = s["first_gyro_saturation_time"]
     status = f"LOST ({s['lost_reason']})" if s["lost"] else "recovered"
     lines = [
         f"relaxhover simulate: {vname}, scenario {o['scenario']}, {o['duration']:g} s, gyro sign {o['gyro_sign']}, "
-        f"Gamma {damp} N m s/rad, plant {o['plant_rate']:g} Hz",
+        f"Gamma {damp}, plant {o['plant_rate']:g} Hz",
         f"  failures (motor@time[:slew][:mode]; mode brake unless named): {fails}",
         f"  outcome: {status}",
         f"  max altitude loss {_fmt(s['max_altitude_loss'], 'm')}, final altitude offset "
