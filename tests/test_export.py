@@ -346,13 +346,16 @@ def test_make_check_replays_the_vectors(exported, tmp_path):
         pytest.skip("make is not installed")
     work = tmp_path / "build"
     shutil.copytree(exported.out, work)
+    # no `make clean` between the precisions: each builds into its own folder, so the float check replays a
+    # float build (the replay names the precision it was compiled with)
     for real in ("double", "float"):
-        subprocess.run(["make", "clean"], cwd=work, capture_output=True)
         # -O0: this checks the Makefile and the replay program; the -O2 build is checked by the harness tests
         flags = "CFLAGS=-std=c99 -O0 -Wall -Wextra -Werror"
         proc = subprocess.run(["make", f"REAL={real}", flags, "check"], cwd=work, capture_output=True, text=True)
         assert proc.returncode == 0, proc.stdout + proc.stderr
         assert "all outputs match" in proc.stdout
+        assert f"({real})" in proc.stdout, proc.stdout
+        assert (work / f"build-{real}" / "example_main").exists()
     if shutil.which("cmake") is not None:
         # the CMake fragment as a stand-alone project (no build type: -O0, fast to compile)
         bdir = tmp_path / "cmake"

@@ -251,8 +251,9 @@ for (int i = 0; i < {P}_NX; ++i) xc[i] = {prefix}_x_ctrl_hover[i];   /* start in
 
 ## Building
 
-- `make` (double), `make REAL=float` (single precision), `make check` replays `test_vectors.csv`
-  through the C step and exits non-zero on a mismatch.
+- `make` (double, into `build-double/`), `make REAL=float` (single precision, into `build-float/`),
+  `make [REAL=float] check` replays `test_vectors.csv` through the C step of that precision and exits
+  non-zero on a mismatch.
 - CMake: `add_subdirectory(<this folder>)` and `target_link_libraries(app PRIVATE {prefix})`;
   `-D{P}_SINGLE=ON` for single precision.
 - Any C99 compiler; the code compiles with `gcc -std=c99 -O2 -Wall -Wextra -Werror`. Single

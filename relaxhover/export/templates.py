@@ -14,34 +14,42 @@ __all__ = ["makefile", "cmakelists", "example_main"]
 
 
 def makefile(prefix: str) -> str:
-    """GNU Makefile: ``make`` (double), ``make REAL=float``, ``make check``, ``make clean``."""
+    """GNU Makefile: ``make`` (double), ``make REAL=float``, ``make check``, ``make clean``.
+
+    Each precision builds into its own folder ``build-$(REAL)``, so ``make REAL=float check`` after ``make check``
+    compiles and replays the single-precision build instead of reusing the double-precision objects.
+    """
     P = prefix.upper()
     return f"""# Makefile of the exported controller {prefix} (GNU make).
-#   make               build lib{prefix}.a and example_main in double precision
-#   make REAL=float    the same in single precision
-#   make check         replay test_vectors.csv through the C step (exit status 0 = all outputs match)
+#   make               build build-double/lib{prefix}.a and build-double/example_main
+#   make REAL=float    the same in single precision, in build-float/
+#   make check         replay test_vectors.csv through the C step of that precision (exit status 0 = all match)
 CC ?= cc
 REAL ?= double
 CFLAGS ?= -std=c99 -O2 -Wall -Wextra -Werror
 DEFS = -D{P}_REAL=$(REAL)
 LDLIBS = -lm
+BUILD = build-$(REAL)
 
-all: lib{prefix}.a example_main
+all: $(BUILD)/lib{prefix}.a $(BUILD)/example_main
 
-{prefix}.o: {prefix}.c {prefix}.h
+$(BUILD):
+\tmkdir -p $@
+
+$(BUILD)/{prefix}.o: {prefix}.c {prefix}.h | $(BUILD)
 \t$(CC) $(CFLAGS) $(DEFS) -c {prefix}.c -o $@
 
-lib{prefix}.a: {prefix}.o
+$(BUILD)/lib{prefix}.a: $(BUILD)/{prefix}.o
 \t$(AR) rcs $@ $^
 
-example_main: example_main.c {prefix}.h lib{prefix}.a
-\t$(CC) $(CFLAGS) $(DEFS) example_main.c lib{prefix}.a -o $@ $(LDLIBS)
+$(BUILD)/example_main: example_main.c {prefix}.h $(BUILD)/lib{prefix}.a
+\t$(CC) $(CFLAGS) $(DEFS) example_main.c $(BUILD)/lib{prefix}.a -o $@ $(LDLIBS)
 
-check: example_main
-\t./example_main test_vectors.csv
+check: $(BUILD)/example_main
+\t./$(BUILD)/example_main test_vectors.csv
 
 clean:
-\trm -f {prefix}.o lib{prefix}.a example_main
+\trm -rf build-double build-float
 
 .PHONY: all check clean
 """
