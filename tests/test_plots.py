@@ -44,7 +44,11 @@ def test_plot_draws_into_the_given_axes_and_returns_them():
     fig = Figure()
     ax = fig.subplots()
     assert analysis.plots.plot_survival_map(summary, ax=ax) is ax
-    np.testing.assert_array_equal(ax.images[0].get_array(), [[0.25, 1.0]])
+    # one varied dimension: a line of P(survive) over the delay with its Wilson band, not a one-row heat map
+    assert not ax.images
+    np.testing.assert_array_equal(ax.lines[0].get_xdata(), [0.0, 1.0])
+    np.testing.assert_array_equal(ax.lines[0].get_ydata(), [0.25, 1.0])
+    assert ax.collections, "the Wilson band is drawn"
     n = len(plt.get_fignums())
     made = analysis.plots.plot_survival_map(summary)  # ax=None: a new pyplot figure
     assert len(plt.get_fignums()) == n + 1 and made.figure is not fig

@@ -87,7 +87,8 @@ def plot_survival_map(summary, group: dict | None = None, ax=None):
     Returns
     -------
     matplotlib.axes.Axes
-        The map: columns the delays (s), rows the dampings (N m s/rad), colour P(survive) in [0, 1].
+        The map: columns the delays (s), rows the dampings (N m s/rad), colour P(survive) in [0, 1]. Where only
+        one of them is varied, a line of P(survive) against it with its Wilson 95 % band instead (no colour bar).
     """
     if ax is None:
         import matplotlib.pyplot as plt
@@ -95,6 +96,8 @@ def plot_survival_map(summary, group: dict | None = None, ax=None):
         _, ax = plt.subplots(figsize=(7, 4.5))
     group = group or map_groups(summary)[0]
     x, y = map_axes(summary)
+    if (x is None) != (y is None):
+        return _plot_survival_line(summary, group, x or y, ax)
     grid = dict((n, v) for n, v in summary["grid"])
     xs = grid.get(x, [None])
     ys = grid.get(y, [None])
@@ -121,6 +124,30 @@ def plot_survival_map(summary, group: dict | None = None, ax=None):
     ax.set_ylabel(_LABELS.get(y, "damping Gamma [N m s/rad] (base value)"))
     ax.set_title("survival probability, " + ", ".join(f"{k} {_fmt(v)}" for k, v in group.items()), fontsize=9)
     ax.figure.colorbar(im, ax=ax, label="P(survive)")
+    return ax
+
+
+def _plot_survival_line(summary, group: dict, dim: str, ax):
+    """One varied dimension (delay or a damping): P(survive) against it, the Wilson 95 % band, the run counts."""
+    rows = []
+    for c in summary["cells"]:
+        p = c["params"]
+        if any(k in p and p[k] != v for k, v in group.items()):
+            continue
+        lo, hi = c["wilson95"]
+        rows.append((float(p[dim]), c["survival_probability"], lo, hi, c["runs"]))
+    rows.sort()
+    xv, pv, lo, hi, n = (np.array(col) for col in zip(*rows, strict=True))
+    ax.fill_between(xv, lo, hi, color="tab:green", alpha=0.25, linewidth=0, label="Wilson 95 % interval")
+    ax.plot(xv, pv, "o-", color="tab:green", label="P(survive)")
+    for xi, pi, ni in zip(xv, pv, n, strict=True):
+        ax.annotate(f"n={ni}", (xi, pi), textcoords="offset points", xytext=(0, 6), ha="center", fontsize=7)
+    ax.set_ylim(-0.03, 1.08)
+    ax.set_xlabel(_LABELS[dim])
+    ax.set_ylabel("P(survive)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8, loc="best")
+    ax.set_title("survival probability, " + ", ".join(f"{k} {_fmt(v)}" for k, v in group.items()), fontsize=9)
     return ax
 
 
