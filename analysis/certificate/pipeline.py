@@ -287,6 +287,12 @@ def certify(
         return CertifyResult(True, "certified: no recovery exists", reason, case, degree, doc, search, rep, timing)
     where = rep.get("failed_at") or {}
     reason = f"the rigorous check failed: {where.get('condition', '?')}" + (
-        " (a counterexample: the candidate is wrong)" if where.get("counterexample") else " (not resolved)"
+        " (a counterexample: the candidate is wrong)"
+        if where.get("counterexample")
+        else f" (not resolved within {rep['boxes']} boxes)"
     )
+    if where.get("box"):
+        names = ("p", "q", "r", *(f"w{i + 1}" for i in range(system.n - 3)))
+        box = ", ".join(f"{n} [{lo:.4g}, {hi:.4g}]" for n, (lo, hi) in zip(names, where["box"], strict=True))
+        reason += f" at the box {box} (SI)"
     return CertifyResult(False, "not certified", reason, case, degree, doc, search, rep, timing)
