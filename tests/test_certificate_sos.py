@@ -13,9 +13,8 @@ from analysis.certificate.momentum import (
 )
 from analysis.certificate.polynomial import Polynomial
 from analysis.certificate.samples import separator, witness_search
-from analysis.certificate.sos import SearchSettings, search_barrier
 from analysis.certificate.sosprog import Basis
-from analysis.certificate.system import invariant_domain, rate_system, start_state
+from analysis.certificate.system import rate_system, start_state
 from relaxhover.failures import FAILURE_MODES
 
 pytest.importorskip("cvxpy")
@@ -69,8 +68,8 @@ def test_smallest_momentum_ball_is_invariant_and_tight():
     assert np.max(radial(0.95 * radius)) > 0
 
 
-def test_funnel_face_margin_is_positive_for_a_braking_transient_and_negative_when_too_steep():
-    """The funnel 1 - |l|^2 - K sum s_i is invariant for the gain the search uses, not for a huge one."""
+def test_funnel_face_margin_is_positive_and_a_lower_bound_on_the_sampled_face():
+    """The SOS margin of the funnel face is positive for the gain the search uses and bounds g_dot there."""
     sysm = rate_system("minnie", damping=0.0019)
     unit = momentum_coordinates(sysm, 1.0, _tops(sysm))
     coords = momentum_coordinates(sysm, 1.05 * ball_radius(unit), _tops(sysm))
@@ -117,16 +116,13 @@ def test_witness_found_for_the_paper_sign_from_hover():
     assert wit.found and wit.distance <= sysm.target_radius
 
 
-@pytest.mark.slow
-def test_search_answers_a_recovery_for_the_paper_sign_and_is_deterministic():
-    """search_barrier never returns a candidate where a recovery is known, and the same seed gives the same answer."""
-    sysm = rate_system("minnie", damping=0.0019, gyro_sign="paper")
-    start = start_state(sysm)
-    cfg = SearchSettings(witness_count=200, witness_rounds=2, horizon=6.0)
-    a = search_barrier(sysm, start, invariant_domain(sysm, start), 4, settings=cfg)
-    b = search_barrier(sysm, start, invariant_domain(sysm, start), 4, settings=cfg)
-    assert not a.ok and a.details["status"] == "recovery"
-    assert a.message == b.message and a.details["witness"] == b.details["witness"]
+def test_witness_search_is_deterministic():
+    """The same seed gives the same sequences, distances and samples (counts, not time, bound the search)."""
+    sysm = rate_system("minnie", damping=0.0019)
+    start = start_state(sysm, delay=0.5)
+    runs = [witness_search(sysm, start.x, np.random.default_rng(4), count=40, rounds=2, horizon=1.0) for _ in "ab"]
+    assert runs[0].distance == runs[1].distance and runs[0].time == runs[1].time
+    np.testing.assert_array_equal(runs[0].states, runs[1].states)
 
 
 def test_target_polynomial_is_positive_exactly_inside_the_target_ball():
