@@ -90,7 +90,9 @@ def readme_block(report_dir) -> str:
         f"{opts.get('damping', float('nan')):g} N m s/rad, third-failure delays {delays} s, OCPs on the "
         f"{opts.get('ocp_grid', 'default')} grid; relaxhover "
         f"{ver.get('relaxhover', '?')}, CasADi {ver.get('casadi', '?')}). Losses are the largest altitude loss "
-        'after the last failure; "optimal" is the IPOPT optimum from the state at the third failure.'
+        'after the last failure; "optimal" is the IPOPT optimum from the state at the third failure. The passive '
+        "runs read ideal sensors (the true rates and attitude; `relaxhover simulate` clips the gyro at 2000 deg/s "
+        "by default, so its Fig. 7 numbers differ, docs/model.md)."
     )
     headline = _section(md, "Headline")
     metrics = []
