@@ -124,9 +124,10 @@ def main():
             best_vm = min(best_vm, time.perf_counter() - t1)
         us_vm = 1e6 * best_vm / n
 
+        # the load goes to this benchmark's own output only, not into the generated block of the docs
+        print(f"(load average {load:.1f} on {os.cpu_count()} cores while measuring)", flush=True)
         say(f"Measured by `benchmarks/bench_export.py` on {platform.processor() or platform.machine()}, ")
-        say(f"gcc, load average {load:.1f} on {os.cpu_count()} cores (wall clock, best of {args.reps} passes of")
-        say(f"the {n} test vectors; noisy under load). Export took {t_export:.0f} s.")
+        say(f"gcc (wall clock, best of {args.reps} passes of the {n} test vectors). Export took {t_export:.0f} s.")
         say()
         say(f"| build | us per step | share of the {1e3 * ts:g} ms period | text [bytes] | max deviation |")
         say("|---|---|---|---|---|")

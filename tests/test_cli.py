@@ -119,7 +119,7 @@ def test_result_files_get_the_umask_permissions(tmp_path):
         ["ocp", "--quick", "--gyro-sign", "paper", "--out", "{bad}/x.npz"],
         ["ocp", "--quick", "--gyro-sign", "paper", "--plot", "{bad}/x.png"],
         ["report", "--quick", "--out", "{bad}/rep"],
-        ["gains", "--plot", "{bad}/figs"],
+        ["gains", "--plots", "{bad}/figs"],
         ["stability", "--failed", "2,4", "--plot", "{bad}/x.png"],
         ["sweep", "--vary", "delay=0:1:2", "--out", "{bad}/sweep"],
         ["export-controller", "--out", "{bad}/export"],

@@ -442,7 +442,7 @@ def test_stored_from_hover_optimum_reconverges_paper_sign(tmp_path):
 def test_from_hover_from_scratch_one_start(tmp_path):
     """The from-scratch from-hover solve (paper sign, Gamma = 0.0019, the first ranked pulse profile) through the
     CLI with a worker process: no stored start, it validates, and the line states the loss with its accuracy
-    (about 2 min on 2 cores; the multi-start headline of docs/ocp.md runs ``--starts 4``)."""
+    (the multi-start headline of docs/ocp.md runs ``--starts 4``)."""
     import contextlib
     import io
 

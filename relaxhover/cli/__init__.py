@@ -16,12 +16,13 @@ import sys
 
 from ..errors import InputError, SolverError
 from ..io import check_writable
+from .common import check_outputs
 
 __all__ = ["main", "build_parser", "SUBCOMMANDS", "OUTPUT_OPTIONS"]
 
 #: Argument names that hold an output file or folder of a subcommand; each is checked by
 #: :func:`relaxhover.io.check_writable` before the subcommand runs.
-OUTPUT_OPTIONS = ("out", "plot")
+OUTPUT_OPTIONS = ("out", "plot", "plots")
 
 SUBCOMMANDS = (
     "equilibrium",
@@ -80,6 +81,7 @@ def main(argv=None) -> int:
             value = getattr(args, name, None)
             if value:
                 check_writable(value, "--" + name.replace("_", "-"))
+        check_outputs(args)
         return int(args.func(args) or 0)
     except InputError as exc:
         print(f"relaxhover {args.command}: error: {exc}", file=sys.stderr)

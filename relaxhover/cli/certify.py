@@ -8,7 +8,7 @@ from __future__ import annotations
 import math
 
 from ..errors import InputError
-from .common import add_vehicle_args, load_state, parse_damping, parse_motor_list, print_json
+from .common import add_outputs, add_vehicle_args, load_state, parse_damping, parse_motor_list, print_json
 
 __all__ = ["register", "run"]
 
@@ -75,6 +75,7 @@ def register(sub):
         "and recoveries within its domain over 2 s; minutes; not a proof)",
     )
     p.add_argument("--out", default=None, metavar="FILE.json", help="write the certificate (only when certified)")
+    add_outputs(p, out="file")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.set_defaults(func=run)
     return p

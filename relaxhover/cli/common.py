@@ -1,4 +1,9 @@
-"""Argument helpers shared by the subcommands (vehicle, gyro sign, damping, motor lists)."""
+"""Argument helpers shared by the subcommands (vehicle, gyro sign, damping, motor lists, outputs, compilation).
+
+The command-line grammar (docs/reference/cli.md) in one place: :func:`add_outputs` declares a command's
+output options and :func:`check_outputs` applies the one overwrite rule to them before any work starts;
+:func:`add_jit` is the one compilation switch.
+"""
 
 from __future__ import annotations
 
@@ -14,7 +19,79 @@ __all__ = [
     "parse_damping",
     "print_json",
     "load_state",
+    "OUTPUT_KINDS",
+    "add_outputs",
+    "check_outputs",
+    "add_jit",
 ]
+
+#: Kinds of output option: ``file`` (one file, refused if it exists unless ``--force``), ``dir`` (a folder,
+#: refused if it is not empty unless ``--force``) and ``cache`` (a folder the command reuses: its own cache).
+OUTPUT_KINDS = ("file", "dir", "cache")
+
+
+def add_outputs(p, force_help="replace an existing output (default: refuse)", force=True, **kinds):
+    """Declare the output options of parser ``p`` and add ``--force`` where an output can be refused.
+
+    Parameters
+    ----------
+    p : argparse.ArgumentParser
+    force_help : str
+        Help text of ``--force``.
+    force : bool
+        Add ``--force`` (False where the command adds its own).
+    **kinds : str
+        Option destination -> kind of :data:`OUTPUT_KINDS`, e.g. ``out="file", plot="file"``. The options
+        themselves are added by the command (their help says what is written).
+    """
+    bad = {k: v for k, v in kinds.items() if v not in OUTPUT_KINDS}
+    if bad:
+        raise ValueError(f"unknown output kinds {bad}")
+    p.set_defaults(outputs=dict(kinds))
+    if force and any(v != "cache" for v in kinds.values()):
+        p.add_argument("--force", action="store_true", help=force_help)
+
+
+def check_outputs(args) -> None:
+    """Apply the overwrite rule to the declared outputs of ``args`` (:func:`add_outputs`), before any work.
+
+    Raises
+    ------
+    InputError
+        An output file exists, or an output folder is not empty, and ``--force`` was not given; or a file
+        is where a folder is expected (or the reverse).
+    """
+    from pathlib import Path
+
+    force = bool(getattr(args, "force", False))
+    for name, kind in getattr(args, "outputs", {}).items():
+        value = getattr(args, name, None)
+        if not value:
+            continue
+        opt, path = "--" + name.replace("_", "-"), Path(value)
+        if kind == "file":
+            if path.is_dir():
+                raise InputError(f"{opt} {path}: is a folder, a file name is expected")
+            if path.exists() and not force:
+                raise InputError(f"{opt} {path}: exists (--force replaces it)")
+        else:
+            if path.exists() and not path.is_dir():
+                raise InputError(f"{opt} {path}: exists and is not a folder")
+            if kind == "dir" and path.is_dir() and any(path.iterdir()) and not force:
+                raise InputError(f"{opt} {path}: folder is not empty (--force replaces what it holds)")
+
+
+def add_jit(p) -> None:
+    """Add the compilation switch ``--jit`` / ``--no-jit`` (default on; dest ``jit``)."""
+    import argparse
+
+    p.add_argument(
+        "--jit",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="compile the CasADi functions with gcc, cached on disk (default); --no-jit runs CasADi's virtual "
+        "machine (also the fallback, with a warning, where gcc fails)",
+    )
 
 
 def add_vehicle_args(p, *, damping=True, gyro=True, scenarios=False):

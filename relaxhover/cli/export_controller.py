@@ -8,7 +8,7 @@ from __future__ import annotations
 import sys
 
 from ..errors import InputError
-from .common import print_json
+from .common import add_outputs, print_json
 
 __all__ = ["register", "run"]
 
@@ -50,6 +50,7 @@ def register(subparsers):
     p.add_argument("--steps", default="2000", metavar="N", help="controller steps in test_vectors.csv (default 2000)")
     p.add_argument("--no-check", action="store_true", help="do not compile and replay the export after writing it")
     p.add_argument("--force", action="store_true", help="replace an existing non-empty --out folder")
+    add_outputs(p, force=False, out="dir")
     p.add_argument("--json", action="store_true", help="print the export summary as JSON")
     p.set_defaults(func=run)
     return p

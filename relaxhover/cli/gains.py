@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 
 from ..errors import InputError
-from .common import add_vehicle_args, print_json, vehicle_from_args
+from .common import add_outputs, add_vehicle_args, print_json, vehicle_from_args
 
 __all__ = ["register", "run"]
 
@@ -34,7 +34,8 @@ def register(subparsers):
         "(T_mot + 2/omega_sf of the controller) or seconds",
     )
     p.add_argument("--json", action="store_true", help="print the result as JSON")
-    p.add_argument("--plot", metavar="DIR", default=None, help="write Bode, step and margin-sweep PNGs to DIR")
+    p.add_argument("--plots", metavar="DIR", default=None, help="write Bode, step and margin-sweep PNGs to DIR")
+    add_outputs(p, plots="dir")
     p.set_defaults(func=run)
 
 
@@ -59,8 +60,8 @@ def run(args) -> int:
         if not (math.isfinite(lag) and lag > 0):
             raise InputError(f"--lag: must be a positive number of seconds, got {args.lag!r}")
     res = with_discrete_margins(design_gains(args.design, lag=lag, vehicle=vehicle), vehicle)
-    if args.plot:
-        _plots(args.plot, res, vehicle)
+    if args.plots:
+        _plots(args.plots, res, vehicle)
     if args.json:
         print_json(res.to_dict())
         return 0
@@ -109,8 +110,8 @@ def run(args) -> int:
             f"{disc['bandwidth_rad_s']:.2f} rad/s, max|z| {disc['spectral_radius']:.4f}, overshoot "
             f"{disc['overshoot_pct']:.1f} %, settling {disc['settling_time_s']:.3f} s"
         )
-    if args.plot:
-        print(f"plots written to {args.plot}")
+    if args.plots:
+        print(f"plots written to {args.plots}")
     return 0
 
 

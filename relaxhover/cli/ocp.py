@@ -10,7 +10,7 @@ from __future__ import annotations
 import sys
 
 from ..errors import InputError
-from .common import add_vehicle_args, load_state, parse_damping, parse_motor_list, print_json
+from .common import add_jit, add_outputs, add_vehicle_args, load_state, parse_damping, parse_motor_list, print_json
 
 __all__ = ["register", "run", "summary_text"]
 
@@ -45,6 +45,8 @@ def register(subparsers):
         "--objective",
         default="max-altitude-loss",
         choices=("max-altitude-loss", "altitude-integral", "position-integral"),
+        help="what the optimum minimises: the largest altitude loss (default), or the integral of the altitude "
+        "or of the position error (docs/ocp.md)",
     )
     from ocp.strategies import AUTO, STRATEGIES, strategy_help  # the registry of initialization strategies
 
@@ -90,18 +92,19 @@ def register(subparsers):
         help="skip the stage that measures the bias of the secondary objective terms (docs/ocp.md, accuracy)",
     )
     p.add_argument("--quick", action="store_true", help="coarsest admissible resolution (fast, for CI)")
-    p.add_argument("--no-jit", action="store_true", help="run the CasADi VM instead of gcc-compiled code")
+    add_jit(p)
     p.add_argument(
         "--time-budget",
         type=float,
         default=1800.0,
         metavar="S",
         help="wall-time safety net of the whole solve, s (default 1800; reached -> exit 1, no result). "
-        "Every IPOPT stage is capped by iterations, so a returned result does not depend on the load",
+        "Every IPOPT stage is capped by iterations, so a returned result does not depend on the speed of the machine",
     )
     p.add_argument("--out", default=None, metavar="FILE.npz", help="write the result (+ FILE.meta.json)")
     p.add_argument("--plot", default=None, metavar="FILE.png", help="altitude, rates, rotor speeds, duty")
     p.add_argument("--json", action="store_true", help="print meta.json to stdout (no progress output)")
+    add_outputs(p, out="file", plot="file")
     p.add_argument(
         "--keep-failed",
         action="store_true",
@@ -176,7 +179,7 @@ def run(args) -> int:
             strategy=args.strategy,
             starts=args.starts,
             progress=progress,
-            jit=not args.no_jit,
+            jit=args.jit,
             time_budget=args.time_budget,
             failure_mode=args.failure_mode,
             from_scratch=args.from_scratch,

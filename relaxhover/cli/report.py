@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from .common import add_outputs
+
 __all__ = ["register", "run"]
 
 _HELP = """Compute and write the comparison report for a vehicle: relaxed-hover equilibria of every
@@ -48,6 +50,7 @@ def register(sub):
         help="resolution of the OCPs: quick (8 intervals per terminal revolution, refined where the fine "
         "re-simulation asks for it; default) or default (10 per revolution, as relaxhover ocp; slower)",
     )
+    add_outputs(p, out="cache")
     p.set_defaults(func=run)
     return p
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 
 from ..errors import InputError
-from .common import add_vehicle_args, parse_damping, print_json
+from .common import add_jit, add_outputs, add_vehicle_args, parse_damping, print_json
 
 __all__ = ["register", "run"]
 
@@ -106,10 +106,11 @@ def register(subparsers):
         metavar="N",
         help="keep every N-th controller sample in --out (summary metrics use all; default 1)",
     )
-    p.add_argument("--jit", action="store_true", help="compile the closed loop with gcc (cached)")
+    add_jit(p)
     p.add_argument("--out", default=None, metavar="FILE.npz", help="write the time histories (+ .meta.json)")
     p.add_argument("--plot", default=None, metavar="FILE.png", help="draw the Fig. 7 panels")
     p.add_argument("--json", action="store_true", help="print the summary metrics and options as JSON")
+    add_outputs(p, out="file", plot="file")
     p.set_defaults(func=run)
     return p
 

@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 
 from ..errors import InputError
-from .common import add_vehicle_args, parse_damping, parse_motor_list, print_json
+from .common import add_jit, add_outputs, add_vehicle_args, parse_damping, parse_motor_list, print_json
 
 __all__ = ["register", "run"]
 
@@ -39,7 +39,8 @@ def register(sub):
     p.add_argument("--out", default="spinup-evidence", metavar="DIR",
                    help="output folder (created; default: ./spinup-evidence)")  # fmt: skip
     p.add_argument("--quick", action="store_true", help="coarser basin grid and a narrower beam search")
-    p.add_argument("--no-jit", action="store_true", help="run in the CasADi VM instead of compiling with gcc")
+    add_jit(p)
+    add_outputs(p, out="dir")
     p.add_argument("--json", action="store_true", help="print the summary as JSON instead of markdown")
     p.set_defaults(func=run)
     return p
@@ -83,7 +84,7 @@ def run(args) -> int:
     tmp = Path(tempfile.mkdtemp(prefix=".spinup-", dir=out))
     try:
         md, figs, summary = evidence_section(tmp, veh, args.gyro_sign, damping, args.quick, failed=failed,
-                                             jit=not args.no_jit)  # fmt: skip
+                                             jit=args.jit)  # fmt: skip
         import json
 
         atomic_write_text(tmp / "summary.md", md)

@@ -12,7 +12,7 @@ import math
 import numpy as np
 
 from ..errors import InputError
-from .common import add_vehicle_args, parse_damping, parse_motor_list, print_json, vehicle_from_args
+from .common import add_outputs, add_vehicle_args, parse_damping, parse_motor_list, print_json, vehicle_from_args
 
 __all__ = ["register", "run", "parse_sweep"]
 
@@ -47,7 +47,8 @@ def register(sub):
         help="settling time of the simulations (from hover, and per sweep point), s (default 20)",
     )
     p.add_argument("--json", action="store_true", help="print the result as JSON")
-    p.add_argument("--plot", default=None, metavar="F", help="write a PNG (multipliers, or the sweep)")
+    p.add_argument("--plot", default=None, metavar="FILE.png", help="write a PNG (multipliers, or the sweep)")
+    add_outputs(p, plot="file")
     p.set_defaults(func=run)
     return p
 

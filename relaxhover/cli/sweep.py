@@ -5,6 +5,8 @@ A thin layer over :func:`analysis.sweep.make_plan` and :func:`analysis.sweep_res
 
 from __future__ import annotations
 
+from .common import add_jit, add_outputs
+
 __all__ = ["register", "run"]
 
 _HELP = """Closed-loop survivability sweep of the successive triple failure of the paper's Fig. 7:
@@ -69,18 +71,15 @@ def register(sub):
     p.add_argument("--seed", default="0", metavar="S", help="master seed (default 0)")
     p.add_argument("--duration", default="10", metavar="S", help="run length in s (default 10)")
     p.add_argument("--plant-rate", default="1200", metavar="HZ", help="Heun rate, Hz (default 1200)")
-    p.add_argument(
-        "--jit",
-        action=argparse.BooleanOptionalAction,
-        default=True,
-        help="compile the closed loop with gcc, cached on disk (default; about 20x faster than the CasADi VM "
-        "after a one-time compile per sensor structure; VM fallback with a warning without gcc)",
-    )
+    add_jit(p)
     p.add_argument("--chunk-size", default="8", metavar="N", help="runs per task (default 8)")
     p.add_argument("--workers", default=None, metavar="N", help="local worker processes (default: CPU count)")
     p.add_argument("--scheduler", default=None, metavar="ADDR", help="run on a Dask cluster, e.g. tcp://HOST:8786")
     p.add_argument("--retries", default="3", metavar="N", help="retries of a failed or lost task (default 3)")
-    p.add_argument("--out", required=True, metavar="DIR", help="output folder (replaced if it holds a sweep)")
+    p.add_argument(
+        "--out", required=True, metavar="DIR", help="output folder (a sweep folder is replaced with --force)"
+    )
+    add_outputs(p, out="dir")
     p.add_argument("--no-plots", action="store_true", help="do not draw the heat maps")
     p.add_argument(
         "--progress", choices=("auto", "bar", "log", "off"), default="auto", help="progress display (default auto)"
