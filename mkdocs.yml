@@ -42,6 +42,7 @@ plugins:
 
 nav:
   - Getting started: index.md
+  - Examples: examples.md
   - User guide: user-guide.md
   - How-to:
       - Survivability sweeps: sweep.md
