@@ -17,7 +17,8 @@ The method (research/certificate/REPORT.md), in the angular-momentum coordinates
    ``B``) and linearised joint trust-region steps in ``(B, sigma)``, each scored by the exact sigma-step; a
    rejected joint step falls back to a B-step (:class:`analysis.certificate.sosprog.BarrierProgram`). It stops at
    ``eps > 0`` after at most ``polish`` further improving steps (a larger margin for the rigorous checker), when
-   ``eps`` stalls, or at the iteration cap.
+   ``eps`` stalls, when at its rate over the last ``stall`` iterations it would not reach 0 within the iteration
+   cap (progress slows down, so this projection is optimistic), or at the cap.
 5. **Lift** to all states: ``B = B4(l, v) + c sum_i s_i`` with the same multipliers; the decay of the braking
    rotors pays for their moments. ``c`` is chosen among fractions of the start's budget by the decrease margin on
    samples of the domain refined by local maximisation; target and start are checked the same way.
@@ -69,7 +70,8 @@ class SearchSettings:
     iterations : int
         Cap of the SOS iterations (joint step + sigma-step, perhaps a B-step).
     stall : int
-        Stop when the margin improved by less than ``max(1e-3, 1e-2 |eps|)`` over this many iterations.
+        Stop when the margin improved by less than ``max(1e-3, 1e-2 |eps|)`` over this many iterations, or when,
+        at its rate over this many iterations, it would still be negative at the iteration cap.
     polish : int
         Improving iterations allowed after the first ``eps > 0``.
     multiplier_degree : int
@@ -275,15 +277,19 @@ def _seed(coords: MomentumCoordinates, forward_x, backward_x, base4, z0, degree,
 
 
 def _improve(prog: BarrierProgram, b0, cfg, say):
-    """SOS iterations (module docstring, step 4). Returns the best (B, sigma, eps) and the history."""
+    """SOS iterations (module docstring, step 4).
+
+    Returns the best (B, sigma, eps), the history of eps, an error text or None, and why it stopped:
+    ``"positive"``, ``"stall"``, ``"projection"`` or ``"cap"``.
+    """
     first = prog.sigma_step(b0)
     best = {"B": b0, "S": first.multipliers, "eps": first.eps}
     history = [first.eps]
     if not first.ok:
-        return best, history, f"the sigma-step on the seed failed ({first.status})"
+        return best, history, f"the sigma-step on the seed failed ({first.status})", "error"
     rb = 0.5 * float(np.max(np.abs(b0)))
     rs = 0.5 * max(float(np.max(np.abs(s))) for s in best["S"]) + 1.0
-    after = 0
+    after, stop = 0, "cap"
     for it in range(cfg.iterations):
         joint = prog.joint_step(best["B"], best["S"], rb, rs)
         trial = prog.sigma_step(joint.barrier) if joint.ok else None
@@ -303,11 +309,18 @@ def _improve(prog: BarrierProgram, b0, cfg, say):
         if best["eps"] > 0:
             after += how != "rejected"
             if after > cfg.polish or how == "rejected":
+                stop = "positive"
                 break
+            continue
         window = history[-cfg.stall - 1 :]
         if len(history) > cfg.stall and window[-1] - window[0] < max(1e-3, 1e-2 * abs(window[-1])):
+            stop = "stall"
             break
-    return best, history, None
+        left = cfg.iterations - (it + 1)
+        if len(history) > cfg.stall and left > 0 and window[-1] + (window[-1] - window[0]) / cfg.stall * left < 0:
+            stop = "projection"
+            break
+    return best, history, None, stop
 
 
 def _domain_samples(coords: MomentumCoordinates, gs, rng, count: int, extra, spread=None) -> np.ndarray:
@@ -546,14 +559,19 @@ def search_barrier(
     )
     details["gram_sizes"] = prog.sizes()
     t = time.perf_counter()
-    best, history, why = _improve(prog, b0, cfg, say)
+    best, history, why, stop = _improve(prog, b0, cfg, say)
     times["sos_s"] = time.perf_counter() - t
-    details |= {"eps": best["eps"], "iterations": len(history) - 1, "eps_history": history}
+    details |= {"eps": best["eps"], "iterations": len(history) - 1, "eps_history": history, "stopped": stop}
     if why is not None or not best["eps"] > 0:
         details["status"] = "no barrier"
+        why_stop = {
+            "stall": "it stalled",
+            "projection": f"at its rate over the last {cfg.stall} it would still be negative after {cfg.iterations}",
+            "cap": "the iteration cap",
+        }.get(stop, stop)
         reason = why or (
-            f"the SOS decrease margin stalled at eps = {best['eps']:.2f} after {len(history) - 1} "
-            "iterations (eps > 0 needed)"
+            f"the SOS decrease margin stopped at eps = {best['eps']:.2f} after {len(history) - 1} iterations "
+            f"({why_stop}; eps > 0 needed)"
         )
         return _done(False, f"no barrier of degree {degree}: {reason}", details, t0)
     b4 = prog.barrier_basis.polynomial(best["B"])
