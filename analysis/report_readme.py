@@ -102,7 +102,24 @@ def readme_block(report_dir) -> str:
         elif metrics:
             break
     body = "\n".join(headline).strip()
-    return f"{head}\n\n{body}\n\nMetrics per scenario:\n\n" + "\n".join(metrics) + "\n"
+    return f"{head}\n\n{body}\n\nMetrics per scenario:\n\n" + "\n".join(metrics) + "\n" + _columns(summary)
+
+
+def _columns(summary: dict) -> str:
+    """Return what the columns of the metrics table mean, from the report's definitions (``summary.json``)."""
+    d = summary.get("definitions", {})
+    rows = [
+        ("passive loss, best possible response", d.get("altitude_loss_after_last_failure")),
+        ("best possible response", d.get("optimal loss")),
+        ("ratio", d.get("ratio")),
+        ("settle passive", d.get("settle_time")),
+    ]
+    rng = d.get("gyro_range_deg_s")
+    if rng is not None:
+        text = f"whether a true body rate exceeds {rng:g} deg/s, the range of common MEMS gyros (docs/model.md)"
+        rows.append((f"> {rng:g} deg/s", text))
+    lines = [f"- **{name}**: {text}" for name, text in rows if text]
+    return ("\nColumns:\n\n" + "\n".join(lines) + "\n") if lines else ""
 
 
 def scratch_block(meta_path) -> str:
