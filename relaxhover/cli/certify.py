@@ -121,7 +121,10 @@ def run(args) -> int:
 
     from analysis.certificate import certify
 
-    progress = None if args.json else (lambda msg: print(msg, file=sys.stderr, flush=True))
+    def progress(msg):
+        # progress lines go to stderr in both modes: with --json, stdout holds only the JSON document
+        print(msg, file=sys.stderr, flush=True)
+
     res = certify(
         veh,
         failed=failed,
