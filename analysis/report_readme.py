@@ -30,6 +30,7 @@ __all__ = [
     "readme_block",
     "scratch_block",
     "replace_block",
+    "write_blocks",
     "update_readme",
     "main",
 ]
@@ -212,14 +213,41 @@ def update_readme(report_dir, readme, from_scratch=None) -> bool:
     bool
         True if the file changed.
     """
-    path = Path(readme)
+    blocks = [(readme_block(report_dir), BEGIN, END)]
+    if from_scratch is not None:
+        blocks.append((scratch_block(from_scratch), BEGIN_SCRATCH, END_SCRATCH))
+    return write_blocks(readme, blocks)
+
+
+def write_blocks(path, blocks) -> bool:
+    """Replace marked blocks of the text file ``path`` (atomically, only if something changed).
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The Markdown file.
+    blocks : list of (str, str, str)
+        ``(block, begin, end)``: the new text between the marker lines ``begin`` and ``end``
+        (:func:`replace_block`).
+
+    Returns
+    -------
+    bool
+        True if the file changed.
+
+    Raises
+    ------
+    relaxhover.errors.InputError
+        If the file cannot be read or a pair of markers is missing.
+    """
+    path = Path(path)
     try:
         old = path.read_text()
     except OSError as exc:
         raise InputError(f"{path}: {exc.strerror}") from None
-    new = replace_block(old, readme_block(report_dir))
-    if from_scratch is not None:
-        new = replace_block(new, scratch_block(from_scratch), BEGIN_SCRATCH, END_SCRATCH)
+    new = old
+    for block, begin, end in blocks:
+        new = replace_block(new, block, begin, end)
     if new != old:
         atomic_write_bytes(path, new.encode())
     return new != old

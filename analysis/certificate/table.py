@@ -17,9 +17,8 @@ import json
 import sys
 from pathlib import Path
 
-from analysis.report_readme import replace_block
+from analysis.report_readme import write_blocks
 from relaxhover.errors import InputError
-from relaxhover.io import atomic_write_bytes
 
 __all__ = ["BEGIN", "END", "load_results", "table_row", "render_table", "update_table", "main"]
 
@@ -132,16 +131,8 @@ def update_table(doc, paths) -> bool:
     bool
         True if the file changed.
     """
-    path = Path(doc)
-    try:
-        old = path.read_text()
-    except OSError as exc:
-        raise InputError(f"{path}: {exc.strerror}") from None
     paths = sorted(Path(p) for p in paths)
-    new = replace_block(old, render_table(load_results(paths)), BEGIN, END)
-    if new != old:
-        atomic_write_bytes(path, new.encode())
-    return new != old
+    return write_blocks(doc, [(render_table(load_results(paths)), BEGIN, END)])
 
 
 def main(argv=None) -> int:
