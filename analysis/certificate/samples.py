@@ -172,7 +172,8 @@ def witness_search(
 
     Round 0 draws ``count`` sequences (:func:`duty_schedules`); each further round takes the ``elite`` closest,
     keeps each one's prefix up to a random time before its closest approach and redraws the rest (``count``
-    children in all). The closest sequence of all rounds is re-simulated with ``dt / 2``: it is a witness if it
+    children in all); it stops early once the closest sequence so far, re-simulated with ``dt / 2``, enters the
+    target. The closest sequence of all rounds is re-simulated with ``dt / 2``: it is a witness if it
     still enters.
     """
     field = QuadraticField(system)
@@ -185,7 +186,25 @@ def witness_search(
     closest = np.nanmin(dist, axis=0)
     k = int(np.nanargmin(closest))
     best_duty, best_dist = duties[:, k].copy(), float(closest[k])
+
+    def confirm(duty):
+        # the closest sequence again with half the step: (entered, closest scaled distance, its time in s)
+        fine = rk4(field, np.asarray(x0, dtype=float)[None], np.repeat(duty[:, None], 2, axis=0), dt / 2,
+                   2 * record_every)  # fmt: skip
+        fd = _distance(system, fine)[:, 0]
+        return (
+            bool(np.nanmin(fd) <= system.target_radius),
+            float(np.nanmin(fd)),
+            float(np.nanargmin(fd) * record_every * dt),
+        )
+
+    done = 0
     for _ in range(rounds):
+        if best_dist <= system.target_radius:
+            hit = confirm(best_duty)
+            if hit[0]:  # a confirmed recovery: the remaining rounds cannot change the answer
+                return Witness(True, hit[1], hit[2], count * (done + 1), np.concatenate(kept))
+        done += 1
         best = np.argsort(np.nanmin(dist, axis=0))[:elite]
         parents = best[rng.integers(0, len(best), count)]
         reach = np.nanargmin(dist[:, parents], axis=0)
@@ -201,15 +220,10 @@ def witness_search(
         k = int(np.nanargmin(closest))
         if closest[k] < best_dist:
             best_duty, best_dist = duties[:, k].copy(), float(closest[k])
-    fine = rk4(
-        field, np.asarray(x0, dtype=float)[None], np.repeat(best_duty[:, None], 2, axis=0), dt / 2, 2 * record_every
-    )
-    fd = _distance(system, fine)[:, 0]
-    found = bool(np.nanmin(fd) <= system.target_radius)
-    t_best = float(np.nanargmin(fd) * record_every * dt)
+    found, distance, t_best = confirm(best_duty)
     states = np.concatenate(kept)
     states = states[np.all(np.isfinite(states), axis=1)]
-    return Witness(found, float(np.nanmin(fd)), t_best, count * (rounds + 1), states)
+    return Witness(found, distance, t_best, count * (rounds + 1), states)
 
 
 def _reduced_equations(system: RateSystem):
