@@ -15,14 +15,9 @@ import importlib.util
 import sys
 
 from ..errors import InputError, SolverError
-from ..io import check_writable
 from .common import check_outputs
 
-__all__ = ["main", "build_parser", "SUBCOMMANDS", "OUTPUT_OPTIONS"]
-
-#: Argument names that hold an output file or folder of a subcommand; each is checked by
-#: :func:`relaxhover.io.check_writable` before the subcommand runs.
-OUTPUT_OPTIONS = ("out", "plot", "plots")
+__all__ = ["main", "build_parser", "SUBCOMMANDS"]
 
 SUBCOMMANDS = (
     "equilibrium",
@@ -76,11 +71,7 @@ def main(argv=None) -> int:
         parser.print_help(sys.stderr)
         return 2
     try:
-        # every output path is checked before any work starts (one line, exit 2)
-        for name in OUTPUT_OPTIONS:
-            value = getattr(args, name, None)
-            if value:
-                check_writable(value, "--" + name.replace("_", "-"))
+        # every declared output path is checked before any work starts (one line, exit 2)
         check_outputs(args)
         return int(args.func(args) or 0)
     except InputError as exc:

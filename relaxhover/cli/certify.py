@@ -148,8 +148,7 @@ def run(args) -> int:
         if x0 is not None:
             start = {"x0": x0}
         for horizon, exit_rule in ((1.0, "reentry"), (2.0, "avoid")):
-            if progress:
-                progress(f"[evidence] backward-reachable set, {horizon:g} s, exit rule {exit_rule}")
+            progress(f"[evidence] backward-reachable set, {horizon:g} s, exit rule {exit_rule}")
             r = backward_reachable_set(
                 veh,
                 failed=failed,

@@ -53,15 +53,18 @@ def add_outputs(p, force_help="replace an existing output (default: refuse)", fo
 
 
 def check_outputs(args) -> None:
-    """Apply the overwrite rule to the declared outputs of ``args`` (:func:`add_outputs`), before any work.
+    """Check the declared outputs of ``args`` (:func:`add_outputs`) before any work: writable, overwrite rule.
 
     Raises
     ------
     InputError
-        An output file exists, or an output folder is not empty, and ``--force`` was not given; or a file
-        is where a folder is expected (or the reverse).
+        An output cannot be created (:func:`relaxhover.io.check_writable`); an output file exists, or an output
+        folder is not empty, and ``--force`` was not given; or a file is where a folder is expected (or the
+        reverse).
     """
     from pathlib import Path
+
+    from ..io import check_writable
 
     force = bool(getattr(args, "force", False))
     for name, kind in getattr(args, "outputs", {}).items():
@@ -69,6 +72,7 @@ def check_outputs(args) -> None:
         if not value:
             continue
         opt, path = "--" + name.replace("_", "-"), Path(value)
+        check_writable(path, opt)
         if kind == "file":
             if path.is_dir():
                 raise InputError(f"{opt} {path}: is a folder, a file name is expected")

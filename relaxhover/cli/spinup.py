@@ -46,23 +46,6 @@ def register(sub):
     return p
 
 
-def _check_out(out: Path) -> None:
-    """Check that the output folder is creatable and writable (before any work).
-
-    Raises
-    ------
-    InputError
-        If ``out`` exists and is not a folder, or its nearest existing ancestor is not writable.
-    """
-    if out.exists() and not out.is_dir():
-        raise InputError(f"--out: {out} exists and is not a folder")
-    parent = out if out.exists() else out.parent
-    while not parent.exists() and parent != parent.parent:
-        parent = parent.parent
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise InputError(f"--out: {parent} is not writable")
-
-
 def run(args) -> int:
     """Run ``relaxhover spinup-evidence`` with the parsed ``args``; return the exit code."""
     from analysis.spinup_evidence import evidence_section
@@ -75,8 +58,7 @@ def run(args) -> int:
     failed = parse_motor_list(args.failed, veh.n_rotors)
     if veh.n_rotors - len(failed) != 1:
         raise InputError(f"--failed: the steady-spin family needs exactly one working rotor of {veh.n_rotors}")
-    out = Path(args.out)
-    _check_out(out)
+    out = Path(args.out)  # checked before the run (relaxhover.cli.common.check_outputs)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     print(f"spinup-evidence: {veh.name}, failed {','.join(map(str, failed))}, {args.gyro_sign} sign"
