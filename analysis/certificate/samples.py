@@ -198,13 +198,17 @@ def witness_search(
             float(np.nanargmin(fd) * record_every * dt),
         )
 
-    done = 0
-    for _ in range(rounds):
+    def witness(answer, rounds_run):
+        states = np.concatenate(kept)
+        states = states[np.all(np.isfinite(states), axis=1)]
+        return Witness(answer[0], answer[1], answer[2], count * (rounds_run + 1), states)
+
+    answer = None  # confirm(best_duty), computed at most once per best sequence
+    for done in range(rounds):
         if best_dist <= system.target_radius:
-            hit = confirm(best_duty)
-            if hit[0]:  # a confirmed recovery: the remaining rounds cannot change the answer
-                return Witness(True, hit[1], hit[2], count * (done + 1), np.concatenate(kept))
-        done += 1
+            answer = answer or confirm(best_duty)
+            if answer[0]:  # a confirmed recovery: the remaining rounds cannot change the answer
+                return witness(answer, done)
         best = np.argsort(np.nanmin(dist, axis=0))[:elite]
         parents = best[rng.integers(0, len(best), count)]
         reach = np.nanargmin(dist[:, parents], axis=0)
@@ -219,11 +223,8 @@ def witness_search(
         closest = np.nanmin(dist, axis=0)
         k = int(np.nanargmin(closest))
         if closest[k] < best_dist:
-            best_duty, best_dist = duties[:, k].copy(), float(closest[k])
-    found, distance, t_best = confirm(best_duty)
-    states = np.concatenate(kept)
-    states = states[np.all(np.isfinite(states), axis=1)]
-    return Witness(found, distance, t_best, count * (rounds + 1), states)
+            best_duty, best_dist, answer = duties[:, k].copy(), float(closest[k]), None
+    return witness(answer or confirm(best_duty), rounds)
 
 
 def _reduced_equations(system: RateSystem):
