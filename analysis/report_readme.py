@@ -92,8 +92,7 @@ def readme_block(report_dir) -> str:
         f"{opts.get('ocp_grid', 'default')} grid; relaxhover "
         f"{ver.get('relaxhover', '?')}, CasADi {ver.get('casadi', '?')}). Losses are the largest altitude loss "
         'after the last failure; "optimal" is the IPOPT optimum from the state at the third failure. The passive '
-        "runs read ideal sensors (the true rates and attitude; `relaxhover simulate` clips the gyro at 2000 deg/s "
-        "by default, so its Fig. 7 numbers differ, docs/model.md)."
+        "runs read ideal sensors (the true rates and attitude), the default of every command."
     )
     headline = _section(md, "Headline")
     metrics = []

@@ -23,9 +23,9 @@ Dimensions (:data:`DIMENSIONS`; each has a base value and may be varied on a gri
     failure-aware relaxed-hover LQR, one design per failure phase).
 ``gyro_range``, ``gyro_noise``, ``gyro_bias``, ``gyro_delay``, ``accel_range``, ``accel_noise``
     Sensors between plant and controller (:class:`relaxhover.sensors.SensorConfig`): gyro range deg/s
-    (base 2000: the controller sees clipped rates; ``none`` = no clipping), gyro white noise rad/s per
+    (base none: no clipping; e.g. 2000: the controller sees clipped rates), gyro white noise rad/s per
     controller sample, gyro bias rad/s (all axes), gyro transport delay s (a multiple of the plant step),
-    accelerometer range in g (base none) and noise m/s^2 per sample. Base: only the 2000 deg/s clipping.
+    accelerometer range in g (base none) and noise m/s^2 per sample. Base: ideal sensors (the true state).
 ``attitude``, ``attitude_gain``
     The attitude the controller reads: ``ideal`` (the true attitude, base) or ``complementary`` (the
     complementary filter of :mod:`relaxhover.sensors` on the measured rates and specific force), and that
@@ -175,7 +175,7 @@ def _base_values() -> dict:
         "gyro_sign": "physical",
         "failure_mode": "brake",
         "controller": "passive",
-        "gyro_range": 2000.0,
+        "gyro_range": math.inf,
         "gyro_noise": 0.0,
         "gyro_bias": 0.0,
         "gyro_delay": 0.0,

@@ -8,7 +8,7 @@ Gyro (body rates, FRD, rad/s), per axis::
 
     y_k = clip(Omega(t_k - D h) + b + sigma_g n_k, -R_g, R_g)
 
-with the range ``R_g`` (``gyro_range_deg_s``, default 2000 deg/s; None = no clipping), the constant bias
+with the range ``R_g`` (``gyro_range_deg_s``, e.g. 2000 deg/s; default None = no clipping), the constant bias
 ``b``, white noise of standard deviation ``sigma_g`` per controller sample (``n_k`` standard normal) and a
 transport delay of ``D`` plant steps ``h`` (``gyro_delay_s = D h``; a delay of ``q`` whole controller
 samples is ``q * Ts``). The delayed samples are carried in a first-in first-out buffer in the loop state.
@@ -102,7 +102,7 @@ class SensorConfig:
     Attributes
     ----------
     gyro_range_deg_s : float or None
-        Gyro full scale, deg/s (default 2000); None = no clipping.
+        Gyro full scale, deg/s (default None: no clipping, as every other effect is off by default).
     gyro_noise : float
         Gyro white noise, rad/s standard deviation per controller sample (default 0).
     gyro_bias : tuple of 3 floats
@@ -125,7 +125,7 @@ class SensorConfig:
         estimate). Unused with ``attitude="ideal"``.
     """
 
-    gyro_range_deg_s: float | None = 2000.0
+    gyro_range_deg_s: float | None = None
     gyro_noise: float = 0.0
     gyro_bias: tuple = (0.0, 0.0, 0.0)
     gyro_delay_s: float = 0.0

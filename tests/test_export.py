@@ -307,14 +307,15 @@ def test_float_build_within_stated_tolerance(vectors, h_float):
 @needs_gcc
 @pytest.mark.slow
 def test_closed_loop_of_the_c_step_reproduces_simulate(ctrl, fig7_plant, h_double, tmp_path, capsys):
-    """The closed loop in C reproduces relaxhover simulate --scenario fig7 --gyro-sign paper."""
+    """The closed loop in C reproduces relaxhover simulate --scenario fig7 --gyro-sign paper --gyro-range 2000."""
     from relaxhover.failures import failure_arrays
     from relaxhover.scenarios import get_scenario
     from relaxhover.simulate import SimulationResult
     from relaxhover.trim import hover_trim
 
     npz = tmp_path / "fig7.npz"
-    assert main(["simulate", "--scenario", "fig7", "--gyro-sign", "paper", "--out", str(npz)]) == 0
+    argv = ["simulate", "--scenario", "fig7", "--gyro-sign", "paper", "--gyro-range", "2000", "--out", str(npz)]
+    assert main(argv) == 0
     capsys.readouterr()
     ref = SimulationResult.from_npz(npz)
     veh = fig7_plant[0]
@@ -322,7 +323,7 @@ def test_closed_loop_of_the_c_step_reproduces_simulate(ctrl, fig7_plant, h_doubl
     ft, fs = failure_arrays(get_scenario("fig7").failures, ctrl.n)
     n = ref.t.size
     xc0 = ctrl.initial_state(trim.state, trim.duty)
-    # the command's sensor model: the gyro clips at its range (default 2000 deg/s, exceeded in the spin-up);
+    # the command's sensor model: the gyro clips at its range (2000 deg/s, exceeded in the spin-up);
     # the harness models that clip and nothing else, so every other sensor effect must be off
     sens = ref.meta["sensors"]
     assert sens["gyro_range_deg_s"] == 2000.0 and ref.summary["gyro_saturated_time"] > 0

@@ -365,7 +365,7 @@ def test_clipping_gyro_makes_the_estimate_drift():
     t = np.arange(1, n + 1) * TS
     spin = np.array([0.0, 0.0, 50.0])
     lim = np.deg2rad(2000.0)
-    run, _, _ = _estimator(SensorConfig(attitude="complementary"), n)
+    run, _, _ = _estimator(SensorConfig(gyro_range_deg_s=2000.0, attitude="complementary"), n)
     est = run(np.array([1.0, 0, 0, 0]), np.clip(spin, -lim, lim), G_DOWN)
     truth = np.array([_quat_exp(spin, tk) for tk in t])
     err = _angle(est, truth)
@@ -440,7 +440,8 @@ def test_simulate_cli_attitude_options():
     parser = build_parser()
     cfg = _sensors(parser.parse_args(["simulate", "--attitude", "complementary", "--attitude-gain", "2"]))
     assert cfg == SensorConfig(attitude="complementary", attitude_gain=2.0)
-    assert _sensors(parser.parse_args(["simulate"])) == SensorConfig()
+    assert _sensors(parser.parse_args(["simulate"])) is None  # the default: ideal sensors
+    assert _sensors(parser.parse_args(["simulate", "--gyro-range", "2000"])) == SensorConfig(gyro_range_deg_s=2000.0)
     assert _sensors(parser.parse_args(["simulate", "--gyro-range", "none", "--attitude-gain", "2"])) is None
     for bad in ("fast", "-1"):
         with pytest.raises(InputError, match="attitude"):

@@ -474,11 +474,12 @@ def test_buffered_call_matches_plain_call():
 
 
 def test_cli_sensors_in_the_loop(capsys):
-    """--gyro-range none is the ideal loop; noise, seed and the record decimation reach the run."""
-    assert main(["simulate", "--duration", "0.3", "--gyro-range", "none", "--json"]) == 0
+    """The default (--gyro-range none) is the ideal loop; noise, seed and the record decimation reach the run."""
+    assert main(["simulate", "--duration", "0.3", "--json"]) == 0
     ideal = json.loads(capsys.readouterr().out)
     assert ideal["options"]["sensors"] is None
-    argv = ["simulate", "--duration", "0.3", "--sensor-noise", "gyro=0.01,accel=0.05", "--seed", "3", "--json"]
+    argv = ["simulate", "--duration", "0.3", "--gyro-range", "2000", "--sensor-noise", "gyro=0.01,accel=0.05"]
+    argv += ["--seed", "3", "--json"]
     assert main([*argv, "--record-every", "4"]) == 0
     noisy = json.loads(capsys.readouterr().out)
     sens = noisy["options"]["sensors"]
@@ -486,7 +487,7 @@ def test_cli_sensors_in_the_loop(capsys):
     assert noisy["options"]["seed"] == 3 and noisy["options"]["record_every"] == 4
     assert noisy["summary"]["max_altitude_loss"] != ideal["summary"]["max_altitude_loss"]
     assert main(["simulate", "--duration", "0.3", "--sensor-noise", "gyro=0.01"]) == 0
-    assert "gyro clips at 2000 deg/s, gyro noise 0.01 rad/s" in capsys.readouterr().out
+    assert "gyro unclipped, gyro noise 0.01 rad/s" in capsys.readouterr().out
 
 
 def test_chunked_run_is_bitwise_the_unchunked_run_and_decimation_keeps_the_summary(minnie):

@@ -56,10 +56,11 @@ def register(subparsers):
     )
     p.add_argument(
         "--gyro-range",
-        default="2000",
+        default="none",
         metavar="DEG_S|none",
-        help="range of the gyro the controller reads, deg/s: its readings clip there (default 2000); 'none' = an "
-        "ideal gyro (no clipping; saturation is then only reported against 2000 deg/s)",
+        help="range of the gyro the controller reads, deg/s: its readings clip there (e.g. 2000); default none: "
+        "an ideal gyro, as all sensors are ideal unless an effect is asked for (saturation is then only reported "
+        "against 2000 deg/s)",
     )
     p.add_argument(
         "--sensor-noise",

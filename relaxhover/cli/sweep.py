@@ -11,8 +11,8 @@ __all__ = ["register", "run"]
 
 _HELP = """Closed-loop survivability sweep of the successive triple failure of the paper's Fig. 7:
 motors 2 and 4 fail abruptly at 1 s, motor 3 DELAY seconds later (base 1 s), rotational damping Gamma
-(base 0.0019 N m s/rad, all axes), the controller seeing the body rates through a gyro that clips at
-2000 deg/s (--set gyro_range=none: ideal gyro). Every grid cell (the Cartesian product of the --vary
+(base 0.0019 N m s/rad, all axes), the controller reading ideal sensors (the true state; --set
+gyro_range=2000 for a gyro that clips at 2000 deg/s, and the other sensor dimensions below). Every grid cell (the Cartesian product of the --vary
 dimensions) runs --samples Monte-Carlo samples whose plant parameters are perturbed by --uncertainty
 (the controller keeps the nominal model); per-run seeds derive from --seed, so a sweep is reproducible
 wherever it runs. Writes DIR/sweep.npz (+ sweep.meta.json), DIR/sweep.csv (one row per run),
