@@ -25,9 +25,9 @@ spinup_basin
 sweep, sweep_run, sweep_stats, sweep_results, executors
     Survivability maps: grid x Monte Carlo plans, batched runs, statistics, results, and the serial,
     process-pool and Dask executors.
-report, report_tasks, report_summary, report_render, report_survival, report_progress, report_readme
+report, report_tasks, report_summary, report_render, report_survival, report_progress
     The optimal-vs-passive comparison report: its task plan, the tasks, the numbers, the Markdown/HTML
-    pages, the survivability section, the progress line and the README block.
+    pages, the survivability section and the progress line.
 certificate
     No-recovery certificates: the polynomial rates subsystem after a failure, the sum-of-squares search for a
     barrier, the independent rigorous checker of the certificate file, and the labelled numerical evidence of a
@@ -48,7 +48,6 @@ __all__ = [
     "plots",
     "report",
     "report_progress",
-    "report_readme",
     "report_render",
     "report_summary",
     "report_survival",
