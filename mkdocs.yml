@@ -3,6 +3,9 @@ site_name: relaxhover
 site_description: Relaxed-hover equilibria, optimal benchmarks and passive fault-tolerant control for quadrotors that lose rotors
 docs_dir: docs
 site_dir: site
+# the stored results that generated fragments are rendered from (tools/docgen) are data, not pages
+exclude_docs: |
+  results/
 
 # every link is checked (mkdocs' defaults only report broken anchors and unrecognized links as INFO)
 validation:
@@ -50,6 +53,7 @@ nav:
       - The failure-aware LQR: lqr.md
   - Reference:
       - Command line: reference/cli.md
+      - "summary.json of a report": reference/summary-json.md
       - No-recovery certificates: certificate.md
       - The model: model.md
       - API:

@@ -165,3 +165,11 @@ def test_delay_sweep_has_lqr_and_optimal_survival_columns(serial_report):
     ok_lqr = [d for d, lost in zip(sw["delay"], sw["lqr_lost"], strict=True) if not lost]
     assert sw["smallest_survived_delay_lqr"] == (min(ok_lqr) if ok_lqr else None)
     assert "failure-aware LQR" in (out / "report.md").read_text()
+
+
+def test_summary_json_keys_are_documented(serial_report):
+    """Every key the small report writes has its row in docs/reference/summary-json.md, with its type."""
+    from tools.summary_schema import check
+
+    out, _ = serial_report
+    assert check(json.loads((out / "summary.json").read_text()), complete=False) == []

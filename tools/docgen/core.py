@@ -127,9 +127,10 @@ class Fragment:
 
 
 def doc_files(root: Path = ROOT) -> list[Path]:
-    """The Markdown files that may hold fragments: README.md and everything under docs/."""
+    """The Markdown files that may hold fragments: README.md and docs/ (not the stored results in docs/results/)."""
+    results = root / "docs" / "results"
     files = [root / "README.md", *sorted((root / "docs").rglob("*.md"))]
-    return [f for f in files if f.is_file()]
+    return [f for f in files if f.is_file() and results not in f.parents]
 
 
 def find_fragments(text: str) -> list[tuple[str, bool, str]]:
