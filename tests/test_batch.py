@@ -37,7 +37,14 @@ def mixed_specs():
     for i, sign in enumerate(("paper", "physical")):
         for j, gamma in enumerate((0.0015, 0.0019)):
             specs.append(RunSpec(failures=("2@0.2", "4@0.2", f"3@{0.5 + 0.1 * j}"), damping=gamma, gyro_sign=sign))
-        specs.append(RunSpec(failures=FIG7[:2], gyro_sign=sign, sensors=SensorConfig(gyro_range_deg_s=2000.0), param_scale={"mass": 1.05}))
+        specs.append(
+            RunSpec(
+                failures=FIG7[:2],
+                gyro_sign=sign,
+                sensors=SensorConfig(gyro_range_deg_s=2000.0),
+                param_scale={"mass": 1.05},
+            )
+        )
         specs.append(
             RunSpec(
                 failures=("2@0.2", "4@0.2:5"),
