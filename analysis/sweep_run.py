@@ -51,7 +51,7 @@ ROW_METRICS = (
     "wls_not_converged_steps",
 )
 
-#: Uncertain parameter of the sweep -> parameter factors of :data:`relaxhover.plant.PARAMETER_FACTORS`.
+#: Uncertain parameter of the sweep -> parameter factors of :data:`relaxhover.parameters.PARAMETER_FACTORS`.
 _PARAM_NAMES = {
     "mass": ("mass",),
     "inertia": ("inertia_x", "inertia_y", "inertia_z"),

@@ -32,7 +32,8 @@ from .failures import failure_arrays, failure_modes, parse_failure, validate_fai
 from .io import load_npz, save_npz, to_jsonable, versions
 from .loop import DEFAULT_CHUNK, get_runner, substeps_for
 from .metrics import METRIC_STATE, SUMMARY_KEYS, LossCriteria, metric_state0, summary_from_metric_state
-from .plant import GYRO_SIGNS, PARAM_ALIASES, StateLayout, resolve_param_scale, scaled_vehicle
+from .parameters import PARAM_ALIASES, resolve_param_scale, scaled_vehicle
+from .plant import GYRO_SIGNS, StateLayout
 from .scenarios import StickSchedule
 from .sensors import SensorConfig, noise_block
 
@@ -67,7 +68,7 @@ class RunSpec:
         Seed of the sensor noise (``numpy.random.default_rng(seed)``).
     param_scale : tuple of (name, factor)
         Relative factors of the true plant (a mapping is accepted; names of
-        :data:`relaxhover.plant.PARAMETER_FACTORS` or :data:`PARAM_ALIASES`); the controller keeps the
+        :data:`relaxhover.parameters.PARAMETER_FACTORS` or :data:`PARAM_ALIASES`); the controller keeps the
         nominal vehicle.
     controller : str or controller object
         ``"passive"`` (:class:`relaxhover.control.PassiveController` of the nominal vehicle) or an object

@@ -34,7 +34,6 @@ are not modelled (docs/model.md §M10, off for ``minnie``).
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from dataclasses import dataclass
 
 import casadi as ca
@@ -43,6 +42,7 @@ import numpy as np
 from .errors import InputError
 from .frames import dcm_from_quat, quat_rate_matrix
 from .jit import rk4_interval
+from .parameters import PARAMETER_FACTORS, scaled_vehicle
 from .vehicle import Vehicle
 
 __all__ = [
@@ -53,12 +53,9 @@ __all__ = [
     "rotor_speed_rate",
     "body_wrench",
     "rotational_dynamics",
+    "state_derivative",
     "steady_duty",
     "effective_rotor_inertia",
-    "PARAMETER_FACTORS",
-    "PARAM_ALIASES",
-    "resolve_param_scale",
-    "scaled_vehicle",
     "ParametricPlant",
 ]
 
@@ -109,6 +106,11 @@ def _times(a, factors):
     return ca.vertcat(*[a[i] if f is None else a[i] * f for i, f in enumerate(factors)])
 
 
+def _by(factor, a):
+    """``factor * a``, or ``a`` itself for ``factor`` None (the nominal plant: the same expression)."""
+    return a if factor is None else factor * a
+
+
 def effective_rotor_inertia(vehicle: Vehicle, attached=None):
     """Rotor inertia about the spin axis, kg m^2: ``J_b + a (J - J_b)`` per rotor with attached fraction ``a``.
 
@@ -123,7 +125,7 @@ def effective_rotor_inertia(vehicle: Vehicle, attached=None):
     return ca.vertcat(*[j[i] if a is None else jb[i] + a * (full[i] - jb[i]) for i, a in enumerate(attached)])
 
 
-def rotor_speed_rate(vehicle: Vehicle, w, u, torque=None, attached=None):
+def rotor_speed_rate(vehicle: Vehicle, w, u, torque=None, attached=None, factors=None):
     """Rotor acceleration ``w_dot`` (rad/s^2) from the DC-motor law, paper Eq. (7).
 
     ``J_i w_dot_i = c_i (K_T/R)(u_i V_bat - K_T w_i) - a_i d_i w_i^2 - b_f w_i`` with the motor-torque factor
@@ -139,11 +141,21 @@ def rotor_speed_rate(vehicle: Vehicle, w, u, torque=None, attached=None):
         Duty cycles applied to the motors.
     torque, attached : sequence of n expressions or None, optional
         ``c_i`` and ``a_i`` (:func:`relaxhover.failures.failure_effects`); ``None`` = 1 everywhere.
+    factors : mapping, optional
+        Relative factors of the parameters by :data:`PARAMETER_FACTORS` name (numbers or symbols; the
+        uncertain plant of :class:`ParametricPlant`); a missing name is the nominal value itself.
     """
+    f = dict(factors or {})
     m, r = vehicle.motor, vehicle.rotors
-    kt, res, vb = m.torque_constant, m.resistance, m.battery_voltage
+    kt = _by(f.get("torque_constant"), m.torque_constant)
+    res = _by(f.get("resistance"), m.resistance)
+    vb = _by(f.get("battery_voltage"), m.battery_voltage)
     j = effective_rotor_inertia(vehicle, attached)
+    if f.get("rotor_inertia") is not None:
+        j = j * f["rotor_inertia"]
     d = ca.DM(r.drag_coefficient)
+    if f.get("drag_coefficient") is not None:
+        d = d * f["drag_coefficient"]
     tau = _times(d * w**2, attached)
     rate = _times((kt / res) * (u * vb - kt * w), torque) / j - tau / j
     if m.friction:
@@ -151,7 +163,17 @@ def rotor_speed_rate(vehicle: Vehicle, w, u, torque=None, attached=None):
     return rate
 
 
-def body_wrench(vehicle: Vehicle, omega, w, w_dot, gyro_sign: str = "physical", sigma=None, attached=None):
+def body_wrench(
+    vehicle: Vehicle,
+    omega,
+    w,
+    w_dot,
+    gyro_sign: str = "physical",
+    sigma=None,
+    attached=None,
+    factors=None,
+    damping=None,
+):
     """Rotor force and moment plus rotational damping in the body frame (paper Eqs. 8-9).
 
     Parameters
@@ -167,12 +189,19 @@ def body_wrench(vehicle: Vehicle, omega, w, w_dot, gyro_sign: str = "physical", 
     attached : sequence of n expressions or None, optional
         Attached-propeller fraction per rotor (failure mode ``prop-loss``): thrust, drag and the
         propeller's inertia scale with it; ``None`` = 1 everywhere.
+    factors : mapping, optional
+        Relative factors ``thrust_coefficient``, ``drag_coefficient`` and ``rotor_inertia`` (numbers or
+        symbols, see :func:`rotor_speed_rate`); they multiply the nominal sums.
+    damping : (3,) expression, optional
+        Gamma per body axis, N m s/rad (a symbol of :class:`ParametricPlant`); default the vehicle's.
 
     Returns
     -------
     force_b : (3,) N, FRD
     moment_b : (3,) N m, FRD (about the CG)
     """
+    f = dict(factors or {})
+    f_k, f_d, f_j = f.get("thrust_coefficient"), f.get("drag_coefficient"), f.get("rotor_inertia")
     sigma = gyro_factor(gyro_sign) if sigma is None else sigma
     r = vehicle.rotors
     pos = ca.DM(r.position)
@@ -182,19 +211,27 @@ def body_wrench(vehicle: Vehicle, omega, w, w_dot, gyro_sign: str = "physical", 
     s = ca.DM(r.spin)
     thrust = _times(k * w**2, attached)
     tau = _times(d * w**2, attached)
-    total = ca.sum1(thrust)
-    force = -total * E_Z
+    force = -_by(f_k, ca.sum1(thrust)) * E_Z
     # sum_i r_i x (-T_i e_z) = (-y_i T_i, x_i T_i, 0)
-    m_thrust = ca.vertcat(-ca.dot(pos[:, 1], thrust), ca.dot(pos[:, 0], thrust), 0)
-    yaw = -ca.dot(s, tau) - ca.dot(s * j, w_dot)
-    h = ca.dot(s * j, w) * E_Z
-    damping = ca.DM(vehicle.rotational_damping) * omega
-    moment = m_thrust + yaw * E_Z + sigma * ca.cross(omega, h) - damping
+    m_thrust = _by(f_k, ca.vertcat(-ca.dot(pos[:, 1], thrust), ca.dot(pos[:, 0], thrust), 0))
+    yaw = -_by(f_d, ca.dot(s, tau)) - _by(f_j, ca.dot(s * j, w_dot))
+    h = _by(f_j, ca.dot(s * j, w)) * E_Z
+    gamma = ca.DM(vehicle.rotational_damping) if damping is None else damping
+    moment = m_thrust + yaw * E_Z + sigma * ca.cross(omega, h) - gamma * omega
     return force, moment
 
 
 def rotational_dynamics(
-    vehicle: Vehicle, omega, w, u, gyro_sign: str = "physical", sigma=None, torque=None, attached=None
+    vehicle: Vehicle,
+    omega,
+    w,
+    u,
+    gyro_sign: str = "physical",
+    sigma=None,
+    torque=None,
+    attached=None,
+    factors=None,
+    damping=None,
 ):
     """Euler's equations with the rotor wrench, and the motor law (paper Eqs. 7-9).
 
@@ -206,6 +243,11 @@ def rotational_dynamics(
     u : (n,) duty cycles applied to the motors
     gyro_sign, sigma : see :func:`body_wrench`
     torque, attached : per-rotor failure factors, see :func:`rotor_speed_rate`
+    factors : mapping, optional
+        Relative parameter factors by :data:`PARAMETER_FACTORS` name (:class:`ParametricPlant`); the
+        inertia becomes ``D I D`` with ``D = diag(sqrt(f_x), sqrt(f_y), sqrt(f_z))``.
+    damping : (3,) expression, optional
+        Gamma per body axis, N m s/rad; default the vehicle's.
 
     Returns
     -------
@@ -218,11 +260,56 @@ def rotational_dynamics(
     None of these depend on the attitude, velocity or position: body rates and rotor speeds form a
     closed subsystem (used by :mod:`analysis.spinup_family` and :mod:`analysis.certificate`).
     """
-    w_dot = rotor_speed_rate(vehicle, w, u, torque, attached)
-    force, moment = body_wrench(vehicle, omega, w, w_dot, gyro_sign, sigma=sigma, attached=attached)
+    w_dot = rotor_speed_rate(vehicle, w, u, torque, attached, factors)
+    force, moment = body_wrench(vehicle, omega, w, w_dot, gyro_sign, sigma, attached, factors, damping)
     inertia = ca.DM(vehicle.inertia)
-    omega_dot = ca.solve(inertia, moment - ca.cross(omega, ca.mtimes(inertia, omega)))
+    f = dict(factors or {})
+    axes = (f.get("inertia_x"), f.get("inertia_y"), f.get("inertia_z"))
+    if all(a is None for a in axes):
+        omega_dot = ca.solve(inertia, moment - ca.cross(omega, ca.mtimes(inertia, omega)))
+    else:
+        # I' = D I D: I' om = D (I (D om)), I'^-1 b = D^-1 I^-1 (D^-1 b) (exact for D = 1)
+        dsq = ca.sqrt(ca.vertcat(*[1.0 if a is None else a for a in axes]))
+        i_om = dsq * ca.mtimes(inertia, dsq * omega)
+        omega_dot = ca.solve(inertia, (moment - ca.cross(omega, i_om)) / dsq) / dsq
     return omega_dot, w_dot, force
+
+
+def state_derivative(vehicle: Vehicle, x, u, sigma, torque=None, attached=None, factors=None, damping=None):
+    """Return the state derivative of docs/model.md (paper Eqs. 1-9), the one expression set of every plant.
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+    x : (13 + n,) expression
+        State, :class:`StateLayout` order.
+    u : (n,) expression
+        Duty at the motors.
+    sigma : float or expression
+        Gyro factor (-1 physical, +1 paper).
+    torque, attached : per-rotor failure factors, see :func:`rotor_speed_rate`
+    factors, damping : see :func:`rotational_dynamics` (``mass`` scales the mass)
+
+    Returns
+    -------
+    casadi expression (13 + n,)
+        ``[V_dot, Omega_dot, q_dot, s_dot, w_dot]``.
+    """
+    lay = StateLayout(vehicle.n_rotors)
+    v = x[lay.velocity_body]
+    om = x[lay.omega_body]
+    q = x[lay.quaternion_bg]
+    w = x[lay.rotor_speed]
+    om_dot, w_dot, force = rotational_dynamics(
+        vehicle, om, w, u, sigma=sigma, torque=torque, attached=attached, factors=factors, damping=damping
+    )
+    m_bg = dcm_from_quat(q)
+    mass = _by(dict(factors or {}).get("mass"), vehicle.mass)
+    v_dot = force / mass + ca.mtimes(m_bg, ca.vertcat(0, 0, vehicle.gravity)) - ca.cross(om, v)
+    qn = q / ca.norm_2(q)
+    q_dot = 0.5 * ca.mtimes(quat_rate_matrix(om), qn) + (1 - ca.dot(q, q)) * qn
+    s_dot = ca.mtimes(m_bg.T, v)
+    return ca.vertcat(v_dot, om_dot, q_dot, s_dot, w_dot)
 
 
 def steady_duty(vehicle: Vehicle, w):
@@ -298,21 +385,10 @@ class Plant:
         return self.layout.nx
 
     def xdot(self, x, u):
-        """Symbolic state derivative (works with SX and MX)."""
-        veh, lay = self.vehicle, self.layout
-        v = x[lay.velocity_body]
-        om = x[lay.omega_body]
-        q = x[lay.quaternion_bg]
-        w = x[lay.rotor_speed]
+        """Symbolic state derivative (works with SX and MX), :func:`state_derivative`."""
         torque = [0.0 if m == "coast" else None for m in self.failed_modes]
         attached = [0.0 if m == "prop-loss" else None for m in self.failed_modes]
-        om_dot, w_dot, force = rotational_dynamics(veh, om, w, u, self.gyro_sign, torque=torque, attached=attached)
-        m_bg = dcm_from_quat(q)
-        v_dot = force / veh.mass + ca.mtimes(m_bg, ca.vertcat(0, 0, veh.gravity)) - ca.cross(om, v)
-        qn = q / ca.norm_2(q)
-        q_dot = 0.5 * ca.mtimes(quat_rate_matrix(om), qn) + (1 - ca.dot(q, q)) * qn
-        s_dot = ca.mtimes(m_bg.T, v)
-        return ca.vertcat(v_dot, om_dot, q_dot, s_dot, w_dot)
+        return state_derivative(self.vehicle, x, u, gyro_factor(self.gyro_sign), torque, attached)
 
     def heun(self, h: float, substeps: int = 1) -> ca.Function:
         """Explicit Heun (ode2) step map ``F(x, u) -> x_next`` over ``h`` seconds.
@@ -350,121 +426,14 @@ class Plant:
         return -np.swapaxes(m, -1, -2)[..., :, 2]
 
 
-# ------------------------------------------------------------------------------ parametric (uncertain) plant
-
-#: Relative factors of :class:`ParametricPlant` (true plant = nominal value times factor).
-PARAMETER_FACTORS = (
-    "mass",
-    "inertia_x",
-    "inertia_y",
-    "inertia_z",
-    "thrust_coefficient",
-    "drag_coefficient",
-    "rotor_inertia",
-    "torque_constant",
-    "resistance",
-    "battery_voltage",
-)
-
-
-#: Short names accepted in ``RunSpec.param_scale`` (``inertia`` scales all three axes).
-PARAM_ALIASES = {
-    "k": ("thrust_coefficient",),
-    "d": ("drag_coefficient",),
-    "inertia": ("inertia_x", "inertia_y", "inertia_z"),
-    "J": ("rotor_inertia",),
-    "kt": ("torque_constant",),
-    "R": ("resistance",),
-    "vbat": ("battery_voltage",),
-}
-
-
-def resolve_param_scale(scale) -> dict:
-    """Resolve ``{"mass": 1.05, "inertia": 0.9}`` to factors by :data:`PARAMETER_FACTORS` name.
-
-    Aliases (:data:`PARAM_ALIASES`) are expanded; factors of a name given twice multiply.
-    """
-    out: dict = {}
-    items = scale.items() if isinstance(scale, Mapping) else tuple(scale or ())
-    for name, value in items:
-        names = PARAM_ALIASES.get(name, (name,))
-        for n in names:
-            if n not in PARAMETER_FACTORS:
-                allowed = ", ".join([*PARAM_ALIASES, *PARAMETER_FACTORS])
-                raise InputError(f"unknown plant parameter {name!r} (one of {allowed})")
-            try:
-                v = float(value)
-            except (TypeError, ValueError):
-                raise InputError(f"plant parameter {name}: expected a number, got {value!r}") from None
-            if not np.isfinite(v) or v <= 0:
-                raise InputError(f"plant parameter {name}: factor must be a finite number > 0, got {value!r}")
-            out[n] = out.get(n, 1.0) * v
-    return out
-
-
-def scaled_vehicle(vehicle: Vehicle, factors=None, damping=None) -> Vehicle:
-    """Numeric vehicle with the relative factors of :data:`PARAMETER_FACTORS` applied.
-
-    Parameters
-    ----------
-    vehicle : Vehicle
-    factors : mapping name -> float, optional
-        Relative factors (> 0); missing names are 1. The inertia tensor becomes ``D I D`` with
-        ``D = diag(sqrt(f_x), sqrt(f_y), sqrt(f_z))`` (diagonal entries scale by ``f_i``; the tensor stays
-        symmetric positive definite).
-    damping : float or 3 floats, optional
-        Gamma, N m s/rad (replaces the vehicle's).
-    """
-    import dataclasses
-
-    f = {name: 1.0 for name in PARAMETER_FACTORS}
-    for name, value in dict(factors or {}).items():
-        if name not in f:
-            raise InputError(f"unknown plant parameter {name!r} (one of {', '.join(PARAMETER_FACTORS)})")
-        v = float(value)
-        if not np.isfinite(v) or v <= 0:
-            raise InputError(f"plant parameter factor {name} must be a finite number > 0, got {value!r}")
-        f[name] = v
-    if damping is not None:
-        vehicle = vehicle.with_damping(damping)
-    dsq = np.sqrt([f["inertia_x"], f["inertia_y"], f["inertia_z"]])
-    r, m = vehicle.rotors, vehicle.motor
-
-    def frozen(a):
-        a = np.array(a, dtype=float)
-        a.setflags(write=False)
-        return a
-
-    rotors = dataclasses.replace(
-        r,
-        thrust_coefficient=frozen(r.thrust_coefficient * f["thrust_coefficient"]),
-        drag_coefficient=frozen(r.drag_coefficient * f["drag_coefficient"]),
-        inertia=frozen(r.inertia * f["rotor_inertia"]),
-        bell_inertia=frozen(r.bell_inertia * f["rotor_inertia"]),
-    )
-    motor = dataclasses.replace(
-        m,
-        torque_constant=m.torque_constant * f["torque_constant"],
-        resistance=m.resistance * f["resistance"],
-        battery_voltage=m.battery_voltage * f["battery_voltage"],
-    )
-    return dataclasses.replace(
-        vehicle,
-        mass=vehicle.mass * f["mass"],
-        inertia=frozen(dsq[:, None] * vehicle.inertia * dsq[None, :]),
-        rotors=rotors,
-        motor=motor,
-    )
-
-
 class ParametricPlant:
     """The plant of :class:`Plant` with the gyro sign, damping and relative parameter factors as inputs.
 
     The parameter vector ``theta`` (size :attr:`n_theta`) is
     ``[sigma, Gamma_x, Gamma_y, Gamma_z, f_1 .. f_10]``: the gyro factor (-1 physical, +1 paper), the
     rotational damping (N m s/rad) and the relative factors of :data:`PARAMETER_FACTORS` (inertia as in
-    :func:`scaled_vehicle`). The expressions repeat those of :class:`Plant` operation for operation, so
-    with ``theta = nominal_theta(...)`` (factors 1) the state derivative equals ``Plant.xdot`` bit for bit.
+    :func:`scaled_vehicle`). Both plants are :func:`state_derivative`; with the nominal ``theta`` (factors 1)
+    the state derivative equals ``Plant.xdot`` to rounding.
 
     Parameters
     ----------
@@ -524,13 +493,12 @@ class ParametricPlant:
         return np.array([sigma, *veh.rotational_damping, *(f[k] for k in PARAMETER_FACTORS)])
 
     def xdot(self, x, u, theta, factor=None):
-        """Symbolic state derivative with parameters ``theta`` (SX or MX).
+        """Symbolic state derivative with parameters ``theta`` (SX or MX), :func:`state_derivative`.
 
         ``u`` is the duty at the motors (:meth:`applied_duty`); ``factor`` the failure factors, needed when
         :attr:`mode_dependent` (coast: motor torque times ``f^2``; prop-loss: thrust, drag and the propeller's
         inertia times ``f^2``).
         """
-        veh, lay = self.vehicle, self.layout
         torque = attached = None
         if self.mode_dependent:
             from .failures import failure_effects
@@ -539,45 +507,7 @@ class ParametricPlant:
                 raise ValueError("this plant's failure modes need the failure factors")
             _, torque, attached = failure_effects(self.failure_modes, factor)
         fac = {name: theta[4 + i] for i, name in enumerate(PARAMETER_FACTORS)}
-        sigma, gamma = theta[0], theta[1:4]
-        v = x[lay.velocity_body]
-        om = x[lay.omega_body]
-        q = x[lay.quaternion_bg]
-        w = x[lay.rotor_speed]
-        m, r = veh.motor, veh.rotors
-        kt = m.torque_constant * fac["torque_constant"]
-        res = m.resistance * fac["resistance"]
-        vb = m.battery_voltage * fac["battery_voltage"]
-        f_k, f_d, f_j = fac["thrust_coefficient"], fac["drag_coefficient"], fac["rotor_inertia"]
-        d_nom, k_nom = ca.DM(r.drag_coefficient), ca.DM(r.thrust_coefficient)
-        # motor law, paper Eq. (7) (as rotor_speed_rate)
-        j_rot = effective_rotor_inertia(veh, attached)
-        j = j_rot * f_j
-        w_dot = _times((kt / res) * (u * vb - kt * w), torque) / j - _times(d_nom * f_d * w**2, attached) / j
-        if m.friction:
-            w_dot = w_dot - m.friction * w / j
-        # wrench, paper Eqs. (8)-(9) (as body_wrench); the factors multiply the nominal sums (SX folds the
-        # constants of the nominal sums, so this keeps them identical)
-        pos = ca.DM(r.position)
-        s = ca.DM(r.spin)
-        thrust = _times(k_nom * w**2, attached)
-        force = -(f_k * ca.sum1(thrust)) * E_Z
-        m_thrust = f_k * ca.vertcat(-ca.dot(pos[:, 1], thrust), ca.dot(pos[:, 0], thrust), 0)
-        yaw = -(f_d * ca.dot(s, _times(d_nom * w**2, attached))) - f_j * ca.dot(s * j_rot, w_dot)
-        h = f_j * ca.dot(s * j_rot, w) * E_Z
-        moment = m_thrust + yaw * E_Z + sigma * ca.cross(om, h) - gamma * om
-        dsq = ca.sqrt(ca.vertcat(fac["inertia_x"], fac["inertia_y"], fac["inertia_z"]))
-        # I' = D I D: I' om = D (I (D om)), I'^-1 b = D^-1 I^-1 (D^-1 b) (exact for D = 1)
-        inertia = ca.DM(veh.inertia)
-        i_om = dsq * ca.mtimes(inertia, dsq * om)
-        om_dot = ca.solve(inertia, (moment - ca.cross(om, i_om)) / dsq) / dsq
-        m_bg = dcm_from_quat(q)
-        mass = veh.mass * fac["mass"]
-        v_dot = force / mass + ca.mtimes(m_bg, ca.vertcat(0, 0, veh.gravity)) - ca.cross(om, v)
-        qn = q / ca.norm_2(q)
-        q_dot = 0.5 * ca.mtimes(quat_rate_matrix(om), qn) + (1 - ca.dot(q, q)) * qn
-        s_dot = ca.mtimes(m_bg.T, v)
-        return ca.vertcat(v_dot, om_dot, q_dot, s_dot, w_dot)
+        return state_derivative(self.vehicle, x, u, theta[0], torque, attached, fac, theta[1:4])
 
     def specific_force(self, x, theta, factor=None):
         """Specific force ``F_b / m`` (m/s^2, FRD), symbolic.

@@ -50,7 +50,8 @@ from .loop import (
     substeps_for,
 )
 from .metrics import LossCriteria, StreamingSummary, ned_z_components, summarize
-from .plant import Plant, gyro_factor, resolve_param_scale, scaled_vehicle
+from .parameters import resolve_param_scale, scaled_vehicle
+from .plant import Plant, gyro_factor
 from .scenarios import StickSchedule, get_scenario
 from .sensors import SensorConfig, noise_block
 from .sim_result import NPZ_KEYS, SimulationResult
@@ -153,7 +154,7 @@ def run_closed_loop(
     seed : int
         Seed of the sensor noise.
     param_scale : mapping, optional
-        Relative factors of the plant parameters (:data:`relaxhover.plant.PARAMETER_FACTORS`); the
+        Relative factors of the plant parameters (:data:`relaxhover.parameters.PARAMETER_FACTORS`); the
         controller is not changed.
     record_every : int
         Keep every ``record_every``-th controller sample in the records (1 = all); the summary metrics
@@ -411,7 +412,7 @@ def simulate(
         Seed of the sensor noise.
     param_scale : mapping, optional
         Relative factors of the true plant parameters (names of :data:`relaxhover.batch.PARAM_ALIASES` or
-        :data:`relaxhover.plant.PARAMETER_FACTORS`); the controller keeps the nominal vehicle.
+        :data:`relaxhover.parameters.PARAMETER_FACTORS`); the controller keeps the nominal vehicle.
     controller : {"passive", "lqr"} or controller object
         ``"passive"``: the INDI/WLS controller of the paper (it does not know the failures); ``"lqr"``: the
         failure-aware relaxed-hover LQR (:class:`relaxhover.control.ScheduledLqrController`, one design per

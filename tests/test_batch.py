@@ -11,7 +11,8 @@ import pytest
 
 from relaxhover.batch import BATCH_KEYS, BatchResult, RunSpec, run_batch
 from relaxhover.errors import InputError
-from relaxhover.plant import ParametricPlant, Plant, scaled_vehicle
+from relaxhover.parameters import scaled_vehicle
+from relaxhover.plant import ParametricPlant, Plant
 from relaxhover.sensors import SensorConfig
 from relaxhover.simulate import simulate
 from relaxhover.trim import hover_trim

@@ -163,7 +163,7 @@ def test_sample_seed_stable_and_distinct():
 
 def test_param_scale_names_match_the_batch_plant(hexarotor):
     from analysis.sweep_run import param_scale
-    from relaxhover.plant import PARAMETER_FACTORS
+    from relaxhover.parameters import PARAMETER_FACTORS
 
     unc = {k: 0.05 for k in UNCERTAIN_PARAMETERS}
     f = sample_factors(3, 0, unc, hexarotor.n_rotors)

@@ -9,15 +9,15 @@ from .common import add_jit, add_outputs
 
 __all__ = ["register", "run"]
 
-_HELP = """Closed-loop survivability sweep of the successive triple failure of the paper's Fig. 7:
-motors 2 and 4 fail abruptly at 1 s, motor 3 DELAY seconds later (base 1 s), rotational damping Gamma
-(base 0.0019 N m s/rad, all axes), the controller reading ideal sensors (the true state; --set
-gyro_range=2000 for a gyro that clips at 2000 deg/s, and the other sensor dimensions below). Every grid cell (the Cartesian product of the --vary
-dimensions) runs --samples Monte-Carlo samples whose plant parameters are perturbed by --uncertainty
-(the controller keeps the nominal model); per-run seeds derive from --seed, so a sweep is reproducible
-wherever it runs. Writes DIR/sweep.npz (+ sweep.meta.json), DIR/sweep.csv (one row per run),
-DIR/summary.json (survival probability with its 95 % Wilson interval and altitude-loss quantiles per
-cell) and heat maps DIR/survival_<sign>_<controller>.png."""
+_HELP = """Closed-loop survivability sweep of the successive triple failure of the paper's Fig. 7: motors 2 and 4 fail
+abruptly at 1 s, motor 3 DELAY seconds later (base 1 s), rotational damping Gamma (base 0.0019 N m s/rad,
+all axes), the controller reading ideal sensors (the true state; --set gyro_range=2000 for a gyro that clips
+at 2000 deg/s, and the other sensor dimensions below). Every grid cell (the Cartesian product of the --vary
+dimensions) runs --samples Monte-Carlo samples whose plant parameters are perturbed by --uncertainty (the
+controller keeps the nominal model); per-run seeds derive from --seed, so a sweep is reproducible wherever
+it runs. Writes DIR/sweep.npz (+ sweep.meta.json), DIR/sweep.csv (one row per run), DIR/summary.json
+(survival probability with its 95 % Wilson interval and altitude-loss quantiles per cell) and heat maps
+DIR/survival_<sign>_<controller>.png."""
 
 _EPILOG = """dimensions for --vary and --set: delay (s), damping, damping_x, damping_y, damping_z (N m s/rad),
 gyro_sign (physical, paper), failure_mode (brake, coast, prop-loss), controller (passive, lqr),
