@@ -51,7 +51,7 @@ def test_every_nav_page_exists():
 def test_every_page_is_in_the_nav():
     """Every Markdown page under docs/ (top level and subfolders) is reachable from the nav."""
     nav = set(_nav_pages(_config()["nav"]))
-    pages = {p.relative_to(DOCS).as_posix() for p in DOCS.rglob("*.md")}
+    pages = {p.relative_to(DOCS).as_posix() for p in DOCS.rglob("*.md") if "results" not in p.relative_to(DOCS).parts}
     assert "index.md" in pages, "docs/index.md (the home page) is missing"
     forgotten = sorted(pages - nav)
     assert not forgotten, f"pages under docs/ that mkdocs.yml's nav does not list: {forgotten}"

@@ -69,6 +69,14 @@ def run(args) -> int:
     return 0
 
 
+#: Residuals below this are rounding (the equations are solved to 1e-13 absolute): printed as a bound.
+RESIDUAL_FLOOR = 1e-12
+
+
+def _residual(value: float) -> str:
+    return f"<{RESIDUAL_FLOOR:.0e}" if value < RESIDUAL_FLOOR else f"{value:.1e}"
+
+
 def format_table(vehicle, results, gyro_sign) -> str:
     """Format the equilibria as a readable table (one row per failure set, any number of rotors)."""
     g = vehicle.rotational_damping
@@ -85,12 +93,12 @@ def format_table(vehicle, results, gyro_sign) -> str:
         if not r.exists:
             lines.append(f"{failed:<10}{'no':<8}{'-':<7}{r.reason}")
             continue
-        om = "[" + ", ".join(f"{v:7.2f}" for v in r.omega_body) + "]"
+        om = "[" + ", ".join(f"{round(v, 2) + 0.0:7.2f}" for v in r.omega_body) + "]"  # no "-0.00"
         ws = " ".join(f"{v:6.0f}" for v in r.rotor_speed)
         du = " ".join(f"{v:5.3f}" for v in r.duty)
         lines.append(
             f"{failed:<10}{'yes':<8}{('yes' if r.feasible else 'NO'):<7}{om:<26}{r.spin_rate:9.2f}{r.tilt_deg:6.1f}d  "
-            f"{ws:<{wsw}}{du:<{duw}}{r.power:7.1f}W{r.residual:10.1e}"
+            f"{ws:<{wsw}}{du:<{duw}}{r.power:7.1f}W{_residual(r.residual):>10}"
         )
         if not r.feasible:
             lines.append(f"{'':<10}{r.reason}")
