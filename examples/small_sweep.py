@@ -1,7 +1,7 @@
 """Small survivability sweep: survival of the passive controller over the third-failure delay and the damping.
 
 The sweep of ``relaxhover sweep`` on a small grid: the successive triple failure of the paper's Fig. 7
-(motors 2 and 4 fail at 1 s, motor 3 ``delay`` seconds later), paper gyro sign, gyro clipping at 2000 deg/s,
+(motors 2 and 4 fail at 1 s, motor 3 ``delay`` seconds later), paper gyro sign, ideal sensors (the default),
 four delays times two rotational dampings, one run per cell (no parameter uncertainty), 6 s runs. The plan
 comes from :func:`analysis.sweep.make_plan`, the runs from :func:`analysis.sweep_results.run_sweep` on a
 local executor with two worker processes. It prints the table of the cells and writes ``small_sweep.png``
