@@ -15,7 +15,8 @@ def main(argv=None) -> int:
     sub = p.add_subparsers(dest="cmd", required=True)
     sub.add_parser("list", help="every source (file, command) and the fragments that use it")
     sub.add_parser("check", help="fail if a fragment is stale, unregistered or unused")
-    sub.add_parser("write", help="rewrite every fragment from the stored sources")
+    wr = sub.add_parser("write", help="rewrite every fragment from the stored sources")
+    wr.add_argument("files", nargs="*", metavar="FILE.md", help="only these documents (default: all)")
     mk = sub.add_parser("make", help="re-run the commands of the sources matching PATTERN (shell-style)")
     mk.add_argument("patterns", nargs="+", metavar="PATTERN")
     mk.add_argument("--dry-run", action="store_true", help="print the commands only")
@@ -32,7 +33,7 @@ def main(argv=None) -> int:
             print(line)
         return 1 if problems else 0
     if args.cmd == "write":
-        for f in write_all(fragments, sources):
+        for f in write_all(fragments, sources, only=args.files):
             print(f"updated {f.relative_to(ROOT)}")
         return 0
     chosen = [s for s in sources.values() if any(fnmatch.fnmatchcase(s.name, pat) for pat in args.patterns)]

@@ -201,10 +201,16 @@ def stale(fragments: dict, sources: dict, root: Path = ROOT) -> list[str]:
     return problems
 
 
-def write_all(fragments: dict, sources: dict, root: Path = ROOT) -> list[Path]:
-    """Rewrite every fragment of every document from the stored sources; returns the files changed."""
+def write_all(fragments: dict, sources: dict, root: Path = ROOT, only=None) -> list[Path]:
+    """Rewrite every fragment of every document (or of the files ``only``) from the stored sources.
+
+    Returns the files changed.
+    """
     changed, cache = [], {}
+    keep = None if not only else {Path(p).resolve() for p in only}
     for f in doc_files(root):
+        if keep is not None and f.resolve() not in keep:
+            continue
         text = f.read_text()
         names = {n for n, _, _ in find_fragments(text) if n in fragments}
         for n in sorted(names):
