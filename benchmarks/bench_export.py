@@ -2,19 +2,23 @@
 
 Usage::
 
-    python benchmarks/bench_export.py [--reps 5] [--no-docs] [--vehicle minnie]
+    python benchmarks/bench_export.py [--reps 5] [--vehicle minnie] [--out FILE]
 
 Exports the controller (``relaxhover.export.export_controller``, test vectors of the paper-sign Fig. 7
 run), compiles it with gcc at -O2 and -O3, in double and single precision, and replays the 2000 test
 vectors ``--reps`` times through each build (a loop in C; best of the passes). Side by side: the same
-steps in the CasADi VM (``map`` over the vectors, one call). Also prints the object sizes (``size``),
+steps in the CasADi VM (``map`` over the vectors, one call). Also reports the object sizes (``size``),
 the work sizes and the stack frames (``gcc -fstack-usage``), the instruction counts per kind in the best
 (1 WLS iteration), typical (mean over the 10 s paper-sign Fig. 7 run) and worst case (the iteration cap)
 with the share of the WLS iterations, the single-precision accuracy (one step, and the whole closed loop
-in C) and the Cortex-M4F estimate of :mod:`relaxhover.export.cost` for the three cases. Unless
-``--no-docs`` it rewrites the generated block of docs/export.md.
+in C) and the Cortex-M4F estimate of :mod:`relaxhover.export.cost` for the three cases.
 
-Timings are wall-clock on a shared machine and noisy under load; the load average is printed.
+The result is one Markdown block, printed on standard output or written to ``--out``: the benchmark
+section of docs/export.md, stored as ``docs/results/export/bench_export.txt`` by
+``python -m tools.docgen make export.bench`` and rendered into the page by ``python -m tools.docgen write``.
+Progress and the machine load go to standard error.
+
+Timings are wall-clock on a shared machine and noisy under load; the load average is reported.
 """
 
 from __future__ import annotations
@@ -22,7 +26,7 @@ from __future__ import annotations
 import argparse
 import os
 import platform
-import re
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -50,8 +54,6 @@ from relaxhover.scenarios import get_scenario
 from relaxhover.simulate import simulate
 from relaxhover.trim import hover_trim
 
-DOCS = Path(__file__).resolve().parents[1] / "docs" / "export.md"
-BEGIN, END = "<!-- bench_export:begin -->", "<!-- bench_export:end -->"
 PREFIX = "relaxhover_ctrl"
 
 
@@ -87,17 +89,16 @@ def stack_frames(src_dir, prefix, real, tmp):
 
 
 def main():
-    """Run the benchmark and print (and document) the results."""
+    """Run the benchmark; print its Markdown block (or write it to ``--out``)."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--reps", type=int, default=5)
     ap.add_argument("--vehicle", default="minnie")
-    ap.add_argument("--no-docs", action="store_true", help="do not rewrite the generated block of docs/export.md")
+    ap.add_argument("--out", metavar="FILE", help="write the Markdown block to FILE (default: standard output)")
     args = ap.parse_args()
 
     lines = []
 
     def say(s=""):
-        print(s, flush=True)
         lines.append(s)
 
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
@@ -124,8 +125,8 @@ def main():
             best_vm = min(best_vm, time.perf_counter() - t1)
         us_vm = 1e6 * best_vm / n
 
-        # the load goes to this benchmark's own output only, not into the generated block of the docs
-        print(f"(load average {load:.1f} on {os.cpu_count()} cores while measuring)", flush=True)
+        # the load goes to standard error only, not into the block of the docs
+        print(f"(load average {load:.1f} on {os.cpu_count()} cores while measuring)", file=sys.stderr, flush=True)
         say(f"Measured by `benchmarks/bench_export.py` on {platform.processor() or platform.machine()}, ")
         say(f"gcc (wall clock, best of {args.reps} passes of the {n} test vectors). Export took {t_export:.0f} s.")
         say()
@@ -254,12 +255,12 @@ def main():
             )
         say()
 
-    if not args.no_docs:
-        text = DOCS.read_text() if DOCS.is_file() else f"{BEGIN}\n{END}\n"
-        block = BEGIN + "\n" + "\n".join(lines).rstrip() + "\n" + END
-        text = re.sub(re.escape(BEGIN) + r".*?" + re.escape(END), lambda m: block, text, flags=re.S)
-        DOCS.write_text(text)
-        print(f"wrote {DOCS}")
+    block = "\n".join(lines).rstrip() + "\n"
+    if args.out:
+        Path(args.out).write_text(block)
+        print(f"wrote {args.out}", file=sys.stderr)
+    else:
+        sys.stdout.write(block)
 
 
 if __name__ == "__main__":
