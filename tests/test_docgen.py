@@ -2,8 +2,8 @@
 
 Every number the toolkit computes that the documentation states sits in a fragment rendered from a stored
 result (``docs/results/``) by ``tools/docgen``. These tests fail when a document is stale against its stored
-result, when a marker is broken or unregistered, and, for every source whose command takes seconds, when
-re-running the command today renders different text (the stored result is no longer what the tool computes).
+result, when a marker is broken or unregistered, and, for the sources marked quick, when re-running the
+command today renders different text (the stored result is no longer what the tool computes).
 """
 
 import json

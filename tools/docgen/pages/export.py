@@ -20,7 +20,7 @@ SOURCES = [
         "export.default",
         f"{_R}/export_default.json",
         "relaxhover export-controller --out {tmp}/ctrl --json",
-        quick=True,
+        quick=False,  # the export itself is checked by tests/test_export.py
     ),
     Source(
         "export.unrolled",

@@ -74,17 +74,18 @@ SOURCES = [
     _src("eq_24", _EQ_24),
     _src("eq_234_json", _EQ_234 + " --json", "json"),
     _src("sim_fig7", _SIM_FIG7),
-    _src("sim_own", _SIM_OWN),
-    _src("gains", _GAINS),
-    _src("stability", _STABILITY),
-    _src("ocp_paper", _OCP_PAPER),
+    # quick=False: re-run by `python -m tools.docgen make`, not by the tests (their time budget)
+    _src("sim_own", _SIM_OWN, quick=False),
+    _src("gains", _GAINS, quick=False),
+    _src("stability", _STABILITY, quick=False),
+    _src("ocp_paper", _OCP_PAPER, quick=False),
     # fails by design (exit 1): its standard error and exit code are the output; slow (a pulse search)
     _src("ocp_physical", _OCP_PHYSICAL + ' 2>&1; echo "exit code $?"', quick=False),
     _src("hexa_eq_1", _HEXA_1),
     _src("hexa_eq_135", _HEXA_135),
-    _src("hexa_sim", _HEXA_SIM),
+    _src("hexa_sim", _HEXA_SIM, quick=False),
     _src("api_eq", _EQ_24 + " --json", "json"),
-    _src("api_sim", "relaxhover simulate --scenario double --duration 4 --json", "json"),
+    _src("api_sim", "relaxhover simulate --scenario double --duration 4 --json", "json", quick=False),
 ]
 
 _RUN_TIME = re.compile(r"^\s*run time .*\n?", re.M)  # relaxhover simulate: wall time and real-time factor

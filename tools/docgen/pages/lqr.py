@@ -58,7 +58,7 @@ def _run(key: str, sign: str) -> Source:
         f"{_R}/simulate_{key}_{sign}.json",
         f"relaxhover simulate --vehicle {vehicle} {_G} --controller lqr --gyro-sign {sign} {fails} "
         "--duration 14 --json",
-        quick=key == "minnie",
+        quick=key == "minnie" and sign == "physical",
     )
 
 

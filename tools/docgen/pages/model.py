@@ -58,13 +58,14 @@ _EXTRA = (
 
 
 def _sim(name: str, sign: str, opts: str) -> Source:
-    """One Fig. 7 run; the physical-sign runs (one sentence each) are not re-run by the tests (time budget)."""
+    """One Fig. 7 run; the tests re-run three paper-sign runs (ideal, clipping, estimator), the rest only
+    ``python -m tools.docgen make`` (the tests' time budget)."""
     tag = "paper" if sign == "paper" else "phys"
     return Source(
         f"model.fig7_{tag}_{name}",
         f"{_DIR}/fig7_{tag}_{name}.json",
         _F7.format(sign=sign, opts=opts),
-        quick=sign == "paper",
+        quick=sign == "paper" and name in ("ideal", "g2000", "cf1"),
     )
 
 
@@ -87,7 +88,7 @@ SOURCES = [
         "model.sweep_range",
         f"{_DIR}/sweep_gyro_range.json",
         _SWEEP.format(opts="--vary gyro_range=" + ",".join(map(str, _RANGES))),
-        quick=True,
+        quick=False,
     ),
     Source(
         "model.sweep_gain",
@@ -96,7 +97,7 @@ SOURCES = [
             opts="--set attitude=complementary --vary gyro_range=2000,none --vary attitude_gain="
             + ",".join(f"{g:g}" for g in _GAINS)
         ),
-        quick=True,
+        quick=False,
     ),
 ]
 

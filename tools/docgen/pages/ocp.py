@@ -57,7 +57,7 @@ SOURCES = [
     *(Source(f"ocp.{n}", f"{_DIR}/{n}.json", _BENCH.format(case=c) + o) for n, c, o, _ in _BENCH_CASES),
     Source("ocp.hover_paper_G0.001", f"{_DIR}/hover_paper_G0.001.json", _HOVER_G001),
     Source("ocp.spinup_G0.001", f"{_DIR}/spinup_G0.001.json", _SPINUP_G001),
-    Source("ocp.spinup_paper", f"{_DIR}/spinup_paper_quick.json", _SPINUP_PAPER, quick=True),
+    Source("ocp.spinup_paper", f"{_DIR}/spinup_paper_quick.json", _SPINUP_PAPER),
 ]
 _BENCH_SOURCES = tuple(f"ocp.{n}" for n, *_ in _BENCH_CASES)
 _LABELS = {f"ocp.{n}": label for n, _, _, label in _BENCH_CASES}

@@ -33,7 +33,7 @@ def _one(param: str, pct: str) -> Source:
         f"relaxhover sweep --gyro-sign paper --set gyro_range=2000 --samples 10 --uncertainty {param}={pct} "
         "--workers 1 --no-plots --progress off --out {tmp}/sw",
         produces="sw/summary.json",
-        quick=True,
+        quick=stem == "mass1",  # the tests re-run one; python -m tools.docgen make re-runs all
     )
 
 
