@@ -11,7 +11,7 @@ import argparse
 import tempfile
 import time
 
-from analysis.report import ReportConfig, run_report
+from analysis.report.build import ReportConfig, run_report
 
 
 def bench(quick: bool, workers):

@@ -3,7 +3,7 @@
 The sweep of ``relaxhover sweep`` on a small grid: the successive triple failure of the paper's Fig. 7
 (motors 2 and 4 fail at 1 s, motor 3 ``delay`` seconds later), paper gyro sign, ideal sensors (the default),
 four delays times two rotational dampings, one run per cell (no parameter uncertainty), 6 s runs. The plan
-comes from :func:`analysis.sweep.make_plan`, the runs from :func:`analysis.sweep_results.run_sweep` on a
+comes from :func:`analysis.survival.plan.make_plan`, the runs from :func:`analysis.survival.results.run_sweep` on a
 local executor with two worker processes. It prints the table of the cells and writes ``small_sweep.png``
 (the heat map of the survival probability) into the folder given as the first argument (default: the
 current folder).
@@ -20,10 +20,10 @@ matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt  # noqa: E402
 
-from analysis.executors import make_executor  # noqa: E402
 from analysis.plots import map_groups, plot_survival_map  # noqa: E402
-from analysis.sweep import make_plan  # noqa: E402
-from analysis.sweep_results import run_sweep  # noqa: E402
+from analysis.survival.executors import make_executor  # noqa: E402
+from analysis.survival.plan import make_plan  # noqa: E402
+from analysis.survival.results import run_sweep  # noqa: E402
 
 
 def main(out: Path) -> None:

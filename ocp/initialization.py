@@ -49,6 +49,7 @@ __all__ = [
     "FINAL_IPOPT",
     "LQR_FIRST_MAX_ITER",
     "MONOTONE",
+    "WARM",
     "STAGE_IPOPT",
     "STATE_SCHEDULE",
     "Stage",

@@ -6,7 +6,7 @@ the kept pulse candidates, the number of pulse starts of the plan) and its key `
 cache) and runs that start, so its outcome does not depend on the process it runs in, on the other starts or
 on the order in which they finish. :func:`ocp.solve_triple_failure` uses it with an ``executor``: any object
 with ``submit(fn, *args)`` returning a future with ``.result()`` (``concurrent.futures.ProcessPoolExecutor``,
-``analysis.executors.ProcessExecutor`` / ``DaskExecutor``, a ``distributed.Client``); :func:`process_pool`
+``analysis.survival.executors.ProcessExecutor`` / ``DaskExecutor``, a ``distributed.Client``); :func:`process_pool`
 makes a local one. Without an executor the starts run in the calling process on one shared NLP (the same
 numbers: ``tests/test_ocp_parallel.py``).
 

@@ -258,7 +258,7 @@ def rotational_dynamics(
     Notes
     -----
     None of these depend on the attitude, velocity or position: body rates and rotor speeds form a
-    closed subsystem (used by :mod:`analysis.spinup_family` and :mod:`analysis.certificate`).
+    closed subsystem (used by :mod:`analysis.spinup.family` and :mod:`analysis.certificate`).
     """
     w_dot = rotor_speed_rate(vehicle, w, u, torque, attached, factors)
     force, moment = body_wrench(vehicle, omega, w, w_dot, gyro_sign, sigma, attached, factors, damping)

@@ -1,9 +1,9 @@
 """Beam search from rest aimed into the basin of a stable steady spin (exploratory; not part of the package).
 
 From rest (hover rotor speed, zero rates) every kept state is advanced by each of ``levels`` duties held
-``hold`` s on the rates subsystem (:class:`analysis.spinup_family.RateSubsystem`). Children are scored by
+``hold`` s on the rates subsystem (:class:`analysis.spinup.family.RateSubsystem`). Children are scored by
 their distance to the nearest *deep* basin sample of the duty-``d`` member (a converged grid point of
-:func:`analysis.spin_basins.spin_basins` whose six grid neighbours converged too); one child per cell, the
+:func:`analysis.spinup.basins.spin_basins` whose six grid neighbours converged too); one child per cell, the
 ``width/2`` best and a seeded random ``width/2`` go on. Every ``test_every`` steps the best ``n_test``
 states are tested directly: hold the member's duty for ``duration`` s and check convergence.
 
@@ -20,8 +20,8 @@ import time
 import casadi as ca
 import numpy as np
 
-from analysis.spin_basins import spin_basins
-from analysis.spinup_family import rate_subsystem, steady_spin_family
+from analysis.spinup.basins import spin_basins
+from analysis.spinup.family import rate_subsystem, steady_spin_family
 from relaxhover.jit import compile_function
 
 

@@ -4,7 +4,7 @@ The most negative yaw rates reachable from rest occur in the flat spin (q ~ 300 
 the rotor off there is no rotor gyroscopic term, so ``nu = (I_z - I) r / I < 0`` for r < 0: the body is on the
 post-resonance side, and damping removes the body-y rate faster (``Gamma / I_yy``) than the yaw rate
 (``Gamma / I_z``). This script takes the beam-search states of
-:func:`analysis.spin_reach.reachable_yaw` (the most negative r at every step), holds duty 0 for
+:func:`analysis.spinup.reach.reachable_yaw` (the most negative r at every step), holds duty 0 for
 ``t_off`` s, then each member's duty for ``hold`` s, and counts the runs that converge to the member.
 
 Run: ``python research/flat_spin_release.py --damping 1e-3``.
@@ -18,8 +18,8 @@ import json
 import casadi as ca
 import numpy as np
 
-from analysis.spin_reach import reachable_yaw
-from analysis.spinup_family import rate_subsystem, steady_spin_family
+from analysis.spinup.family import rate_subsystem, steady_spin_family
+from analysis.spinup.reach import reachable_yaw
 from relaxhover.jit import compile_function
 
 

@@ -6,7 +6,7 @@ not spin the vehicle up (its basin needs |r| >~ 17-20 rad/s, ``docs/lqr.md``). D
 schedule of rotor 1 that first *lowers* the rotor speed (so that the rotor resonance
 ``r_res = -J w / (I_z - I)`` moves inside the current yaw rate and the forced (p, q) sits on the side
 where ``(I_xx - I_yy) p q`` adds negative yaw torque), then ramps the duty up along the stable steady-spin
-branch (``analysis.spinup_family``), hand the vehicle to the LQR inside its basin?
+branch (``analysis.spinup.family``), hand the vehicle to the LQR inside its basin?
 
 The guess, on the OCP's own grid and integrator (piecewise-constant duty, ``substeps`` RK4 steps):
 

@@ -1,8 +1,8 @@
 """Two-phase physical-sign spin-up from rest on the rates subsystem (exploratory; not part of the package).
 
 Phase 1: a multiple-shooting OCP on ``x = (p, q, r, w)`` of the one working rotor (RK4 intervals of
-:class:`analysis.spinup_family.RateSubsystem`), from rest (hover rotor speed, zero rates) to a verified
-basin sample of a stable member of the steady-spin family (``analysis.spin_basins.spin_basins``).
+:class:`analysis.spinup.family.RateSubsystem`), from rest (hover rotor speed, zero rates) to a verified
+basin sample of a stable member of the steady-spin family (``analysis.spinup.basins.spin_basins``).
 Phase 2: hold the member's duty, then ramp the duty slowly along the stable family to the relaxed hover;
 checked by forward simulation of the rates subsystem and then of the full plant.
 
@@ -19,8 +19,8 @@ import time
 import casadi as ca
 import numpy as np
 
-from analysis.spin_basins import spin_basins
-from analysis.spinup_family import rate_subsystem, steady_spin_family
+from analysis.spinup.basins import spin_basins
+from analysis.spinup.family import rate_subsystem, steady_spin_family
 
 
 def phase1(sub, x0, target, horizon, h=0.02, substeps=8, weight=None, u0=None, pq_max=400.0, max_iter=1500, box=None):

@@ -10,6 +10,16 @@ import pytest  # noqa: E402
 from relaxhover import load_vehicle  # noqa: E402
 
 
+def pytest_collection_modifyitems(config, items):
+    """Start with the modules that hold slow tests (long OCP solves), each module kept together.
+
+    On two workers the long solves then overlap at the start instead of ending the run on one worker alone;
+    the order inside a module and of the other modules is kept, so module fixtures are built once per worker.
+    """
+    slow_modules = {item.module.__name__ for item in items if item.get_closest_marker("slow")}
+    items.sort(key=lambda item: item.module.__name__ not in slow_modules)
+
+
 @pytest.fixture(scope="session")
 def minnie():
     """Return the bundled vehicle minnie (frozen: shared by every test)."""
@@ -35,14 +45,14 @@ def hexarotor():
 @pytest.fixture(scope="session")
 def fam():
     """The one-rotor steady-spin family of minnie (failed 2, 3, 4; physical sign; Gamma = 1e-3)."""
-    from analysis.spinup_family import steady_spin_family
+    from analysis.spinup.family import steady_spin_family
 
     return steady_spin_family("minnie", (2, 3, 4), "physical", 1e-3)
 
 
 @pytest.fixture(scope="session")
 def sub():
-    """The rates subsystem of the same case (``analysis.spinup_family.rate_subsystem``)."""
-    from analysis.spinup_family import rate_subsystem
+    """The rates subsystem of the same case (``analysis.spinup.family.rate_subsystem``)."""
+    from analysis.spinup.family import rate_subsystem
 
     return rate_subsystem("minnie", (2, 3, 4), "physical", 1e-3)

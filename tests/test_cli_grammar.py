@@ -23,9 +23,9 @@ def _options(p):
 
 
 def test_every_subcommand_is_registered():
-    """All ten subcommands are installed (none silently missing from the parser)."""
-    assert set(SUB) == {"equilibrium", "simulate", "ocp", "gains", "stability", "report", "sweep",
-                        "export-controller", "spinup-evidence", "certify"}  # fmt: skip
+    """All eleven subcommands are installed (none silently missing from the parser)."""
+    expected = {"equilibrium", "simulate", "ocp", "gains", "stability", "report", "sweep", "export-controller"}
+    assert set(SUB) == expected | {"spinup-evidence", "lqr-basin", "certify"}
 
 
 @pytest.mark.parametrize("name", sorted(SUB))

@@ -1,11 +1,11 @@
-"""Tests of analysis.closed_loop_model: the public helpers of the sampled passive closed loop."""
+"""Tests of analysis.stability.closed_loop_model: the public helpers of the sampled passive closed loop."""
 
 import math
 
 import numpy as np
 import pytest
 
-from analysis.closed_loop_model import ClosedLoopModel, yaw_rotation
+from analysis.stability.closed_loop_model import ClosedLoopModel, yaw_rotation
 from relaxhover.trim import hover_trim
 
 

@@ -87,11 +87,11 @@ def test_equilibrium_reading_and_json_view():
 
 def test_report_lines_are_what_relaxhover_report_prints(tmp_path, monkeypatch, capsys):
     """The rendered lines equal the command's own last lines for the stored summary (no duplicate drifts)."""
-    import analysis.report
+    import analysis.report.build
     from relaxhover.cli import main
 
     summary = SOURCES["report.summary"].load()
-    monkeypatch.setattr(analysis.report, "run_report", lambda cfg: summary)
+    monkeypatch.setattr(analysis.report.build, "run_report", lambda cfg: summary)
     assert main(["report", "--out", str(tmp_path / "rep")]) == 0
     printed = capsys.readouterr().out
     lines = report_lines(summary).split("\n")

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 from numpy.testing import assert_array_equal
 
-from analysis.executors import DaskExecutor, ProcessExecutor, SerialExecutor, make_executor, run_tasks
-from analysis.sweep import make_plan
-from analysis.sweep_results import run_sweep
+from analysis.survival.executors import DaskExecutor, ProcessExecutor, SerialExecutor, make_executor, run_tasks
+from analysis.survival.plan import make_plan
+from analysis.survival.results import run_sweep
 from relaxhover.errors import InputError
 
 

@@ -1,4 +1,4 @@
-"""Tests of analysis.gains: LQR of docs/model.md §M25 reproduces Table 2, pole placement, reference models."""
+"""Tests of analysis.design.gains: LQR of docs/model.md §M25 reproduces Table 2, pole placement, reference models."""
 
 import json
 
@@ -6,7 +6,7 @@ import control
 import numpy as np
 import pytest
 
-from analysis.gains import (
+from analysis.design.gains import (
     LEAN_TABLE2,
     POSITION_TABLE2,
     YAW_TABLE2,

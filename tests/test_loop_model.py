@@ -1,10 +1,10 @@
-"""Tests of analysis.loop_model: the discrete single-channel INDI loop model at Ts = 2.5 ms."""
+"""Tests of analysis.design.loop_model: the discrete single-channel INDI loop model at Ts = 2.5 ms."""
 
 import math
 
 import numpy as np
 
-from analysis.loop_model import (
+from analysis.design.loop_model import (
     LoopConfig,
     controller_model,
     plant_model,

@@ -1,16 +1,16 @@
-"""Tests of analysis.loops: the discrete single-channel INDI loop at Ts = 2.5 ms."""
+"""Tests of analysis.design.loops: the discrete single-channel INDI loop at Ts = 2.5 ms."""
 
 import control
 import numpy as np
 import pytest
 
-from analysis.loop_model import (
+from analysis.design.loop_model import (
     LoopConfig,
     closed_loop,
     controller_model,
     loop_transfer,
 )
-from analysis.loops import (
+from analysis.design.loops import (
     feedback_poles,
     loop_report,
     margins_bisect,

@@ -1,9 +1,9 @@
-"""Tests of analysis.lqr_basin: mapped closed-loop rollouts of the relaxed-hover LQR."""
+"""Tests of analysis.design.lqr_basin: mapped closed-loop rollouts of the relaxed-hover LQR."""
 
 import numpy as np
 import pytest
 
-from analysis.lqr_basin import LqrBasin, lqr_basin, rollout, scheduled_delay_sweep
+from analysis.design.lqr_basin import LqrBasin, lqr_basin, rollout, scheduled_delay_sweep
 from analysis.plots import plot_basin, plot_delays
 from relaxhover.control import LqrController, ScheduledLqrController
 from relaxhover.equilibrium import solve_equilibrium
@@ -94,3 +94,12 @@ def test_jit_rollout_equals_the_vm():
     # the jit flags keep IEEE semantics (no fast-math, no FMA contraction): same numbers up to rounding
     np.testing.assert_allclose(x_jit, x_vm, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(z_jit, z_vm, rtol=1e-12, atol=1e-12)
+
+
+def test_cli_bad_damping_is_one_line_and_exit_2(capsys):
+    """``relaxhover lqr-basin --damping fast``: one error line, exit 2, nothing computed."""
+    from relaxhover.cli import main
+
+    assert main(["lqr-basin", "--damping", "fast"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "damping" in err[0]

@@ -610,9 +610,9 @@ def test_spinning_state_converges_from_scratch_and_validates(gyro, kind, value):
 def test_slow_spin_answers_quickly_and_honestly(gyro, kind, value):
     """From a slow physical-sign spin the auto rule gives a validated optimum or one plain "none found" line.
 
-    It never asserts which (finding an optimum must not break the suite), only the rule: when the LQR
-    rollout misses the relaxed hover, the beam and pulse searches decide and no continuation from the
-    relaxed hover runs; a returned result passed the re-simulation check."""
+    It never asserts which (finding an optimum must not break the suite), only the rule: the LQR rollout
+    misses the relaxed hover from these states, so the beam and pulse searches decide and no continuation
+    from the relaxed hover runs; a returned result passed the re-simulation check."""
     from ocp import OcpSolverError, solve_triple_failure
 
     damping, x0 = _spinning_x0(gyro, kind, value)
@@ -625,9 +625,9 @@ def test_slow_spin_answers_quickly_and_honestly(gyro, kind, value):
         assert "none found" in msg or "did not converge" in msg
     else:
         assert res.meta["success"] and res.meta["passed"]
-    if any("[lqr] rollout does not reach" in m for m in log):
-        assert any(m.startswith("[beam]") or "beam strategy" in m for m in log)
-        assert not any(m.startswith("[state") or m.startswith("[direct") for m in log)
+    assert any("[lqr] rollout does not reach" in m for m in log), "the LQR rollout reaches the relaxed hover"
+    assert any(m.startswith("[beam]") or "beam strategy" in m for m in log)
+    assert not any(m.startswith("[state") or m.startswith("[direct") for m in log)
 
 
 @pytest.mark.slow

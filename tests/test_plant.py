@@ -108,7 +108,7 @@ def test_steady_duty_holds_rotor_speed():
     x[LAY.rotor_speed] = w
     wdot = np.array(Plant(VEH).f(x, u)).ravel()[LAY.rotor_speed]
     np.testing.assert_allclose(wdot, 0.0, atol=1e-8)
-    # the same formula on a CasADi expression (the closed-loop law of analysis.spinup_basin uses it)
+    # the same formula on a CasADi expression (the closed-loop law of analysis.spinup.basin_law uses it)
     ws = ca.SX.sym("w", 4)
     fs = ca.Function("steady", [ws], [steady_duty(VEH, ws)])
     np.testing.assert_allclose(np.array(fs(w)).ravel(), u, rtol=1e-15)

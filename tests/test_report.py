@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 import ocp
-from analysis.report import ReportConfig, run_report
-from analysis.report_summary import altitude_loss_after, settle_time
+from analysis.report.build import ReportConfig, run_report
+from analysis.report.summary import altitude_loss_after, settle_time
 from relaxhover.cli import main
 from relaxhover.io import load_npz
 from relaxhover.simulate import SimulationResult

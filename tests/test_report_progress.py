@@ -2,7 +2,7 @@
 
 import io
 
-import analysis.report_progress as rp
+import analysis.report.progress as rp
 
 
 class _Tty(io.StringIO):

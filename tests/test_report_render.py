@@ -5,8 +5,8 @@ from html.parser import HTMLParser
 
 import pytest
 
-from analysis.report import ReportConfig
-from analysis.report_render import figure_caption, render_html
+from analysis.report.build import ReportConfig
+from analysis.report.render import figure_caption, render_html
 
 
 class HtmlOutline(HTMLParser):

@@ -1,7 +1,7 @@
 """The report's verdicts on the best possible response and the bracket of the smallest survivable delay."""
 
-from analysis.report_render import bracket_text, survival_md
-from analysis.report_summary import VERDICTS, delay_bracket, verdict
+from analysis.report.render import bracket_text, survival_md
+from analysis.report.summary import VERDICTS, delay_bracket, verdict
 
 
 def test_verdict_prefers_a_validated_optimum_then_a_certificate():

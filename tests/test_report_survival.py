@@ -2,9 +2,9 @@
 
 import numpy as np
 
-from analysis.executors import SerialExecutor
-from analysis.report_survival import SurvivalConfig, survival_section
-from analysis.sweep_results import read_csv
+from analysis.report.survival import SurvivalConfig, survival_section
+from analysis.survival.executors import SerialExecutor
+from analysis.survival.results import read_csv
 
 _CFG = SurvivalConfig(
     delays=(0.5, 1.0), dampings=(0.0019, 0.003), samples=2, uncertainty={"mass": 0.05}, duration=3.0, jit=False

@@ -1,11 +1,11 @@
-"""Tests of analysis.spin_basins: basins of the stable one-rotor steady spins under their constant duty."""
+"""Tests of analysis.spinup.basins: basins of the stable one-rotor steady spins under their constant duty."""
 
 import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 from scipy.integrate import solve_ivp
 
-from analysis.spin_basins import SpinBasins, spin_basins
+from analysis.spinup.basins import SpinBasins, spin_basins
 
 
 def _f(sub, x, u):

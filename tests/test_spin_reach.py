@@ -1,10 +1,10 @@
-"""Tests of analysis.spin_reach: the beam search for the yaw rate reachable from rest."""
+"""Tests of analysis.spinup.reach: the beam search for the yaw rate reachable from rest."""
 
 import numpy as np
 from numpy.testing import assert_allclose
 from scipy.integrate import solve_ivp
 
-from analysis.spin_reach import ReachableYaw, reachable_yaw
+from analysis.spinup.reach import ReachableYaw, reachable_yaw
 
 
 def _f(sub, x, u):

@@ -1,4 +1,4 @@
-"""Tests of analysis.spinup_basin: closed forms against the plant, an invariant, the measured basin."""
+"""Tests of analysis.spinup.basin_law: closed forms against the plant, an invariant, the measured basin."""
 
 import dataclasses
 
@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from scipy.optimize import root
 
-from analysis.spinup_basin import (
+from analysis.spinup.basin_law import (
     SpinupBasin,
     polhode_ratio,
     precession_frequency,

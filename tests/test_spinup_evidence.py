@@ -1,8 +1,8 @@
-"""Tests of analysis.spinup_evidence through ``relaxhover spinup-evidence``: input errors and the written files."""
+"""Tests of analysis.spinup.evidence through ``relaxhover spinup-evidence``: input errors and the written files."""
 
 import pytest
 
-from analysis.spinup_family import FAMILY_TOL, SpinFamily
+from analysis.spinup.family import FAMILY_TOL, SpinFamily
 
 
 @pytest.mark.parametrize(

@@ -1,11 +1,11 @@
-"""Tests of analysis.spinup_family: the rates subsystem, the one-rotor steady-spin family, its fold, eigenvalues."""
+"""Tests of analysis.spinup.family: the rates subsystem, the one-rotor steady-spin family, its fold, eigenvalues."""
 
 import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 from scipy.integrate import solve_ivp
 
-from analysis.spinup_family import (
+from analysis.spinup.family import (
     FAMILY_TOL,
     SpinFamily,
     rate_subsystem,

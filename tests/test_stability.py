@@ -1,4 +1,4 @@
-"""Tests of analysis.stability: Floquet stability of the passive closed loop at the relaxed hover."""
+"""Tests of analysis.stability.relaxed_hover: Floquet stability of the passive closed loop at the relaxed hover."""
 
 import dataclasses
 import math
@@ -6,9 +6,9 @@ import math
 import numpy as np
 import pytest
 
-from analysis.closed_loop_model import ClosedLoopModel
-from analysis.floquet import FloquetResult
-from analysis.stability import analyse
+from analysis.stability.closed_loop_model import ClosedLoopModel
+from analysis.stability.floquet import FloquetResult
+from analysis.stability.relaxed_hover import analyse
 from relaxhover.cli import main
 from relaxhover.control import ControllerParams
 

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 
-from analysis.executors import SerialExecutor
-from analysis.sweep import (
+from analysis.survival.executors import SerialExecutor
+from analysis.survival.plan import (
     DIMENSIONS,
     UNCERTAIN_PARAMETERS,
     base_failure_times,
@@ -18,8 +18,8 @@ from analysis.sweep import (
     sample_factors,
     sample_seed,
 )
-from analysis.sweep_results import SweepResult, compute_summary, read_csv, run_sweep
-from analysis.sweep_stats import Z95, loss_quantiles, lost_kind, wilson_interval
+from analysis.survival.results import SweepResult, compute_summary, read_csv, run_sweep
+from analysis.survival.stats import Z95, loss_quantiles, lost_kind, wilson_interval
 from relaxhover.cli import main
 from relaxhover.errors import InputError
 
@@ -162,7 +162,7 @@ def test_sample_seed_stable_and_distinct():
 
 
 def test_param_scale_names_match_the_batch_plant(hexarotor):
-    from analysis.sweep_run import param_scale
+    from analysis.survival.runs import param_scale
     from relaxhover.parameters import PARAMETER_FACTORS
 
     unc = {k: 0.05 for k in UNCERTAIN_PARAMETERS}
@@ -329,7 +329,7 @@ def test_progress_log_lines_and_fallback_without_tqdm(monkeypatch):
     import io
     import sys
 
-    from analysis.sweep_results import Progress
+    from analysis.survival.results import Progress
 
     buf = io.StringIO()
     p = Progress(20, "auto", stream=buf)  # not a terminal: log lines

@@ -5,12 +5,19 @@ is None a figure is created with ``matplotlib.pyplot.subplots``. Functions that 
 figure of their own without pyplot (:func:`relaxhover.plotting.save_png`).
 """
 
-from .loops import plot_bode, plot_margin_sweep, plot_step
-from .lqr import plot_basin, plot_delays
-from .report import GYRO_RANGE_RAD_S, plot_delay_sweep, plot_gamma_sweep, plot_ocp_vs_passive
-from .spinup import plot_basins, plot_family, plot_reachable
-from .stability import plot_multipliers, plot_sweep
-from .survival import map_axes, map_groups, plot_montecarlo, plot_survival_map, plot_survival_maps, save_heatmaps
+from analysis.design.lqr_plots import plot_basin, plot_delays
+from analysis.design.plots import plot_bode, plot_margin_sweep, plot_step
+from analysis.report.plots import GYRO_RANGE_RAD_S, plot_delay_sweep, plot_gamma_sweep, plot_ocp_vs_passive
+from analysis.spinup.plots import plot_basins, plot_family, plot_reachable
+from analysis.stability.plots import plot_multipliers, plot_sweep
+from analysis.survival.plots import (
+    map_axes,
+    map_groups,
+    plot_montecarlo,
+    plot_survival_map,
+    plot_survival_maps,
+    save_heatmaps,
+)
 
 __all__ = [
     "GYRO_RANGE_RAD_S",

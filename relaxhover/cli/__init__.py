@@ -29,6 +29,7 @@ SUBCOMMANDS = (
     "sweep",
     "export_controller",
     "spinup",
+    "lqr_basin",
     "certify",
 )
 

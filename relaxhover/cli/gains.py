@@ -2,7 +2,7 @@
 
 Prints the lean and yaw gains (LQR of docs/model.md §M25 or pole placement), the tabulated position
 gains, the reference models with their delay filters, and the margins of the ideally inverted
-continuous loop and of the discrete loop at Ts = 2.5 ms (``analysis.gains``, ``analysis.loops``).
+continuous loop and of the discrete loop at Ts = 2.5 ms (``analysis.design.gains``, ``analysis.design.loops``).
 """
 
 from __future__ import annotations
@@ -47,8 +47,8 @@ def run(args) -> int:
     """Run ``relaxhover gains``; return the exit code."""
     import numpy as np
 
-    from analysis.gains import design_gains
-    from analysis.loops import with_discrete_margins
+    from analysis.design.gains import design_gains
+    from analysis.design.loops import with_discrete_margins
 
     vehicle = vehicle_from_args(args)
     lag = args.lag
@@ -121,8 +121,8 @@ def _plots(folder, res, vehicle):
     import numpy as np
     from matplotlib.figure import Figure
 
-    from analysis.loop_model import LoopConfig
-    from analysis.loops import margins_vs_lag, margins_vs_sensor_filter
+    from analysis.design.loop_model import LoopConfig
+    from analysis.design.loops import margins_vs_lag, margins_vs_sensor_filter
     from analysis.plots import plot_bode, plot_margin_sweep, plot_step
 
     from ..plotting import save_png

@@ -163,7 +163,7 @@ def run(args) -> int:
     x0 = load_state(args.x0) if args.x0 else None
     executor = None
     if args.scheduler is not None or args.workers > 1:
-        from analysis.executors import make_executor
+        from analysis.survival.executors import make_executor
 
         executor = make_executor(workers=args.workers, scheduler=args.scheduler)
     try:

@@ -59,7 +59,7 @@ def run(args) -> int:
     """Run ``relaxhover report`` with the parsed ``args``; return the exit code."""
     import sys
 
-    from analysis.report import ReportConfig, ReportError, run_report
+    from analysis.report.build import ReportConfig, ReportError, run_report
 
     cfg = ReportConfig(
         vehicle=args.vehicle,
@@ -78,7 +78,7 @@ def run(args) -> int:
         print(f"relaxhover report: error: {exc}", file=sys.stderr)
         return 1
     if not args.quiet:
-        from analysis.report_render import bracket_text
+        from analysis.report.render import bracket_text
 
         for g, by_mode in summary["delay_sweep_modes"].items():
             for mode, sw in by_mode.items():

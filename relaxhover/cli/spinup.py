@@ -1,6 +1,6 @@
 """``relaxhover spinup-evidence``: the one-rotor steady-spin family, its basins and the yaw rate reachable from rest.
 
-Thin layer over :func:`analysis.spinup_evidence.evidence_section`. Writes, into ``--out``: ``spin_family.npz``,
+Thin layer over :func:`analysis.spinup.evidence.evidence_section`. Writes, into ``--out``: ``spin_family.npz``,
 ``spin_basins.npz``, ``reachable_yaw.npz`` (each with its ``.meta.json``), three PNGs, ``summary.md`` and
 ``summary.json``. Everything is computed in a temporary folder next to ``--out`` and moved in at the end,
 so a failed run leaves no partial output.
@@ -25,8 +25,7 @@ the steady-spin family of the rates subsystem (p, q, r and the rotor speed, whic
 attitude) continued in duty from the relaxed hover, with its fold and eigenvalue stability; the basins of
 stable members under their constant duty on a grid of initial body rates; and the most negative yaw rate a
 bounded beam search over piecewise-constant duties reaches from rest (hover rotor speed, zero rates),
-against time. Writes PNGs, .npz data and a markdown summary. About 20 s with --quick, 40-60 s without,
-on 2 cores."""
+against time. Writes PNGs, .npz data and a markdown summary (--quick: a coarser grid, a shorter run)."""
 
 
 def register(sub):
@@ -48,7 +47,7 @@ def register(sub):
 
 def run(args) -> int:
     """Run ``relaxhover spinup-evidence`` with the parsed ``args``; return the exit code."""
-    from analysis.spinup_evidence import evidence_section
+    from analysis.spinup.evidence import evidence_section
 
     from ..io import atomic_write_text, to_jsonable
     from ..vehicle import load_vehicle

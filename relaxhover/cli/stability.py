@@ -1,6 +1,6 @@
 """``relaxhover stability``: Floquet stability of the passive closed loop at the relaxed hover.
 
-Thin layer over :mod:`analysis.stability`: one analysis (multipliers, dominant modes, confirmation by
+Thin layer over :mod:`analysis.stability.relaxed_hover`: one analysis (multipliers, dominant modes, confirmation by
 simulation) or a one-parameter sweep (``--sweep PARAM=START:STOP:N``). Bad input (unknown parameter,
 empty range, bad motor list) exits with code 2 and one line before anything is computed or written.
 """
@@ -26,7 +26,7 @@ or grows as predicted). With --sweep, the spectral radius is computed over one d
 
 def register(sub):
     """Add the ``stability`` subcommand to ``sub``."""
-    from analysis.stability import SWEEP_PARAMETERS
+    from analysis.stability.relaxed_hover import SWEEP_PARAMETERS
 
     p = sub.add_parser(
         "stability", help="Floquet stability of the passive closed loop at the relaxed hover", description=_HELP
@@ -55,7 +55,7 @@ def register(sub):
 
 def parse_sweep(text: str) -> tuple[str, np.ndarray]:
     """``"PARAM=START:STOP:N"`` -> (param, values). Unknown parameter or empty range -> InputError."""
-    from analysis.stability import SWEEP_PARAMETERS
+    from analysis.stability.relaxed_hover import SWEEP_PARAMETERS
 
     if "=" not in str(text):
         raise InputError(f"--sweep: expected PARAM=START:STOP:N, got {text!r}")
@@ -97,9 +97,9 @@ def run(args) -> int:
 
     from matplotlib.figure import Figure
 
-    from analysis.closed_loop_model import GAMMA_DEFAULT
     from analysis.plots import plot_multipliers, plot_sweep
-    from analysis.stability import analyse, apply_parameter, sweep
+    from analysis.stability.closed_loop_model import GAMMA_DEFAULT
+    from analysis.stability.relaxed_hover import analyse, apply_parameter, sweep
 
     from ..plotting import save_png
 

@@ -1,6 +1,6 @@
 """``relaxhover sweep``: survival probability over a grid of settings times a seeded Monte Carlo.
 
-A thin layer over :func:`analysis.sweep.make_plan` and :func:`analysis.sweep_results.run_sweep`.
+A thin layer over :func:`analysis.survival.plan.make_plan` and :func:`analysis.survival.results.run_sweep`.
 """
 
 from __future__ import annotations
@@ -103,9 +103,9 @@ def _int(text, option, minimum):
 
 def run(args) -> int:
     """Run ``relaxhover sweep`` (InputError before any work on bad input); returns the exit code."""
-    from analysis.executors import make_executor
-    from analysis.sweep import make_plan
-    from analysis.sweep_results import run_sweep
+    from analysis.survival.executors import make_executor
+    from analysis.survival.plan import make_plan
+    from analysis.survival.results import run_sweep
 
     from ..errors import InputError
     from .common import parse_damping, print_json

@@ -163,7 +163,7 @@ def failed_command_block(command: str):
 
 def report_lines(summary: dict) -> str:
     """The lines ``relaxhover report`` prints when it finishes (after its progress lines), from its summary."""
-    from analysis.report_render import bracket_text
+    from analysis.report.render import bracket_text
 
     def fmt(v):
         return "none of the sweep" if v is None else f"{v:g} s"
