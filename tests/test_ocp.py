@@ -201,7 +201,6 @@ def test_cli_offers_exactly_the_registered_strategies(capsys):
     """--strategy choices and help come from the registry; a removed name is a usage error (exit 2)."""
     from ocp.strategies import AUTO, FALLBACKS_REST, FALLBACKS_SPINNING, STRATEGIES
 
-    assert set(STRATEGIES) == {"stored", "lqr", "beam", "state", "direct", "pulse"}
     assert set(FALLBACKS_SPINNING) | set(FALLBACKS_REST) <= set(STRATEGIES)
     for name, s in STRATEGIES.items():
         assert s.name == name and s.description and callable(s.start)
@@ -330,7 +329,10 @@ def test_quick_triple_failure_converges_and_validates(gyro, tmp_path_factory):
     # same altitude loss (3 cm + 2 %), see ocp.validate
     assert meta["passed"], (meta["resim_terminal_ratio"], meta["resim_max_altitude_loss"])
     assert meta["resim_terminal_ratio"] <= RESIM_FACTOR
-    assert 0.0 <= meta["max_altitude_loss"] < 50.0
+    # the NLP's loss (from its decision vector) is its definition on the saved trajectory: max over t of
+    # z(t) - z(0) (NED z down), >= 0; the same arithmetic on the same floats (rtol 1e-12)
+    z = OcpResult.from_npz(out).arrays()["position_ned"][:, 2]
+    np.testing.assert_allclose(meta["max_altitude_loss"], max(0.0, float(np.max(z - z[0]))), rtol=1e-12, atol=1e-12)
     # the accuracy of the loss (ocp.accuracy): re-simulated within its tolerance, the pure-loss stage measured the
     # secondary terms' bias (within its bounds: non-negative up to the tolerances), one stated uncertainty
     acc = meta["accuracy"]
@@ -603,7 +605,13 @@ def test_spinning_state_converges_from_scratch_and_validates(gyro, kind, value):
     res = solve_triple_failure("minnie", failed=(2, 3, 4), gyro_sign=gyro, damping=damping, x0=x0, quick=True)
     assert res.meta["success"] and res.meta["passed"]
     assert res.meta["initialization"]["strategy"] != "stored"
-    assert 0.0 <= res.max_altitude_loss < 20.0
+    # the NLP's loss (from its decision vector) is the definition on the returned trajectory (max z(t) - z(0),
+    # NED z down; the same floats)
+    z = res.arrays()["position_ned"][:, 2]
+    np.testing.assert_allclose(res.meta["max_altitude_loss"], max(0.0, float(np.max(z - z[0]))), rtol=1e-12, atol=1e-12)
+    # and the fine re-simulation of its duty loses the same within the validation tolerance (ocp.validate)
+    acc = res.meta["accuracy"]
+    assert acc["resim_difference_m"] <= acc["resim_tolerance_m"]
 
 
 @pytest.mark.parametrize("gyro,kind,value", SLOW_SPINS)

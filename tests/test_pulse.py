@@ -41,12 +41,15 @@ def test_candidates_reach_relaxed_hover_rates_on_the_ocp_grid(paper_problem):
         np.testing.assert_allclose(u[0, -1], pb.equilibrium.duty[0], rtol=0, atol=1e-12)
 
 
-def test_search_is_reproducible(paper_problem):
+def test_search_is_reproducible_and_the_seed_matters(paper_problem):
+    """The same seed gives the same candidates bit for bit; another seed draws other profiles."""
     a = pulse_candidates(paper_problem, samples=500, seed=7)
     b = pulse_candidates(paper_problem, samples=500, seed=7)
     assert [c.rate_error for c in a] == [c.rate_error for c in b]
     for ca_, cb in zip(a, b, strict=True):
         np.testing.assert_array_equal(ca_.duty, cb.duty)
+    other = pulse_candidates(paper_problem, samples=500, seed=8)
+    assert [c.rate_error for c in other] != [c.rate_error for c in a]
 
 
 def test_hover_with_constant_relaxed_hover_duty_is_not_a_candidate(paper_problem):

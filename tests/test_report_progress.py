@@ -27,7 +27,10 @@ def test_status_file_round_trip_and_throttle(tmp_path, monkeypatch):
 
 
 def test_status_writer_never_raises(tmp_path):
-    rp.status_writer(tmp_path / "missing-dir" / "x.status", "ocp")("iter 1")  # an unwritable path is ignored
+    """An unwritable status path is ignored: the call returns and nothing is created."""
+    path = tmp_path / "missing-dir" / "x.status"
+    assert rp.status_writer(path, "ocp")("iter 1") is None
+    assert not path.parent.exists() and rp.read_status(path) == ""
 
 
 def test_terminal_line_is_rewritten_and_cleared_before_a_message():
