@@ -22,7 +22,7 @@ those modules from the modules themselves, e.g. ``from relaxhover.simulate impor
 import os
 
 # One BLAS thread unless the user asks for more (set before CasADi's bundled OpenBLAS loads): the KKT
-# systems of the OCPs are too small for threads to pay (same wall time, ~1.6x the CPU time on 2 cores),
+# systems of the OCPs are too small for threads to pay (no faster, more CPU time; benchmarks/bench_ocp.py),
 # and the report runs several solves side by side.
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 

@@ -175,7 +175,20 @@ class BatchResult:
 
     @classmethod
     def from_summaries(cls, summaries, meta=None) -> BatchResult:
-        """Collect per-run summary dicts into arrays."""
+        """Collect per-run summary dicts into arrays.
+
+        Parameters
+        ----------
+        summaries : sequence of dict
+            Per-run dicts with the keys of :func:`relaxhover.metrics.summarize` (None values become NaN).
+        meta : dict, optional
+            Metadata of the batch (copied).
+
+        Returns
+        -------
+        BatchResult
+            One entry per summary, in order.
+        """
 
         def col(key, width=None):
             vals = [s[key] for s in summaries]
@@ -224,6 +237,18 @@ def passive_controller(vehicle, params=None):
     """Return the passive controller of ``vehicle``, cached in-process per vehicle and parameters.
 
     The controller does not use the damping, so runs with any damping share it.
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+        Nominal vehicle of the controller.
+    params : ControllerParams, optional
+        Controller parameters (default: those of :class:`relaxhover.control.PassiveController`).
+
+    Returns
+    -------
+    relaxhover.control.PassiveController
+        The (shared) controller.
     """
     from .control import PassiveController
 
@@ -292,6 +317,7 @@ def run_batch(
     vehicle : str, Path or Vehicle
         Nominal vehicle (bundled name, file or object).
     specs : sequence of RunSpec
+        The runs (failure motors checked against the vehicle).
     duration : float
         s, > 0; records at ``t_k = k Ts``, ``k = 0 .. round(duration/Ts)``, as in
         :func:`relaxhover.simulate.run_closed_loop`.
@@ -302,6 +328,7 @@ def run_batch(
     threads : int, optional
         Threads of the mapped call (default: the CPUs available to the process).
     criteria : LossCriteria, optional
+        Thresholds of the lost criterion (default :class:`LossCriteria`).
     progress : callable ``(runs_done_steps, total_steps)``, optional
         Called after every chunk with controller steps done and total (over all runs).
     sticks : StickSchedule, optional
@@ -310,10 +337,14 @@ def run_batch(
         For ``controller="passive"``.
     chunk : int
         Controller steps per chunk (default 400).
+    cache_dir : str or Path, optional
+        jit cache folder (default :func:`relaxhover.jit.default_cache_dir`).
 
     Returns
     -------
     BatchResult
+        Summary metrics per run (order of ``specs``); ``meta`` records the specs, vehicle, versions and
+        the wall and CPU times of the build, compilation and run.
     """
     from .vehicle import load_vehicle
 

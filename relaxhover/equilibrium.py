@@ -218,7 +218,20 @@ def _rotation_between(a, b) -> np.ndarray:
 
 
 def parse_thrust_ratio(text: str, n_rotors: int) -> tuple[int, int, float]:
-    """Parse ``"I/J=R"`` (thrust of rotor I = R times thrust of rotor J; 1-based) -> (I, J, R)."""
+    """Parse ``"I/J=R"`` (thrust of rotor I = R times thrust of rotor J; 1-based) -> (I, J, R).
+
+    Parameters
+    ----------
+    text : str
+        The ``--thrust-ratio`` value, e.g. ``"1/3=1.0"``.
+    n_rotors : int
+        Number of rotors of the vehicle (valid motors are 1..n_rotors).
+
+    Returns
+    -------
+    (int, int, float)
+        1-based motors I and J (different) and the positive, finite thrust ratio R (dimensionless).
+    """
     try:
         lhs, rhs = str(text).split("=")
         i_txt, j_txt = lhs.split("/")
@@ -236,7 +249,20 @@ def parse_thrust_ratio(text: str, n_rotors: int) -> tuple[int, int, float]:
 
 
 def failure_sets(n_rotors: int, max_failed: int = 3) -> list[tuple[int, ...]]:
-    """All failure sets (1-based, sorted) with at most ``max_failed`` failed rotors, at least one left."""
+    """All failure sets (1-based, sorted) with at most ``max_failed`` failed rotors, at least one left.
+
+    Parameters
+    ----------
+    n_rotors : int
+        Number of rotors of the vehicle.
+    max_failed : int, default 3
+        Largest number of failed rotors (capped at ``n_rotors - 1``).
+
+    Returns
+    -------
+    list of tuple of int
+        The failure sets by size (the empty, healthy set first), each in ``itertools.combinations`` order.
+    """
     from itertools import combinations
 
     out = []
@@ -386,9 +412,11 @@ def solve_equilibrium(
     Parameters
     ----------
     vehicle : Vehicle
+        Vehicle parameters.
     failed : iterable of int
         1-based motor numbers of failed rotors (empty: healthy vehicle).
     gyro_sign : {"physical", "paper"}
+        Sign of the rotor gyroscopic moment (docs/model.md §M4).
     objective : {"min-power", "min-spin"}
         Selects the member of a family of equilibria (ignored when the system is square).
     thrust_ratios : iterable of (I, J, R)
@@ -591,7 +619,26 @@ def _select(vehicle, prob, failed, gyro_sign, used_objective, objective, candida
 
 
 def solve_all(vehicle: Vehicle, gyro_sign="physical", objective="min-power", damping=None, max_failed=3):
-    """Equilibria of every failure set with up to ``max_failed`` failed rotors (healthy set first)."""
+    """Equilibria of every failure set with up to ``max_failed`` failed rotors (healthy set first).
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+        Vehicle parameters.
+    gyro_sign : {"physical", "paper"}, default "physical"
+        Sign of the rotor gyroscopic moment (docs/model.md §M4).
+    objective : {"min-power", "min-spin"}, default "min-power"
+        Member of a family of equilibria (:func:`solve_equilibrium`).
+    damping : float or 3 floats, optional
+        Rotational damping Gamma override, N m s/rad.
+    max_failed : int, default 3
+        Largest number of failed rotors (:func:`failure_sets`).
+
+    Returns
+    -------
+    list of Equilibrium
+        One per failure set, in the order of :func:`failure_sets`.
+    """
     return [
         solve_equilibrium(vehicle, failed=fs, gyro_sign=gyro_sign, objective=objective, damping=damping)
         for fs in failure_sets(vehicle.n_rotors, max_failed)

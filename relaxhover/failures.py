@@ -143,6 +143,11 @@ def parse_failure(text: str, default_mode: str = DEFAULT_FAILURE_MODE) -> MotorF
         is checked against a vehicle by :func:`validate_failures`.
     default_mode : str
         Mode of a failure that names none (``brake`` unless a ``--failure-mode`` default says otherwise).
+
+    Returns
+    -------
+    MotorFailure
+        The validated failure (motor number not yet checked against a vehicle).
     """
     m = _FAIL_RE.match(str(text))
     if not m:
@@ -183,6 +188,18 @@ def validate_failures(failures: Iterable, n_rotors: int) -> tuple[MotorFailure, 
 
     Accepts :class:`MotorFailure` objects, ``"M@T[:S][:MODE]"`` strings, or ``(motor, time[, slew[, mode]])``
     tuples. Returns the failures sorted by time, then motor.
+
+    Parameters
+    ----------
+    failures : iterable of MotorFailure, str or tuple
+        The failures (times in s, slews in 1/s, 1-based motor numbers).
+    n_rotors : int
+        Number of rotors of the vehicle (valid motors are 1..n_rotors).
+
+    Returns
+    -------
+    tuple of MotorFailure
+        The failures sorted by time, then motor.
     """
     out = []
     seen = set()
@@ -210,6 +227,20 @@ def failure_arrays(failures: Iterable[MotorFailure], n_rotors: int) -> tuple[np.
 
     A motor that never fails gets time 1e9 s and slew 0 (factor identically 1); an abrupt failure gets
     slew :data:`ABRUPT_SLEW`.
+
+    Parameters
+    ----------
+    failures : iterable of MotorFailure (or the forms :func:`validate_failures` accepts)
+        The failures.
+    n_rotors : int
+        Number of rotors of the vehicle.
+
+    Returns
+    -------
+    times : (n_rotors,) ndarray
+        Failure time ``T_i`` per motor, s.
+    slews : (n_rotors,) ndarray
+        Falling slew ``S_i`` of the failure factor per motor, 1/s.
     """
     times = np.full(n_rotors, _NEVER_TIME)
     slews = np.zeros(n_rotors)
@@ -224,6 +255,18 @@ def failure_modes(failures: Iterable[MotorFailure], n_rotors: int) -> tuple[str,
 
     The tuple is a structural key: runs whose modes are all ``brake`` use the plant expressions of paper
     Eq. 7 unchanged.
+
+    Parameters
+    ----------
+    failures : iterable of MotorFailure (or the forms :func:`validate_failures` accepts)
+        The failures.
+    n_rotors : int
+        Number of rotors of the vehicle.
+
+    Returns
+    -------
+    tuple of str
+        One of :data:`FAILURE_MODES` per motor (0-based).
     """
     modes = [DEFAULT_FAILURE_MODE] * n_rotors
     for f in validate_failures(failures, n_rotors):
@@ -262,11 +305,40 @@ def failure_factor_expr(t, times, slews):
 
     ``eps`` = :data:`TIME_EPS` moves the switch 1 ns earlier so that ``t_j = T_i`` up to rounding counts
     as failed (a shift of 1 ns is irrelevant for a ramp). All quantities are finite (no inf * 0).
+
+    Parameters
+    ----------
+    t : float or casadi expression
+        Time, s.
+    times : (n,) array or expression
+        Failure time ``T_i`` per motor, s (:func:`failure_arrays`).
+    slews : (n,) array or expression
+        Falling slew ``S_i`` per motor, 1/s (:func:`failure_arrays`).
+
+    Returns
+    -------
+    casadi expression, (n,)
+        Failure factors ``f_i(t)`` in [0, 1] (1 = healthy).
     """
     return ca.fmin(1.0, ca.fmax(0.0, 1.0 - slews * (t - times + TIME_EPS)))
 
 
 def failure_factor_np(t, times, slews) -> np.ndarray:
-    """NumPy version of :func:`failure_factor_expr`; ``t`` (N,) -> (N, n)."""
+    """NumPy version of :func:`failure_factor_expr`; ``t`` (N,) -> (N, n).
+
+    Parameters
+    ----------
+    t : float or (N,) array
+        Times, s.
+    times : (n,) array
+        Failure time ``T_i`` per motor, s (:func:`failure_arrays`).
+    slews : (n,) array
+        Falling slew ``S_i`` per motor, 1/s (:func:`failure_arrays`).
+
+    Returns
+    -------
+    (..., n) ndarray
+        Failure factors ``f_i(t)`` in [0, 1] per time (rows) and motor (columns).
+    """
     t = np.asarray(t, dtype=float)[..., None]
     return np.clip(1.0 - np.asarray(slews) * (t - np.asarray(times) + TIME_EPS), 0.0, 1.0)

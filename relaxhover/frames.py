@@ -75,7 +75,22 @@ def quat_from_dcm_np(m) -> np.ndarray:
 
 
 def euler_321_dcm_np(phi, theta, psi) -> np.ndarray:
-    """Passive DCM ``M_bg = R_x(phi) R_y(theta) R_z(psi)`` of Euler 3-2-1 angles (rad)."""
+    """Passive DCM ``M_bg = R_x(phi) R_y(theta) R_z(psi)`` of Euler 3-2-1 angles (rad).
+
+    Parameters
+    ----------
+    phi : float
+        Roll angle about the body x axis, rad.
+    theta : float
+        Pitch angle about the intermediate y axis, rad.
+    psi : float
+        Yaw (heading) angle about the NED z axis, rad.
+
+    Returns
+    -------
+    (3, 3) ndarray
+        ``M_bg``, maps NED world coordinates to FRD body coordinates (``v_b = M_bg v_g``).
+    """
     c, s = np.cos, np.sin
     rx = np.array([[1, 0, 0], [0, c(phi), s(phi)], [0, -s(phi), c(phi)]])
     ry = np.array([[c(theta), 0, -s(theta)], [0, 1, 0], [s(theta), 0, c(theta)]])

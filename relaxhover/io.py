@@ -83,6 +83,18 @@ def atomic_write_bytes(path, data: bytes) -> Path:
 
     The file gets the permissions of a plainly created file (``0o666`` minus the umask), not the
     owner-only mode of the temporary file.
+
+    Parameters
+    ----------
+    path : str or Path
+        Destination file; missing parent folders are created.
+    data : bytes
+        File content.
+
+    Returns
+    -------
+    Path
+        ``path`` as a Path.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -101,7 +113,20 @@ def atomic_write_bytes(path, data: bytes) -> Path:
 
 
 def atomic_write_text(path, text: str) -> Path:
-    """Atomic text write (UTF-8)."""
+    """Atomic text write (UTF-8).
+
+    Parameters
+    ----------
+    path : str or Path
+        Destination file; missing parent folders are created.
+    text : str
+        File content, encoded as UTF-8.
+
+    Returns
+    -------
+    Path
+        ``path`` as a Path.
+    """
     return atomic_write_bytes(path, text.encode("utf-8"))
 
 
@@ -126,7 +151,20 @@ def to_jsonable(obj):
 
 
 def write_json(path, data) -> Path:
-    """Atomically write ``data`` as indented JSON (non-finite floats become null)."""
+    """Atomically write ``data`` as indented JSON (non-finite floats become null).
+
+    Parameters
+    ----------
+    path : str or Path
+        Destination file; missing parent folders are created.
+    data : object
+        JSON-serialisable after :func:`to_jsonable` (dicts, lists, numbers, strings, NumPy values, Paths).
+
+    Returns
+    -------
+    Path
+        ``path`` as a Path.
+    """
     return atomic_write_text(path, json.dumps(to_jsonable(data), indent=2) + "\n")
 
 
@@ -141,6 +179,21 @@ def save_npz(path, arrays: dict, meta: dict | None = None) -> Path:
 
     The metadata is also embedded in the npz under the key ``meta_json`` (a string), so
     one file is enough to reload a result.
+
+    Parameters
+    ----------
+    path : str or Path
+        Destination ``.npz`` file; missing parent folders are created.
+    arrays : dict of str -> array_like
+        Arrays to store (no object arrays: files are read without pickles).
+    meta : dict, optional
+        Metadata, written to :func:`meta_path` of ``path`` and embedded under ``meta_json``; ``None`` writes
+        neither.
+
+    Returns
+    -------
+    Path
+        ``path`` as a Path.
     """
     path = Path(path)
     payload = {k: np.asarray(v) for k, v in arrays.items()}

@@ -132,6 +132,27 @@ def compile_function(
     named ``jac_<name>``; compiled into the same library, it is the external's ``jacobian()``, so that the
     external can be used in an expression that CasADi differentiates (an external without derivatives
     cannot be).
+
+    Parameters
+    ----------
+    fn : casadi.Function
+        The Function to compile (its name names the library).
+    cache_dir : str or Path, optional
+        Folder of the compiled libraries; default :func:`default_cache_dir`.
+    cc : str, optional
+        C compiler command; default ``$CC`` or ``gcc``.
+    flags : sequence of str, default :data:`JIT_FLAGS`
+        Compiler flags (part of the cache key).
+    jacobian : casadi.Function, optional
+        Jacobian of ``fn`` named ``jac_<name>``, compiled into the same library (see above).
+
+    Returns
+    -------
+    function : casadi.Function
+        The loaded external, or ``fn`` itself when no library could be built.
+    info : dict
+        ``jit`` (bool: a compiled library is used), ``cached`` (bool: it was in the cache), ``compile_s``
+        (float, s: wall time of the lookup and build), ``path`` (str of the ``.so`` or None).
     """
     cc = cc or os.environ.get("CC") or "gcc"
     exe = shutil.which(cc)

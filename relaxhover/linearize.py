@@ -223,7 +223,25 @@ def _chart_rate(n, n_dot, n0, tb, chart):
 
 
 def reduced_model_function(plant: Plant, failed, n0, chart: str = "tangent") -> ca.Function:
-    """CasADi Function ``f(x, u_work) -> x_dot`` of the reduced state (module docstring)."""
+    """CasADi Function ``f(x, u_work) -> x_dot`` of the reduced state (module docstring).
+
+    Parameters
+    ----------
+    plant : Plant
+        The plant whose expressions are used (gyro sign and damping built in).
+    failed : iterable of int
+        1-based motor numbers of the failed rotors (duty 0, no input).
+    n0 : (3,) array
+        Up axis ``n_b`` at the expansion point, unit vector, FRD (the centre of the tangent chart).
+    chart : {"tangent", "xy"}, default "tangent"
+        Coordinates ``xi`` of the up axis (module docstring).
+
+    Returns
+    -------
+    casadi.Function
+        ``f_reduced(x[6+n], u[m]) -> xdot``: ``x = [p, q, r, xi_1, xi_2, w_1 .. w_n, v_down]`` (rad/s, -, rad/s,
+        m/s), ``u`` the duty cycles of the ``m`` working rotors.
+    """
     if chart not in CHARTS:
         raise InputError(f"chart must be one of {', '.join(CHARTS)}, got {chart!r}")
     veh = plant.vehicle
@@ -264,7 +282,23 @@ def _scaled_pbh(a, b, scale, rtol=1e-9):
 
 
 def pbh_uncontrollable(sys: control.StateSpace, scale=None, rtol: float = 1e-9) -> np.ndarray:
-    """Eigenvalues of ``sys`` that are not controllable (PBH test, smallest singular value relative)."""
+    """Eigenvalues of ``sys`` that are not controllable (PBH test, smallest singular value relative).
+
+    Parameters
+    ----------
+    sys : control.StateSpace
+        The model (its A and B are used).
+    scale : sequence of float, optional
+        Per-state factors of the similarity ``x_scaled = scale * x`` applied before the test (default 1).
+    rtol : float, default 1e-9
+        An eigenvalue ``lam`` fails when the smallest singular value of ``[A - lam I, B]`` is at most
+        ``rtol`` times the largest.
+
+    Returns
+    -------
+    ndarray of complex
+        The eigenvalues (1/s) of the scaled A that fail the test (empty: controllable).
+    """
     a, b = np.asarray(sys.A), np.asarray(sys.B)
     return _scaled_pbh(a, b, np.ones(a.shape[0]) if scale is None else scale, rtol)
 
@@ -277,6 +311,7 @@ def linearize(
     Parameters
     ----------
     vehicle : Vehicle
+        Vehicle parameters.
     equilibrium : Equilibrium or object
         Needs ``omega_body`` (rad/s), ``thrust_axis_body`` (unit up-axis, FRD), ``rotor_speed`` (rad/s),
         ``duty``, ``failed`` (1-based); ``gyro_sign`` and ``damping`` are taken from it when present.
@@ -285,10 +320,12 @@ def linearize(
     damping : float or 3 floats, optional
         Gamma (N m s/rad); defaults to ``equilibrium.damping`` if finite, else the vehicle's.
     chart : {"tangent", "xy"}
+        Coordinates of the up axis (module docstring).
 
     Returns
     -------
     Linearization
+        The linear model, its eigenvalues and the PBH test of the attitude subsystem.
 
     Raises
     ------
@@ -380,6 +417,27 @@ def linearize_relaxed_hover(
 ) -> Linearization:
     """Solve the relaxed hover (:func:`relaxhover.equilibrium.solve_equilibrium`) and linearise there.
 
+    Parameters
+    ----------
+    vehicle : Vehicle
+        Vehicle parameters.
+    failed : iterable of int, default (2, 3, 4)
+        1-based motor numbers of the failed rotors.
+    gyro_sign : {"physical", "paper"}, default "physical"
+        Sign of the rotor gyroscopic moment (docs/model.md §M4).
+    damping : float or 3 floats, optional
+        Rotational damping Gamma override, N m s/rad.
+    chart : {"tangent", "xy"}, default "tangent"
+        Coordinates of the up axis (module docstring).
+    **kw
+        Further keyword arguments of :func:`relaxhover.equilibrium.solve_equilibrium` (``objective``,
+        ``thrust_ratios``, ``dense_starts``).
+
+    Returns
+    -------
+    Linearization
+        The linear model about the equilibrium (:func:`linearize`).
+
     Raises
     ------
     SolverError
@@ -422,6 +480,25 @@ def reduced_attitude_model(
     For a symmetric vehicle (``I_xx = I_yy = I_T``, ``I_xz = I_yz = 0``) spinning upright about z it is
     Mueller & D'Andrea's form ``p_dot = -(Gamma/I_T) p + a q + ...``, ``q_dot = -a p - (Gamma/I_T) q + ...``,
     ``a = ((I_T - I_z) r + sigma h_z)/I_T``, ``n_x_dot = r n_y - n_z q``, ``n_y_dot = -r n_x + n_z p``.
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+        Vehicle parameters.
+    equilibrium : Equilibrium or object
+        Needs ``omega_body`` (rad/s, FRD), ``thrust_axis_body`` (unit up axis, FRD, ``n_z != 0``),
+        ``rotor_speed`` (rad/s; > 0 for the working rotors) and ``failed`` (1-based); ``gyro_sign`` and
+        ``damping`` are taken from it when present.
+    gyro_sign : {"physical", "paper"}, optional
+        Defaults to ``equilibrium.gyro_sign`` (else ``"physical"``).
+    damping : float or 3 floats, optional
+        Gamma, N m s/rad; defaults to ``equilibrium.damping`` if finite, else the vehicle's.
+
+    Returns
+    -------
+    control.StateSpace
+        States ``p, q`` (rad/s, FRD) and ``n_x, n_y`` (FRD components of the up axis), inputs the thrusts
+        ``T_i`` (N) of the working rotors, all states as outputs.
     """
     import control
 

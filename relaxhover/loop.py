@@ -80,7 +80,20 @@ METRICS_LAYOUT = (4, (4, 5), (6, 7, 8, 9))
 
 
 def substeps_for(plant_rate: float, ts: float) -> int:
-    """Return the plant Heun steps per controller step; ``plant_rate * ts`` must be a positive integer."""
+    """Return the plant Heun steps per controller step; ``plant_rate * ts`` must be a positive integer.
+
+    Parameters
+    ----------
+    plant_rate : float
+        Plant integration rate, Hz.
+    ts : float
+        Controller sample time, s.
+
+    Returns
+    -------
+    int
+        ``plant_rate * ts`` (InputError when it is not a positive integer to 1e-9).
+    """
     try:
         rate = float(plant_rate)
     except (TypeError, ValueError):
@@ -104,10 +117,17 @@ def build_step_function(plant: Plant, controller, substeps: int) -> ca.Function:
     Parameters
     ----------
     plant : Plant
-    controller : object with ``Ts``, ``nxc`` and ``step``
-        (``ca.Function`` ``(xc, x, sticks) -> (u, xc', diag)``)
+        The nominal plant (its gyro sign and damping are built in).
+    controller : object
+        The controller, with ``Ts`` (sample time, s), ``nxc`` and ``step`` (``ca.Function``
+        ``(xc, x, sticks) -> (u, xc', diag)``).
     substeps : int
         Heun steps per controller step.
+
+    Returns
+    -------
+    casadi.Function
+        ``cl_step`` with the signature above (SX for an SX controller, else MX).
     """
     n, nx = plant.n_rotors, plant.nx
     ts = float(controller.Ts)
@@ -131,7 +151,7 @@ def build_step_function(plant: Plant, controller, substeps: int) -> ca.Function:
         if j == 0:
             fac0 = fac
         xj = heun(xj, u_cmd * fac**2)
-    # cse: merge the expressions that controller and plant build separately (e.g. M_bg), ~10 % fewer ops
+    # cse: merge the expressions that controller and plant build separately (e.g. M_bg): fewer operations
     return ca.Function(
         "cl_step",
         [xc, x, t, sticks, ftime, fslew],
@@ -146,10 +166,27 @@ def build_run_function(step: ca.Function, n_steps: int, chunk: int = 64) -> tupl
     """Unroll ``step`` over (at least) ``n_steps`` controller steps in one Function (xc and x accumulated).
 
     Nested ``mapaccum``: an inner ``mapaccum`` over ``chunk`` steps, mapped-accumulated ``ceil(n/chunk)``
-    times (for 4000 steps this builds in ~0.06 s against ~0.1 s for one flat ``mapaccum``; evaluation costs
-    the same, ~2 us per step of CasADi overhead). The run is padded to a multiple of ``chunk``; returns
-    ``(function, n_padded)`` and the caller drops the samples beyond ``n_steps``. Building is the "cold"
-    cost of a run; :func:`run_closed_loop` caches the result per (step Function, steps).
+    times (it builds faster than one flat ``mapaccum`` over all steps and evaluates the same). The run is
+    padded to a multiple of ``chunk``; returns ``(function, n_padded)`` and the caller drops the samples
+    beyond ``n_steps``. Building is the "cold" cost of a run; :func:`run_closed_loop` caches the result per
+    (step Function, steps).
+
+    Parameters
+    ----------
+    step : casadi.Function
+        Per-controller-step Function whose first two inputs and outputs are the carried ``(xc, x)``
+        (:func:`build_step_function`).
+    n_steps : int
+        Controller steps of the run.
+    chunk : int, default 64
+        Steps of the inner ``mapaccum``.
+
+    Returns
+    -------
+    function : casadi.Function
+        The unrolled run (inputs per step along the columns).
+    n_padded : int
+        Steps it evaluates, a multiple of the inner chunk length and >= ``n_steps``.
     """
     n_steps = int(n_steps)
     k = max(1, min(int(chunk), n_steps))
@@ -165,14 +202,23 @@ def build_loop_step(plant: ParametricPlant, controller, substeps: int, sensors: 
     Parameters
     ----------
     plant : ParametricPlant
-    controller : object with ``Ts``, ``nxc``, ``step`` (``(xc, x, sticks) -> (u, xc', diag)``) and
-        ``diag_names``
+        The uncertain plant (parameters ``theta`` and failure modes).
+    controller : object
+        The controller, with ``Ts`` (sample time, s), ``nxc``, ``step`` (``(xc, x, sticks) -> (u, xc',
+        diag)``) and ``diag_names``; it is called on the measured state.
     substeps : int
         Heun steps per controller step.
     sensors : SensorModel
+        Sensor transformation (its structure is built in).
     records : {"full", "light", "metrics"}
         ``"metrics"``: no records; the running metrics ``xm`` are a fourth carried state (input after
         ``xs``, output ``xm_next``).
+
+    Returns
+    -------
+    casadi.Function
+        ``loop_step`` (module docstring; with ``"metrics"`` inputs ``(xc, x, xs, xm, ...)`` and outputs
+        ``(xc_next, x_next, xs_next, xm_next)``).
     """
     n, nx = plant.n_rotors, plant.nx
     lay = plant.layout
@@ -240,6 +286,27 @@ def metric_update(xm, x, t, conv, lay, ts: float):
     The same quantities as :func:`relaxhover.metrics.summarize`: the NED z velocity and thrust axis from
     the normalised quaternion, maxima, first times and counts over the finite samples, the longest
     interval with the thrust axis below the horizon, and sums over the last-second window.
+
+    Parameters
+    ----------
+    xm : casadi expression, (len(METRIC_STATE),)
+        Running-metric state before sample ``t``.
+    x : casadi expression, (nx,)
+        True plant state at ``t`` (:class:`relaxhover.plant.StateLayout`; NED position in m, FRD rates in
+        rad/s, FRD velocity in m/s).
+    t : casadi expression
+        Time of the sample, s.
+    conv : casadi expression or float
+        WLS convergence flag of the step (1 converged, 0 not).
+    lay : StateLayout
+        Plant state layout.
+    ts : float
+        Controller sample time, s (length of one sample in the inverted-interval lengths).
+
+    Returns
+    -------
+    casadi expression, (len(METRIC_STATE),)
+        Running-metric state after sample ``t``.
     """
     m = {name: xm[i] for i, name in enumerate(METRIC_STATE)}
     pos, om, v_b, q = x[lay.position_ned], x[lay.omega_body], x[lay.velocity_body], x[lay.quaternion_bg]
@@ -295,6 +362,18 @@ def call_buffered(fn: ca.Function, args) -> list[np.ndarray]:
 
     CasADi matrices are column-major, so an (rows, N) argument or result is a C-ordered (N, rows) array.
     Every argument must have the full input size.
+
+    Parameters
+    ----------
+    fn : casadi.Function
+        Function to evaluate (numeric inputs and outputs).
+    args : sequence of array_like
+        One array per input of ``fn``, each with ``fn.nnz_in(i)`` entries (layout above).
+
+    Returns
+    -------
+    list of ndarray
+        One array per output, shape ``(size2_out, size1_out)``.
     """
     args = [np.ascontiguousarray(a, dtype=float) for a in args]
     outs = [np.empty((fn.size2_out(i), fn.size1_out(i))) for i in range(fn.n_out())]
@@ -342,8 +421,8 @@ class ChunkRunner:
         self.step = step
         self.block = None
         if jit:
-            # compile a block of JIT_BLOCK steps (a C loop: no CasADi call overhead per step, about a quarter
-            # of a jit step); chunks are mapaccums of the block; outputs: the accumulated state histories
+            # compile a block of JIT_BLOCK steps (a C loop: no CasADi call overhead per step); chunks are
+            # mapaccums of the block; outputs: the accumulated state histories
             block, self.info = compile_function(step.mapaccum("loop_block", JIT_BLOCK, self.n_accum), cache_dir)
             if self.info["jit"]:
                 self.block = block
@@ -406,7 +485,22 @@ class ChunkRunner:
         return ca.Function(f"loop_chunk{k}", syms, outs, names_in, names_out)
 
     def batch_fn(self, k: int, runs: int, threads: int = 1) -> ca.Function:
-        """``k``-step chunk mapped over ``runs`` runs (shared per-step inputs not mapped), cached in-process."""
+        """``k``-step chunk mapped over ``runs`` runs (shared per-step inputs not mapped), cached in-process.
+
+        Parameters
+        ----------
+        k : int
+            Controller steps of the chunk.
+        runs : int
+            Number of runs evaluated by one call.
+        threads : int, default 1
+            CasADi threads of the map (> 1: a ``"thread"`` map, else serial).
+
+        Returns
+        -------
+        casadi.Function
+            The chunk Function (per-run inputs and outputs concatenated along the columns).
+        """
         key = (k, runs, threads)
         if key not in self._fns:
             base = self._base(k)
@@ -442,6 +536,7 @@ class ChunkRunner:
         on_records : callable ``(start, records)``, optional
             Receives each chunk's remaining outputs as arrays (R, steps, size), first sample ``start``.
         threads : int
+            Python threads; the runs are split into that many contiguous groups.
 
         Returns
         -------
@@ -456,7 +551,7 @@ class ChunkRunner:
         other = [i for i in range(na, n_in) if i not in self.shared and i not in self.per_run]
         run_s = build_s = cpu_s = 0.0
         # runs split into contiguous groups, one serial map per group, evaluated in Python threads (CasADi
-        # releases the GIL during the call; its own "thread" map costs twice the CPU time with a jit step)
+        # releases the GIL during the call; its own "thread" map costs more CPU time with a jit step)
         n_groups = max(1, min(int(threads), runs))
         bounds = np.linspace(0, runs, n_groups + 1).round().astype(int)
         groups = [(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
@@ -522,6 +617,36 @@ def get_runner(
     substeps, the sensor structure, the record kind, jit, the chunk size and the per-motor failure modes
     (:func:`relaxhover.failures.failure_modes`; None = all ``brake``); never the duration.
     ``info["compile_s_now"]`` is the gcc time spent in this call (0 when cached).
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+        Nominal vehicle of the plant.
+    controller : object with ``Ts``, ``nxc``, ``step`` and ``diag_names``
+        The controller (see :func:`build_loop_step`; ``Ts`` in s); part of the key by identity.
+    substeps : int
+        Plant Heun steps per controller step.
+    sensor_structure : tuple
+        :meth:`relaxhover.sensors.SensorConfig.structure`.
+    records : {"full", "light", "metrics"}, default "full"
+        Records of each step (:func:`build_loop_step`).
+    jit : bool, default False
+        gcc-compile the step blocks (:class:`ChunkRunner`).
+    cache_dir : str or Path, optional
+        jit cache folder (default :func:`relaxhover.jit.default_cache_dir`).
+    chunk : int, default DEFAULT_CHUNK
+        Controller steps per chunk.
+    failure_modes : tuple of str, optional
+        Per-motor failure mode; None = all ``brake``.
+
+    Returns
+    -------
+    runner : ChunkRunner
+    sensors : SensorModel
+    plant : ParametricPlant
+    info : dict
+        The runner's jit ``info`` (:func:`relaxhover.jit.compile_function`) plus ``compile_s_now`` (s) and
+        ``reused_in_process`` (bool).
     """
     pplant = ParametricPlant(vehicle, failure_modes)
     vdict = vehicle.to_dict()

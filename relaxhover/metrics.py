@@ -110,6 +110,7 @@ def summarize(result, gyro_range_deg_s: float = 2000.0, criteria: LossCriteria |
     gyro_range_deg_s : float
         Measurement range of the gyro, deg/s (default 2000, a common MEMS full scale).
     criteria : LossCriteria, optional
+        Thresholds of the lost criterion (default :class:`LossCriteria`).
 
     Returns
     -------
@@ -181,12 +182,15 @@ class StreamingSummary:
     Parameters
     ----------
     runs : int
+        Number of runs ``R``.
     ts : float
         Sample interval, s (records at ``t_k = k ts``).
     n_samples : int
         Total number of samples of each run.
     gyro_range_deg_s : float or (R,) array
+        Gyro measurement range per run, deg/s.
     criteria : LossCriteria, optional
+        Thresholds of the lost criterion (default :class:`LossCriteria`).
     """
 
     def __init__(self, runs, ts, n_samples, gyro_range_deg_s=2000.0, criteria=None):
@@ -434,6 +438,24 @@ def metric_state0(x0_position, n_samples, ts, gyro_range_deg_s=2000.0, criteria=
 
     ``x0_position`` is the NED start position (m); the window of the last second starts at
     ``(n_samples - 1) ts - 1``.
+
+    Parameters
+    ----------
+    x0_position : (3,) array
+        Start position, NED, m.
+    n_samples : int
+        Number of samples of the run (``t_k = k ts``).
+    ts : float
+        Sample interval, s.
+    gyro_range_deg_s : float, default 2000
+        Gyro measurement range, deg/s (the saturation threshold).
+    criteria : LossCriteria, optional
+        Thresholds of the lost criterion (default :class:`LossCriteria`).
+
+    Returns
+    -------
+    ndarray, (len(METRIC_STATE),)
+        The running-metric state before the first sample.
     """
     crit = criteria or LossCriteria()
     t_last = (int(n_samples) - 1) * float(ts)
@@ -452,6 +474,25 @@ def summary_from_metric_state(state, n_samples, ts, gyro_range_deg_s=2000.0, cri
     Maxima, counts, first times and the inverted interval are exact; the last-second means are running
     sums (equal to :func:`summarize` to rounding). A run with a non-finite state reports no steady spin
     rate (the window of its last finite second is not tracked); its reason is the non-finite state.
+
+    Parameters
+    ----------
+    state : (len(METRIC_STATE),) array
+        Running-metric state after the last sample (:func:`relaxhover.loop.metric_update`).
+    n_samples : int
+        Number of samples of the run.
+    ts : float
+        Sample interval, s.
+    gyro_range_deg_s : float, default 2000
+        Gyro measurement range, deg/s (reported; the threshold itself is in ``state``).
+    criteria : LossCriteria, optional
+        Thresholds of the lost criterion (default :class:`LossCriteria`; the altitude-loss limit itself is
+        in ``state``).
+
+    Returns
+    -------
+    dict
+        The keys of :func:`summarize`.
     """
     crit = criteria or LossCriteria()
     m = dict(zip(METRIC_STATE, np.asarray(state, dtype=float), strict=True))

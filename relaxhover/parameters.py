@@ -72,12 +72,18 @@ def scaled_vehicle(vehicle: Vehicle, factors=None, damping=None) -> Vehicle:
     Parameters
     ----------
     vehicle : Vehicle
+        Nominal vehicle (not modified).
     factors : mapping name -> float, optional
         Relative factors (> 0); missing names are 1. The inertia tensor becomes ``D I D`` with
         ``D = diag(sqrt(f_x), sqrt(f_y), sqrt(f_z))`` (diagonal entries scale by ``f_i``; the tensor stays
         symmetric positive definite).
     damping : float or 3 floats, optional
         Gamma, N m s/rad (replaces the vehicle's).
+
+    Returns
+    -------
+    Vehicle
+        A new vehicle with mass, inertia tensor, rotor coefficients and inertias and motor constants scaled.
     """
     import dataclasses
 

@@ -116,6 +116,19 @@ def effective_rotor_inertia(vehicle: Vehicle, attached=None):
 
     ``attached``: per-rotor fraction of the propeller still on the motor (failure mode ``prop-loss``,
     :func:`relaxhover.failures.failure_effects`); ``None`` entries are 1 (``J`` itself).
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+        Supplies ``rotors.inertia`` (J) and ``rotors.bell_inertia`` (J_b), kg m^2.
+    attached : sequence of n expressions or None, optional
+        Attached-propeller fraction ``a`` per rotor (numbers or CasADi expressions in [0, 1]); ``None`` (or
+        all entries ``None``) = 1 everywhere.
+
+    Returns
+    -------
+    casadi DM or expression, (n,)
+        Effective rotor inertia per rotor, kg m^2.
     """
     j = ca.DM(vehicle.rotors.inertia)
     if attached is None or all(a is None for a in attached):
@@ -135,15 +148,21 @@ def rotor_speed_rate(vehicle: Vehicle, w, u, torque=None, attached=None, factors
     Parameters
     ----------
     vehicle : Vehicle
+        Motor constants (``motor``) and rotor drag and inertia (``rotors``).
     w : casadi or array, (n,)
         Rotor speeds, rad/s.
     u : casadi or array, (n,)
-        Duty cycles applied to the motors.
+        Duty cycles applied to the motors (dimensionless).
     torque, attached : sequence of n expressions or None, optional
         ``c_i`` and ``a_i`` (:func:`relaxhover.failures.failure_effects`); ``None`` = 1 everywhere.
     factors : mapping, optional
         Relative factors of the parameters by :data:`PARAMETER_FACTORS` name (numbers or symbols; the
         uncertain plant of :class:`ParametricPlant`); a missing name is the nominal value itself.
+
+    Returns
+    -------
+    casadi expression, (n,)
+        Rotor accelerations ``w_dot``, rad/s^2.
     """
     f = dict(factors or {})
     m, r = vehicle.motor, vehicle.rotors
@@ -179,10 +198,12 @@ def body_wrench(
     Parameters
     ----------
     vehicle : Vehicle
+        Vehicle parameters (rotor geometry and coefficients, inertia, damping; SI units, FRD).
     omega : (3,) body rates, rad/s (FRD)
     w : (n,) rotor speeds, rad/s
     w_dot : (n,) rotor accelerations, rad/s^2 (reaction torque ``-s_i J_i w_dot_i e_z``)
     gyro_sign : {"physical", "paper"}
+        Sign of the rotor gyroscopic moment (docs/model.md §M4).
     sigma : float or casadi symbol, optional
         Overrides the gyro factor of ``gyro_sign`` (-1 physical, +1 paper); intermediate or symbolic
         values allow a continuation in the gyro factor between the two signs.
@@ -238,6 +259,7 @@ def rotational_dynamics(
     Parameters
     ----------
     vehicle : Vehicle
+        Vehicle parameters (rotor geometry and coefficients, inertia, damping; SI units, FRD).
     omega : (3,) body rates, rad/s (FRD)
     w : (n,) rotor speeds, rad/s
     u : (n,) duty cycles applied to the motors
@@ -281,6 +303,7 @@ def state_derivative(vehicle: Vehicle, x, u, sigma, torque=None, attached=None, 
     Parameters
     ----------
     vehicle : Vehicle
+        Vehicle parameters (SI units, FRD body frame).
     x : (13 + n,) expression
         State, :class:`StateLayout` order.
     u : (n,) expression
@@ -316,6 +339,18 @@ def steady_duty(vehicle: Vehicle, w):
     """Duty cycle that holds rotor speed ``w`` (rad/s) constant (Eq. 7 with w_dot = 0).
 
     ``w``: numbers (array, rotors along the first axis; returns an ndarray) or an (n,) CasADi expression.
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+        Motor constants (``motor``) and rotor drag coefficients (``rotors.drag_coefficient``).
+    w : array or casadi SX/MX, (n, ...)
+        Rotor speeds, rad/s.
+
+    Returns
+    -------
+    ndarray or casadi expression, shape of ``w``
+        Steady duty cycle per rotor (dimensionless; not clipped to the motor's duty limits).
     """
     m = vehicle.motor
     d = vehicle.rotors.drag_coefficient
@@ -336,6 +371,7 @@ class Plant:
     Parameters
     ----------
     vehicle : Vehicle
+        Vehicle parameters (SI units, FRD body frame).
     gyro_sign : {"physical", "paper"}, default "physical"
         Sign of the rotor gyroscopic moment (docs/model.md §M4).
     damping : float or 3 floats, optional
@@ -385,7 +421,21 @@ class Plant:
         return self.layout.nx
 
     def xdot(self, x, u):
-        """Symbolic state derivative (works with SX and MX), :func:`state_derivative`."""
+        """Symbolic state derivative (works with SX and MX), :func:`state_derivative`.
+
+        Parameters
+        ----------
+        x : casadi SX/MX, (13 + n,)
+            Plant state, :class:`StateLayout` order (FRD body velocity and rates, ``q_bg``, NED position, rotor
+            speeds; SI units).
+        u : casadi SX/MX, (n,)
+            Duty cycles at the motors (dimensionless; a failed motor's duty is the caller's).
+
+        Returns
+        -------
+        casadi SX/MX, (13 + n,)
+            ``x_dot`` in the same order and units per second.
+        """
         torque = [0.0 if m == "coast" else None for m in self.failed_modes]
         attached = [0.0 if m == "prop-loss" else None for m in self.failed_modes]
         return state_derivative(self.vehicle, x, u, gyro_factor(self.gyro_sign), torque, attached)
@@ -397,6 +447,13 @@ class Plant:
         ----------
         h : float
             Step length, s (``substeps`` Heun steps of ``h/substeps`` each, input held).
+        substeps : int, default 1
+            Number of Heun steps within ``h`` (>= 1).
+
+        Returns
+        -------
+        casadi.Function
+            ``heun(x[13+n], u[n]) -> x_next``, the state ``h`` seconds later.
         """
         if not h > 0 or substeps < 1:
             raise InputError("Heun step needs h > 0 and substeps >= 1")
@@ -411,7 +468,20 @@ class Plant:
         return ca.Function("heun", [x, u], [xk], ["x", "u"], ["x_next"])
 
     def rk4(self, h: float, substeps: int = 1) -> ca.Function:
-        """Classical Runge-Kutta step map ``F(x, u) -> x_next`` (input held; :func:`relaxhover.jit.rk4_interval`)."""
+        """Classical Runge-Kutta step map ``F(x, u) -> x_next`` (input held; :func:`relaxhover.jit.rk4_interval`).
+
+        Parameters
+        ----------
+        h : float
+            Step length, s.
+        substeps : int, default 1
+            Number of RK4 steps of ``h/substeps`` each within ``h``.
+
+        Returns
+        -------
+        casadi.Function
+            ``rk4(x[13+n], u[n]) -> x_next``, the state ``h`` seconds later.
+        """
         x = ca.SX.sym("x", self.nx)
         u = ca.SX.sym("u", self.n_rotors)
         xk = rk4_interval(self.xdot, x, u, h, substeps)
@@ -465,7 +535,20 @@ class ParametricPlant:
         return any(m != "brake" for m in self.failure_modes)
 
     def applied_duty(self, u_cmd, factor):
-        """Duty at the motors for the commanded duty and the failure factors (``u f^2``; ``u`` after prop-loss)."""
+        """Duty at the motors for the commanded duty and the failure factors (``u f^2``; ``u`` after prop-loss).
+
+        Parameters
+        ----------
+        u_cmd : casadi expression or array, (n,)
+            Duty cycles commanded by the controller (dimensionless).
+        factor : casadi expression or array, (n,)
+            Failure factors ``f_i`` in [0, 1] (1 = healthy; :mod:`relaxhover.failures`).
+
+        Returns
+        -------
+        casadi expression or array, (n,)
+            Duty cycles at the motors.
+        """
         if not self.mode_dependent:
             return u_cmd * factor**2
         from .failures import failure_effects
@@ -484,7 +567,22 @@ class ParametricPlant:
         return self.layout.nx
 
     def theta(self, gyro_sign: str = "physical", damping=None, factors=None) -> np.ndarray:
-        """Numeric parameter vector (validated); ``damping`` None = the vehicle's."""
+        """Numeric parameter vector (validated); ``damping`` None = the vehicle's.
+
+        Parameters
+        ----------
+        gyro_sign : {"physical", "paper"}, default "physical"
+            Sign of the rotor gyroscopic moment (docs/model.md §M4), gives ``sigma``.
+        damping : float or 3 floats, optional
+            Rotational damping Gamma per FRD body axis, N m s/rad; default the vehicle's.
+        factors : mapping, optional
+            Relative parameter factors by :data:`PARAMETER_FACTORS` name (dimensionless); a missing name is 1.
+
+        Returns
+        -------
+        ndarray, (n_theta,)
+            ``[sigma, Gamma_x, Gamma_y, Gamma_z, f_1 .. f_10]``.
+        """
         sigma = gyro_factor(gyro_sign)
         veh = self.vehicle if damping is None else self.vehicle.with_damping(damping)
         scaled_vehicle(veh, factors)  # validates the names and values
@@ -498,6 +596,22 @@ class ParametricPlant:
         ``u`` is the duty at the motors (:meth:`applied_duty`); ``factor`` the failure factors, needed when
         :attr:`mode_dependent` (coast: motor torque times ``f^2``; prop-loss: thrust, drag and the propeller's
         inertia times ``f^2``).
+
+        Parameters
+        ----------
+        x : casadi SX/MX, (13 + n,)
+            Plant state, :class:`StateLayout` order (SI units, FRD body / NED world).
+        u : casadi SX/MX, (n,)
+            Duty cycles at the motors (dimensionless).
+        theta : casadi SX/MX or array, (n_theta,)
+            Parameter vector (:meth:`theta`).
+        factor : casadi SX/MX, (n,), optional
+            Failure factors ``f_i`` in [0, 1]; required when :attr:`mode_dependent`.
+
+        Returns
+        -------
+        casadi SX/MX, (13 + n,)
+            ``x_dot`` in :class:`StateLayout` order.
         """
         torque = attached = None
         if self.mode_dependent:
@@ -515,6 +629,20 @@ class ParametricPlant:
         The rotor force over the mass: what an accelerometer at the CG measures (body aerodynamics are not
         modelled). ``factor``: the failure factors, needed when :attr:`mode_dependent` (a lost propeller
         gives no thrust).
+
+        Parameters
+        ----------
+        x : casadi SX/MX, (13 + n,)
+            Plant state, :class:`StateLayout` order (only the rotor speeds, rad/s, enter).
+        theta : casadi SX/MX or array, (n_theta,)
+            Parameter vector (:meth:`theta`; the thrust-coefficient and mass factors enter).
+        factor : casadi SX/MX, (n,), optional
+            Failure factors ``f_i`` in [0, 1]; required when :attr:`mode_dependent`.
+
+        Returns
+        -------
+        casadi SX/MX, (3,)
+            Specific force, m/s^2, FRD body axes.
         """
         veh, lay = self.vehicle, self.layout
         attached = None
@@ -541,6 +669,24 @@ class ParametricPlant:
         slows every floating-point operation that touches it. Speeds below :attr:`rotor_speed_floor`
         (physically zero) are therefore set to exactly 0. Their thrust and torque (below 1e-200 N) vanish
         against those of the working rotors in double precision, so the other states are unchanged.
+
+        Parameters
+        ----------
+        x : casadi SX/MX, (13 + n,)
+            Plant state at the start of the step, :class:`StateLayout` order.
+        u : casadi SX/MX, (n,)
+            Duty cycles at the motors, held over the step (dimensionless).
+        theta : casadi SX/MX or array, (n_theta,)
+            Parameter vector (:meth:`theta`).
+        h : float
+            Step length, s.
+        factor : casadi SX/MX, (n,), optional
+            Failure factors ``f_i`` in [0, 1], held over the step; required when :attr:`mode_dependent`.
+
+        Returns
+        -------
+        casadi SX/MX, (13 + n,)
+            The state ``h`` seconds later.
         """
         k1 = self.xdot(x, u, theta, factor)
         k2 = self.xdot(x + h * k1, u, theta, factor)

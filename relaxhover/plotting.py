@@ -37,6 +37,18 @@ def axes_or_new(ax=None, figsize=None):
 
     The one place where the plot functions of relaxhover, ocp and analysis create a figure for a caller that
     passed no axes; writers of files draw on a ``matplotlib.figure.Figure`` of their own instead.
+
+    Parameters
+    ----------
+    ax : matplotlib.axes.Axes, optional
+        Axes to draw into; None creates a new pyplot figure.
+    figsize : (float, float), optional
+        Width and height of the new figure, inches (matplotlib's default when None).
+
+    Returns
+    -------
+    matplotlib.axes.Axes
+        ``ax`` or the new axes.
     """
     if ax is None:
         import matplotlib.pyplot as plt
@@ -77,6 +89,7 @@ def save_png(fig, path, *, dpi: float = 110, tight: bool = False) -> Path:
     Parameters
     ----------
     fig : matplotlib.figure.Figure
+        The figure (a pyplot figure is closed afterwards).
     path : str or Path
         Output file; its folder is created.
     dpi : float

@@ -42,7 +42,9 @@ class StickSchedule:
     Parameters
     ----------
     times : (m,) array, s, strictly increasing
+        Breakpoint times.
     values : (m, 4) array
+        Stick values from each breakpoint on (dimensionless, in [-1, 1]; channels above).
     """
 
     times: np.ndarray

@@ -238,7 +238,23 @@ def parse_sensor_noise(text) -> dict:
 
 
 def noise_block(rng: np.random.Generator, steps: int, n_channels: int) -> np.ndarray:
-    """Next ``(steps, n_channels)`` standard normals of a run's stream (time order, channels fastest)."""
+    """Next ``(steps, n_channels)`` standard normals of a run's stream (time order, channels fastest).
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+        The run's stream (``numpy.random.default_rng(seed)``); advanced by the draw.
+    steps : int
+        Number of controller steps.
+    n_channels : int
+        Standard normals per step (:attr:`SensorModel.n_noise`).
+
+    Returns
+    -------
+    ndarray
+        ``(steps, n_channels)`` standard normals, or ``(steps, 1)`` zeros for ``n_channels == 0`` (nothing
+        drawn).
+    """
     if n_channels == 0:
         return np.zeros((steps, 1))
     return rng.standard_normal((steps, n_channels))
@@ -328,6 +344,11 @@ class SensorModel:
         ----------
         x0 : (nx,) plant state at t = 0
         par : (n_par,) parameters from :meth:`parameters`
+
+        Returns
+        -------
+        ndarray, (nxs,)
+            Sensor state (layout of :attr:`nxs`).
         """
         x0 = np.asarray(x0, dtype=float).reshape(-1)
         y0 = x0[self.layout.omega_body]
@@ -345,7 +366,23 @@ class SensorModel:
         return xs if xs.size else np.zeros(1)
 
     def gyro_sample(self, omega, par, noise):
-        """Gyro output for the true rate ``omega`` (bias, noise, clipping; no delay)."""
+        """Gyro output for the true rate ``omega`` (bias, noise, clipping; no delay).
+
+        Parameters
+        ----------
+        omega : casadi expression, (3,)
+            True body rates, rad/s, FRD.
+        par : casadi expression, (n_par,)
+            Parameters from :meth:`parameters` (range ``par[0]``, rad/s; noise ``par[1]``, rad/s; bias
+            ``par[2:5]``, rad/s).
+        noise : casadi expression, (n_noise or 1,)
+            Standard normals of the step (gyro axes first).
+
+        Returns
+        -------
+        casadi expression, (3,)
+            Gyro reading, rad/s, FRD.
+        """
         y = omega
         if self.bias_g:
             y = y + par[2:5]
@@ -393,7 +430,8 @@ class SensorModel:
         ----------
         x : (nx,) true plant state at ``t_k``
         xs : (nxs,) sensor state
-        par : (n_par,) parameters, noise : (n_noise or 1,) standard normals of step k
+        par : (n_par,) parameters
+        noise : (n_noise or 1,) standard normals of step k (gyro axes, then accelerometer axes)
         specific_force : (3,) true specific force ``F_b / m`` at ``t_k``, m/s^2, FRD (used if :attr:`accel`)
 
         Returns
@@ -452,7 +490,27 @@ class SensorModel:
         return x_meas, (ca.vertcat(*carry) if carry else None), om_m
 
     def next_state(self, xs, omega_sampled, par, noise, carry):
-        """Sensor state after step k: buffer shifted with the new gyro sample, then ``carry`` of :meth:`measure`."""
+        """Sensor state after step k: buffer shifted with the new gyro sample, then ``carry`` of :meth:`measure`.
+
+        Parameters
+        ----------
+        xs : casadi expression, (nxs,)
+            Sensor state at ``t_k``.
+        omega_sampled : casadi expression, (3,)
+            True body rates, rad/s, FRD, after :attr:`sample_substep` plant steps of step k (enters the gyro
+            buffer with bias, noise and clipping).
+        par : casadi expression, (n_par,)
+            Parameters from :meth:`parameters`.
+        noise : casadi expression, (n_noise or 1,)
+            Standard normals of step k.
+        carry : casadi expression or None
+            Second output of :meth:`measure`.
+
+        Returns
+        -------
+        casadi expression, (nxs,)
+            Sensor state at ``t_k+1``.
+        """
         parts = []
         if self.buffer_len:
             parts.append(xs[3 : 3 * self.buffer_len])

@@ -138,15 +138,23 @@ def run_closed_loop(
         :class:`relaxhover.control.PassiveController` interface).
     duration : float
         s, > 0. Records at ``t_k = k Ts`` for ``k = 0 .. round(duration/Ts)``.
-    failures : iterable of MotorFailure (or ``"M@T[:S]"`` strings)
-    sticks : StickSchedule, optional (zero sticks if None)
+    failures : iterable of MotorFailure (or ``"M@T[:S][:MODE]"`` strings)
+        Rotor failures (times in s, slews in 1/s, 1-based motors).
+    sticks : StickSchedule, optional
+        Pilot stick inputs over time; zero sticks if None.
     plant_rate : float
         Hz, an integer multiple of ``1/Ts``.
-    x0 : (nx,) plant state at t = 0; default the static hover trim of the (true) healthy vehicle.
-    xc0 : (nxc,) controller state; default ``controller.initial_state(x0, u_trim)``.
-    u_trim : (n,) duty for the controller initialisation; default the hover-trim duty.
+    x0 : (nx,) array, optional
+        Plant state at t = 0 (:class:`relaxhover.plant.StateLayout`); default the static hover trim of the
+        (true) healthy vehicle.
+    xc0 : (nxc,) array, optional
+        Controller state at t = 0; default ``controller.initial_state(x0, u_trim)``.
+    u_trim : (n,) array, optional
+        Duty cycles for the controller initialisation; default the hover-trim duty.
     jit : bool
         Compile the loop step with gcc (cached); VM fallback with a warning.
+    cache_dir : str or Path, optional
+        jit cache folder (default :func:`relaxhover.jit.default_cache_dir`).
     step_function : ca.Function, optional
         A prebuilt :func:`build_step_function` result (must match ``plant_rate``; ideal sensors only).
     sensors : SensorConfig, optional
@@ -161,8 +169,17 @@ def run_closed_loop(
         always use every sample.
     chunk : int
         Controller steps per chunk.
-    gyro_range_deg_s, criteria
-        For the summary metrics computed while running (``meta["summary"]``).
+    gyro_range_deg_s : float
+        Gyro range of the summary metrics, deg/s.
+    criteria : LossCriteria, optional
+        Thresholds of the lost criterion of the summary metrics. Both are used for the summary computed
+        while running (``meta["summary"]``, only with ``record_every > 1``).
+
+    Returns
+    -------
+    SimulationResult
+        Records at the kept controller samples (plant state, commanded and applied duty, failure factors,
+        controller diagnostics, gyro reading) and ``meta`` with the options, vehicle, versions and timing.
     """
     from .trim import hover_trim
 
@@ -401,11 +418,15 @@ def simulate(
         Replaces the scenario's stick schedule.
     controller_params : ControllerParams, optional
         For the passive controller.
-    x0 : (13+n,) optional initial plant state (default: healthy hover trim at the origin).
+    x0 : (13+n,) array, optional
+        Initial plant state (default: healthy hover trim at the origin).
     gyro_range_deg_s : float
         Gyro range for ``first_gyro_saturation_time`` when the gyro does not clip (default 2000 deg/s);
         with a clipping gyro its range is used.
     loss_criteria : LossCriteria, optional
+        Thresholds of the lost criterion of the summary (default :class:`relaxhover.metrics.LossCriteria`).
+    cache_dir : str or Path, optional
+        jit cache folder (default :func:`relaxhover.jit.default_cache_dir`).
     sensors : SensorConfig, optional
         Sensors between plant and controller; None = ideal (the controller sees the true state).
     seed : int

@@ -45,8 +45,14 @@ def hover_trim(vehicle: Vehicle, failed=()) -> HoverTrim:
     Parameters
     ----------
     vehicle : Vehicle
+        Vehicle parameters (mass, rotor geometry and coefficients, motor constants).
     failed : iterable of int, optional
         1-based motor numbers of rotors held at zero speed.
+
+    Returns
+    -------
+    HoverTrim
+        State, duty cycles, rotor speeds (rad/s) and thrusts (N) of the hover.
 
     Raises
     ------

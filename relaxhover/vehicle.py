@@ -205,6 +205,7 @@ def load_vehicle(vehicle: str | Path | Vehicle = "minnie") -> Vehicle:
     Returns
     -------
     Vehicle
+        The validated vehicle.
 
     Raises
     ------
@@ -230,7 +231,32 @@ def load_vehicle(vehicle: str | Path | Vehicle = "minnie") -> Vehicle:
 
 
 def parse_vehicle(text: str, source: str = "<string>") -> Vehicle:
-    """Parse and validate the TOML text of a vehicle file (see :func:`load_vehicle`)."""
+    """Parse and validate the TOML text of a vehicle file (see :func:`load_vehicle`).
+
+    Parameters
+    ----------
+    text : str
+        TOML content (schema in docs/user-guide.md, "Adding a vehicle"; SI units, FRD body frame).
+    source : str, default "<string>"
+        Where the text came from (bundled name or file path): named in error messages and stored as
+        ``Vehicle.source``.
+
+    Returns
+    -------
+    Vehicle
+        The validated vehicle (arrays read-only).
+
+    Raises
+    ------
+    InputError
+        Malformed TOML, an unknown or missing key, or an invalid value; one line naming the source and
+        the field.
+
+    Notes
+    -----
+    It stays one function because it checks the file schema field by field in file order, with local
+    helpers that put ``source`` into every message, so the schema reads top to bottom in one place.
+    """
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

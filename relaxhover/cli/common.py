@@ -36,6 +36,7 @@ def add_outputs(p, force_help="replace an existing output (default: refuse)", fo
     Parameters
     ----------
     p : argparse.ArgumentParser
+        The subcommand's parser.
     force_help : str
         Help text of ``--force``.
     force : bool
@@ -104,6 +105,7 @@ def add_vehicle_args(p, *, damping=True, gyro=True, scenarios=False):
     Parameters
     ----------
     p : argparse.ArgumentParser
+        The subcommand's parser.
     damping, gyro : bool
         Add ``--damping`` / ``--gyro-sign``.
     scenarios : bool
@@ -165,6 +167,20 @@ def parse_motor_list(text, n_rotors: int, option="--failed") -> tuple[int, ...]:
     """Parse ``"2,3,4"`` into sorted 1-based motor numbers, validated against ``n_rotors``.
 
     An empty string means no motor. Unknown or duplicate numbers raise InputError.
+
+    Parameters
+    ----------
+    text : str or None
+        Comma-separated 1-based motor numbers; None or empty means none.
+    n_rotors : int
+        Number of rotors of the vehicle (valid motors are 1..n_rotors).
+    option : str, default "--failed"
+        The option named in the error message.
+
+    Returns
+    -------
+    tuple of int
+        The motor numbers, sorted.
     """
     if text is None:
         return ()
@@ -187,7 +203,15 @@ def parse_motor_list(text, n_rotors: int, option="--failed") -> tuple[int, ...]:
 
 
 def print_json(obj, stream=None):
-    """Print a JSON document (NumPy values converted, non-finite -> null)."""
+    """Print a JSON document (NumPy values converted, non-finite -> null).
+
+    Parameters
+    ----------
+    obj : object
+        JSON-serialisable after :func:`relaxhover.io.to_jsonable`.
+    stream : file-like, optional
+        Where to print (default ``sys.stdout``); indented by 2.
+    """
     from ..io import to_jsonable
 
     print(json.dumps(to_jsonable(obj), indent=2), file=stream or sys.stdout)
@@ -202,6 +226,11 @@ def load_state(path, option="--x0"):
         The file; a 2-D array gives its first row.
     option : str
         The option named in the error message.
+
+    Returns
+    -------
+    ndarray
+        The state vector (float; the first row of a 2-D array).
     """
     import numpy as np
 

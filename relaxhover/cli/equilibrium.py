@@ -78,7 +78,24 @@ def _residual(value: float) -> str:
 
 
 def format_table(vehicle, results, gyro_sign) -> str:
-    """Format the equilibria as a readable table (one row per failure set, any number of rotors)."""
+    """Format the equilibria as a readable table (one row per failure set, any number of rotors).
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+        The vehicle (its name and damping Gamma, N m s/rad, head the table).
+    results : sequence of Equilibrium
+        One per row: failed set, existence, feasibility, body rates (rad/s, FRD), spin rate, tilt (deg),
+        rotor speeds (rad/s), duty cycles, power (W) and residual.
+    gyro_sign : str
+        Gyro sign of the results (printed in the heading).
+
+    Returns
+    -------
+    str
+        The table (lines joined by newlines), with a closing line naming the failure sets whose spin rate
+        exceeds a 2000 deg/s gyro range.
+    """
     g = vehicle.rotational_damping
     n = vehicle.n_rotors
     wsw, duw = max(28, 7 * n), max(26, 6 * n)  # column widths: 6 + 1 and 5 + 1 characters per rotor

@@ -16,7 +16,13 @@ __all__ = ["register", "run", "summary_text"]
 
 
 def register(subparsers):
-    """Add the ``ocp`` subcommand and its options to ``subparsers``."""
+    """Add the ``ocp`` subcommand and its options to ``subparsers``.
+
+    Notes
+    -----
+    The body is the command's option table, one ``add_argument`` per option in ``--help`` order, so it
+    stays one function: split up, the table would not read as the command's interface.
+    """
     p = subparsers.add_parser(
         "ocp",
         help="optimal (IPOPT) transition from hover to the relaxed hover after a simultaneous rotor failure",

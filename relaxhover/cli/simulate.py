@@ -15,7 +15,13 @@ __all__ = ["register", "run"]
 
 
 def register(subparsers):
-    """Add the ``simulate`` subcommand and its options to ``subparsers``."""
+    """Add the ``simulate`` subcommand and its options to ``subparsers``.
+
+    Notes
+    -----
+    The body is the command's option table, one ``add_argument`` per option in ``--help`` order, so it
+    stays one function: split up, the table would not read as the command's interface.
+    """
     p = subparsers.add_parser(
         "simulate",
         help="closed-loop simulation with rotor failures (passive INDI + WLS)",

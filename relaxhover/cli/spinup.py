@@ -30,13 +30,18 @@ against time. Writes PNGs, .npz data and a markdown summary (--quick: a coarser 
 
 def register(sub):
     """Add the ``spinup-evidence`` subcommand and its options to ``sub``."""
-    p = sub.add_parser("spinup-evidence", description=_HELP,
-                       help="steady-spin family, basins and reachable yaw rate from rest (PNG, npz, md)")  # fmt: skip
+    p = sub.add_parser(
+        "spinup-evidence",
+        description=_HELP,
+        help="steady-spin family, basins and reachable yaw rate from rest (PNG, npz, md)",
+    )
     add_vehicle_args(p)
-    p.add_argument("--failed", default="2,3,4", metavar="2,3,4",
-                   help="failed motors, 1-based; all but one (default: 2,3,4)")  # fmt: skip
-    p.add_argument("--out", default="spinup-evidence", metavar="DIR",
-                   help="output folder (created; default: ./spinup-evidence)")  # fmt: skip
+    p.add_argument(
+        "--failed", default="2,3,4", metavar="2,3,4", help="failed motors, 1-based; all but one (default: 2,3,4)"
+    )
+    p.add_argument(
+        "--out", default="spinup-evidence", metavar="DIR", help="output folder (created; default: ./spinup-evidence)"
+    )
     p.add_argument("--quick", action="store_true", help="coarser basin grid and a narrower beam search")
     add_jit(p)
     add_outputs(p, out="dir")
@@ -60,12 +65,15 @@ def run(args) -> int:
     out = Path(args.out)  # checked before the run (relaxhover.cli.common.check_outputs)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    print(f"spinup-evidence: {veh.name}, failed {','.join(map(str, failed))}, {args.gyro_sign} sign"
-          f"{' (quick)' if args.quick else ''} ...", file=sys.stderr, flush=True)  # fmt: skip
+    print(
+        f"spinup-evidence: {veh.name}, failed {','.join(map(str, failed))}, {args.gyro_sign} sign"
+        f"{' (quick)' if args.quick else ''} ...",
+        file=sys.stderr,
+        flush=True,
+    )
     tmp = Path(tempfile.mkdtemp(prefix=".spinup-", dir=out))
     try:
-        md, figs, summary = evidence_section(tmp, veh, args.gyro_sign, damping, args.quick, failed=failed,
-                                             jit=args.jit)  # fmt: skip
+        md, figs, summary = evidence_section(tmp, veh, args.gyro_sign, damping, args.quick, failed=failed, jit=args.jit)
         import json
 
         atomic_write_text(tmp / "summary.md", md)
@@ -78,6 +86,8 @@ def run(args) -> int:
         print_json(summary)
     else:
         print(md)
-    print(f"spinup-evidence: wrote {len(figs)} PNGs, 3 npz and summary.md to {out} ({time.perf_counter() - t0:.0f} s)",
-          file=sys.stderr)  # fmt: skip
+    print(
+        f"spinup-evidence: wrote {len(figs)} PNGs, 3 npz and summary.md to {out} ({time.perf_counter() - t0:.0f} s)",
+        file=sys.stderr,
+    )
     return 0
