@@ -57,24 +57,75 @@ def down(x, rel: bool = False):
     underflows); four ulps plus a tiny normal number, subtracted with rounding, stay below the exact value.
     ``rel=True`` drops ``2^-1021``: valid for sums and differences (a subnormal sum is exact) and for products
     that cannot underflow. ``inf`` and ``NaN`` give ``NaN`` or ``-inf`` (both later read as unbounded).
+
+    Parameters
+    ----------
+    x : float or ndarray
+        Float64 result(s) of one rounded operation.
+    rel : bool, default False
+        Drop the absolute term ``2^-1021`` (only where no underflow can occur, see above).
+
+    Returns
+    -------
+    float or ndarray
+        The lower bound, shaped like ``x``.
     """
     return x - np.abs(x) * _REL if rel else x - (np.abs(x) * _REL + _ABS)
 
 
 def up(x, rel: bool = False):
-    """Rigorous upper bound of every real within one ulp of ``x`` (see :func:`down`)."""
+    """Rigorous upper bound of every real within one ulp of ``x`` (see :func:`down`).
+
+    Parameters
+    ----------
+    x : float or ndarray
+        Float64 result(s) of one rounded operation.
+    rel : bool, default False
+        Drop the absolute term ``2^-1021`` (only where no underflow can occur, see :func:`down`).
+
+    Returns
+    -------
+    float or ndarray
+        The upper bound, shaped like ``x``.
+    """
     return x + np.abs(x) * _REL if rel else x + (np.abs(x) * _REL + _ABS)
 
 
 @np.errstate(all="ignore")
 def iadd(alo, ahi, blo, bhi):
-    """Interval sum ``[alo, ahi] + [blo, bhi]``, outward rounded."""
+    """Interval sum ``[alo, ahi] + [blo, bhi]``, outward rounded.
+
+    Parameters
+    ----------
+    alo, ahi : float or ndarray
+        Lower and upper endpoints of the first operand.
+    blo, bhi : float or ndarray
+        Lower and upper endpoints of the second operand (broadcast against the first).
+
+    Returns
+    -------
+    lo, hi : float or ndarray
+        Endpoints of an enclosure of the sum.
+    """
     return down(alo + blo, True), up(ahi + bhi, True)
 
 
 @np.errstate(all="ignore")
 def isub(alo, ahi, blo, bhi):
-    """Interval difference ``[alo, ahi] - [blo, bhi]``, outward rounded."""
+    """Interval difference ``[alo, ahi] - [blo, bhi]``, outward rounded.
+
+    Parameters
+    ----------
+    alo, ahi : float or ndarray
+        Lower and upper endpoints of the minuend.
+    blo, bhi : float or ndarray
+        Lower and upper endpoints of the subtrahend (broadcast against the minuend).
+
+    Returns
+    -------
+    lo, hi : float or ndarray
+        Endpoints of an enclosure of the difference.
+    """
     return down(alo - bhi, True), up(ahi - blo, True)
 
 
@@ -83,6 +134,20 @@ def imul(alo, ahi, blo, bhi, rel: bool = False):
     """Interval product, outward rounded (NaN from ``0 * inf`` propagates).
 
     ``rel=True``: the caller guarantees that no product of non-zero operands underflows (see :func:`down`).
+
+    Parameters
+    ----------
+    alo, ahi : float or ndarray
+        Lower and upper endpoints of the first factor.
+    blo, bhi : float or ndarray
+        Lower and upper endpoints of the second factor (broadcast against the first).
+    rel : bool, default False
+        Round relatively only (no absolute term; see above).
+
+    Returns
+    -------
+    lo, hi : float or ndarray
+        Endpoints of an enclosure of the product.
     """
     p1, p2, p3, p4 = alo * blo, alo * bhi, ahi * blo, ahi * bhi
     lo = np.minimum(np.minimum(p1, p2), np.minimum(p3, p4))
@@ -95,6 +160,21 @@ def ipowers(lo, hi, degree: int, rel: bool = False):
     """Interval powers ``[lo, hi]^k``, ``k = 0 .. degree`` (even powers >= 0), shape ``lo.shape + (degree + 1,)``.
 
     ``rel=True``: the caller guarantees that the powers of the non-zero endpoints do not underflow (:func:`down`).
+
+    Parameters
+    ----------
+    lo, hi : array_like
+        Lower and upper endpoints of the base intervals (same shape).
+    degree : int
+        Highest power.
+    rel : bool, default False
+        Round relatively only (no absolute term; see above).
+
+    Returns
+    -------
+    plo, phi : ndarray
+        Endpoints of ``[lo, hi]^k`` in the last axis (``k = 0`` gives ``[1, 1]``), shape
+        ``lo.shape + (degree + 1,)``.
     """
     lo, hi = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
     plo, phi = np.ones(lo.shape + (degree + 1,)), np.ones(lo.shape + (degree + 1,))
@@ -361,6 +441,7 @@ class PolySet:
         Returns
         -------
         Enclosure
+            Range and gradient enclosures of every polynomial over each box, and its value at the box centre.
         """
         lo, hi = np.atleast_2d(lo).astype(float), np.atleast_2d(hi).astype(float)
         nb, n, m = lo.shape[0], self.nvars, self.m
@@ -480,6 +561,7 @@ def branch_and_bound(search: Search, lo, hi, max_boxes: int, batch: int | None =
     Parameters
     ----------
     search : Search
+        The polynomials, the objective and its inequality, the region and the surface.
     lo, hi : (n,) array_like
         The root box (float64; a coordinate with ``lo == hi`` is never split).
     max_boxes : int
@@ -492,6 +574,13 @@ def branch_and_bound(search: Search, lo, hi, max_boxes: int, batch: int | None =
     Returns
     -------
     BnBResult
+        ``"proven"``, the first proven counterexample, or ``"unresolved"`` with an undecided box (see
+        :class:`BnBResult`).
+
+    Notes
+    -----
+    The loop is one function so that every decision the proof rests on (a box proven, discarded, or split into
+    children that cover it exactly) can be audited in one place.
     """
     ps, obj, strict = search.polys, search.objective, search.strict
     region = list(search.region)

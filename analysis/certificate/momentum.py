@@ -62,9 +62,11 @@ def substitute_affine(p: Polynomial, matrix, offset, tolerance: float = 0.0) -> 
     p : Polynomial
         In ``matrix.shape[0]`` variables.
     matrix : (m, k) array
+        The linear part of the substitution: old variable ``i`` is ``matrix[i] @ x + offset[i]``.
     offset : (m,) array
+        Its constant part.
     tolerance : float, default 0
-        Coefficients below ``tolerance`` times the largest one are dropped.
+        Coefficients below ``tolerance`` times the largest one are dropped (relative).
 
     Returns
     -------
@@ -166,11 +168,37 @@ class MomentumCoordinates:
         return np.linalg.solve(self.matrix, (np.atleast_2d(np.asarray(z, dtype=float)) - self.offset).T).T
 
     def poly_to_y(self, p: Polynomial, tolerance: float = 1e-14) -> Polynomial:
-        """Return a polynomial in ``z`` as one in ``y`` (coefficients below ``tolerance`` of the largest dropped)."""
+        """Return a polynomial in ``z`` as one in ``y`` (coefficients below ``tolerance`` of the largest dropped).
+
+        Parameters
+        ----------
+        p : Polynomial
+            In the ``n`` variables ``z``.
+        tolerance : float, default 1e-14
+            Relative size (to the largest coefficient) below which a coefficient of the result is dropped.
+
+        Returns
+        -------
+        Polynomial
+            ``p(A y + b)`` in the scaled state ``y``.
+        """
         return substitute_affine(p, self.matrix, self.offset, tolerance)
 
     def poly_to_z(self, p: Polynomial, tolerance: float = 1e-14) -> Polynomial:
-        """Return a polynomial in ``y`` as one in ``z``."""
+        """Return a polynomial in ``y`` as one in ``z``.
+
+        Parameters
+        ----------
+        p : Polynomial
+            In the scaled state ``y`` (``n`` variables).
+        tolerance : float, default 1e-14
+            Relative size (to the largest coefficient) below which a coefficient of the result is dropped.
+
+        Returns
+        -------
+        Polynomial
+            ``p(A^-1 (z - b))`` in ``z``.
+        """
         inv = np.linalg.inv(self.matrix)
         return substitute_affine(p, inv, -inv @ self.offset, tolerance)
 
@@ -203,6 +231,7 @@ def momentum_coordinates(system: RateSystem, radius: float, tops) -> MomentumCoo
     Parameters
     ----------
     system : RateSystem
+        The rates subsystem whose polynomials are substituted.
     radius : float
         ``R``, N m s.
     tops : (n_rotors,) array
@@ -277,6 +306,20 @@ def ball_radius(unit: MomentumCoordinates, directions: int = 4000, speeds: int =
     ``d . L_dot`` is ``R a(d, v) + c(d, v)`` (the gyroscopic term ``Omega x L`` has no radial part); the ball is
     invariant when ``a < 0`` and ``R > c / (-a)`` for every direction and working-rotor speed. The ratio is
     maximised on a Fibonacci sphere times a speed grid and refined by a local search; ``inf`` if some ``a >= 0``.
+
+    Parameters
+    ----------
+    unit : MomentumCoordinates
+        Coordinates with ``radius = 1`` (from :func:`momentum_coordinates`).
+    directions : int, default 4000
+        Points of the Fibonacci sphere of momentum directions (body axes).
+    speeds : int, default 41
+        Grid points of the working rotor's scaled speed ``v`` in ``[-1, 1]``.
+
+    Returns
+    -------
+    float
+        ``R``, N m s (``inf`` if no ball is invariant).
     """
     from scipy.optimize import minimize
 
@@ -312,7 +355,20 @@ def ball_radius(unit: MomentumCoordinates, directions: int = 4000, speeds: int =
 
 
 def funnel_polynomial(coords: MomentumCoordinates, gain: float) -> Polynomial:
-    """``g = 1 - |l|^2 - gain sum_i s_i`` in ``z``."""
+    """``g = 1 - |l|^2 - gain sum_i s_i`` in ``z``.
+
+    Parameters
+    ----------
+    coords : MomentumCoordinates
+        The coordinates ``z``.
+    gain : float
+        ``K``, dimensionless: how far the funnel shrinks per unit of summed scaled failed-rotor speed.
+
+    Returns
+    -------
+    Polynomial
+        ``g`` in ``z`` (``g >= 0`` inside the funnel).
+    """
     n = coords.n
     terms = {(0,) * n: 1.0}
     for i in range(3):
@@ -343,6 +399,20 @@ def funnel_margin(coords: MomentumCoordinates, g: Polynomial, duties) -> float:
     ``grad g . (F_z + u G_z) - eps - tau_u g - sum_k lambda_uk b_k`` a sum of squares (``tau_u`` free of degree 2,
     ``lambda_uk`` sums of squares, ``b_k`` the rotor ranges): then ``g_dot >= eps > 0`` where ``g = 0`` in the box.
     Returns ``-inf`` when the program fails.
+
+    Parameters
+    ----------
+    coords : MomentumCoordinates
+        The coordinates ``z`` and the dynamics in them.
+    g : Polynomial
+        The funnel polynomial in ``z`` (:func:`funnel_polynomial`).
+    duties : sequence of float
+        The end duties (dimensionless), e.g. ``(duty_min, duty_max)``.
+
+    Returns
+    -------
+    float
+        ``eps`` in 1/s (the rate of ``g``, which is dimensionless; capped at 10), or ``-inf``.
     """
     import cvxpy as cp
 
@@ -407,6 +477,7 @@ def tube_polynomials(coords: MomentumCoordinates, z0, width: float) -> tuple[lis
     Parameters
     ----------
     coords : MomentumCoordinates
+        The coordinates ``z`` and the dynamics in them.
     z0 : (n,) array
         The start in ``z``.
     width : float
@@ -447,6 +518,27 @@ def funnel_domain(
     The rates box contains the projection of the funnel (within the ball ``|L| <= R``) with a relative margin
     ``box_margin``, so its faces miss the domain; the rotor ranges are ``[0, top_i]``. ``tubes`` (polynomials in
     ``z``, :func:`tube_polynomials`) and their motor pairs join the domain.
+
+    Parameters
+    ----------
+    coords : MomentumCoordinates
+        The coordinates ``z`` (radius ``R`` and speed-range tops).
+    g : Polynomial
+        The funnel polynomial in ``z`` (:func:`funnel_polynomial`).
+    gain : float
+        Its gain ``K`` (dimensionless), quoted in the domain's notes.
+    box_margin : float, default 0.05
+        Relative margin of the rates box around the funnel's projection.
+    tubes : sequence of Polynomial, default ()
+        Tube polynomials in ``z``.
+    tube_pairs : sequence of tuple of int, default ()
+        The 1-based failed motors of each tube, quoted in the notes.
+
+    Returns
+    -------
+    Domain
+        The funnel and the tubes as polynomials in ``y``, the bounding box (``p, q, r`` in rad/s, FRD body
+        axes; rotor speeds in rad/s) and the notes.
     """
     sysm = coords.system
     inv_i = np.linalg.inv(np.asarray(sysm.vehicle.inertia, dtype=float))

@@ -79,7 +79,22 @@ class CertifyResult:
 
 
 def problem_key(system: RateSystem, start: StartState) -> str:
-    """Hash of what defines the certification problem: vehicle, failure, gyro sign, mode and start state."""
+    """Hash of what defines the certification problem: vehicle, failure, gyro sign, mode and start state.
+
+    The vehicle's name, description and source do not enter; the start state is rounded to 6 decimals.
+
+    Parameters
+    ----------
+    system : RateSystem
+        The rates subsystem (vehicle with its damping, failed motors, gyro sign, failure mode).
+    start : StartState
+        The start state (rates in rad/s, FRD body axes; rotor speeds in rad/s).
+
+    Returns
+    -------
+    str
+        16 hexadecimal digits (of a SHA-256): the file name of a stored certificate, ``<key>.json``.
+    """
     veh = system.vehicle.to_dict()
     for k in ("name", "description", "source"):
         veh.pop(k, None)
@@ -115,8 +130,11 @@ def certificate_document(system: RateSystem, start: StartState, domain, barrier,
     Parameters
     ----------
     system : RateSystem
+        The rates subsystem: vehicle, failure, scaled states and the dynamics recorded in the file.
     start : StartState
+        Its rates (rad/s, FRD body axes) and rotor speeds (rad/s) become the ``initial`` point.
     domain : analysis.certificate.system.Domain
+        The invariant domain: polynomials in ``y``, bounding box in SI units, notes.
     barrier : Polynomial
         ``B(y)``.
     multipliers : tuple of Polynomial
@@ -195,15 +213,24 @@ def certify(
     Parameters
     ----------
     vehicle : Vehicle or str
+        Vehicle or bundled name.
     failed : tuple of int
         1-based failed motors (all but one).
     gyro_sign : {"physical", "paper"}
+        Sign of the gyroscopic moment of the rotors (docs/model.md §M4).
     damping : float or 3 floats, optional
-        Gamma, N m s/rad (default the vehicle's).
+        Gamma about the FRD body axes, N m s/rad (default the vehicle's).
     failure_mode : {"brake", "coast", "prop-loss"}
-    delay, x0, from_failed
-        The start state (:func:`analysis.certificate.system.start_state`): a third-failure delay after the
-        double failure (s), a given state, or a relaxed hover of fewer failed motors; default the hover.
+        What the failed rotors do (docs/model.md §M11).
+    delay : float, optional
+        The start state (:func:`analysis.certificate.system.start_state`; give at most one of ``delay``,
+        ``x0`` and ``from_failed``, default the hover): the third motor fails this many seconds after the
+        double failure.
+    x0 : array_like, optional
+        A given start state: ``3 + n`` rates (rad/s, FRD body axes) and rotor speeds (rad/s), or a
+        ``13 + n`` plant state (docs/model.md §M2).
+    from_failed : tuple of int, optional
+        Start in the relaxed hover with these 1-based motors failed.
     degree : int
         Degree of the barrier polynomial (even, 2 to 8).
     max_boxes : int, optional
@@ -222,6 +249,7 @@ def certify(
     Returns
     -------
     CertifyResult
+        The verdict, its reason, the case, the certificate document (if any) and the reports of the stages.
     """
     from .verify import verify_certificate
 

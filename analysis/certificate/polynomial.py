@@ -25,6 +25,20 @@ def monomials(n_vars: int, max_degree: int, min_degree: int = 0) -> list[tuple[i
     """Exponent tuples of all monomials in ``n_vars`` variables with degree in ``[min_degree, max_degree]``.
 
     Sorted by degree, then reverse-lexicographically (``x1`` before ``x2`` at equal degree).
+
+    Parameters
+    ----------
+    n_vars : int
+        Number of variables.
+    max_degree : int
+        Highest total degree.
+    min_degree : int, default 0
+        Lowest total degree.
+
+    Returns
+    -------
+    list of tuple of int
+        One exponent tuple (``n_vars`` entries) per monomial.
     """
     out = []
     for deg in range(int(min_degree), int(max_degree) + 1):
@@ -63,19 +77,55 @@ class Polynomial:
     # ------------------------------------------------------------------ construction
     @classmethod
     def constant(cls, n_vars: int, value: float) -> Polynomial:
-        """Return the constant polynomial ``value``."""
+        """Return the constant polynomial ``value``.
+
+        Parameters
+        ----------
+        n_vars : int
+            Number of variables.
+        value : float
+            The constant.
+
+        Returns
+        -------
+        Polynomial
+        """
         return cls(n_vars, {(0,) * n_vars: value})
 
     @classmethod
     def variable(cls, n_vars: int, i: int) -> Polynomial:
-        """Return the polynomial ``y_i`` (0-based ``i``)."""
+        """Return the polynomial ``y_i`` (0-based ``i``).
+
+        Parameters
+        ----------
+        n_vars : int
+            Number of variables.
+        i : int
+            Index of the variable, 0-based.
+
+        Returns
+        -------
+        Polynomial
+        """
         e = [0] * n_vars
         e[i] = 1
         return cls(n_vars, {tuple(e): 1.0})
 
     @classmethod
     def from_arrays(cls, exponents, coefficients) -> Polynomial:
-        """From an ``(m, n)`` integer array of exponents and ``m`` coefficients."""
+        """From an ``(m, n)`` integer array of exponents and ``m`` coefficients.
+
+        Parameters
+        ----------
+        exponents : (m, n) array_like of int
+            One exponent row per monomial; ``n`` is the number of variables.
+        coefficients : (m,) array_like of float
+            One coefficient per row (the coefficients of repeated rows add up; zero coefficients are skipped).
+
+        Returns
+        -------
+        Polynomial
+        """
         exps = np.asarray(exponents, dtype=int)
         coefs = np.asarray(coefficients, dtype=float).ravel()
         if exps.ndim != 2 or exps.shape[0] != coefs.size:
@@ -88,7 +138,19 @@ class Polynomial:
 
     @classmethod
     def from_json(cls, items, n_vars: int) -> Polynomial:
-        """Decode the file form (a list of ``{"exponents", "coefficient"}``); InputError on a bad entry."""
+        """Decode the file form (a list of ``{"exponents", "coefficient"}``); InputError on a bad entry.
+
+        Parameters
+        ----------
+        items : list of dict
+            Monomials ``{"exponents": [e_1, ..., e_n], "coefficient": c}`` (docs/certificate.md).
+        n_vars : int
+            Number of variables ``n``.
+
+        Returns
+        -------
+        Polynomial
+        """
         if not isinstance(items, list):
             raise InputError("polynomial: expected a list of monomials")
         out = cls(n_vars)

@@ -23,15 +23,15 @@ the relaxed one, and a start outside the relaxed BRS cannot reach the target. (T
 plant, by contrast, see ``w_dot`` through ``I_xz``; ``L_x, L_y`` do not.) The grid coordinates are
 ``z = L / diag(I)`` (rad/s; equal to ``Omega`` for a diagonal inertia and resting rotors).
 
-**The domain.** The invariant energy domain (``|Omega|`` to ~700 rad/s) is out of reach of an explicit scheme
-on 2 cores (its gyroscopic speeds need ~1e6 time steps). The exact field is used on a domain ``D``: the grid
-box less two cells, cut to where every ``max_w |z_dot_i| <= theta a_i``; outside, it is slowed (a time
-rescaling) and the exit rule sets the value. ``exit="reentry"`` (default) keeps the over-approximation: a path
-that recovers after leaving ``D`` re-enters it, for the last time, in its boundary band at a point from which
-the target is reachable inside ``D``; so the exterior is marked reached (a running minimum in time) once the
-target's set meets the band. ``"reach"`` marks it reached at once (cruder), ``"avoid"`` forbids leaving ``D``:
-an under-approximation (recoveries inside ``D``), to confirm known recoveries. The over-approximating modes
-clip the Hamiltonian at 0 (the tube form: the system may also wait, a further relaxation).
+**The domain.** The invariant energy domain is out of reach of an explicit scheme: its gyroscopic speeds force a
+tiny time step. The exact field is used on a domain ``D``: the grid box less two cells, cut to where every
+``max_w |z_dot_i| <= theta a_i``; outside, it is slowed (a time rescaling) and the exit rule sets the value.
+``exit="reentry"`` (default) keeps the over-approximation: a path that recovers after leaving ``D`` re-enters it,
+for the last time, in its boundary band at a point from which the target is reachable inside ``D``; so the
+exterior is marked reached (a running minimum in time) once the target's set meets the band. ``"reach"`` marks it
+reached at once (cruder), ``"avoid"`` forbids leaving ``D``: an under-approximation (recoveries inside ``D``), to
+confirm known recoveries. The over-approximating modes clip the Hamiltonian at 0 (the tube form: the system may
+also wait, a further relaxation).
 
 **Where the argument fails.** Grid error: the level-set scheme is not conservative (its dissipation can
 shrink a set), hence two resolutions. The relaxation allows instantaneous speed changes: looser, not wrong.
@@ -138,7 +138,20 @@ class ReducedModel:
         return np.diag(self.inertia).copy()
 
     def failed_speeds(self, t, xp=np):
-        """Speeds of all rotors at time ``t`` (s) after the failure, the working one set to 0, rad/s."""
+        """Speeds of all rotors at time ``t`` (s) after the failure, the working one set to 0, rad/s.
+
+        Parameters
+        ----------
+        t : float or array
+            Time since the failure, s.
+        xp : module, default numpy
+            ``numpy`` or ``jax.numpy``.
+
+        Returns
+        -------
+        list of float or array
+            One speed per rotor (motor order), rad/s: the closed-form spin-down from ``w0`` at duty 0.
+        """
         out = []
         for i in range(len(self.w0)):
             a, b, w0 = self.decay_linear[i], self.decay_quadratic[i], self.w0[i]
@@ -204,7 +217,22 @@ class ReducedModel:
         return c0, c1, c2
 
     def field(self, z, w, t=0.0) -> np.ndarray:
-        """``z_dot`` (rad/s^2) at ``z`` (..., 3) for the working rotor at ``w`` (rad/s), NumPy."""
+        """``z_dot`` (rad/s^2) at ``z`` (..., 3) for the working rotor at ``w`` (rad/s), NumPy.
+
+        Parameters
+        ----------
+        z : (..., 3) array_like
+            Reduced coordinates ``L / diag(I)``, rad/s (FRD body axes).
+        w : float or array_like
+            Speed of the working rotor, rad/s (broadcast against ``z[..., 0]``).
+        t : float, default 0
+            Time since the failure, s (the failed rotors' spin-down).
+
+        Returns
+        -------
+        (..., 3) ndarray
+            ``z_dot``, rad/s^2.
+        """
         z = np.asarray(z, dtype=float)
         v = np.asarray(w, dtype=float) / self.w_max
         c0, c1, c2 = self.coefficients(z, t)
@@ -218,7 +246,22 @@ class ReducedModel:
         return lvec / self.diag
 
     def speed(self, z, t=0.0, xp=np):
-        """``max over w in [0, w_max]`` of ``|z_dot_i|`` per component (rad/s^2), exact."""
+        """``max over w in [0, w_max]`` of ``|z_dot_i|`` per component (rad/s^2), exact.
+
+        Parameters
+        ----------
+        z : (..., 3) array
+            Reduced coordinates, rad/s.
+        t : float, default 0
+            Time since the failure, s.
+        xp : module, default numpy
+            ``numpy`` or ``jax.numpy``.
+
+        Returns
+        -------
+        list of 3 arrays
+            The largest ``|z_dot_i|`` of each component, rad/s^2.
+        """
         return _max_abs(xp, *self.coefficients(z, t, xp))
 
     def target_distance(self, z, t=0.0, xp=np):
@@ -226,6 +269,20 @@ class ReducedModel:
 
         The distance over ``(p, q, r, w)`` is minimised over ``w`` in ``[0, w_max]`` (the projection of the
         ball onto ``z``); the failed rotors' momentum at ``t`` enters ``Omega``.
+
+        Parameters
+        ----------
+        z : (..., 3) array
+            Reduced coordinates, rad/s.
+        t : float, default 0
+            Time since the failure, s.
+        xp : module, default numpy
+            ``numpy`` or ``jax.numpy``.
+
+        Returns
+        -------
+        array
+            Distance minus radius, in scaled target units (dimensionless), shaped like ``z[..., 0]``.
         """
         inv = np.linalg.inv(self.inertia)
         om0, _, _ = self._omega0(z, t, xp)
@@ -239,7 +296,20 @@ class ReducedModel:
 
 
 def reduced_model(system: RateSystem, start: StartState) -> ReducedModel:
-    """Build the relaxed reduced model of ``system`` from the start state ``start`` (module docstring)."""
+    """Build the relaxed reduced model of ``system`` from the start state ``start`` (module docstring).
+
+    Parameters
+    ----------
+    system : RateSystem
+        The rates subsystem (vehicle, failed and working motors, failure mode, gyro sign, target).
+    start : StartState
+        The state at the failure: the failed rotors' start speeds (rad/s) and the working rotor's, which can
+        raise ``w_max``.
+
+    Returns
+    -------
+    ReducedModel
+    """
     veh = system.vehicle
     n = veh.n_rotors
     j = system.working - 1
@@ -430,8 +500,17 @@ def backward_reachable_set(
 
     Parameters
     ----------
-    vehicle, failed, gyro_sign, damping, failure_mode
-        As :func:`analysis.certificate.system.rate_system` (damping in N m s/rad).
+    vehicle : Vehicle or str
+        Vehicle or bundled name (the arguments from ``vehicle`` to ``failure_mode`` are those of
+        :func:`analysis.certificate.system.rate_system`, unused when ``system`` is given).
+    failed : tuple of int
+        1-based failed motors: all but one.
+    gyro_sign : {"physical", "paper"}
+        Sign of the gyroscopic moment of the rotors (docs/model.md §M4).
+    damping : float or 3 floats, optional
+        Gamma override about the FRD body axes, N m s/rad.
+    failure_mode : {"brake", "coast", "prop-loss"}
+        What the failed rotors do (docs/model.md §M11).
     start : StartState, dict or None
         The state at the failure: a :class:`StartState`, keyword arguments of
         :func:`analysis.certificate.system.start_state` (e.g. ``{"delay": 0.25}``, ``{"from_failed": (2, 4)}``),
@@ -526,14 +605,24 @@ def backward_reachable_set(
     wall, veh, rad = time.perf_counter() - t_wall, sysm.vehicle, model.radius * model.scale_rates
     coarse = f" (coarser than the target: {dz.max():.3g} > {rad:.3g} rad/s)" if dz.max() > rad else ""
     meta = dict(
-        vehicle=veh.name, gyro_sign=sysm.gyro_sign, damping=[float(x) for x in veh.rotational_damping],
-        failure_mode=sysm.failure_mode, failed=list(sysm.failed), working=sysm.working, start_origin=st.origin,
-        exit=exit, accuracy=accuracy, theta=theta, accel_limit=[float(a) for a in accel_limit], w_max=model.w_max,
-        box=[[float(a), float(b)] for a, b in zip(lo, hi, strict=True)], spacing=[float(x) for x in dz],
+        vehicle=veh.name,
+        gyro_sign=sysm.gyro_sign,
+        damping=[float(x) for x in veh.rotational_damping],
+        failure_mode=sysm.failure_mode,
+        failed=list(sysm.failed),
+        working=sysm.working,
+        start_origin=st.origin,
+        exit=exit,
+        accuracy=accuracy,
+        theta=theta,
+        accel_limit=[float(a) for a in accel_limit],
+        w_max=model.w_max,
+        box=[[float(a), float(b)] for a, b in zip(lo, hi, strict=True)],
+        spacing=[float(x) for x in dz],
         exterior_reached=exterior_reached,
         model="z = (I Omega + h e_z) / diag(I); working rotor speed an input in [0, w_max]; failed rotors in closed "
         "form (duty 0); target = projection of the 0.2 ball in (p, q, r, w) onto z",
-    )  # fmt: skip
+    )
     return ReachResult(
         meta=meta,
         axes=axes,
@@ -556,7 +645,9 @@ def plot_reach(result: ReachResult, ax=None, plane: str = "qr", through: str = "
     Parameters
     ----------
     result : ReachResult
+        The backward-reachable set to plot.
     ax : matplotlib Axes, optional
+        Where to draw (default the current axes).
     plane : {"pq", "pr", "qr"}
         The two axes of ``z`` (rad/s) shown; the third is fixed at the point named by ``through``.
     through : {"start", "target"}
@@ -565,6 +656,7 @@ def plot_reach(result: ReachResult, ax=None, plane: str = "qr", through: str = "
     Returns
     -------
     matplotlib Axes
+        ``ax``.
     """
     import matplotlib.pyplot as plt
 

@@ -42,6 +42,7 @@ class QuadraticField:
     Parameters
     ----------
     system : RateSystem
+        The rates subsystem (its drift and input polynomials must have degree <= 2).
     """
 
     def __init__(self, system: RateSystem):
@@ -61,7 +62,20 @@ class QuadraticField:
                     target[col[key], i] += c
 
     def __call__(self, x, u) -> np.ndarray:
-        """Rates of states ``x`` ``(N, n)`` (SI) at duties ``u`` (scalar or ``(N,)``): ``(N, n)``, SI."""
+        """Rates of states ``x`` ``(N, n)`` (SI) at duties ``u`` (scalar or ``(N,)``): ``(N, n)``, SI.
+
+        Parameters
+        ----------
+        x : (N, n) ndarray
+            States: ``p, q, r`` (rad/s, FRD body axes) and the rotor speeds (rad/s).
+        u : float or (N,) array_like
+            Duty of the working rotor (dimensionless).
+
+        Returns
+        -------
+        (N, n) ndarray
+            ``x_dot``: rad/s^2 for the rates and the rotor speeds.
+        """
         y = x / self.scale
         feats = np.concatenate([np.ones((y.shape[0], 1)), y, y[:, self._pairs[:, 0]] * y[:, self._pairs[:, 1]]], 1)
         u = np.asarray(u, dtype=float).reshape(-1, 1)
@@ -76,7 +90,9 @@ def rk4(field, x0, duties, dt: float, record_every: int = 10, sign: float = 1.0)
     field : callable
         ``field(x (N, n), u (N,)) -> (N, n)``, SI.
     x0 : (N, n) array
+        Start states, SI (``N`` trajectories).
     duties : (steps, N) array
+        Duty of each step and trajectory (dimensionless), held over the step.
     dt : float
         Step, s.
     record_every : int
@@ -87,6 +103,7 @@ def rk4(field, x0, duties, dt: float, record_every: int = 10, sign: float = 1.0)
     Returns
     -------
     (steps // record_every + 1, N, n) ndarray
+        The recorded states, SI.
     """
     x = np.array(x0, dtype=float)
     out = [x.copy()]
@@ -107,6 +124,26 @@ def duty_schedules(rng, count: int, steps: int, lo: float, hi: float, center: fl
 
     Each sequence has one style: bang-bang, uniform levels, a mix of the ends and a level, or levels around
     ``center`` (the relaxed hover's duty); hold lengths are uniform in ``hold`` steps.
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+        Source of every random draw.
+    count : int
+        Number of sequences.
+    steps : int
+        Time steps per sequence.
+    lo, hi : float
+        Duty range (dimensionless).
+    center : float
+        Duty the fourth style scatters around (standard deviation ``0.3 (hi - lo)``, clipped to the range).
+    hold : (int, int), default (5, 200)
+        Hold lengths in steps, drawn uniformly from ``[hold[0], hold[1])``.
+
+    Returns
+    -------
+    (steps, count) ndarray
+        The duties, one column per sequence.
     """
     out = np.empty((steps, count))
     for j in range(count):
@@ -175,6 +212,31 @@ def witness_search(
     children in all); it stops early once the closest sequence so far, re-simulated with ``dt / 2``, enters the
     target. The closest sequence of all rounds is re-simulated with ``dt / 2``: it is a witness if it
     still enters.
+
+    Parameters
+    ----------
+    system : RateSystem
+        The rates subsystem, its duty range and its target ball.
+    x0 : (n,) array_like
+        Start state, SI: ``p, q, r`` (rad/s, FRD body axes) and the rotor speeds (rad/s).
+    rng : numpy.random.Generator
+        Source of every random draw.
+    count : int, default 400
+        Duty sequences per round.
+    rounds : int, default 8
+        Refinement rounds after round 0.
+    elite : int, default 20
+        Closest sequences of a round that parent the next one.
+    horizon : float, default 8.0
+        Simulated time per sequence, s.
+    dt : float, default 1e-3
+        RK4 step, s.
+    record_every : int, default 10
+        Steps between recorded states (the distance to the target is taken there).
+
+    Returns
+    -------
+    Witness
     """
     field = QuadraticField(system)
     steps = int(round(horizon / dt))
@@ -189,8 +251,9 @@ def witness_search(
 
     def confirm(duty):
         # the closest sequence again with half the step: (entered, closest scaled distance, its time in s)
-        fine = rk4(field, np.asarray(x0, dtype=float)[None], np.repeat(duty[:, None], 2, axis=0), dt / 2,
-                   2 * record_every)  # fmt: skip
+        fine = rk4(
+            field, np.asarray(x0, dtype=float)[None], np.repeat(duty[:, None], 2, axis=0), dt / 2, 2 * record_every
+        )
         fd = _distance(system, fine)[:, 0]
         return (
             bool(np.nanmin(fd) <= system.target_radius),
@@ -241,6 +304,13 @@ def _reduced_equations(system: RateSystem):
 def steady_spins(system: RateSystem, points: int = 200) -> np.ndarray:
     """Steady spins with the failed rotors at rest, continued in the duty from the relaxed hover (Newton).
 
+    Parameters
+    ----------
+    system : RateSystem
+        The rates subsystem (its relaxed hover starts both branches).
+    points : int, default 200
+        Duties per branch, evenly spaced from ``u_star`` to ``duty_min`` and to ``duty_max``.
+
     Returns
     -------
     (m, 6) ndarray
@@ -278,6 +348,27 @@ def backward_samples(system: RateSystem, rng, top: float, count: int = 3000, hor
     integrated backwards for ``horizon`` s with random duties, the working rotor kept in ``[0, top]`` (duty_min
     near 0, duty_max near the top). A trajectory is dropped once it leaves that range or ``|Omega|`` exceeds
     ``5 |Omega*|``.
+
+    Parameters
+    ----------
+    system : RateSystem
+        The rates subsystem, its duty range and its target ball.
+    rng : numpy.random.Generator
+        Source of every random draw.
+    top : float
+        Top of the working rotor's speed range, rad/s.
+    count : int, default 3000
+        Backward trajectories.
+    horizon : float, default 2.0
+        Backward time per trajectory, s.
+    dt : float, default 1e-3
+        RK4 step, s.
+
+    Returns
+    -------
+    (m, n) ndarray
+        States every 20 steps of the trajectories still alive, and the stable steady spins; SI (rates in rad/s,
+        FRD body axes; rotor speeds in rad/s).
     """
     field = QuadraticField(system)
     n, j = system.n, 2 + system.working
@@ -322,6 +413,26 @@ def separator(forward, backward, basis, rng, limit: int = 15000):
 
     Minimises the largest violation ``t`` (plus ``1e-4 |c|_1``); at most ``limit`` points of each set (drawn
     with ``rng``). Returns ``(c, t)``; ``t = 0`` means the sets are separated.
+
+    Parameters
+    ----------
+    forward : (N, k) ndarray
+        Points where ``p <= -1`` is wanted.
+    backward : (M, k) ndarray
+        Points where ``p >= 1`` is wanted.
+    basis : analysis.certificate.sosprog.Basis
+        Monomial basis of ``p`` in ``k`` variables.
+    rng : numpy.random.Generator
+        Draws the subsets of at most ``limit`` points.
+    limit : int, default 15000
+        Largest number of points used from each set.
+
+    Returns
+    -------
+    c : (len(basis),) ndarray
+        Coefficients of ``p`` over ``basis`` (zeros if the LP fails).
+    t : float
+        The largest violation (``inf`` if the LP fails).
     """
     from scipy.optimize import linprog
 
@@ -339,6 +450,21 @@ def separator(forward, backward, basis, rng, limit: int = 15000):
 
 
 def polynomial_values(p: Polynomial, points, chunk: int = 4000) -> np.ndarray:
-    """Evaluate ``p`` at many points in chunks (memory-bounded)."""
+    """Evaluate ``p`` at many points in chunks (memory-bounded).
+
+    Parameters
+    ----------
+    p : Polynomial
+        The polynomial in ``n`` variables.
+    points : (N, n) array_like
+        Evaluation points.
+    chunk : int, default 4000
+        Points per evaluation.
+
+    Returns
+    -------
+    (N,) ndarray
+        The values.
+    """
     pts = np.atleast_2d(points)
     return np.concatenate([p(pts[k : k + chunk]) for k in range(0, len(pts), chunk)]) if len(pts) else np.zeros(0)

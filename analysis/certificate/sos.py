@@ -470,7 +470,9 @@ def search_barrier(
     Parameters
     ----------
     system : RateSystem
+        The rates subsystem after the failure.
     start : StartState
+        The state at the failure (rates in rad/s, FRD body axes; rotor speeds in rad/s).
     domain : Domain
         An invariant domain (the energy ellipsoid of :func:`analysis.certificate.system.invariant_domain`); used
         only where no momentum ball is invariant. The result carries the domain actually used.
@@ -483,10 +485,12 @@ def search_barrier(
     seed : int
         Seed of every random draw.
     settings : SearchSettings, optional
+        Counts, caps and margins of the search (default ``SearchSettings()``).
 
     Returns
     -------
     SearchResult
+        The candidate barrier, multipliers and domain in ``y``, or why there is none.
     """
     cfg = settings or SearchSettings()
     if iterations is not None:

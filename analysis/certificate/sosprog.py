@@ -48,8 +48,11 @@ class Basis:
     Parameters
     ----------
     n_vars : int
+        Number of variables.
     degree : int
+        Highest total degree.
     min_degree : int, default 0
+        Lowest total degree.
     """
 
     def __init__(self, n_vars: int, degree: int, min_degree: int = 0):
@@ -91,7 +94,22 @@ def _shift(a, b):
 
 
 def multiplication_matrix(p: Polynomial, basis_in: Basis, basis_out: Basis) -> sp.csr_matrix:
-    """Sparse ``M`` with ``coeffs(p q) = M coeffs(q)`` for ``q`` over ``basis_in``, result over ``basis_out``."""
+    """Sparse ``M`` with ``coeffs(p q) = M coeffs(q)`` for ``q`` over ``basis_in``, result over ``basis_out``.
+
+    Parameters
+    ----------
+    p : Polynomial
+        The fixed factor.
+    basis_in : Basis
+        Basis of ``q``.
+    basis_out : Basis
+        Basis of ``p q`` (it must hold every product monomial: ``KeyError`` otherwise).
+
+    Returns
+    -------
+    scipy.sparse.csr_matrix
+        Shape ``(len(basis_out), len(basis_in))``.
+    """
     rows, cols, vals = [], [], []
     for j, m in enumerate(basis_in.monomials):
         for e, c in p.terms.items():
@@ -102,7 +120,22 @@ def multiplication_matrix(p: Polynomial, basis_in: Basis, basis_out: Basis) -> s
 
 
 def lie_matrix(field, basis_in: Basis, basis_out: Basis) -> sp.csr_matrix:
-    """Sparse ``L`` with ``coeffs(grad q . field) = L coeffs(q)`` (``field``: one Polynomial per variable)."""
+    """Sparse ``L`` with ``coeffs(grad q . field) = L coeffs(q)`` (``field``: one Polynomial per variable).
+
+    Parameters
+    ----------
+    field : sequence of Polynomial
+        The vector field, one polynomial per variable (in the units of the variables per second).
+    basis_in : Basis
+        Basis of ``q``.
+    basis_out : Basis
+        Basis of ``grad q . field`` (it must hold every monomial of the result: ``KeyError`` otherwise).
+
+    Returns
+    -------
+    scipy.sparse.csr_matrix
+        Shape ``(len(basis_out), len(basis_in))``.
+    """
     rows, cols, vals = [], [], []
     for j, m in enumerate(basis_in.monomials):
         for i, fi in enumerate(field):
@@ -118,7 +151,20 @@ def lie_matrix(field, basis_in: Basis, basis_out: Basis) -> sp.csr_matrix:
 
 
 def gram_matrix(half: Basis, basis_out: Basis) -> sp.csr_matrix:
-    """Sparse ``A`` with ``coeffs(m^T Q m) = A vec(Q)`` (``m``: the monomials of ``half``, ``vec`` column-major)."""
+    """Sparse ``A`` with ``coeffs(m^T Q m) = A vec(Q)`` (``m``: the monomials of ``half``, ``vec`` column-major).
+
+    Parameters
+    ----------
+    half : Basis
+        The monomial vector ``m``.
+    basis_out : Basis
+        Basis of ``m^T Q m`` (it must hold every product of two monomials of ``half``).
+
+    Returns
+    -------
+    scipy.sparse.csr_matrix
+        Shape ``(len(basis_out), len(half)**2)``.
+    """
     n = len(half)
     rows, cols = [], []
     for a, ma in enumerate(half.monomials):
@@ -287,6 +333,20 @@ class BarrierProgram:
         """Best multipliers for a fixed ``B``: the exact decrease margin ``eps`` of ``B`` (``relative``: Gram >= eps I).
 
         ``bound`` caps every multiplier coefficient (keeps the step bounded when ``B`` is poor).
+
+        Parameters
+        ----------
+        barrier : array_like
+            Coefficients of ``B`` over :attr:`barrier_basis`.
+        relative : bool, default False
+            Margin in the Gram form ``n = m^T m`` (the decrease Gram matrix ``>= eps I``) instead of ``n = 1``.
+        bound : float, default 1e4
+            Max-norm cap of each multiplier's coefficients.
+
+        Returns
+        -------
+        StepResult
+            ``eps``, ``barrier`` as given and the multipliers ``(sigma_min, sigma_max)``.
         """
         import cvxpy as cp
 
@@ -300,7 +360,20 @@ class BarrierProgram:
         return self._solve(cp, prob, eps, lambda: (barrier, tuple(np.array(s.value) for s in sig)))
 
     def barrier_step(self, sigma, bound: float = 1e4) -> StepResult:
-        """Best ``B`` (normalised, target margin held) for fixed multipliers ``sigma``."""
+        """Best ``B`` (normalised, target margin held) for fixed multipliers ``sigma``.
+
+        Parameters
+        ----------
+        sigma : tuple of two array_like
+            Coefficients of ``(sigma_min, sigma_max)`` over :attr:`multiplier_basis`.
+        bound : float, default 1e4
+            Max-norm cap of the coefficients of ``B``.
+
+        Returns
+        -------
+        StepResult
+            ``eps``, the new ``B`` and ``sigma`` as given.
+        """
         import cvxpy as cp
 
         eps = cp.Variable()
@@ -312,7 +385,24 @@ class BarrierProgram:
         return self._solve(cp, prob, eps, lambda: (np.array(b.value), tuple(np.asarray(s) for s in sigma)))
 
     def joint_step(self, barrier, sigma, radius_barrier: float, radius_sigma: float) -> StepResult:
-        """Linearised joint step in ``(B, sigma)`` within trust regions (max-norm radii); ``eps`` is the linear one."""
+        """Linearised joint step in ``(B, sigma)`` within trust regions (max-norm radii); ``eps`` is the linear one.
+
+        Parameters
+        ----------
+        barrier : array_like
+            Coefficients of ``B_0`` over :attr:`barrier_basis`: the linearisation point and trust-region centre.
+        sigma : tuple of two array_like
+            Coefficients of ``(sigma_min, sigma_max)_0`` over :attr:`multiplier_basis`.
+        radius_barrier : float
+            Trust-region radius of ``B``: ``max |B - B_0| <= radius_barrier`` over the coefficients.
+        radius_sigma : float
+            Trust-region radius of each multiplier's coefficients.
+
+        Returns
+        -------
+        StepResult
+            The margin of the linearised conditions, the new ``B`` and the new multipliers.
+        """
         import cvxpy as cp
 
         b0 = np.asarray(barrier, dtype=float)

@@ -117,7 +117,20 @@ class RateSystem:
         return [f + g * float(u) for f, g in zip(self.drift, self.input, strict=True)]
 
     def rhs(self, x, u) -> np.ndarray:
-        """``x_dot`` in SI for states ``x`` ((N, n), SI) and duties ``u`` (scalar or (N,)), NumPy: (N, n)."""
+        """``x_dot`` in SI for states ``x`` ((N, n), SI) and duties ``u`` (scalar or (N,)), NumPy: (N, n).
+
+        Parameters
+        ----------
+        x : (n,) or (N, n) array_like
+            States: ``p, q, r`` (rad/s, FRD body axes) and the rotor speeds (rad/s).
+        u : float or (N,) array_like
+            Duty of the working rotor (dimensionless).
+
+        Returns
+        -------
+        (N, n) ndarray
+            ``x_dot``: rad/s^2 for the rates and the rotor speeds.
+        """
         y = np.atleast_2d(np.asarray(x, dtype=float)) / self.scale
         u = np.asarray(u, dtype=float).reshape(-1, 1)
         f = np.stack([p(y) for p in self.drift], axis=1)
@@ -172,14 +185,16 @@ def rate_system(
     failed : tuple of int
         1-based failed motors: all but one.
     gyro_sign : {"physical", "paper"}
+        Sign of the gyroscopic moment of the rotors (docs/model.md §M4).
     damping : float or 3 floats, optional
-        Gamma override, N m s/rad.
+        Gamma override about the FRD body axes, N m s/rad.
     failure_mode : {"brake", "coast", "prop-loss"}
         What the failed rotors do (docs/model.md §M11); their duty is 0.
 
     Returns
     -------
     RateSystem
+        ``F`` and ``G`` in the scaled state, the scale, the relaxed hover and the duty range.
 
     Raises
     ------
@@ -278,6 +293,7 @@ def start_state(system: RateSystem, delay=None, x0=None, from_failed=None) -> St
     Parameters
     ----------
     system : RateSystem
+        The rates subsystem: vehicle, failed motors, failure mode and gyro sign.
     delay : float, optional
         s: the passive INDI/WLS controller flies the failure of all failed motors but
         :func:`third_motor` (e.g. 2, 4 of 2, 3, 4) from hover at t = 1 s, in the same failure mode, and the
@@ -291,7 +307,8 @@ def start_state(system: RateSystem, delay=None, x0=None, from_failed=None) -> St
     Returns
     -------
     StartState
-        Default (none given): the healthy hover trim.
+        Rates (rad/s, FRD body axes) and rotor speeds (rad/s) at the failure. Default (none given): the
+        healthy hover trim.
     """
     from relaxhover.equilibrium import solve_equilibrium
     from relaxhover.trim import hover_trim
@@ -372,9 +389,22 @@ def invariant_domain(system: RateSystem, start: StartState, margin: float = 0.05
     Parameters
     ----------
     system : RateSystem
+        The rates subsystem: vehicle, working motor, scale and duty range.
     start : StartState
-    margin : float
+        The start: the ellipsoid contains its rates and the failed rotors' ranges its speeds (rad/s).
+    margin : float, default 0.05
         Relative margin of the bounds (the invariance is then strict on the ellipsoid and the upper faces).
+
+    Returns
+    -------
+    Domain
+        The energy ellipsoid as a polynomial in ``y``, the bounding box (``p, q, r`` in rad/s, FRD body axes;
+        rotor speeds in rad/s) and the notes.
+
+    Raises
+    ------
+    InputError
+        The vehicle has no positive rotational damping on some axis.
     """
     veh = system.vehicle
     n = veh.n_rotors

@@ -311,6 +311,24 @@ def dynamics_mismatch(problem: ExactProblem, dynamics: dict) -> float:
 
     Per polynomial: ``max_alpha |c_file - c_exact| / max_alpha |c_exact|`` (an identically zero ``c_exact``: the
     largest coefficient of ``F`` resp. ``G`` instead); the largest over all ``F_j``, ``G_j``.
+
+    Parameters
+    ----------
+    problem : ExactProblem
+        The exact data, with ``F`` and ``G`` rebuilt from the vehicle.
+    dynamics : dict
+        The file's ``dynamics`` field: ``{"drift": [...], "input": [...]}``, one polynomial (file form) per state.
+
+    Returns
+    -------
+    float
+        The largest relative difference (dimensionless; ``inf`` where the rebuilt ``F`` or ``G`` is zero and the
+        file's is not).
+
+    Raises
+    ------
+    InputError
+        Malformed ``dynamics``.
     """
     out = 0.0
     for key, exact in (("drift", problem.drift), ("input", problem.input)):
@@ -530,7 +548,22 @@ def _run(pb: ExactProblem, task: _Task, budget: int, progress):
 def verify_problem(
     problem: ExactProblem, max_boxes: int = 4_000_000, progress: Callable[[str, int, int], None] | None = None
 ) -> VerificationReport:
-    """Check conditions 1-4 of docs/certificate.md for exact data (arguments as :func:`verify_certificate`)."""
+    """Check conditions 1-4 of docs/certificate.md for exact data (arguments as :func:`verify_certificate`).
+
+    Parameters
+    ----------
+    problem : ExactProblem
+        The exact data (:func:`parse_certificate`).
+    max_boxes : int, default 4_000_000
+        Work cap: boxes enclosed over all conditions together. Conditions left when it is used up are not proven.
+    progress : callable, optional
+        ``progress(condition_name, boxes_done_total, boxes_pending)`` after each batch of boxes.
+
+    Returns
+    -------
+    VerificationReport
+        The result of every condition (its ``dynamics_mismatch`` is None: no file is compared here).
+    """
     pb, used, failed_at = problem, 0, None
     merged: dict = {}
     if pb.initial_point is not None:
