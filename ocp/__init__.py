@@ -16,9 +16,9 @@ derivatives), :mod:`ocp.transcription` and :mod:`ocp.nlp` (the NLP),
 :mod:`ocp.validate` (fine re-simulation), :mod:`ocp.accuracy` (the bias of the secondary objective terms and
 the stated uncertainty of the loss, ``meta["accuracy"]``), :mod:`ocp.parallel` (the starts as tasks on an
 executor), :mod:`ocp.result` (and :func:`format_loss`, the loss rounded to its accuracy), :mod:`ocp.plot`.
-Every IPOPT stage is capped by iterations; the wall-time limit is only a safety net that raises. Measured
-convergence and timings:
-``docs/ocp.md``; the from-hover case with the physical gyro sign: ``docs/ocp-from-hover.md``.
+Every IPOPT stage is capped by iterations; the wall-time limit is only a safety net that raises. Convergence
+and timings of the benchmark cases: ``docs/ocp.md``; the from-hover case with the physical gyro sign:
+``docs/ocp-from-hover.md``.
 """
 
 from __future__ import annotations

@@ -9,10 +9,8 @@ trajectory out of a degenerate family, and they can bias the loss: the optimum o
 **The measured bias** (:func:`pure_loss_stage`). After the final stage (and the refinement), one more IPOPT
 stage on the same grid, warm-started primal-dual from the optimum and capped at :data:`PURE_MAX_ITER`
 iterations, minimises ``G = L + R_p``: the altitude term dropped and the regularisation scaled by
-:data:`PURE_REGULARIZATION_FACTOR`, i.e. ``R_p = 0``: none is needed (the stage converged in 2-20 iterations
-on every case of docs/ocp.md but one, 135 there; with rho / 100 it crawled to its cap on one of them at this
-tolerance), at a KKT tolerance of 1e-6 instead of the final stage's 1e-4 (:data:`PURE_IPOPT`). Its loss is
-``loss_pure`` and ``secondary_bias = loss - loss_pure``.
+:data:`PURE_REGULARIZATION_FACTOR`, i.e. ``R_p = 0``: none is needed, at a KKT tolerance of 1e-6 instead of
+the final stage's 1e-4 (:data:`PURE_IPOPT`). Its loss is ``loss_pure`` and ``secondary_bias = loss - loss_pure``.
 
 *Sign and size.* Write ``S' = F - G`` (the altitude term plus ``rho - rho_p`` times the regularisation sum),
 ``x*`` the optimum of ``F`` and ``x_p`` that of ``G``, both minimisers over the same feasible set (or over a
@@ -29,12 +27,11 @@ the dropped terms gain at the pure optimum. Both sides are recorded (``bias_boun
 bound the bias: in ``min x + mu (x - a)^2`` over ``x >= 0`` with ``a > 1/(2 mu)`` the optimum is ``x* = a -
 1/(2 mu)``, ``S(x*) = 1/(4 mu)``, and the bias ``x*`` is as large as one likes. The bound above needs
 ``S'(x_p)``; an a-priori bound on it (the climb the remaining rotor allows within the horizon, about 12.8 m/s^2
-for minnie) is of the order of 100 m, i.e. none. The measurements agree: on minnie-heavy (physical sign, from the
-(2, 4) relaxed hover) the bias is 2.0 cm while ``S(x*)`` is 1.1 mm. So when the pure stage does not converge
-the bias is reported as not measured (``secondary_bias_m = None``, with the reason), and the uncertainty uses
+for minnie) is of the order of 100 m, i.e. none. So when the pure stage does not converge the bias is reported
+as not measured (``secondary_bias_m = None``, with the reason), and the uncertainty uses
 the stated fallback ``secondary_bias_bound_m`` = :data:`FALLBACK_BIAS_FACTOR` ``x (LOSS_ABS + LOSS_REL loss)``,
-the size of the benchmark accuracy: an empirical bound, not a proof, above every bias measured in docs/ocp.md
-("Accuracy of the optimal loss"; the largest, 2.0 cm at a loss of 0.41 m, against 3.8 cm).
+the size of the benchmark accuracy: an empirical bound, not a proof (docs/ocp.md, "Accuracy of the optimal
+loss", compares it with the biases of the benchmark cases).
 
 **The uncertainty** (:func:`accuracy_block`, the rule :data:`UNCERTAINTY_RULE`)::
 
@@ -77,7 +74,7 @@ __all__ = [
 
 #: The pure-loss stage keeps this fraction of the control-rate regularisation: none (module docstring).
 PURE_REGULARIZATION_FACTOR = 0.0
-#: Iteration cap of the pure-loss stage (warm-started primal-dual from the optimum; 2-135 in docs/ocp.md).
+#: Iteration cap of the pure-loss stage (warm-started primal-dual from the optimum).
 PURE_MAX_ITER = 200
 #: IPOPT settings of the pure-loss stage: the final stage's, warm-started primal-dual, a tighter KKT tolerance.
 PURE_IPOPT = dict(FINAL_IPOPT, **WARM, max_iter=PURE_MAX_ITER, tol=1e-6)
@@ -93,6 +90,22 @@ def secondary_terms(problem: TripleFailureProblem, x: np.ndarray, u: np.ndarray)
     """Values (m) of the altitude term and of the control-rate regularisation of ``problem`` at ``(x, u)``.
 
     ``x (nx, N+1)``, ``u (nu, N)`` on the problem's grid; the same sums as the NLP's objective (:mod:`ocp.nlp`).
+
+    Parameters
+    ----------
+    problem : TripleFailureProblem
+        The OCP: its grid (``h``, ``horizon``), working rotors, ``altitude_weight`` (mu, 1/m) and
+        ``regularization`` (rho, m per unit duty squared).
+    x : (nx, N+1) ndarray
+        Plant states on the grid (:class:`relaxhover.plant.StateLayout` order, SI; NED position in m).
+    u : (nu, N) ndarray
+        Duty cycles of all rotors per interval (dimensionless); only the working rotors' enter.
+
+    Returns
+    -------
+    dict
+        ``altitude`` (``mu (1/T) sum_k h (z_k - z_0)^2``, m), ``regularization`` (``rho sum_k |u_{k+1} -
+        u_k|^2`` over the working rotors, m) and ``total`` (their sum, m).
     """
     iz = problem.plant.layout.position_ned.start + 2
     dz = x[iz, 1:] - x[iz, 0]
@@ -101,20 +114,58 @@ def secondary_terms(problem: TripleFailureProblem, x: np.ndarray, u: np.ndarray)
     return {"altitude": alt, "regularization": reg, "total": alt + reg}
 
 
-def pure_loss_stage(problem: TripleFailureProblem, sol: NlpSolution, *, jit: bool = True, deadline=None,
-                    progress=None, validate_fine: int = 32, ipopt=None,
-                    regularization_factor: float = PURE_REGULARIZATION_FACTOR) -> dict:  # fmt: skip
+def pure_loss_stage(
+    problem: TripleFailureProblem,
+    sol: NlpSolution,
+    *,
+    jit: bool = True,
+    deadline=None,
+    progress=None,
+    validate_fine: int = 32,
+    ipopt=None,
+    regularization_factor: float = PURE_REGULARIZATION_FACTOR,
+) -> dict:
     """Minimise the max altitude loss alone from the optimum ``sol`` of ``problem`` (module docstring).
 
-    Returns the record ``meta["accuracy"]["pure_stage"]``: ``converged``, ``status``, ``iterations``,
-    ``max_iter``, ``wall_s``, ``altitude_weight``, ``regularization``, ``intervals``, ``loss_pure_m`` (on the
-    grid), ``resim_loss_pure_m`` (its fine re-simulation), ``bias_m`` and ``bias_bounds_m`` (the interval of
-    the module docstring), ``within_bounds``, ``reason`` (why not measured, else None).
+    Parameters
+    ----------
+    problem : TripleFailureProblem
+        The OCP that ``sol`` solves; the pure-loss problem is a copy with ``altitude_weight = 0`` and the
+        regularisation scaled by ``regularization_factor``. An objective other than ``max-altitude-loss``
+        has no secondary terms: the record says so and no stage runs.
+    sol : NlpSolution
+        The optimum of ``problem`` on its grid: the primal-dual warm start (states, duties, epigraph variable
+        ``extra[0]`` in m, multipliers).
+    jit : bool
+        Compile the pure-loss NLP's interval functions with gcc (VM fallback).
+    deadline : float, optional
+        Wall-time safety net, a ``time.perf_counter()`` value; None: no limit.
+    progress : callable, optional
+        Receives one-line progress messages (one per IPOPT iteration and per stage).
+    validate_fine : int
+        RK4 sub-steps per interval of the fine re-simulation of the pure-loss optimum.
+    ipopt : dict, optional
+        IPOPT options that override :data:`PURE_IPOPT` (``max_iter`` and ``tol`` are recorded).
+    regularization_factor : float
+        Fraction of the control-rate regularisation rho that the pure-loss problem keeps (dimensionless).
+
+    Returns
+    -------
+    dict
+        The record ``meta["accuracy"]["pure_stage"]``: ``converged``, ``status``, ``iterations``,
+        ``max_iter``, ``wall_s``, ``altitude_weight``, ``regularization``, ``intervals``, ``loss_pure_m`` (on the
+        grid), ``resim_loss_pure_m`` (its fine re-simulation), ``bias_m`` and ``bias_bounds_m`` (the interval of
+        the module docstring), ``within_bounds``, ``reason`` (why not measured, else None).
 
     Raises
     ------
     WallTimeExceeded
         The safety net ``deadline`` (a ``time.perf_counter()`` value) was reached: no record, the caller raises.
+
+    Notes
+    -----
+    One function because every exit (no secondary terms, IPOPT aborted, not converged, measured) returns the
+    same record, filled in step by step.
     """
     rec = {
         "objective": "max altitude loss alone",
@@ -143,11 +194,21 @@ def pure_loss_stage(problem: TripleFailureProblem, sol: NlpSolution, *, jit: boo
     nlp.tr.deadline = deadline
     opts = dict(PURE_IPOPT, **(ipopt or {}))
     if progress is not None:
-        progress(f"[pure loss] the max altitude loss alone (altitude weight 0, rho x {regularization_factor:g}) "
-                 f"on {problem.intervals} intervals, from the optimum")  # fmt: skip
+        progress(
+            f"[pure loss] the max altitude loss alone (altitude weight 0, rho x {regularization_factor:g}) "
+            f"on {problem.intervals} intervals, from the optimum"
+        )
     try:
-        s = nlp.solve(sol.x, sol.u, hard=True, loss=float(sol.extra[0]), lam=(sol.lam_g, sol.lam_x), ipopt=opts,
-                      progress=progress, label="[pure loss]")  # fmt: skip
+        s = nlp.solve(
+            sol.x,
+            sol.u,
+            hard=True,
+            loss=float(sol.extra[0]),
+            lam=(sol.lam_g, sol.lam_x),
+            ipopt=opts,
+            progress=progress,
+            label="[pure loss]",
+        )
     except WallTimeExceeded:
         raise
     except SolverError as exc:
@@ -177,8 +238,9 @@ def pure_loss_stage(problem: TripleFailureProblem, sol: NlpSolution, *, jit: boo
         secondary_terms_pure_m=full_p,
     )
     if progress is not None:
-        progress(f"[pure loss]: {s.status}, {s.iterations} it, loss {loss_p:.4f} m (optimum {loss:.4f} m, bias "
-                 f"{bias:.4f} m)")  # fmt: skip
+        progress(
+            f"[pure loss]: {s.status}, {s.iterations} it, loss {loss_p:.4f} m (optimum {loss:.4f} m, bias {bias:.4f} m)"
+        )
     return rec
 
 
@@ -190,13 +252,24 @@ def accuracy_block(loss: float, resim_loss: float, start_losses, secondary: dict
     loss : float
         Max altitude loss of the optimum (m, on its grid).
     resim_loss : float
-        The same of its fine re-simulation.
+        The same of its fine re-simulation (m).
     start_losses : list of float
         Losses of the converged starts (on the grid of the first solve).
     secondary : dict
         :func:`secondary_terms` at the optimum.
     pure : dict
         :func:`pure_loss_stage`'s record.
+
+    Returns
+    -------
+    dict
+        ``loss_m``, ``resim_loss_m``, ``resim_difference_m``, ``resim_tolerance_m`` (``LOSS_ABS + LOSS_REL
+        loss``), ``starts_spread_m`` (range of ``start_losses``; None with one start, counted as 0),
+        ``starts_converged``, ``loss_pure_m``, ``secondary_bias_m`` (None when not measured),
+        ``secondary_bias_reason``, ``secondary_bias_bound_m`` (the fallback; None when the bias was measured),
+        ``secondary_terms_m``, ``uncertainty_m``, ``uncertainty_rule``, ``digits`` (:func:`ocp.result.loss_decimals`
+        of the uncertainty), ``loss_text`` (:func:`ocp.result.format_loss`) and ``pure_stage`` (``pure``); lengths
+        in m.
     """
     tol = LOSS_ABS + LOSS_REL * abs(loss)
     spread = float(np.ptp(start_losses)) if len(start_losses) > 1 else None

@@ -98,6 +98,12 @@ def beam_search(nlp: OcpNlp, controller, jit: bool = True, **settings) -> BeamCa
         Compile the hold and LQR steps with gcc (VM fallback).
     **settings
         Overrides of :data:`BEAM_DEFAULTS`.
+
+    Returns
+    -------
+    BeamCandidate or None
+        Of the states the LQR recovers from, the one whose whole rollout (holds, then LQR) has the least max
+        altitude loss; None if the LQR recovers from none.
     """
     cfg = dict(BEAM_DEFAULTS, **settings)
     pb = nlp.problem
@@ -161,7 +167,26 @@ def beam_search(nlp: OcpNlp, controller, jit: bool = True, **settings) -> BeamCa
 
 
 def beam_guess(nlp: OcpNlp, candidate: BeamCandidate, controller):
-    """Return the first guess ``(x (nx, N+1), u (nu, N))`` of a candidate: its holds, then the LQR rollout."""
+    """Return the first guess ``(x (nx, N+1), u (nu, N))`` of a candidate: its holds, then the LQR rollout.
+
+    Parameters
+    ----------
+    nlp : OcpNlp
+        The OCP the candidate was searched on (grid, integrator, initial state, working rotors).
+    candidate : BeamCandidate
+        A result of :func:`beam_search` on ``nlp``.
+    controller : relaxhover.control.LqrController
+        The relaxed-hover LQR of the search; after the holds its ``law_with_reference`` runs with the current
+        NED position as the reference.
+
+    Returns
+    -------
+    x : (nx, N+1) ndarray
+        Plant states on the OCP grid (:class:`relaxhover.plant.StateLayout` order, SI).
+    u : (nu, N) ndarray
+        Duty cycles of all rotors per interval (dimensionless; failed rotors 0): the held levels up to the
+        interval ``candidate.k0``, the LQR's after it.
+    """
     pb = nlp.problem
     k0, hk = candidate.k0, candidate.hold_k
     u = np.zeros((pb.plant.n_rotors, pb.intervals))

@@ -86,8 +86,8 @@ STAGE_IPOPT = {
     "acceptable_iter": 5,
 }
 #: Soft-stage barrier of the LQR strategy's second attempt. From an LQR rollout that already holds the
-#: altitude (a zero-loss optimum) IPOPT's adaptive barrier can drop mu to ~1e-7 within a few iterations and
-#: then crawl at step sizes ~1e-2 to the cap, in the soft stage or in the hard stage after it; from the
+#: altitude (a zero-loss optimum) IPOPT's adaptive barrier can drop mu by orders of magnitude within a few
+#: iterations and then crawl with short steps to the cap, in the soft stage or in the hard stage after it; from the
 #: soft point of a monotone barrier started at 1e-3 both converge (docs/ocp.md, "Zero-loss optima").
 MONOTONE = {"mu_strategy": "monotone", "mu_init": 1e-3}
 #: Iteration caps (soft, hard) of the LQR strategy's first attempt (adaptive barrier); a stage that reaches
@@ -151,7 +151,21 @@ class Stage:
 
 
 def slerp(q0, q1, a: float) -> np.ndarray:
-    """Quaternion spherical interpolation from ``q0`` (a=0) to ``q1`` (a=1), shortest arc."""
+    """Quaternion spherical interpolation from ``q0`` (a=0) to ``q1`` (a=1), shortest arc.
+
+    Parameters
+    ----------
+    q0, q1 : (4,) array_like
+        Unit attitude quaternions ``q_bg``, scalar first (docs/model.md §M1); ``q1`` is negated if that
+        shortens the arc.
+    a : float
+        Interpolation parameter, 0 to 1 (dimensionless).
+
+    Returns
+    -------
+    (4,) ndarray
+        The interpolated quaternion (a copy of ``q0`` when the two are less than 1e-9 rad apart).
+    """
     q0, q1 = np.asarray(q0, float), np.asarray(q1, float)
     d = float(np.dot(q0, q1))
     if d < 0:
@@ -201,6 +215,42 @@ def solve_pair(nlp, gx, gu, u_ub, x0, ipopt, progress, label, penalty, stages, k
     Both stages are recorded in ``stages`` as ``Stage(kind, value, ...)``; ``lam = (lam_g, lam_x)`` warm-starts
     the stages (primal and dual) with the :data:`WARM` IPOPT options. ``u_ub`` (nu, N) bounds the duty,
     ``x0`` overrides the initial state.
+
+    Parameters
+    ----------
+    nlp : OcpNlp
+        The NLP to solve.
+    gx : (nx, N+1) ndarray
+        Guess of the plant states on the grid (unscaled, :class:`relaxhover.plant.StateLayout` order, SI).
+    gu : (nu, N) ndarray
+        Guess of the duty cycles of all rotors (dimensionless).
+    u_ub : (nu, N) ndarray
+        Upper duty bounds per rotor and interval (dimensionless).
+    x0 : (nx,) ndarray or None
+        Initial plant state of both stages; None: the problem's.
+    ipopt : dict
+        IPOPT options of both stages (the :data:`WARM` options are added when ``lam`` is given).
+    progress : callable or None
+        Receives one-line progress messages (one per IPOPT iteration and per stage).
+    label : str
+        Stage label of the progress lines (``label + " soft"`` for the soft stage).
+    penalty : float
+        Weight W of the soft terminal penalty of the soft stage (objective units, m for ``max-altitude-loss``).
+    stages : list of Stage
+        Records to which both stages are appended.
+    kind : str
+        ``Stage.kind`` of the records.
+    value : float
+        ``Stage.value`` of the records (e.g. the continuation value alpha).
+    soft_first : bool
+        Run the soft stage first; the hard stage starts from its result if it converged, else from the guess.
+    lam : (ndarray, ndarray), optional
+        Multipliers ``(lam_g, lam_x)`` of a previous solve of ``nlp`` for a primal-dual warm start.
+
+    Returns
+    -------
+    NlpSolution
+        The hard stage's solution; its ``success`` is not checked here.
     """
     if lam is not None:
         ipopt = dict(ipopt, **WARM)
@@ -227,8 +277,9 @@ STATE_SCHEDULE = (1.0, 0.8, 0.6, 0.45, 0.35, 0.27, 0.22, 0.18, 0.15, 0.12, 0.09,
 CONTINUATION_MAX_ITER = 2500
 
 
-def bisecting_continuation(schedule, solve_stage, *, name, min_step, on_stage=None, initial=None, stages=None,
-                           max_iter=CONTINUATION_MAX_ITER):  # fmt: skip
+def bisecting_continuation(
+    schedule, solve_stage, *, name, min_step, on_stage=None, initial=None, stages=None, max_iter=CONTINUATION_MAX_ITER
+):
     """Drive a continuation over the decreasing parameter values ``schedule`` (ending at the real problem).
 
     ``solve_stage(value, current) -> NlpSolution`` solves one stage warm-started from the last converged
@@ -239,6 +290,38 @@ def bisecting_continuation(schedule, solve_stage, *, name, min_step, on_stage=No
     :class:`~ocp.errors.OcpSolverError` (carrying the last iterate and the caller's stage records
     ``stages``) when the step gets too small or the stages together have used more than ``max_iter``
     IPOPT iterations.
+
+    Parameters
+    ----------
+    schedule : sequence of float
+        Decreasing continuation values (dimensionless); 0.0 is appended if it is not the last.
+    solve_stage : callable
+        ``solve_stage(value, current) -> NlpSolution``.
+    name : str
+        Name of the continuation in the error messages.
+    min_step : float
+        Smallest step of the bisection: a stage that fails when half the step from the last converged value is
+        below this (or that fails before any stage converged) stops the continuation.
+    on_stage : callable, optional
+        ``on_stage(value, NlpSolution)``, called after every converged stage.
+    initial : (float, NlpSolution), optional
+        A converged stage to resume from; the schedule is cut to the values below it.
+    stages : list of Stage, optional
+        The caller's stage records (``solve_stage`` appends to them): their iterations count against
+        ``max_iter`` and the error carries them. None: a new empty list, so the cap does not apply.
+    max_iter : int
+        Cap on the total IPOPT iterations of ``stages``.
+
+    Returns
+    -------
+    NlpSolution
+        The converged solution at the last value (0), or the solution of ``initial`` if no value of the
+        schedule lies below it.
+
+    Raises
+    ------
+    OcpSolverError
+        The step got too small, or the stages used more than ``max_iter`` iterations.
     """
     stages = [] if stages is None else stages
     sched = [float(v) for v in schedule]
@@ -267,8 +350,12 @@ def bisecting_continuation(schedule, solve_stage, *, name, min_step, on_stage=No
             sched.insert(i, 0.5 * (prev + value))
         used = sum(int(st.iterations) for st in stages)
         if used > max_iter and i < len(sched):
-            raise OcpSolverError(f"{name} continuation stopped after {used} IPOPT iterations (cap {max_iter}) at "
-                        f"{value:.4g}; last converged {prev}", last=s, stages=stages)  # fmt: skip
+            raise OcpSolverError(
+                f"{name} continuation stopped after {used} IPOPT iterations (cap {max_iter}) at "
+                f"{value:.4g}; last converged {prev}",
+                last=s,
+                stages=stages,
+            )
     return cur
 
 
@@ -277,6 +364,23 @@ def blend_state(x_eq, x_target, a, lay):
 
     Rates, rotor speeds and velocity linearly, the attitude quaternion by :func:`slerp`; the position is
     the target's. ``lay`` is the plant's :class:`~relaxhover.plant.StateLayout`.
+
+    Parameters
+    ----------
+    x_eq : (nx,) ndarray
+        Plant state on the relaxed hover (:meth:`relaxhover.equilibrium.Equilibrium.plant_state`; SI, FRD
+        body rates and velocity, NED position).
+    x_target : (nx,) ndarray
+        The problem's initial plant state (same layout).
+    a : float
+        Continuation value alpha, 0 to 1 (dimensionless).
+    lay : relaxhover.plant.StateLayout
+        The plant's state layout.
+
+    Returns
+    -------
+    (nx,) ndarray
+        The blended initial state.
     """
     x = (1 - a) * x_target + a * x_eq
     x[lay.quaternion_bg] = slerp(x_target[lay.quaternion_bg], x_eq[lay.quaternion_bg], a)
@@ -297,6 +401,39 @@ def continue_state(
     """Continuation in the initial state from the relaxed hover (alpha = 1) to ``problem.x0`` (alpha = 0).
 
     ``initial = (alpha, NlpSolution)`` resumes from a converged stage (the schedule is cut below alpha).
+
+    Parameters
+    ----------
+    nlp : OcpNlp
+        The NLP of the problem; each stage re-solves it with another initial state (:func:`blend_state`).
+    schedule : sequence of float
+        Decreasing values of alpha (1: the relaxed hover, 0: ``problem.x0``; dimensionless).
+    min_step : float
+        Smallest alpha step of the bisection (:func:`bisecting_continuation`).
+    ipopt : dict, optional
+        IPOPT options that override :data:`STAGE_IPOPT` (the stages at alpha > 0) and :data:`FINAL_IPOPT`
+        (alpha = 0).
+    progress : callable, optional
+        Receives one-line progress messages (one per IPOPT iteration and per stage).
+    penalty : float
+        Weight W of the soft terminal penalty of the first stage's soft stage (objective units); the later
+        stages are hard only, warm-started primal-dual from the last converged one.
+    on_stage : callable, optional
+        ``on_stage(alpha, NlpSolution)``, called after every converged stage.
+    initial : (float, NlpSolution), optional
+        A converged stage ``(alpha, solution)`` to resume from.
+
+    Returns
+    -------
+    sol : NlpSolution
+        The converged solution at alpha = 0 (the real problem).
+    stages : list of Stage
+        The records of the stages run by this call (``kind = "state"``, ``value = alpha``).
+
+    Raises
+    ------
+    OcpSolverError
+        The continuation stopped (:func:`bisecting_continuation`).
     """
     pb = nlp.problem
     lay = nlp.lay
@@ -391,7 +528,32 @@ def _soft_then_hard(
 
 
 def solve_direct(nlp: OcpNlp, ipopt=None, progress=None, penalty=10.0):
-    """Soft stage from the relaxed-hover-duty rollout of ``x0``, then the hard problem (module docstring)."""
+    """Soft stage from the relaxed-hover-duty rollout of ``x0``, then the hard problem (module docstring).
+
+    Parameters
+    ----------
+    nlp : OcpNlp
+        The NLP of the problem.
+    ipopt : dict, optional
+        IPOPT options that override :data:`STAGE_IPOPT` (the soft stage, capped at 1000 iterations) and
+        :data:`FINAL_IPOPT` (the hard stage).
+    progress : callable, optional
+        Receives one-line progress messages (one per IPOPT iteration and per stage).
+    penalty : float
+        Weight W of the soft terminal penalty (objective units).
+
+    Returns
+    -------
+    sol : NlpSolution
+        The converged hard stage.
+    stages : list of Stage
+        The records of both stages (``kind = "direct"``).
+
+    Raises
+    ------
+    OcpSolverError
+        A stage did not converge (``last``, ``stages``).
+    """
     gx, gu = _first_guess(nlp, nlp.failed_duty_bound())
     return _soft_then_hard(
         nlp, gx, gu, (penalty,), (1000,), name="direct", label="[direct]", ipopt=ipopt, progress=progress
@@ -408,6 +570,37 @@ def solve_lqr(nlp: OcpNlp, ipopt=None, progress=None, penalty=10.0, controller=N
 
     Raises OcpSolverError (no result) when the rollout does not end in the relaxed hover (the acceptance rule
     of :func:`ocp.warmstart.lqr_guess`), so that the caller falls back to another strategy.
+
+    Parameters
+    ----------
+    nlp : OcpNlp
+        The NLP of the problem.
+    ipopt : dict, optional
+        IPOPT options that override :data:`STAGE_IPOPT` (the soft stage) and :data:`FINAL_IPOPT` (the hard
+        stage).
+    progress : callable, optional
+        Receives one-line progress messages (one per IPOPT iteration and per stage).
+    penalty : float
+        Weight W of the soft terminal penalty (objective units).
+    controller : relaxhover.control.LqrController, optional
+        The relaxed-hover LQR (default: :func:`ocp.warmstart.lqr_controller` of ``nlp``).
+
+    Returns
+    -------
+    sol : NlpSolution
+        The converged hard stage.
+    stages : list of Stage
+        The records of every stage of both attempts (``kind = "lqr"``); the first carries the rollout's
+        acceptance record (``rollout``).
+
+    Raises
+    ------
+    NoGuessError
+        The rollout does not end in the relaxed hover (an :class:`~ocp.errors.OcpSolverError`).
+    OcpSolverError
+        A stage did not converge (other than at its iteration cap in the first attempt).
+    SolverError
+        No LQR design exists for the failure set (:func:`ocp.warmstart.lqr_controller`).
     """
     from .warmstart import lqr_guess
 
@@ -445,6 +638,33 @@ def solve_beam(nlp: OcpNlp, ipopt=None, progress=None, controller=None):
 
     Raises :class:`~ocp.errors.NoGuessError` when no searched state is one the LQR recovers from; otherwise
     soft stages with weights :data:`BEAM_PENALTIES` and the warm-started hard stage.
+
+    Parameters
+    ----------
+    nlp : OcpNlp
+        The NLP of the problem (the search compiles its steps with gcc if ``nlp``'s interval functions are).
+    ipopt : dict, optional
+        IPOPT options that override :data:`STAGE_IPOPT` (the soft stages, each capped at 1000 iterations) and
+        :data:`FINAL_IPOPT` (the hard stage).
+    progress : callable, optional
+        Receives one-line progress messages (one per IPOPT iteration and per stage).
+    controller : relaxhover.control.LqrController, optional
+        The relaxed-hover LQR (default: :func:`ocp.warmstart.lqr_controller` of ``nlp``).
+
+    Returns
+    -------
+    sol : NlpSolution
+        The converged hard stage.
+    stages : list of Stage
+        The records of the stages (``kind = "beam"``); the first carries the search's record (``rollout``:
+        switch time in s, max altitude loss in m, states tested and passed).
+
+    Raises
+    ------
+    NoGuessError
+        No LQR design, or no searched state the LQR recovers from.
+    OcpSolverError
+        A stage did not converge.
     """
     from .beam import beam_guess, beam_search
     from .warmstart import lqr_controller
@@ -465,10 +685,24 @@ def solve_beam(nlp: OcpNlp, ipopt=None, progress=None, controller=None):
         f"t = {cand.k0 * nlp.problem.h:.2f} s, then the LQR (loss {cand.max_altitude_loss:.2f} m)",
     )
     gx, gu = beam_guess(nlp, cand, ctrl)
-    s, stages = _soft_then_hard(nlp, gx, gu, BEAM_PENALTIES, (1000,) * len(BEAM_PENALTIES), name="beam",
-                                label="[beam]", ipopt=ipopt, progress=progress, warm_hard=True)  # fmt: skip
-    stages[0].rollout = {"switch_time_s": cand.k0 * nlp.problem.h, "max_altitude_loss": cand.max_altitude_loss,
-                         "tested": cand.tested, "passed": cand.passed}  # fmt: skip
+    s, stages = _soft_then_hard(
+        nlp,
+        gx,
+        gu,
+        BEAM_PENALTIES,
+        (1000,) * len(BEAM_PENALTIES),
+        name="beam",
+        label="[beam]",
+        ipopt=ipopt,
+        progress=progress,
+        warm_hard=True,
+    )
+    stages[0].rollout = {
+        "switch_time_s": cand.k0 * nlp.problem.h,
+        "max_altitude_loss": cand.max_altitude_loss,
+        "tested": cand.tested,
+        "passed": cand.passed,
+    }
     return s, stages
 
 
@@ -482,9 +716,38 @@ def solve_pulse(nlp: OcpNlp, candidate: PulseCandidate, ipopt=None, progress=Non
     switch instant and the closed-loop LQR after it (:func:`ocp.warmstart.pulse_then_lqr`), then one soft
     stage and the hard problem. If no switch instant ends in the relaxed hover: the profile's open-loop
     rollout, soft stages with terminal weights :data:`PULSE_PENALTIES` (each warm-started from the last; they
-    walk the typically 50-150 m fall of the rollout down to a few metres with the terminal conditions met),
-    then the hard problem. ``after_lqr``: the result of :func:`ocp.warmstart.pulse_then_lqr` for this
-    candidate, if already computed.
+    walk the long fall of the open-loop rollout down with the terminal conditions met), then the hard problem.
+    ``after_lqr``: the result of :func:`ocp.warmstart.pulse_then_lqr` for this candidate, if already computed.
+
+    Parameters
+    ----------
+    nlp : OcpNlp
+        The NLP of the problem the candidate was searched on.
+    candidate : PulseCandidate
+        The spin-up profile (:func:`ocp.pulse.pulse_candidates`).
+    ipopt : dict, optional
+        IPOPT options that override :data:`STAGE_IPOPT` (the soft stages) and :data:`FINAL_IPOPT` (the hard
+        stage).
+    progress : callable, optional
+        Receives one-line progress messages (one per IPOPT iteration and per stage).
+    label : str
+        Stage label of the progress lines.
+    after_lqr : tuple, optional
+        ``(x, u, info)`` of :func:`ocp.warmstart.pulse_then_lqr` for ``candidate`` (``x`` None: no switch
+        instant ends in the relaxed hover); None: computed here.
+
+    Returns
+    -------
+    sol : NlpSolution
+        The converged hard stage.
+    stages : list of Stage
+        The records of the stages (``kind = "pulse"``); the last carries the profile (``pulse``: family, rate
+        error, parameters, the pulse-then-LQR record).
+
+    Raises
+    ------
+    OcpSolverError
+        A stage did not converge.
     """
     from .pulse import sample_on_grid
     from .warmstart import pulse_then_lqr
@@ -523,6 +786,24 @@ def regrid(t_old, x_old, u_old, t_new):
 
     States are linearly interpolated (quaternion renormalised), controls sampled zero-order hold at the new
     interval midpoints.
+
+    Parameters
+    ----------
+    t_old : (N_old+1,) ndarray
+        Nodes of the solution's grid, s.
+    x_old : (nx, N_old+1) ndarray
+        Plant states at ``t_old`` (:class:`relaxhover.plant.StateLayout` order, SI; quaternion in rows 6:10).
+    u_old : (nu, N_old) ndarray
+        Duty cycles per old interval (dimensionless).
+    t_new : (N_new+1,) ndarray
+        Nodes of the new grid, s.
+
+    Returns
+    -------
+    x : (nx, N_new+1) ndarray
+        States at ``t_new``.
+    u : (nu, N_new) ndarray
+        Duty cycles per new interval.
     """
     x = np.vstack([np.interp(t_new, t_old, row) for row in x_old])
     lay_q = slice(6, 10)
@@ -536,6 +817,18 @@ def subdivision_factor(t_old, t_new) -> int:
     """Return ``k`` if the grid ``t_new`` (s) splits every interval of ``t_old`` (s) into ``k``, else 0.
 
     That is: ``t_new`` has ``k`` times the intervals and its every ``k``-th node is a node of ``t_old``.
+
+    Parameters
+    ----------
+    t_old : (N_old+1,) array_like
+        Nodes of the old grid, s.
+    t_new : (N_new+1,) array_like
+        Nodes of the new grid, s.
+
+    Returns
+    -------
+    int
+        The subdivision factor ``k >= 1``, or 0.
     """
     n_old, n_new = len(t_old) - 1, len(t_new) - 1
     k = n_new // n_old if n_old > 0 and n_new % n_old == 0 else 0
@@ -548,8 +841,29 @@ def subdivide(nlp_fine: OcpNlp, x_old, u_old):
     Each old interval is split into ``k`` with its control held, and its old start state is integrated
     across them on the fine grid's own integrator, so that the guess has no shooting defect inside an old
     interval and, at the old nodes, only the difference of the two integrators' steps. (A linear
-    interpolation of the states instead leaves a defect at every new node, and IPOPT spends hundreds of
+    interpolation of the states instead leaves a defect at every new node, and IPOPT spends many
     iterations removing it.)
+
+    Parameters
+    ----------
+    nlp_fine : OcpNlp
+        The NLP of the fine grid (``k N_old`` intervals).
+    x_old : (nx, N_old+1) ndarray
+        Plant states of the solution on the old grid (unscaled, SI).
+    u_old : (nu, N_old) ndarray
+        Duty cycles of the solution per old interval (dimensionless).
+
+    Returns
+    -------
+    x : (nx, k N_old + 1) ndarray
+        States on the fine grid.
+    u : (nu, k N_old) ndarray
+        Duty cycles on the fine grid (each old one repeated ``k`` times).
+
+    Raises
+    ------
+    ValueError
+        The fine grid's intervals are not a multiple of ``N_old``.
     """
     n_old = u_old.shape[1]
     k = nlp_fine.N // n_old
@@ -570,6 +884,32 @@ def refine(nlp_fine: OcpNlp, t_old, x_old, u_old, ipopt=None, progress=None, sta
     Where the new grid subdivides the old (:func:`subdivision_factor`) the guess is :func:`subdivide`'s, else
     :func:`regrid`'s. ``soft_first`` (a terminal weight): first a soft stage from the guess, then the hard
     stage from its result.
+
+    Parameters
+    ----------
+    nlp_fine : OcpNlp
+        The NLP of the new grid.
+    t_old : (N_old+1,) ndarray
+        Nodes of the solution's grid, s.
+    x_old : (nx, N_old+1) ndarray
+        Plant states of the solution (unscaled, SI).
+    u_old : (nu, N_old) ndarray
+        Duty cycles of the solution (dimensionless).
+    ipopt : dict, optional
+        IPOPT options that override :data:`STAGE_IPOPT` (the soft stage) and :data:`FINAL_IPOPT` (the hard
+        stage).
+    progress : callable, optional
+        Receives one-line progress messages (one per IPOPT iteration and per stage).
+    stages : list of Stage, optional
+        Records to which the stages are appended (``kind = "refine"``, ``value`` the new intervals).
+    soft_first : float, optional
+        Weight W of the soft terminal penalty of a first soft stage (objective units); None: hard stage only.
+        The hard stage starts from the soft stage's result if that converged, else from the guess.
+
+    Returns
+    -------
+    NlpSolution
+        The hard stage's solution; its ``success`` is not checked here.
     """
     if subdivision_factor(t_old, nlp_fine.t):
         gx, gu = subdivide(nlp_fine, np.asarray(x_old, float), np.asarray(u_old, float))

@@ -28,8 +28,11 @@ class OcpNlp:
     Parameters
     ----------
     problem : TripleFailureProblem
+        The OCP (plant, grid, objective, terminal conditions).
     jit : bool
         Compile the interval functions with gcc (cached by hash), VM fallback.
+    cache_dir : str or Path, optional
+        Folder of the compiled libraries (default :func:`relaxhover.jit.default_cache_dir`).
     """
 
     def __init__(self, problem: TripleFailureProblem, jit: bool = True, cache_dir=None):
@@ -92,7 +95,20 @@ class OcpNlp:
         return np.linspace(0.0, self.problem.horizon, self.N + 1)
 
     def rollout(self, u: np.ndarray, x0=None) -> np.ndarray:
-        """Open-loop states ``(nx, N+1)`` of the transcription's integrator under controls ``u (nu, N)``."""
+        """Open-loop states ``(nx, N+1)`` of the transcription's integrator under controls ``u (nu, N)``.
+
+        Parameters
+        ----------
+        u : (nu, N) ndarray
+            Duty cycles of all rotors, held per interval (dimensionless).
+        x0 : (nx,) array_like, optional
+            Initial plant state (default: the problem's).
+
+        Returns
+        -------
+        (nx, N+1) ndarray
+            Plant states on the grid (unscaled, :class:`relaxhover.plant.StateLayout` order, SI).
+        """
         x0 = self.problem.x0 if x0 is None else np.asarray(x0, float)
         sc = state_scale(self.nu)[:, None]
         xs = np.array(self._roll(x0 / sc[:, 0], u, self.tr.h))
@@ -130,7 +146,7 @@ class OcpNlp:
         guess_x, guess_u : ndarray
             Initial guess (unscaled), ``(nx, N+1)`` and ``(nu, N)``.
         loss : float, optional
-            Initial guess of the epigraph variable (default: from ``guess_x``).
+            Initial guess of the epigraph variable, m (default: from ``guess_x``).
         penalty : float
             Soft terminal weight W (m).
         hard : bool
@@ -147,6 +163,24 @@ class OcpNlp:
             Initial state (default: the problem's).
         lam : (lam_g, lam_x), optional
             Multipliers for a warm start.
+        ipopt : dict, optional
+            IPOPT options that override the defaults of :meth:`ocp.transcription.Transcription.solver`.
+        progress : callable, optional
+            Receives one-line progress messages (one per IPOPT iteration).
+        label : str
+            Stage label of the progress lines and error messages.
+
+        Returns
+        -------
+        NlpSolution
+            The IPOPT result on the grid (its ``success`` says whether IPOPT reported success).
+
+        Raises
+        ------
+        WallTimeExceeded
+            The transcription's wall-time safety net was reached.
+        SolverError
+            IPOPT aborted (an evaluation error).
         """
         pb, veh = self.problem, self.problem.vehicle
         x0 = pb.x0 if x0 is None else np.asarray(x0, float)

@@ -91,7 +91,24 @@ class StartOutcome:
 
 
 def attempt_start(nlp, strategy: str, ctx) -> StartOutcome:
-    """Run start ``strategy`` (:data:`ocp.strategies.STRATEGIES`) on ``nlp``; every solver failure is an outcome."""
+    """Run start ``strategy`` (:data:`ocp.strategies.STRATEGIES`) on ``nlp``; every solver failure is an outcome.
+
+    Parameters
+    ----------
+    nlp : OcpNlp
+        The NLP of the problem.
+    strategy : str
+        A name of :data:`ocp.strategies.STRATEGIES`.
+    ctx : StartContext
+        Progress sink, pulse index and shared pulse search of the start (:class:`ocp.strategies.StartContext`).
+
+    Returns
+    -------
+    StartOutcome
+        ``kind`` ``"ok"`` with the solution, or ``"walltime"``, ``"no_guess"`` or ``"error"`` with the
+        message (and, for an :class:`~ocp.errors.OcpSolverError`, its last iterate and stage records);
+        ``wall_s`` is the start's wall time, s.
+    """
     from .strategies import STRATEGIES
 
     t1 = time.perf_counter()
@@ -128,6 +145,7 @@ def run_start(spec: StartSpec, strategy: str, pulse_index: int, deadline_epoch=N
     Parameters
     ----------
     spec : StartSpec
+        The problem of the call (the worker rebuilds its NLP, or reuses the one it built last).
     strategy : str
         A name of :data:`ocp.strategies.STRATEGIES`.
     pulse_index : int
@@ -140,6 +158,7 @@ def run_start(spec: StartSpec, strategy: str, pulse_index: int, deadline_epoch=N
     Returns
     -------
     StartOutcome
+        The outcome of :func:`attempt_start`, with the start's progress lines in ``log``.
     """
     from .strategies import StartContext
 

@@ -27,8 +27,8 @@ Objectives (``z`` is NED down, so ``z_k - z_0`` is the altitude lost at grid poi
 * ``position-integral``: ``(1/T) sum_k h |s_k - s_0|^2`` (m^2), mean squared position deviation.
 
 The regularisation weight ``rho`` (default 1e-4, objective units per unit duty squared) only
-removes the non-uniqueness of the control where the altitude bound is inactive; with typical
-duty steps it contributes well under 1 cm to the objective (reported in meta.json). For
+removes the non-uniqueness of the control where the altitude bound is inactive; its value at the
+optimum is reported in meta.json. For
 ``max-altitude-loss`` a secondary term ``mu * (1/T) sum_k h (z_k - z_0)^2`` (``altitude_weight``
 mu = 0.01 1/m) picks one trajectory out of the otherwise degenerate family after the lowest point
 (without it the tail wanders, e.g. climbs metres above the start, and IPOPT stalls on the flat
@@ -86,7 +86,20 @@ def state_scale(n_rotors: int) -> np.ndarray:
 
 
 def min_intervals(horizon: float, spin_rate: float) -> int:
-    """Fewest intervals meeting the resolution rule (>= 8 per revolution at ``spin_rate`` rad/s)."""
+    """Fewest intervals meeting the resolution rule (>= 8 per revolution at ``spin_rate`` rad/s).
+
+    Parameters
+    ----------
+    horizon : float
+        Horizon T, s.
+    spin_rate : float
+        Terminal spin rate ``|Omega_eq|``, rad/s.
+
+    Returns
+    -------
+    int
+        ``ceil(MIN_INTERVALS_PER_REV * T * spin_rate / (2 pi))``.
+    """
     return int(math.ceil(MIN_INTERVALS_PER_REV * horizon * spin_rate / (2 * math.pi) - 1e-9))
 
 
@@ -155,6 +168,19 @@ class TripleFailureProblem:
         """Terminal residual ``r(x)`` (SX/MX/DM); divided by the tolerances if ``scaled``.
 
         Order: body rates (3), working rotor speeds, NED spin-axis error (3), vertical velocity.
+
+        Parameters
+        ----------
+        x : (13+n,) casadi.SX, casadi.MX or casadi.DM
+            Plant state (:class:`relaxhover.plant.StateLayout` order, SI; FRD body rates and velocity).
+        scaled : bool
+            Divide each residual by its tolerance (:meth:`tolerance_vector`).
+
+        Returns
+        -------
+        (n_terminal, 1) casadi.SX, casadi.MX or casadi.DM
+            Body-rate error (rad/s, FRD), working rotor speed errors (rad/s), spin-axis error (NED,
+            unitless), NED vertical velocity (m/s, down positive); in tolerance units if ``scaled``.
         """
         lay = self.plant.layout
         eq = self.equilibrium
@@ -212,6 +238,44 @@ def make_problem(
     """Validate the inputs and assemble a :class:`TripleFailureProblem`.
 
     ``intervals=None`` picks ``ceil(intervals_per_rev * T * |Omega_eq| / 2 pi)``.
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+        The vehicle (:class:`relaxhover.vehicle.Vehicle`).
+    failed : iterable of int
+        1-based motor numbers that fail at t = 0 (distinct; at least one, and at least one rotor left).
+    horizon : float
+        Fixed horizon T, s (> 0).
+    intervals : int, optional
+        Control intervals N (at least :func:`min_intervals`); default from ``intervals_per_rev``, never
+        fewer than the resolution rule allows.
+    substeps : int
+        RK4 sub-steps per control interval (>= 1).
+    objective : str
+        One of :data:`OBJECTIVES` (module docstring).
+    gyro_sign : {"physical", "paper"}
+        Sign of the rotor gyroscopic moment (docs/model.md §M4), of the plant and of the relaxed hover.
+    damping : float or 3 floats, optional
+        Rotational damping override of the vehicle, N m s/rad (:class:`relaxhover.plant.Plant`).
+    x0 : (13+n,) array_like, optional
+        Initial plant state (:class:`relaxhover.plant.StateLayout` order, SI; unit quaternion); default: the
+        healthy hover trim.
+    regularization : float
+        Weight rho of the control-rate regularisation (>= 0; objective units per unit duty squared).
+    tolerances : TerminalTolerances, optional
+        Terminal tolerances (default :class:`TerminalTolerances`).
+    intervals_per_rev : float
+        Intervals per revolution at the terminal spin rate when ``intervals`` is None.
+    altitude_weight : float
+        Weight mu of the secondary altitude term, 1/m (>= 0); used with ``max-altitude-loss`` only (else 0).
+    failure_mode : {"brake", "coast", "prop-loss"}
+        What the failed rotors do from t = 0 (docs/model.md §M11).
+
+    Returns
+    -------
+    TripleFailureProblem
+        The validated problem, with its terminal relaxed hover.
 
     Raises
     ------

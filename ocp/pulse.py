@@ -98,12 +98,26 @@ def pulse_candidates(
     Parameters
     ----------
     problem : TripleFailureProblem
+        The OCP: its grid, RK4 sub-steps, initial state, working rotors and relaxed hover.
     samples : int
         Profiles drawn.
     seed : int
         Seed of the draw.
     rate_tol : float
         Accepted |Omega(T) - Omega_eq| (rad/s, body frame) at the end of the horizon.
+    n_segments : int
+        Segments of a ``segments`` profile.
+    jit : bool
+        Compile the integrator step with gcc (VM fallback).
+    max_keep : int
+        Most candidates returned.
+    progress : callable, optional
+        Receives the search's one-line summary.
+
+    Returns
+    -------
+    list of PulseCandidate
+        The profiles within ``rate_tol``, by increasing final rate error.
     """
     pl = problem.plant
     lay = pl.layout
@@ -139,7 +153,22 @@ def pulse_candidates(
 
 
 def sample_on_grid(candidate: PulseCandidate, problem: TripleFailureProblem, n_rotors: int) -> np.ndarray:
-    """Duty ``(n_rotors, N)`` of a candidate found on ``problem``'s grid (failed rotors 0)."""
+    """Duty ``(n_rotors, N)`` of a candidate found on ``problem``'s grid (failed rotors 0).
+
+    Parameters
+    ----------
+    candidate : PulseCandidate
+        A profile searched on ``problem`` (its ``duty`` has one row per working rotor).
+    problem : TripleFailureProblem
+        The OCP of the search (grid and working rotors).
+    n_rotors : int
+        Rotors of the vehicle.
+
+    Returns
+    -------
+    (n_rotors, N) ndarray
+        Duty cycles of all rotors per interval (dimensionless).
+    """
     u = np.zeros((n_rotors, problem.intervals))
     for i, j in enumerate(problem.working):
         u[j] = candidate.duty[i]

@@ -137,6 +137,22 @@ def format_loss(loss: float, uncertainty: float, unit: str = "m", pm: str = "+-"
     a loss that rounds to zero is written without a sign. ``pm`` is the separator (``"±"`` in a report),
     ``unit`` follows after a space (empty: none).
 
+    Parameters
+    ----------
+    loss : float
+        The loss (in ``unit``; m for an altitude loss).
+    uncertainty : float
+        Its uncertainty, same unit (> 0).
+    unit : str
+        Unit written after the numbers; empty: none.
+    pm : str
+        Separator between the loss and the uncertainty.
+
+    Returns
+    -------
+    str
+        ``"<loss> <pm> <uncertainty> <unit>"``.
+
     Raises
     ------
     ValueError
@@ -150,5 +166,18 @@ def format_loss(loss: float, uncertainty: float, unit: str = "m", pm: str = "+-"
 
 
 def format_at(value: float, decimals: int) -> str:
-    """``value`` rounded half up to ``decimals`` places (:func:`loss_decimals`), e.g. the parts of an uncertainty."""
+    """``value`` rounded half up to ``decimals`` places (:func:`loss_decimals`), e.g. the parts of an uncertainty.
+
+    Parameters
+    ----------
+    value : float
+        The number (its shortest decimal representation is rounded).
+    decimals : int
+        Decimal places; zero or negative: an integer, rounded to tens, hundreds, ... when negative.
+
+    Returns
+    -------
+    str
+        The rounded number (no ``"-0"``).
+    """
     return _text(_rounded(value, decimals), decimals)

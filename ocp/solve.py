@@ -46,9 +46,8 @@ __all__ = ["AGREE_ABS", "AGREE_REL", "DEFAULTS", "FROM_REST_SUBSTEPS", "QUICK", 
 #: Default settings: 6 s horizon, 10 intervals per terminal revolution, 2 RK4 sub-steps.
 DEFAULTS = {"horizon": 6.0, "intervals_per_rev": 10.0, "substeps": 2}
 #: RK4 sub-steps per interval when the initial state does not spin: the spin-up tumble of a triple failure
-#: from hover reaches ~150 rad/s for ~0.5 s (minnie), where 2 sub-steps of a 16 ms interval turn the body by
-#: 1.1 rad per step and the attitude (hence the altitude) is wrong by tens of metres; 8 sub-steps (0.28 rad)
-#: agree with 64 to 0.3 % in the altitude loss.
+#: from hover is several times faster than the terminal spin, where 2 sub-steps per interval turn the body by
+#: about a radian per RK4 step, too coarse for the attitude (hence the altitude); 8 sub-steps resolve it.
 FROM_REST_SUBSTEPS = 8
 #: ``quick``: the same problem at the coarsest resolution the rule allows (8 intervals per revolution).
 QUICK = {"horizon": 6.0, "intervals_per_rev": 8.0, "substeps": 2}
@@ -114,15 +113,16 @@ def _plan_starts(pb: TripleFailureProblem, strategy: str, starts: int, spinning:
     rest = ("stored", scratch) + tuple(s for s in fallbacks if s != scratch)
     order = [strategy] * n_pulse + [s for s in rest if s != strategy and (s != "stored" or has_guess)]
     n_stored = len(guess[0]) - 1 if has_guess else None
-    return _Plan(order, min(int(starts), len(order)), n_pulse, replace_failed, stored_fallback,
-                 stored_intervals=n_stored)  # fmt: skip
+    return _Plan(
+        order, min(int(starts), len(order)), n_pulse, replace_failed, stored_fallback, stored_intervals=n_stored
+    )
 
 
 def _aligned_with_stored(pb: TripleFailureProblem, n_stored: int, build) -> TripleFailureProblem:
     """Return ``pb`` on the coarsest grid of at least its intervals whose nodes include the stored optimum's.
 
     A stored optimum (``n_stored`` intervals) is bang-bang in places: regridded onto nodes that do not
-    include its own, its switches fall inside intervals and IPOPT has to move them (hundreds of iterations,
+    include its own, its switches fall inside intervals and IPOPT has to move them (many iterations,
     and another local optimum); on ``k`` times its intervals every switch stays a node and the hard stage
     starts next to a solution.
     """
@@ -334,8 +334,9 @@ def _residual_names(pb: TripleFailureProblem) -> list:
     return ["p", "q", "r"] + [f"w_rotor{j + 1}" for j in pb.working] + ["axis_n", "axis_e", "axis_d", "v_down"]
 
 
-def _result_meta(pb, nlp, nlp_first, sol, check, refinements, best, runs, ok, agree, veh, settings, times,
-                 accuracy) -> dict:  # fmt: skip
+def _result_meta(
+    pb, nlp, nlp_first, sol, check, refinements, best, runs, ok, agree, veh, settings, times, accuracy
+) -> dict:
     """Return the ``meta.json`` of a converged call (``check`` without its states)."""
     r_end = pb.terminal_residual_np(sol.x[:, -1])
     lay = pb.plant.layout
@@ -457,8 +458,9 @@ def solve_triple_failure(
         Sign of the rotor gyroscopic moment (``docs/model.md``).
     damping : float or 3 floats, optional
         Rotational damping override, N m s/rad.
-    x0 : array, optional
-        Initial plant state (default: healthy hover trim), e.g. the state at a delayed failure.
+    x0 : (13+n,) array, optional
+        Initial plant state (default: healthy hover trim), e.g. the state at a delayed failure
+        (:class:`relaxhover.plant.StateLayout` order, SI; FRD body velocity and rates, NED position).
     quick : bool
         Coarsest admissible resolution (CI).
     strategy : str
@@ -493,7 +495,7 @@ def solve_triple_failure(
         with no motor torque, or a lost propeller (only the motor bell spins, braked at duty 0).
     from_scratch : bool
         Do not use a stored optimum (:mod:`ocp.store`) as a start: ``auto`` plans the from-scratch strategies.
-    executor : optional
+    executor : object, optional
         Run the starts as tasks on it (:mod:`ocp.parallel`; anything with ``submit(fn, *args)`` returning a
         future, e.g. :func:`ocp.parallel.process_pool`). The numbers do not depend on it: each start is a
         function of the problem and its place in the plan, the outcomes are read in plan order, and the best
@@ -516,6 +518,12 @@ def solve_triple_failure(
     OcpSolverError
         No start converged (``result`` holds the last iterate if any), or the converged optimum fails
         the re-simulation check even after ``max_refine`` refinements (``result`` holds it).
+
+    Notes
+    -----
+    One function because it is the composition of the five steps of the module docstring, each a function of
+    this module: what stays here is the argument checking and the wiring between the steps (the problem builder
+    ``build`` they share, the executor, the timer), read top to bottom in the order of the call.
     """
     from relaxhover.vehicle import load_vehicle
 
@@ -559,13 +567,22 @@ def solve_triple_failure(
 
         spec = StartSpec(
             vehicle=veh,
-            problem=dict(failed=pb.failed, horizon=pb.horizon, intervals=pb.intervals, substeps=pb.substeps,
-                         objective=objective, gyro_sign=gyro_sign, damping=damping, x0=pb.x0,
-                         intervals_per_rev=cfg["intervals_per_rev"], failure_mode=failure_mode),
+            problem=dict(
+                failed=pb.failed,
+                horizon=pb.horizon,
+                intervals=pb.intervals,
+                substeps=pb.substeps,
+                objective=objective,
+                gyro_sign=gyro_sign,
+                damping=damping,
+                x0=pb.x0,
+                intervals_per_rev=cfg["intervals_per_rev"],
+                failure_mode=failure_mode,
+            ),
             n_pulse=plan.n_pulse,
             pulse_candidates=pulse._found,
             jit=jit,
-        )  # fmt: skip
+        )
         parallel = _ParallelOutcomes(executor, spec, timer, echo_starts)
         parallel.prefetch(plan)
     t0 = time.perf_counter()
@@ -595,11 +612,17 @@ def solve_triple_failure(
     accuracy = None
     if check["passed"]:
         accuracy = _accuracy(pb, nlp, sol, check, start_losses, jit, measure_bias, progress, timer)
-    settings = {"gyro_sign": gyro_sign, "objective": objective, "quick": quick, "from_scratch": from_scratch,
-                "executor": None if executor is None else _describe(executor)}  # fmt: skip
+    settings = {
+        "gyro_sign": gyro_sign,
+        "objective": objective,
+        "quick": quick,
+        "from_scratch": from_scratch,
+        "executor": None if executor is None else _describe(executor),
+    }
     times = {"t_all": timer.t_all, "build_s": build_s}
-    meta = _result_meta(pb, nlp, nlp_first, sol, check, refinements, best, runs, ok, agree, veh, settings, times,
-                        accuracy)  # fmt: skip
+    meta = _result_meta(
+        pb, nlp, nlp_first, sol, check, refinements, best, runs, ok, agree, veh, settings, times, accuracy
+    )
     res = OcpResult(t=nlp.t, state=sol.x.T.copy(), duty=sol.u.T.copy(), meta=meta, resim_state=resim.T.copy())
     if not meta["passed"]:
         loss = meta["max_altitude_loss"]
@@ -633,5 +656,4 @@ def _accuracy(pb, nlp, sol, check, start_losses, jit, measure_bias, progress, ti
     else:
         pure = {"converged": False, "reason": "not run (measure_bias=False)"}
     loss = nlp.max_altitude_loss(sol.x)
-    return accuracy_block(loss, check["resim_max_altitude_loss"], start_losses, secondary_terms(pb, sol.x, sol.u),
-                          pure)  # fmt: skip
+    return accuracy_block(loss, check["resim_max_altitude_loss"], start_losses, secondary_terms(pb, sol.x, sol.u), pure)

@@ -74,7 +74,30 @@ def find_guess(problem: TripleFailureProblem):
 
 
 def store_guess(problem: TripleFailureProblem, t, x, u, meta: dict, folder=None) -> Path:
-    """Write a converged optimum as a guess for later solves of the same problem."""
+    """Write a converged optimum as a guess for later solves of the same problem.
+
+    Parameters
+    ----------
+    problem : TripleFailureProblem
+        The problem it solves (names the file, :func:`problem_key`).
+    t : (N+1,) array_like
+        Grid times, s.
+    x : (nx, N+1) array_like
+        Plant states on the grid (:class:`relaxhover.plant.StateLayout` order, SI).
+    u : (nu, N) array_like
+        Duty cycles of all rotors per interval (dimensionless).
+    meta : dict
+        The result's metadata (``meta.json``); its ``vehicle``, ``failed``, ``gyro_sign``, ``horizon``,
+        ``intervals``, ``objective``, ``max_altitude_loss``, ``status`` and the strategy that found it
+        (``initialization.strategy``, stored as ``found_by``) are kept.
+    folder : str or Path, optional
+        Destination folder; default ``$RELAXHOVER_OCP_GUESSES`` if set, else :data:`DATA_DIR`.
+
+    Returns
+    -------
+    Path
+        The written ``guess-<key>.npz`` (with its ``.meta.json``).
+    """
     folder = Path(folder) if folder is not None else _folders()[0]
     path = folder / f"guess-{problem_key(problem)}.npz"
     info = {

@@ -114,6 +114,7 @@ class PulseSearch:
     Parameters
     ----------
     problem : TripleFailureProblem
+        The OCP whose initial state the search starts from.
     n_starts : int
         Pulse starts of the plan: start ``i`` tries ranked candidates ``i, i + n_starts, ...``
         (:data:`PULSE_TRIES` of them), so that the starts use different profiles.
@@ -128,7 +129,7 @@ class PulseSearch:
     The ranking (:meth:`for_start` with an NLP): candidates whose pulse-then-LQR guess
     (:func:`ocp.warmstart.pulse_then_lqr`) ends in the relaxed hover come first, each group in the search's
     order (final rate error). Such a guess needs one soft stage; an open-loop spin-up ends with a tilted
-    spin axis and needs two, which from rest can take a thousand iterations more (docs/ocp.md). The
+    spin axis and needs two, which from rest can take many more iterations (docs/ocp.md). The
     pulse-then-LQR guesses are computed lazily, in the search's order, until every start has its
     :data:`PULSE_TRIES` candidates that reach, or the :data:`PULSE_POOL` kept candidates are used up.
     """
@@ -172,6 +173,19 @@ class PulseSearch:
 
         With ``nlp`` the candidates are ranked (class notes) and the guess is the one the ranking computed
         (None where it was not computed); without, the search's order and no guesses.
+
+        Parameters
+        ----------
+        index : int
+            The pulse start, 0-based: it tries ranked candidates ``index, index + n_starts, ...``.
+        nlp : OcpNlp, optional
+            The NLP of the problem, for the ranking by the pulse-then-LQR guesses.
+
+        Returns
+        -------
+        list of (PulseCandidate, tuple or None)
+            Up to :data:`PULSE_TRIES` pairs of a candidate and its pulse-then-LQR guess ``(x, u, info)``
+            (:func:`ocp.warmstart.pulse_then_lqr`; ``x`` None where it does not reach the relaxed hover).
         """
         order = self._ranked(nlp) if nlp is not None else list(range(len(self.candidates())))
         picked = order[index :: self.n_starts][:PULSE_TRIES]

@@ -15,8 +15,8 @@ functions of one interval (optionally compiled with gcc through
 all intervals with ``Function.map`` and assembled into the block-diagonal sparse KKT blocks that
 IPOPT receives through the ``jac_g`` / ``hess_lag`` options. Everything else (objective,
 path/terminal constraints, which touch few variables) is one SX function of ``w`` differentiated by
-CasADi. This keeps one exact-Hessian evaluation of a 300-interval quadrotor problem at a few
-milliseconds (see ``benchmarks/bench_ocp.py``) instead of the ~150 ms of a fully expanded NLP.
+CasADi. This makes an exact-Hessian evaluation far cheaper than that of a fully expanded NLP
+(``benchmarks/bench_ocp.py`` times both).
 """
 
 from __future__ import annotations
@@ -155,6 +155,13 @@ class Transcription:
         Number of NLP parameters ``P``.
     jit : bool
         Compile the per-interval functions with gcc (cached); falls back to the VM.
+    cache_dir : str or Path, optional
+        Folder of the compiled libraries (default :func:`relaxhover.jit.default_cache_dir`).
+
+    Notes
+    -----
+    The constructor is one function because it builds one symbolic graph: the NLP, its block-assembled
+    Jacobian and its Hessian all share the same decision and parameter symbols and interval maps.
     """
 
     def __init__(
@@ -300,7 +307,22 @@ class Transcription:
 
     # ------------------------------------------------------------------ vector packing
     def pack(self, x, u, extra=None) -> np.ndarray:
-        """Scaled decision vector from unscaled ``x (nx, N+1)``, ``u (nu, N)``, ``extra``."""
+        """Scaled decision vector from unscaled ``x (nx, N+1)``, ``u (nu, N)``, ``extra``.
+
+        Parameters
+        ----------
+        x : (nx, N+1) array_like
+            States on the grid, unscaled (the ODE's units).
+        u : (nu, N) array_like
+            Controls per interval (not scaled).
+        extra : (n_extra,) array_like, optional
+            The extra variables (default zeros).
+
+        Returns
+        -------
+        (nw,) ndarray
+            ``w = [xs_0, u_0, ..., xs_{N-1}, u_{N-1}, xs_N, e]`` with ``xs = x / x_scale`` (module docstring).
+        """
         x = np.asarray(x, dtype=float).reshape(self.nx, self.N + 1)
         u = np.asarray(u, dtype=float).reshape(self.nu, self.N)
         xs = x / self.x_scale[:, None]
@@ -317,7 +339,22 @@ class Transcription:
         return xs * self.x_scale[:, None], blk[nx:, :].copy(), w[N * nb + nx :].copy()
 
     def bounds(self, x_lb, x_ub, u_lb, u_ub, e_lb=(), e_ub=()):
-        """Scaled variable bounds from unscaled ``(nx, N+1)`` state and ``(nu, N)`` control bounds."""
+        """Scaled variable bounds from unscaled ``(nx, N+1)`` state and ``(nu, N)`` control bounds.
+
+        Parameters
+        ----------
+        x_lb, x_ub : (nx,) or (nx, N+1) array_like
+            Lower and upper state bounds, unscaled; a vector applies to every node.
+        u_lb, u_ub : (nu,) or (nu, N) array_like
+            Lower and upper control bounds; a vector applies to every interval.
+        e_lb, e_ub : (n_extra,) array_like
+            Bounds of the extra variables (ignored without extra variables).
+
+        Returns
+        -------
+        lbw, ubw : (nw,) ndarray
+            The bounds of the scaled decision vector (:meth:`pack` order).
+        """
         lb = self.pack(
             np.broadcast_to(np.asarray(x_lb, float), (self.N + 1, self.nx)).T if np.ndim(x_lb) == 1 else x_lb,
             np.broadcast_to(np.asarray(u_lb, float), (self.N, self.nu)).T if np.ndim(u_lb) == 1 else u_lb,
@@ -373,11 +410,37 @@ class Transcription:
     ) -> NlpSolution:
         """One IPOPT solve, capped by ``max_iter`` only; the return status is checked (``success``).
 
+        Parameters
+        ----------
+        w0 : (nw,) ndarray
+            Initial guess of the scaled decision vector (:meth:`pack`).
+        lbw, ubw : (nw,) ndarray
+            Bounds of the scaled decision vector (:meth:`bounds`).
+        lbg_rest, ubg_rest : (ng_rest,) array_like
+            Bounds of the further constraints (the shooting defects are fixed to 0).
+        p : (n_params,) array_like
+            NLP parameters ``P``.
+        lam_g0, lam_x0 : ndarray, optional
+            Constraint and bound multipliers for a warm start.
+        ipopt_options : dict, optional
+            IPOPT options (:meth:`solver`).
+        progress : callable, optional
+            Receives one line per IPOPT iteration (label, iteration, objective, constraint violation).
+        label : str
+            Stage label of the progress lines and error messages.
+
+        Returns
+        -------
+        NlpSolution
+            The unscaled result; ``success`` if the IPOPT status is one of :data:`IPOPT_SUCCESS`.
+
         Raises
         ------
         WallTimeExceeded
             :attr:`deadline` has passed (before or during the solve). The safety net never returns a
             result, so which result a call returns does not depend on the machine load.
+        SolverError
+            IPOPT aborted (an evaluation error such as a NaN).
         """
         if self.deadline is not None and time.perf_counter() > self.deadline:
             raise WallTimeExceeded(f"{label}: wall-time safety net reached before the solve")
@@ -421,6 +484,9 @@ class Transcription:
         )
 
     def defects(self, w) -> np.ndarray:
-        """Max |shooting defect| (scaled) at ``w``, plus the rest constraint values."""
+        """Return the constraint vector ``g`` at ``w``: the scaled shooting defects, then the rest constraint values.
+
+        The first ``nx N`` entries are the defects, interval by interval; the parameters are all 1.
+        """
         g = np.array(self._derivs["jac_g"](w, np.ones(self.n_params))[0]).ravel()
         return g

@@ -10,10 +10,9 @@ terminal relaxed-hover residual of the *re-simulated* final state.
 Acceptance (``passed``): every terminal residual of the re-simulated state within
 :data:`RESIM_FACTOR` times its constraint tolerance (the optimiser enforces 1x on its own trajectory;
 the factor allows the transcription's integration error, which is reported separately), and the
-re-simulated max altitude loss within :data:`LOSS_ABS` + :data:`LOSS_REL` of the optimiser's. The
-transcription's own RK4 error at the coarsest admissible grid (8 intervals, 16 RK4 steps per
-revolution) is ~1 cm in position after 4-6 s open loop (measured: 0.9-1.2 cm on minnie's relaxed
-hover and delayed-failure cases); 3 cm + 2 % is the accuracy claimed for a benchmark value.
+re-simulated max altitude loss within :data:`LOSS_ABS` + :data:`LOSS_REL` of the optimiser's:
+3 cm + 2 % is the accuracy claimed for a benchmark value, which has to cover the transcription's own RK4
+error at the coarsest admissible grid (8 intervals, 16 RK4 steps per revolution).
 """
 
 from __future__ import annotations
@@ -30,7 +29,24 @@ LOSS_REL = 0.02
 
 
 def resimulate(problem: TripleFailureProblem, u: np.ndarray, fine: int = 32, x0=None) -> np.ndarray:
-    """States ``(nx, N+1)`` of the plant under duty ``u (nu, N)`` held per interval, RK4 ``fine`` sub-steps."""
+    """States ``(nx, N+1)`` of the plant under duty ``u (nu, N)`` held per interval, RK4 ``fine`` sub-steps.
+
+    Parameters
+    ----------
+    problem : TripleFailureProblem
+        The OCP (plant, grid, initial state).
+    u : (nu, N) ndarray
+        Duty cycles of all rotors per interval (dimensionless).
+    fine : int
+        RK4 sub-steps per control interval.
+    x0 : (nx,) array_like, optional
+        Initial plant state (default: the problem's).
+
+    Returns
+    -------
+    (nx, N+1) ndarray
+        Plant states on the control grid (:class:`relaxhover.plant.StateLayout` order, SI).
+    """
     pl = problem.plant
     x0 = problem.x0 if x0 is None else np.asarray(x0, float)
     step = pl.rk4(problem.h, fine)
@@ -42,13 +58,25 @@ def resimulate(problem: TripleFailureProblem, u: np.ndarray, fine: int = 32, x0=
 def validate(problem: TripleFailureProblem, x_opt: np.ndarray, u: np.ndarray, fine: int = 32) -> dict:
     """Compare the optimiser's trajectory with the fine re-simulation and check the terminal conditions.
 
+    Parameters
+    ----------
+    problem : TripleFailureProblem
+        The OCP of the trajectory.
+    x_opt : (nx, N+1) ndarray
+        The optimiser's plant states on the grid (:class:`relaxhover.plant.StateLayout` order, SI).
+    u : (nu, N) ndarray
+        Its duty cycles per interval (dimensionless), re-simulated open loop.
+    fine : int
+        RK4 sub-steps per interval of the re-simulation.
+
     Returns
     -------
     dict
         ``resim_error`` (max abs per block: velocity m/s, omega rad/s, quaternion -, position m,
         rotor speed rad/s), ``resim_terminal_residual`` (unscaled, order of
         :meth:`TripleFailureProblem.terminal_residual`), ``resim_terminal_ratio`` (max |r_i|/tol_i),
-        ``resim_max_altitude_loss``, ``passed``.
+        ``resim_max_altitude_loss``, ``passed``; also ``resim_substeps_per_interval`` (``fine``) and ``states``
+        (the re-simulated states ``(nx, N+1)``).
     """
     lay = problem.plant.layout
     xr = resimulate(problem, u, fine)

@@ -62,6 +62,21 @@ def closed_loop_step(nlp: OcpNlp, law: ca.Function, current_position: bool = Fal
     """One OCP interval of ``u = law(x, s)`` held: ``(x, s) -> (x_next, u)``, failed rotors exactly 0.
 
     ``current_position``: the law's reference is the state's own NED position and ``s`` is ignored.
+
+    Parameters
+    ----------
+    nlp : OcpNlp
+        The OCP (integrator, interval length, failed rotors).
+    law : casadi.Function
+        ``law(x[13+n], s_ref[3]) -> u[n]`` (duty of every rotor).
+    current_position : bool
+        Use the state's NED position as the reference instead of ``s``.
+
+    Returns
+    -------
+    casadi.Function
+        ``lqr_rollout_step(x[nx], s[3]) -> (x_next[nx], u[nu])``: one interval of the OCP's integrator with
+        the duty ``u`` (capped at 0 for the failed rotors) held; ``s`` the NED reference position, m.
     """
     pb = nlp.problem
     x = ca.SX.sym("x", pb.plant.nx)
@@ -82,10 +97,17 @@ def closed_loop_rollout(nlp: OcpNlp, law: ca.Function, s_ref, x0=None):
     nlp : OcpNlp
     law : casadi.Function
         ``law(x[13+n], s_ref[3]) -> u[n]`` (duty of every rotor).
-    s_ref : (3,) array
-        NED reference position of the law, m.
+    s_ref : (3,) array or None
+        NED reference position of the law, m; None: the current position.
     x0 : (13+n,) array, optional
         Initial state (default: the problem's).
+
+    Returns
+    -------
+    x : (nx, N+1) ndarray
+        Plant states on the OCP grid (:class:`relaxhover.plant.StateLayout` order, SI).
+    u : (nu, N) ndarray
+        Duty cycles per interval (dimensionless; failed rotors 0).
     """
     pb = nlp.problem
     x0 = pb.x0 if x0 is None else np.asarray(x0, float)
@@ -98,10 +120,20 @@ def closed_loop_rollout(nlp: OcpNlp, law: ca.Function, s_ref, x0=None):
 def lqr_guess(nlp: OcpNlp, controller=None):
     """LQR rollout from ``problem.x0`` and whether it ends in the relaxed hover (module docstring).
 
+    Parameters
+    ----------
+    nlp : OcpNlp
+        The OCP (grid, integrator, initial state).
+    controller : relaxhover.control.LqrController, optional
+        The relaxed-hover LQR (default: :func:`lqr_controller`); its reference is the initial position
+        (``controller.initial_state(x0)``).
+
     Returns
     -------
     x : (nx, N+1) ndarray
+        Plant states of the rollout on the grid (:class:`relaxhover.plant.StateLayout` order, SI).
     u : (nu, N) ndarray
+        Its duty cycles per interval (dimensionless).
     info : dict
         ``reached`` (bool, the acceptance rule), ``max_altitude_loss`` (m) and ``terminal_ratio``
         (max |r_i| / tol_i of the rollout's final state).
@@ -112,8 +144,11 @@ def lqr_guess(nlp: OcpNlp, controller=None):
     n_tail = tail_intervals(pb)
     ok = bool(np.all(np.isfinite(x)) and np.all(ctrl.near_target(x[:, -n_tail:].T)))
     r = pb.terminal_residual_np(x[:, -1]) if np.all(np.isfinite(x[:, -1])) else np.full(pb.n_terminal, np.inf)
-    info = {"reached": ok, "max_altitude_loss": nlp.max_altitude_loss(x) if ok else None,
-            "terminal_ratio": float(np.max(np.abs(r) / pb.tolerance_vector()))}  # fmt: skip
+    info = {
+        "reached": ok,
+        "max_altitude_loss": nlp.max_altitude_loss(x) if ok else None,
+        "terminal_ratio": float(np.max(np.abs(r) / pb.tolerance_vector())),
+    }
     return x, u, info
 
 
@@ -127,6 +162,17 @@ def pulse_then_lqr(nlp: OcpNlp, u_open, controller=None, max_switches: int = 24)
     |Omega_eq|, are tried; of the rollouts that end in the relaxed hover (:func:`lqr_guess`'s rule) the
     one with the least max altitude loss is returned.
 
+    Parameters
+    ----------
+    nlp : OcpNlp
+        The OCP (grid, integrator, initial state).
+    u_open : (nu, N) ndarray
+        Open-loop duty cycles of all rotors per interval (dimensionless).
+    controller : relaxhover.control.LqrController, optional
+        The relaxed-hover LQR (default: :func:`lqr_controller`).
+    max_switches : int
+        Most switch instants tried.
+
     Returns
     -------
     x, u : ndarray or None
@@ -139,8 +185,10 @@ def pulse_then_lqr(nlp: OcpNlp, u_open, controller=None, max_switches: int = 24)
     x_ol = nlp.rollout(u_open)
     spin = np.linalg.norm(x_ol[pb.plant.layout.omega_body], axis=0)
     n_tail = tail_intervals(pb)
-    cand = np.flatnonzero((spin[: pb.intervals - n_tail] >= SWITCH_SPIN_FRACTION * pb.equilibrium.spin_rate)
-                          & np.all(np.isfinite(x_ol[:, : pb.intervals - n_tail]), axis=0))  # fmt: skip
+    cand = np.flatnonzero(
+        (spin[: pb.intervals - n_tail] >= SWITCH_SPIN_FRACTION * pb.equilibrium.spin_rate)
+        & np.all(np.isfinite(x_ol[:, : pb.intervals - n_tail]), axis=0)
+    )
     if cand.size > max_switches:
         cand = cand[np.linspace(0, cand.size - 1, max_switches).round().astype(int)]
     best = (None, None, {"reached": False, "switch_time_s": None, "max_altitude_loss": None, "tried": int(cand.size)})
@@ -153,6 +201,9 @@ def pulse_then_lqr(nlp: OcpNlp, u_open, controller=None, max_switches: int = 24)
             continue
         loss = nlp.max_altitude_loss(x)
         if best[2]["max_altitude_loss"] is None or loss < best[2]["max_altitude_loss"]:
-            best = (x, u, {"reached": True, "switch_time_s": float(nlp.t[k]), "max_altitude_loss": loss,
-                           "tried": int(cand.size)})  # fmt: skip
+            best = (
+                x,
+                u,
+                {"reached": True, "switch_time_s": float(nlp.t[k]), "max_altitude_loss": loss, "tried": int(cand.size)},
+            )
     return best
