@@ -1,15 +1,15 @@
-"""The one-rotor spin-up from rest.
+"""The one-rotor spin-up from rest (physical gyro sign).
 
-The one-rotor spin-up from rest (physical gyro sign): the steady-spin family with its fold and
-stability, the basins of its stable part, the yaw rate reachable from rest, the basin of a quasi-static
-spin-up law, and the evidence section drawn from them (docs/ocp-from-hover.md).
+The steady-spin family with its fold and stability, the basins of its stable part, the yaw rate
+reachable from rest, the basin of a quasi-static spin-up law, and the evidence section drawn from them
+(docs/ocp-from-hover.md).
 
 Modules
 -------
 basin_law
     Precession and polhode diagnostics, the basin of a quasi-static spin-up law.
 basins
-    Basins of its stable members.
+    Basins of the stable members of the steady-spin family.
 evidence
     The evidence section (``relaxhover spinup-evidence``).
 family

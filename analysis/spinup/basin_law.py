@@ -25,8 +25,8 @@ in closed loop on that subsystem for a grid of initial rates:
   ``r_eq``.
 
 A spin about body x with ``p q < 0`` helps: it adds ``(I_xx - I_yy) p q < 0`` to the yaw torque, so the
-law spins up from slower yaw rates there than from ``p = q = 0``. From hover nothing has been found that
-reaches that region (``docs/ocp-from-hover.md``).
+law spins up from slower yaw rates there than from ``p = q = 0``. Whether that region can be reached
+from hover is the subject of ``docs/ocp-from-hover.md``.
 """
 
 from __future__ import annotations
@@ -52,10 +52,18 @@ def precession_frequency(vehicle: Vehicle, omega, w, sigma: float):
     Parameters
     ----------
     vehicle : Vehicle
-    omega : (3,) body rates [p, q, r], rad/s, FRD
-    w : (n,) rotor speeds, rad/s
+        Inertia and rotor spin senses and inertias.
+    omega : (3,) array_like
+        Body rates [p, q, r], rad/s, FRD.
+    w : (n,) array_like
+        Rotor speeds, rad/s, motor order.
     sigma : float
         Gyro factor (-1 physical, +1 paper).
+
+    Returns
+    -------
+    nu_x, nu_y : float
+        Precession rates, rad/s.
     """
     iv = np.asarray(vehicle.inertia, float)
     h = float(np.dot(vehicle.rotors.spin * vehicle.rotors.inertia, np.asarray(w, float)))
@@ -64,7 +72,20 @@ def precession_frequency(vehicle: Vehicle, omega, w, sigma: float):
 
 
 def polhode_ratio(vehicle: Vehicle, omega) -> float:
-    """``2 E I_mid / |I Omega|^2`` of the rigid body alone (< 1: turning about the major axis)."""
+    """``2 E I_mid / |I Omega|^2`` of the rigid body alone (< 1: turning about the major axis).
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+        Its inertia tensor (body FRD, kg m^2) is used.
+    omega : (3,) array_like
+        Body rates [p, q, r], rad/s, FRD.
+
+    Returns
+    -------
+    float
+        The ratio, dimensionless.
+    """
     iv = np.asarray(vehicle.inertia, float)
     om = np.asarray(omega, float)
     lb = iv @ om
@@ -94,6 +115,7 @@ def quasi_static_speed(vehicle: Vehicle, working: int, r, amplitude: float, sigm
     Parameters
     ----------
     vehicle : Vehicle
+        Inertia, rotor positions, thrust coefficients, spin senses and inertias.
     working : int
         0-based index of the working rotor.
     r : float or casadi expression
@@ -104,6 +126,11 @@ def quasi_static_speed(vehicle: Vehicle, working: int, r, amplitude: float, sigm
         Gyro factor.
     r_sign : float
         Sign of the relaxed hover's yaw rate.
+
+    Returns
+    -------
+    float or casadi expression
+        Rotor speed ``w >= 0``, rad/s (a CasADi expression if ``r`` is one).
     """
     k = _law_constants(vehicle, working, sigma, r_sign)
     big_r = ca.fmax(r_sign * r, 0) if isinstance(r, ca.SX | ca.MX) else max(r_sign * float(r), 0.0)
@@ -172,9 +199,11 @@ def spinup_basin(
     Parameters
     ----------
     vehicle : Vehicle or str
+        Vehicle (bundled name, file or object).
     failed : tuple of int
         1-based failed motors (duty 0, stopped at t = 0); exactly one rotor must remain.
     gyro_sign : {"physical", "paper"}
+        Gyroscopic sign of the rates subsystem.
     r0, pq : sequences of float
         Initial yaw rates and (p, q) magnitudes, rad/s (FRD).
     phases : int or sequence of float
@@ -194,6 +223,7 @@ def spinup_basin(
     Returns
     -------
     SpinupBasin
+        ``spun_up`` and the final body rates over the grid, with the run settings in ``meta``.
     """
     veh = load_vehicle(vehicle)
     n = veh.n_rotors

@@ -50,7 +50,20 @@ class SpinBasins:
     meta: dict
 
     def threshold(self, d: int, p0: float = 0.0, q0: float = 0.0) -> float:
-        """Largest ``r0`` of the grid from which every ``r0' <= r0`` converges at ``(p0, q0)`` (NaN if none)."""
+        """Largest ``r0`` of the grid from which every ``r0' <= r0`` converges at ``(p0, q0)`` (NaN if none).
+
+        Parameters
+        ----------
+        d : int
+            Duty index (into ``duty``).
+        p0, q0 : float
+            Initial roll and pitch rate, rad/s (FRD); the nearest grid values are used.
+
+        Returns
+        -------
+        float
+            The threshold initial yaw rate, rad/s (FRD); NaN if the most negative ``r0`` does not converge.
+        """
         j = int(np.argmin(np.abs(self.p0 - p0)))
         k = int(np.argmin(np.abs(self.q0 - q0)))
         ok = self.converged[d, :, j, k]
@@ -112,13 +125,24 @@ def spin_basins(
     Parameters
     ----------
     family : SpinFamily
+        The steady-spin family (:func:`analysis.spinup.family.steady_spin_family`).
     duties : sequence of float
         Steady duties of the members (on the stable branch); the relaxed hover's duty is added.
     r0, p0, q0 : sequences of float, optional
         Grid of initial rates, rad/s. Defaults: r0 in [-30, 0] step 1, p0 = q0 in {-20, -10, 0, 10, 20}.
-    duration, dt, tol : float
+    duration : float
+        Length of each run, s.
+    dt : float
+        Largest RK4 step, s.
+    tol : float
+        Convergence radius of the final body rates, rad/s.
     jit : bool
         Compile the time step with gcc (VM fallback).
+
+    Returns
+    -------
+    SpinBasins
+        Convergence and final distance over the grid for every duty.
     """
     if duration <= 0 or dt <= 0 or tol <= 0:
         raise InputError("duration, dt and tol must be positive")

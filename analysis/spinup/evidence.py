@@ -29,18 +29,25 @@ def evidence_section(
     ----------
     out_dir : path
         Folder for ``spin_family.npz``, ``spin_basins.npz``, ``reachable_yaw.npz`` and the PNGs (created).
-    vehicle, gyro_sign, damping : see :func:`analysis.spinup.family.rate_subsystem`
+    vehicle : Vehicle or str
+        Vehicle (bundled name, file or object).
+    gyro_sign : {"physical", "paper"}
+        Gyroscopic sign (docs/model.md §M4).
+    damping : float or 3 floats, optional
+        Gamma override, N m s/rad (body FRD axes); default the vehicle file's.
     quick : bool
         Coarser basin grid and a narrower beam.
     failed : tuple of int
         1-based failed motors (all but one).
     jit : bool
+        Compile the time steps of the basins and the beam search with gcc (CasADi VM fallback).
 
     Returns
     -------
     markdown : str
         A findings section (tables refer to the figures by file name).
     figures : list of pathlib.Path
+        The PNG files written.
     summary : dict
         Fold, stability limit, basin thresholds, reachable yaw rates (JSON-ready).
     """
@@ -142,9 +149,12 @@ def _rest_summary(fam: SpinFamily):
     if not m.any():
         return None
     st = fam.stable[m]
-    return {"duty_max": float(fam.duty[m].max()), "all_stable": bool(st.all()),
-            "r_range": [float(fam.x[m, 2].min()), float(fam.x[m, 2].max())],
-            "omega_max": float(np.linalg.norm(fam.x[m, :3], axis=1).max())}  # fmt: skip
+    return {
+        "duty_max": float(fam.duty[m].max()),
+        "all_stable": bool(st.all()),
+        "r_range": [float(fam.x[m, 2].min()), float(fam.x[m, 2].max())],
+        "omega_max": float(np.linalg.norm(fam.x[m, :3], axis=1).max()),
+    }
 
 
 def _markdown(s: dict, figs) -> str:

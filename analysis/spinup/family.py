@@ -93,7 +93,21 @@ class RateSubsystem:
         return (-b + math.sqrt(b * b - 4 * a * c)) / (2 * a) if a > 0 else -c / b
 
     def step(self, dt: float, substeps: int) -> ca.Function:
-        """``F(x[4], u) -> x`` after ``dt`` s of RK4 (``substeps`` steps, duty held)."""
+        """``F(x[4], u) -> x`` after ``dt`` s of RK4 (``substeps`` steps, duty held).
+
+        Parameters
+        ----------
+        dt : float
+            Duration of the step, s.
+        substeps : int
+            Number of RK4 steps of ``dt / substeps`` each.
+
+        Returns
+        -------
+        casadi.Function
+            ``rate_step(x[4], u) -> x``: rates (FRD, rad/s) and rotor speed (rad/s) after ``dt`` s at the
+            dimensionless duty ``u``.
+        """
         x, u = ca.SX.sym("x", 4), ca.SX.sym("u")
         return ca.Function("rate_step", [x, u], [rk4_interval(lambda a, b: self.f(a, b), x, u, dt, substeps)])
 
@@ -129,11 +143,23 @@ def rate_subsystem(vehicle="minnie", failed=(2, 3, 4), gyro_sign="physical", dam
     Parameters
     ----------
     vehicle : Vehicle or str
+        Vehicle (bundled name, file or object).
     failed : tuple of int
         1-based failed motors; all but one rotor.
     gyro_sign : {"physical", "paper"}
+        Gyroscopic sign (docs/model.md §M4).
     damping : float or 3 floats, optional
-        Gamma override, N m s/rad.
+        Gamma override, N m s/rad (body FRD axes).
+
+    Returns
+    -------
+    RateSubsystem
+        The subsystem of the working rotor.
+
+    Raises
+    ------
+    InputError
+        Invalid motor numbers or not exactly one working rotor.
     """
     veh = load_vehicle(vehicle)
     if damping is not None:
@@ -230,8 +256,9 @@ class SpinFamily:
     def subsystem(self) -> RateSubsystem:
         """Return the :class:`RateSubsystem` of this family (vehicle by name if not attached)."""
         m = self.meta
-        return rate_subsystem(self.vehicle if self.vehicle is not None else m["vehicle"], m["failed"],
-                              m["gyro_sign"], m["damping"])  # fmt: skip
+        return rate_subsystem(
+            self.vehicle if self.vehicle is not None else m["vehicle"], m["failed"], m["gyro_sign"], m["damping"]
+        )
 
     def stability_limit(self):
         """``(x, duty)`` where the stable branch through the relaxed hover loses stability (None if never).
@@ -359,7 +386,14 @@ def steady_spin_family(
 
     Parameters
     ----------
-    vehicle, failed, gyro_sign, damping : see :func:`rate_subsystem`
+    vehicle : Vehicle or str
+        Vehicle (bundled name, file or object).
+    failed : tuple of int
+        1-based failed motors; all but one rotor.
+    gyro_sign : {"physical", "paper"}
+        Gyroscopic sign (docs/model.md §M4).
+    damping : float or 3 floats, optional
+        Gamma override, N m s/rad (body FRD axes).
     step : float
         Arclength step in the scaled variables ``(p, q, r [rad/s], w / 100 [rad/s])``.
     max_points : int
@@ -371,7 +405,12 @@ def steady_spin_family(
     Returns
     -------
     SpinFamily
-        Raises SolverError if the relaxed hover does not exist or the fold does not refine.
+        Both branches, with eigenvalues, residuals and the refined fold.
+
+    Raises
+    ------
+    SolverError
+        The relaxed hover does not exist or the fold does not refine.
     """
     sub = rate_subsystem(vehicle, failed, gyro_sign, damping)
     veh, j = sub.vehicle, sub.working

@@ -137,17 +137,33 @@ def reachable_yaw(
 
     Parameters
     ----------
-    vehicle, failed, gyro_sign, damping : see :func:`analysis.spinup.family.rate_subsystem`
+    vehicle : Vehicle or str
+        Vehicle (bundled name, file or object).
+    failed : tuple of int
+        1-based failed motors; all but one rotor.
+    gyro_sign : {"physical", "paper"}
+        Gyroscopic sign (docs/model.md §M4).
+    damping : float or 3 floats, optional
+        Gamma override, N m s/rad (body FRD axes).
     horizon, hold, dt : float
-        Search length, duty hold and RK4 step, s.
-    levels, width : int
+        Search length, duty hold and largest RK4 step, s.
+    levels : int
+        Number of duty levels (>= 2).
+    width : int
+        Largest number of states kept per step (the beam width).
     pq_bound : float
-        rad/s.
+        Bound on ``|p|, |q|`` of the bounded search, rad/s (FRD).
     w0 : float, optional
         Initial rotor speed, rad/s.
     seed : int
         Seed of the random half of the beam.
     jit : bool
+        Compile the hold step with gcc (CasADi VM fallback).
+
+    Returns
+    -------
+    ReachableYaw
+        Most negative yaw rate found against time, without and with the bound on ``p, q``.
     """
     if horizon <= 0 or hold <= 0 or dt <= 0 or levels < 2 or width < 1 or not pq_bound > 0:
         raise InputError("horizon, hold, dt, pq_bound must be positive, levels >= 2 and width >= 1")

@@ -1,6 +1,4 @@
-"""Floquet stability of the passive closed loop.
-
-Floquet stability of the passive closed loop at the relaxed hover.
+"""Floquet stability of the passive closed loop at the relaxed hover.
 
 Modules
 -------

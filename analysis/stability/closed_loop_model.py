@@ -7,8 +7,8 @@ abrupt: duty 0). ``J = dF/dz`` is by CasADi AD (one MX Jacobian Function, mapped
 call by :meth:`ClosedLoopModel.step_jacobians`).
 
 Every block of the loop is equivariant under a rotation of the NED frame about the vertical (NED vectors
-rotate, ``M_bg -> M_bg A^T``, body quantities are invariant; docs/model.md §M15-§M23; the yaw error
-``e_psi``, weighted 0.01 in the allocation, changes the duty by ~1e-6 only): :meth:`ClosedLoopModel.group`
+rotate, ``M_bg -> M_bg A^T``, body quantities are invariant; docs/model.md §M15-§M23), up to the small
+term of the yaw error ``e_psi``, weighted 0.01 in the allocation: :meth:`ClosedLoopModel.group`
 is the linear action of such a rotation on ``z``, :attr:`ClosedLoopModel.translations` the translations
 of the whole loop (an exact symmetry). The Floquet analysis of the relaxed hover built on this model is
 :mod:`analysis.stability.floquet`.
@@ -59,8 +59,20 @@ def yaw_rotation(theta: float) -> np.ndarray:
 class ClosedLoopModel:
     """One-step closed-loop map, its AD Jacobian and the rotation/translation symmetries.
 
-    Parameters: ``vehicle``; ``failed`` (1-based, failed at t = 0, abrupt: duty 0); ``gyro_sign``;
-    ``damping`` Gamma (N m s/rad, all axes); ``params`` (ControllerParams); ``plant_rate`` (Heun, Hz).
+    Parameters
+    ----------
+    vehicle : Vehicle
+        The vehicle (its damping is replaced by ``damping``).
+    failed : iterable of int
+        1-based failed motors, failed at t = 0 (abrupt: duty 0).
+    gyro_sign : {"physical", "paper"}
+        Gyroscopic sign of the plant.
+    damping : float
+        Rotational damping Gamma, N m s/rad (all three body axes).
+    params : ControllerParams, optional
+        Controller parameters (default paper Table 2).
+    plant_rate : float
+        Heun rate of the plant, Hz.
     """
 
     def __init__(self, vehicle, failed, gyro_sign="physical", damping=GAMMA_DEFAULT, params=None, plant_rate=1200.0):
@@ -171,7 +183,26 @@ class ClosedLoopModel:
         return j
 
     def simulate(self, z0, n_steps: int, failures=None, t0: float = _T_AFTER) -> np.ndarray:
-        """States z_0..z_n (rows) of the closed loop from ``z0`` (one mapaccum call, CasADi VM)."""
+        """States z_0..z_n (rows) of the closed loop from ``z0`` (one mapaccum call, CasADi VM).
+
+        Parameters
+        ----------
+        z0 : (nz,) array_like
+            Start state (controller state, then plant state).
+        n_steps : int
+            Number of controller steps (Ts each).
+        failures : iterable, optional
+            Failures of the run (``"M@T"`` strings, tuples or MotorFailure, see
+            :func:`relaxhover.failures.validate_failures`; times in s on the clock of ``t0``); default the
+            model's (``failed`` at t = 0).
+        t0 : float
+            Time of the first step, s (default: after all of the model's failures).
+
+        Returns
+        -------
+        (n_steps + 1, nz) ndarray
+            ``z_0 = z0`` and the states after each step.
+        """
         n_steps = int(n_steps)
         run, n_pad = build_run_function(self.step, n_steps)
         if failures is None:
@@ -204,7 +235,20 @@ class ClosedLoopModel:
         return [f"{m}@1" for m in pairs[0]] + [f"{m}@2" for m in self.failed if m not in pairs[0]], 2.0
 
     def from_hover(self, sequence: str = "staggered", settle: float = 6.0) -> np.ndarray:
-        """Return the final state z of a run from the hover trim through :meth:`failure_sequence` plus ``settle`` s."""
+        """Return the final state z of a run from the hover trim through :meth:`failure_sequence` plus ``settle`` s.
+
+        Parameters
+        ----------
+        sequence : {"staggered", "simultaneous"}
+            Order of the failures (:meth:`failure_sequence`).
+        settle : float
+            Run time after the last failure, s.
+
+        Returns
+        -------
+        (nz,) ndarray
+            Closed-loop state at the end of the run (controller then plant).
+        """
         tr = hover_trim(self.vehicle)
         x0 = tr.state
         z0 = np.concatenate([self.controller.initial_state(x0, tr.duty), x0])
@@ -212,7 +256,19 @@ class ClosedLoopModel:
         return self.simulate(z0, int(round((t_last + settle) / self.ts)), failures=fails, t0=0.0)[-1]
 
     def yaw_advance(self, z, z_next) -> float:
-        """Rotation angle about NED down between the attitudes of two plant states (rad)."""
+        """Rotation angle about NED down between the attitudes of two plant states (rad).
+
+        Parameters
+        ----------
+        z, z_next : (nz,) array_like
+            Closed-loop states (controller then plant); only their quaternions q_bg are used.
+
+        Returns
+        -------
+        float
+            Angle ``theta`` in (-pi, pi], rad, with ``M_bg(z_next) = M_bg(z) A(theta)^T`` for a rotation
+            about NED down (positive from north towards east).
+        """
         m0 = dcm_from_quat_np(z[self.nxc + 6 : self.nxc + 10])
         m1 = dcm_from_quat_np(z_next[self.nxc + 6 : self.nxc + 10])
         at = m0.T @ m1  # = A^T for M1 = M0 A^T

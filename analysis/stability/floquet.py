@@ -181,6 +181,24 @@ def monodromy(model: ClosedLoopModel, z0, n_steps: int) -> tuple[np.ndarray, np.
 
     Returns ``(Phi, zs, Theta)``: ``Phi = G(-Theta) dF^n/dz`` (co-rotating with the measured yaw advance
     ``Theta`` of the n steps), the states ``z_0..z_n`` and ``Theta`` (rad); one mapped CasADi call.
+
+    Parameters
+    ----------
+    model : ClosedLoopModel
+        The sampled closed loop.
+    z0 : (nz,) array_like
+        Start state (controller then plant).
+    n_steps : int
+        Number of controller steps.
+
+    Returns
+    -------
+    Phi : (nz, nz) ndarray
+        Co-rotating monodromy matrix.
+    zs : (n_steps + 1, nz) ndarray
+        States along the run.
+    Theta : float
+        Total yaw advance about NED down, rad.
     """
     zs = model.simulate(z0, n_steps)
     js = model.step_jacobians(zs[:-1])
@@ -195,9 +213,29 @@ def refine_orbit(model: ClosedLoopModel, z0, tol: float = 1e-6, max_iter: int = 
     """Relative equilibrium ``G(-theta) F(z) = z`` near ``z0`` by Levenberg-Marquardt, or None.
 
     Phase conditions fix the vertical position, the yaw phase and psi_ref; the horizontal position is
-    first centred on the rotation axis. Because of the e_psi term the equation holds only to ~1e-8
-    (scaled). Accepted if the scaled residual is below ``tol`` and the point moved less than ``max_move``
+    first centred on the rotation axis. Because of the e_psi term the equation holds only approximately.
+    Accepted if the scaled residual is below ``tol`` and the point moved less than ``max_move``
     (scaled) from ``z0``; returns ``(z, theta, residual)``.
+
+    Parameters
+    ----------
+    model : ClosedLoopModel
+        The sampled closed loop.
+    z0 : (nz,) array_like
+        Start state near the orbit (controller then plant).
+    tol : float
+        Largest accepted residual, scaled by :meth:`ClosedLoopModel.state_scale` (dimensionless).
+    max_iter : int
+        Largest number of Levenberg-Marquardt iterations.
+    max_move : float
+        Largest accepted scaled distance of the result from ``z0`` (after centring).
+
+    Returns
+    -------
+    tuple or None
+        ``(z, theta, residual)``: the state on the orbit ((nz,) ndarray), the yaw advance per step (rad)
+        and the scaled residual; None if the start does not spin, the iteration fails or the result is
+        not accepted.
     """
     z = np.asarray(z0, dtype=float).copy()
     f = model.f(z)
@@ -247,9 +285,32 @@ def floquet(model: ClosedLoopModel, z0, parameter=None, n_dominant: int = 3, ref
     """Floquet multipliers of the steady relaxed hover through ``z0`` (module docstring).
 
     With ``refine`` the start point is first moved onto the relative equilibrium (:func:`refine_orbit`,
-    exact periodic orbit up to ~1e-8); if that fails the settled simulation state is used as it is. The
-    revolution has ``N = round(2 pi/|theta|)`` controller steps (theta: yaw advance per step); moduli are
-    normalised to exactly one revolution, ``|mu|^(N_rev/N)``.
+    a periodic orbit up to the residual of the e_psi term); if that fails the settled simulation state is
+    used as it is. The revolution has ``N = round(2 pi/|theta|)`` controller steps (theta: yaw advance per
+    step); moduli are normalised to exactly one revolution, ``|mu|^(N_rev/N)``.
+
+    Parameters
+    ----------
+    model : ClosedLoopModel
+        The sampled closed loop.
+    z0 : (nz,) array_like
+        State on or near the steady relaxed hover (controller then plant).
+    parameter : dict, optional
+        The swept/changed parameter, recorded in the result.
+    n_dominant : int
+        Number of leading modes described in ``dominant``.
+    refine : bool
+        Move ``z0`` onto the relative equilibrium first.
+
+    Returns
+    -------
+    FloquetResult
+        Multipliers, verdict and modes.
+
+    Raises
+    ------
+    SolverError
+        The state does not spin about the vertical.
     """
     ref = refine_orbit(model, z0) if refine else None
     method = "relative equilibrium (Levenberg-Marquardt), monodromy along it" if ref else "settled trajectory"
@@ -328,6 +389,24 @@ def confirm_by_simulation(model: ClosedLoopModel, res: FloquetResult, revolution
 
     Perturbed and unperturbed runs are compared in the co-rotating frame after multiples of the N steps of
     the monodromy; the modal amplitude (left eigenvector) gives the measured modulus per revolution.
+
+    Parameters
+    ----------
+    model : ClosedLoopModel
+        The sampled closed loop of ``res``.
+    res : FloquetResult
+        The analysis to confirm (its ``modes``, ``left_modes``, ``scale`` and ``z``).
+    revolutions : int
+        Number of revolutions simulated.
+    eps : float
+        Size of the perturbation in scaled coordinates (largest scaled entry).
+
+    Returns
+    -------
+    dict
+        ``predicted_modulus``, ``measured_modulus`` (per revolution), ``modal_amplitude`` (per
+        revolution), ``revolutions``, ``eps``, ``deviation_start``/``deviation_end`` (scaled norms) and
+        ``agrees`` (the simulation gives the same verdict).
     """
     s = res.scale
     mode = res.modes[:, 0]

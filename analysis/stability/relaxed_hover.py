@@ -66,6 +66,7 @@ def apply_parameter(params: ControllerParams, damping: float, name: str, value: 
     params : ControllerParams
         Validated again by ControllerParams.
     damping : float
+        Rotational damping Gamma, N m s/rad.
 
     Raises
     ------
@@ -105,6 +106,42 @@ def analyse(
     else after ``settle`` s). If the requested gyro sign does not reach a relaxed hover from the hover (the
     physical sign tumbles in the Fig. 7 sequence), the other sign's steady motion is continued with it.
     Raises SolverError if no spinning relaxed hover is left at the end of the settling run.
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+        The vehicle.
+    failed : tuple of int
+        1-based failed motors.
+    gyro_sign : {"physical", "paper"}
+        Gyroscopic sign of the plant.
+    damping : float, optional
+        Rotational damping Gamma, N m s/rad (all three body axes); default :data:`GAMMA_DEFAULT`.
+    params : ControllerParams, optional
+        Controller parameters (default paper Table 2).
+    plant_rate : float
+        Heun rate of the plant, Hz.
+    z_start : (nz,) array_like, optional
+        Start state (controller then plant), e.g. a neighbouring design's orbit; default from the hover.
+    settle : float
+        Settling run, s: after the last failure (from the hover) or from ``z_start`` when it does not
+        refine.
+    confirm : bool
+        Confirm the dominant multiplier by simulation (:func:`confirm_by_simulation`).
+    parameter : dict, optional
+        The swept/changed parameter, recorded in the result.
+
+    Returns
+    -------
+    result : FloquetResult
+        The Floquet analysis (``stable`` False also for a persistent oscillation, ``limit_cycle_ptp``).
+    model : ClosedLoopModel
+        The closed-loop model it was computed on.
+
+    Raises
+    ------
+    SolverError
+        No spinning relaxed hover is reached.
     """
     damping = GAMMA_DEFAULT if damping is None else float(damping)
     model = ClosedLoopModel(vehicle, failed, gyro_sign, damping, params, plant_rate)
@@ -149,6 +186,35 @@ def sweep(
 
     Values are visited outward from the nominal one, each started from the nearest stable steady motion
     (refined orbit, else ``settle`` s of simulation). A diverged run is marked with NaN spectral radius.
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+        The vehicle.
+    param : str
+        One of :data:`SWEEP_PARAMETERS` (see :func:`apply_parameter`).
+    values : array_like of float
+        Values of the parameter (its SI unit; scales dimensionless).
+    failed : tuple of int
+        1-based failed motors.
+    gyro_sign : {"physical", "paper"}
+        Gyroscopic sign of the plant.
+    damping : float, optional
+        Nominal rotational damping Gamma, N m s/rad; default :data:`GAMMA_DEFAULT`.
+    params : ControllerParams, optional
+        Nominal controller parameters (default paper Table 2).
+    plant_rate : float
+        Heun rate of the plant, Hz.
+    settle : float
+        Settling run from the start orbit when it does not refine, s.
+
+    Returns
+    -------
+    dict
+        ``parameter``, ``values`` and per value (arrays in the order of ``values``) ``spectral_radius``,
+        ``spin_rate`` (rad/s), ``periodicity_residual``, ``refined``, ``stable``, ``limit_cycle_ptp``
+        (rad/s) and ``diverged``; ``nominal_value``, ``failed``, ``nominal_spectral_radius``, ``gyro_sign``,
+        ``damping``.
     """
     base_params = params or ControllerParams()
     damping = GAMMA_DEFAULT if damping is None else float(damping)

@@ -20,7 +20,22 @@ def u0_output(st: dict):
 
 
 def duty_command(p: ControllerParams, du, u_bar):
-    """Saturated duty command ``clip(du + u_bar, u_min, u_max)``, (n,)."""
+    """Saturated duty command ``clip(du + u_bar, u_min, u_max)``, (n,).
+
+    Parameters
+    ----------
+    p : ControllerParams
+        Controller parameters (``u_min``, ``u_max``: duty limits).
+    du : SX (n,)
+        Allocation increment Delta u of step k (dimensionless duty), motor order.
+    u_bar : SX (n,)
+        Synchronised u0 of step k (:func:`u0_output`, dimensionless duty), motor order.
+
+    Returns
+    -------
+    SX (n,)
+        Duty command u_k in ``[u_min, u_max]``, motor order.
+    """
     return clip(du + u_bar, p.u_min, p.u_max)
 
 
@@ -30,12 +45,17 @@ def actuator_update(p: ControllerParams, u_cmd, st: dict) -> dict:
     Parameters
     ----------
     p : ControllerParams
-    u_cmd : SX (n,), saturated command of step k
-    st : dict with ``x_ref``, ``u0_delay``, ``u0_y``, ``u0_yd`` (n each)
+        Controller parameters (``ts``, ``t_mot``, ``omega_sens``, ``zeta_sens``).
+    u_cmd : SX (n,)
+        Saturated duty command of step k (dimensionless), motor order.
+    st : dict
+        Controller states of step k: ``x_ref``, ``u0_delay``, ``u0_y`` (dimensionless duty) and ``u0_yd``
+        (1/s), n entries each.
 
     Returns
     -------
-    dict of next states. The u0 filter input at step k is the delay output ``x_ref,k-1``.
+    dict
+        Next states (same keys). The u0 filter input at step k is the delay output ``x_ref,k-1``.
     """
     x_next = st["x_ref"] + (p.ts / p.t_mot) * (u_cmd - st["x_ref"])
     _, y_next, yd_next = pt2_step(st["u0_y"], st["u0_yd"], st["u0_delay"], p.omega_sens, p.zeta_sens, p.ts)

@@ -40,8 +40,7 @@ rounding (a tumbling vehicle) then follows a different trajectory, which is why 
 default.
 
 Iteration cap (``ControllerParams.wls_max_iter``, default 4 per rotor = 16 for a quadrotor; QCAT allows
-100). All reference scenarios (hover, double and Fig. 7 successive and simultaneous triple failures, the
-square; both gyro signs) converge well within it (at most 11 iterations with the cold start). A step
+100); the iteration counts of the reference scenarios behind this cap are in docs/model.md §M22. A step
 that hits the cap returns the current feasible iterate with ``converged = 0`` (QCAT's behaviour after
 i_max), which the simulator logs.
 """
@@ -61,6 +60,28 @@ def stack_problem(B, v, Wv, Wu, ud, gamma):
     """Stacked least-squares data ``A = [sqrt(gamma) W_v B; W_u]``, ``b = [sqrt(gamma) W_v v; W_u u_d]``.
 
     Works for NumPy arrays (``Wv``, ``Wu`` given as 1-D diagonals).
+
+    Parameters
+    ----------
+    B : (k, m) array_like
+        Control effectiveness, pseudo-control units per input unit.
+    v : (k,) array_like
+        Pseudo-control demand.
+    Wv : (k,) array_like
+        Diagonal of W_v (weights of the pseudo-control errors).
+    Wu : float or (m,) array_like
+        Diagonal of W_u (weights of the input deviations), positive.
+    ud : (m,) array_like
+        Desired input, unit of the inputs.
+    gamma : float
+        Weight of the primary objective (pseudo-control error).
+
+    Returns
+    -------
+    A : (k + m, m) ndarray
+        Stacked matrix.
+    b : (k + m,) ndarray
+        Stacked right-hand side.
     """
     B = np.asarray(B, dtype=float)
     sg = np.sqrt(gamma)
@@ -76,21 +97,37 @@ def wls_alloc_numpy(B, v, umin, umax, Wv, Wu, ud, gamma, imax=100, tol=EPS, u=No
 
     Parameters
     ----------
-    B : (k, m) control effectiveness
-    v : (k,) pseudo-control demand
-    umin, umax : (m,) bounds (``umin <= umax``; equal bounds pin a variable)
-    Wv : (k,) diagonal of W_v;  Wu : scalar or (m,) diagonal of W_u (positive)
-    ud : (m,) desired input;  gamma : float, weight of the primary objective
-    imax : int, iteration limit (QCAT default 100)
-    tol : float, optimality test ``lambda >= -tol`` (QCAT: eps)
-    u, W : optional start point and working set (default box centre, all free)
+    B : (k, m) array_like
+        Control effectiveness, pseudo-control units per input unit.
+    v : (k,) array_like
+        Pseudo-control demand.
+    umin, umax : (m,) array_like
+        Input bounds (``umin <= umax``; equal bounds pin a variable), unit of the inputs.
+    Wv : (k,) array_like
+        Diagonal of W_v.
+    Wu : float or (m,) array_like
+        Diagonal of W_u (positive).
+    ud : (m,) array_like
+        Desired input, unit of the inputs.
+    gamma : float
+        Weight of the primary objective.
+    imax : int
+        Iteration limit (QCAT default 100).
+    tol : float
+        Optimality test ``lambda >= -tol`` (QCAT: eps).
+    u, W : (m,) array_like, optional
+        Start point and working set (default box centre, all free).
 
     Returns
     -------
-    u : (m,) solution (or last iterate)
-    W : (m,) working set (-1 lower bound, +1 upper bound, 0 free)
-    iterations : int, iterations used (``imax`` if not converged)
+    u : (m,) ndarray
+        Solution (or last iterate).
+    W : (m,) ndarray
+        Working set (-1 lower bound, +1 upper bound, 0 free).
+    iterations : int
+        Iterations used (``imax`` if not converged).
     converged : bool
+        True if the optimality test passed within ``imax`` iterations.
     """
     A, b = stack_problem(B, v, Wv, Wu, ud, gamma)
     umin = np.asarray(umin, dtype=float)
@@ -246,11 +283,24 @@ def wls_solve_sx(B, v, umin, umax, Wv, Wu, ud, gamma, n_iter, tol=EPS, W0=None, 
 
     Parameters
     ----------
-    B : SX/DM (k, m); v : (k,); umin, umax, ud : (m,)
-    Wv : SX/DM (k,) diagonal of W_v; Wu : float or (m,) positive diagonal of W_u
-    gamma : SX/float, weight of the primary objective
-    n_iter : int, number of iterations (the cap)
-    tol : float, optimality test ``lambda >= -tol``
+    B : SX or DM (k, m)
+        Control effectiveness, pseudo-control units per input unit.
+    v : SX or DM (k,)
+        Pseudo-control demand.
+    umin, umax : SX or DM (m,)
+        Input bounds, unit of the inputs.
+    Wv : SX or DM (k,)
+        Diagonal of W_v.
+    Wu : float, (m,) array_like or SX (m,)
+        Positive diagonal of W_u.
+    ud : SX or DM (m,)
+        Desired input, unit of the inputs.
+    gamma : SX or float
+        Weight of the primary objective.
+    n_iter : int
+        Number of iterations (the cap).
+    tol : float
+        Optimality test ``lambda >= -tol``.
     W0 : SX (m,), optional
         Start working set (warm start, e.g. the final set of the previous allocation): variables with
         ``W0 < 0`` start at their lower bound, ``W0 > 0`` at their upper bound, the others free at the box
@@ -264,10 +314,14 @@ def wls_solve_sx(B, v, umin, umax, Wv, Wu, ud, gamma, n_iter, tol=EPS, W0=None, 
 
     Returns
     -------
-    u : SX (m,), solution or the iterate after ``n_iter`` iterations
-    W : SX (m,), final working set (-1 lower bound, +1 upper bound, 0 free)
-    iterations : SX, iterations used (``n_iter`` when not converged)
-    converged : SX, 1.0 if the optimality test passed within the cap, else 0.0
+    u : SX (m,)
+        Solution or the iterate after ``n_iter`` iterations.
+    W : SX (m,)
+        Final working set (-1 lower bound, +1 upper bound, 0 free).
+    iterations : SX
+        Iterations used (``n_iter`` when not converged).
+    converged : SX
+        1.0 if the optimality test passed within the cap, else 0.0.
     """
     A, b, lo, hi = _stack_sx(B, v, umin, umax, Wv, Wu, ud, gamma)
     k = len(b) - len(lo)
@@ -360,7 +414,42 @@ def _start_sx(lo, hi, W0):
 
 
 def wls_alloc_sx(B, v, umin, umax, Wv, Wu, ud, gamma, n_iter, tol=EPS, W0=None, early_exit=False):
-    """:func:`wls_solve_sx` without the working set: ``(u, iterations, converged)``."""
+    """:func:`wls_solve_sx` without the working set: ``(u, iterations, converged)``.
+
+    Parameters
+    ----------
+    B : SX or DM (k, m)
+        Control effectiveness, pseudo-control units per input unit.
+    v : SX or DM (k,)
+        Pseudo-control demand.
+    umin, umax : SX or DM (m,)
+        Input bounds, unit of the inputs.
+    Wv : SX or DM (k,)
+        Diagonal of W_v.
+    Wu : float, (m,) array_like or SX (m,)
+        Positive diagonal of W_u.
+    ud : SX or DM (m,)
+        Desired input, unit of the inputs.
+    gamma : SX or float
+        Weight of the primary objective.
+    n_iter : int
+        Number of iterations (the cap).
+    tol : float
+        Optimality test ``lambda >= -tol``.
+    W0 : SX (m,), optional
+        Start working set (warm start, see :func:`wls_solve_sx`); default cold start.
+    early_exit : bool
+        Stop at convergence instead of unrolling all ``n_iter`` iterations (see :func:`wls_solve_sx`).
+
+    Returns
+    -------
+    u : SX (m,)
+        Solution or the iterate after ``n_iter`` iterations.
+    iterations : SX
+        Iterations used.
+    converged : SX
+        1.0 if the optimality test passed within the cap, else 0.0.
+    """
     u, _, it, conv = wls_solve_sx(B, v, umin, umax, Wv, Wu, ud, gamma, n_iter, tol, W0, early_exit)
     return u, it, conv
 
@@ -379,6 +468,30 @@ def wls_function(
     umin[m], umax[m], Wv[k], Wu[m], ud[m], gamma)`` and, with ``warm_start``, the start working set
     ``W0[m]``; outputs ``(u[m], iterations, converged)`` and, with ``warm_start``, the final working set
     ``W[m]``. ``early_exit``: see :func:`wls_solve_sx`.
+
+    Parameters
+    ----------
+    k : int
+        Number of pseudo-controls (rows of B).
+    m : int
+        Number of inputs (columns of B).
+    n_iter : int
+        Iteration cap.
+    tol : float
+        Optimality test ``lambda >= -tol``.
+    name : str
+        Name of the Function.
+    opts : dict, optional
+        Options of ``casadi.Function``.
+    early_exit : bool
+        Stop at convergence (see :func:`wls_solve_sx`).
+    warm_start : bool
+        Add the start working set ``W0`` as an input and the final working set ``W`` as an output.
+
+    Returns
+    -------
+    casadi.Function
+        ``name(B, v, umin, umax, Wv, Wu, ud, gamma[, W0]) -> (u, iterations, converged[, W])``.
     """
     B = ca.SX.sym("B", k, m)
     syms = [B] + [ca.SX.sym(nm, n) for nm, n in (("v", k), ("umin", m), ("umax", m), ("Wv", k), ("Wu", m), ("ud", m))]
@@ -398,6 +511,20 @@ def warm_start_point(umin, umax, W):
 
     Returns ``(u0, W)``: ``u0`` at the lower/upper bound where ``W < 0`` / ``W > 0``, else the box centre;
     ``W`` reduced to -1/0/+1.
+
+    Parameters
+    ----------
+    umin, umax : (m,) array_like
+        Input bounds, unit of the inputs.
+    W : (m,) array_like
+        Working set (only the sign of each entry is used).
+
+    Returns
+    -------
+    u0 : (m,) ndarray
+        Start point, unit of the inputs.
+    W : (m,) ndarray
+        ``sign(W)``: -1 lower bound, +1 upper bound, 0 free.
     """
     umin, umax = np.asarray(umin, dtype=float), np.asarray(umax, dtype=float)
     W = np.sign(np.asarray(W, dtype=float))

@@ -29,16 +29,26 @@ def attitude_increment(p: ControllerParams, ndd_ff, n_fl, nd_fl, ndd_fl, psi_ref
 
     Parameters
     ----------
-    ndd_ff : SX (3,), second derivative of the undelayed reference lean vector in body axes, 1/s^2
-    n_fl, nd_fl, ndd_fl : SX (3,), delayed, upset-modified body lean reference and derivatives
-    psi_ref, psi_meas : SX, yaw reference and measured yaw about the thrust axis, rad
-    r_ref, rd_ref : SX, yaw-rate reference (rad/s) and its derivative (rad/s^2)
-    r_f, rd_f : SX, filtered yaw rate (rad/s) and its backward difference (rad/s^2)
+    p : ControllerParams
+        Controller parameters (gains ``k_n``, ``k_nd``, ``k_ndd``, ``k_psi``, ``k_r``, ``k_rd``).
+    ndd_ff : SX (3,)
+        Second derivative of the undelayed reference lean vector in body axes (FRD), 1/s^2.
+    n_fl, nd_fl, ndd_fl : SX (3,)
+        Delayed, upset-modified body lean reference (dimensionless, unit vector) and its first (1/s) and
+        second (1/s^2) derivatives, body axes (FRD).
+    psi_ref, psi_meas : SX
+        Yaw reference and measured yaw about the thrust axis, rad.
+    r_ref, rd_ref : SX
+        Yaw-rate reference (rad/s) and its derivative (rad/s^2).
+    r_f, rd_f : SX
+        Filtered yaw rate (rad/s, body z, FRD) and its backward difference (rad/s^2).
 
     Returns
     -------
     dnu_att : SX (3,)
-    e_psi : SX, wrapped yaw error, rad
+        Attitude pseudo-control increment ``[Delta nu_1, Delta nu_2, Delta nu_3]``, 1/s^2.
+    e_psi : SX
+        Wrapped yaw error, rad.
     """
     nu_xy = ndd_ff[0:2] + p.k_n * n_fl[0:2] + p.k_nd * nd_fl[0:2] + p.k_ndd * ndd_fl[0:2]
     e_psi = wrap_pi(wrap_2pi(psi_ref) - wrap_2pi(psi_meas))
@@ -52,6 +62,22 @@ def vertical_increment(nu_z_ref, sdd_fz, n_fl_z, m33):
     ``Delta nu_z,g = nu_z,ref - s''_f,z`` (NED, positive down), zero in the upset case
     ``n_fl,z >= 0``; mapped to the body axis by ``/cos(phi_m)`` with ``phi_m = acos(clip(M_f,33))``
     when ``cos(phi_m) > 0.1``, otherwise passed unchanged.
+
+    Parameters
+    ----------
+    nu_z_ref : SX
+        Vertical-acceleration reference (output of the reference model), NED down, m/s^2.
+    sdd_fz : SX
+        Filtered vertical acceleration (backward difference of the filtered velocity), NED down, m/s^2.
+    n_fl_z : SX
+        z component of the delayed, upset-modified body lean reference (FRD, dimensionless).
+    m33 : SX
+        Element (3, 3) of the filtered M_bg (dimensionless).
+
+    Returns
+    -------
+    SX
+        Delta nu_4, body-z acceleration increment (FRD, positive down), m/s^2.
     """
     dnu = ca.if_else(n_fl_z >= 0, 0.0, nu_z_ref - sdd_fz)
     cphi = ca.cos(ca.acos(clip(m33, -1.0, 1.0)))

@@ -160,6 +160,13 @@ class PassiveController:
 
     # ------------------------------------------------------------------ the step
     def _build_step(self):
+        """Build the ``ctrl_step`` SX Function and the list of its diagnostic names.
+
+        Notes
+        -----
+        It stays one function so that the blocks appear in the execution order of docs/model.md §M14, one
+        symbolic pass from the sensor filters to the motor model, in one place.
+        """
         p, n = self.params, self.n
         xc = ca.SX.sym("xc", self.nxc)
         xp = ca.SX.sym("x_plant", self.plant_layout.nx)
@@ -297,10 +304,17 @@ class PassiveController:
 
         Parameters
         ----------
-        x_plant : (13+n,) array, plant state (see :class:`relaxhover.plant.StateLayout`)
-        u_trim : float or (n,) array, optional
+        x_plant : (13+n,) array_like
+            Plant state (:class:`relaxhover.plant.StateLayout`: body velocity FRD m/s, body rates FRD rad/s,
+            quaternion q_bg, NED position m, rotor speeds rad/s).
+        u_trim : float or (n,) array_like, optional
             Duty cycles in steady state; default ``self.u_trim``, the G1 scaling duty (the vehicle's
             hover-trim duty unless ``params.u_trim`` is set).
+
+        Returns
+        -------
+        (nxc,) ndarray
+            Controller state (order ``state_names``).
 
         Notes
         -----
@@ -308,10 +322,6 @@ class PassiveController:
         ``nu_s = 0`` and the vertical reference is 0, which equal the reference's ``n_cmd(t0)`` and
         ``nu_s,z(t0)`` in trim. Started away from trim (e.g. with a velocity, where the position
         loop's ``nu_s(t0) = -k_v V``), the loop goes through a short start-up transient.
-
-        Returns
-        -------
-        (nxc,) ndarray
         """
         x_plant = np.asarray(x_plant, dtype=float).reshape(-1)
         if x_plant.shape != (self.plant_layout.nx,):

@@ -75,8 +75,15 @@ def control_effectiveness(vehicle: Vehicle, u_trim=None) -> ControlEffectiveness
     Parameters
     ----------
     vehicle : Vehicle
+        Vehicle parameters (mass, inertia, rotor geometry and coefficients, motor constants).
     u_trim : None, float or (n,) array, optional
-        Scaling duty; default the steady duty of the vehicle's hover trim.
+        Scaling duty (dimensionless); default the steady duty of the vehicle's hover trim.
+
+    Returns
+    -------
+    ControlEffectiveness
+        The trim Jacobians, the scaling duty and the trim quantities (read-only arrays, columns in motor
+        order).
 
     Raises
     ------
@@ -112,14 +119,21 @@ def g1_g2(eff: ControlEffectiveness, x_ref, ts: float, u_min: float):
     Parameters
     ----------
     eff : ControlEffectiveness
-    x_ref : SX/DM (n,), motor-model state (dimensionless duty)
-    ts : float, sample time, s
-    u_min : float, lower duty limit used in ``max(x_ref, u_min)``
+        Trim Jacobians of :func:`control_effectiveness`.
+    x_ref : SX or DM (n,)
+        Motor-model state (dimensionless duty), motor order.
+    ts : float
+        Sample time, s.
+    u_min : float
+        Lower duty limit used in ``max(x_ref, u_min)`` (dimensionless).
 
     Returns
     -------
-    G1 : (4, n), ``ny_du_red diag(max(x_ref, u_min)/u_trim) + G2``
-    G2 : (4, n), ``ny_du_dt / Ts``
+    G1 : SX or DM (4, n)
+        ``ny_du_red diag(max(x_ref, u_min)/u_trim) + G2``; rows nu_1..nu_3 in 1/s^2, nu_4 in m/s^2 per
+        unit duty.
+    G2 : DM (4, n)
+        ``ny_du_dt / Ts``, same units.
     """
     g2 = ca.DM(eff.ny_du_dt) / ts
     scale = ca.fmax(x_ref, u_min) / ca.DM(eff.u_trim)

@@ -17,7 +17,20 @@ __all__ = ["clip", "pt2_step", "pt1_step", "discrete_derivative", "pt2_transitio
 
 
 def clip(x, lo, hi):
-    """Element-wise saturation ``min(max(x, lo), hi)`` (CasADi)."""
+    """Element-wise saturation ``min(max(x, lo), hi)`` (CasADi).
+
+    Parameters
+    ----------
+    x : SX, MX, DM or float
+        Value to saturate, any unit.
+    lo, hi : SX, MX, DM or float
+        Lower and upper limit, unit of ``x`` (scalars or of the shape of ``x``).
+
+    Returns
+    -------
+    SX, MX or DM
+        The saturated value, shape of ``x``.
+    """
     return ca.fmin(ca.fmax(x, lo), hi)
 
 
@@ -30,8 +43,10 @@ def pt2_step(y, yd, u, omega: float, zeta: float, ts: float):
 
     Parameters
     ----------
-    y, yd : states (output and its derivative) at step k, any unit [x] and [x]/s
-    u : input at step k, unit [x]
+    y, yd : SX, MX, DM or float
+        States (output and its derivative) at step k, any unit [x] and [x]/s.
+    u : SX, MX, DM or float
+        Input at step k, unit [x].
     omega : float
         Natural frequency, rad/s.
     zeta : float
@@ -41,8 +56,10 @@ def pt2_step(y, yd, u, omega: float, zeta: float, ts: float):
 
     Returns
     -------
-    ydd : second-derivative output at step k, [x]/s^2 (depends on u_k)
-    y_next, yd_next : states at step k+1
+    ydd : SX, MX, DM or float
+        Second-derivative output at step k, [x]/s^2 (depends on u_k).
+    y_next, yd_next : SX, MX, DM or float
+        States at step k+1, [x] and [x]/s.
     """
     ydd = omega**2 * (u - y) - 2.0 * zeta * omega * yd
     return ydd, y + ts * yd, yd + ts * ydd
@@ -55,19 +72,23 @@ def pt1_step(y, u, t_const: float, ts: float, yd_min=-np.inf, yd_max=np.inf):
 
     Parameters
     ----------
-    y : state (output) at step k
-    u : input at step k
+    y : SX, MX or DM
+        State (output) at step k, any unit [x].
+    u : SX, MX or DM
+        Input at step k, unit [x].
     t_const : float
         Time constant T, s.
     ts : float
         Sample time, s.
     yd_min, yd_max : float or vector
-        Limits of the derivative output (default none).
+        Limits of the derivative output, [x]/s (default none).
 
     Returns
     -------
-    yd : derivative output at step k (depends on u_k)
-    y_next : state at step k+1
+    yd : SX, MX or DM
+        Derivative output at step k, [x]/s (depends on u_k).
+    y_next : SX, MX or DM
+        State at step k+1, [x].
     """
     yd = (u - y) / t_const
     if np.any(np.isfinite(np.asarray(yd_min, dtype=float))) or np.any(np.isfinite(np.asarray(yd_max, dtype=float))):
@@ -76,17 +97,43 @@ def pt1_step(y, u, t_const: float, ts: float, yd_min=-np.inf, yd_max=np.inf):
 
 
 def discrete_derivative(x, x_prev, ts: float):
-    """Backward difference ``(x_k - x_{k-1}) / Ts`` (Simulink Discrete Derivative, gain 1)."""
+    """Backward difference ``(x_k - x_{k-1}) / Ts`` (Simulink Discrete Derivative, gain 1).
+
+    Parameters
+    ----------
+    x : SX, MX, DM or float
+        Signal at step k, any unit [x].
+    x_prev : SX, MX, DM or float
+        Signal at step k-1, [x].
+    ts : float
+        Sample time, s.
+
+    Returns
+    -------
+    SX, MX, DM or float
+        The derivative estimate, [x]/s.
+    """
     return (x - x_prev) / ts
 
 
 def pt2_transition(omega: float, zeta: float, ts: float) -> tuple[np.ndarray, np.ndarray]:
     """State-space matrices of :func:`pt2_step`: ``[y, y_dot]_{k+1} = Phi [y, y_dot]_k + b u_k``.
 
+    Parameters
+    ----------
+    omega : float
+        Natural frequency, rad/s.
+    zeta : float
+        Damping ratio.
+    ts : float
+        Sample time, s.
+
     Returns
     -------
-    phi : (2, 2) ndarray, ``[[1, Ts], [-omega^2 Ts, 1 - 2 zeta omega Ts]]``
-    b : (2,) ndarray, ``[0, omega^2 Ts]``
+    phi : (2, 2) ndarray
+        ``[[1, Ts], [-omega^2 Ts, 1 - 2 zeta omega Ts]]``.
+    b : (2,) ndarray
+        ``[0, omega^2 Ts]``.
     """
     phi = np.array([[1.0, ts], [-(omega**2) * ts, 1.0 - 2.0 * zeta * omega * ts]])
     return phi, np.array([0.0, omega**2 * ts])
@@ -97,5 +144,19 @@ def pt2_poles(omega: float, zeta: float, ts: float) -> np.ndarray:
 
     For zeta = 1 there is a double pole at ``1 - omega Ts`` (sensor filter: 1 - 502.65*0.0025 =
     -0.2566, docs/model.md §M15: stable, DC gain 1, alternating impulse response).
+
+    Parameters
+    ----------
+    omega : float
+        Natural frequency, rad/s.
+    zeta : float
+        Damping ratio.
+    ts : float
+        Sample time, s.
+
+    Returns
+    -------
+    (2,) ndarray
+        The two eigenvalues, dimensionless (a complex-conjugate pair for zeta < 1, real for zeta >= 1).
     """
     return np.linalg.eigvals(pt2_transition(omega, zeta, ts)[0])

@@ -26,6 +26,18 @@ def tilt_limit(p: ControllerParams, n_des):
 
     ``phi = acos(clip(-n_z, -1, 1))``, ``delta = atan2(n_y, n_x)``, ``phi <- clip(phi, 0, leanmax)``,
     returns ``[sin(phi) cos(delta), sin(phi) sin(delta), -cos(phi)]``.
+
+    Parameters
+    ----------
+    p : ControllerParams
+        Controller parameters (``leanmax``: tilt limit, rad).
+    n_des : SX (3,)
+        Desired lean vector (unit thrust direction), NED.
+
+    Returns
+    -------
+    SX (3,)
+        Unit lean vector in NED with tilt from the vertical at most ``leanmax``.
     """
     phi = ca.acos(clip(-n_des[2], -1.0, 1.0))
     delta = ca.atan2(n_des[1], n_des[0])
@@ -42,13 +54,18 @@ def lean_command(p: ControllerParams, nu_s, sdd_f, m_f):
     Parameters
     ----------
     p : ControllerParams
-    nu_s : SX (3,), commanded NED acceleration, m/s^2
-    sdd_f : SX (3,), filtered NED acceleration, m/s^2
-    m_f : SX (3, 3), filtered M_bg
+        Controller parameters (``gravity``, ``leanmax``, ``eps``).
+    nu_s : SX (3,)
+        Commanded acceleration, NED, m/s^2.
+    sdd_f : SX (3,)
+        Filtered acceleration, NED, m/s^2.
+    m_f : SX (3, 3)
+        Filtered M_bg (NED to body FRD, dimensionless).
 
     Returns
     -------
-    n_cmd : SX (3,), unit lean command in NED
+    n_cmd : SX (3,)
+        Unit lean command, NED.
     """
     specific_force = ca.fmax(ca.norm_2(sdd_f - ca.vertcat(0, 0, p.gravity)), p.eps)
     n_sum = measured_lean(m_f) + (nu_s - sdd_f) / specific_force

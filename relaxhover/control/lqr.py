@@ -226,24 +226,51 @@ class LqrDesign:
         """All continuous closed-loop eigenvalues in the open left half plane and the ZOH loop inside |z| < 1."""
         return bool(np.all(self.closed_loop_eigenvalues.real < 0) and np.all(np.abs(self.discrete_eigenvalues) < 1))
 
-    _ARRAYS = ("A", "B", "Q", "R", "K", "closed_loop_eigenvalues", "open_loop_eigenvalues", "discrete_eigenvalues",
-               "uncontrollable", "omega0", "n0", "w0", "u0", "velocity_body0", "damping")  # fmt: skip
+    _ARRAYS = (
+        "A",
+        "B",
+        "Q",
+        "R",
+        "K",
+        "closed_loop_eigenvalues",
+        "open_loop_eigenvalues",
+        "discrete_eigenvalues",
+        "uncontrollable",
+        "omega0",
+        "n0",
+        "w0",
+        "u0",
+        "velocity_body0",
+        "damping",
+    )
 
     def to_npz(self, path) -> None:
         """Write the design (arrays + meta.json) atomically."""
         arrays = {k: np.asarray(getattr(self, k)) for k in self._ARRAYS}
-        meta = {"state_names": self.state_names, "input_names": self.input_names, "ts": self.ts,
-                "failed": list(self.failed), "gyro_sign": self.gyro_sign, "vehicle": self.vehicle,
-                "kind": "relaxhover.lqr_design"}  # fmt: skip
+        meta = {
+            "state_names": self.state_names,
+            "input_names": self.input_names,
+            "ts": self.ts,
+            "failed": list(self.failed),
+            "gyro_sign": self.gyro_sign,
+            "vehicle": self.vehicle,
+            "kind": "relaxhover.lqr_design",
+        }
         save_npz(path, arrays, meta)
 
     @classmethod
     def from_npz(cls, path) -> LqrDesign:
         """Read a file written by :meth:`to_npz`."""
         arr, meta = load_npz(path)
-        return cls(**{k: np.asarray(arr[k]) for k in cls._ARRAYS}, state_names=list(meta["state_names"]),
-                   input_names=list(meta["input_names"]), ts=float(meta["ts"]), failed=tuple(meta["failed"]),
-                   gyro_sign=meta["gyro_sign"], vehicle=meta.get("vehicle", ""))  # fmt: skip
+        return cls(
+            **{k: np.asarray(arr[k]) for k in cls._ARRAYS},
+            state_names=list(meta["state_names"]),
+            input_names=list(meta["input_names"]),
+            ts=float(meta["ts"]),
+            failed=tuple(meta["failed"]),
+            gyro_sign=meta["gyro_sign"],
+            vehicle=meta.get("vehicle", ""),
+        )
 
 
 def _sorted(ev):
@@ -251,24 +278,36 @@ def _sorted(ev):
     return ev[np.lexsort((ev.imag, ev.real))]
 
 
-def design_lqr(vehicle: Vehicle, equilibrium, weights: LqrWeights | None = None, ts: float = DEFAULT_TS,
-               gyro_sign: str | None = None, damping=None) -> LqrDesign:  # fmt: skip
+def design_lqr(
+    vehicle: Vehicle,
+    equilibrium,
+    weights: LqrWeights | None = None,
+    ts: float = DEFAULT_TS,
+    gyro_sign: str | None = None,
+    damping=None,
+) -> LqrDesign:
     """LQR gain about a relaxed hover (module docstring).
 
     Parameters
     ----------
     vehicle : Vehicle
+        The vehicle of the equilibrium.
     equilibrium : Equilibrium
         The target relaxed hover (``exists`` and ``feasible``).
     weights : LqrWeights, optional
+        Bryson's-rule weights (default ``LqrWeights()``).
     ts : float
         Sample time for the zero-order-hold stability check, s.
-    gyro_sign, damping
-        Default to the equilibrium's (see :func:`relaxhover.linearize.linearize`).
+    gyro_sign : {"physical", "paper"}, optional
+        Gyroscopic sign of the design model; default the equilibrium's (see
+        :func:`relaxhover.linearize.linearize`).
+    damping : float or 3 floats, optional
+        Rotational damping Gamma of the design model, N m s/rad (body FRD axes); default the equilibrium's.
 
     Returns
     -------
     LqrDesign
+        Design model, weights, gain and eigenvalue checks.
 
     Raises
     ------
@@ -328,13 +367,28 @@ def design_lqr(vehicle: Vehicle, equilibrium, weights: LqrWeights | None = None,
     if damping is not None:
         damping_used = np.broadcast_to(np.asarray(damping, dtype=float), (3,)).copy()
     return LqrDesign(
-        A=a, B=b, Q=q, R=r, K=k, state_names=names, input_names=list(lin.input_names),
-        closed_loop_eigenvalues=_sorted(np.linalg.eigvals(acl)), open_loop_eigenvalues=_sorted(np.linalg.eigvals(a)),
-        discrete_eigenvalues=_sorted(np.linalg.eigvals(phi - gam @ k)), ts=float(ts), uncontrollable=unc,
-        omega0=om0, n0=np.asarray(equilibrium.thrust_axis_body, dtype=float), w0=w0, u0=np.asarray(u0, float),
-        velocity_body0=np.asarray(equilibrium.velocity_body, dtype=float), failed=tuple(failed),
-        gyro_sign=lin.gyro_sign, damping=damping_used, vehicle=vehicle.name,
-    )  # fmt: skip
+        A=a,
+        B=b,
+        Q=q,
+        R=r,
+        K=k,
+        state_names=names,
+        input_names=list(lin.input_names),
+        closed_loop_eigenvalues=_sorted(np.linalg.eigvals(acl)),
+        open_loop_eigenvalues=_sorted(np.linalg.eigvals(a)),
+        discrete_eigenvalues=_sorted(np.linalg.eigvals(phi - gam @ k)),
+        ts=float(ts),
+        uncontrollable=unc,
+        omega0=om0,
+        n0=np.asarray(equilibrium.thrust_axis_body, dtype=float),
+        w0=w0,
+        u0=np.asarray(u0, float),
+        velocity_body0=np.asarray(equilibrium.velocity_body, dtype=float),
+        failed=tuple(failed),
+        gyro_sign=lin.gyro_sign,
+        damping=damping_used,
+        vehicle=vehicle.name,
+    )
 
 
 class LqrController:
@@ -352,8 +406,11 @@ class LqrController:
     damping : float or 3 floats, optional
         Rotational damping Gamma, N m s/rad (default the vehicle file's).
     weights : LqrWeights, optional
+        Bryson's-rule weights of the design (default ``LqrWeights()``).
     outer : OuterLoop, optional
+        Horizontal position loop (default ``OuterLoop()``).
     limits : ErrorLimits, optional
+        Saturation of the errors fed to the law (default ``ErrorLimits()``).
     ts : float
         Sample time of the discrete controller, s (default 0.0025, 400 Hz).
     objective : str
@@ -446,8 +503,13 @@ class LqrController:
         from ..linearize import tangent_basis
 
         d, lay, veh = self.design, self.plant_layout, self.vehicle
-        v_b, om, q, s, w = (x[lay.velocity_body], x[lay.omega_body], x[lay.quaternion_bg], x[lay.position_ned],
-                            x[lay.rotor_speed])  # fmt: skip
+        v_b, om, q, s, w = (
+            x[lay.velocity_body],
+            x[lay.omega_body],
+            x[lay.quaternion_bg],
+            x[lay.position_ned],
+            x[lay.rotor_speed],
+        )
         m_bg = dcm_from_quat(q)
         lam = float(np.linalg.norm(d.omega0)) * float(np.sign(d.omega0 @ d.n0) or 1.0)
         r0 = -np.cross(d.n0, d.velocity_body0) / lam if abs(lam) > 1e-9 else np.zeros(3)
@@ -495,11 +557,25 @@ class LqrController:
         u = self.law_with_reference(x, xc)
         dx, tilt_cmd, n_sat = self._dx_fn(x, xc)
         nw = len(self.work)
-        diag = {"e1": dx[3], "e2": dx[4], "dp": dx[0], "dq": dx[1], "dr": dx[2], "dz": dx[6 + nw],
-                "v_down": dx[5 + nw], "tilt_cmd": tilt_cmd, "n_saturated": n_sat}  # fmt: skip
+        diag = {
+            "e1": dx[3],
+            "e2": dx[4],
+            "dp": dx[0],
+            "dq": dx[1],
+            "dr": dx[2],
+            "dz": dx[6 + nw],
+            "v_down": dx[5 + nw],
+            "tilt_cmd": tilt_cmd,
+            "n_saturated": n_sat,
+        }
         names = list(diag)
-        fn = ca.Function("lqr_step", [xc, x, sticks], [u, xc, ca.vertcat(*diag.values())],
-                         ["xc", "x_plant", "sticks"], ["u_cmd", "xc_next", "diag"])  # fmt: skip
+        fn = ca.Function(
+            "lqr_step",
+            [xc, x, sticks],
+            [u, xc, ca.vertcat(*diag.values())],
+            ["xc", "x_plant", "sticks"],
+            ["u_cmd", "xc_next", "diag"],
+        )
         return fn, names
 
     def _build_init(self):
@@ -517,10 +593,10 @@ class LqrController:
 
         Parameters
         ----------
-        x_plant : (13+n,) array
+        x_plant : (13+n,) array_like
             Plant state (:class:`relaxhover.plant.StateLayout`).
-        u_trim : ignored
-            Accepted for interface compatibility (the LQR has no actuator model state).
+        u_trim : object, optional
+            Ignored; accepted for interface compatibility (the LQR has no actuator model state).
 
         Returns
         -------
@@ -543,19 +619,21 @@ class LqrController:
 
         Parameters
         ----------
-        x_plant : (..., 13+n) array
+        x_plant : (..., 13+n) array_like
+            Plant states (:class:`relaxhover.plant.StateLayout`).
         rate_tol : float
-            Relative rate tolerance.
+            Relative tolerance of the body rates (FRD), fraction of ``|Omega_0|``.
+        tilt_tol_deg : float
+            Largest angle between the primary axis ``n_0`` and the vertical, deg.
+        vz_tol : float
+            Largest NED vertical speed, m/s.
         rate_floor : float
             Smallest rate tolerance, rad/s (a static-hover target has ``|Omega_0| = 0``).
-        tilt_tol_deg : float
-            Degrees.
-        vz_tol : float
-            m/s.
 
         Returns
         -------
-        bool ndarray of the leading shape
+        ndarray of bool
+            One flag per state, of the leading shape of ``x_plant``.
         """
         from ..frames import dcm_from_quat_np
 
@@ -573,6 +651,20 @@ class LqrController:
         return ok & np.all(np.isfinite(x), axis=-1)
 
     def deviation(self, x_plant, position_ref=None) -> np.ndarray:
-        """LQR state deviation ``dx`` (order ``design.state_names``) of a plant state (NumPy)."""
+        """LQR state deviation ``dx`` (order ``design.state_names``) of a plant state (NumPy).
+
+        Parameters
+        ----------
+        x_plant : (13+n,) array_like
+            Plant state (:class:`relaxhover.plant.StateLayout`).
+        position_ref : 3 floats, optional
+            Held reference position, NED, m; default ``self.position_ref``.
+
+        Returns
+        -------
+        (nx,) ndarray
+            ``dx``: rate errors (FRD, rad/s), reduced-attitude error ``e`` (dimensionless), working-rotor
+            speed errors (rad/s), NED vertical speed (m/s) and altitude error (m, NED down).
+        """
         ref = self.position_ref if position_ref is None else np.asarray(position_ref, dtype=float)
         return np.array(self._dx_fn(np.asarray(x_plant, dtype=float), ref)[0]).reshape(-1)

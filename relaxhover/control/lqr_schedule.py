@@ -31,9 +31,12 @@ class ScheduledLqrController:
     Parameters
     ----------
     vehicle : Vehicle or str
+        Vehicle (bundled name, file or object).
     failures : iterable
-        :class:`relaxhover.failures.MotorFailure`, ``"M@T[:S]"`` strings or tuples (the run's failures).
+        :class:`relaxhover.failures.MotorFailure`, ``"M@T[:S]"`` strings or tuples (the run's failures;
+        1-based motors, times in s).
     gyro_sign : {"physical", "paper"}
+        Gyroscopic sign of the design models (must match the simulated plant).
     damping : float or 3 floats, optional
         Gamma, N m s/rad (default the vehicle file's).
     ts : float
@@ -52,8 +55,15 @@ class ScheduledLqrController:
         One per phase.
     """
 
-    def __init__(self, vehicle: Vehicle | str = "minnie", failures=(), gyro_sign: str = "physical", damping=None,
-                 ts: float = DEFAULT_TS, **kw):  # fmt: skip
+    def __init__(
+        self,
+        vehicle: Vehicle | str = "minnie",
+        failures=(),
+        gyro_sign: str = "physical",
+        damping=None,
+        ts: float = DEFAULT_TS,
+        **kw,
+    ):
         veh = load_vehicle(vehicle)
         if damping is not None:
             veh = veh.with_damping(damping)
@@ -96,8 +106,9 @@ class ScheduledLqrController:
             phase = ca.if_else(on, float(k), phase)
         names = ["phase", *self.controllers[0].diag_names]
         outs = [u, ca.vertcat(xc_k, t + self.Ts), ca.vertcat(phase, diag)]
-        fn = ca.Function("lqr_scheduled_step", [xc, x, sticks], outs, ["xc", "x_plant", "sticks"],
-                         ["u_cmd", "xc_next", "diag"])  # fmt: skip
+        fn = ca.Function(
+            "lqr_scheduled_step", [xc, x, sticks], outs, ["xc", "x_plant", "sticks"], ["u_cmd", "xc_next", "diag"]
+        )
         return fn, names
 
     def initial_state(self, x_plant, u_trim=None) -> np.ndarray:
@@ -105,8 +116,14 @@ class ScheduledLqrController:
 
         Parameters
         ----------
-        x_plant : (13+n,) array
-        u_trim : ignored
-            Accepted for interface compatibility.
+        x_plant : (13+n,) array_like
+            Plant state at the start (:class:`relaxhover.plant.StateLayout`).
+        u_trim : object, optional
+            Ignored; accepted for interface compatibility.
+
+        Returns
+        -------
+        (4,) ndarray
+            ``[s_ref (NED, m), t = 0 (s)]``.
         """
         return np.concatenate([self.controllers[0].initial_state(x_plant), [0.0]])

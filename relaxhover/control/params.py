@@ -240,6 +240,11 @@ class ControllerParams:
         **overrides
             Field values that take precedence over the file.
 
+        Returns
+        -------
+        ControllerParams
+            The validated parameters.
+
         Raises
         ------
         InputError
@@ -260,7 +265,20 @@ class ControllerParams:
 
     @classmethod
     def from_dict(cls, data: dict, source: str = "<dict>") -> ControllerParams:
-        """Build from a plain dict (lists become tuples); unknown keys raise InputError."""
+        """Build from a plain dict (lists become tuples); unknown keys raise InputError.
+
+        Parameters
+        ----------
+        data : dict
+            Field names to values (units of the fields, see the class docstring).
+        source : str
+            Name of the origin of ``data`` in error messages (e.g. the file path).
+
+        Returns
+        -------
+        ControllerParams
+            The validated parameters.
+        """
         names = {f.name for f in dataclasses.fields(cls)}
         for key in data:
             if key not in names:

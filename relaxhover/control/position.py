@@ -23,8 +23,15 @@ def velocity_command(p: ControllerParams, sticks):
     Parameters
     ----------
     p : ControllerParams
+        Controller parameters (``velxymax``, ``velumax``, ``veldmax``, m/s).
     sticks : SX (4,)
-        Stick inputs, already clipped to [-1, 1].
+        Stick inputs ``[ch1 lateral, ch2 pitch, ch3 yaw rate, ch4 throttle]``, dimensionless, already
+        clipped to [-1, 1].
+
+    Returns
+    -------
+    SX (3,)
+        Velocity command, NED, m/s.
     """
     lat, fwd, thr = sticks[0], -sticks[1], sticks[3]
     mag = p.velxymax * ca.sqrt(fwd**2 + lat**2)
@@ -43,17 +50,23 @@ def position_loop(p: ControllerParams, sticks, s_f, v_f, sdd_f, st: dict):
     Parameters
     ----------
     p : ControllerParams
-    sticks : SX (4,), clipped stick inputs
+        Controller parameters (position-loop gains and limits, docs/model.md §M16).
+    sticks : SX (4,)
+        Stick inputs clipped to [-1, 1], dimensionless.
     s_f, v_f, sdd_f : SX (3,)
         Filtered NED position (m), velocity (m/s) and acceleration (m/s^2, backward difference of v_f).
     st : dict
-        States ``v_ref`` (3), ``s_ref`` (3), ``pos_delay_y`` (9), ``pos_delay_yd`` (9).
+        States of step k: ``v_ref`` (3, NED, m/s), ``s_ref`` (3, NED, m), ``pos_delay_y`` and
+        ``pos_delay_yd`` (9 each: delayed ``[s_ref; v_ref; a_ref]`` in m, m/s, m/s^2 and their derivatives).
 
     Returns
     -------
-    nu_s : SX (3,), commanded NED acceleration, m/s^2
-    nxt : dict of next states (same keys)
-    diag : dict with ``v_ref``, ``s_ref_delayed``
+    nu_s : SX (3,)
+        Commanded acceleration, NED, m/s^2.
+    nxt : dict
+        Next states (same keys as ``st``).
+    diag : dict
+        ``s_ref_delayed``: the delayed position reference (SX (3,), NED, m).
     """
     v_cmd = velocity_command(p, sticks)
     lo = ca.DM([-p.accxymax, -p.accxymax, -p.accumax])

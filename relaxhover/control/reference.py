@@ -35,6 +35,24 @@ def lean_reference(p: ControllerParams, n_cmd, st: dict):
 
     Returns ``(n_ref, n_ref_dot, n_ref_ddot, next_states)`` with ``n_ref = y/||y||`` (the derivatives
     are not re-projected). States: ``lean_y``, ``lean_yd`` (3 each).
+
+    Parameters
+    ----------
+    p : ControllerParams
+        Controller parameters (``leanfreq`` rad/s, ``leandamp``, ``ts`` s, ``eps``).
+    n_cmd : SX (3,)
+        Lean command (unit thrust direction), NED.
+    st : dict
+        States of step k: ``lean_y`` (dimensionless) and ``lean_yd`` (1/s), NED, 3 each.
+
+    Returns
+    -------
+    n_ref : SX (3,)
+        Unit lean reference, NED.
+    n_ref_dot, n_ref_ddot : SX (3,)
+        Its first (1/s) and second (1/s^2) time derivative, NED.
+    next_states : dict
+        ``lean_y``, ``lean_yd`` at step k+1.
     """
     ydd, y_next, yd_next = pt2_step(st["lean_y"], st["lean_yd"], n_cmd, p.leanfreq, p.leandamp, p.ts)
     y = st["lean_y"]
@@ -47,6 +65,26 @@ def yaw_reference(p: ControllerParams, yaw_stick, st: dict):
 
     Returns ``(r_ref, r_ref_dot, psi_ref, next_states)`` (rad/s, rad/s^2, rad). States ``r_ref``,
     ``psi_ref``.
+
+    Parameters
+    ----------
+    p : ControllerParams
+        Controller parameters (``yawratemax`` rad/s, ``yawratetc`` s, ``ts`` s).
+    yaw_stick : SX
+        Yaw-rate stick ch3 in [-1, 1], dimensionless.
+    st : dict
+        States of step k: ``r_ref`` (rad/s) and ``psi_ref`` (rad), about the thrust axis.
+
+    Returns
+    -------
+    r_ref : SX
+        Yaw-rate reference, rad/s.
+    r_ref_dot : SX
+        Its derivative (PT1 derivative output), rad/s^2.
+    psi_ref : SX
+        Yaw reference about the thrust axis, rad (not wrapped).
+    next_states : dict
+        ``r_ref``, ``psi_ref`` at step k+1.
     """
     rd_ref, r_next = pt1_step(st["r_ref"], p.yawratemax * yaw_stick, p.yawratetc, p.ts)
     psi_next = st["psi_ref"] + p.ts * st["r_ref"]
@@ -57,6 +95,22 @@ def vertical_reference(p: ControllerParams, nu_sz, st: dict):
     """Vertical-acceleration reference model PT2(vertfreq, vertdamp) on nu_s,z (NED, m/s^2), docs/model.md §M18.
 
     Returns ``(nu_z_ref, next_states)``; states ``vert_y``, ``vert_yd``.
+
+    Parameters
+    ----------
+    p : ControllerParams
+        Controller parameters (``vertfreq`` rad/s, ``vertdamp``, ``ts`` s).
+    nu_sz : SX
+        Vertical component of the commanded acceleration nu_s, NED down, m/s^2.
+    st : dict
+        States of step k: ``vert_y`` (m/s^2) and ``vert_yd`` (m/s^3), NED down.
+
+    Returns
+    -------
+    nu_z_ref : SX
+        Vertical-acceleration reference, NED down, m/s^2.
+    next_states : dict
+        ``vert_y``, ``vert_yd`` at step k+1.
     """
     _, y_next, yd_next = pt2_step(st["vert_y"], st["vert_yd"], nu_sz, p.vertfreq, p.vertdamp, p.ts)
     return st["vert_y"], {"vert_y": y_next, "vert_yd": yd_next}
@@ -68,6 +122,24 @@ def attitude_delay(p: ControllerParams, n_ref, nd_ref, ndd_ref, st: dict):
     The group delay 2/omega = T_att = T_mot + 2/omega_sens matches the motor lag plus the sensor-filter
     lag. Returns ``(n_d, nd_d, ndd_d, next_states)``; states ``att_delay_y``, ``att_delay_yd`` (9 each,
     order [n; n_dot; n_ddot]).
+
+    Parameters
+    ----------
+    p : ControllerParams
+        Controller parameters (``t_att = t_mot + 2/omega_sens``, s; ``ts``, s).
+    n_ref : SX (3,)
+        Unit lean reference, NED.
+    nd_ref, ndd_ref : SX (3,)
+        Its first (1/s) and second (1/s^2) time derivative, NED.
+    st : dict
+        States of step k: ``att_delay_y`` and ``att_delay_yd`` (9 each).
+
+    Returns
+    -------
+    n_d, nd_d, ndd_d : SX (3,)
+        Delayed lean reference (dimensionless) and its derivatives (1/s, 1/s^2), NED.
+    next_states : dict
+        ``att_delay_y``, ``att_delay_yd`` at step k+1.
     """
     u = ca.vertcat(n_ref, nd_ref, ndd_ref)
     _, y_next, yd_next = pt2_step(st["att_delay_y"], st["att_delay_yd"], u, 2.0 / p.t_att, 1.0, p.ts)
@@ -83,9 +155,18 @@ def lean_to_body(n_g, nd_g, ndd_g, m_f, om_f, omd_f):
 
     Parameters
     ----------
-    n_g, nd_g, ndd_g : SX (3,), NED lean vector and its first/second time derivative (1/s, 1/s^2)
-    m_f : SX (3, 3), filtered M_bg
-    om_f, omd_f : SX (3,), filtered body rates (rad/s) and their backward difference (rad/s^2)
+    n_g, nd_g, ndd_g : SX (3,)
+        Lean vector (dimensionless) and its first (1/s) and second (1/s^2) time derivative, NED.
+    m_f : SX (3, 3)
+        Filtered M_bg (NED to body FRD, dimensionless).
+    om_f, omd_f : SX (3,)
+        Filtered body rates (rad/s) and their backward difference (rad/s^2), FRD.
+
+    Returns
+    -------
+    n_b, nd_b, ndd_b : SX (3,)
+        Lean vector (dimensionless) and its first (1/s) and second (1/s^2) derivative seen in the rotating
+        body frame, FRD.
     """
     n_b = ca.mtimes(m_f, n_g)
     m_nd = ca.mtimes(m_f, nd_g)
@@ -99,6 +180,20 @@ def upset_modification(n_b, nd_b, ndd_b, eps: float):
 
     ``n_xy <- 2 n_xy/||n_xy|| - n_xy``, ``n'_xy <- -n'_xy``, ``n''_xy <- -n''_xy``; z unchanged.
     Returns ``(n_fl, nd_fl, ndd_fl, upset)`` with ``upset`` 1/0.
+
+    Parameters
+    ----------
+    n_b, nd_b, ndd_b : SX (3,)
+        Body lean vector (dimensionless) and its first (1/s) and second (1/s^2) derivative, FRD.
+    eps : float
+        Guard of the normalisation of ``n_xy``.
+
+    Returns
+    -------
+    n_fl, nd_fl, ndd_fl : SX (3,)
+        The modified vectors (same units, FRD).
+    upset : SX
+        1.0 if the upset branch is active (``n_b,z > 0``), else 0.0.
     """
     upset = n_b[2] > 0
     nxy = n_b[0:2]
@@ -114,6 +209,18 @@ def quat_from_dcm(m, eps: float):
 
     Branch-free (``if_else``); works for a slightly non-orthonormal filtered M. The overall sign is
     fixed so that the largest component used for the division is positive (irrelevant downstream).
+
+    Parameters
+    ----------
+    m : SX (3, 3)
+        DCM M_bg (NED to body FRD, dimensionless), possibly slightly non-orthonormal.
+    eps : float
+        Guard of the square roots and of the final normalisation.
+
+    Returns
+    -------
+    SX (4,)
+        Unit quaternion ``q_bg = [q0, q1, q2, q3]``, scalar first.
     """
     tr = m[0, 0] + m[1, 1] + m[2, 2]
 
@@ -142,7 +249,18 @@ def quat_from_dcm(m, eps: float):
 
 
 def quat_multiply(q, r):
-    """Hamilton product ``q (x) r`` (scalar first); ``M_bg(q (x) r) = M_bg(r) M_bg(q)`` (docs/model.md §M1)."""
+    """Hamilton product ``q (x) r`` (scalar first); ``M_bg(q (x) r) = M_bg(r) M_bg(q)`` (docs/model.md §M1).
+
+    Parameters
+    ----------
+    q, r : SX (4,)
+        Quaternions, scalar first (dimensionless).
+
+    Returns
+    -------
+    SX (4,)
+        The product ``q (x) r``, scalar first.
+    """
     q0, qv = q[0], q[1:4]
     r0, rv = r[0], r[1:4]
     return ca.vertcat(q0 * r0 - ca.dot(qv, rv), q0 * rv + r0 * qv + ca.cross(qv, rv))
@@ -155,6 +273,18 @@ def yaw_about_thrust_axis(m_f, eps: float):
     with ``s = -1`` if ``M32 >= 0`` else ``+1``; ``q_red = [cos(phi/2), sin(delta) sin(phi/2),
     -cos(delta) sin(phi/2), 0]``; ``q_yaw = q_red^-1 (x) q`` is a rotation about body z such that
     ``M_bg = M(q_yaw) M(q_red)``; ``psi = 2 acos(q_yaw0)`` if ``q_yaw3 >= 0`` else ``2 acos(-q_yaw0)``.
+
+    Parameters
+    ----------
+    m_f : SX (3, 3)
+        Filtered M_bg (NED to body FRD, dimensionless).
+    eps : float
+        Guard of the normalisations (:func:`quat_from_dcm`).
+
+    Returns
+    -------
+    SX
+        psi_meas, rad, in [0, 2 pi).
     """
     phi = ca.acos(clip(m_f[2, 2], -1.0, 1.0))
     s = ca.if_else(m_f[2, 1] >= 0, -1.0, 1.0)

@@ -25,8 +25,16 @@ def delta_w_z(p: ControllerParams, om_f, m_f):
     Parameters
     ----------
     p : ControllerParams
-    om_f : SX (3,), filtered body rates (FRD), rad/s
-    m_f : SX (3, 3), filtered M_bg
+        Controller parameters (``dwz_max``, ``dwz_slope``, ``r_range``, ``r_mid``, ``eps``).
+    om_f : SX (3,)
+        Filtered body rates, FRD, rad/s.
+    m_f : SX (3, 3)
+        Filtered M_bg (NED to body FRD, dimensionless).
+
+    Returns
+    -------
+    SX
+        Delta W_z, s^2/m.
     """
     n_g = ca.mtimes(m_f.T, ca.DM([0.0, 0.0, -1.0]))
     n_b = ca.mtimes(m_f, n_g)

@@ -269,6 +269,17 @@ def generate_core_source(fn: ca.Function, prefix: str, header: str) -> str:
         Prefix of CasADi's internal symbols (``prefix_f0``, ``prefix_sq``, ...) and of ``prefix_real``.
     header : str
         File name of the header to include first (defines ``prefix_real``).
+
+    Returns
+    -------
+    str
+        C source text of ``prefix_core.c`` after the rewrites, with ``#include "header"`` first.
+
+    Raises
+    ------
+    RuntimeError
+        The generated code does not have the expected form (no ``math.h`` include, a libc or MEX call,
+        a ``casadi_copy`` of non-literal size).
     """
     import os
     import tempfile
@@ -303,7 +314,25 @@ def generate_core_source(fn: ca.Function, prefix: str, header: str) -> str:
 
 
 def code_work_sizes(src: str, name: str) -> dict:
-    """Work sizes (``sz_arg``, ``sz_res``, ``sz_iw``, ``sz_w``) that the generated ``name_work`` reports."""
+    """Work sizes (``sz_arg``, ``sz_res``, ``sz_iw``, ``sz_w``) that the generated ``name_work`` reports.
+
+    Parameters
+    ----------
+    src : str
+        Generated C source (:func:`generate_core_source`).
+    name : str
+        Name of the generated Function (the C symbol prefix of ``name_work``).
+
+    Returns
+    -------
+    dict
+        ``sz_arg``, ``sz_res`` (pointers), ``sz_iw`` (integers) and ``sz_w`` (reals), int each.
+
+    Raises
+    ------
+    RuntimeError
+        ``name_work`` is missing or does not set one of the sizes.
+    """
     i = src.find(f"int {name}_work(")
     if i < 0:
         raise RuntimeError(f"generated code has no {name}_work")

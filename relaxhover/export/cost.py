@@ -16,7 +16,7 @@ over a recorded run) and worst case.
   ``VSQRT`` 14 cycles; a compare-and-select (``VCMP`` + ``VMRS`` + an IT-block move) 3 cycles;
   ``fminf``/``fmaxf`` (no VMINNM on the M4) 4 cycles inline; ``floorf`` 20; a ``sinf``/``cosf``/
   ``acosf``/``atan2f``/``tanhf`` library call 150 cycles; every instruction also pays 2 cycles of
-  load/store traffic (the step keeps ~180 live scalars, far more than the 32 FPU registers); a call of a
+  load/store traffic (the step keeps far more live scalars than the 32 FPU registers); a call of a
   nested Function 20 cycles (branch, register save and restore, argument pointers), a conditional 6
   (float-to-int conversion of the condition, compare, branch with pipeline refill), a scalar copied at a
   call interface 2 (load and store);
@@ -242,6 +242,23 @@ def wls_conditions(iterations: int, cap: int) -> list[bool]:
     The first iteration is unrolled in the step; the nested Function then tests ``done`` before each
     further iteration (``relaxhover.control.allocation``): ``iterations - 1`` false conditions and, unless
     the cap was reached, one true one (converged: the state is passed through).
+
+    Parameters
+    ----------
+    iterations : int
+        Active-set iterations the allocation uses, in ``1..cap``.
+    cap : int
+        Iteration cap of the allocation (``PassiveController.wls_max_iter``).
+
+    Returns
+    -------
+    list of bool
+        The conditions in execution order, for :func:`op_counts`.
+
+    Raises
+    ------
+    ValueError
+        ``iterations`` outside ``1..cap``.
     """
     iterations, cap = int(iterations), int(cap)
     if not 1 <= iterations <= cap:
@@ -254,6 +271,20 @@ def step_op_counts(controller, iterations: int | None = None, trace: list | None
 
     ``iterations`` defaults to the cap (``controller.wls_max_iter``, the worst case). A step without
     conditionals (the unrolled WLS, ``wls_early_exit = False``) costs the same for every value.
+
+    Parameters
+    ----------
+    controller : PassiveController
+        Controller whose ``step`` is counted (``wls_max_iter``: the cap).
+    iterations : int, optional
+        Active-set iterations used, in ``1..cap``; default the cap.
+    trace : list, optional
+        Appended with the name of every Function evaluated (see :func:`op_counts`).
+
+    Returns
+    -------
+    dict
+        The :func:`op_counts` result of that execution path.
     """
     step = controller.step
     cap = int(controller.wls_max_iter)
@@ -270,6 +301,7 @@ def wls_cost_cases(controller, iterations_run=None) -> dict:
     Parameters
     ----------
     controller : PassiveController
+        Controller whose ``step`` is counted.
     iterations_run : array of int, optional
         ``wls_iterations`` of every step of a recorded run (diagnostics); typical is the mean count over
         these steps. Without it, typical is omitted.
@@ -305,6 +337,23 @@ def cortex_m4f_estimate(counts: dict, precision: str = "single", clock_hz: float
 
     ``counts`` is an :func:`op_counts` result (or a mean of several). Returns ``{"cycles", "time_us",
     "fraction_of_period", "by_kind"}``.
+
+    Parameters
+    ----------
+    counts : dict
+        Instruction counts per kind and ``total`` (:func:`op_counts`, possibly mean float counts).
+    precision : {"single", "double"}
+        Cost table: :data:`M4F_SINGLE` for ``"single"``, :data:`M4F_DOUBLE` otherwise.
+    clock_hz : float
+        CPU clock, Hz.
+    period_s : float
+        Controller sample period, s.
+
+    Returns
+    -------
+    dict
+        ``cycles`` (float), ``time_us`` (time per step, microseconds), ``fraction_of_period``
+        (dimensionless) and ``by_kind`` (cycles per kind, including ``memory``).
     """
     table = M4F_SINGLE if precision == "single" else M4F_DOUBLE
     by_kind = {k: counts.get(k, 0) * table[k] for k in table if k != "memory"}

@@ -92,11 +92,19 @@ def plant_step_function(vehicle, gyro_sign: str, ts: float, plant_rate: float, n
     vehicle : Vehicle
         With the damping of the scenario already applied.
     gyro_sign : {"physical", "paper"}
+        Gyroscopic sign of the plant (docs/model.md §M4).
     ts : float
         Controller sample time, s.
     plant_rate : float
         Heun rate, Hz.
     name : str
+        Name of the Function (the C symbol of the plant code).
+
+    Returns
+    -------
+    casadi.Function
+        ``name(u_cmd, x, t, fail_time, fail_slew) -> x_next``: duty commands (dimensionless), plant state
+        (:class:`relaxhover.plant.StateLayout`), time (s), per-motor failure times (s) and slews (1/s).
     """
     from ..plant import Plant
     from ..simulate import build_step_function, substeps_for
@@ -132,6 +140,24 @@ def harness_source(prefix: str, meas_index, plant_nx: int, plant_name: str | Non
     """C text of the harness (see the module docstring); ``plant_name`` None leaves out ``NAME_sil_run``.
 
     ``gyro_index``: plant-state indices of the body rates (clipped to the gyro range in ``NAME_sil_run``).
+
+    Parameters
+    ----------
+    prefix : str
+        C name prefix of the export (``prefix_step``, ``PREFIX_NX``, ...).
+    meas_index : sequence of int
+        Plant-state indices (:class:`relaxhover.plant.StateLayout`) that form ``meas``, in order.
+    plant_nx : int
+        Size of the plant state.
+    plant_name : str or None
+        C symbol of the plant Function (:func:`plant_step_function`); None: no closed loop in C.
+    gyro_index : sequence of int
+        Plant-state indices of the body rates (FRD, rad/s).
+
+    Returns
+    -------
+    str
+        C source of the harness.
     """
     P = prefix.upper()
     idx = ", ".join(str(int(i)) for i in meas_index)
@@ -215,7 +241,19 @@ def _ptr(a: np.ndarray):
 
 
 class CHarness:
-    """ctypes front end of a compiled harness library (see :func:`build_harness`)."""
+    """ctypes front end of a compiled harness library (see :func:`build_harness`).
+
+    Parameters
+    ----------
+    so_path : str or Path
+        Shared library of the harness.
+    prefix : str
+        C name prefix of the export.
+    nx, nm, ns, nu, nd : int
+        Sizes of the controller state, measurement, sticks, command and diagnostics vectors.
+    plant_nx : int, optional
+        Size of the plant state if the library has ``NAME_sil_run``, else None.
+    """
 
     def __init__(self, so_path, prefix: str, nx: int, nm: int, ns: int, nu: int, nd: int, plant_nx=None):
         self.path = str(so_path)
@@ -245,7 +283,27 @@ class CHarness:
         return n, xc, ms, st, np.empty((n, self.nu)), np.empty((n, self.nx)), np.empty((n, max(self.nd, 1)))
 
     def replay(self, x_ctrl, meas, sticks):
-        """Run the C step on every row: ``(u_cmd, x_ctrl_next, diag)`` arrays."""
+        """Run the C step on every row: ``(u_cmd, x_ctrl_next, diag)`` arrays.
+
+        Parameters
+        ----------
+        x_ctrl : (N, nx) array_like
+            Controller states.
+        meas : (N, nm) array_like
+            Measurements (plant-state entries ``meas_index``: FRD body velocity m/s, FRD body rates rad/s,
+            quaternion q_bg, NED position m).
+        sticks : (N, ns) array_like
+            Stick inputs in [-1, 1], dimensionless.
+
+        Returns
+        -------
+        u_cmd : (N, nu) ndarray
+            Duty commands (dimensionless).
+        x_ctrl_next : (N, nx) ndarray
+            Next controller states.
+        diag : (N, nd) ndarray
+            Diagnostics.
+        """
         n, xc, ms, st, u, xn, d = self._io(x_ctrl, meas, sticks)
         rc = self._replay(ctypes.c_int(n), _ptr(xc), _ptr(ms), _ptr(st), _ptr(u), _ptr(xn), _ptr(d))
         if rc != 0:
@@ -253,7 +311,20 @@ class CHarness:
         return u, xn, d[:, : self.nd]
 
     def bench(self, x_ctrl, meas, sticks, reps: int) -> float:
-        """Wall time per step, s, over ``reps`` passes of the rows."""
+        """Wall time per step, s, over ``reps`` passes of the rows.
+
+        Parameters
+        ----------
+        x_ctrl, meas, sticks : (N, nx), (N, nm), (N, ns) array_like
+            Step inputs, as in :meth:`replay`.
+        reps : int
+            Number of passes over the N rows.
+
+        Returns
+        -------
+        float
+            Mean wall time of one step, s (``clock_gettime(CLOCK_MONOTONIC)``).
+        """
         n, xc, ms, st, u, xn, d = self._io(x_ctrl, meas, sticks)
         secs = self._bench(
             ctypes.c_int(reps), ctypes.c_int(n), _ptr(xc), _ptr(ms), _ptr(st), _ptr(u), _ptr(xn), _ptr(d)
@@ -265,6 +336,32 @@ class CHarness:
 
         ``gyro_range_deg_s``: the step reads the body rates clipped to this range (the gyro range of
         :class:`relaxhover.sensors.SensorConfig`, deg/s); None: the true rates.
+
+        Parameters
+        ----------
+        n_steps : int
+            Number of controller steps.
+        x0 : (plant_nx,) array_like
+            Initial plant state (:class:`relaxhover.plant.StateLayout`).
+        xc0 : (nx,) array_like
+            Initial controller state.
+        sticks : (n_steps, ns) array_like
+            Stick inputs of every step, in [-1, 1].
+        fail_time : (nu,) array_like
+            Failure time of each motor, s (:func:`relaxhover.failures.failure_arrays`).
+        fail_slew : (nu,) array_like
+            Falling slew of each motor's failure factor, 1/s.
+        ts : float
+            Controller sample time, s: step k runs at ``t = k ts`` (the time of the failure factors).
+        gyro_range_deg_s : float, optional
+            Gyro range, deg/s; None: no clipping.
+
+        Returns
+        -------
+        x_rec : (n_steps, plant_nx) ndarray
+            Plant state at the start of each step.
+        u_rec : (n_steps, nu) ndarray
+            Duty command of each step (dimensionless).
         """
         rg = np.inf if gyro_range_deg_s is None else float(np.deg2rad(gyro_range_deg_s))
         if self.plant_nx is None:
@@ -313,12 +410,36 @@ def build_harness(
 
     Parameters
     ----------
+    export_dir : str or Path
+        Export folder with ``prefix.c`` and ``prefix.h``.
+    build_dir : str or Path
+        Folder for the objects, the harness source and the library (created).
+    prefix : str
+        C name prefix of the export.
     sizes : dict
         ``nx``, ``nm``, ``ns``, ``nu``, ``nd``, ``plant_nx``.
+    meas_index : sequence of int
+        Plant-state indices that form ``meas``, in order.
+    flags : sequence of str
+        Compiler flags of ``prefix.c`` (default :data:`STRICT_FLAGS`).
     real : {"double", "float"}
         ``NAME_REAL`` of the build.
     plant : casadi.Function, optional
         :func:`plant_step_function` result; adds ``NAME_sil_run``.
+    cc : str, optional
+        C compiler (default ``$CC`` or gcc, :func:`find_compiler`).
+
+    Returns
+    -------
+    CHarness
+        The loaded library; ``core_object`` is the object file of ``prefix.c``.
+
+    Raises
+    ------
+    InputError
+        No C compiler found.
+    RuntimeError
+        A compiler or linker command failed.
     """
     exe = find_compiler(cc)
     if exe is None:

@@ -147,7 +147,20 @@ class ArrayDocs:
 
 
 def array_docs(controller, meas_index) -> ArrayDocs:
-    """Documentation rows of every array element, derived from ``controller`` and its plant layout."""
+    """Documentation rows of every array element, derived from ``controller`` and its plant layout.
+
+    Parameters
+    ----------
+    controller : PassiveController
+        The exported controller (``step``, ``state_names``, ``diag_names``).
+    meas_index : sequence of int
+        Plant-state indices (:class:`relaxhover.plant.StateLayout`) that form ``meas``, in order.
+
+    Returns
+    -------
+    ArrayDocs
+        ``(name, unit, meaning)`` rows of ``x_ctrl``, ``meas``, ``sticks``, ``u_cmd`` and ``diag``.
+    """
     n = int(controller.step.nnz_out(0))
     layout = StateLayout(int(controller.step.nnz_in(1)) - 13)
     state_names = list(getattr(controller, "state_names", [f"x{i}" for i in range(controller.nxc)]))
@@ -168,7 +181,20 @@ def array_docs(controller, meas_index) -> ArrayDocs:
 
 
 def c_array(values, per_line: int = 4) -> str:
-    """C initializer body of ``values`` with round-trip precision (``%.17g``)."""
+    """C initializer body of ``values`` with round-trip precision (``%.17g``).
+
+    Parameters
+    ----------
+    values : array_like
+        Numbers to write (flattened).
+    per_line : int
+        Values per line.
+
+    Returns
+    -------
+    str
+        Comma-separated floating literals, ``per_line`` per line (whole numbers get a ``.0``).
+    """
     vals = [f"{float(v):.17g}" for v in np.asarray(values, dtype=float).ravel()]
     vals = [v if any(c in v for c in ".en") else v + ".0" for v in vals]
     rows = [", ".join(vals[i : i + per_line]) for i in range(0, len(vals), per_line)]
@@ -226,14 +252,27 @@ def header_source(prefix: str, ef, docs: ArrayDocs, info: dict, x_hover) -> str:
     Parameters
     ----------
     prefix : str
+        C name prefix (``prefix_step``, ``PREFIX_NX``, ...).
     ef : ExportFunction
+        The exported Function and its array sizes.
     docs : ArrayDocs
+        Element documentation (:func:`array_docs`).
     info : dict
         ``ts`` (s), ``vehicle`` (name), ``casadi`` (version), ``wls_iterations``, ``layout`` (block -> slice),
         ``work`` (the work sizes of the generated code, :func:`relaxhover.export.codegen.code_work_sizes`,
         and ``registers``), ``wls_early_exit``, ``u_hover`` (duty), ``params_source``.
     x_hover : (nx,) array
         Controller state for the hover trim (see the header text).
+
+    Returns
+    -------
+    str
+        Text of the header file.
+
+    Notes
+    -----
+    Most of its length is one f-string template of the whole header, which stays in one piece so that
+    the C text reads as it is written.
     """
     P = prefix.upper()
     ts = float(info["ts"])
@@ -352,6 +391,22 @@ def wrapper_source(prefix: str, ef, x_hover, code_work: dict) -> str:
     """C text appended to the generated code: hover state constant and the ``NAME_step`` wrappers.
 
     ``code_work``: the work sizes the generated code asks for (``sz_arg``, ``sz_res``, ``sz_iw``, ``sz_w``).
+
+    Parameters
+    ----------
+    prefix : str
+        C name prefix.
+    ef : ExportFunction
+        The exported Function (its name is the C symbol that the wrappers call).
+    x_hover : (nx,) array_like
+        Controller state for the hover trim (``prefix_x_ctrl_hover``).
+    code_work : dict
+        Work sizes of the generated code (:func:`relaxhover.export.codegen.code_work_sizes`).
+
+    Returns
+    -------
+    str
+        C source of the hover-state constant and of ``prefix_step_diag`` and ``prefix_step``.
     """
     P = prefix.upper()
     name = ef.function.name()

@@ -31,7 +31,7 @@ from .vectors import closed_loop_vectors, write_vectors_csv
 __all__ = ["FLOAT_TOLERANCE", "ExportResult", "export_controller", "prepare_output_dir"]
 
 #: single-precision replay tolerance on ``|c - e| / (1 + max_k |e|)`` per output element (docs/export.md):
-#: float rounding (6e-8) amplified by the high-gain reference filters and the allocation gives ~2e-4
+#: it covers float rounding (6e-8) amplified by the high-gain reference filters and the allocation
 FLOAT_TOLERANCE = 1e-3
 
 
@@ -74,6 +74,18 @@ class ExportResult:
 
 def prepare_output_dir(out, overwrite: bool = False) -> Path:
     """Check that ``out`` can be created and return a fresh temporary folder next to it.
+
+    Parameters
+    ----------
+    out : str or Path
+        Target folder of the export.
+    overwrite : bool
+        Accept an existing non-empty ``out`` (it is replaced later).
+
+    Returns
+    -------
+    Path
+        A new empty folder ``.<name>.*.tmp`` in the parent of ``out``.
 
     Raises
     ------
@@ -316,15 +328,33 @@ def export_controller(
         Controller parameters or a TOML file of them (validated); default paper Table 2.
     prefix : str
         C name prefix (``prefix_step``, ``PREFIX_NX``, files ``prefix.c``/``prefix.h``).
-    scenario, gyro_sign, steps, plant_rate
-        Closed-loop run of the test vectors (default: paper Fig. 7 with the paper's gyro sign, whose
-        recovery exercises the failure, upset and spin-up branches; the physical-sign run is lost).
+    scenario : str or Scenario
+        Closed-loop scenario of the test vectors (default: paper Fig. 7, whose recovery with the paper's
+        gyro sign exercises the failure, upset and spin-up branches; the physical-sign run is lost).
+    gyro_sign : {"physical", "paper"}
+        Gyroscopic sign of the plant of that run (default the paper's).
+    steps : int
+        Number of controller steps of the test vectors (>= 2).
+    plant_rate : float
+        Heun rate of the plant of that run, Hz.
     check : bool
         Compile, inspect and replay the export with the local compiler (skipped without one).
     overwrite : bool
         Replace an existing non-empty ``out``.
     progress : callable, optional
         Called with a short message per stage.
+
+    Returns
+    -------
+    ExportResult
+        The folder, its files, sizes, work sizes, operation counts and the self-check.
+
+    Raises
+    ------
+    InputError
+        Invalid prefix, vehicle, parameters, scenario or output folder.
+    RuntimeError
+        The exported code does not compile, or the test vectors do not reproduce the simulation.
     """
     from .. import __version__
     from ..control import ControllerParams, PassiveController

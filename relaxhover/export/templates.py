@@ -88,7 +88,26 @@ endif()
 
 
 def example_main(prefix: str, float_tol: float) -> str:
-    """``example_main.c``: replay of ``test_vectors.csv`` (see the module docstring)."""
+    """``example_main.c``: replay of ``test_vectors.csv`` (see the module docstring).
+
+    Parameters
+    ----------
+    prefix : str
+        C name prefix of the export.
+    float_tol : float
+        Default tolerance of the single-precision build on ``|c - e| / (1 + max_k |e|)`` per output
+        element (dimensionless).
+
+    Returns
+    -------
+    str
+        C source of ``example_main.c``.
+
+    Notes
+    -----
+    The function is one f-string template of the whole C program, which stays in one piece so that the
+    C text reads as it is written.
+    """
     P = prefix.upper()
     return f"""/* example_main.c -- replay test_vectors.csv through {prefix}_step_diag and compare the outputs.
  *

@@ -110,11 +110,24 @@ def closed_loop_vectors(
     controller : PassiveController
         The exported controller (its parameters are passed to the simulation).
     vehicle : Vehicle or str
+        The simulated vehicle (bundled name, file or object).
     meas_index : (NM,) int array
         Plant-state indices that form ``meas`` (see :func:`relaxhover.export.export_function`).
     steps : int
         Number of controller steps (>= 2); the run lasts ``(steps - 1) Ts``.
-    scenario, gyro_sign, plant_rate : see :func:`relaxhover.simulate.simulate`
+    scenario : str or Scenario
+        Closed-loop scenario (see :func:`relaxhover.simulate.simulate`).
+    gyro_sign : {"physical", "paper"}
+        Gyroscopic sign of the plant.
+    plant_rate : float
+        Heun rate of the plant, Hz.
+    names : dict, optional
+        Element names that replace the derived ones, per array (keys as in :attr:`TestVectors.names`).
+
+    Returns
+    -------
+    TestVectors
+        Inputs and outputs of the ``steps`` controller steps, with the run's metadata.
 
     Raises
     ------
@@ -193,7 +206,15 @@ def closed_loop_vectors(
 
 
 def write_vectors_csv(path, vectors: TestVectors) -> None:
-    """Write ``vectors`` as CSV (layout in the module docstring) to ``path``."""
+    """Write ``vectors`` as CSV (layout in the module docstring) to ``path``.
+
+    Parameters
+    ----------
+    path : str or Path
+        CSV file to write.
+    vectors : TestVectors
+        The test vectors.
+    """
     np.savetxt(path, vectors.table(), fmt="%.17g", delimiter=",", header=",".join(vectors.columns()), comments="")
 
 
