@@ -199,6 +199,23 @@ def derived_lag(t_mot: float = CONTROLLER_T_MOT, omega_sf: float = CONTROLLER_OM
     """Lag of the ideally inverted loop, ``T_h = T_mot + 2/omega_sf`` (s).
 
     ``2/omega_sf`` is the group delay of the PT2 sensor filter with zeta = 1 at low frequency.
+
+    Parameters
+    ----------
+    t_mot : float
+        Motor-model time constant T_mot of the controller, s (default :data:`CONTROLLER_T_MOT`).
+    omega_sf : float
+        Natural frequency of the PT2 sensor filter, rad/s (default :data:`CONTROLLER_OMEGA_SF`).
+
+    Returns
+    -------
+    float
+        T_h, s.
+
+    Raises
+    ------
+    InputError
+        If ``t_mot`` or ``omega_sf`` is not positive.
     """
     if not (t_mot > 0 and omega_sf > 0):
         raise InputError(f"T_mot and omega_sf must be positive, got {t_mot!r}, {omega_sf!r}")
@@ -253,8 +270,19 @@ def lqr_gains(design: ChainDesign, solver: str = "control") -> np.ndarray:
     Parameters
     ----------
     design : ChainDesign
+        Lag T_h (s) of the ideally inverted loop and the error/input limits that set ``Q`` and ``R``.
     solver : {"control", "scipy"}
         ``control.lqr`` or an explicit ``scipy.linalg.solve_continuous_are`` + ``K = R^-1 B^T P``.
+
+    Returns
+    -------
+    (3,) ndarray
+        ``K = [k, k_dot, k_ddot]`` in pseudo-control per unit error: 1/s^2, 1/s, - (per unit of the channel).
+
+    Raises
+    ------
+    InputError
+        If ``solver`` is neither ``"control"`` nor ``"scipy"``.
     """
     sys = chain_plant(design.lag)
     q = np.diag(1.0 / np.square(design.e_max))
@@ -270,13 +298,39 @@ def lqr_gains(design: ChainDesign, solver: str = "control") -> np.ndarray:
 
 
 def characteristic_polynomial(lag: float, gains) -> np.ndarray:
-    """Closed-loop characteristic polynomial ``[1, (1+k_ddot)/T_h, k_dot/T_h, k/T_h]``."""
+    """Closed-loop characteristic polynomial ``[1, (1+k_ddot)/T_h, k_dot/T_h, k/T_h]``.
+
+    Parameters
+    ----------
+    lag : float
+        T_h, s.
+    gains : 3 floats
+        Feedback gains ``[k, k_dot, k_ddot]`` (1/s^2, 1/s, -).
+
+    Returns
+    -------
+    (4,) ndarray
+        Coefficients of ``s^3, s^2, s, 1`` (1, 1/s, 1/s^2, 1/s^3), highest power first as for ``numpy.roots``.
+    """
     k1, k2, k3 = (float(g) for g in gains)
     return np.array([1.0, (1.0 + k3) / lag, k2 / lag, k1 / lag])
 
 
 def closed_loop_poles(lag: float, gains) -> np.ndarray:
-    """Eigenvalues of ``A - B K`` (1/s), sorted by real part."""
+    """Eigenvalues of ``A - B K`` (1/s), sorted by real part.
+
+    Parameters
+    ----------
+    lag : float
+        T_h, s.
+    gains : 3 floats
+        Feedback gains ``K = [k, k_dot, k_ddot]`` (1/s^2, 1/s, -).
+
+    Returns
+    -------
+    (3,) complex ndarray
+        Continuous closed-loop poles of the ideally inverted loop, 1/s, by real part, then imaginary part.
+    """
     sys = chain_plant(lag)
     ev = np.linalg.eigvals(sys.A - sys.B @ np.asarray(gains, dtype=float).reshape(1, 3))
     return ev[np.lexsort((ev.imag, ev.real))]
@@ -294,6 +348,17 @@ def place_gains(lag: float, poles) -> np.ndarray:
         T_h, s.
     poles : 3 complex numbers
         Closed-loop poles, 1/s; complex ones in conjugate pairs, all in the open left half-plane.
+
+    Returns
+    -------
+    (3,) ndarray
+        Gains ``[k, k_dot, k_ddot]`` (1/s^2, 1/s, -).
+
+    Raises
+    ------
+    InputError
+        If the poles are not three finite numbers in the open left half-plane in conjugate pairs, or
+        ``lag`` is not positive.
     """
     p = np.asarray(poles, dtype=complex).ravel()
     if p.shape != (3,) or not np.all(np.isfinite(p)):
@@ -314,6 +379,19 @@ def chain_margins(lag: float, gains) -> dict:
 
     ``L(s) = K (sI - A)^-1 B``. Returns gain margin (dB, inf if the phase never crosses -180 deg),
     phase margin (deg), crossover frequency (rad/s).
+
+    Parameters
+    ----------
+    lag : float
+        T_h, s.
+    gains : 3 floats
+        Feedback gains ``K = [k, k_dot, k_ddot]`` (1/s^2, 1/s, -).
+
+    Returns
+    -------
+    dict
+        ``gain_margin_db`` (dB, inf if the phase never crosses -180 deg), ``phase_margin_deg`` (deg),
+        ``crossover_rad_s`` (gain crossover, rad/s) and ``phase_crossover_rad_s`` (rad/s, NaN if none).
     """
     sys = chain_plant(lag)
     loop = control.ss(sys.A, sys.B, np.asarray(gains, dtype=float).reshape(1, 3), 0.0)
@@ -331,6 +409,23 @@ def default_place_poles(channel: str, refmodel: ReferenceModelDesign | None = No
 
     Lean: triple pole at ``-omega_n`` of the lean reference model; yaw: triple pole at
     ``-1/T_yaw`` of the yaw-rate reference model. (1/s)
+
+    Parameters
+    ----------
+    channel : {"lean", "yaw"}
+        Channel whose reference model sets the poles.
+    refmodel : ReferenceModelDesign, optional
+        Reference models (default :class:`ReferenceModelDesign`, the controller's).
+
+    Returns
+    -------
+    (3,) ndarray
+        The triple real pole, 1/s.
+
+    Raises
+    ------
+    InputError
+        If ``channel`` is neither ``"lean"`` nor ``"yaw"``.
     """
     rm = refmodel or ReferenceModelDesign()
     if channel == "lean":
@@ -429,6 +524,7 @@ def design_gains(
     Parameters
     ----------
     method : {"lqr", "place"}
+        LQR (:func:`lqr_gains`) or pole placement (:func:`place_gains`) for the lean and yaw channels.
     lean, yaw : ChainDesign
         LQR design inputs (default: Table 2 inputs, docs/model.md §M25).
     lag : None, "table", "derived" or float
@@ -436,6 +532,8 @@ def design_gains(
     lean_poles, yaw_poles : 3 complex, optional
         Poles for ``method="place"`` (default :func:`default_place_poles`).
     refmodel : ReferenceModelDesign, optional
+        Reference models, motor-model time constant and sensor filter (default :class:`ReferenceModelDesign`,
+        the controller's); they give the ``"derived"`` lag and the default poles of ``method="place"``.
     vehicle : Vehicle, optional
         Records the vehicle's motor time constants in ``design_inputs["lag_sources"]``.
 

@@ -127,6 +127,32 @@ class LoopConfig:
         (lean, ``axis="pitch"`` for the other component) or yaw axis, and for yaw
         ``rho = sum_i |G_dt,i| / sum_i |G_red,i|`` along the yaw allocation direction (spin pattern):
         ``G_red,i ∝ 2 d w_h D`` (drag torque), ``G_dt,i ∝ J D`` (reaction torque), D = dw/du.
+
+        Parameters
+        ----------
+        vehicle : relaxhover.vehicle.Vehicle
+            Its motor (``torque_constant`` N m/A, ``resistance`` ohm), rotors (``inertia`` kg m^2,
+            ``drag_coefficient`` N m/(rad/s)^2), inertia tensor (kg m^2, FRD body axes) and rotational damping
+            (N m s/rad), at the healthy hover trim.
+        channel : {"lean", "yaw"}
+            Channel of the loop.
+        params : ControllerParams, optional
+            Controller constants (default :class:`ControllerParams`).
+        axis : {None, "pitch"}
+            Lean only: body axis whose damping rate is used, roll (FRD x, default) or ``"pitch"`` (FRD y);
+            ignored for yaw (FRD z).
+        **kw
+            Further :class:`LoopConfig` fields (``mu``, ``plant_substeps``).
+
+        Returns
+        -------
+        LoopConfig
+            The loop with ``tau`` (s), ``rho`` (s) and ``damping_rate`` (1/s) of the vehicle.
+
+        Raises
+        ------
+        InputError
+            If ``channel`` is not one of :data:`CHANNELS`.
         """
         from relaxhover.trim import hover_trim
 
@@ -249,6 +275,19 @@ def controller_model(cfg: LoopConfig, gains=None) -> control.StateSpace:
 
     ``r`` is the lean command n_cmd (lean) or the yaw-rate command r_cmd (yaw, rad/s). States are
     named after the controller's (see ``_LEAN_STATES``/``_YAW_STATES``).
+
+    Parameters
+    ----------
+    cfg : LoopConfig
+        The loop: channel, controller constants (``params``) and the effectiveness ratio ``mu``, ``rho`` (s).
+    gains : array_like of 3, optional
+        Feedback gains ``[k, k_dot, k_ddot]`` (default ``cfg.gains()``, the controller's).
+
+    Returns
+    -------
+    control.StateSpace
+        Discrete (``dt`` = Ts, s) and exact: the controller step is linear and its matrices are read off it.
+        Inputs ``r``, ``y`` (rad), ``y_dot`` (rad/s); output ``u``, the normalised duty command.
     """
     p = cfg.params
     ts, wsf, zsf = p.ts, p.omega_sens, p.zeta_sens
@@ -301,6 +340,22 @@ def closed_loop(cfg: LoopConfig, gains=None, loop_gain: float = 1.0) -> control.
 
     ``loop_gain`` multiplies the duty command on its way to the plant (the controller's motor model
     still sees the unscaled command): at ``loop_gain`` = gain margin the loop is marginally stable.
+
+    Parameters
+    ----------
+    cfg : LoopConfig
+        The loop (plant constants and controller constants).
+    gains : array_like of 3, optional
+        Feedback gains ``[k, k_dot, k_ddot]`` (default ``cfg.gains()``, the controller's).
+    loop_gain : float
+        Factor on the duty command between controller and plant (1: the nominal loop).
+
+    Returns
+    -------
+    control.StateSpace
+        Discrete (``dt`` = Ts, s); inputs ``r`` (command) and ``d`` (disturbance on nu, rad/s^2); outputs
+        ``y`` (rad), ``y_dot`` (rad/s), ``u`` (normalised duty command) and ``nu`` (rad/s^2); states: those of
+        :func:`plant_model`, then those of :func:`controller_model`.
     """
     pl, co = plant_model(cfg), controller_model(cfg, gains)
     ap, cp, dp = pl.A, pl.C, pl.D
@@ -335,7 +390,21 @@ def closed_loop(cfg: LoopConfig, gains=None, loop_gain: float = 1.0) -> control.
 
 
 def loop_transfer(cfg: LoopConfig, gains=None) -> control.StateSpace:
-    """Loop transfer at the plant input, ``L = -C_y P_u`` (negative-feedback convention, SISO)."""
+    """Loop transfer at the plant input, ``L = -C_y P_u`` (negative-feedback convention, SISO).
+
+    Parameters
+    ----------
+    cfg : LoopConfig
+        The loop (plant constants and controller constants).
+    gains : array_like of 3, optional
+        Feedback gains ``[k, k_dot, k_ddot]`` (default ``cfg.gains()``, the controller's).
+
+    Returns
+    -------
+    control.StateSpace
+        Discrete SISO system (``dt`` = Ts, s) from the duty command at the plant input back to it, through the
+        plant's ``y``, ``y_dot`` and the controller (command ``r`` = 0).
+    """
     pl, co = plant_model(cfg), controller_model(cfg, gains)
     p_u = pl[0:2, 0]
     c_y = co[0, 1:3]

@@ -78,6 +78,21 @@ def margins_bisect(loop: control.StateSpace, n_grid: int = 1500) -> dict:
     crossover ``Im L = 0, Re L < 0``) and ``gain_margin_lower`` (largest ``1/|L| < 1``); the closed
     loop is stable for loop-gain factors between them. ``phase_margin_deg``: the smallest
     ``|180 deg + arg L|`` over the gain crossovers ``|L| = 1``. Grid up to Nyquist, log spaced.
+
+    Parameters
+    ----------
+    loop : control.StateSpace
+        Discrete SISO loop transfer (:func:`analysis.design.loop_model.loop_transfer`), sample time ``loop.dt``, s.
+    n_grid : int
+        Points of the log-spaced frequency grid from 0.01 rad/s to the Nyquist frequency ``pi/dt``.
+
+    Returns
+    -------
+    dict
+        ``gain_margin`` (upper, a factor on the loop gain; inf without a phase crossover above 1),
+        ``gain_margin_lower`` (factor; 0 without one below 1), ``phase_margin_deg`` (deg; inf without a gain
+        crossover), ``phase_crossover_rad_s`` and ``crossover_rad_s`` (rad/s of the crossovers that set the
+        upper gain margin and the phase margin; NaN if none).
     """
     wn = math.pi / loop.dt
     w = np.geomspace(1e-2, wn * (1 - 1e-9), n_grid)
@@ -122,6 +137,21 @@ def margins_control(loop: control.StateSpace, n_grid: int = 1500) -> dict:
 
     (python-control's polynomial method is ill-conditioned for this 20+-state loop with poles at
     z = 1, so its FRD method on a dense grid up to Nyquist is used.)
+
+    Parameters
+    ----------
+    loop : control.StateSpace
+        Discrete SISO loop transfer (:func:`analysis.design.loop_model.loop_transfer`), sample time ``loop.dt``, s.
+    n_grid : int
+        Points of the log-spaced frequency grid from 0.01 rad/s to the Nyquist frequency ``pi/dt``.
+
+    Returns
+    -------
+    dict
+        ``gain_margin`` (upper, a factor on the loop gain; inf without a phase crossover above 1),
+        ``gain_margin_lower`` (factor; 0 without one below 1), ``phase_margin_deg`` (deg; inf without a gain
+        crossover), ``phase_crossover_rad_s`` and ``crossover_rad_s`` (rad/s of the crossovers that set the
+        upper gain margin and the phase margin; NaN if none).
     """
     w = np.geomspace(1e-2, math.pi / loop.dt * (1 - 1e-9), n_grid)
     frd = control.frd(frequency_response(loop, w), w)
@@ -143,7 +173,21 @@ def margins_control(loop: control.StateSpace, n_grid: int = 1500) -> dict:
 
 
 def bandwidth(sys: control.StateSpace, dbdrop: float = -3.0) -> float:
-    """First frequency (rad/s) where |H| drops ``dbdrop`` dB below |H(0)| (discrete SISO), NaN if never."""
+    """First frequency (rad/s) where |H| drops ``dbdrop`` dB below |H(0)| (discrete SISO), NaN if never.
+
+    Parameters
+    ----------
+    sys : control.StateSpace
+        Discrete system (sample time ``sys.dt``, s); its first input -> first output response is used.
+    dbdrop : float
+        Level relative to ``|H(0)|``, dB (negative; ``|H(0)|`` is evaluated at 1e-6 rad/s).
+
+    Returns
+    -------
+    float
+        Frequency, rad/s, found on a log grid from 0.01 rad/s to Nyquist and refined by root finding (0.01
+        when ``|H|`` is already below the level there, NaN when it never drops below it).
+    """
     wn = math.pi / sys.dt
     w = np.geomspace(1e-2, wn * (1 - 1e-9), 3000)
     h0 = abs(frequency_response(sys, [1e-6])[0])
@@ -168,6 +212,25 @@ def feedback_poles(cfg: LoopConfig, sys: control.StateSpace) -> tuple[np.ndarray
     their poles (lean: ``1 - leanfreq Ts`` double, ``1 - 2 Ts/T_att`` double x3; yaw: ``1 - Ts/T_yaw``
     and the psi_ref integrator at 1) do not depend on the loop. Returns ``(feedback, reference)``,
     each sorted by decreasing modulus.
+
+    Parameters
+    ----------
+    cfg : LoopConfig
+        The loop; its channel names the reference-model and delay states.
+    sys : control.StateSpace
+        Discrete closed loop of :func:`analysis.design.loop_model.closed_loop` (its state labels).
+
+    Returns
+    -------
+    feedback : complex ndarray
+        z-plane poles of the feedback loop, by decreasing modulus.
+    reference : complex ndarray
+        z-plane poles of the reference models and delays, by decreasing modulus.
+
+    Raises
+    ------
+    AssertionError
+        If the reference states are driven by other states (A not block-triangular).
     """
     labels = list(sys.state_labels)
     ref = [labels.index(n) for n in _REFERENCE_STATES[cfg.channel]]
@@ -260,7 +323,22 @@ def _db(g):
 
 
 def loop_report(cfg: LoopConfig, gains=None, t_final: float = 2.0) -> LoopReport:
-    """Margins, bandwidth, closed-loop poles and step metrics of one channel."""
+    """Margins, bandwidth, closed-loop poles and step metrics of one channel.
+
+    Parameters
+    ----------
+    cfg : LoopConfig
+        The loop (plant constants and controller constants).
+    gains : array_like of 3, optional
+        Feedback gains ``[k, k_dot, k_ddot]`` (default ``cfg.gains()``, the controller's).
+    t_final : float
+        Length of the command step response of the step metrics, s.
+
+    Returns
+    -------
+    LoopReport
+        Margins at the plant input, -3 dB bandwidth (rad/s), poles and step metrics (NaN when unstable).
+    """
     gains = cfg.gains() if gains is None else np.asarray(gains, dtype=float)
     loop = loop_transfer(cfg, gains)
     cl = closed_loop(cfg, gains)
@@ -294,6 +372,21 @@ def margins_vs_lag(cfg: LoopConfig, lags, design=None) -> dict:
 
     Returns arrays ``lag``, ``gains`` (N, 3), ``gain_margin_db``, ``phase_margin_deg``, ``spectral_radius``,
     ``bandwidth_rad_s``.
+
+    Parameters
+    ----------
+    cfg : LoopConfig
+        The loop (plant and controller constants); its gains are replaced by the redesigned ones.
+    lags : array_like of float
+        T_h of the designs, s (the loop model's own motor and filters are unchanged).
+    design : ChainDesign, optional
+        Error/input limits of the LQR design (default: the Table 2 inputs of the channel); its lag is replaced.
+
+    Returns
+    -------
+    dict of ndarray
+        One entry per lag: ``lag`` (s), ``gains`` (N, 3), ``gain_margin_db`` (dB), ``phase_margin_deg``
+        (deg), ``spectral_radius``, ``open_loop_unstable`` (count) and ``bandwidth_rad_s`` (rad/s).
     """
     base = design or (LEAN_TABLE2 if cfg.channel == "lean" else YAW_TABLE2)
     rows = []
@@ -332,7 +425,24 @@ def with_discrete_margins(design: GainDesign, vehicle=None) -> GainDesign:
 
 
 def margins_vs_sensor_filter(cfg: LoopConfig, omegas, gains=None) -> dict:
-    """Vary the sensor-filter frequency omega_sf (and with it T_att = T_mot + 2/omega_sf, as the controller does)."""
+    """Vary the sensor-filter frequency omega_sf (and with it T_att = T_mot + 2/omega_sf, as the controller does).
+
+    Parameters
+    ----------
+    cfg : LoopConfig
+        The loop; its ``params.omega_sens`` is replaced at every point.
+    omegas : array_like of float
+        Sensor-filter natural frequencies omega_sf, rad/s.
+    gains : array_like of 3, optional
+        Feedback gains ``[k, k_dot, k_ddot]`` at every point (default ``cfg.gains()``, the controller's).
+
+    Returns
+    -------
+    dict of ndarray
+        One entry per frequency: ``omega_sf`` (rad/s), ``gains`` (N, 3), ``gain_margin_db`` (dB),
+        ``phase_margin_deg`` (deg), ``spectral_radius``, ``open_loop_unstable`` (count) and
+        ``bandwidth_rad_s`` (rad/s).
+    """
     rows = []
     for om in np.asarray(omegas, dtype=float):
         c = cfg.replace(omega_sens=float(om))

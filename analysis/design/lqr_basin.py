@@ -60,7 +60,9 @@ def rollout_function(
     Parameters
     ----------
     plant : Plant
+        The plant integrated between samples (state layout docs/model.md §M2, NED position).
     controller : LqrController
+        The discrete law (``law_with_reference``) and its sample time ``Ts``, s.
     n_records : int
         Number of records; the run lasts ``n_records * record_every * controller.Ts`` seconds.
     record_every : int
@@ -70,6 +72,11 @@ def rollout_function(
     jit : bool
         Compile the closed-loop step with gcc (:func:`relaxhover.jit.compile_function`, cached; CasADi VM
         fallback with a warning).
+
+    Returns
+    -------
+    casadi.Function
+        ``lqr_rollout`` (signature above).
     """
     nx = plant.nx
     h = controller.Ts / substeps
@@ -105,12 +112,38 @@ def rollout(
 ):
     """Roll out the closed loop from each row of ``x0s`` (one CasADi call; ``jit``: see :func:`rollout_function`).
 
+    Parameters
+    ----------
+    controller : LqrController
+        The law; its vehicle and gyro sign also define the plant.
+    x0s : array_like, (M, nx) or (nx,)
+        Initial plant states (docs/model.md §M2), one per row.
+    duration : float
+        Run length, s (rounded up to whole records).
+    record_dt : float
+        Time between records, s (rounded to a whole number of controller samples, at least one).
+    plant_rate : float
+        Plant integration rate, Hz; an integer multiple of the controller rate ``1/Ts``.
+    parallel : int
+        Threads of the CasADi map over the initial states.
+    jit : bool
+        gcc-compile the closed-loop step (:func:`rollout_function`).
+
     Returns
     -------
-    t : (R,) record times, s
-    x : (M, R, nx) plant states at the records
-    zmax : (M,) largest NED z over the run, m
-    s_ref : (M, 3) reference positions held (the initial circle centre), m
+    t : (R,) ndarray
+        Record times, s.
+    x : (M, R, nx) ndarray
+        Plant states at the records.
+    zmax : (M,) ndarray
+        Largest NED z over the run, m.
+    s_ref : (M, 3) ndarray
+        Reference positions held (the initial circle centre), NED, m.
+
+    Raises
+    ------
+    InputError
+        If the states do not have ``nx`` entries or ``plant_rate`` is not a multiple of the controller rate.
     """
     x0s = np.atleast_2d(np.asarray(x0s, dtype=float))
     plant = Plant(controller.vehicle, gyro_sign=controller.gyro_sign)
@@ -141,6 +174,26 @@ def scheduled_rollout_function(
     abrupt failure acts; the laws give failed rotors duty 0, so no failure factor is needed for abrupt
     failures); ``zmax_after`` is the largest NED ``z`` after the last switch, ``z_at`` the ``z`` at the
     sample ``t = T[-1]`` (the switch times must be multiples of the sample time). Time starts at 0.
+
+    Parameters
+    ----------
+    plant : Plant
+        The plant integrated between samples (state layout docs/model.md §M2, NED position).
+    controllers : sequence of LqrController
+        One design per phase (K >= 2), the healthy one first; all with the sample time of the first, ``Ts`` s.
+    n_records : int
+        Number of records; the run lasts ``n_records * record_every * Ts`` seconds.
+    record_every : int
+        Controller samples per record.
+    substeps : int
+        Heun steps per controller sample.
+    jit : bool
+        gcc-compile the closed-loop step (:func:`relaxhover.jit.compile_function`).
+
+    Returns
+    -------
+    casadi.Function
+        ``lqr_sched_rollout`` (signature above).
     """
     nx, ts = plant.nx, controllers[0].Ts
     h = ts / substeps
@@ -199,6 +252,31 @@ def scheduled_delay_sweep(
     call. The run lasts ``1 + max(delays) + duration`` s from the healthy hover trim at the origin. ``damping``
     (Gamma, N m s/rad; None: the vehicle file's), ``controller_kw``, ``parallel`` and ``jit`` as in :func:`lqr_basin`.
 
+    Parameters
+    ----------
+    vehicle : str, Path or Vehicle
+        The vehicle (bundled name, vehicle file or object).
+    first_failed : iterable of int
+        Motors (1-based) that fail abruptly at 1 s.
+    last_failed : iterable of int
+        Motors (1-based) that fail abruptly ``d`` s later.
+    gyro_sign : {"physical", "paper"}
+        Sign of the rotor gyroscopic moment (docs/model.md §M4).
+    damping : float or 3 floats or None
+        Gamma, N m s/rad (None: the vehicle file's).
+    delays : iterable of float
+        Delays ``d`` of the last failure, s; >= 0 and multiples of the controller sample time.
+    duration : float
+        Run length after the largest delay, s.
+    controller_kw : dict, optional
+        Extra :class:`relaxhover.control.LqrController` arguments of every phase's design.
+    parallel : int
+        Threads of the CasADi map over the delays.
+    jit : bool
+        gcc-compile the closed-loop step (cached; VM fallback with a warning).
+    rate_tol, tilt_tol_deg, vz_tol, settle_window : float
+        Recovery criterion of :func:`lqr_basin`: relative, degrees, m/s, s.
+
     Returns
     -------
     recovered : (nd,) bool
@@ -207,6 +285,11 @@ def scheduled_delay_sweep(
         ``max z - z`` after the last failure, m.
     rates : (nd, 3) ndarray
         Body rates at the last failure, rad/s.
+
+    Raises
+    ------
+    InputError
+        If a delay is negative or not a multiple of the sample time.
     """
     from relaxhover.trim import hover_trim
 
@@ -361,9 +444,11 @@ def lqr_basin(
     Parameters
     ----------
     vehicle : str, Path or Vehicle
+        The vehicle (bundled name, vehicle file or object).
     failed : iterable of int
         Final failure set (the LQR target), 1-based.
     gyro_sign : {"physical", "paper"}
+        Sign of the rotor gyroscopic moment (docs/model.md §M4).
     damping : float or 3 floats or None
         Gamma, N m s/rad (default the paper's Fig. 7 value 0.0019; None: the vehicle file's).
     r0, p0, q0 : iterables of float
@@ -377,7 +462,7 @@ def lqr_basin(
         delay runs (the passive controller's scenario ``double`` for minnie's (2, 4)).
     controller_kw : dict, optional
         Extra :class:`relaxhover.control.LqrController` arguments (weights, outer, limits).
-    rate_tol, tilt_tol_deg, vz_tol, settle_window
+    rate_tol, tilt_tol_deg, vz_tol, settle_window : float
         Recovery criterion (module docstring): relative, degrees, m/s, s.
     parallel : int
         Threads of the CasADi map.
@@ -389,6 +474,8 @@ def lqr_basin(
     Returns
     -------
     LqrBasin
+        The rate-grid basin, the delay sweeps (from the passive states and flown by the LQR in every phase)
+        and the metadata.
     """
     from relaxhover.simulate import simulate
 

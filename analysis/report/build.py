@@ -234,7 +234,20 @@ def _fails(motors, t, mode="brake"):
 
 
 def build_plan(cfg: ReportConfig, vehicle) -> _Plan:
-    """All tasks of the report and their dependencies (names are stable file stems)."""
+    """All tasks of the report and their dependencies (names are stable file stems).
+
+    Parameters
+    ----------
+    cfg : ReportConfig
+        Failure sets, failure time (s), damping (N m s/rad), gyro signs, delays (s), failure modes and OCP options.
+    vehicle : relaxhover.vehicle.Vehicle
+        The vehicle; its parameters enter every task's cache key (:func:`analysis.report.tasks.task_key`).
+
+    Returns
+    -------
+    _Plan
+        ``tasks``: task name -> task (stage, JSON spec, names of the tasks it depends on, cache key).
+    """
     vd = vehicle.to_dict()
     plan = _Plan()
     t1 = cfg.first_failure_s
@@ -260,11 +273,16 @@ def build_plan(cfg: ReportConfig, vehicle) -> _Plan:
                 fails = _fails(cfg.failed_double, t1, mode) + _fails(third, t1 + d, mode)
                 sargs = {"failures": fails, "duration": t1 + d + tail, "damping": cfg.damping, "gyro_sign": g}
                 s = plan.add(f"delay_{d:.2f}_{g}{sfx}", "delay", {"kind": "sim", "args": sargs}, vd)
-                ocp_args = {"failed": list(cfg.failed_triple), "gyro_sign": g, "damping": cfg.damping,
-                            "quick": cfg.ocp_grid == "quick", "time_budget": cfg.ocp_time_budget_s, "delay": d,
-                            "starts": int(cfg.ocp_starts)}  # fmt: skip
-                lqr_args = {"failed": list(cfg.failed_triple), "gyro_sign": g, "damping": cfg.damping,
-                            "duration": tail}  # fmt: skip
+                ocp_args = {
+                    "failed": list(cfg.failed_triple),
+                    "gyro_sign": g,
+                    "damping": cfg.damping,
+                    "quick": cfg.ocp_grid == "quick",
+                    "time_budget": cfg.ocp_time_budget_s,
+                    "delay": d,
+                    "starts": int(cfg.ocp_starts),
+                }
+                lqr_args = {"failed": list(cfg.failed_triple), "gyro_sign": g, "damping": cfg.damping, "duration": tail}
                 if mode != "brake":
                     ocp_args["failure_mode"] = lqr_args["failure_mode"] = mode
                 deps = ()
@@ -320,8 +338,7 @@ def _execute(plan: _Plan, cfg: ReportConfig, vehicle, cache_dir: Path, progress:
         executor = _InProcess()
     running: dict = {}
     while todo:
-        for t in sorted((t for t in todo.values() if ready(t) and t.name not in running.values()),
-                        key=priority):  # fmt: skip
+        for t in sorted((t for t in todo.values() if ready(t) and t.name not in running.values()), key=priority):
             if isinstance(executor, _InProcess) and running:
                 break
             fut = executor.submit(_timed_task, t.spec, vd, vehicle.source, str(cache_dir))

@@ -19,7 +19,7 @@ __all__ = ["LOG_INTERVAL_S", "ReportProgress", "read_status", "status_file", "st
 
 #: Seconds between two status lines when stderr is not a terminal.
 LOG_INTERVAL_S = 60.0
-#: Seconds between two writes of a status file (an IPOPT iteration can take a few ms).
+#: Seconds between two writes of a status file (IPOPT iterations may follow each other much faster).
 WRITE_INTERVAL_S = 0.5
 
 
@@ -33,6 +33,18 @@ def status_writer(path, label: str):
 
     The file is replaced atomically at most every :data:`WRITE_INTERVAL_S` seconds, so a reader never sees
     a partial line; the callback never raises (progress must not break a solve).
+
+    Parameters
+    ----------
+    path : str or Path
+        The status file (:func:`status_file`).
+    label : str
+        Prefix of every message (which task is reporting).
+
+    Returns
+    -------
+    callable
+        ``write(msg)``: keeps ``"label: msg"`` (whitespace collapsed to single spaces) in ``path``.
     """
     path = Path(path)
     last = [0.0]

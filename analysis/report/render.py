@@ -66,19 +66,25 @@ def _equilibria_md(summary) -> str:
 
 
 def _delay_md(summary) -> str:
-    rows = ["| delay [s] | gyro sign | failure mode | passive loss after 3rd failure [m] | passive | LQR loss [m] | "
-            "LQR | best possible response |", "|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    rows = [
+        "| delay [s] | gyro sign | failure mode | passive loss after 3rd failure [m] | passive | LQR loss [m] | "
+        "LQR | best possible response |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     modes = summary.get("delay_sweep_modes") or {g: {"brake": sw} for g, sw in summary["delay_sweep"].items()}
     for g, by_mode in modes.items():
         for mode, sw in by_mode.items():
             lq = sw.get("lqr_loss_after_third") or [None] * len(sw["delay"])
             ll = sw.get("lqr_lost") or [None] * len(sw["delay"])
             verdicts = sw.get("verdicts") or [None] * len(sw["delay"])
-            for d, p, lost, lql, lqlost, v in zip(sw["delay"], sw["passive_loss_after_third"], sw["passive_lost"],
-                                                  lq, ll, verdicts, strict=True):  # fmt: skip
+            for d, p, lost, lql, lqlost, v in zip(
+                sw["delay"], sw["passive_loss_after_third"], sw["passive_lost"], lq, ll, verdicts, strict=True
+            ):
                 lqs = "-" if lqlost is None else ("lost" if lqlost else "recovered")
-                rows.append(f"| {d:.2f} | {g} | {mode} | {_fmt(p)} | {'lost' if lost else 'recovered'} | {_fmt(lql)} | "
-                            f"{lqs} | {v['text'] if v else '-'} |")  # fmt: skip
+                rows.append(
+                    f"| {d:.2f} | {g} | {mode} | {_fmt(p)} | {'lost' if lost else 'recovered'} | {_fmt(lql)} | "
+                    f"{lqs} | {v['text'] if v else '-'} |"
+                )
     return "\n".join(rows)
 
 
@@ -95,8 +101,10 @@ def bracket_text(bracket: dict) -> str:
 
 def survival_md(summary) -> str:
     """Headline table: smallest third-failure delay of the sweep each controller survives, per gyro sign and mode."""
-    rows = ["| gyro sign | failure mode | passive INDI/WLS [s] | failure-aware LQR [s] | best possible response |",
-            "|---|---|---|---|---|"]  # fmt: skip
+    rows = [
+        "| gyro sign | failure mode | passive INDI/WLS [s] | failure-aware LQR [s] | best possible response |",
+        "|---|---|---|---|---|",
+    ]
     modes = summary.get("delay_sweep_modes") or {g: {"brake": sw} for g, sw in summary["delay_sweep"].items()}
     for g, by_mode in modes.items():
         for mode, sw in by_mode.items():
@@ -105,8 +113,10 @@ def survival_md(summary) -> str:
                 return "none in the sweep" if v is None else _fmt(v)
 
             best = bracket_text(sw["optimal_bracket"]) if "optimal_bracket" in sw else "-"
-            rows.append(f"| {g} | {mode} | {cell(sw['smallest_survived_delay'])} | "
-                        f"{cell(sw.get('smallest_survived_delay_lqr'))} | {best} |")  # fmt: skip
+            rows.append(
+                f"| {g} | {mode} | {cell(sw['smallest_survived_delay'])} | "
+                f"{cell(sw.get('smallest_survived_delay_lqr'))} | {best} |"
+            )
     return "\n".join(rows)
 
 
@@ -210,28 +220,54 @@ def _markdown(cfg, veh, summary, figures) -> str:
     for g, sw in summary["delay_sweep"].items():
         trip = next(r for r in summary["metrics_table"] if r["scenario"] == "triple" and r["gyro_sign"] == g)
         best = (trip.get("best_response") or {}).get("text", "-")
+        if sw["smallest_survived_delay"] is not None:
+            survives = (
+                f"smallest delay of the third failure the passive controller survives in the sweep: "
+                f"{_fmt(sw['smallest_survived_delay'])} s (survives every delay from "
+                f"{_fmt(sw['survives_all_delays_from'])} s)."
+            )
+        else:
+            survives = (
+                f"the passive controller survives none of the delays of the sweep "
+                f"({', '.join(_fmt(d) for d in sw['delay'])} s)."
+            )
         lines.append(
             f"- **{g}** gyro sign (failure mode brake): simultaneous triple failure: passive "
             f"{'lost' if trip['passive_lost'] else 'recovered'} "
             f"(altitude loss {_fmt(trip['passive_loss_after_last_failure'])} m), best possible response: {best}; "
-            + (f"smallest delay of the third failure the passive controller survives in the sweep: "
-               f"{_fmt(sw['smallest_survived_delay'])} s (survives every delay from "
-               f"{_fmt(sw['survives_all_delays_from'])} s)." if sw["smallest_survived_delay"] is not None else
-               f"the passive controller survives none of the delays of the sweep "
-               f"({', '.join(_fmt(d) for d in sw['delay'])} s).")
-        )  # fmt: skip
-    lines += ["", "Smallest delay of the third failure (after the double failure) that each controller survives; "
-              "the LQR and the optimum take over at the third failure from the passive controller's state. For the "
-              "best possible response the delay is bracketed: certified lost (no duty signal recovers, "
-              "docs/certificate.md) up to one delay, an optimum found from another:", "",
-              survival_md(summary)]  # fmt: skip
-    lines += ["", "## Metrics per scenario", "", metrics_table_md(summary), "",
-              "Definitions: " + "; ".join(f"*{k}*: {v}" for k, v in summary["definitions"].items()), ""]  # fmt: skip
+            + survives
+        )
+    lines += [
+        "",
+        "Smallest delay of the third failure (after the double failure) that each controller survives; "
+        "the LQR and the optimum take over at the third failure from the passive controller's state. For the "
+        "best possible response the delay is bracketed: certified lost (no duty signal recovers, "
+        "docs/certificate.md) up to one delay, an optimum found from another:",
+        "",
+        survival_md(summary),
+    ]
+    lines += [
+        "",
+        "## Metrics per scenario",
+        "",
+        metrics_table_md(summary),
+        "",
+        "Definitions: " + "; ".join(f"*{k}*: {v}" for k, v in summary["definitions"].items()),
+        "",
+    ]
     lines += ["## Figures", ""]
     for name in figures:
         lines += [f"![{name}](figures/{name}.png)", "", f"*{figure_caption(name, cfg)}*", ""]
-    lines += ["## Relaxed-hover equilibria (vehicle damping)", "", _equilibria_md(summary), "",
-              "## Delay sweep", "", _delay_md(summary), ""]  # fmt: skip
+    lines += [
+        "## Relaxed-hover equilibria (vehicle damping)",
+        "",
+        _equilibria_md(summary),
+        "",
+        "## Delay sweep",
+        "",
+        _delay_md(summary),
+        "",
+    ]
     if summary.get("from_hover_physical_md"):
         lines += ["## From hover, physical gyro sign", "", summary["from_hover_physical_md"], ""]
     for section in EXTRA_SECTIONS:
@@ -252,17 +288,25 @@ def _markdown(cfg, veh, summary, figures) -> str:
                     lines.append(head + f"**{v.get('text', 'no optimum found')}** ({v.get('reason') or o['error']})")
                     continue
                 acc = o.get("accuracy") or {}
-                lines.append(head + f"{v.get('text', 'loss ' + _fmt(o['max_altitude_loss']) + ' m')}, status "
-                             f"{o['status']}, {o['iterations']} iterations, {_fmt(o['wall_time_s'], 1)} s, "
-                             f"initialization: {o['initialization']} (a local optimum; {o.get('starts_agreeing')} of "
-                             f"{o.get('starts_converged')} converged starts agree"
-                             + (f", spread {_fmt(o['starts_spread'], 3)} m" if o.get("starts_spread") is not None
-                                else "")
-                             + (f"; re-simulation {_fmt(acc.get('resim_difference_m'), 3)} m, secondary terms "
-                                f"{_fmt(acc.get('secondary_bias_m'), 3)} m" if acc else "")
-                             + ")")  # fmt: skip
-    lines += ["", f"Result files: `results/*.npz` (+ `.meta.json`); all numbers: `summary.json`. "
-              f"Total wall time {_fmt(summary['timing']['total_wall_s'], 1)} s.", ""]  # fmt: skip
+                spread = f", spread {_fmt(o['starts_spread'], 3)} m" if o.get("starts_spread") is not None else ""
+                resim = ""
+                if acc:
+                    resim = (
+                        f"; re-simulation {_fmt(acc.get('resim_difference_m'), 3)} m, secondary terms "
+                        f"{_fmt(acc.get('secondary_bias_m'), 3)} m"
+                    )
+                lines.append(
+                    head + f"{v.get('text', 'loss ' + _fmt(o['max_altitude_loss']) + ' m')}, status "
+                    f"{o['status']}, {o['iterations']} iterations, {_fmt(o['wall_time_s'], 1)} s, "
+                    f"initialization: {o['initialization']} (a local optimum; {o.get('starts_agreeing')} of "
+                    f"{o.get('starts_converged')} converged starts agree{spread}{resim})"
+                )
+    lines += [
+        "",
+        f"Result files: `results/*.npz` (+ `.meta.json`); all numbers: `summary.json`. "
+        f"Total wall time {_fmt(summary['timing']['total_wall_s'], 1)} s.",
+        "",
+    ]
     return "\n".join(lines)
 
 
@@ -368,14 +412,22 @@ def _from_hover_physical(cfg, veh, summary, pngs) -> str | None:
     if "physical" not in cfg.gyro_signs or summary["ocp"]["physical"]["0.00"]["converged"]:
         return None
     reason = summary["ocp"]["physical"]["0.00"].get("error") or "no start converged"
-    head = (f"**None found.** No optimal transition from hover into the relaxed hover was found with the physical "
-            f"gyro sign ({reason}).")  # fmt: skip
+    head = (
+        f"**None found.** No optimal transition from hover into the relaxed hover was found with the physical "
+        f"gyro sign ({reason})."
+    )
     try:
         from analysis.spinup.evidence import evidence_section
 
         with tempfile.TemporaryDirectory() as td:
-            md, figs, ev = evidence_section(td, vehicle=veh, gyro_sign="physical", damping=cfg.damping,
-                                            quick=cfg.quick, failed=tuple(cfg.failed_triple))  # fmt: skip
+            md, figs, ev = evidence_section(
+                td,
+                vehicle=veh,
+                gyro_sign="physical",
+                damping=cfg.damping,
+                quick=cfg.quick,
+                failed=tuple(cfg.failed_triple),
+            )
             for f in figs:
                 f = Path(f)
                 pngs[f"spinup_{f.stem}"] = f.read_bytes()
@@ -395,6 +447,24 @@ def publish(out: Path, cfg, veh, plan, summary, t0, extra=None):
     ``extra``: an optional section with ``markdown`` (its own ``##`` heading, figure links
     ``figures/NAME.png``) and ``figures`` (paths of PNGs already written under ``out/figures``), e.g. the
     survivability section of :func:`analysis.report.survival.survival_section`.
+
+    Parameters
+    ----------
+    out : Path
+        Report folder: ``results/``, ``figures/``, ``report.md``, ``report.html`` and ``summary.json`` go here.
+    cfg : analysis.report.build.ReportConfig
+        The report options (gyro signs, failure sets, first failure time in s, damping in N m s/rad).
+    veh : relaxhover.vehicle.Vehicle
+        The vehicle.
+    plan : plan of :func:`analysis.report.build.build_plan`
+        Its tasks, all run: each task's ``path`` is its result file, copied to ``results/<name>.npz``.
+    summary : dict
+        Content of ``summary.json`` (:func:`analysis.report.summary.compute_summary` plus options, versions and
+        timing); completed in place with ``total_wall_s``, the figure list and the extra sections.
+    t0 : float
+        ``time.perf_counter()`` at the start of the report, s (for the total wall time).
+    extra : analysis.report.survival.SurvivalSection, optional
+        The extra section described above.
     """
     from matplotlib.figure import Figure
 

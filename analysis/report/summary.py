@@ -24,10 +24,37 @@ __all__ = [
 
 #: Gyro range of the report's metrics, deg/s (the range the paper names for its flight test).
 GYRO_RANGE_DEG_S = 2000.0
+#: Fields of a relaxed-hover row (:meth:`relaxhover.equilibrium.Equilibrium.to_dict`) kept in ``summary.json``.
+_EQUILIBRIUM_FIELDS = (
+    "failed",
+    "exists",
+    "feasible",
+    "spin_rate",
+    "tilt_deg",
+    "duty",
+    "omega_body",
+    "residual",
+    "reason",
+)
 
 
 def altitude_loss_after(t, z, t_fail) -> float:
-    """``max_{t >= t_fail} z(t) - z(t_fail)``, m (NED z down); NaN-safe."""
+    """``max_{t >= t_fail} z(t) - z(t_fail)``, m (NED z down); NaN-safe.
+
+    Parameters
+    ----------
+    t : (N,) array_like
+        Sample times, s, ascending.
+    z : (N,) array_like
+        NED down position, m.
+    t_fail : float
+        Failure time, s; the segment starts at the first sample at or after it.
+
+    Returns
+    -------
+    float
+        Altitude loss, m (>= 0); inf when the segment is empty or holds a non-finite value.
+    """
     i0 = int(np.searchsorted(t, t_fail - 1e-9))
     seg = np.asarray(z[i0:], dtype=float)
     if seg.size == 0 or not np.all(np.isfinite(seg)):
@@ -41,6 +68,28 @@ def settle_time(t, omega, vz, t_fail, spin_eq, rel_tol=0.1, vz_tol=0.5):
     The settling time is the first time after ``t_fail`` from which ``||Omega| - spin_eq| <= rel_tol spin_eq``
     (body rates in rad/s) and ``|vz| <= vz_tol`` (NED vertical velocity, m/s) hold until the end of the run;
     None if they do not hold at the end (or ``spin_eq`` is None or not finite).
+
+    Parameters
+    ----------
+    t : (N,) ndarray
+        Sample times, s, ascending.
+    omega : (N, 3) ndarray
+        Body rates ``Omega_b`` (FRD), rad/s.
+    vz : (N,) ndarray
+        NED vertical velocity (down positive), m/s.
+    t_fail : float
+        Time of the last failure, s.
+    spin_eq : float or None
+        Relaxed-hover spin rate ``|Omega|`` of the final failure set, rad/s.
+    rel_tol : float
+        Relative tolerance on the spin rate.
+    vz_tol : float
+        Tolerance on the vertical speed, m/s.
+
+    Returns
+    -------
+    float or None
+        Settling time after ``t_fail``, s.
     """
     if spin_eq is None or not np.isfinite(spin_eq):
         return None
@@ -66,8 +115,9 @@ def delay_sweep(
     Parameters
     ----------
     cfg : analysis.report.build.ReportConfig
+        The delays (s), first failure time (s) and failure sets.
     suffix : str
-        Task-name suffix of the failure mode (:func:`analysis.report.build.mode_suffix`).
+        Task-name suffix of the failure mode (:func:`analysis.report.tasks.mode_suffix`).
     passive_metrics, ocp_metrics, lqr_metrics, certify_metrics : callable
         Metrics of a task by name (``passive_metrics(name, t_fail, failed)``).
     g : str
@@ -83,8 +133,15 @@ def delay_sweep(
         OCP metrics by delay (``"0.25"``).
     """
     delays = cfg.resolved_delays()
-    sweep = {"delay": list(delays), "passive_loss_after_third": [], "passive_lost": [], "optimal_loss": [],
-             "lqr_loss_after_third": [], "lqr_lost": [], "verdicts": []}  # fmt: skip
+    sweep = {
+        "delay": list(delays),
+        "passive_loss_after_third": [],
+        "passive_lost": [],
+        "optimal_loss": [],
+        "lqr_loss_after_third": [],
+        "lqr_lost": [],
+        "verdicts": [],
+    }
     ocps = {}
     for d in delays:
         pm = passive_metrics(f"delay_{d:.2f}_{g}{suffix}", cfg.first_failure_s + d, cfg.failed_triple)
@@ -101,9 +158,10 @@ def delay_sweep(
     # than the passive controller does from there (checked where the passive controller recovers)
     sweep["optimum_not_worse_than_passive"] = [
         None if (lost or o is None) else bool(o <= p + 1e-6)
-        for p, lost, o in zip(sweep["passive_loss_after_third"], sweep["passive_lost"], sweep["optimal_loss"],
-                              strict=True)
-    ]  # fmt: skip
+        for p, lost, o in zip(
+            sweep["passive_loss_after_third"], sweep["passive_lost"], sweep["optimal_loss"], strict=True
+        )
+    ]
     survived = [d for d, lost in zip(delays, sweep["passive_lost"], strict=True) if not lost]
     sweep["smallest_survived_delay"] = min(survived) if survived else None
     always = None
@@ -147,14 +205,29 @@ def verdict(ocp_metrics: dict, certify_metrics: dict) -> dict:
         text = ocp_metrics.get("loss_text") or f"{ocp_metrics['max_altitude_loss']:.2f} m"
         if ocp_metrics.get("initialization") == "stored":  # a bundled optimum, re-converged and validated
             text += " (stored optimum)"
-        return {"verdict": "optimum", "text": f"optimum {text}", "loss": ocp_metrics["max_altitude_loss"],
-                "uncertainty": ocp_metrics.get("uncertainty"), "reason": None}  # fmt: skip
+        return {
+            "verdict": "optimum",
+            "text": f"optimum {text}",
+            "loss": ocp_metrics["max_altitude_loss"],
+            "uncertainty": ocp_metrics.get("uncertainty"),
+            "reason": None,
+        }
     if certify_metrics.get("certified"):
-        return {"verdict": "certified", "text": "no recovery exists (certified within the model, any duty signal, "
-                "any horizon)", "loss": None, "uncertainty": None, "reason": certify_metrics.get("reason")}  # fmt: skip
+        return {
+            "verdict": "certified",
+            "text": "no recovery exists (certified within the model, any duty signal, any horizon)",
+            "loss": None,
+            "uncertainty": None,
+            "reason": certify_metrics.get("reason"),
+        }
     why = "; ".join(r for r in (ocp_metrics.get("error"), certify_metrics.get("reason")) if r)
-    return {"verdict": "none found", "text": "none found (not certified)", "loss": None, "uncertainty": None,
-            "reason": why or None}  # fmt: skip
+    return {
+        "verdict": "none found",
+        "text": "none found (not certified)",
+        "loss": None,
+        "uncertainty": None,
+        "reason": why or None,
+    }
 
 
 def delay_bracket(delays, verdicts) -> dict:
@@ -194,9 +267,11 @@ def compute_summary(cfg, vehicle, plan) -> dict:
     Parameters
     ----------
     cfg : analysis.report.build.ReportConfig
+        The report options (gyro signs, failure sets, first failure time in s, damping in N m s/rad).
     vehicle : relaxhover.vehicle.Vehicle
-    plan : the plan of :func:`analysis.report.build.build_plan` (its ``tasks`` by name, each with the ``path`` of
-        its result file).
+        The vehicle; its relaxed hovers at ``cfg.damping`` give the settle-time targets.
+    plan : plan of :func:`analysis.report.build.build_plan`
+        Its ``tasks`` by name, each with the ``path`` of its result file.
 
     Returns
     -------
@@ -213,8 +288,16 @@ def compute_summary(cfg, vehicle, plan) -> dict:
     tasks = plan.tasks
     from analysis.report.tasks import mode_suffix
 
-    out = {"equilibria": {}, "gamma_sweep": {}, "passive": {}, "delay_sweep": {}, "ocp": {}, "metrics_table": [],
-           "delay_sweep_modes": {}, "ocp_modes": {}}  # fmt: skip
+    out = {
+        "equilibria": {},
+        "gamma_sweep": {},
+        "passive": {},
+        "delay_sweep": {},
+        "ocp": {},
+        "metrics_table": [],
+        "delay_sweep_modes": {},
+        "ocp_modes": {},
+    }
     eq_cache = {}
 
     def spin_eq(failed, g):
@@ -229,12 +312,13 @@ def compute_summary(cfg, vehicle, plan) -> dict:
     for g in cfg.gyro_signs:
         _, meta = load_npz(tasks[f"equilibria_{g}"].path)
         out["equilibria"][g] = [
-            {k: r[k] for k in ("failed", "exists", "feasible", "spin_rate", "tilt_deg", "duty", "omega_body",
-                               "residual", "reason")}
-            | {"spin_rate_deg_s": None if r["spin_rate"] is None else math.degrees(r["spin_rate"]),
-               "above_gyro_range": bool(r["exists"] and math.degrees(r["spin_rate"]) > GYRO_RANGE_DEG_S)}
+            {k: r[k] for k in _EQUILIBRIUM_FIELDS}
+            | {
+                "spin_rate_deg_s": None if r["spin_rate"] is None else math.degrees(r["spin_rate"]),
+                "above_gyro_range": bool(r["exists"] and math.degrees(r["spin_rate"]) > GYRO_RANGE_DEG_S),
+            }
             for r in meta["rows"]
-        ]  # fmt: skip
+        ]
         out["gamma_sweep"][g] = {}
         for fs in (cfg.failed_double, cfg.failed_triple):
             arr, _ = load_npz(tasks[f"gamma_{''.join(map(str, fs))}_{g}"].path)
@@ -260,10 +344,22 @@ def compute_summary(cfg, vehicle, plan) -> dict:
         def ocp_metrics(name, g=g):
             arr0, meta0 = load_npz(tasks[name].path)
             if meta0.get("converged") is False:
-                return {"converged": False, "error": meta0.get("error"), "max_altitude_loss": None,
-                        "uncertainty": None, "loss_text": None, "peak_rates_deg_s": None, "status": "not converged",
-                        "iterations": None, "wall_time_s": None, "initialization": None, "horizon": None,
-                        "intervals": None, "starts_agreeing": None, "starts": None}  # fmt: skip
+                return {
+                    "converged": False,
+                    "error": meta0.get("error"),
+                    "max_altitude_loss": None,
+                    "uncertainty": None,
+                    "loss_text": None,
+                    "peak_rates_deg_s": None,
+                    "status": "not converged",
+                    "iterations": None,
+                    "wall_time_s": None,
+                    "initialization": None,
+                    "horizon": None,
+                    "intervals": None,
+                    "starts_agreeing": None,
+                    "starts": None,
+                }
             res = ocp.OcpResult.from_npz(tasks[name].path)
             arr = res.arrays()
             z = arr["position_ned"][:, 2]
@@ -297,8 +393,11 @@ def compute_summary(cfg, vehicle, plan) -> dict:
         def lqr_metrics(name, g=g):
             res = SimulationResult.from_npz(tasks[name].path)
             s = summarize(res, gyro_range_deg_s=GYRO_RANGE_DEG_S)
-            return {"altitude_loss_after_last_failure": altitude_loss_after(res.t, res.position_ned[:, 2], 0.0),
-                    "lost": bool(s["lost"]), "lost_reason": s["lost_reason"]}  # fmt: skip
+            return {
+                "altitude_loss_after_last_failure": altitude_loss_after(res.t, res.position_ned[:, 2], 0.0),
+                "lost": bool(s["lost"]),
+                "lost_reason": s["lost_reason"],
+            }
 
         out["passive"][g] = {sc: passive_metrics(f"sim_{sc}_{g}", third_t[sc], final_set[sc]) for sc in third_t}
         out["delay_sweep_modes"][g] = {}
@@ -327,17 +426,24 @@ def compute_summary(cfg, vehicle, plan) -> dict:
             best = None
             if okey is not None and float(okey) in sweep["delay"]:
                 best = sweep["verdicts"][sweep["delay"].index(float(okey))]
-            out["metrics_table"].append({
-                "scenario": sc, "label": label, "gyro_sign": g,
-                "passive_loss_after_last_failure": ploss, "optimal_loss": oloss,
-                "optimal_uncertainty": opt.get("uncertainty") if opt else None,
-                "best_response": best,
-                "ratio": (ploss / oloss) if (oloss is not None and oloss >= 1e-3 and math.isfinite(ploss)) else None,
-                "passive_lost": pm["lost"], "passive_settle_time": pm["settle_time"],
-                "passive_peak_rates_deg_s": pm["peak_rates_deg_s"],
-                "optimal_peak_rates_deg_s": opt["peak_rates_deg_s"] if opt else None,
-                "passive_above_gyro_range": bool(max(pm["peak_rates_deg_s"]) > GYRO_RANGE_DEG_S),
-            })  # fmt: skip
+            ratio = (ploss / oloss) if (oloss is not None and oloss >= 1e-3 and math.isfinite(ploss)) else None
+            out["metrics_table"].append(
+                {
+                    "scenario": sc,
+                    "label": label,
+                    "gyro_sign": g,
+                    "passive_loss_after_last_failure": ploss,
+                    "optimal_loss": oloss,
+                    "optimal_uncertainty": opt.get("uncertainty") if opt else None,
+                    "best_response": best,
+                    "ratio": ratio,
+                    "passive_lost": pm["lost"],
+                    "passive_settle_time": pm["settle_time"],
+                    "passive_peak_rates_deg_s": pm["peak_rates_deg_s"],
+                    "optimal_peak_rates_deg_s": opt["peak_rates_deg_s"] if opt else None,
+                    "passive_above_gyro_range": bool(max(pm["peak_rates_deg_s"]) > GYRO_RANGE_DEG_S),
+                }
+            )
     out["definitions"] = {
         "altitude_loss_after_last_failure": "max over t >= t_f of z(t) - z(t_f), m (NED z down)",
         "settle_time": "s after the last failure from which |Omega| stays within 10 % of the relaxed-hover spin rate "

@@ -131,9 +131,11 @@ def survival_section(out, vehicle="minnie", *, quick=False, config=None, executo
     out : str or Path
         Report folder; writes ``survival/map/``, ``survival/montecarlo/`` and ``figures/survival_*.png``.
     vehicle : str, Path or Vehicle
+        Nominal vehicle (bundled name, vehicle file or object).
     quick : bool
         :meth:`SurvivalConfig.quick` sizes (ignored when ``config`` is given).
     config : SurvivalConfig, optional
+        Sizes of the studies (default :class:`SurvivalConfig`, or its ``quick`` version).
     executor : executor of :mod:`analysis.survival.executors`, optional
         The report's executor (local pool or Dask); default a local pool over every CPU.
     progress : callable, optional
@@ -142,6 +144,7 @@ def survival_section(out, vehicle="minnie", *, quick=False, config=None, executo
     Returns
     -------
     SurvivalSection
+        Markdown, figure paths relative to ``out`` and the section's summary.
     """
     from matplotlib.figure import Figure
 

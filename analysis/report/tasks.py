@@ -48,19 +48,64 @@ def code_fingerprint() -> str:
 
 
 def task_key(spec: dict, vehicle_dict: dict) -> str:
-    """Cache key of a task: its spec, the vehicle parameters and the code fingerprint."""
+    """Cache key of a task: its spec, the vehicle parameters and the code fingerprint.
+
+    Parameters
+    ----------
+    spec : dict
+        The task spec (plain JSON: ``kind`` and ``args``).
+    vehicle_dict : dict
+        :meth:`relaxhover.vehicle.Vehicle.to_dict` of the vehicle (its ``source`` is left out of the key).
+
+    Returns
+    -------
+    str
+        The first 24 hex digits of the SHA-256 of the spec, the vehicle parameters and :func:`code_fingerprint`.
+    """
     veh = {k: v for k, v in vehicle_dict.items() if k != "source"}
     blob = json.dumps({"spec": spec, "vehicle": veh, "code": code_fingerprint()}, sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()[:24]
 
 
 def cache_file(cache_dir, key: str) -> Path:
-    """Return the path of the cached result (``<key>.npz``) of a task in ``cache_dir``."""
+    """Return the path of the cached result (``<key>.npz``) of a task in ``cache_dir``.
+
+    Parameters
+    ----------
+    cache_dir : str or Path
+        Cache folder (``<report>/.cache``).
+    key : str
+        The task's :func:`task_key`.
+
+    Returns
+    -------
+    Path
+        ``cache_dir/<key>.npz``.
+    """
     return Path(cache_dir) / f"{key}.npz"
 
 
 def run_task(spec: dict, vehicle_dict: dict, vehicle_source: str, cache_dir: str) -> str:
-    """Run one task unless cached; return the path of its result file (npz + meta.json)."""
+    """Run one task unless cached; return the path of its result file (npz + meta.json).
+
+    Parameters
+    ----------
+    spec : dict
+        The task spec: ``kind`` (one of :data:`TASK_KINDS`) and ``args``.
+    vehicle_dict : dict
+        :meth:`relaxhover.vehicle.Vehicle.to_dict` of the vehicle (for the cache key).
+    vehicle_source : str
+        What :func:`relaxhover.vehicle.load_vehicle` loads in the worker (``Vehicle.source``: bundled name or
+        vehicle file path).
+    cache_dir : str
+        Cache folder; the result is written to :func:`cache_file` of the task's key, the status file of an OCP
+        next to it.
+
+    Returns
+    -------
+    str
+        Path of the result file.
+    """
     from relaxhover.vehicle import load_vehicle
 
     key = task_key(spec, vehicle_dict)
@@ -93,8 +138,11 @@ def _equilibria(veh, args, path):
     from relaxhover.io import save_npz
 
     rows = [e.to_dict() for e in solve_all(veh, gyro_sign=args["gyro_sign"], damping=args.get("damping"))]
-    save_npz(path, {"spin_rate": np.array([np.nan if r["spin_rate"] is None else r["spin_rate"] for r in rows])},
-             {"rows": rows, "spec": args})  # fmt: skip
+    save_npz(
+        path,
+        {"spin_rate": np.array([np.nan if r["spin_rate"] is None else r["spin_rate"] for r in rows])},
+        {"rows": rows, "spec": args},
+    )
 
 
 def _gamma_sweep(veh, args, path):
@@ -178,8 +226,14 @@ def _lqr(veh, args, path, cache_dir):
     plant = Plant(veh, gyro_sign=args["gyro_sign"], damping=args["damping"])
     ctrl = LqrController(vehicle=plant.vehicle, failed=tuple(args["failed"]), gyro_sign=args["gyro_sign"])
     mode = args.get("failure_mode", "brake")
-    res = run_closed_loop(plant, ctrl, duration=float(args["duration"]), x0=x0, jit=True,
-                          failures=[f"{m}@0:{mode}" for m in args["failed"]])  # fmt: skip
+    res = run_closed_loop(
+        plant,
+        ctrl,
+        duration=float(args["duration"]),
+        x0=x0,
+        jit=True,
+        failures=[f"{m}@0:{mode}" for m in args["failed"]],
+    )
     res.to_npz(path)
 
 

@@ -15,7 +15,22 @@ __all__ = ["CONTROLLERS", "controller_factory", "passive_controller", "lqr_contr
 
 
 def passive_controller(vehicle, *, failures=(), gyro_sign="physical"):
-    """Select the passive INDI + WLS controller of the paper (failure-agnostic: ``failures``, ``gyro_sign`` unused)."""
+    """Select the passive INDI + WLS controller of the paper (failure-agnostic: ``failures``, ``gyro_sign`` unused).
+
+    Parameters
+    ----------
+    vehicle : relaxhover.vehicle.Vehicle
+        Nominal vehicle of the run (unused: the batch runner builds the shared passive controller).
+    failures : sequence of relaxhover.failures.MotorFailure
+        The run's failures (unused).
+    gyro_sign : {"physical", "paper"}
+        The run's gyro sign (unused).
+
+    Returns
+    -------
+    str
+        ``"passive"``, the batch runner's name of its shared passive controller.
+    """
     return "passive"
 
 
@@ -24,6 +39,20 @@ def lqr_controller(vehicle, *, failures=(), gyro_sign="physical"):
 
     :class:`relaxhover.control.ScheduledLqrController`: one relaxed-hover LQR per failure set, switching at
     the failure times of ``failures`` (ideal failure detection); the healthy static hover before them.
+
+    Parameters
+    ----------
+    vehicle : relaxhover.vehicle.Vehicle
+        Nominal vehicle with the run's damping Gamma (the design model).
+    failures : sequence of relaxhover.failures.MotorFailure
+        The run's failures (1-based motor, time in s); each failure time starts a new phase.
+    gyro_sign : {"physical", "paper"}
+        Sign of the rotor gyroscopic moment of the design model (docs/model.md §M4).
+
+    Returns
+    -------
+    relaxhover.control.ScheduledLqrController
+        The scheduled LQR (sample time ``Ts``, s).
     """
     from relaxhover.control import ScheduledLqrController
 

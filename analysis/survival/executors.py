@@ -53,12 +53,40 @@ class SerialExecutor:
         """Nothing to release."""
 
     def imap_unordered(self, fn, arglist):
-        """Yield ``(index, fn(*args))`` for every task, in task order."""
+        """Yield ``(index, fn(*args))`` for every task, in task order.
+
+        Parameters
+        ----------
+        fn : callable
+            The task function.
+        arglist : iterable of tuple
+            Positional arguments of each task.
+
+        Yields
+        ------
+        index : int
+            Position of the task in ``arglist``.
+        result : object
+            ``fn(*args)``.
+        """
         for i, args in enumerate(arglist):
             yield i, fn(*args)
 
     def submit(self, fn, *args):
-        """Run ``fn(*args)`` now; returns a finished ``concurrent.futures.Future``."""
+        """Run ``fn(*args)`` now; returns a finished ``concurrent.futures.Future``.
+
+        Parameters
+        ----------
+        fn : callable
+            The task function.
+        *args
+            Its positional arguments.
+
+        Returns
+        -------
+        concurrent.futures.Future
+            Done: holds the result, or the exception ``fn`` raised.
+        """
         fut = Future()
         try:
             fut.set_result(fn(*args))
@@ -67,7 +95,20 @@ class SerialExecutor:
         return fut
 
     def wait_first(self, futures, timeout=None):
-        """``(done, pending)`` sets: every future of this executor is already done (``timeout`` unused)."""
+        """``(done, pending)`` sets: every future of this executor is already done (``timeout`` unused).
+
+        Parameters
+        ----------
+        futures : iterable of concurrent.futures.Future
+            Futures of :meth:`submit`.
+        timeout : float, optional
+            s (unused: nothing is waited for).
+
+        Returns
+        -------
+        done, pending : set
+            All of ``futures``, and the empty set.
+        """
         return set(futures), set()
 
     def describe(self) -> dict:
@@ -126,6 +167,21 @@ class ProcessExecutor:
         """Yield ``(index, result)`` as tasks finish.
 
         The pool stays up between calls (its processes keep their CasADi builds) until :meth:`close`.
+
+        Parameters
+        ----------
+        fn : callable
+            Picklable top-level task function.
+        arglist : iterable of tuple
+            Picklable positional arguments of each task.
+
+        Yields
+        ------
+        index : int
+            Position of the task in ``arglist``.
+        result : object
+            ``fn(*args)``. A task whose pool broke is run again; after ``retries`` rebuilt pools
+            :class:`LostWorkersError` is raised.
         """
         arglist = list(arglist)
         todo = set(range(len(arglist)))
@@ -167,13 +223,38 @@ class ProcessExecutor:
 
         Unlike :meth:`imap_unordered` a task submitted here is not resubmitted if its worker dies: its future
         raises ``BrokenProcessPool``.
+
+        Parameters
+        ----------
+        fn : callable
+            Picklable top-level task function.
+        *args
+            Its picklable positional arguments.
+
+        Returns
+        -------
+        concurrent.futures.Future
+            The pending task.
         """
         if self._pool is None:
             self._pool = self._new_pool()
         return self._pool.submit(fn, *args)
 
     def wait_first(self, futures, timeout=None):
-        """Block until at least one of ``futures`` is done, or ``timeout`` s; ``(done, pending)`` sets."""
+        """Block until at least one of ``futures`` is done, or ``timeout`` s; ``(done, pending)`` sets.
+
+        Parameters
+        ----------
+        futures : iterable of concurrent.futures.Future
+            Futures of :meth:`submit`.
+        timeout : float, optional
+            Longest wait, s (None: until one is done).
+
+        Returns
+        -------
+        done, pending : set
+            The futures that are done and those that are not.
+        """
         return wait(list(futures), timeout=timeout, return_when=FIRST_COMPLETED)
 
     def describe(self) -> dict:
@@ -235,7 +316,22 @@ class DaskExecutor:
             self.client.close()
 
     def imap_unordered(self, fn, arglist):
-        """Submit every task and yield ``(index, result)`` as they finish (``distributed.as_completed``)."""
+        """Submit every task and yield ``(index, result)`` as they finish (``distributed.as_completed``).
+
+        Parameters
+        ----------
+        fn : callable
+            Picklable top-level task function (installed on the workers).
+        arglist : iterable of tuple
+            Picklable positional arguments of each task.
+
+        Yields
+        ------
+        index : int
+            Position of the task in ``arglist``.
+        result : object
+            ``fn(*args)``.
+        """
         prefix = f"relaxhover-{getattr(fn, '__name__', 'task')}-{uuid.uuid4().hex[:12]}"
         self._futures = [
             self.client.submit(fn, *args, key=f"{prefix}-{i}", pure=False, retries=self.retries)
@@ -249,11 +345,37 @@ class DaskExecutor:
         self._futures = []
 
     def submit(self, fn, *args):
-        """Submit one task (for dynamic task graphs) with ``retries``; returns a ``distributed.Future``."""
+        """Submit one task (for dynamic task graphs) with ``retries``; returns a ``distributed.Future``.
+
+        Parameters
+        ----------
+        fn : callable
+            Picklable top-level task function.
+        *args
+            Its picklable positional arguments.
+
+        Returns
+        -------
+        distributed.Future
+            The pending task.
+        """
         return self.client.submit(fn, *args, pure=False, retries=self.retries)
 
     def wait_first(self, futures, timeout=None):
-        """Block until at least one of ``futures`` is done, or ``timeout`` s; ``(done, pending)`` sets."""
+        """Block until at least one of ``futures`` is done, or ``timeout`` s; ``(done, pending)`` sets.
+
+        Parameters
+        ----------
+        futures : iterable of distributed.Future
+            Futures of :meth:`submit`.
+        timeout : float, optional
+            Longest wait, s (None: until one is done).
+
+        Returns
+        -------
+        done, pending : set
+            The futures that are done and those that are not.
+        """
         futures = list(futures)
         try:
             next(iter(self._distributed.as_completed(futures, loop=self.client.loop, timeout=timeout)))
@@ -271,6 +393,25 @@ def make_executor(workers: int | None = None, scheduler=None, retries: int = 3):
     """Executor for ``--workers`` / ``--scheduler``: Dask if a scheduler is given, else local processes.
 
     ``workers=1`` runs in this process; ``None`` uses every CPU.
+
+    Parameters
+    ----------
+    workers : int, optional
+        Local worker processes (>= 1; ignored with a scheduler).
+    scheduler : str or distributed.Client, optional
+        Dask scheduler address (``tcp://HOST:8786``) or connected client.
+    retries : int
+        Rebuilt pools (:class:`ProcessExecutor`) or task retries (:class:`DaskExecutor`).
+
+    Returns
+    -------
+    SerialExecutor, ProcessExecutor or DaskExecutor
+        The executor (a context manager; close it after use).
+
+    Raises
+    ------
+    InputError
+        If ``workers`` is below 1, or the scheduler cannot be reached or dask.distributed is not installed.
     """
     if scheduler is not None:
         return DaskExecutor(scheduler, retries=retries)
@@ -286,8 +427,24 @@ def run_tasks(fn, arglist, executor, on_result=None) -> list:
 
     Parameters
     ----------
+    fn : callable
+        Picklable top-level task function.
+    arglist : iterable of tuple
+        Positional arguments of each task.
+    executor : SerialExecutor, ProcessExecutor or DaskExecutor
+        Where the tasks run (left open).
     on_result : callable, optional
         ``on_result(index, result, n_done, n_total)`` after each finished task (progress, streaming).
+
+    Returns
+    -------
+    list
+        ``fn(*args)`` of every task, in the order of ``arglist``.
+
+    Raises
+    ------
+    LostWorkersError
+        If a task returned no result.
     """
     arglist = list(arglist)
     out = [None] * len(arglist)

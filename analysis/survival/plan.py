@@ -189,7 +189,26 @@ def _number(text, what: str) -> float:
 
 
 def check_value(name: str, value):
-    """Validate one value of dimension ``name``; returns it normalised (float, +inf for none, or str)."""
+    """Validate one value of dimension ``name``; returns it normalised (float, +inf for none, or str).
+
+    Parameters
+    ----------
+    name : str
+        A key of :data:`DIMENSIONS`.
+    value : str, float or None
+        One of the dimension's choices, a number in its unit (:attr:`Dimension.unit`), or for a dimension
+        with ``none_ok`` ``None``, ``"none"`` or ``"inf"``.
+
+    Returns
+    -------
+    str or float
+        The choice (stripped), the number, or +inf for none.
+
+    Raises
+    ------
+    InputError
+        If ``name`` is unknown or ``value`` is not allowed.
+    """
     if name not in DIMENSIONS:
         raise InputError(f"unknown sweep parameter {name!r} (choose from {', '.join(DIMENSIONS)})")
     dim = DIMENSIONS[name]
@@ -286,7 +305,26 @@ def _factor_size(key: str, n_rotors: int) -> int:
 
 
 def sample_factors(seed: int, sample: int, uncertainty: dict, n_rotors: int) -> dict[str, np.ndarray]:
-    """Relative factors ``1 + s z`` of Monte-Carlo sample ``sample`` for every key of ``uncertainty``."""
+    """Relative factors ``1 + s z`` of Monte-Carlo sample ``sample`` for every key of ``uncertainty``.
+
+    Parameters
+    ----------
+    seed : int
+        Master seed of the sweep.
+    sample : int
+        Monte-Carlo sample index ``j`` (>= 0).
+    uncertainty : dict
+        Relative standard deviation ``s`` per key of :data:`UNCERTAIN_PARAMETERS` (missing keys: 0).
+    n_rotors : int
+        Rotor count of the vehicle (the factor sizes do not depend on it: a rotor parameter has one factor
+        for all rotors).
+
+    Returns
+    -------
+    dict of str -> ndarray
+        One entry per key of :data:`UNCERTAIN_PARAMETERS` (3 factors for ``inertia``, one otherwise); ones for
+        a key without uncertainty.
+    """
     keys = list(UNCERTAIN_PARAMETERS)
     out = {}
     for key in keys:
@@ -301,7 +339,20 @@ def sample_factors(seed: int, sample: int, uncertainty: dict, n_rotors: int) -> 
 
 
 def sample_seed(seed: int, sample: int) -> int:
-    """Sensor-noise seed (0 .. 2**63 - 1) of Monte-Carlo sample ``sample``."""
+    """Sensor-noise seed (0 .. 2**63 - 1) of Monte-Carlo sample ``sample``.
+
+    Parameters
+    ----------
+    seed : int
+        Master seed of the sweep.
+    sample : int
+        Monte-Carlo sample index ``j`` (>= 0).
+
+    Returns
+    -------
+    int
+        The seed of ``SeedSequence(seed, spawn_key=(sample, 1000))``, the same in every grid cell.
+    """
     ss = np.random.SeedSequence(int(seed), spawn_key=(int(sample), _NOISE_KEY))
     return int(ss.generate_state(1, dtype=np.uint64)[0]) >> 1
 
@@ -458,7 +509,10 @@ def make_plan(
     Parameters
     ----------
     vehicle : str, Path or Vehicle
+        Nominal vehicle (bundled name, vehicle file or object); it must have the motors of the Fig. 7 scenario.
     vary : iterable of ``"NAME=SPEC"`` strings or ``(name, values)`` pairs
+        Grid dimensions in order, the last varying fastest (:func:`parse_vary`; values in the units of
+        :data:`DIMENSIONS`).
     samples : int
         Monte-Carlo samples per grid cell (>= 1).
     uncertainty : str or dict, optional
@@ -471,8 +525,17 @@ def make_plan(
         Run length, s; must leave at least 1 s after the last third failure.
     plant_rate : float
         Hz.
+    jit : bool
+        gcc-compile the closed loop of the runs (:mod:`relaxhover.jit`).
     chunk_size : int
         Runs per task (>= 1).
+    criteria : LossCriteria, optional
+        When a run counts as lost (default :class:`relaxhover.metrics.LossCriteria`).
+
+    Returns
+    -------
+    SweepPlan
+        The validated plan.
     """
     from relaxhover.vehicle import load_vehicle
 

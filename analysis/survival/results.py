@@ -93,7 +93,23 @@ def _table(plan, rows: list[dict]) -> dict[str, np.ndarray]:
 
 
 def compute_summary(plan_dict: dict, cols: dict) -> dict:
-    """``summary.json`` of a sweep from its plan (:meth:`SweepPlan.to_dict`) and run table."""
+    """``summary.json`` of a sweep from its plan (:meth:`SweepPlan.to_dict`) and run table.
+
+    Parameters
+    ----------
+    plan_dict : dict
+        :meth:`~analysis.survival.plan.SweepPlan.to_dict` of the plan (``vary``, ``base``, ``samples``,
+        ``uncertainty``, ``seed``, ``scenario``).
+    cols : dict of str -> ndarray
+        The run table (module docstring); ``cell``, ``lost``, ``max_altitude_loss`` (m) and ``lost_kind``
+        are used.
+
+    Returns
+    -------
+    dict
+        ``grid``, the plan's base values and Monte Carlo, per cell and ``overall`` the statistics of
+        :func:`analysis.survival.stats.cell_statistics`, and the ``definitions``.
+    """
     vary = [(name, list(values)) for name, values in plan_dict["vary"]]
     shape = [len(v) for _, v in vary]
     n_cells = int(np.prod(shape, dtype=int))
@@ -213,6 +229,10 @@ class Progress:
     mode : {"auto", "bar", "log", "off"} or callable
         ``auto``: a bar when ``stream`` is a terminal and tqdm is installed, else log lines; a callable
         receives the log lines instead.
+    stream : file-like, optional
+        Where the bar or the log lines go (default ``sys.stderr``).
+    label : str
+        Description of the bar and prefix of the log lines.
     """
 
     def __init__(self, total: int, mode="auto", stream=None, label="relaxhover sweep"):
@@ -235,7 +255,15 @@ class Progress:
         self.mode = "callback" if self._emit else mode
 
     def update(self, n_runs: int, n_lost: int = 0):
-        """Count ``n_runs`` more finished runs (``n_lost`` of them lost)."""
+        """Count ``n_runs`` more finished runs (``n_lost`` of them lost).
+
+        Parameters
+        ----------
+        n_runs : int
+            Runs finished since the last call.
+        n_lost : int
+            How many of them are lost.
+        """
         self.done += n_runs
         self.lost += n_lost
         if self._bar is not None:
@@ -304,6 +332,7 @@ def run_sweep(plan, executor=None, out=None, progress="auto", plots: bool = True
     Parameters
     ----------
     plan : SweepPlan
+        The sweep (:func:`analysis.survival.plan.make_plan`).
     executor : executor of :mod:`analysis.survival.executors`, optional
         Default: a local process pool over every CPU (closed afterwards; a given executor is left open).
     out : str or Path, optional
@@ -312,6 +341,16 @@ def run_sweep(plan, executor=None, out=None, progress="auto", plots: bool = True
         See :class:`Progress`.
     plots : bool
         Write the heat maps.
+
+    Returns
+    -------
+    SweepResult
+        The run table in run-index order, its metadata and summary.
+
+    Raises
+    ------
+    InputError
+        If ``out`` cannot be written (:func:`prepare_output`), before any run starts.
     """
     from analysis.survival.executors import make_executor, run_tasks
     from analysis.survival.plan import base_failure_times

@@ -122,7 +122,21 @@ def param_scale(factors: dict) -> dict:
 
 
 def run_specs(ctx: SweepContext, points) -> list:
-    """Return the :class:`relaxhover.batch.RunSpec` of every point."""
+    """Return the :class:`relaxhover.batch.RunSpec` of every point.
+
+    Parameters
+    ----------
+    ctx : SweepContext
+        What the runs share (nominal vehicle, failure times and motors).
+    points : iterable of analysis.survival.plan.RunPoint
+        The runs: settings, plant factors and sensor-noise seed of each.
+
+    Returns
+    -------
+    list of relaxhover.batch.RunSpec
+        One per point, in order: its failures (abrupt, in the run's failure mode), damping Gamma (N m s/rad,
+        FRD axes), gyro sign, sensors, seed, plant factors and controller.
+    """
     from relaxhover.batch import RunSpec
     from relaxhover.failures import MotorFailure
 
@@ -150,7 +164,21 @@ def run_specs(ctx: SweepContext, points) -> list:
 
 
 def run_chunk(ctx: SweepContext, points: list) -> list[dict]:
-    """Run the points of one chunk in one batch; returns one row (metrics, ``lost``, ``lost_reason``) per point."""
+    """Run the points of one chunk in one batch; returns one row (metrics, ``lost``, ``lost_reason``) per point.
+
+    Parameters
+    ----------
+    ctx : SweepContext
+        What the runs share (picklable).
+    points : list of analysis.survival.plan.RunPoint
+        The runs of the chunk.
+
+    Returns
+    -------
+    list of dict
+        Per point, in order: the :data:`ROW_METRICS` (m, rad/s, s; NaN where undefined) as floats, ``lost``
+        (bool) and ``lost_reason`` (str, empty if not lost).
+    """
     from relaxhover.batch import run_batch
 
     res = run_batch(

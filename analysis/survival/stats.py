@@ -45,6 +45,7 @@ def wilson_interval(k: int, n: int, z: float = Z95) -> tuple[float, float]:
     Returns
     -------
     (lower, upper) : tuple of float
+        Bounds of the interval, within [0, 1].
     """
     k, n = int(k), int(n)
     if n < 1 or not 0 <= k <= n:
@@ -60,7 +61,21 @@ def wilson_interval(k: int, n: int, z: float = Z95) -> tuple[float, float]:
 
 
 def loss_quantiles(loss, quantiles=QUANTILES) -> dict:
-    """Empirical quantiles of altitude losses (m; NaN = non-finite run = +inf) -> ``{"q05": ...}``."""
+    """Empirical quantiles of altitude losses (m; NaN = non-finite run = +inf) -> ``{"q05": ...}``.
+
+    Parameters
+    ----------
+    loss : array_like of float
+        Altitude losses, m; NaN marks a non-finite run.
+    quantiles : sequence of float
+        Probabilities in [0, 1].
+
+    Returns
+    -------
+    dict of str -> float or None
+        ``"qNN"`` (NN = 100 q, two digits) -> the quantile in m (inf where it falls on a non-finite run); None
+        for every quantile when ``loss`` is empty.
+    """
     x = np.asarray(loss, dtype=float)
     x = np.where(np.isnan(x), np.inf, x)
     if x.size == 0:
@@ -90,8 +105,11 @@ def cell_statistics(lost, loss, kinds) -> dict:
     Parameters
     ----------
     lost : (n,) bool
-    loss : (n,) max altitude loss, m (NaN for a non-finite run)
-    kinds : (n,) str, :func:`lost_kind` of each run
+        Whether each run is lost.
+    loss : (n,) float
+        Max altitude loss, m (NaN for a non-finite run).
+    kinds : (n,) str
+        :func:`lost_kind` of each run.
 
     Returns
     -------
