@@ -57,7 +57,6 @@ from .sensors import SensorConfig, noise_block
 from .sim_result import NPZ_KEYS, SimulationResult
 
 __all__ = [
-    "CONTROLLERS",
     "SimulationResult",
     "simulate",
     "run_closed_loop",
@@ -75,7 +74,6 @@ _BUILDS: OrderedDict = OrderedDict()
 
 #: Controllers :func:`simulate` builds by name: the passive INDI/WLS controller of the paper, and the
 #: failure-aware relaxed-hover LQR scheduled over the failure phases.
-CONTROLLERS = ("passive", "lqr")
 
 
 def _cache_get(cache: OrderedDict, key, make):
@@ -450,7 +448,7 @@ def simulate(
     SimulationResult
         With ``meta`` holding all options, the vehicle, versions and the summary metrics.
     """
-    from .control import PassiveController, ScheduledLqrController
+    from .control import build_controller, controller_kind
     from .vehicle import load_vehicle
 
     sc = get_scenario(scenario)
@@ -477,19 +475,17 @@ def simulate(
         metric_range = sensors.gyro_range_deg_s
 
     if isinstance(controller, str):
-        if controller not in CONTROLLERS:
-            raise InputError(
-                f"controller must be one of {', '.join(CONTROLLERS)} or a controller object, got {controller!r}"
-            )
+        kind = controller_kind(controller)
+        if controller_params is not None and not kind.takes_params:
+            raise InputError(f"controller_params apply to the passive controller only, not to {controller!r}")
         vkey = json.dumps(to_jsonable(veh.to_dict()), sort_keys=True)
-        if controller == "lqr":
-            if controller_params is not None:
-                raise InputError("controller_params apply to the passive controller only, not to 'lqr'")
-            ckey = ("lqr", vkey, gyro_sign, repr(fails))
-            ctrl = _cache_get(_BUILDS, ckey, lambda: ScheduledLqrController(veh, failures=fails, gyro_sign=gyro_sign))
-        else:
-            ckey = ("passive", vkey, repr(controller_params))
-            ctrl = _cache_get(_BUILDS, ckey, lambda: PassiveController(veh, params=controller_params))
+        design = (gyro_sign, repr(fails)) if kind.failure_aware else ()
+        ckey = (controller, vkey, repr(controller_params), *design)
+        ctrl = _cache_get(
+            _BUILDS,
+            ckey,
+            lambda: build_controller(controller, veh, failures=fails, gyro_sign=gyro_sign, params=controller_params),
+        )
     else:
         ctrl = controller
     plant = Plant(veh, gyro_sign=gyro_sign)

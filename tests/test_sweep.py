@@ -252,6 +252,19 @@ def test_sweep_run_equals_simulate(small_result):
     assert res.columns["lost_reason"][i] == (summ["lost_reason"] or "")
 
 
+def test_a_registered_controller_in_the_sweep_equals_simulate_with_it():
+    """invariant: the sweep's ``lqr`` run is the relaxhover.simulate run with controller="lqr" (the one registry
+    of relaxhover.control), bit for bit in the metrics."""
+    from relaxhover.simulate import simulate
+
+    plan = make_plan(**(_SMALL | {"vary": ["delay=0.6"], "base": {"gyro_range": "none", "controller": "lqr"}}))
+    res = run_sweep(plan, executor=SerialExecutor(), progress="off")
+    s = simulate("minnie", "fig7", failures=["2@1", "4@1", "3@1.6"], duration=2.7, damping=0.0019, controller="lqr")
+    assert res.columns["controller"][0] == "lqr"
+    assert res.columns["max_altitude_loss"][0] == s.summary["max_altitude_loss"]
+    assert res.columns["max_abs_q"][0] == s.summary["max_abs_rates"][1]
+
+
 def test_output_files_round_trip(small_result):
     plan, res, out = small_result
     names = sorted(p.name for p in out.iterdir())

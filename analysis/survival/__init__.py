@@ -21,7 +21,7 @@ stats
     Wilson intervals and quantiles.
 """
 
-from .controllers import CONTROLLERS, controller_factory, lqr_controller, passive_controller
+from .controllers import CONTROLLERS, controller_factory, passive_controller
 from .executors import DaskExecutor, LostWorkersError, ProcessExecutor, SerialExecutor, make_executor, run_tasks
 from .plan import (
     DIMENSIONS,
@@ -68,7 +68,6 @@ __all__ = [
     "controller_factory",
     "loss_quantiles",
     "lost_kind",
-    "lqr_controller",
     "make_executor",
     "make_plan",
     "map_axes",

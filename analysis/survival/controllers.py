@@ -1,17 +1,22 @@
 """The controllers a survivability sweep can fly, by name (the ``controller`` dimension).
 
-Each factory ``factory(vehicle, *, failures, gyro_sign)`` returns a controller with the
-:class:`relaxhover.control.PassiveController` interface (``Ts``, ``nxc``, ``step``, ``diag_names``,
-``initial_state``) designed on the nominal ``vehicle`` (its damping is the run's Gamma), or the name
-``"passive"`` of the batch runner's shared passive controller. A new controller is one factory and one
-entry of :data:`CONTROLLERS`.
+The names are those of :data:`relaxhover.control.CONTROLLERS`, the one registry that ``relaxhover
+simulate --controller`` uses too, so a controller registered there can be swept without a change here.
+A factory ``factory(vehicle, *, failures, gyro_sign)`` returns the controller designed on the nominal
+``vehicle`` (its damping is the run's Gamma), or, for ``passive``, the name of the batch runner's shared
+passive controller (one per vehicle and process).
 """
 
 from __future__ import annotations
 
+from relaxhover.control.registry import CONTROLLERS as REGISTERED
+from relaxhover.control.registry import build_controller
 from relaxhover.errors import InputError
 
-__all__ = ["CONTROLLERS", "controller_factory", "passive_controller", "lqr_controller"]
+__all__ = ["CONTROLLERS", "controller_factory", "passive_controller"]
+
+#: The controller names of the sweep (:data:`relaxhover.control.CONTROLLERS`).
+CONTROLLERS: tuple = tuple(REGISTERED)
 
 
 def passive_controller(vehicle, *, failures=(), gyro_sign="physical"):
@@ -34,37 +39,32 @@ def passive_controller(vehicle, *, failures=(), gyro_sign="physical"):
     return "passive"
 
 
-def lqr_controller(vehicle, *, failures=(), gyro_sign="physical"):
-    """Build the failure-aware LQR scheduled over the failure phases of the run.
-
-    :class:`relaxhover.control.ScheduledLqrController`: one relaxed-hover LQR per failure set, switching at
-    the failure times of ``failures`` (ideal failure detection); the healthy static hover before them.
+def controller_factory(name: str):
+    """Return the factory of the controller ``name``.
 
     Parameters
     ----------
-    vehicle : relaxhover.vehicle.Vehicle
-        Nominal vehicle with the run's damping Gamma (the design model).
-    failures : sequence of relaxhover.failures.MotorFailure
-        The run's failures (1-based motor, time in s); each failure time starts a new phase.
-    gyro_sign : {"physical", "paper"}
-        Sign of the rotor gyroscopic moment of the design model (docs/model.md §M4).
+    name : str
+        One of :data:`CONTROLLERS`.
 
     Returns
     -------
-    relaxhover.control.ScheduledLqrController
-        The scheduled LQR (sample time ``Ts``, s).
+    callable
+        ``factory(vehicle, *, failures, gyro_sign)``: :func:`passive_controller` for ``passive``, else the
+        registered design (:func:`relaxhover.control.build_controller`): vehicle with the run's damping
+        Gamma (N m s/rad), the run's failures (1-based motor, time in s) and gyro sign (docs/model.md §M4).
+
+    Raises
+    ------
+    relaxhover.errors.InputError
+        For an unknown name.
     """
-    from relaxhover.control import ScheduledLqrController
-
-    return ScheduledLqrController(vehicle, failures=tuple(failures), gyro_sign=gyro_sign)
-
-
-#: Controller registry: name -> factory (see the module docstring).
-CONTROLLERS: dict = {"passive": passive_controller, "lqr": lqr_controller}
-
-
-def controller_factory(name: str):
-    """Return the controller factory registered as ``name`` in :data:`CONTROLLERS`."""
-    if name not in CONTROLLERS:
+    if name not in REGISTERED:
         raise InputError(f"unknown controller {name!r} (choose from {', '.join(CONTROLLERS)})")
-    return CONTROLLERS[name]
+    if name == "passive":
+        return passive_controller
+
+    def factory(vehicle, *, failures=(), gyro_sign="physical"):
+        return build_controller(name, vehicle, failures=failures, gyro_sign=gyro_sign)
+
+    return factory

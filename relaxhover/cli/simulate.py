@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 
+from ..control.registry import CONTROLLERS
 from ..errors import InputError
 from .common import add_jit, add_outputs, add_vehicle_args, parse_damping, print_json
 
@@ -102,7 +103,7 @@ def register(subparsers):
     p.add_argument(
         "--controller",
         default="passive",
-        choices=["passive", "lqr"],
+        choices=list(CONTROLLERS),
         help="passive: INDI/WLS of Beyer et al., which does not know the failures (default); lqr: the "
         "failure-aware relaxed-hover LQR (Mueller & D'Andrea), one design per failure phase, switching at "
         "the failure times (it ignores the sticks and holds its start position)",
