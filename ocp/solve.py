@@ -3,8 +3,8 @@
 One call runs five steps, each a function of this module:
 
 1. build the problem (:func:`_build_problem`): resolution, RK4 sub-steps (more from rest), initial state;
-2. plan the starts (:func:`_plan_starts`): the strategy order of :mod:`ocp.strategies` (``auto`` rule,
-   fallbacks, ``--starts K``; ``from_scratch`` leaves the stored optimum out);
+2. plan the starts (:func:`_plan_starts`): the pure ``auto`` policy of :mod:`ocp.policy` (fallbacks,
+   ``--starts K``, what follows a failed start; ``from_scratch`` leaves the stored optimum out);
 3. run them (:func:`_run_starts`), capped by iterations, with the wall-time safety net: on one NLP in this
    process, or as tasks on an ``executor`` (:mod:`ocp.parallel`, the same numbers); the best is the least loss;
 4. refine the best (:func:`_refine_until_valid`): re-solve on a finer grid while the fine re-simulation
@@ -26,12 +26,10 @@ from relaxhover.errors import InputError
 from .errors import OcpSolverError
 from .initialization import refine
 from .nlp import OcpNlp
+from .policy import AUTO, AutoPolicy, StartPlan
 from .problem import TripleFailureProblem, make_problem
 from .result import OcpResult
 from .strategies import (
-    AUTO,
-    FALLBACKS_REST,
-    FALLBACKS_SPINNING,
     STRATEGIES,
     PulseSearch,
     StartContext,
@@ -74,48 +72,19 @@ def _build_problem(cfg: dict, substeps: int | None, build) -> tuple[TripleFailur
 
 
 # ------------------------------------------------------------------ 2. the starts
-@dataclass
-class _Plan:
-    """The ordered starts of one call.
-
-    ``order`` lists strategy names (``pulse`` repeated for ``n_pulse`` different profiles); the first
-    ``n_run`` run. ``replace_failed``: auto from a spinning state, a failed start is replaced by the next
-    in ``order`` (up to index ``replace_limit``); ``stored_fallback``: auto with a stored guess, a stored
-    start that fails falls back to the from-scratch strategy.
-    """
-
-    order: list
-    n_run: int
-    n_pulse: int
-    replace_failed: bool
-    stored_fallback: bool
-    replace_limit: int = 1 << 30
-    stored_intervals: int | None = None
+_POLICY = AutoPolicy()
 
 
-def _plan_starts(pb: TripleFailureProblem, strategy: str, starts: int, spinning: bool, use_stored=True) -> _Plan:
-    """Order the starts: the chosen strategy first (``auto``: :mod:`ocp.strategies`), then the others.
+def _plan_starts(pb: TripleFailureProblem, strategy: str, starts: int, spinning: bool, use_stored=True) -> StartPlan:
+    """Order the starts by the ``auto`` policy (:class:`ocp.policy.AutoPolicy`) for problem ``pb``.
 
     ``use_stored=False`` (``from_scratch``): the stored optimum of :mod:`ocp.store` is not a start.
     """
     from .store import find_guess
 
-    scratch = "lqr" if spinning else "pulse"  # the from-scratch choice of auto (AUTO_RULE)
     guess = find_guess(pb) if use_stored else None
-    has_guess = guess is not None
-    stored_fallback = strategy == AUTO and has_guess
-    replace_failed = strategy == AUTO and spinning
-    if strategy == AUTO:
-        strategy = "stored" if has_guess else scratch
-    # pulse starts use different spin-up profiles
-    n_pulse = int(starts) if strategy == "pulse" else 1
-    fallbacks = FALLBACKS_SPINNING if spinning else FALLBACKS_REST
-    rest = ("stored", scratch) + tuple(s for s in fallbacks if s != scratch)
-    order = [strategy] * n_pulse + [s for s in rest if s != strategy and (s != "stored" or has_guess)]
-    n_stored = len(guess[0]) - 1 if has_guess else None
-    return _Plan(
-        order, min(int(starts), len(order)), n_pulse, replace_failed, stored_fallback, stored_intervals=n_stored
-    )
+    n_stored = len(guess[0]) - 1 if guess is not None else None
+    return _POLICY.plan(strategy, starts, spinning, guess is not None, n_stored)
 
 
 def _aligned_with_stored(pb: TripleFailureProblem, n_stored: int, build) -> TripleFailureProblem:
@@ -172,7 +141,7 @@ def _as_run(out) -> _Run:
     return _Run(out.strategy, out.sol, out.stages, out.wall_s, error=out.error, last=out.last)
 
 
-def _run_starts(plan: _Plan, outcome, progress, timer: _Timer) -> list[_Run]:
+def _run_starts(plan: StartPlan, outcome, progress, timer: _Timer) -> list[_Run]:
     """Run the planned starts in plan order; ``outcome(i, strategy, pulse_index)`` runs (or fetches) start ``i``.
 
     The rule that replaces a failed start reads the outcomes in plan order, so which starts run, and what they
@@ -191,17 +160,7 @@ def _run_starts(plan: _Plan, outcome, progress, timer: _Timer) -> list[_Run]:
         if out.kind != "ok":
             if progress is not None:
                 progress(f"start {i + 1} ({strat}) failed: {out.error}")
-            if plan.replace_failed and strat == "lqr" and out.kind == "no_guess":
-                # auto, spinning x0 the LQR does not recover from: the searches decide (AUTO_RULE); the
-                # continuations from the relaxed hover do not reach such a state (docs/ocp.md)
-                searches = ["beam", "pulse"]
-                plan.order = plan.order[: i + 1] + searches + [s for s in plan.order[i + 1 :] if s not in searches]
-                plan.replace_limit = i + 1 + len(searches)
-                n_run = max(n_run, i + 2)
-            elif plan.replace_failed and n_run < min(len(plan.order), plan.replace_limit):
-                n_run += 1  # auto, spinning x0: the next fallback takes the failed start's place
-            elif i == 0 and plan.stored_fallback and n_run == 1 and len(plan.order) > 1:
-                n_run = 2  # auto: a stored guess that does not converge here falls back to the from-scratch strategy
+            n_run = _POLICY.after_failure(plan, i, strat, out.kind, n_run)
         i += 1
     return runs
 
@@ -238,7 +197,7 @@ class _ParallelOutcomes:
             self.futures[key] = self.executor.submit(run_start, *args)
         return self.futures[key]
 
-    def prefetch(self, plan: _Plan):
+    def prefetch(self, plan: StartPlan):
         for i in range(plan.n_run):
             self._submit(i, plan.order[i], plan.order[:i].count("pulse"))
 

@@ -39,6 +39,7 @@ from .initialization import (
     subdivision_factor,
 )
 from .nlp import OcpNlp
+from .policy import AUTO, AUTO_RULE, FALLBACKS_REST, FALLBACKS_SPINNING, AutoPolicy
 from .problem import TripleFailureProblem
 from .pulse import PulseCandidate, pulse_candidates
 from .transcription import WallTimeExceeded
@@ -324,18 +325,8 @@ STRATEGIES: dict[str, Strategy] = {
         ),
     )
 }
-#: Name of the rule that picks the strategies (:data:`AUTO_RULE`).
-AUTO = "auto"
-AUTO_RULE = (
-    "stored, else lqr (spinning x0; then state, direct, pulse; beam then pulse if the LQR rollout misses the "
-    "relaxed hover), else pulse"
-)
-#: ``auto`` from a spinning state: after ``lqr``, these in order (a failed start is replaced by the next).
-FALLBACKS_SPINNING = ("state", "direct", "pulse", "beam")
-#: ``auto`` from rest: after ``pulse``, these in order (further starts of ``--starts K``).
-FALLBACKS_REST = ("lqr", "state", "direct")
-if not set(FALLBACKS_SPINNING + FALLBACKS_REST) <= set(STRATEGIES):  # pragma: no cover - a wiring error
-    raise RuntimeError("ocp.strategies: a fallback is not a registered strategy")
+if not AutoPolicy().strategies() <= set(STRATEGIES):  # pragma: no cover - a wiring error
+    raise RuntimeError("ocp.strategies: the auto policy plans a strategy that is not registered")
 
 
 def strategy_help() -> str:
