@@ -5,7 +5,14 @@ import numpy as np
 import pytest
 
 from relaxhover import simulate
-from relaxhover.control import CONTROLLERS, ControllerKind, PassiveController, ScheduledLqrController, build_controller
+from relaxhover.control import (
+    CONTROLLERS,
+    Controller,
+    ControllerKind,
+    PassiveController,
+    ScheduledLqrController,
+    build_controller,
+)
 from relaxhover.errors import InputError
 from relaxhover.trim import hover_trim
 from relaxhover.vehicle import load_vehicle
@@ -42,6 +49,9 @@ def test_build_controller_gives_the_registered_classes():
     assert isinstance(build_controller("passive", veh), PassiveController)
     lqr = build_controller("lqr", veh, failures=(), gyro_sign="paper")
     assert isinstance(lqr, ScheduledLqrController) and lqr.Ts == PassiveController(veh).Ts
+    for ctrl in (PassiveController(veh), lqr, HoldTrim(veh)):
+        assert isinstance(ctrl, Controller)  # the protocol of the loop
+    assert not isinstance(object(), Controller)
     with pytest.raises(InputError, match="controller must be one of"):
         build_controller("pid", veh)
     with pytest.raises(InputError, match="passive controller only"):

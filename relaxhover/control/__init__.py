@@ -14,10 +14,11 @@ from .effectiveness import ControlEffectiveness, control_effectiveness
 from .lqr import ErrorLimits, LqrController, LqrDesign, LqrWeights, OuterLoop, design_lqr
 from .lqr_schedule import ScheduledLqrController
 from .params import ControllerParams
-from .registry import CONTROLLERS, ControllerKind, build_controller, controller_kind
+from .registry import CONTROLLERS, Controller, ControllerKind, build_controller, controller_kind
 
 __all__ = [
     "CONTROLLERS",
+    "Controller",
     "ControllerKind",
     "build_controller",
     "controller_kind",

@@ -17,10 +17,38 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
 
 from ..errors import InputError
 
-__all__ = ["ControllerKind", "CONTROLLERS", "build_controller", "controller_kind"]
+__all__ = ["Controller", "ControllerKind", "CONTROLLERS", "build_controller", "controller_kind"]
+
+
+@runtime_checkable
+class Controller(Protocol):
+    """The interface of every controller the closed loop flies (the simulator, the batch runner, the sweep).
+
+    Attributes
+    ----------
+    Ts : float
+        Sample time, s.
+    nxc : int
+        Size of the controller state ``xc``.
+    step : casadi.Function
+        ``step(xc[nxc], x[13 + n], sticks[4]) -> (u[n], xc_next[nxc], diag)``: the duty command of the ``n``
+        motors from the measured plant state (docs/model.md state order; FRD body rates, NED position).
+    diag_names : list of str
+        Names of the ``diag`` entries (``wls_converged`` is counted by the run's metrics when present).
+    """
+
+    Ts: float
+    nxc: int
+    step: object
+    diag_names: list
+
+    def initial_state(self, x_plant, u_trim):
+        """Return the controller state for the plant state ``x_plant`` and the trim duty ``u_trim``."""
+        ...
 
 
 @dataclass(frozen=True)
