@@ -47,7 +47,19 @@ class Controller(Protocol):
     diag_names: list
 
     def initial_state(self, x_plant, u_trim):
-        """Return the controller state for the plant state ``x_plant`` and the trim duty ``u_trim``."""
+        """Return the controller state at the start of a run.
+
+        Parameters
+        ----------
+        x_plant : (13 + n,) ndarray
+            Plant state (docs/model.md order: FRD velocity and rates, quaternion, NED position, rotor speeds).
+        u_trim : (n,) ndarray
+            Duty of the motors at the start (the hover trim).
+
+        Returns
+        -------
+        (nxc,) ndarray
+        """
         ...
 
 
