@@ -59,6 +59,7 @@ nav:
       - API:
           - relaxhover: reference/api/relaxhover.md
           - ocp: reference/api/ocp.md
+          - analysis: reference/api/analysis.md
           - analysis.certificate: reference/api/analysis-certificate.md
   - Explanation:
       - The optimal benchmark: ocp.md
