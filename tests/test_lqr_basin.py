@@ -103,3 +103,28 @@ def test_cli_bad_damping_is_one_line_and_exit_2(capsys):
     assert main(["lqr-basin", "--damping", "fast"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "damping" in err[0]
+
+
+@pytest.mark.slow
+def test_cli_writes_the_results_and_prints_the_library_numbers(tmp_path, capsys):
+    """``relaxhover lqr-basin --gyro-sign paper --out DIR --json``: the npz, its metadata and the figure are
+    written, and the printed counts are those of the library result read back from the npz."""
+    import json
+
+    from analysis.design.lqr_basin import LqrBasin
+    from relaxhover.cli import main
+
+    out = tmp_path / "basin"
+    assert main(["lqr-basin", "--gyro-sign", "paper", "--out", str(out), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert sorted(p.name for p in out.iterdir()) == [
+        "lqr_basin.png",
+        "lqr_basin_paper.meta.json",
+        "lqr_basin_paper.npz",
+    ]
+    res = LqrBasin.from_npz(out / "lqr_basin_paper.npz")
+    assert summary["gyro_sign"] == "paper" and summary["fraction_recovered"] == res.fraction_recovered()
+    counts = res.recovered.sum(axis=(1, 2))
+    assert summary["recovered_per_r0"] == {f"{r:g}": int(n) for r, n in zip(res.r0, counts, strict=True)}
+    assert [d["delay_s"] for d in summary["delays"]] == res.delays.tolist()
+    assert summary["smallest_recovered_delay_s"] == res.smallest_recovered_delay()
