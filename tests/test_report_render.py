@@ -145,3 +145,29 @@ def test_captions_say_what_the_figure_shows(name):
 def test_unknown_figure_has_no_caption():
     with pytest.raises(ValueError, match="no caption"):
         figure_caption("passive_hover_paper", ReportConfig())
+
+
+def test_closing_lines_state_the_verdicts_per_sign_and_mode():
+    """The lines ``relaxhover report`` prints at the end: one per sign and failure mode, one per triple row."""
+    from analysis.report.render import closing_lines
+
+    sw = {
+        "smallest_survived_delay": None,
+        "smallest_survived_delay_lqr": 1.5,
+        "optimal_bracket": {"certified_lost_up_to": None, "optimum_from": 1.0},
+    }
+    row = {
+        "scenario": "triple",
+        "gyro_sign": "physical",
+        "passive_lost": True,
+        "passive_loss_after_last_failure": 174.984,
+        "best_response": {"text": "none found (not certified)"},
+    }
+    lines = closing_lines({"delay_sweep_modes": {"physical": {"brake": sw}}, "metrics_table": [row]})
+    assert len(lines) == 2
+    head = "smallest survived third-failure delay, physical, brake: passive none of the sweep, LQR 1.5 s"
+    assert lines[0].startswith(head)
+    assert lines[1] == (
+        "simultaneous triple failure, physical: passive lost, loss 174.98 m; best possible response: "
+        "none found (not certified)"
+    )

@@ -24,7 +24,17 @@ tasks
 from .build import GAMMA_REPORT, OCP_GRIDS, ReportConfig, ReportError, build_plan, run_report
 from .plots import GYRO_RANGE_RAD_S, plot_delay_sweep, plot_gamma_sweep, plot_ocp_vs_passive
 from .progress import LOG_INTERVAL_S, ReportProgress, read_status, status_file, status_writer
-from .render import EXTRA_SECTIONS, add_section, figure_caption, metrics_table_md, publish, render_html, survival_md
+from .render import (
+    EXTRA_SECTIONS,
+    add_section,
+    bracket_text,
+    closing_lines,
+    figure_caption,
+    metrics_table_md,
+    publish,
+    render_html,
+    survival_md,
+)
 from .summary import (
     GYRO_RANGE_DEG_S,
     VERDICTS,
@@ -54,7 +64,9 @@ __all__ = [
     "VERDICTS",
     "add_section",
     "altitude_loss_after",
+    "bracket_text",
     "build_plan",
+    "closing_lines",
     "cache_file",
     "code_fingerprint",
     "compute_summary",

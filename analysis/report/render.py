@@ -10,6 +10,8 @@ import time
 from pathlib import Path
 
 __all__ = [
+    "bracket_text",
+    "closing_lines",
     "publish",
     "render_html",
     "figure_caption",
@@ -97,6 +99,43 @@ def bracket_text(bracket: dict) -> str:
     if hi is not None:
         parts.append(f"optimum found from {_fmt(hi)} s")
     return "; ".join(parts) if parts else "not bracketed (no optimum and no certificate at the ends of the sweep)"
+
+
+def closing_lines(summary: dict) -> list[str]:
+    """Return the lines ``relaxhover report`` prints when it finishes: the verdicts by sign and failure mode.
+
+    Parameters
+    ----------
+    summary : dict
+        The report's ``summary.json`` (docs/reference/summary-json.md).
+
+    Returns
+    -------
+    list of str
+        Per gyro sign and failure mode the smallest survived third-failure delay (passive, LQR) and the best
+        possible response; per sign the simultaneous triple failure.
+    """
+
+    def fmt(v):
+        return "none of the sweep" if v is None else f"{v:g} s"
+
+    out = []
+    for g, by_mode in summary["delay_sweep_modes"].items():
+        for mode, sw in by_mode.items():
+            out.append(
+                f"smallest survived third-failure delay, {g}, {mode}: passive "
+                f"{fmt(sw['smallest_survived_delay'])}, LQR {fmt(sw.get('smallest_survived_delay_lqr'))}; "
+                f"best possible response: {bracket_text(sw['optimal_bracket'])}"
+            )
+    for row in summary["metrics_table"]:
+        if row["scenario"] == "triple":
+            best = (row.get("best_response") or {}).get("text", "-")
+            out.append(
+                f"simultaneous triple failure, {row['gyro_sign']}: passive "
+                f"{'lost' if row['passive_lost'] else 'recovered'}, "
+                f"loss {row['passive_loss_after_last_failure']:.2f} m; best possible response: {best}"
+            )
+    return out
 
 
 def survival_md(summary) -> str:

@@ -78,25 +78,7 @@ def run(args) -> int:
         print(f"relaxhover report: error: {exc}", file=sys.stderr)
         return 1
     if not args.quiet:
-        from analysis.report.render import bracket_text
+        from analysis.report.render import closing_lines
 
-        for g, by_mode in summary["delay_sweep_modes"].items():
-            for mode, sw in by_mode.items():
-
-                def fmt(v):
-                    return "none of the sweep" if v is None else f"{v:g} s"
-
-                print(
-                    f"smallest survived third-failure delay, {g}, {mode}: passive "
-                    f"{fmt(sw['smallest_survived_delay'])}, LQR {fmt(sw.get('smallest_survived_delay_lqr'))}; "
-                    f"best possible response: {bracket_text(sw['optimal_bracket'])}"
-                )
-        for row in summary["metrics_table"]:
-            if row["scenario"] == "triple":
-                best = (row.get("best_response") or {}).get("text", "-")
-                print(
-                    f"simultaneous triple failure, {row['gyro_sign']}: passive "
-                    f"{'lost' if row['passive_lost'] else 'recovered'}, "
-                    f"loss {row['passive_loss_after_last_failure']:.2f} m; best possible response: {best}"
-                )
+        print("\n".join(closing_lines(summary)))
     return 0

@@ -163,27 +163,9 @@ def failed_command_block(command: str):
 
 def report_lines(summary: dict) -> str:
     """The lines ``relaxhover report`` prints when it finishes (after its progress lines), from its summary."""
-    from analysis.report.render import bracket_text
+    from analysis.report.render import closing_lines
 
-    def fmt(v):
-        return "none of the sweep" if v is None else f"{v:g} s"
-
-    out = []
-    for g, by_mode in summary["delay_sweep_modes"].items():
-        for mode, sw in by_mode.items():
-            out.append(
-                f"smallest survived third-failure delay, {g}, {mode}: passive "
-                f"{fmt(sw['smallest_survived_delay'])}, LQR {fmt(sw.get('smallest_survived_delay_lqr'))}; "
-                f"best possible response: {bracket_text(sw['optimal_bracket'])}"
-            )
-    for row in summary["metrics_table"]:
-        if row["scenario"] == "triple":
-            best = (row.get("best_response") or {}).get("text", "-")
-            out.append(
-                f"simultaneous triple failure, {row['gyro_sign']}: passive "
-                f"{'lost' if row['passive_lost'] else 'recovered'}, "
-                f"loss {row['passive_loss_after_last_failure']:.2f} m; best possible response: {best}"
-            )
+    out = closing_lines(summary)
     return "```\n$ relaxhover report --out rep\n...\n" + "\n".join(out) + "\n```"
 
 
