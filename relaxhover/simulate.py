@@ -475,9 +475,7 @@ def simulate(
         metric_range = sensors.gyro_range_deg_s
 
     if isinstance(controller, str):
-        kind = controller_kind(controller)
-        if controller_params is not None and not kind.takes_params:
-            raise InputError(f"controller_params apply to the passive controller only, not to {controller!r}")
+        kind = controller_kind(controller)  # unknown names and misplaced params: build_controller says why
         vkey = json.dumps(to_jsonable(veh.to_dict()), sort_keys=True)
         design = (gyro_sign, repr(fails)) if kind.failure_aware else ()
         ckey = (controller, vkey, repr(controller_params), *design)

@@ -48,19 +48,20 @@ def code_fingerprint() -> str:
 
 
 def task_key(spec: dict, vehicle_dict: dict) -> str:
-    """Cache key of a task: its spec, the vehicle parameters and the code fingerprint.
+    """Cache key of a task: its description, the vehicle parameters and the code fingerprint.
 
     Parameters
     ----------
     spec : dict
-        The task spec (plain JSON: ``kind`` and ``args``).
+        The task description (plain JSON: ``kind`` and ``args``).
     vehicle_dict : dict
         :meth:`relaxhover.vehicle.Vehicle.to_dict` of the vehicle (its ``source`` is left out of the key).
 
     Returns
     -------
     str
-        The first 24 hex digits of the SHA-256 of the spec, the vehicle parameters and :func:`code_fingerprint`.
+        The first 24 hex digits of the SHA-256 of the task description, the vehicle parameters and
+        :func:`code_fingerprint`.
     """
     veh = {k: v for k, v in vehicle_dict.items() if k != "source"}
     blob = json.dumps({"spec": spec, "vehicle": veh, "code": code_fingerprint()}, sort_keys=True)
@@ -91,7 +92,7 @@ def run_task(spec: dict, vehicle_dict: dict, vehicle_source: str, cache_dir: str
     Parameters
     ----------
     spec : dict
-        The task spec: ``kind`` (one of :data:`TASK_KINDS`) and ``args``.
+        The task description: ``kind`` (one of :data:`TASK_KINDS`) and ``args``.
     vehicle_dict : dict
         :meth:`relaxhover.vehicle.Vehicle.to_dict` of the vehicle (for the cache key).
     vehicle_source : str
