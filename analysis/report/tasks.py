@@ -1,8 +1,8 @@
-"""The independent computations of the comparison report, as picklable task specs.
+"""The independent computations of the comparison report, as picklable task descriptions.
 
 A task is a plain-JSON dict ``{"kind": ..., "name": ..., "args": {...}}``; :func:`run_task` runs it
 (in a worker process or in-process) and writes its result atomically to ``cache_dir/<key>.npz``
-(+ ``.meta.json``), where ``key`` is the SHA-256 of the task spec, the vehicle parameters and the
+(+ ``.meta.json``), where ``key`` is the SHA-256 of the task description, the vehicle parameters and the
 source code of relaxhover, ocp and analysis (:func:`task_key`). A rerun reuses a cached file only
 when that key is identical, i.e. when every input of the computation and the code are unchanged.
 
