@@ -24,13 +24,14 @@ import json
 import os
 import re
 import shlex
-import shutil
 import subprocess
 import sys
 import tempfile
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
+
+from relaxhover.io import atomic_write_bytes, atomic_write_text
 
 __all__ = [
     "ROOT",
@@ -39,6 +40,7 @@ __all__ = [
     "block_begin",
     "block_end",
     "find_fragments",
+    "missing_sources",
     "render",
     "stale",
     "write_all",
@@ -123,7 +125,6 @@ class Fragment:
     sources: tuple
     render: Callable[..., str]
     inline: bool = False
-    note: str = field(default="", compare=False)
 
 
 def doc_files(root: Path = ROOT) -> list[Path]:
@@ -145,6 +146,11 @@ def _unpaired(text: str) -> int:
     total = len(_ANY_MARKER.findall(text)) + text.count("<!--/gen-->")
     paired = 2 * (len(list(_BLOCK.finditer(text))) + len(list(_INLINE.finditer(text))))
     return total - paired
+
+
+def missing_sources(fragment: Fragment, sources: dict, root: Path = ROOT) -> list[str]:
+    """Paths of the stored sources of ``fragment`` that do not exist (yet)."""
+    return [sources[n].path for n in fragment.sources if not (root / sources[n].path).is_file()]
 
 
 def render(fragment: Fragment, sources: dict, root: Path = ROOT, cache: dict | None = None) -> str:
@@ -189,7 +195,7 @@ def stale(fragments: dict, sources: dict, root: Path = ROOT) -> list[str]:
             if frag.inline != inline:
                 problems.append(f"{rel}: fragment {name!r} is {'inline' if frag.inline else 'a block'}")
                 continue
-            missing = [sources[n].path for n in frag.sources if not (root / sources[n].path).is_file()]
+            missing = missing_sources(frag, sources, root)
             if missing:
                 problems.append(
                     f"{rel}: fragment {name!r}: source missing ({', '.join(missing)}; python -m tools.docgen make)"
@@ -214,16 +220,14 @@ def write_all(fragments: dict, sources: dict, root: Path = ROOT, only=None) -> l
         text = f.read_text()
         names = {n for n, _, _ in find_fragments(text) if n in fragments}
         for n in sorted(names):
-            if not all((root / sources[x].path).is_file() for x in fragments[n].sources):
+            if missing_sources(fragments[n], sources, root):
                 print(f"docgen: {n}: a source is missing, left as it is (python -m tools.docgen make)", file=sys.stderr)
                 names.discard(n)
         if not names:
             continue
         new = _rewrite(text, {n: render(fragments[n], sources, root, cache) for n in names})
         if new != text:
-            tmp = f.with_name(f".{f.name}.tmp")
-            tmp.write_text(new)
-            os.replace(tmp, f)
+            atomic_write_text(f, new)
             changed.append(f)
     return changed
 
@@ -249,11 +253,6 @@ def make_source(group, dest_root: Path = ROOT, verbose: bool = True) -> list[Pat
         for source in group:
             dest = dest_root / source.path
             dest.parent.mkdir(parents=True, exist_ok=True)
-            part = dest.with_name(f".{dest.name}.part")
-            if source.produces:
-                shutil.copyfile(Path(tmp) / source.produces, part)
-            else:
-                part.write_text(proc.stdout)
-            os.replace(part, dest)
-            out.append(dest)
+            data = (Path(tmp) / source.produces).read_bytes() if source.produces else proc.stdout.encode()
+            out.append(atomic_write_bytes(dest, data))
     return out
