@@ -7,8 +7,13 @@ output options and :func:`check_outputs` applies the one overwrite rule to them 
 
 from __future__ import annotations
 
+import contextlib
 import json
+import os
+import shutil
 import sys
+import tempfile
+from pathlib import Path
 
 from ..errors import InputError
 
@@ -23,6 +28,7 @@ __all__ = [
     "add_outputs",
     "check_outputs",
     "add_jit",
+    "staged_folder",
 ]
 
 #: Kinds of output option: ``file`` (one file, refused if it exists unless ``--force``), ``dir`` (a folder,
@@ -246,3 +252,31 @@ def load_state(path, option="--x0"):
         raise InputError(f"{option} {path}: cannot read: {exc}") from None
     arr = np.asarray(arr, dtype=float)
     return arr[0] if arr.ndim == 2 else arr
+
+
+@contextlib.contextmanager
+def staged_folder(out, prefix: str):
+    """Write a command's files into a temporary folder inside ``out``, moved into ``out`` when all succeeded.
+
+    Parameters
+    ----------
+    out : str or pathlib.Path
+        The output folder (created; checked before the run by :func:`check_outputs`).
+    prefix : str
+        Name prefix of the temporary folder (hidden: starts with a dot).
+
+    Yields
+    ------
+    pathlib.Path
+        The temporary folder. On success its files replace those of the same name in ``out``; it is removed
+        in every case, so a failed run leaves no partial output.
+    """
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=prefix, dir=out))
+    try:
+        yield tmp
+        for f in sorted(tmp.iterdir()):
+            os.replace(f, out / f.name)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)

@@ -7,13 +7,9 @@ in a temporary folder next to ``--out`` and moved in at the end, so a failed run
 
 from __future__ import annotations
 
-import os
-import shutil
 import sys
-import tempfile
-from pathlib import Path
 
-from .common import add_jit, add_outputs, parse_damping, print_json
+from .common import add_jit, add_outputs, add_vehicle_args, parse_damping, print_json, staged_folder
 
 __all__ = ["register", "run"]
 
@@ -26,12 +22,7 @@ it takes over from the passive controller's state at the third failure, and when
 def register(sub):
     """Add the ``lqr-basin`` subcommand and its options to ``sub``."""
     p = sub.add_parser("lqr-basin", description=_HELP, help="initial spins and delays the failure-aware LQR recovers")
-    p.add_argument(
-        "--vehicle",
-        default="minnie",
-        metavar="V",
-        help="bundled vehicle name or path to a vehicle TOML file (default: minnie)",
-    )
+    add_vehicle_args(p, damping=False, gyro=False)
     p.add_argument(
         "--damping",
         default="0.0019",
@@ -110,10 +101,7 @@ def run(args) -> int:
     results = [lqr_basin(args.vehicle, gyro_sign=g, damping=damping, jit=args.jit) for g in signs]
     summaries = [_summary(r) for r in results]
     if args.out:
-        out = Path(args.out)  # checked before the run (relaxhover.cli.common.check_outputs)
-        out.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=".lqr-basin-", dir=out))
-        try:
+        with staged_folder(args.out, ".lqr-basin-") as tmp:  # checked before the run (check_outputs)
             fig = Figure(figsize=(12, 4 * len(results)))
             ax = fig.subplots(len(results), 2, squeeze=False)
             for k, res in enumerate(results):
@@ -122,11 +110,7 @@ def run(args) -> int:
                 plot_delays(res, ax=ax[k, 1])
             fig.tight_layout()
             save_png(fig, tmp / "lqr_basin.png", dpi=70)
-            for f in sorted(tmp.iterdir()):
-                os.replace(f, out / f.name)
-        finally:
-            shutil.rmtree(tmp, ignore_errors=True)
-        print(f"lqr-basin: wrote {len(results)} npz and lqr_basin.png to {out}", file=sys.stderr)
+        print(f"lqr-basin: wrote {len(results)} npz and lqr_basin.png to {args.out}", file=sys.stderr)
     if args.json:
         print_json(summaries if len(summaries) > 1 else summaries[0])
     else:

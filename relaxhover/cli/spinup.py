@@ -8,15 +8,12 @@ so a failed run leaves no partial output.
 
 from __future__ import annotations
 
-import os
-import shutil
 import sys
-import tempfile
 import time
 from pathlib import Path
 
 from ..errors import InputError
-from .common import add_jit, add_outputs, add_vehicle_args, parse_damping, parse_motor_list, print_json
+from .common import add_jit, add_outputs, add_vehicle_args, parse_damping, parse_motor_list, print_json, staged_folder
 
 __all__ = ["register", "run"]
 
@@ -63,7 +60,6 @@ def run(args) -> int:
     if veh.n_rotors - len(failed) != 1:
         raise InputError(f"--failed: the steady-spin family needs exactly one working rotor of {veh.n_rotors}")
     out = Path(args.out)  # checked before the run (relaxhover.cli.common.check_outputs)
-    out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     print(
         f"spinup-evidence: {veh.name}, failed {','.join(map(str, failed))}, {args.gyro_sign} sign"
@@ -71,17 +67,12 @@ def run(args) -> int:
         file=sys.stderr,
         flush=True,
     )
-    tmp = Path(tempfile.mkdtemp(prefix=".spinup-", dir=out))
-    try:
+    with staged_folder(out, ".spinup-") as tmp:
         md, figs, summary = evidence_section(tmp, veh, args.gyro_sign, damping, args.quick, failed=failed, jit=args.jit)
         import json
 
         atomic_write_text(tmp / "summary.md", md)
         atomic_write_text(tmp / "summary.json", json.dumps(to_jsonable(summary), indent=2) + "\n")
-        for f in sorted(tmp.iterdir()):
-            os.replace(f, out / f.name)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
     if args.json:
         print_json(summary)
     else:
