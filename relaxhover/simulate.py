@@ -448,7 +448,7 @@ def simulate(
     SimulationResult
         With ``meta`` holding all options, the vehicle, versions and the summary metrics.
     """
-    from .control import build_controller, controller_kind
+    from .controllers import build_controller, controller_kind
     from .vehicle import load_vehicle
 
     sc = get_scenario(scenario)

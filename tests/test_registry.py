@@ -5,14 +5,8 @@ import numpy as np
 import pytest
 
 from relaxhover import simulate
-from relaxhover.control import (
-    CONTROLLERS,
-    Controller,
-    ControllerKind,
-    PassiveController,
-    ScheduledLqrController,
-    build_controller,
-)
+from relaxhover.control import PassiveController, ScheduledLqrController
+from relaxhover.controllers import CONTROLLERS, Controller, ControllerKind, build_controller
 from relaxhover.errors import InputError
 from relaxhover.trim import hover_trim
 from relaxhover.vehicle import load_vehicle

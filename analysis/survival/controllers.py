@@ -1,6 +1,6 @@
 """The controllers a survivability sweep can fly, by name (the ``controller`` dimension).
 
-The names are those of :data:`relaxhover.control.CONTROLLERS`, the one registry that ``relaxhover
+The names are those of :data:`relaxhover.controllers.CONTROLLERS`, the one registry that ``relaxhover
 simulate --controller`` uses too, so a controller registered there can be swept without a change here.
 A factory ``factory(vehicle, *, failures, gyro_sign)`` returns the controller designed on the nominal
 ``vehicle`` (its damping is the run's Gamma), or, for ``passive``, the name of the batch runner's shared
@@ -9,13 +9,13 @@ passive controller (one per vehicle and process).
 
 from __future__ import annotations
 
-from relaxhover.control.registry import CONTROLLERS as REGISTERED
-from relaxhover.control.registry import build_controller
+from relaxhover.controllers import CONTROLLERS as REGISTERED
+from relaxhover.controllers import build_controller
 from relaxhover.errors import InputError
 
 __all__ = ["CONTROLLERS", "controller_factory", "passive_controller"]
 
-#: The controller names of the sweep (:data:`relaxhover.control.CONTROLLERS`).
+#: The controller names of the sweep (:data:`relaxhover.controllers.CONTROLLERS`).
 CONTROLLERS: tuple = tuple(REGISTERED)
 
 
@@ -51,7 +51,7 @@ def controller_factory(name: str):
     -------
     callable
         ``factory(vehicle, *, failures, gyro_sign)``: :func:`passive_controller` for ``passive``, else the
-        registered design (:func:`relaxhover.control.build_controller`): vehicle with the run's damping
+        registered design (:func:`relaxhover.controllers.build_controller`): vehicle with the run's damping
         Gamma (N m s/rad), the run's failures (1-based motor, time in s) and gyro sign (docs/model.md §M4).
 
     Raises

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 
-from ..control.registry import CONTROLLERS
+from ..controllers import CONTROLLERS
 from ..errors import InputError
 from .common import add_jit, add_outputs, add_vehicle_args, parse_damping, print_json
 

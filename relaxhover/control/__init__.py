@@ -5,7 +5,7 @@ One module per block of the paper's Figs. 3-5: :mod:`.filters` (§M15), :mod:`.p
 :mod:`.effectiveness` (§M21), :mod:`.allocation` (§M22), :mod:`.weighting` (§M23), :mod:`.params`
 (Table 2) and :mod:`.controller` (the assembled CasADi step Function); :mod:`.lqr` is the failure-aware
 relaxed-hover LQR (Mueller & D'Andrea 2014) with the same interface, :mod:`.lqr_schedule` its switching
-at each rotor failure, and :mod:`.registry` the controllers by name.
+at each rotor failure. The controllers by name are :mod:`relaxhover.controllers`.
 """
 
 from .allocation import wls_alloc_numpy, wls_alloc_sx, wls_function
@@ -14,14 +14,8 @@ from .effectiveness import ControlEffectiveness, control_effectiveness
 from .lqr import ErrorLimits, LqrController, LqrDesign, LqrWeights, OuterLoop, design_lqr
 from .lqr_schedule import ScheduledLqrController
 from .params import ControllerParams
-from .registry import CONTROLLERS, Controller, ControllerKind, build_controller, controller_kind
 
 __all__ = [
-    "CONTROLLERS",
-    "Controller",
-    "ControllerKind",
-    "build_controller",
-    "controller_kind",
     "PassiveController",
     "LqrController",
     "ScheduledLqrController",

@@ -1,4 +1,4 @@
-"""Controllers by name.
+"""Controllers by name (a light module: the factories import the controllers only when they build one).
 
 The one registry of ``relaxhover simulate --controller``, :func:`relaxhover.simulate` and the sweep's
 ``controller`` dimension.
@@ -19,7 +19,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
-from ..errors import InputError
+from .errors import InputError
 
 __all__ = ["Controller", "ControllerKind", "CONTROLLERS", "build_controller", "controller_kind"]
 
@@ -84,13 +84,13 @@ class ControllerKind:
 
 
 def _passive(vehicle, *, failures=(), gyro_sign="physical", params=None):
-    from .controller import PassiveController
+    from .control.controller import PassiveController
 
     return PassiveController(vehicle, params=params)
 
 
 def _scheduled_lqr(vehicle, *, failures=(), gyro_sign="physical", params=None):
-    from .lqr_schedule import ScheduledLqrController
+    from .control.lqr_schedule import ScheduledLqrController
 
     return ScheduledLqrController(vehicle, failures=tuple(failures), gyro_sign=gyro_sign)
 
